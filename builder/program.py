@@ -1,0 +1,242 @@
+"""The grasp program: one nonlinear program per grasp, built once, solved many times.
+
+Decision variables (object frame):
+    d ∈ R³          palm position (m)
+    quat ∈ R⁴       palm orientation, x y z w, ‖quat‖ = 1
+    q ∈ R^nq        independent joint coordinates (rad), within limits and couplings
+    φ ∈ R^{F·m}     force-closure coefficients, φ ≥ φ_min, Σφ = 1          (paper eq. 11)
+    ᾱ ∈ R^{F·m}     gravity-balance cone coefficients, in units of f_max  (paper eq. 15)
+
+Parameters per solve: μ, weight (N), gravity direction (object frame), torque length L (m),
+and the object's shape parameters.  Constraints, all named in ``constraint_names``:
+    g(p_j) = 0                       fingertips on the surface                 (8)
+    n_pad,j · n_surf(p_j) ≤ −cos θ   the pad, not the back of the finger, touches
+    Σ φ_ij w_ij = 0, Σ φ = 1         force closure                             (11)
+    Σ ᾱ_ij w_ij = −W_ext / f_max     gravity balance                           (15)
+    ‖Σ_i ᾱ_ij l_ij‖² ≤ 1             bounded finger force
+    |τ_k| ≤ τ_max,k,  τ = Σ_j J_jᵀ f_j  joint torque limits                  (13, 14)
+    clearance(c_k) ≥ r_k             collision spheres outside the object      (16)
+Objective: Σ_k (τ_k / τ_max,k)², the (normalised) joint torque norm              (12)
+with primitive wrenches w_ij = [l_ij; p_j × l_ij / L] and friction-cone edges l_ij of an
+m-sided pyramid around the inward surface normal (appendix 13.2, but about the surface
+normal rather than the fingertip frame, so the cone is the physical one).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from graspdb.errors import SolverError
+from hands.kinematics import casadi_ops, hand_points, quat_to_matrix, to_object_frame
+from hands.model import HandModel
+from objects.base import ImplicitSurface
+
+
+@dataclass(frozen=True)
+class ProgramOptions:
+    cone_sides: int = 8
+    phi_min: float = 1e-3  # force-closure coefficients bounded away from 0 (Σφ = 1)
+    pad_angle_max_deg: float = 60.0  # max angle between pad normal and −surface normal
+    max_iter: int = 300
+    tol: float = 1e-6
+    constr_viol_tol: float = 1e-7
+    linear_solver: str = "mumps"
+    print_level: int = 0
+
+
+@dataclass(frozen=True)
+class TrialParams:
+    """Per-solve physical parameters (SI, object frame)."""
+
+    mu: float
+    weight: float  # N
+    gravity: tuple[float, float, float] = (0.0, 0.0, -1.0)  # unit direction, object frame
+    torque_length: float = 0.05  # m: makes torques commensurate with forces in wrenches
+
+
+@dataclass(frozen=True, eq=False)
+class RawSolution:
+    """What IPOPT returned, unverified."""
+
+    position: np.ndarray  # (3,) m, palm in object frame
+    quaternion: np.ndarray  # (4,) x y z w, normalised
+    q: np.ndarray  # (nq,) rad
+    phi: np.ndarray  # (F, m)
+    forces: np.ndarray  # (F, 3) N, object frame, applied by the fingers on the object
+    objective: float
+    status: str
+    success: bool
+    iterations: int
+    solve_time: float  # s, wall clock of the IPOPT call
+    constraint_violation: float
+
+
+@dataclass
+class _Layout:
+    sizes: dict = field(default_factory=dict)
+
+    def add(self, name, n):
+        start = sum(self.sizes.values())
+        self.sizes[name] = n
+        return slice(start, start + n)
+
+
+class GraspProgram:
+    """Build once per (hand, surface kind); ``solve`` many times with new parameters."""
+
+    def __init__(self, hand: HandModel, surface_type: type[ImplicitSurface],
+                 n_shape_params: int, options: ProgramOptions = ProgramOptions()):
+        import casadi as ca
+
+        self.hand, self.surface_type, self.options = hand, surface_type, options
+        t0 = time.perf_counter()
+        F, m, nq = len(hand.contacts), options.cone_sides, len(hand.dof_names)
+        self.F, self.m = F, m
+        lay = _Layout()
+        self.sl = {k: lay.add(k, n) for k, n in
+                   (("d", 3), ("quat", 4), ("q", nq), ("phi", F * m), ("alpha", F * m))}
+        self.nx = sum(lay.sizes.values())
+        x = ca.SX.sym("x", self.nx)
+        P = ca.SX.sym("p", 6 + n_shape_params)
+        mu, weight, grav, L, shape = P[0], P[1], P[2:5], P[5], P[6:]
+        self.n_params = P.shape[0]
+
+        d, quat, q = x[self.sl["d"]], x[self.sl["quat"]], x[self.sl["q"]]
+        phi = ca.reshape(x[self.sl["phi"]], m, F)  # column j: finger j
+        alpha = ca.reshape(x[self.sl["alpha"]], m, F)
+        C, c = hand.coupling
+        theta = ca.mtimes(ca.DM(C), q) + ca.DM(c)
+        ops = casadi_ops()
+        hp = to_object_frame(hand_points(hand, theta, ops), quat_to_matrix(quat, ops), d, ops)
+        # surface functions of a free point, then applied to the kinematic expressions
+        pt, sh = ca.SX.sym("pt", 3), ca.SX.sym("shape", n_shape_params)
+        g_pt = surface_type.casadi_g(pt, sh)
+        surf = ca.Function("surface", [pt, sh], [g_pt, ca.gradient(g_pt, pt)])
+        clearance = ca.Function("clearance", [pt, sh], [surface_type.casadi_clearance(pt, sh)])
+
+        g, names, lbg, ubg = [], [], [], []
+
+        def add(expr, name, lo, hi):
+            for k in range(expr.shape[0]):
+                g.append(expr[k])
+                names.append(name if expr.shape[0] == 1 else f"{name}[{k}]")
+                lbg.append(lo)
+                ubg.append(hi)
+
+        add(ca.dot(quat, quat) - 1.0, "quat_norm", 0.0, 0.0)
+        cos_max = float(np.cos(np.deg2rad(options.pad_angle_max_deg)))
+        fc_wrench, gb_wrench = ca.DM.zeros(6, 1), ca.DM.zeros(6, 1)
+        tau = ca.DM.zeros(len(hand.joint_names), 1)
+        self._force_expr = []
+        for j, contact in enumerate(hand.contacts):
+            p = hp.contact_points[j]
+            g_p, grad = surf(p, shape)
+            add(g_p, f"contact_surface[{contact.finger}]", 0.0, 0.0)
+            n_out = grad / ca.norm_2(grad)
+            add(ca.dot(hp.pad_normals[j], n_out), f"pad_alignment[{contact.finger}]",
+                -ca.inf, -cos_max)
+            n_in = -n_out
+            hint = hp.tangent_hints[j]
+            t1 = hint - ca.dot(hint, n_in) * n_in
+            t1 = t1 / ca.norm_2(t1)
+            t2 = ca.cross(n_in, t1)
+            f_j = ca.DM.zeros(3, 1)
+            for i in range(m):
+                ang = 2 * np.pi * i / m
+                # cos on one tangent, sin on the other: an actual cone, not a fan
+                l_ij = (n_in + mu * (np.cos(ang) * t1 + np.sin(ang) * t2)) / ca.sqrt(1 + mu ** 2)
+                w_ij = ca.vertcat(l_ij, ca.cross(p, l_ij) / L)
+                fc_wrench = fc_wrench + phi[i, j] * w_ij
+                gb_wrench = gb_wrench + alpha[i, j] * w_ij
+                f_j = f_j + alpha[i, j] * l_ij
+            add(ca.dot(f_j, f_j), f"finger_force[{contact.finger}]", -ca.inf, 1.0)
+            force = hand.max_contact_force * f_j
+            self._force_expr.append(force)
+            tau = tau + ca.mtimes(hp.contact_jacobians[j].T, force)
+        add(fc_wrench, "force_closure", 0.0, 0.0)
+        add(ca.sum1(ca.vec(phi)), "force_closure_sum", 1.0, 1.0)
+        gb_target = -(weight / hand.max_contact_force) * ca.vertcat(grav, ca.DM.zeros(3, 1))
+        add(gb_wrench - gb_target, "gravity_balance", 0.0, 0.0)
+        loaded = sorted({k for ct in hand.contacts for k in hand.finger_joints(ct.link)})
+        tau_scaled = ca.vertcat(*[tau[k] / hand.tau_max[k] for k in loaded])
+        for row, k in enumerate(loaded):
+            add(tau_scaled[row], f"joint_torque[{hand.joint_names[k]}]", -1.0, 1.0)
+        for k, (sphere, center) in enumerate(zip(hand.spheres, hp.sphere_centers)):
+            add(clearance(center, shape) - sphere.radius,
+                f"collision[{k}:{sphere.link}]", 0.0, ca.inf)
+
+        self.constraint_names = tuple(names)
+        self._lbg, self._ubg = np.array(lbg), np.array(ubg)
+        objective = ca.sumsqr(tau_scaled)
+        self._outputs = ca.Function("outputs", [x, P], [ca.horzcat(*self._force_expr)])
+        nlp = {"x": x, "p": P, "f": objective, "g": ca.vertcat(*g)}
+        opts = {
+            "expand": True, "print_time": False, "error_on_fail": False,
+            "ipopt": {"print_level": options.print_level, "sb": "yes",
+                      "max_iter": options.max_iter, "tol": options.tol,
+                      "constr_viol_tol": options.constr_viol_tol,
+                      "linear_solver": options.linear_solver,
+                      "mu_strategy": "adaptive"},
+        }
+        try:
+            self._solver = ca.nlpsol("grasp", "ipopt", nlp, opts)
+        except RuntimeError as exc:  # e.g. an unavailable linear solver
+            raise SolverError(f"could not build IPOPT program: {exc}") from exc
+        self._lbx, self._ubx = self._bounds()
+        self.build_time = time.perf_counter() - t0
+
+    def _bounds(self):
+        lbx, ubx = np.full(self.nx, -np.inf), np.full(self.nx, np.inf)
+        lbx[self.sl["quat"]], ubx[self.sl["quat"]] = -1.0, 1.0
+        lo, hi = self.hand.q_bounds
+        lbx[self.sl["q"]], ubx[self.sl["q"]] = lo, hi
+        lbx[self.sl["phi"]], ubx[self.sl["phi"]] = self.options.phi_min, 1.0
+        lbx[self.sl["alpha"]], ubx[self.sl["alpha"]] = 0.0, 2.0
+        return lbx, ubx
+
+    # --- inspection -------------------------------------------------------------------
+    def describe(self) -> dict:
+        """Sizes and constraint names: the problem, without solving it."""
+        return {"hand": self.hand.name, "surface": self.surface_type.kind,
+                "variables": {k: s.stop - s.start for k, s in self.sl.items()},
+                "n_variables": self.nx, "n_constraints": len(self.constraint_names),
+                "n_parameters": self.n_params, "constraints": list(self.constraint_names),
+                "build_time_s": self.build_time}
+
+    def parameter_vector(self, trial: TrialParams, surface: ImplicitSurface) -> np.ndarray:
+        return np.concatenate([[trial.mu, trial.weight], trial.gravity, [trial.torque_length],
+                               surface.params])
+
+    def initial_guess(self, position, quaternion, q=None) -> np.ndarray:
+        x0 = np.zeros(self.nx)
+        x0[self.sl["d"]] = position
+        x0[self.sl["quat"]] = np.asarray(quaternion) / np.linalg.norm(quaternion)
+        x0[self.sl["q"]] = self.hand.mid_q() if q is None else q
+        x0[self.sl["phi"]] = 1.0 / (self.F * self.m)
+        x0[self.sl["alpha"]] = 0.1
+        return x0
+
+    # --- solving ----------------------------------------------------------------------
+    def solve(self, x0: np.ndarray, trial: TrialParams, surface: ImplicitSurface) -> RawSolution:
+        if not isinstance(surface, self.surface_type):
+            raise SolverError(f"program built for {self.surface_type.kind}, got {surface.kind}")
+        p = self.parameter_vector(trial, surface)
+        t0 = time.perf_counter()
+        res = self._solver(x0=x0, p=p, lbx=self._lbx, ubx=self._ubx, lbg=self._lbg,
+                           ubg=self._ubg)
+        elapsed = time.perf_counter() - t0
+        stats = self._solver.stats()
+        x = np.asarray(res["x"]).ravel()
+        gval = np.asarray(res["g"]).ravel()
+        viol = float(np.max(np.maximum(self._lbg - gval, 0) + np.maximum(gval - self._ubg, 0)))
+        quat = x[self.sl["quat"]]
+        return RawSolution(
+            position=x[self.sl["d"]].copy(), quaternion=quat / np.linalg.norm(quat),
+            q=x[self.sl["q"]].copy(), phi=x[self.sl["phi"]].reshape(self.F, self.m),
+            forces=np.asarray(self._outputs(x, p)).T.copy(),
+            objective=float(res["f"]), status=str(stats.get("return_status", "unknown")),
+            success=bool(stats.get("success", False)), iterations=int(stats.get("iter_count", -1)),
+            solve_time=elapsed, constraint_violation=viol)

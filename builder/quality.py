@@ -1,0 +1,216 @@
+"""Independent numerical checks of a multi-fingered grasp (numpy/scipy only).
+
+These functions deliberately avoid the optimisation stack used to *synthesise*
+grasps, so they can serve as an external check of its results.
+Units are SI throughout: metres, newtons, newton-metres.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import null_space
+from scipy.optimize import linprog
+from scipy.spatial import ConvexHull, QhullError
+
+_WRENCH_DIM = 6
+# Tighter than HiGHS' 1e-7 default so equilibrium residuals stay well below 1e-6.
+_HIGHS_OPTIONS = {"primal_feasibility_tolerance": 1e-9, "dual_feasibility_tolerance": 1e-9}
+
+
+def friction_cone_edges(normal_in: np.ndarray, mu: float, m: int = 8) -> np.ndarray:
+    """Unit edges (m, 3) of the m-sided pyramid linearising a Coulomb cone.
+
+    normal_in: (3,) inward contact normal (direction the finger pushes), any
+    nonzero length. mu: Coulomb friction coefficient (> 0, finite). Each edge
+    makes the angle atan(mu) with the normal; edges are spaced 2*pi/m about it.
+    """
+    n = np.asarray(normal_in, dtype=float)
+    if n.shape != (3,) or not np.all(np.isfinite(n)):
+        raise ValueError(f"normal_in must be a finite 3-vector, got {normal_in!r}")
+    norm = float(np.linalg.norm(n))
+    if norm <= 1e-12:
+        raise ValueError(f"normal_in must be nonzero (norm > 1e-12), got norm {norm}")
+    if not (np.isfinite(mu) and mu > 0):
+        raise ValueError(f"mu must be finite and > 0, got {mu}")
+    if int(m) != m or m < 3:
+        raise ValueError(f"m must be an integer >= 3, got {m}")
+    n = n / norm
+    # Null space gives an orthonormal tangent basis without a hint vector that
+    # could be (nearly) parallel to the normal.
+    t = null_space(n[None, :])
+    t1, t2 = t[:, 0], t[:, 1]
+    if np.dot(np.cross(t1, t2), n) < 0:  # right-handed (t1, t2, n) for determinism
+        t2 = -t2
+    phi = 2.0 * np.pi * np.arange(int(m)) / int(m)
+    edges = n + mu * (np.cos(phi)[:, None] * t1 + np.sin(phi)[:, None] * t2)
+    return edges / np.linalg.norm(edges, axis=1, keepdims=True)
+
+
+def primitive_wrenches(
+    points: np.ndarray, edges: np.ndarray, torque_length: float
+) -> np.ndarray:
+    """Primitive contact wrenches (F*m, 6): rows [l, (p x l) / torque_length].
+
+    points: (F, 3) contact positions in the object frame [m]. edges: (F, m, 3)
+    unit cone edges [N per unit coefficient]. torque_length [m] > 0 makes
+    torques commensurate with forces. Positive spanning and the sign of the
+    Ferrari-Canny epsilon are invariant to it (it is an invertible linear map
+    of wrench space); only epsilon's magnitude depends on it.
+    """
+    p = np.asarray(points, dtype=float)
+    e = np.asarray(edges, dtype=float)
+    if p.ndim != 2 or p.shape[1] != 3 or e.ndim != 3 or e.shape[::2] != (p.shape[0], 3):
+        raise ValueError(f"need points (F,3), edges (F,m,3); got {p.shape}, {e.shape}")
+    if not (np.isfinite(torque_length) and torque_length > 0):
+        raise ValueError(f"torque_length must be finite and > 0 m, got {torque_length}")
+    torques = np.cross(p[:, None, :], e) / torque_length
+    return np.concatenate([e, torques], axis=2).reshape(-1, _WRENCH_DIM)
+
+
+def _check_wrenches(wrenches: np.ndarray) -> np.ndarray:
+    w = np.asarray(wrenches, dtype=float)
+    if w.ndim != 2 or w.shape[1] != _WRENCH_DIM or not np.all(np.isfinite(w)):
+        raise ValueError(f"wrenches must be a finite (K, 6) array, got shape {w.shape}")
+    return w
+
+
+def ferrari_canny_epsilon(wrenches: np.ndarray) -> float:
+    """Ferrari-Canny Q1 (L1) epsilon of primitive wrenches (K, 6).
+
+    Radius of the largest origin-centred ball inside conv(wrenches), via qhull
+    (default options). Returns min over facets of -offset (qhull facet normals
+    are unit and outward), i.e. the signed origin-to-facet distance: > 0 iff
+    the origin is strictly inside, <= 0 if it is on the boundary or outside.
+    Returns 0.0 if the wrenches do not span R^6 (rank < 6 or qhull reports a
+    degenerate, flat input), since then no ball fits.
+    """
+    w = _check_wrenches(wrenches)
+    if w.shape[0] <= _WRENCH_DIM or np.linalg.matrix_rank(w) < _WRENCH_DIM:
+        return 0.0
+    try:
+        hull = ConvexHull(w)
+    except QhullError:
+        # Linear rank 6 but affinely flat: the origin cannot be interior.
+        return 0.0
+    normals, offsets = hull.equations[:, :-1], hull.equations[:, -1]
+    # Normals are unit already; renormalising guards against merged facets.
+    return float(np.min(-offsets / np.linalg.norm(normals, axis=1)))
+
+
+def positively_spans(wrenches: np.ndarray, tol: float = 1e-9) -> bool:
+    """True iff the wrenches (K, 6) positively span R^6 (force closure).
+
+    Test: rank 6 and some strictly positive combination sum_i c_i w_i = 0
+    (equivalent to c_i >= 1 after scaling). Solved with HiGHS as
+    max s s.t. sum c = 1, c_i >= s, W^T c = 0; positive spanning iff s > tol.
+    Independent of qhull, so it cross-checks ferrari_canny_epsilon.
+    """
+    w = _check_wrenches(wrenches)
+    lengths = np.linalg.norm(w, axis=1)
+    if np.any(lengths == 0.0):
+        w = w[lengths > 0.0]
+        lengths = lengths[lengths > 0.0]
+    if w.shape[0] <= _WRENCH_DIM:
+        return False
+    # Positive row scaling preserves positive spanning and fixes LP conditioning.
+    w = w / lengths[:, None]
+    sv = np.linalg.svd(w, compute_uv=False)
+    if sv[_WRENCH_DIM - 1] <= tol * sv[0]:
+        return False
+    k = w.shape[0]
+    # Variables x = [c (K), s]; minimise -s.
+    cost = np.zeros(k + 1)
+    cost[-1] = -1.0
+    a_eq = np.vstack([np.hstack([w.T, np.zeros((_WRENCH_DIM, 1))]),
+                      np.hstack([np.ones((1, k)), np.zeros((1, 1))])])
+    b_eq = np.concatenate([np.zeros(_WRENCH_DIM), [1.0]])
+    a_ub = np.hstack([-np.eye(k), np.ones((k, 1))])  # s - c_i <= 0
+    res = linprog(cost, A_ub=a_ub, b_ub=np.zeros(k), A_eq=a_eq, b_eq=b_eq,
+                  bounds=[(0.0, None)] * (k + 1), method="highs", options=_HIGHS_OPTIONS)
+    return bool(res.status == 0 and -res.fun > tol)
+
+
+@dataclass(frozen=True)
+class GravityBalance:
+    """Result of gravity_balance.
+
+    feasible: an admissible balancing force set exists. forces: (F, 3) finger
+    forces on the object [N] or None. joint_torques: (n,) [N m] or None.
+    torque_sum: minimal sum_k |tau_k| [N m] (nan if infeasible).
+    message: solver status text.
+    """
+
+    feasible: bool
+    forces: np.ndarray | None
+    joint_torques: np.ndarray | None
+    torque_sum: float
+    message: str
+
+
+def _validate_balance_inputs(p, e, jac, tau_max, f_max, w_ext) -> None:
+    if p.ndim != 2 or tau_max.ndim != 1:
+        raise ValueError(f"need points (F,3), tau_max (n,); got {p.shape}, {tau_max.shape}")
+    f, n_joints = p.shape[0], tau_max.shape[0]
+    if p.shape != (f, 3) or e.ndim != 3 or e.shape[::2] != (f, 3):
+        raise ValueError(f"need points (F,3), edges (F,m,3); got {p.shape}, {e.shape}")
+    if jac.shape != (f, 3, n_joints):
+        raise ValueError(f"jacobians must be (F,3,n)=({f},3,{n_joints}), got {jac.shape}")
+    if w_ext.shape != (_WRENCH_DIM,):
+        raise ValueError(f"wrench_ext must be (6,), got {w_ext.shape}")
+    if not np.all(tau_max >= 0) or not np.all(np.isfinite(tau_max)):
+        raise ValueError(f"tau_max must be finite and >= 0 N m, got {tau_max}")
+    if not (np.isfinite(f_max) and f_max > 0):
+        raise ValueError(f"f_max must be finite and > 0 N, got {f_max}")
+
+
+def gravity_balance(
+    points: np.ndarray,
+    edges: np.ndarray,
+    jacobians: np.ndarray,
+    tau_max: np.ndarray,
+    f_max: float,
+    wrench_ext: np.ndarray,
+    torque_length: float,
+) -> GravityBalance:
+    """Minimal-joint-torque contact forces balancing an external wrench (LP).
+
+    points (F, 3) [m] and edges (F, m, 3) unit cone edges in the object frame;
+    jacobians (F, 3, n): position Jacobian of each contact w.r.t. all n hand
+    joints (zero columns for joints a finger does not move); tau_max (n,)
+    [N m]; f_max [N] per finger; wrench_ext (6,) physical external wrench
+    [force N; torque N m about the object-frame origin]; torque_length [m]
+    only rescales the torque rows for conditioning.
+    Over cone coefficients a_ij >= 0: sum_ij a_ij [l_ij; p_j x l_ij] = -wrench_ext,
+    f_j = sum_i a_ij l_ij, sum_i a_ij <= f_max (a conservative inner bound of
+    |f_j| <= f_max since the edges are unit), tau = sum_j J_j^T f_j with
+    |tau_k| <= tau_max_k; minimises sum_k |tau_k| (paper eq. 12) via slacks.
+    """
+    p, e = np.asarray(points, float), np.asarray(edges, float)
+    jac, tau_max = np.asarray(jacobians, float), np.asarray(tau_max, float)
+    w_ext = np.asarray(wrench_ext, float)
+    _validate_balance_inputs(p, e, jac, tau_max, f_max, w_ext)
+    f, m, _ = e.shape
+    n_joints = tau_max.shape[0]
+    g = primitive_wrenches(p, e, torque_length).T  # (6, F*m), torque rows / L
+    rhs = -w_ext.copy()
+    rhs[3:] /= torque_length  # same scaling on both sides keeps physical meaning
+    t_map = np.einsum("fkn,fik->nfi", jac, e).reshape(n_joints, f * m)  # tau = T a
+    n_a = f * m
+    # Variables x = [a (F*m), u (n)]; u_k >= |tau_k| and u_k <= tau_max_k.
+    cost = np.concatenate([np.zeros(n_a), np.ones(n_joints)])
+    eye_n = np.eye(n_joints)
+    finger_sum = np.kron(np.eye(f), np.ones((1, m)))
+    a_ub = np.vstack([np.hstack([t_map, -eye_n]), np.hstack([-t_map, -eye_n]),
+                      np.hstack([finger_sum, np.zeros((f, n_joints))])])
+    b_ub = np.concatenate([np.zeros(2 * n_joints), np.full(f, float(f_max))])
+    a_eq = np.hstack([g, np.zeros((_WRENCH_DIM, n_joints))])
+    bounds = [(0.0, None)] * n_a + [(0.0, float(t)) for t in tau_max]
+    res = linprog(cost, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=rhs, bounds=bounds,
+                  method="highs", options=_HIGHS_OPTIONS)
+    if res.status != 0:
+        return GravityBalance(False, None, None, float("nan"), str(res.message))
+    a = res.x[:n_a].reshape(f, m)
+    forces = np.einsum("fi,fik->fk", a, e)
+    return GravityBalance(True, forces, t_map @ res.x[:n_a], float(res.fun), str(res.message))

@@ -1,0 +1,74 @@
+"""Implicit surfaces g(p): < 0 inside, 0 on the surface, > 0 outside (object frame, metres).
+
+The object frame has its origin at the centre of mass and its axes along the principal axes.
+A surface kind exposes its shape as a parameter vector, so one compiled grasp program serves
+every object of that kind (the parameters are fed per solve).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import Any
+
+import numpy as np
+
+from graspdb.errors import InvalidValueError
+
+
+def as_points(p, what: str = "points") -> np.ndarray:
+    """(N, 3) float array of finite points, or a clear error."""
+    a = np.asarray(p, dtype=float)
+    a = a.reshape(1, 3) if a.shape == (3,) else a
+    if a.ndim != 2 or a.shape[1] != 3:
+        raise InvalidValueError(what, f"array of shape {np.shape(p)}", "shape (3,) or (N, 3)")
+    if not np.all(np.isfinite(a)):
+        raise InvalidValueError(what, "non-finite values", "finite coordinates in metres")
+    return a
+
+
+class ImplicitSurface(ABC):
+    """An object's surface as the zero level set of g; numpy and CasADi evaluation."""
+
+    kind: str = "abstract"
+    frame: str = "object"
+
+    @property
+    @abstractmethod
+    def params(self) -> np.ndarray:
+        """Shape parameters fed to the grasp program, (P,)."""
+
+    @abstractmethod
+    def g(self, p) -> np.ndarray:
+        """g at points p (N, 3) → (N,)."""
+
+    @abstractmethod
+    def grad(self, p) -> np.ndarray:
+        """∇g at points p (N, 3) → (N, 3)."""
+
+    @staticmethod
+    @abstractmethod
+    def casadi_g(p: Any, params: Any) -> Any:
+        """Symbolic g for a (3, 1) point and the kind's parameter vector."""
+
+    @staticmethod
+    @abstractmethod
+    def casadi_clearance(p: Any, params: Any) -> Any:
+        """Symbolic lower bound on the Euclidean distance from an outside point to the surface."""
+
+    @abstractmethod
+    def signed_distance(self, p) -> np.ndarray:
+        """True signed Euclidean distance (m) to the surface, negative inside, (N,)."""
+
+    @property
+    @abstractmethod
+    def bounding_radius(self) -> float:
+        """Radius (m) of a sphere around the origin that encloses the object."""
+
+    @abstractmethod
+    def to_dict(self) -> dict:
+        """Kind and parameters, JSON-able."""
+
+    def normal(self, p) -> np.ndarray:
+        """Outward unit normals at p, (N, 3)."""
+        gr = self.grad(p)
+        return gr / np.linalg.norm(gr, axis=1, keepdims=True)

@@ -1,0 +1,134 @@
+"""Superquadrics: sizes a, b, c (m) and shape exponents ε1 (along z), ε2 (around z).
+
+We use the radial form g = h − 1 with h = F^(ε1/2) and
+F = ((x/a)^(2/ε2) + (y/b)^(2/ε2))^(ε2/ε1) + (z/c)^(2/ε1).
+h is positively homogeneous of degree 1 (h(λp) = λ h(p)), which keeps ∇g bounded and the
+solver well scaled even for the flat caps of a cylinder (small ε1), where F itself has
+exponents of 10 or more. For ε1, ε2 ≤ 2 the solid is convex, so h is convex and
+(h − 1)/|∇h| is a rigorous lower bound on the distance to the surface (the tangent plane of
+a convex set separates it from the point) — the collision constraint uses exactly that.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from graspdb.errors import InvalidValueError
+from objects.base import ImplicitSurface, as_points
+
+EPS_RANGE = (0.1, 1.9)
+#: keeps (x²)^s differentiable twice at x = 0; changes g by < 1e-10
+_SMOOTH = 1e-12
+
+
+@dataclass(frozen=True)
+class Superquadric(ImplicitSurface):
+    a: float
+    b: float
+    c: float
+    eps1: float
+    eps2: float
+    name: str = "superquadric"
+
+    kind = "superquadric"
+    PARAM_NAMES = ("a", "b", "c", "eps1", "eps2")
+
+    def __post_init__(self):
+        for f in ("a", "b", "c"):
+            v = getattr(self, f)
+            if not (np.isfinite(v) and 0.001 <= v <= 2.0):
+                raise InvalidValueError(f"superquadric size {f}", v, "0.001 m <= size <= 2 m")
+        for f in ("eps1", "eps2"):
+            v = getattr(self, f)
+            if not (np.isfinite(v) and EPS_RANGE[0] <= v <= EPS_RANGE[1]):
+                raise InvalidValueError(f"superquadric exponent {f}", v,
+                                        f"{EPS_RANGE[0]} <= eps <= {EPS_RANGE[1]} (convex)")
+
+    @property
+    def params(self) -> np.ndarray:
+        return np.array([self.a, self.b, self.c, self.eps1, self.eps2])
+
+    # --- numpy -------------------------------------------------------------------------
+    def _parts(self, p):
+        p = as_points(p)
+        x2 = (p[:, 0] / self.a) ** 2 + _SMOOTH
+        y2 = (p[:, 1] / self.b) ** 2 + _SMOOTH
+        z2 = (p[:, 2] / self.c) ** 2 + _SMOOTH
+        s = x2 ** (1 / self.eps2) + y2 ** (1 / self.eps2)
+        F = s ** (self.eps2 / self.eps1) + z2 ** (1 / self.eps1)
+        return p, x2, y2, z2, s, F
+
+    def h(self, p) -> np.ndarray:
+        return self._parts(p)[-1] ** (self.eps1 / 2)
+
+    def g(self, p) -> np.ndarray:
+        return self.h(p) - 1.0
+
+    def grad(self, p) -> np.ndarray:
+        p, x2, y2, z2, s, F = self._parts(p)
+        e1, e2 = self.eps1, self.eps2
+        dh_dF = (e1 / 2) * F ** (e1 / 2 - 1)
+        dF_ds = (e2 / e1) * s ** (e2 / e1 - 1)
+        gx = dF_ds * (1 / e2) * x2 ** (1 / e2 - 1) * 2 * p[:, 0] / self.a ** 2
+        gy = dF_ds * (1 / e2) * y2 ** (1 / e2 - 1) * 2 * p[:, 1] / self.b ** 2
+        gz = (1 / e1) * z2 ** (1 / e1 - 1) * 2 * p[:, 2] / self.c ** 2
+        return dh_dF[:, None] * np.stack([gx, gy, gz], axis=1)
+
+    def signed_distance(self, p, iterations: int = 200) -> np.ndarray:
+        """Closest-point iteration on the surface: radial projection + tangential steps.
+
+        For a convex surface the tangential step towards p followed by re-projection along
+        the ray converges to the foot of the perpendicular; 200 half-steps reach < 1e-7 m on
+        the shapes we use (checked against spheres in the tests).
+        """
+        p = as_points(p)
+        q = self._radial_projection(p)
+        for _ in range(iterations):
+            n = self.normal(q)
+            v = p - q
+            vt = v - np.sum(v * n, axis=1, keepdims=True) * n
+            q = self._radial_projection(q + 0.5 * vt)
+        d = np.linalg.norm(p - q, axis=1)
+        return np.where(self.g(p) < 0, -d, d)
+
+    def _radial_projection(self, p):
+        # the centre has no ray: nudge points that deep inside off it
+        near_centre = (self.h(p) < 1e-3)[:, None]
+        p = np.where(near_centre, p + np.array([1e-3 * self.a, 0.0, 0.0]), p)
+        return p / self.h(p)[:, None]
+
+    @property
+    def bounding_radius(self) -> float:
+        return float(np.sqrt(self.a ** 2 + self.b ** 2 + self.c ** 2))
+
+    def to_dict(self) -> dict:
+        return {"kind": self.kind, "name": self.name, "frame": self.frame,
+                **{k: float(v) for k, v in zip(self.PARAM_NAMES, self.params)}}
+
+    # --- CasADi (static: the program is built once per kind) ----------------------------
+    @staticmethod
+    def _casadi_h(p, params):
+        a, b, c, e1, e2 = (params[i] for i in range(5))
+        x2 = (p[0] / a) ** 2 + _SMOOTH
+        y2 = (p[1] / b) ** 2 + _SMOOTH
+        z2 = (p[2] / c) ** 2 + _SMOOTH
+        F = (x2 ** (1 / e2) + y2 ** (1 / e2)) ** (e2 / e1) + z2 ** (1 / e1)
+        return F ** (e1 / 2)
+
+    @staticmethod
+    def casadi_g(p, params):
+        return Superquadric._casadi_h(p, params) - 1.0
+
+    @staticmethod
+    def casadi_clearance(p, params):
+        import casadi as ca
+
+        h = Superquadric._casadi_h(p, params)
+        return (h - 1.0) / ca.norm_2(ca.gradient(h, p))
+
+
+def cylinder(radius: float = 0.03, height: float = 0.12, eps1: float = 0.2) -> Superquadric:
+    """The paper's cylinder as a superquadric (round section, nearly flat caps)."""
+    return Superquadric(radius, radius, height / 2, eps1, 1.0, name="cylinder")
