@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from graspdb.errors import SolverError
+from graspdb.errors import InvalidValueError, SolverError
 from hands.kinematics import casadi_ops, hand_points, quat_to_matrix, to_object_frame
 from hands.model import HandModel
 from objects.base import ImplicitSurface
@@ -55,6 +55,17 @@ class TrialParams:
     weight: float  # N
     gravity: tuple[float, float, float] = (0.0, 0.0, -1.0)  # unit direction, object frame
     torque_length: float = 0.05  # m: makes torques commensurate with forces in wrenches
+
+    def __post_init__(self):
+        if not (np.isfinite(self.mu) and 0.0 < self.mu <= 5.0):
+            raise InvalidValueError("friction coefficient mu", self.mu, "0 < mu <= 5")
+        if not (np.isfinite(self.weight) and self.weight >= 0.0):
+            raise InvalidValueError("weight", self.weight, "a finite weight >= 0 N")
+        g = np.asarray(self.gravity, dtype=float)
+        if g.shape != (3,) or not np.all(np.isfinite(g)) or abs(np.linalg.norm(g) - 1) > 1e-6:
+            raise InvalidValueError("gravity direction", self.gravity, "a unit 3-vector")
+        if not (np.isfinite(self.torque_length) and self.torque_length > 0):
+            raise InvalidValueError("torque_length", self.torque_length, "> 0 m")
 
 
 @dataclass(frozen=True, eq=False)

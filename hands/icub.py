@@ -65,9 +65,12 @@ _LINKS = {
 }
 PALM = "r_hand"
 CONTACT_FINGERS = ("thumb", "index", "middle")
-#: contact on the distal pad, in the tip frame (pad faces +z there), 5 mm behind the tip
-_PAD_POINT = (-0.005, 0.0, 0.0065)
-_PHALANX_RADIUS = 0.0065
+#: the fingertip as a 6 mm cap centred 6 mm behind the tip frame origin (pad side = +z);
+#: the contact sits on the cap 30° from the pad's centre towards the tip, as in a pinch
+_CAP_RADIUS, _PAD_TILT = 0.006, np.deg2rad(30.0)
+_PAD_NORMAL = (np.sin(_PAD_TILT), 0.0, np.cos(_PAD_TILT))
+_PAD_POINT = (-_CAP_RADIUS + _CAP_RADIUS * _PAD_NORMAL[0], 0.0, _CAP_RADIUS * _PAD_NORMAL[2])
+_PHALANX_RADIUS = 0.0055
 
 
 def _chain(finger: str) -> tuple[list[Joint], list[CollisionSphere]]:
@@ -81,8 +84,8 @@ def _chain(finger: str) -> tuple[list[Joint], list[CollisionSphere]]:
                             lo * _DEG, hi * _DEG, TAU_MAX, mimic=mimic, held_at=held))
         if a > 0.02 or (k == len(_LINKS[finger]) - 1):
             # phalanx from this frame's origin to (a, 0, d); the distal one keeps clear of the pad
-            frac = 0.3 if k == len(_LINKS[finger]) - 1 else 0.5
-            r = 0.0055 if frac < 0.5 else _PHALANX_RADIUS
+            frac = 0.25 if k == len(_LINKS[finger]) - 1 else 0.5
+            r = 0.0045 if frac < 0.5 else _PHALANX_RADIUS
             spheres.append(CollisionSphere(child, (frac * a, 0.0, frac * d), r))
         parent, origin = child, dh_tail(a, d, alpha)
     joints.append(Joint(f"{finger}_tip_joint", parent, f"{finger}_tip", origin))
@@ -98,7 +101,7 @@ def icub_right_hand() -> HandModel:
     # inner palm face at z ≈ 0 (the palm mesh spans x −0.07..0.03, y −0.04..0.03, z −0.04..0)
     spheres += [CollisionSphere(PALM, (x, y, -0.010), 0.010)
                 for x in (-0.045, -0.022, 0.0) for y in (-0.02, 0.0, 0.02)]
-    contacts = tuple(Contact(f, f"{f}_tip", _PAD_POINT, (0.0, 0.0, 1.0)) for f in CONTACT_FINGERS)
+    contacts = tuple(Contact(f, f"{f}_tip", _PAD_POINT, _PAD_NORMAL) for f in CONTACT_FINGERS)
     return HandModel(
         name="icub", palm_link=PALM, joints=tuple(joints), contacts=contacts,
         spheres=tuple(spheres), max_contact_force=F_MAX,

@@ -1,0 +1,97 @@
+"""Grasp synthesis from many starts: solve, then verify every result independently."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from builder.program import GraspProgram, ProgramOptions, RawSolution, TrialParams
+from builder.starts import Start
+from builder.verify import Tolerances, Verdict, verify_grasp
+from hands.kinematics import hand_points_in_object
+from hands.model import HandModel
+from objects.base import ImplicitSurface
+
+
+@dataclass(frozen=True, eq=False)
+class Grasp:
+    """One trial: its start, the solver's answer and the independent verdict."""
+
+    hand: str
+    start: Start
+    trial: TrialParams
+    solution: RawSolution
+    verdict: Verdict
+    joint_names: tuple[str, ...]
+    joint_positions: np.ndarray  # (nθ,) rad, every revolute joint
+    contact_points: np.ndarray  # (F, 3) m, object frame
+    contact_normals: np.ndarray  # (F, 3) outward surface normals
+    joint_torques: np.ndarray  # (nθ,) N·m, τ = Σ Jᵀ f
+    fingers: tuple[str, ...]
+
+    @property
+    def verified(self) -> bool:
+        return self.verdict.ok
+
+    @property
+    def torque_objective(self) -> float:
+        """Σ|τ| (N·m), the paper's quality (eq. 12), for the forces the solver chose."""
+        return float(np.sum(np.abs(self.joint_torques)))
+
+    def to_dict(self) -> dict:
+        s = self.solution
+        return {
+            "start": {"index": self.start.index, "label": self.start.label,
+                      "position_m": list(self.start.position),
+                      "quaternion_xyzw": list(self.start.quaternion)},
+            "trial": {"mu": self.trial.mu, "weight_N": self.trial.weight,
+                      "gravity_object_frame": list(self.trial.gravity)},
+            "frame": "object",
+            "palm_position_m": s.position.tolist(),
+            "palm_quaternion_xyzw": s.quaternion.tolist(),
+            "joint_positions_rad": dict(zip(self.joint_names, self.joint_positions.tolist())),
+            "contacts": [{"finger": f, "point_m": p.tolist(), "normal": n.tolist(),
+                          "force_N": fo.tolist()}
+                         for f, p, n, fo in zip(self.fingers, self.contact_points,
+                                                self.contact_normals, s.forces)],
+            "joint_torques_Nm": dict(zip(self.joint_names, self.joint_torques.tolist())),
+            "torque_objective_Nm": self.torque_objective,
+            "normalised_objective": s.objective,
+            "epsilon": self.verdict.epsilon,
+            "verified": self.verified,
+            "verdict": self.verdict.to_dict(),
+            "solver": {"status": s.status, "success": s.success, "iterations": s.iterations,
+                       "solve_time_s": s.solve_time,
+                       "constraint_violation": s.constraint_violation},
+        }
+
+
+@lru_cache(maxsize=16)
+def program_for(hand: HandModel, surface_type: type, n_params: int,
+                options: ProgramOptions) -> GraspProgram:
+    """One compiled program per (hand, surface kind, options) and process."""
+    return GraspProgram(hand, surface_type, n_params, options)
+
+
+def run_trial(hand: HandModel, surface: ImplicitSurface, trial: TrialParams, start: Start,
+              options: ProgramOptions = ProgramOptions(),
+              tol: Tolerances = Tolerances()) -> Grasp:
+    prog = program_for(hand, type(surface), len(surface.params), options)
+    sol = prog.solve(prog.initial_guess(start.position, start.quaternion), trial, surface)
+    verdict = verify_grasp(hand, surface, sol.position, sol.quaternion, sol.q, sol.forces,
+                           trial.mu, trial.weight, trial.gravity, trial.torque_length,
+                           options.cone_sides, tol)
+    hp = hand_points_in_object(hand, sol.position, sol.quaternion, sol.q)
+    pts = np.array(hp.contact_points)
+    tau = np.einsum("fkn,fk->n", np.array(hp.contact_jacobians), sol.forces)
+    return Grasp(hand.name, start, trial, sol, verdict, hand.joint_names, hand.theta(sol.q),
+                 pts, surface.normal(pts), tau, tuple(c.finger for c in hand.contacts))
+
+
+def synthesize(hand: HandModel, surface: ImplicitSurface, trial: TrialParams,
+               starts: list[Start], options: ProgramOptions = ProgramOptions(),
+               tol: Tolerances = Tolerances()) -> list[Grasp]:
+    """Run every start; every returned Grasp carries its verdict (verified or not)."""
+    return [run_trial(hand, surface, trial, s, options, tol) for s in starts]
