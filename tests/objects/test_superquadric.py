@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -34,16 +36,33 @@ def shell(s, n, lo, hi, seed=0):
     return d / s.h(d)[:, None] * rng(seed + 1).uniform(lo, hi, (n, 1))
 
 
+def _cells(xyz):
+    """Half the largest cell diagonal of a grid of surface points: a covering radius."""
+    du = np.linalg.norm(np.diff(xyz, axis=-3), axis=-1).max()
+    dv = np.linalg.norm(np.diff(xyz, axis=-2), axis=-1).max()
+    return float(np.hypot(du, dv)) / 2
+
+
 def surface_sample(s, n=600):
-    """Parametric surface points and the largest grid-cell diagonal (the sample resolution)."""
+    """Parametric surface points and their resolution."""
     sgn = lambda w, e: np.sign(w) * np.abs(w) ** e  # noqa: E731
     u, v = np.meshgrid(np.linspace(-np.pi / 2, np.pi / 2, n), np.linspace(-np.pi, np.pi, 2 * n))
     xyz = np.stack([s.a * sgn(np.cos(u), s.eps1) * sgn(np.cos(v), s.eps2),
                     s.b * sgn(np.cos(u), s.eps1) * sgn(np.sin(v), s.eps2),
                     s.c * sgn(np.sin(u), s.eps1)], axis=-1)
-    du = np.linalg.norm(np.diff(xyz, axis=1), axis=-1).max()
-    dv = np.linalg.norm(np.diff(xyz, axis=0), axis=-1).max()
-    return xyz.reshape(-1, 3), float(np.hypot(du, dv))
+    return xyz.reshape(-1, 3), _cells(xyz)
+
+
+@functools.lru_cache(maxsize=None)
+def cube_sample(s, n=400):
+    """Rays through an n x n grid on each cube face, projected onto g = 0 (even on flat caps,
+    where the parametric grid is far too coarse): KD-tree and resolution."""
+    u, v = np.meshgrid(np.linspace(-1, 1, n), np.linspace(-1, 1, n))
+    faces = [np.roll(np.stack([sg * np.ones_like(u), u, v], -1), ax, -1)
+             for ax in range(3) for sg in (1, -1)]
+    xyz = np.stack(faces)
+    xyz = xyz / s.h(xyz.reshape(-1, 3)).reshape(xyz.shape[:-1])[..., None]
+    return cKDTree(xyz.reshape(-1, 3)), _cells(xyz)
 
 
 # --- sphere ------------------------------------------------------------------------------
@@ -67,32 +86,42 @@ def test_ellipsoid_axes_classification_and_distance():
             out = e * (size + np.array([[1e-3], [0.01], [0.2]]))  # outside: nearest is the vertex
             assert np.allclose(ELL.signed_distance(out), np.abs(out).sum(1) - size, atol=1e-9)
     # inside, the vertex is the nearest point only along the shortest axis or past the evolute
-    z = np.array([[0, 0, 0.001], [0, 0, 0.01], [0, 0, -0.03]])  # (the origin: see xfail below)
+    z = np.array([[0, 0, 0.001], [0, 0, 0.01], [0, 0, -0.03]])  # the origin: xfail below
     assert np.allclose(ELL.signed_distance(z), np.abs(z[:, 2]) - c, atol=1e-9)
     x = np.array([[a - 0.5 * c ** 2 / a, 0, 0], [-(a - 0.001), 0, 0]])
     assert np.allclose(ELL.signed_distance(x), np.abs(x[:, 0]) - a, atol=1e-9)
 
 
-@pytest.mark.parametrize("s", [ELL, SHAPES[3], SHAPES[5]], ids=["ellipsoid", "sq-0.2-0.5", "sq-1.5-0.5"])
-def test_signed_distance_matches_brute_force_sample(s):
-    pts, res = surface_sample(s)
-    assert np.abs(s.g(pts)).max() < 1e-6  # the parametric sample really lies on g = 0
-    p = np.vstack([shell(s, 300, 0.3, 0.98, seed=2), shell(s, 300, 1.02, 1.4, seed=3)])
-    sd = s.signed_distance(p)
-    brute, _ = cKDTree(pts).query(p)
-    assert np.array_equal(sd < 0, s.g(p) < 0)
-    assert np.max(np.abs(np.abs(sd) - brute)) < res, res
-
-
-@pytest.mark.xfail(strict=True, reason="signed_distance: 0.5*vt step 2-cycles for far points; "
-                   "stuck on the major axis inside (see report)")
-@pytest.mark.parametrize("case", ["far_outside", "inside_on_major_axis"])
-def test_signed_distance_far_and_on_axis(case):
+def test_ellipsoid_signed_distance_matches_parametric_sample():
     pts, res = surface_sample(ELL)
-    p = shell(ELL, 300, 1.8, 3.0, seed=4) if case == "far_outside" else np.array(
-        [[0, 0, 0.0], [0.01, 0, 0], [0.05, 0, 0]])
-    brute, _ = cKDTree(pts).query(p)
-    assert np.max(np.abs(np.abs(ELL.signed_distance(p)) - brute)) < res
+    assert np.abs(ELL.g(pts)).max() < 1e-9  # the parametric sample really lies on g = 0
+    p = np.vstack([shell(ELL, 300, 0.3, 0.98, seed=2), shell(ELL, 300, 1.02, 1.4, seed=3)])
+    sd, (brute, _) = ELL.signed_distance(p), cKDTree(pts).query(p)
+    assert np.array_equal(sd < 0, ELL.g(p) < 0) and (sd < 0).sum() > 100
+    assert np.max(np.abs(np.abs(sd) - brute)) < res + 1e-7, res  # res: 0.37 mm
+
+
+BUG = pytest.mark.xfail(strict=True, reason="signed_distance: local descent from the radial "
+                        "projection (2-cycles outside, wrong face inside); see report")
+SHELLS = {"inside": (0.3, 0.98), "near": (1.02, 1.4), "far": (1.8, 3.0)}
+FAILING = {1: {"far"}, 2: set(SHELLS), 3: set(SHELLS), 4: set(SHELLS), 5: set(SHELLS),
+           6: {"near", "far"}}
+
+
+@pytest.mark.parametrize("i,where", [pytest.param(i, w, id=f"{IDS[i]}-{w}", marks=(
+    [BUG] if w in FAILING.get(i, ()) else [])) for i in range(len(SHAPES)) for w in SHELLS])
+def test_signed_distance_matches_brute_force(i, where):
+    s = SHAPES[i]
+    tree, res = cube_sample(s)
+    p = shell(s, 300, *SHELLS[where], seed=4)
+    brute, _ = tree.query(p)
+    assert np.max(np.abs(np.abs(s.signed_distance(p)) - brute)) < res + 1e-7, res
+
+
+@BUG
+def test_signed_distance_at_the_centre_and_on_the_major_axis():
+    p = np.array([[0, 0, 0.0], [0.01, 0, 0], [-0.05, 0, 0]])  # true: -0.0398, ..., -0.0335
+    assert np.max(np.abs(np.abs(ELL.signed_distance(p)) - cube_sample(ELL)[0].query(p)[0])) < 1e-3
 
 
 # --- cylinder ----------------------------------------------------------------------------
@@ -151,8 +180,8 @@ def test_clearance_is_a_lower_bound_on_distance(s):
     f = ca.Function("c", [x, th], [Superquadric.casadi_clearance(x, th)])
     p = shell(s, 200, 1.01, 2.5, seed=8)
     clear = np.array([float(f(pi, s.params)) for pi in p])
-    sd = s.signed_distance(p)
-    assert np.all(clear > 0) and np.all(clear <= sd + 1e-9), np.max(clear - sd)
+    dist = np.minimum(s.signed_distance(p), cube_sample(s)[0].query(p)[0])  # both >= the truth
+    assert np.all(clear > 0) and np.all(clear <= dist + 1e-9), np.max(clear - dist)
     if s is SPHERE:
         assert np.allclose(clear, np.linalg.norm(p, axis=1) - R, rtol=0, atol=1e-9)
 

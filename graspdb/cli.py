@@ -1,0 +1,110 @@
+"""The ``graspdb`` command line."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+import numpy as np
+
+from graspdb.errors import GraspdbError
+
+
+def _synth_parser(sub) -> None:
+    p = sub.add_parser("synth", help="synthesise and verify grasps from several starts")
+    p.add_argument("--hand", default="icub", help="built-in hand: barrett, icub")
+    p.add_argument("--object", default="cylinder",
+                   help="built-in object: cylinder, sphere, box, ellipsoid")
+    p.add_argument("--superquadric", nargs=5, type=float, metavar=("A", "B", "C", "E1", "E2"),
+                   help="a custom superquadric instead: half-sizes (m) and exponents")
+    p.add_argument("--mu", type=float, default=0.5, help="friction coefficient (> 0)")
+    w = p.add_mutually_exclusive_group()
+    w.add_argument("--weight", type=float, help="object weight, N")
+    w.add_argument("--weight-ratio", type=float, default=0.44,
+                   help="weight / (fingers × max fingertip force), as in the paper")
+    p.add_argument("--starts", type=int, default=20, help="number of starts, 1..126")
+    p.add_argument("--max-iter", type=int, default=300, help="IPOPT iteration limit")
+    p.add_argument("--verified-only", action="store_true", help="print verified grasps only")
+    p.add_argument("--json", action="store_true", help="print one JSON document")
+    p.set_defaults(func=_cmd_synth)
+
+
+def _cmd_synth(args) -> int:
+    from builder.program import ProgramOptions, TrialParams
+    from builder.starts import paper_starts
+    from builder.synth import synthesize
+    from hands import load_hand
+    from objects.registry import load_object
+    from objects.superquadric import Superquadric
+
+    hand = load_hand(args.hand)
+    obj = Superquadric(*args.superquadric) if args.superquadric else load_object(args.object)
+    if args.weight is not None:
+        weight = args.weight
+    else:
+        weight = args.weight_ratio * len(hand.contacts) * hand.max_contact_force
+    trial = TrialParams(mu=args.mu, weight=weight)
+    starts = paper_starts(obj.bounding_radius, palm_normal=hand.palm_normal, n=args.starts)
+    grasps = synthesize(hand, obj, trial, starts, ProgramOptions(max_iter=args.max_iter))
+    shown = [g for g in grasps if g.verified or not args.verified_only]
+    times = np.array([g.solution.solve_time for g in grasps])
+    summary = {"trials": len(grasps), "verified": sum(g.verified for g in grasps),
+               "solver_success": sum(g.solution.success for g in grasps),
+               "median_solve_time_s": float(np.median(times)),
+               "p90_solve_time_s": float(np.percentile(times, 90))}
+    if args.json:
+        doc = {"hand": hand.to_dict(), "object": obj.to_dict(),
+               "trial": {"mu": trial.mu, "weight_N": trial.weight,
+                         "gravity_object_frame": list(trial.gravity)},
+               "summary": summary, "grasps": [g.to_dict() for g in shown]}
+        json.dump(doc, sys.stdout, indent=1)
+        print()
+        return 0
+    print(f"graspdb synth: hand {hand.name}, object {obj.to_dict()}, mu {trial.mu}, "
+          f"weight {trial.weight:.3g} N, {len(grasps)} starts")
+    for g in shown:
+        _print_grasp(g)
+    print(f"\n{summary['verified']} of {summary['trials']} starts gave a verified grasp "
+          f"(IPOPT converged on {summary['solver_success']}); solve time median "
+          f"{summary['median_solve_time_s'] * 1e3:.0f} ms, p90 "
+          f"{summary['p90_solve_time_s'] * 1e3:.0f} ms")
+    return 0
+
+
+def _fmt(v, digits=4) -> str:
+    return "[" + ", ".join(f"{x:+.{digits}f}" for x in np.ravel(v)) + "]"
+
+
+def _print_grasp(g) -> None:
+    s, v = g.solution, g.verdict
+    mark = "VERIFIED" if v.ok else "REJECTED: " + "; ".join(v.reasons)
+    print(f"\n# start {g.start.index} ({g.start.label}): {mark}")
+    print(f"  solver {s.status}, {s.iterations} iterations, {s.solve_time * 1e3:.1f} ms")
+    print(f"  palm (object frame) position m {_fmt(s.position)}  quaternion xyzw "
+          f"{_fmt(s.quaternion)}")
+    print("  joints rad  " + ", ".join(f"{n} {x:+.3f}"
+                                      for n, x in zip(g.joint_names, g.joint_positions)))
+    for f, p, n, fo in zip(g.fingers, g.contact_points, g.contact_normals, s.forces):
+        print(f"  {f:8s} contact m {_fmt(p)} normal {_fmt(n, 3)} force N {_fmt(fo, 3)}")
+    print("  torques N·m " + ", ".join(f"{n} {x:+.4f}" for n, x in zip(g.joint_names,
+                                                                      g.joint_torques) if x))
+    print(f"  objective Σ|τ| {g.torque_objective:.4f} N·m, epsilon {v.epsilon:.4f}, "
+          f"min clearance {v.min_clearance * 1e3:.2f} mm, "
+          f"max contact distance {max(map(abs, v.contact_distance)) * 1e3:.3f} mm")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="graspdb", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+    _synth_parser(sub)
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except GraspdbError as exc:
+        print(f"graspdb: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

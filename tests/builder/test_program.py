@@ -1,0 +1,71 @@
+"""The grasp program: inspectable without solving, solved repeatedly without a rebuild."""
+
+import numpy as np
+import pytest
+
+from builder.program import ProgramOptions, TrialParams
+from builder.starts import paper_starts
+from builder.synth import program_for, run_trial
+from graspdb.errors import InvalidValueError, SolverError
+from hands import load_hand
+from objects.superquadric import Superquadric, cylinder
+
+
+@pytest.fixture(scope="module")
+def barrett_program():
+    return program_for(load_hand("barrett"), Superquadric, 5, ProgramOptions())
+
+
+def test_program_is_inspectable_without_solving(barrett_program):
+    d = barrett_program.describe()
+    hand = load_hand("barrett")
+    F, m = 3, 8
+    assert d["variables"] == {"d": 3, "quat": 4, "q": 4, "phi": F * m, "alpha": F * m}
+    names = d["constraints"]
+    assert sum(n.startswith("contact_surface") for n in names) == F
+    assert sum(n.startswith("force_closure[") for n in names) == 6
+    assert sum(n.startswith("gravity_balance[") for n in names) == 6
+    assert sum(n.startswith("collision[") for n in names) == len(hand.spheres)
+    assert d["n_parameters"] == 6 + 5
+
+
+def test_end_to_end_solve_gives_a_verified_grasp():
+    hand, obj = load_hand("barrett"), cylinder()
+    start = paper_starts(obj.bounding_radius, palm_normal=hand.palm_normal)[0]
+    g = run_trial(hand, obj, TrialParams(mu=0.5, weight=0.22 * 3 * 15.0), start)
+    assert g.solution.success and g.verified, g.verdict.reasons
+    assert g.verdict.epsilon > 0
+    assert np.all(np.abs(g.joint_torques) <= hand.tau_max * (1 + 1e-3))
+    # every fingertip really is on the cylinder
+    assert np.max(np.abs(obj.signed_distance(g.contact_points))) < 1e-5
+
+
+def test_one_program_serves_many_parameters(barrett_program):
+    hand = load_hand("barrett")
+    built = barrett_program.build_time
+    start = paper_starts(cylinder().bounding_radius, palm_normal=hand.palm_normal)[0]
+    x0 = barrett_program.initial_guess(start.position, start.quaternion)
+    results = [barrett_program.solve(x0, TrialParams(mu=mu, weight=w), obj)
+               for mu, w, obj in [(0.9, 10.0, cylinder()), (0.5, 5.0, cylinder(0.035, 0.1))]]
+    assert all(r.success for r in results)
+    assert barrett_program.build_time == built  # no rebuild
+    assert program_for(hand, Superquadric, 5, barrett_program.options) is barrett_program
+
+
+def test_program_refuses_a_surface_of_another_kind(barrett_program):
+    class NotASuperquadric:
+        kind = "mesh"
+
+    with pytest.raises(SolverError, match="built for superquadric"):
+        barrett_program.solve(np.zeros(barrett_program.nx), TrialParams(0.5, 1.0),
+                              NotASuperquadric())
+
+
+@pytest.mark.parametrize("kwargs", [dict(mu=0.0, weight=1.0), dict(mu=-1, weight=1.0),
+                                    dict(mu=float("nan"), weight=1.0),
+                                    dict(mu=0.5, weight=-1.0),
+                                    dict(mu=0.5, weight=1.0, gravity=(0, 0, -2))])
+def test_bad_trial_parameters_are_refused(kwargs):
+    with pytest.raises(InvalidValueError) as err:
+        TrialParams(**kwargs)
+    assert "valid" in str(err.value)

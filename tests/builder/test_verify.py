@@ -1,0 +1,105 @@
+"""The verifier on hand-built grasps whose answer is known analytically."""
+
+import numpy as np
+import pytest
+
+from builder.verify import verify_grasp
+from hands.model import CollisionSphere, Contact, HandModel, Joint
+from hands.transforms import xyz_rpy
+from objects.superquadric import Superquadric
+
+R = 0.05  # sphere radius, m
+SPHERE = Superquadric(R, R, R, 1.0, 1.0, name="sphere")
+IDENTITY_POSE = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0))
+
+
+def probe_hand(angles_deg, spheres=(), lever=0.04) -> HandModel:
+    """One revolute joint per finger, ``lever`` outside the contact, pad facing the centre."""
+    joints, contacts = [], []
+    for k, a in enumerate(np.radians(angles_deg)):
+        out = np.array([np.cos(a), np.sin(a), 0.0])
+        tangent = (-np.sin(a), np.cos(a), 0.0)  # so that lifting the object loads the joint
+        joints.append(Joint(f"j{k}", "palm", f"f{k}", xyz_rpy(out * (R + lever)),
+                            tangent, -1.0, 1.0, 10.0))
+        contacts.append(Contact(f"finger{k}", f"f{k}", -out * lever, -out))
+    return HandModel("probe", "palm", tuple(joints), tuple(contacts), tuple(spheres), 10.0)
+
+
+def equator_forces(angles_deg, weight, mu, tangential_scale=1.0):
+    """Normal squeeze plus friction carrying the weight equally (−z gravity)."""
+    f = []
+    for a in np.radians(angles_deg):
+        n_in = -np.array([np.cos(a), np.sin(a), 0.0])
+        vertical = tangential_scale * weight / len(angles_deg)
+        f.append(1.25 * vertical / mu * n_in + np.array([0, 0, vertical]))
+    return np.array(f)
+
+
+def check(hand, forces, mu=0.5, weight=1.0):
+    q = np.zeros(len(hand.dof_names))
+    return verify_grasp(hand, SPHERE, *IDENTITY_POSE, q, forces, mu, weight, torque_length=R)
+
+
+def test_three_contacts_at_120_degrees_are_force_closure_and_hold_the_weight():
+    angles = (0, 120, 240)
+    v = check(probe_hand(angles), equator_forces(angles, 1.0, 0.5))
+    assert v.ok, v.reasons
+    assert v.epsilon > 0.05 and v.positively_spans
+    assert max(abs(d) for d in v.contact_distance) < 1e-9
+    assert v.force_residual < 1e-9
+    # each joint carries weight/3 at the lever arm: the LP's minimal Σ|τ| is exactly that
+    assert v.balance_lp_feasible
+    assert v.balance_torque_sum == pytest.approx(1.0 * 0.04, rel=1e-6)
+
+
+def test_contacts_all_on_one_side_are_not_force_closure():
+    angles = (-20, 0, 20)
+    v = check(probe_hand(angles), equator_forces(angles, 1.0, 0.5))
+    assert not v.ok
+    assert v.epsilon <= 0 and not v.positively_spans
+    assert any("force closure" in r for r in v.reasons)
+
+
+def test_a_penetrating_collision_sphere_is_rejected():
+    angles = (0, 120, 240)
+    inside = CollisionSphere("f0", (-0.04 - 0.02, 0.0, 0.0), 0.01)  # 2 cm into the object
+    v = check(probe_hand(angles, spheres=(inside,)), equator_forces(angles, 1.0, 0.5))
+    assert not v.ok and any("penetrates" in r for r in v.reasons)
+    assert v.min_clearance == pytest.approx(-(0.02 + 0.01), abs=1e-6)
+
+
+def test_a_sphere_touching_but_clear_passes():
+    angles = (0, 120, 240)
+    clear = CollisionSphere("f0", (-0.03, 0.0, 0.0), 0.01)  # 1 cm beyond the contact, r 1 cm
+    v = check(probe_hand(angles, spheres=(clear,)), equator_forces(angles, 1.0, 0.5))
+    assert v.ok, v.reasons
+    assert v.min_clearance == pytest.approx(0.0, abs=1e-6)
+
+
+def test_forces_outside_the_friction_cone_are_rejected():
+    angles = (0, 120, 240)
+    f = equator_forces(angles, 1.0, 0.5)
+    f[:, :2] *= 0.5  # halve the squeeze: tangential/normal = 1.6 μ
+    v = check(probe_hand(angles), f)
+    assert not v.ok and v.max_friction_ratio == pytest.approx(1.6, rel=1e-6)
+
+
+def test_unbalanced_forces_and_torque_limits_are_caught():
+    angles = (0, 120, 240)
+    v = check(probe_hand(angles), equator_forces(angles, 1.0, 0.5), weight=2.0)
+    assert not v.ok and any("unbalanced" in r for r in v.reasons)
+    weak = probe_hand(angles)
+    weak = HandModel("weak", "palm", tuple(
+        Joint(j.name, j.parent, j.child, j.origin, j.axis, j.lower, j.upper, 1e-4)
+        for j in weak.joints), weak.contacts, (), 10.0)
+    v = check(weak, equator_forces(angles, 1.0, 0.5))
+    assert not v.ok and v.max_torque_ratio > 1
+
+
+def test_a_contact_off_the_surface_is_rejected():
+    hand = probe_hand((0, 120, 240), lever=0.04)
+    q = np.zeros(3)
+    moved = (0.004, 0.0, 0.0)  # shift the whole hand 4 mm: contacts leave the sphere
+    v = verify_grasp(hand, SPHERE, moved, IDENTITY_POSE[1], q,
+                     equator_forces((0, 120, 240), 1.0, 0.5), 0.5, 1.0, torque_length=R)
+    assert not v.ok and any("off the surface" in r for r in v.reasons)

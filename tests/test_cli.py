@@ -1,0 +1,45 @@
+"""The command line: a real synthesis run, JSON output, and clear errors for bad input."""
+
+import json
+
+import pytest
+
+from graspdb.cli import main
+
+
+def test_synth_json_reports_every_field_another_program_needs(capsys):
+    assert main(["synth", "--hand", "barrett", "--starts", "2", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["hand"]["name"] == "barrett" and doc["object"]["name"] == "cylinder"
+    assert doc["summary"]["trials"] == 2 and len(doc["grasps"]) == 2
+    g = doc["grasps"][0]
+    assert len(g["palm_quaternion_xyzw"]) == 4 and len(g["palm_position_m"]) == 3
+    assert set(g["joint_positions_rad"]) == set(doc["hand"]["joints"][i]["name"]
+                                                for i in range(len(doc["hand"]["joints"]))
+                                                if doc["hand"]["joints"][i]["axis"])
+    assert len(g["contacts"]) == 3 and len(g["contacts"][0]["force_N"]) == 3
+    for key in ("epsilon", "verified", "verdict", "torque_objective_Nm", "joint_torques_Nm"):
+        assert key in g
+    assert g["solver"]["iterations"] > 0 and g["solver"]["solve_time_s"] > 0
+
+
+def test_synth_text_output_names_the_verdict(capsys):
+    assert main(["synth", "--hand", "barrett", "--starts", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "VERIFIED" in out or "REJECTED" in out
+    assert "starts gave a verified grasp" in out
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["synth", "--hand", "shadow"], "valid: barrett, icub"),
+    (["synth", "--object", "teapot"], "valid: box, cylinder, ellipsoid, sphere"),
+    (["synth", "--mu", "0"], "0 < mu"),
+    (["synth", "--mu", "nan"], "0 < mu"),
+    (["synth", "--weight", "-1"], "weight >= 0"),
+    (["synth", "--starts", "500"], "1..126"),
+    (["synth", "--superquadric", "0.03", "0.03", "0.06", "3", "1"], "0.1 <= eps <= 1.9"),
+])
+def test_bad_input_gets_a_clear_error_not_a_traceback(argv, needle, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert needle in err and "Traceback" not in err
