@@ -235,7 +235,13 @@ class HandModel:
         for i, j in enumerate(self.revolute_joints):
             if j.held_at is not None:
                 continue
-            k = int(np.flatnonzero(C[i])[0])
+            nz = np.flatnonzero(C[i])
+            if nz.size == 0:  # follows a held joint (or multiplier 0): a constant angle
+                if not j.lower - 1e-9 <= c[i] <= j.upper + 1e-9:
+                    raise HandModelError(f"joint {j.name!r} is coupled to a constant {c[i]} rad "
+                                         f"outside its limits [{j.lower}, {j.upper}]")
+                continue
+            k = int(nz[0])
             a, b = C[i, k], c[i]
             # lower <= a q + b <= upper, a != 0
             l, u = sorted(((j.lower - b) / a, (j.upper - b) / a))

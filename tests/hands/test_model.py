@@ -142,11 +142,14 @@ def test_contact_count_and_force():
         Contact("f", "l1", (0, 0, 0), (0, 0, 0))
 
 
-@pytest.mark.xfail(strict=True, raises=IndexError,
-                   reason="BUG hands/model.py q_bounds: a joint whose coupling row is all zero "
-                          "(mimic of a held joint, or multiplier 0) crashes with IndexError")
 def test_mimic_of_held_joint_has_bounds():
     hand = _hand(_joints(a={"held_at": 0.3}, b={"mimic": Mimic("a")}))
     assert hand.theta([0.5]) == pytest.approx([0.3, 0.3, 0.5])  # coupling itself is fine
     lo, hi = hand.q_bounds
     assert (lo[0], hi[0]) == (0.0, 1.0)
+
+
+def test_mimic_of_held_joint_outside_its_own_limits_is_refused():
+    hand = _hand(_joints(a={"held_at": 0.3}, b={"mimic": Mimic("a", 10.0)}))
+    with pytest.raises(HandModelError, match="outside its limits"):
+        hand.q_bounds

@@ -21,19 +21,15 @@ SHAPES = [SPHERE, ELL, cylinder(), Superquadric(0.05, 0.04, 0.03, 0.2, 0.5),
 IDS = [f"{s.a}-{s.b}-{s.c}-e{s.eps1}-{s.eps2}" for s in SHAPES]
 
 
-def rng(seed=0):
-    return np.random.default_rng(seed)
-
-
 def directions(n, seed=0):
-    d = rng(seed).normal(size=(n, 3))
+    d = np.random.default_rng(seed).normal(size=(n, 3))
     return d / np.linalg.norm(d, axis=1, keepdims=True)
 
 
 def shell(s, n, lo, hi, seed=0):
     """Points at radial scale h in [lo, hi] (h = 1 on the surface) along random rays."""
     d = directions(n, seed)
-    return d / s.h(d)[:, None] * rng(seed + 1).uniform(lo, hi, (n, 1))
+    return d / s.h(d)[:, None] * np.random.default_rng(seed + 1).uniform(lo, hi, (n, 1))
 
 
 def _cells(xyz):
@@ -55,8 +51,7 @@ def surface_sample(s, n=600):
 
 @functools.lru_cache(maxsize=None)
 def cube_sample(s, n=400):
-    """Rays through an n x n grid on each cube face, projected onto g = 0 (even on flat caps,
-    where the parametric grid is far too coarse): KD-tree and resolution."""
+    """Cube-face grid rays projected onto g = 0 (fine on flat caps too): KD-tree, resolution."""
     u, v = np.meshgrid(np.linspace(-1, 1, n), np.linspace(-1, 1, n))
     faces = [np.roll(np.stack([sg * np.ones_like(u), u, v], -1), ax, -1)
              for ax in range(3) for sg in (1, -1)]
@@ -65,9 +60,8 @@ def cube_sample(s, n=400):
     return cKDTree(xyz.reshape(-1, 3)), _cells(xyz)
 
 
-# --- sphere ------------------------------------------------------------------------------
 def test_sphere_g_distance_normal_are_radial():
-    p = directions(500) * rng(1).uniform(0.1 * R, 3 * R, (500, 1))
+    p = directions(500) * np.random.default_rng(1).uniform(0.1 * R, 3 * R, (500, 1))
     r = np.linalg.norm(p, axis=1)
     assert np.allclose(SPHERE.g(p), r / R - 1, rtol=0, atol=1e-9)
     assert (SPHERE.g(p) < 0).sum() > 50 and (SPHERE.g(p) > 0).sum() > 50
@@ -75,7 +69,6 @@ def test_sphere_g_distance_normal_are_radial():
     assert np.allclose(SPHERE.normal(p), p / r[:, None], rtol=0, atol=1e-9)
 
 
-# --- ellipsoid ---------------------------------------------------------------------------
 def test_ellipsoid_axes_classification_and_distance():
     a, b, c = ELL.a, ELL.b, ELL.c
     for axis, size in enumerate((a, b, c)):
@@ -124,14 +117,11 @@ def test_signed_distance_at_the_centre_and_on_the_major_axis():
     assert np.max(np.abs(np.abs(ELL.signed_distance(p)) - cube_sample(ELL)[0].query(p)[0])) < 1e-3
 
 
-# --- cylinder ----------------------------------------------------------------------------
 def test_cylinder_side_caps_and_normals():
     r, hh, d = 0.03, 0.06, 1e-3
     cyl = cylinder(radius=r, height=2 * hh)
-    assert cyl.g([r + d, 0, 0])[0] > 0 > cyl.g([r - d, 0, 0])[0]
-    assert cyl.g([0, r + d, 0])[0] > 0 > cyl.g([0, -(r - d), 0])[0]
-    assert cyl.g([0, 0, hh + d])[0] > 0 > cyl.g([0, 0, hh - d])[0]
-    assert cyl.g([0, 0, -(hh + d)])[0] > 0 > cyl.g([0, 0, -(hh - d)])[0]
+    for e, size in [([1, 0, 0], r), ([0, -1, 0], r), ([0, 0, 1], hh), ([0, 0, -1], hh)]:
+        assert cyl.g(np.multiply(e, size + d))[0] > 0 > cyl.g(np.multiply(e, size - d))[0]
     assert cyl.g([r - d, 0, 0.5 * hh])[0] < 0  # the side is straight half way up
     assert np.allclose(cyl.normal([[r, 0, 0], [0, 0, hh], [0, 0, -hh]]),
                        [[1, 0, 0], [0, 0, 1], [0, 0, -1]], atol=1e-9)
@@ -139,7 +129,6 @@ def test_cylinder_side_caps_and_normals():
                        [np.cos(1), np.sin(1), 0], atol=1e-9)
 
 
-# --- calculus ----------------------------------------------------------------------------
 @pytest.mark.parametrize("s", SHAPES, ids=IDS)
 def test_h_is_homogeneous_of_degree_one(s):
     p = shell(s, 400, 0.5, 2.0, seed=5)
@@ -186,7 +175,6 @@ def test_clearance_is_a_lower_bound_on_distance(s):
         assert np.allclose(clear, np.linalg.norm(p, axis=1) - R, rtol=0, atol=1e-9)
 
 
-# --- misc --------------------------------------------------------------------------------
 @pytest.mark.parametrize("s", SHAPES, ids=IDS)
 def test_params_dict_and_bounding_radius(s):
     assert np.array_equal(s.params, [s.a, s.b, s.c, s.eps1, s.eps2])
@@ -195,26 +183,17 @@ def test_params_dict_and_bounding_radius(s):
     assert np.linalg.norm(pts, axis=1).max() <= s.bounding_radius + 1e-12
 
 
-# --- bad input ---------------------------------------------------------------------------
-@pytest.mark.parametrize("field", ["a", "b", "c"])
-@pytest.mark.parametrize("value", [0.0, -0.01, float("nan"), float("inf"), 2.5])
-def test_bad_size_raises_with_valid_range(field, value):
-    kw = {**dict(a=0.05, b=0.05, c=0.05, eps1=1.0, eps2=1.0), field: value}
-    with pytest.raises(InvalidValueError, match=r"0\.001 m <= size <= 2 m") as exc:
-        Superquadric(**kw)
-    assert exc.value.field == f"superquadric size {field}"
+BAD = [(f, v, r"0\.001 m <= size <= 2 m") for f in "abc" for v in (0.0, -0.01, np.nan, np.inf, 2.5)]
+BAD += [(f, v, r"0\.1 <= eps <= 1\.9") for f in ("eps1", "eps2")
+        for v in (0.0, 0.09, 1.95, 2.0, -1.0, np.nan)]
 
 
-@pytest.mark.parametrize("field", ["eps1", "eps2"])
-@pytest.mark.parametrize("value", [0.0, 0.09, 1.95, 2.0, -1.0, float("nan")])
-def test_bad_exponent_raises_with_valid_range(field, value):
-    kw = {**dict(a=0.05, b=0.05, c=0.05, eps1=1.0, eps2=1.0), field: value}
-    with pytest.raises(InvalidValueError, match=r"0\.1 <= eps <= 1\.9"):
-        Superquadric(**kw)
-
-
-def test_range_ends_are_accepted():
-    Superquadric(0.001, 2.0, 0.05, 0.1, 1.9)
+@pytest.mark.parametrize("field,value,valid", BAD)
+def test_bad_shape_raises_with_valid_range(field, value, valid):
+    with pytest.raises(InvalidValueError, match=valid) as exc:
+        Superquadric(**{**dict(a=0.05, b=0.05, c=0.05, eps1=1.0, eps2=1.0), field: value})
+    assert exc.value.field.endswith(field)
+    Superquadric(0.001, 2.0, 0.05, 0.1, 1.9)  # while the ends of the ranges are valid
 
 
 @pytest.mark.parametrize("p", [[np.nan, 0, 0], [[0.1, 0, np.inf]], np.zeros((4, 2)), np.zeros(4),

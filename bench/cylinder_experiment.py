@@ -1,0 +1,101 @@
+"""The paper's cylinder experiment (§8.1): 126 starts × 5 μ × 3 weight ratios per hand.
+
+    python bench/cylinder_experiment.py [--hands icub barrett] [--starts 126] [--processes 2]
+
+Prints verified grasps per (μ, ratio), solve-time median / p90, iterations, IPOPT statuses
+and why rejected trials were rejected; writes every trial to --out as JSON lines. The weight
+is ratio × (number of fingers × max fingertip force), the paper's definition.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing as mp
+import os
+import time
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+
+MUS = (0.1, 0.3, 0.5, 0.7, 0.9)
+RATIOS = (0.22, 0.44, 0.66)
+
+
+def _trial(job):
+    from builder.program import ProgramOptions, TrialParams
+    from builder.synth import run_trial
+    from hands import load_hand
+    from objects.registry import load_object
+
+    hand_name, mu, ratio, start, max_iter = job
+    hand, obj = load_hand(hand_name), load_object("cylinder")
+    weight = ratio * len(hand.contacts) * hand.max_contact_force
+    g = run_trial(hand, obj, TrialParams(mu=mu, weight=weight), start,
+                  ProgramOptions(max_iter=max_iter))
+    return {"hand": hand_name, "mu": mu, "ratio": ratio, "start": start.index,
+            "verified": g.verified, "reasons": list(g.verdict.reasons),
+            "status": g.solution.status, "iterations": g.solution.iterations,
+            "solve_time": g.solution.solve_time, "epsilon": g.verdict.epsilon,
+            "torque_objective": g.torque_objective}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--hands", nargs="+", default=["icub", "barrett"])
+    ap.add_argument("--starts", type=int, default=126)
+    ap.add_argument("--processes", type=int, default=os.cpu_count())
+    ap.add_argument("--max-iter", type=int, default=300)
+    ap.add_argument("--out", type=Path, default=Path("out/bench/cylinder_trials.jsonl"))
+    args = ap.parse_args()
+
+    from builder.starts import paper_starts
+    from hands import load_hand
+    from objects.registry import load_object
+
+    obj = load_object("cylinder")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    print(f"cylinder {obj.to_dict()}, {args.processes} processes (one IPOPT solve each)")
+    with mp.get_context("spawn").Pool(args.processes) as pool, open(args.out, "w") as fh:
+        for hand_name in args.hands:
+            hand = load_hand(hand_name)
+            starts = paper_starts(obj.bounding_radius, palm_normal=hand.palm_normal,
+                                  n=args.starts)
+            jobs = [(hand_name, mu, r, s, args.max_iter) for mu in MUS for r in RATIOS
+                    for s in starts]
+            t0 = time.perf_counter()
+            rows = pool.map(_trial, jobs, chunksize=8)
+            wall = time.perf_counter() - t0
+            for r in rows:
+                fh.write(json.dumps(r) + "\n")
+            report(hand_name, rows, wall, len(starts))
+
+
+def report(hand: str, rows: list[dict], wall: float, n_starts: int) -> None:
+    n = len(rows)
+    ok = sum(r["verified"] for r in rows)
+    print(f"\n== {hand}: {ok} of {n} trials verified ({100 * ok / n:.1f}%), "
+          f"wall {wall:.0f} s")
+    print("verified per cell (of %d starts):" % n_starts)
+    print("  mu \\ ratio " + "".join(f"{r:>8}" for r in RATIOS))
+    for mu in MUS:
+        cells = [sum(x["verified"] for x in rows if x["mu"] == mu and x["ratio"] == r)
+                 for r in RATIOS]
+        print(f"  {mu:10.1f} " + "".join(f"{c:8d}" for c in cells))
+    t = np.array([r["solve_time"] for r in rows]) * 1e3
+    it = np.array([r["iterations"] for r in rows])
+    tv = np.array([r["solve_time"] for r in rows if r["verified"]]) * 1e3
+    print(f"solve time ms: median {np.median(t):.1f}, p90 {np.percentile(t, 90):.1f}, "
+          f"mean {t.mean():.1f}; verified only: median {np.median(tv) if len(tv) else 0:.1f}")
+    print(f"iterations: median {np.median(it):.0f}, p90 {np.percentile(it, 90):.0f}; "
+          f"ms per iteration {np.sum(t) / np.sum(it):.2f}")
+    print("IPOPT status: " + ", ".join(f"{k} {v}" for k, v in
+                                       Counter(r["status"] for r in rows).most_common()))
+    why = Counter(reason.split(" (")[0].split(" by ")[0].split(" at ")[0]
+                  for r in rows if not r["verified"] for reason in r["reasons"])
+    print("rejections: " + ", ".join(f"{k}: {v}" for k, v in why.most_common()))
+
+
+if __name__ == "__main__":
+    main()
