@@ -83,6 +83,7 @@ class RawSolution:
     iterations: int
     solve_time: float  # s, wall clock of the IPOPT call
     constraint_violation: float
+    x: np.ndarray  # the full primal vector, for warm starts and ``violations``
 
 
 @dataclass
@@ -183,6 +184,7 @@ class GraspProgram:
         self._lbg, self._ubg = np.array(lbg), np.array(ubg)
         objective = ca.sumsqr(tau_scaled)
         self._outputs = ca.Function("outputs", [x, P], [ca.horzcat(*self._force_expr)])
+        self._g_fun = ca.Function("constraints", [x, P], [ca.vertcat(*g)])
         nlp = {"x": x, "p": P, "f": objective, "g": ca.vertcat(*g)}
         opts = {
             "expand": True, "print_time": False, "error_on_fail": False,
@@ -230,6 +232,13 @@ class GraspProgram:
         x0[self.sl["alpha"]] = 0.1
         return x0
 
+    def violations(self, x: np.ndarray, trial: TrialParams, surface: ImplicitSurface,
+                   tol: float = 1e-6) -> dict[str, float]:
+        """Named constraints violated by more than ``tol`` at x (for diagnosing a start)."""
+        gval = np.asarray(self._g_fun(x, self.parameter_vector(trial, surface))).ravel()
+        excess = np.maximum(self._lbg - gval, 0) + np.maximum(gval - self._ubg, 0)
+        return {n: float(e) for n, e in zip(self.constraint_names, excess) if e > tol}
+
     # --- solving ----------------------------------------------------------------------
     def solve(self, x0: np.ndarray, trial: TrialParams, surface: ImplicitSurface) -> RawSolution:
         if not isinstance(surface, self.surface_type):
@@ -250,4 +259,4 @@ class GraspProgram:
             forces=np.asarray(self._outputs(x, p)).T.copy(),
             objective=float(res["f"]), status=str(stats.get("return_status", "unknown")),
             success=bool(stats.get("success", False)), iterations=int(stats.get("iter_count", -1)),
-            solve_time=elapsed, constraint_violation=viol)
+            solve_time=elapsed, constraint_violation=viol, x=x)

@@ -12,14 +12,17 @@ a convex set separates it from the point) — the collision constraint uses exac
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from graspdb.errors import InvalidValueError
 from objects.base import ImplicitSurface, as_points
 
 EPS_RANGE = (0.1, 1.9)
-#: keeps (x²)^s differentiable twice at x = 0; changes g by < 1e-10
+#: keeps (x²)^s differentiable twice at x = 0; moves the surface by nanometres (most for
+#: exponents near 1.9, where (1e-12)^(1/ε) is largest)
 _SMOOTH = 1e-12
 
 
@@ -76,22 +79,42 @@ class Superquadric(ImplicitSurface):
         gz = (1 / e1) * z2 ** (1 / e1 - 1) * 2 * p[:, 2] / self.c ** 2
         return dh_dF[:, None] * np.stack([gx, gy, gz], axis=1)
 
-    def signed_distance(self, p, iterations: int = 200) -> np.ndarray:
-        """Closest-point iteration on the surface: radial projection + tangential steps.
+    def signed_distance(self, p, iterations: int = 80) -> np.ndarray:
+        """True signed Euclidean distance: nearest surface sample, then a descent on the surface.
 
-        For a convex surface the tangential step towards p followed by re-projection along
-        the ray converges to the foot of the perpendicular; 200 half-steps reach < 1e-7 m on
-        the shapes we use (checked against spheres in the tests).
+        A dense sample of the surface (rays through a grid on each cube face, projected
+        radially) gives a start on the right face; tangential steps towards p, re-projected
+        along their ray, are accepted only when they bring the point closer (else the step
+        halves), so the iteration cannot cycle or climb onto another face.
         """
         p = as_points(p)
-        q = self._radial_projection(p)
+        q = self._surface_sample[self._sample_tree.query(p)[1]]
+        dist = np.linalg.norm(p - q, axis=1)
+        step = np.full(len(p), 0.5)
         for _ in range(iterations):
             n = self.normal(q)
             v = p - q
             vt = v - np.sum(v * n, axis=1, keepdims=True) * n
-            q = self._radial_projection(q + 0.5 * vt)
-        d = np.linalg.norm(p - q, axis=1)
-        return np.where(self.g(p) < 0, -d, d)
+            cand = self._radial_projection(q + step[:, None] * vt)
+            cand_dist = np.linalg.norm(p - cand, axis=1)
+            better = cand_dist < dist
+            q = np.where(better[:, None], cand, q)
+            dist = np.where(better, cand_dist, dist)
+            step = np.where(better, np.minimum(step * 1.5, 1.0), step * 0.5)
+        return np.where(self.g(p) < 0, -dist, dist)
+
+    @cached_property
+    def _surface_sample(self) -> np.ndarray:
+        t = np.linspace(-1.0, 1.0, 41)
+        u, v = (a.ravel() for a in np.meshgrid(t, t))
+        one = np.ones_like(u)
+        dirs = np.concatenate([np.stack(f, axis=1) for s in (1.0, -1.0) for f in
+                               ((s * one, u, v), (u, s * one, v), (u, v, s * one))])
+        return self._radial_projection(dirs * np.array([self.a, self.b, self.c]))
+
+    @cached_property
+    def _sample_tree(self) -> cKDTree:
+        return cKDTree(self._surface_sample)
 
     def _radial_projection(self, p):
         # the centre has no ray: nudge points that deep inside off it

@@ -79,7 +79,7 @@ def test_ellipsoid_axes_classification_and_distance():
             out = e * (size + np.array([[1e-3], [0.01], [0.2]]))  # outside: nearest is the vertex
             assert np.allclose(ELL.signed_distance(out), np.abs(out).sum(1) - size, atol=1e-9)
     # inside, the vertex is the nearest point only along the shortest axis or past the evolute
-    z = np.array([[0, 0, 0.001], [0, 0, 0.01], [0, 0, -0.03]])  # the origin: xfail below
+    z = np.array([[0, 0, 0.001], [0, 0, 0.01], [0, 0, -0.03]])
     assert np.allclose(ELL.signed_distance(z), np.abs(z[:, 2]) - c, atol=1e-9)
     x = np.array([[a - 0.5 * c ** 2 / a, 0, 0], [-(a - 0.001), 0, 0]])
     assert np.allclose(ELL.signed_distance(x), np.abs(x[:, 0]) - a, atol=1e-9)
@@ -94,24 +94,19 @@ def test_ellipsoid_signed_distance_matches_parametric_sample():
     assert np.max(np.abs(np.abs(sd) - brute)) < res + 1e-7, res  # res: 0.37 mm
 
 
-BUG = pytest.mark.xfail(strict=True, reason="signed_distance: local descent from the radial "
-                        "projection (2-cycles outside, wrong face inside); see report")
 SHELLS = {"inside": (0.3, 0.98), "near": (1.02, 1.4), "far": (1.8, 3.0)}
-FAILING = {1: {"far"}, 2: set(SHELLS), 3: set(SHELLS), 4: set(SHELLS), 5: set(SHELLS),
-           6: {"near", "far"}}
+FAILING = {1: {"far"}, 6: {"near", "far"}, **{i: set(SHELLS) for i in (2, 3, 4, 5)}}
 
 
-@pytest.mark.parametrize("i,where", [pytest.param(i, w, id=f"{IDS[i]}-{w}", marks=(
-    [BUG] if w in FAILING.get(i, ()) else [])) for i in range(len(SHAPES)) for w in SHELLS])
+@pytest.mark.parametrize("i,where", [pytest.param(i, w, id=f"{IDS[i]}-{w}")
+                                     for i in range(len(SHAPES)) for w in SHELLS])
 def test_signed_distance_matches_brute_force(i, where):
     s = SHAPES[i]
     tree, res = cube_sample(s)
     p = shell(s, 300, *SHELLS[where], seed=4)
-    brute, _ = tree.query(p)
-    assert np.max(np.abs(np.abs(s.signed_distance(p)) - brute)) < res + 1e-7, res
+    assert np.max(np.abs(np.abs(s.signed_distance(p)) - tree.query(p)[0])) < res + 1e-7, res
 
 
-@BUG
 def test_signed_distance_at_the_centre_and_on_the_major_axis():
     p = np.array([[0, 0, 0.0], [0.01, 0, 0], [-0.05, 0, 0]])  # true: -0.0398, ..., -0.0335
     assert np.max(np.abs(np.abs(ELL.signed_distance(p)) - cube_sample(ELL)[0].query(p)[0])) < 1e-3
@@ -136,8 +131,7 @@ def test_h_is_homogeneous_of_degree_one(s):
     for lam in (0.1, 0.7, 3.0, 10.0):
         assert np.allclose(s.h(lam * p), lam * s.h(p), rtol=1e-8, atol=0)
     # ...and there it shifts the surface: by (1e-12)^(1/eps) per term, ~1e-6 for eps = 1.9
-    vertices = np.diag([s.a, s.b, s.c])
-    assert np.all(np.abs(s.g(vertices)) < 2e-6)
+    assert np.all(np.abs(s.g(np.diag([s.a, s.b, s.c]))) < 2e-6)
 
 
 @pytest.mark.parametrize("s", SHAPES, ids=IDS)
@@ -145,8 +139,7 @@ def test_grad_matches_central_differences(s):
     p = shell(s, 200, 0.6, 1.6, seed=6)
     step = 1e-6 * max(s.a, s.b, s.c)
     fd = np.stack([(s.g(p + step * e) - s.g(p - step * e)) / (2 * step) for e in np.eye(3)], 1)
-    gr = s.grad(p)
-    err = np.linalg.norm(fd - gr, axis=1) / np.linalg.norm(gr, axis=1)
+    err = np.linalg.norm(fd - s.grad(p), axis=1) / np.linalg.norm(s.grad(p), axis=1)
     assert err.max() < 1e-5, err.max()
 
 
@@ -156,11 +149,10 @@ def test_casadi_g_and_gradient_equal_numpy(s):
     gs = Superquadric.casadi_g(x, th)
     f = ca.Function("g", [x, th], [gs, ca.gradient(gs, x)])
     p = shell(s, 50, 0.4, 2.5, seed=7)
-    g_np, grad_np = s.g(p), s.grad(p)
-    for i, pi in enumerate(p):
+    for pi, g_np, grad_np in zip(p, s.g(p), s.grad(p)):
         gv, dv = f(pi, s.params)
-        assert float(gv) == pytest.approx(g_np[i], rel=1e-9, abs=1e-12)
-        assert np.allclose(np.asarray(dv).ravel(), grad_np[i], rtol=1e-9, atol=1e-12)
+        assert float(gv) == pytest.approx(g_np, rel=1e-9, abs=1e-12)
+        assert np.allclose(np.asarray(dv).ravel(), grad_np, rtol=1e-9, atol=1e-12)
 
 
 @pytest.mark.parametrize("s", SHAPES, ids=IDS)
