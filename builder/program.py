@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from builder.compiled import compiled_nlp_library, compiler
 from graspdb.errors import InvalidValueError, SolverError
 from hands.kinematics import casadi_ops, hand_points, quat_to_matrix, to_object_frame
 from hands.model import HandModel
@@ -45,6 +46,7 @@ class ProgramOptions:
     constr_viol_tol: float = 1e-7
     linear_solver: str = "mumps"
     print_level: int = 0
+    compile: bool = True  # generated C, cached on disk (see builder/compiled.py)
 
 
 @dataclass(frozen=True)
@@ -104,6 +106,7 @@ class GraspProgram:
         import casadi as ca
 
         self.hand, self.surface_type, self.options = hand, surface_type, options
+        self.library = None  # path of the compiled program, when there is one
         t0 = time.perf_counter()
         F, m, nq = len(hand.contacts), options.cone_sides, len(hand.dof_names)
         self.F, self.m = F, m
@@ -196,6 +199,12 @@ class GraspProgram:
         }
         try:
             self._solver = ca.nlpsol("grasp", "ipopt", nlp, opts)
+            cc = compiler() if options.compile else None
+            if cc is not None:
+                library = compiled_nlp_library(self._solver, cc)
+                compiled_opts = {k: v for k, v in opts.items() if k != "expand"}
+                self._solver = ca.nlpsol("grasp", "ipopt", str(library), compiled_opts)
+                self.library = library
         except RuntimeError as exc:  # e.g. an unavailable linear solver
             raise SolverError(f"could not build IPOPT program: {exc}") from exc
         self._lbx, self._ubx = self._bounds()

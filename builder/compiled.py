@@ -1,0 +1,56 @@
+"""Compile a CasADi NLP to C once and cache the shared library on disk.
+
+The SX virtual machine spends most of an IPOPT iteration in the Lagrangian Hessian; the
+same derivatives as generated C (gcc -O1) run about 1.8× faster per iteration (measured in
+bench/solver_speed.py). The library is keyed by a hash of the generated code, so a changed
+hand, object kind or option gets its own file, and concurrent workers never see a half-
+written one (write to a temporary name, then rename).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+from graspdb.errors import SolverError
+
+
+def cache_dir() -> Path:
+    root = os.environ.get("GRASPDB_CACHE") or Path.home() / ".cache" / "graspdb"
+    return Path(root) / "nlp"
+
+
+def compiler() -> str | None:
+    """The C compiler to use, or None (then the program stays in CasADi's SX VM)."""
+    if os.environ.get("GRASPDB_COMPILE", "1") == "0":
+        return None
+    return shutil.which(os.environ.get("CC", "gcc"))
+
+
+def compiled_nlp_library(sx_solver, cc: str) -> Path:
+    """Shared library with the NLP functions of ``sx_solver``, compiled on first use."""
+    with tempfile.TemporaryDirectory() as tmp:
+        cwd = os.getcwd()
+        os.chdir(tmp)  # CasADi writes the file into the working directory
+        try:
+            sx_solver.generate_dependencies("grasp_nlp.c")
+        finally:
+            os.chdir(cwd)
+        source = Path(tmp, "grasp_nlp.c").read_bytes()
+        digest = hashlib.sha256(source).hexdigest()[:20]
+        target = cache_dir() / f"grasp_nlp_{digest}.so"
+        if target.exists():
+            return target
+        target.parent.mkdir(parents=True, exist_ok=True)
+        src = Path(tmp, "grasp_nlp.c")
+        partial = target.with_suffix(f".{os.getpid()}.tmp")
+        proc = subprocess.run([cc, "-fPIC", "-shared", "-O1", str(src), "-o", str(partial)],
+                              capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise SolverError(f"compiling the grasp program failed: {proc.stderr[-2000:]}")
+        os.replace(partial, target)
+        return target
