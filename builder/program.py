@@ -8,7 +8,8 @@ Decision variables (object frame):
     ᾱ ∈ R^{F·m}     gravity-balance cone coefficients, in units of f_max  (paper eq. 15)
 
 Parameters per solve: μ, weight (N), gravity direction (object frame), torque length L (m),
-and the object's shape parameters.  Constraints, all named in ``constraint_names``:
+a collision-radius scale (1 = the hand's radii; smaller values serve a continuation), and the
+object's shape parameters.  Constraints, all named in ``constraint_names``:
     g(p_j) = 0                       fingertips on the surface                 (8)
     n_pad,j · n_surf(p_j) ≤ −cos θ   the pad, not the back of the finger, touches
     Σ φ_ij w_ij = 0, Σ φ = 1         force closure                             (11)
@@ -47,6 +48,7 @@ class ProgramOptions:
     linear_solver: str = "mumps"
     print_level: int = 0
     compile: bool = True  # generated C, cached on disk (see builder/compiled.py)
+    ipopt_extra: tuple[tuple[str, object], ...] = ()  # further IPOPT options, (name, value)
 
 
 @dataclass(frozen=True)
@@ -115,8 +117,8 @@ class GraspProgram:
                    (("d", 3), ("quat", 4), ("q", nq), ("phi", F * m), ("alpha", F * m))}
         self.nx = sum(lay.sizes.values())
         x = ca.SX.sym("x", self.nx)
-        P = ca.SX.sym("p", 6 + n_shape_params)
-        mu, weight, grav, L, shape = P[0], P[1], P[2:5], P[5], P[6:]
+        P = ca.SX.sym("p", 7 + n_shape_params)
+        mu, weight, grav, L, radius_scale, shape = P[0], P[1], P[2:5], P[5], P[6], P[7:]
         self.n_params = P.shape[0]
 
         d, quat, q = x[self.sl["d"]], x[self.sl["quat"]], x[self.sl["q"]]
@@ -156,7 +158,9 @@ class GraspProgram:
             n_in = -n_out
             hint = hp.tangent_hints[j]
             t1 = hint - ca.dot(hint, n_in) * n_in
-            t1 = t1 / ca.norm_2(t1)
+            # smooth even where an infeasible iterate turns the hint onto the normal; at
+            # feasible points the hint is ≥ 30° off the normal, so 1e-3 changes nothing
+            t1 = t1 / ca.sqrt(ca.sumsqr(t1) + 1e-6)
             t2 = ca.cross(n_in, t1)
             f_j = ca.DM.zeros(3, 1)
             for i in range(m):
@@ -180,7 +184,7 @@ class GraspProgram:
         for row, k in enumerate(loaded):
             add(tau_scaled[row], f"joint_torque[{hand.joint_names[k]}]", -1.0, 1.0)
         for k, (sphere, center) in enumerate(zip(hand.spheres, hp.sphere_centers)):
-            add(clearance(center, shape) - sphere.radius,
+            add(clearance(center, shape) - radius_scale * sphere.radius,
                 f"collision[{k}:{sphere.link}]", 0.0, ca.inf)
 
         self.constraint_names = tuple(names)
@@ -195,7 +199,7 @@ class GraspProgram:
                       "max_iter": options.max_iter, "tol": options.tol,
                       "constr_viol_tol": options.constr_viol_tol,
                       "linear_solver": options.linear_solver,
-                      "mu_strategy": "adaptive"},
+                      "mu_strategy": "adaptive", **dict(options.ipopt_extra)},
         }
         try:
             self._solver = ca.nlpsol("grasp", "ipopt", nlp, opts)
@@ -228,9 +232,10 @@ class GraspProgram:
                 "n_parameters": self.n_params, "constraints": list(self.constraint_names),
                 "build_time_s": self.build_time}
 
-    def parameter_vector(self, trial: TrialParams, surface: ImplicitSurface) -> np.ndarray:
+    def parameter_vector(self, trial: TrialParams, surface: ImplicitSurface,
+                         radius_scale: float = 1.0) -> np.ndarray:
         return np.concatenate([[trial.mu, trial.weight], trial.gravity, [trial.torque_length],
-                               surface.params])
+                               [radius_scale], surface.params])
 
     def initial_guess(self, position, quaternion, q=None) -> np.ndarray:
         x0 = np.zeros(self.nx)
@@ -249,10 +254,12 @@ class GraspProgram:
         return {n: float(e) for n, e in zip(self.constraint_names, excess) if e > tol}
 
     # --- solving ----------------------------------------------------------------------
-    def solve(self, x0: np.ndarray, trial: TrialParams, surface: ImplicitSurface) -> RawSolution:
+    def solve(self, x0: np.ndarray, trial: TrialParams, surface: ImplicitSurface,
+              radius_scale: float = 1.0) -> RawSolution:
+        """One IPOPT run from x0; ``radius_scale`` < 1 shrinks the collision spheres."""
         if not isinstance(surface, self.surface_type):
             raise SolverError(f"program built for {self.surface_type.kind}, got {surface.kind}")
-        p = self.parameter_vector(trial, surface)
+        p = self.parameter_vector(trial, surface, radius_scale)
         t0 = time.perf_counter()
         res = self._solver(x0=x0, p=p, lbx=self._lbx, ubx=self._ubx, lbg=self._lbg,
                            ubg=self._ubg)

@@ -26,7 +26,7 @@ def test_program_is_inspectable_without_solving(barrett_program):
     assert sum(n.startswith("force_closure[") for n in names) == 6
     assert sum(n.startswith("gravity_balance[") for n in names) == 6
     assert sum(n.startswith("collision[") for n in names) == len(hand.spheres)
-    assert d["n_parameters"] == 6 + 5
+    assert d["n_parameters"] == 7 + 5
 
 
 def test_end_to_end_solve_gives_a_verified_grasp():
