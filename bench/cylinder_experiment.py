@@ -35,7 +35,7 @@ def _trial(job):
     g = run_trial(hand, obj, TrialParams(mu=mu, weight=weight), start,
                   ProgramOptions(max_iter=max_iter))
     return {"hand": hand_name, "mu": mu, "ratio": ratio, "start": start.index,
-            "verified": g.verified, "reasons": list(g.verdict.reasons),
+            "verified": g.verified, "failed": list(g.verdict.failed),
             "status": g.solution.status, "iterations": g.solution.iterations,
             "solve_time": g.solution.solve_time, "epsilon": g.verdict.epsilon,
             "torque_objective": g.torque_objective}
@@ -92,10 +92,11 @@ def report(hand: str, rows: list[dict], wall: float, n_starts: int) -> None:
           f"ms per iteration {np.sum(t) / np.sum(it):.2f}")
     print("IPOPT status: " + ", ".join(f"{k} {v}" for k, v in
                                        Counter(r["status"] for r in rows).most_common()))
-    why = Counter(reason.split(" (")[0].split(" by ")[0].split(" at ")[0]
-                  for r in rows if not r["verified"] for reason in r["reasons"])
-    print("rejections: " + ", ".join(f"{k}: {v}" for k, v in why.most_common()))
+    why = Counter(code for r in rows if not r["verified"] for code in r["failed"])
+    print("rejections (a trial may have several): "
+          + ", ".join(f"{k}: {v}" for k, v in why.most_common()))
+    conv = [r for r in rows if r["status"] == "Solve_Succeeded"]
+    print(f"IPOPT converged on {len(conv)}; of those {sum(r['verified'] for r in conv)} "
+          f"verified; verified without convergence: "
+          f"{sum(r['verified'] for r in rows if r['status'] != 'Solve_Succeeded')}")
 
-
-if __name__ == "__main__":
-    main()

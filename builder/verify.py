@@ -33,12 +33,17 @@ class Tolerances:
     friction: float = 1e-3  # |f_t| ≤ μ f_n (1 + this)
 
 
+CHECKS = ("contact_distance", "pad_angle", "penetration", "joint_limit", "force_closure",
+          "balance", "torque_limit", "force_limit", "friction")
+
+
 @dataclass(frozen=True)
 class Verdict:
     """Every figure of the check, and whether the grasp passes (``ok``)."""
 
     ok: bool
-    reasons: tuple[str, ...]
+    reasons: tuple[str, ...]  # human-readable, one per failed check
+    failed: tuple[str, ...]  # the failed checks' codes (see CHECKS)
     contact_distance: tuple[float, ...]  # m, signed, to the true surface
     contact_g: tuple[float, ...]  # g at the contacts
     pad_angle_deg: tuple[float, ...]
@@ -62,7 +67,12 @@ def verify_grasp(hand: HandModel, surface: ImplicitSurface, position, quaternion
                  torque_length: float = 0.05, cone_sides: int = 8,
                  tol: Tolerances = Tolerances()) -> Verdict:
     """Check one grasp. ``forces`` (F, 3) N are applied by the fingers on the object."""
-    reasons = []
+    reasons, failed = [], []
+
+    def fail(code: str, message: str) -> None:
+        failed.append(code)
+        reasons.append(message)
+
     hp = hand_points_in_object(hand, position, quaternion_xyzw, q)
     pts = np.array(hp.contact_points)
     jac = np.array(hp.contact_jacobians)  # (F, 3, nθ)
@@ -70,12 +80,12 @@ def verify_grasp(hand: HandModel, surface: ImplicitSurface, position, quaternion
 
     dist = surface.signed_distance(pts)
     if np.max(np.abs(dist)) > tol.contact_distance:
-        reasons.append(f"contact off the surface by {np.max(np.abs(dist)) * 1e3:.2f} mm")
+        fail("contact_distance", f"contact off the surface by {np.max(np.abs(dist)) * 1e3:.2f} mm")
     n_out = surface.normal(pts)
     pad = np.array(hp.pad_normals)
     pad_angle = np.degrees(np.arccos(np.clip(np.sum(-pad * n_out, axis=1), -1, 1)))
     if np.max(pad_angle) > tol.pad_angle_max_deg:
-        reasons.append(f"finger pad turned {np.max(pad_angle):.0f}° away from the surface")
+        fail("pad_angle", f"finger pad turned {np.max(pad_angle):.0f}° away from the surface")
 
     if hand.spheres:
         centers = np.array(hp.sphere_centers)
@@ -84,21 +94,21 @@ def verify_grasp(hand: HandModel, surface: ImplicitSurface, position, quaternion
     else:
         clearance = float("inf")
     if clearance < -tol.penetration:
-        reasons.append(f"hand penetrates the object by {-clearance * 1e3:.2f} mm")
+        fail("penetration", f"hand penetrates the object by {-clearance * 1e3:.2f} mm")
 
     lo = np.array([j.lower for j in hand.revolute_joints])
     hi = np.array([j.upper for j in hand.revolute_joints])
     free = np.array([j.held_at is None for j in hand.revolute_joints])
     excess = float(np.max(np.where(free, np.maximum(lo - theta, theta - hi), 0.0), initial=0.0))
     if excess > tol.joint_limit:
-        reasons.append(f"joint limit exceeded by {excess:.2e} rad")
+        fail("joint_limit", f"joint limit exceeded by {excess:.2e} rad")
 
     edges = np.stack([friction_cone_edges(-n, mu, cone_sides) for n in n_out])
     wrenches = primitive_wrenches(pts, edges, torque_length)
     eps = ferrari_canny_epsilon(wrenches)
     spans = positively_spans(wrenches)
     if not (eps > 0 and spans):
-        reasons.append(f"not force closure (epsilon {eps:.3g})")
+        fail("force_closure", f"not force closure (epsilon {eps:.3g})")
 
     w_ext = np.concatenate([weight * np.asarray(gravity, float), np.zeros(3)])
     lp = gravity_balance(pts, edges, jac, hand.tau_max, hand.max_contact_force, w_ext,
@@ -112,23 +122,23 @@ def verify_grasp(hand: HandModel, surface: ImplicitSurface, position, quaternion
     res_t = np.sum(np.cross(pts, f), axis=0)
     residual = float(np.linalg.norm(res_f) + np.linalg.norm(res_t) / torque_length)
     if residual > tol.force_residual * max(weight, 1e-9):
-        reasons.append(f"reported forces leave {residual:.3g} N unbalanced")
+        fail("balance", f"reported forces leave {residual:.3g} N unbalanced")
     tau = np.einsum("fkn,fk->n", jac, f)
     torque_ratio = float(np.max(np.abs(tau) / hand.tau_max))
     if torque_ratio > 1 + tol.torque_limit:
-        reasons.append(f"joint torque at {torque_ratio:.2f} × its limit")
+        fail("torque_limit", f"joint torque at {torque_ratio:.2f} × its limit")
     force_ratio = float(np.max(np.linalg.norm(f, axis=1)) / hand.max_contact_force)
     if force_ratio > 1 + tol.force_limit:
-        reasons.append(f"finger force at {force_ratio:.2f} × the limit")
+        fail("force_limit", f"finger force at {force_ratio:.2f} × the limit")
     fn = np.sum(f * -n_out, axis=1)
     ft = np.linalg.norm(f + fn[:, None] * n_out, axis=1)
     friction_ratio = float(np.max(np.where(fn > 1e-12, ft / (mu * np.maximum(fn, 1e-12)),
                                            np.where(ft > 1e-9, np.inf, 0.0))))
     if friction_ratio > 1 + tol.friction:
-        reasons.append(f"a reported force leaves its friction cone ({friction_ratio:.2f} × μ)")
+        fail("friction", f"a reported force leaves its friction cone ({friction_ratio:.2f} × μ)")
 
     return Verdict(
-        ok=not reasons, reasons=tuple(reasons), contact_distance=tuple(map(float, dist)),
+        ok=not reasons, reasons=tuple(reasons), failed=tuple(failed), contact_distance=tuple(map(float, dist)),
         contact_g=tuple(map(float, surface.g(pts))), pad_angle_deg=tuple(map(float, pad_angle)),
         min_clearance=clearance, joint_limit_excess=excess, epsilon=float(eps),
         positively_spans=bool(spans), balance_lp_feasible=lp.feasible,

@@ -57,7 +57,7 @@ def test_contacts_all_on_one_side_are_not_force_closure():
     v = check(probe_hand(angles), equator_forces(angles, 1.0, 0.5))
     assert not v.ok
     assert v.epsilon <= 0 and not v.positively_spans
-    assert any("force closure" in r for r in v.reasons)
+    assert any("force closure" in r for r in v.reasons) and "force_closure" in v.failed
 
 
 def test_a_penetrating_collision_sphere_is_rejected():
