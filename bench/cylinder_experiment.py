@@ -46,7 +46,7 @@ def main() -> None:
     ap.add_argument("--hands", nargs="+", default=["icub", "barrett"])
     ap.add_argument("--starts", type=int, default=126)
     ap.add_argument("--processes", type=int, default=os.cpu_count())
-    ap.add_argument("--max-iter", type=int, default=300)
+    ap.add_argument("--max-iter", type=int, default=600)
     ap.add_argument("--out", type=Path, default=Path("out/bench/cylinder_trials.jsonl"))
     args = ap.parse_args()
 
@@ -100,3 +100,7 @@ def report(hand: str, rows: list[dict], wall: float, n_starts: int) -> None:
           f"verified; verified without convergence: "
           f"{sum(r['verified'] for r in rows if r['status'] != 'Solve_Succeeded')}")
 
+
+
+if __name__ == "__main__":
+    main()

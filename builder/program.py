@@ -42,7 +42,8 @@ class ProgramOptions:
     cone_sides: int = 8
     phi_min: float = 1e-3  # force-closure coefficients bounded away from 0 (Σφ = 1)
     pad_angle_max_deg: float = 60.0  # max angle between pad normal and −surface normal
-    max_iter: int = 300
+    max_iter: int = 600  # ~10% of the starts that converge need 300–600 iterations
+    objective_scaling: float = 10.0  # IPOPT obj_scaling_factor: fewer iterations (bench)
     tol: float = 1e-6
     constr_viol_tol: float = 1e-7
     linear_solver: str = "mumps"
@@ -199,7 +200,9 @@ class GraspProgram:
                       "max_iter": options.max_iter, "tol": options.tol,
                       "constr_viol_tol": options.constr_viol_tol,
                       "linear_solver": options.linear_solver,
-                      "mu_strategy": "adaptive", **dict(options.ipopt_extra)},
+                      "mu_strategy": "adaptive",
+                      "obj_scaling_factor": options.objective_scaling,
+                      **dict(options.ipopt_extra)},
         }
         try:
             self._solver = ca.nlpsol("grasp", "ipopt", nlp, opts)

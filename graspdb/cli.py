@@ -24,7 +24,7 @@ def _synth_parser(sub) -> None:
     w.add_argument("--weight-ratio", type=float, default=0.44,
                    help="weight / (fingers × max fingertip force), as in the paper")
     p.add_argument("--starts", type=int, default=20, help="number of starts, 1..126")
-    p.add_argument("--max-iter", type=int, default=300, help="IPOPT iteration limit")
+    p.add_argument("--max-iter", type=int, default=600, help="IPOPT iteration limit")
     p.add_argument("--verified-only", action="store_true", help="print verified grasps only")
     p.add_argument("--json", action="store_true", help="print one JSON document")
     p.set_defaults(func=_cmd_synth)
