@@ -148,7 +148,7 @@ class GraspProgram:
         cos_max = float(np.cos(np.deg2rad(options.pad_angle_max_deg)))
         fc_wrench, gb_wrench = ca.DM.zeros(6, 1), ca.DM.zeros(6, 1)
         tau = ca.DM.zeros(len(hand.joint_names), 1)
-        self._force_expr = []
+        self._force_expr, edge_expr = [], []
         for j, contact in enumerate(hand.contacts):
             p = hp.contact_points[j]
             g_p, grad = surf(p, shape)
@@ -168,6 +168,7 @@ class GraspProgram:
                 ang = 2 * np.pi * i / m
                 # cos on one tangent, sin on the other: an actual cone, not a fan
                 l_ij = (n_in + mu * (np.cos(ang) * t1 + np.sin(ang) * t2)) / ca.sqrt(1 + mu ** 2)
+                edge_expr.append(l_ij.T)
                 w_ij = ca.vertcat(l_ij, ca.cross(p, l_ij) / L)
                 fc_wrench = fc_wrench + phi[i, j] * w_ij
                 gb_wrench = gb_wrench + alpha[i, j] * w_ij
@@ -193,6 +194,7 @@ class GraspProgram:
         objective = ca.sumsqr(tau_scaled)
         self._outputs = ca.Function("outputs", [x, P], [ca.horzcat(*self._force_expr)])
         self._g_fun = ca.Function("constraints", [x, P], [ca.vertcat(*g)])
+        self._edges_fun = ca.Function("cone_edges", [x, P], [ca.vertcat(*edge_expr)])
         nlp = {"x": x, "p": P, "f": objective, "g": ca.vertcat(*g)}
         opts = {
             "expand": True, "print_time": False, "error_on_fail": False,
@@ -255,6 +257,12 @@ class GraspProgram:
         gval = np.asarray(self._g_fun(x, self.parameter_vector(trial, surface))).ravel()
         excess = np.maximum(self._lbg - gval, 0) + np.maximum(gval - self._ubg, 0)
         return {n: float(e) for n, e in zip(self.constraint_names, excess) if e > tol}
+
+    def cone_edges(self, x: np.ndarray, trial: TrialParams,
+                   surface: ImplicitSurface) -> np.ndarray:
+        """The program's own friction-cone edges at x, (F, m, 3), object frame."""
+        e = np.asarray(self._edges_fun(x, self.parameter_vector(trial, surface)))
+        return e.reshape(self.F, self.m, 3)
 
     # --- solving ----------------------------------------------------------------------
     def solve(self, x0: np.ndarray, trial: TrialParams, surface: ImplicitSurface,

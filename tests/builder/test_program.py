@@ -8,6 +8,7 @@ from builder.starts import paper_starts
 from builder.synth import program_for, run_trial
 from graspdb.errors import InvalidValueError, SolverError
 from hands import load_hand
+from hands.kinematics import hand_points_in_object
 from objects.superquadric import Superquadric, cylinder
 
 
@@ -69,3 +70,23 @@ def test_bad_trial_parameters_are_refused(kwargs):
     with pytest.raises(InvalidValueError) as err:
         TrialParams(**kwargs)
     assert "valid" in str(err.value)
+
+
+@pytest.mark.parametrize("mu", [0.1, 0.5, 0.9])
+def test_the_programs_friction_cones_are_real_cones(barrett_program, mu):
+    """Every edge is unit, at atan(μ) from the inward normal, evenly spread around it
+    (using cos for both tangents would collapse the pyramid into a fan)."""
+    hand, obj = load_hand("barrett"), cylinder()
+    trial = TrialParams(mu=mu, weight=5.0)
+    start = paper_starts(obj.bounding_radius, palm_normal=hand.palm_normal)[4]
+    x = barrett_program.initial_guess(start.position, start.quaternion)
+    edges = barrett_program.cone_edges(x, trial, obj)
+    pts = np.array(hand_points_in_object(hand, x[:3], x[3:7],
+                                         x[barrett_program.sl["q"]]).contact_points)
+    for e, n_out in zip(edges, obj.normal(pts)):
+        assert np.allclose(np.linalg.norm(e, axis=1), 1.0)
+        assert np.allclose(np.degrees(np.arccos(e @ -n_out)), np.degrees(np.arctan(mu)))
+        radial = e - np.outer(e @ -n_out, -n_out)
+        radial /= np.linalg.norm(radial, axis=1, keepdims=True)
+        steps = np.degrees(np.arccos(np.clip(np.sum(radial * np.roll(radial, -1, 0), 1), -1, 1)))
+        assert np.allclose(steps, 360 / len(e))
