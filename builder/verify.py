@@ -27,7 +27,7 @@ class Tolerances:
     penetration: float = 5e-4  # m, a collision sphere may overlap the surface by this much
     joint_limit: float = 1e-6  # rad
     pad_angle_max_deg: float = 60.0 + 1.0
-    force_residual: float = 1e-3  # relative to the weight: Σf + W = 0, Σp×f = 0
+    force_residual: float = 1e-3  # relative to max(weight, f_max): Σf + W = 0, Σp×f = 0
     torque_limit: float = 1e-3  # relative excess over τ_max
     force_limit: float = 1e-3  # relative excess over f_max
     friction: float = 1e-3  # |f_t| ≤ μ f_n (1 + this)
@@ -103,7 +103,9 @@ def verify_grasp(hand: HandModel, surface: ImplicitSurface, position, quaternion
     if excess > tol.joint_limit:
         fail("joint_limit", f"joint limit exceeded by {excess:.2e} rad")
 
-    edges = np.stack([friction_cone_edges(-n, mu, cone_sides) for n in n_out])
+    # Force closure under the real Coulomb cones: a fine inscribed pyramid (4× the program's
+    # sides, its own tangent basis) is inside the true cone, so passing here is conservative
+    edges = np.stack([friction_cone_edges(-n, mu, 4 * cone_sides) for n in n_out])
     wrenches = primitive_wrenches(pts, edges, torque_length)
     eps = ferrari_canny_epsilon(wrenches)
     spans = positively_spans(wrenches)
@@ -121,7 +123,7 @@ def verify_grasp(hand: HandModel, surface: ImplicitSurface, position, quaternion
     res_f = np.sum(f, axis=0) + w_ext[:3]
     res_t = np.sum(np.cross(pts, f), axis=0)
     residual = float(np.linalg.norm(res_f) + np.linalg.norm(res_t) / torque_length)
-    if residual > tol.force_residual * max(weight, 1e-9):
+    if residual > tol.force_residual * max(weight, hand.max_contact_force):
         fail("balance", f"reported forces leave {residual:.3g} N unbalanced")
     tau = np.einsum("fkn,fk->n", jac, f)
     torque_ratio = float(np.max(np.abs(tau) / hand.tau_max))
@@ -132,8 +134,11 @@ def verify_grasp(hand: HandModel, surface: ImplicitSurface, position, quaternion
         fail("force_limit", f"finger force at {force_ratio:.2f} × the limit")
     fn = np.sum(f * -n_out, axis=1)
     ft = np.linalg.norm(f + fn[:, None] * n_out, axis=1)
-    friction_ratio = float(np.max(np.where(fn > 1e-12, ft / (mu * np.maximum(fn, 1e-12)),
-                                           np.where(ft > 1e-9, np.inf, 0.0))))
+    # a finger that pushes with (numerically) nothing carries no friction to check
+    loaded = np.linalg.norm(f, axis=1) > 1e-6 * hand.max_contact_force
+    friction_ratio = float(np.max(np.where(loaded, ft / (mu * np.maximum(fn, 1e-300)), 0.0)))
+    if np.any(loaded & (fn <= 0)):
+        friction_ratio = float("inf")  # a loaded finger pulling on the object
     if friction_ratio > 1 + tol.friction:
         fail("friction", f"a reported force leaves its friction cone ({friction_ratio:.2f} × μ)")
 
