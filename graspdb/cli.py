@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections import Counter
 
 import numpy as np
 
@@ -49,8 +50,10 @@ def _cmd_synth(args) -> int:
     grasps = synthesize(hand, obj, trial, starts, ProgramOptions(max_iter=args.max_iter))
     shown = [g for g in grasps if g.verified or not args.verified_only]
     times = np.array([g.solution.solve_time for g in grasps])
+    rejected = Counter(code for g in grasps for code in g.verdict.failed)
     summary = {"trials": len(grasps), "verified": sum(g.verified for g in grasps),
                "solver_success": sum(g.solution.success for g in grasps),
+               "failed_checks": dict(rejected.most_common()),
                "median_solve_time_s": float(np.median(times)),
                "p90_solve_time_s": float(np.percentile(times, 90))}
     if args.json:
@@ -69,6 +72,9 @@ def _cmd_synth(args) -> int:
           f"(IPOPT converged on {summary['solver_success']}); solve time median "
           f"{summary['median_solve_time_s'] * 1e3:.0f} ms, p90 "
           f"{summary['p90_solve_time_s'] * 1e3:.0f} ms")
+    if rejected:
+        print("failed checks among the rejected: "
+              + ", ".join(f"{k} {v}" for k, v in rejected.most_common()))
     return 0
 
 
