@@ -21,7 +21,7 @@ from hands.transforms import dh_tail, rot_z
 
 TAU_MAX = 0.0215  # N·m
 F_MAX = 0.3  # N
-HELD_CURL = np.deg2rad(80.0)
+HELD_CURL = np.deg2rad(45.0)  # 30–60° gave 12–15 verified of 42 starts, 80° gave 6
 _DEG = np.pi / 180.0
 _HALF_PI = np.pi / 2
 
@@ -65,11 +65,12 @@ _LINKS = {
 }
 PALM = "r_hand"
 CONTACT_FINGERS = ("thumb", "index", "middle")
-#: the fingertip as a 6 mm cap centred 6 mm behind the tip frame origin (pad side = +z);
-#: the contact sits on the cap 30° from the pad's centre towards the tip, as in a pinch
-_CAP_RADIUS, _PAD_TILT = 0.006, np.deg2rad(30.0)
-_PAD_NORMAL = (np.sin(_PAD_TILT), 0.0, np.cos(_PAD_TILT))
-_PAD_POINT = (-_CAP_RADIUS + _CAP_RADIUS * _PAD_NORMAL[0], 0.0, _CAP_RADIUS * _PAD_NORMAL[2])
+#: the fingertip as a 6 mm cap centred 6 mm behind the tip frame origin; the contact is the
+#: middle of the pad (pad side = +z). Tilting it towards the tip (a pinch point) was tried:
+#: at 30° the verified yield on an ellipsoid fell from 18 to 7 of 30 starts.
+_CAP_RADIUS = 0.006
+_PAD_NORMAL = (0.0, 0.0, 1.0)
+_PAD_POINT = (-_CAP_RADIUS, 0.0, _CAP_RADIUS)
 _PHALANX_RADIUS = 0.0055
 
 

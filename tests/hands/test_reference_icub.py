@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import yaml
 
+from hands.icub import HELD_CURL
 from hands.kinematics import hand_points
 from hands.registry import load_hand
 
@@ -111,7 +112,7 @@ def test_couplings_follow_ikin_motor_map(hand):
         assert th["thumb_1"] == 0.0  # iKin's blocked dummy link
         for finger in ("ring", "little"):
             for k in (1, 2, 3):
-                assert th[f"{finger}_{k}"] == pytest.approx(np.deg2rad(80.0), abs=1e-12)
+                assert th[f"{finger}_{k}"] == pytest.approx(HELD_CURL, abs=1e-12)
     # the optimiser's variables: one per iKin motor that drives a contact finger
     assert set(hand.dof_names) == {"thumb_0", "thumb_2", "thumb_3", "index_0", "index_1",
                                    "index_2", "middle_0", "middle_1"}
