@@ -23,22 +23,25 @@ MUS = (0.1, 0.3, 0.5, 0.7, 0.9)
 RATIOS = (0.22, 0.44, 0.66)
 
 
-def _trial(job):
+def _start_job(job):
+    """All 15 cells of one start (one worker keeps its compiled program across jobs)."""
     from builder.program import ProgramOptions, TrialParams
-    from builder.synth import run_trial
+    from builder.synth import sweep_cells
     from hands import load_hand
     from objects.registry import load_object
 
-    hand_name, mu, ratio, start, max_iter = job
+    hand_name, start, max_iter, continuation = job
     hand, obj = load_hand(hand_name), load_object("cylinder")
-    weight = ratio * len(hand.contacts) * hand.max_contact_force
-    g = run_trial(hand, obj, TrialParams(mu=mu, weight=weight), start,
-                  ProgramOptions(max_iter=max_iter))
-    return {"hand": hand_name, "mu": mu, "ratio": ratio, "start": start.index,
-            "verified": g.verified, "failed": list(g.verdict.failed),
-            "status": g.solution.status, "iterations": g.solution.iterations,
-            "solve_time": g.solution.solve_time, "epsilon": g.verdict.epsilon,
-            "torque_objective": g.torque_objective}
+    cells = [(mu, r) for mu in MUS for r in RATIOS]
+    trials = [TrialParams(mu=mu, weight=r * len(hand.contacts) * hand.max_contact_force)
+              for mu, r in cells]
+    grasps = sweep_cells(hand, obj, trials, start, continuation,
+                         ProgramOptions(max_iter=max_iter))
+    return [{"hand": hand_name, "mu": mu, "ratio": r, "start": start.index,
+             "verified": g.verified, "failed": list(g.verdict.failed),
+             "status": g.solution.status, "iterations": g.solution.iterations,
+             "solve_time": g.solution.solve_time, "epsilon": g.verdict.epsilon,
+             "torque_objective": g.torque_objective} for (mu, r), g in zip(cells, grasps)]
 
 
 def main() -> None:
@@ -47,6 +50,9 @@ def main() -> None:
     ap.add_argument("--starts", type=int, default=126)
     ap.add_argument("--processes", type=int, default=os.cpu_count())
     ap.add_argument("--max-iter", type=int, default=600)
+    ap.add_argument("--continuation", action="store_true",
+                    help="warm-start each cell from the start's last verified grasp "
+                         "(default: independent trials, as in the paper)")
     ap.add_argument("--out", type=Path, default=Path("out/bench/cylinder_trials.jsonl"))
     args = ap.parse_args()
 
@@ -56,16 +62,16 @@ def main() -> None:
 
     obj = load_object("cylinder")
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    print(f"cylinder {obj.to_dict()}, {args.processes} processes (one IPOPT solve each)")
+    scheme = "continuation across cells" if args.continuation else "independent trials"
+    print(f"cylinder {obj.to_dict()}, {args.processes} processes, {scheme}")
     with mp.get_context("spawn").Pool(args.processes) as pool, open(args.out, "w") as fh:
         for hand_name in args.hands:
             hand = load_hand(hand_name)
             starts = paper_starts(obj.bounding_radius, palm_normal=hand.palm_normal,
                                   n=args.starts)
-            jobs = [(hand_name, mu, r, s, args.max_iter) for mu in MUS for r in RATIOS
-                    for s in starts]
+            jobs = [(hand_name, s, args.max_iter, args.continuation) for s in starts]
             t0 = time.perf_counter()
-            rows = pool.map(_trial, jobs, chunksize=8)
+            rows = [row for rows in pool.map(_start_job, jobs, chunksize=2) for row in rows]
             wall = time.perf_counter() - t0
             for r in rows:
                 fh.write(json.dumps(r) + "\n")

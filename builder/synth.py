@@ -77,9 +77,12 @@ def program_for(hand: HandModel, surface_type: type, n_params: int,
 
 def run_trial(hand: HandModel, surface: ImplicitSurface, trial: TrialParams, start: Start,
               options: ProgramOptions = ProgramOptions(),
-              tol: Tolerances = Tolerances()) -> Grasp:
+              tol: Tolerances = Tolerances(), x0: np.ndarray | None = None) -> Grasp:
+    """Solve from ``start`` (or from the primal guess ``x0``), then verify."""
     prog = program_for(hand, type(surface), len(surface.params), options)
-    sol = prog.solve(prog.initial_guess(start.position, start.quaternion), trial, surface)
+    if x0 is None:
+        x0 = prog.initial_guess(start.position, start.quaternion)
+    sol = prog.solve(x0, trial, surface)
     verdict = verify_grasp(hand, surface, sol.position, sol.quaternion, sol.q, sol.forces,
                            trial.mu, trial.weight, trial.gravity, trial.torque_length,
                            options.cone_sides, tol)
@@ -95,3 +98,27 @@ def synthesize(hand: HandModel, surface: ImplicitSurface, trial: TrialParams,
                tol: Tolerances = Tolerances()) -> list[Grasp]:
     """Run every start; every returned Grasp carries its verdict (verified or not)."""
     return [run_trial(hand, surface, trial, s, options, tol) for s in starts]
+
+
+def sweep_cells(hand: HandModel, surface: ImplicitSurface, trials: list[TrialParams],
+                start: Start, continuation: bool = True,
+                options: ProgramOptions = ProgramOptions(),
+                tol: Tolerances = Tolerances()) -> list[Grasp]:
+    """One start through many (μ, weight) cells, easiest first (μ down, weight up).
+
+    With ``continuation`` each solve starts from the last verified grasp of this start
+    (else from the start pose): on the Barrett cylinder experiment this took the median
+    from 154 to 41 iterations and raised the verified share (bench/warm_start.py). Without
+    it every cell is an independent trial from the start pose, as in the paper. Grasps come
+    back in the order of ``trials``.
+    """
+    order = sorted(range(len(trials)), key=lambda i: (trials[i].weight, -trials[i].mu))
+    prog = program_for(hand, type(surface), len(surface.params), options)
+    x_start = prog.initial_guess(start.position, start.quaternion)
+    x0, out = x_start, {}
+    for i in order:
+        g = run_trial(hand, surface, trials[i], start, options, tol, x0=x0)
+        out[i] = g
+        if continuation and g.verified:
+            x0 = g.solution.x
+    return [out[i] for i in range(len(trials))]

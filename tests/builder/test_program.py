@@ -5,7 +5,7 @@ import pytest
 
 from builder.program import ProgramOptions, TrialParams
 from builder.starts import paper_starts
-from builder.synth import program_for, run_trial
+from builder.synth import program_for, run_trial, sweep_cells
 from graspdb.errors import InvalidValueError, SolverError
 from hands import load_hand
 from hands.kinematics import hand_points_in_object
@@ -90,3 +90,17 @@ def test_the_programs_friction_cones_are_real_cones(barrett_program, mu):
         radial /= np.linalg.norm(radial, axis=1, keepdims=True)
         steps = np.degrees(np.arccos(np.clip(np.sum(radial * np.roll(radial, -1, 0), 1), -1, 1)))
         assert np.allclose(steps, 360 / len(e))
+
+
+def test_sweep_keeps_the_trial_order_and_cold_sweeps_equal_independent_trials():
+    hand, obj = load_hand("barrett"), cylinder()
+    start = paper_starts(obj.bounding_radius, palm_normal=hand.palm_normal)[0]
+    trials = [TrialParams(0.5, 20.0), TrialParams(0.9, 5.0)]
+    cold = sweep_cells(hand, obj, trials, start, continuation=False)
+    assert [g.trial for g in cold] == trials
+    for g, t in zip(cold, trials):
+        alone = run_trial(hand, obj, t, start)
+        assert g.solution.objective == pytest.approx(alone.solution.objective, rel=1e-9)
+    warm = sweep_cells(hand, obj, trials, start, continuation=True)
+    assert warm[1].verified  # the easy cell, solved first from the start pose
+    assert warm[1].solution.objective == pytest.approx(cold[1].solution.objective, rel=1e-9)
