@@ -30,17 +30,19 @@ def _start_job(job):
     from hands import load_hand
     from objects.registry import load_object
 
-    hand_name, start, max_iter, continuation = job
+    hand_name, start, max_iter, continuation, retry = job
     hand, obj = load_hand(hand_name), load_object("cylinder")
     cells = [(mu, r) for mu in MUS for r in RATIOS]
     trials = [TrialParams(mu=mu, weight=r * len(hand.contacts) * hand.max_contact_force)
               for mu, r in cells]
-    grasps = sweep_cells(hand, obj, trials, start, continuation,
+    grasps = sweep_cells(hand, obj, trials, start, continuation, retry,
                          ProgramOptions(max_iter=max_iter))
     return [{"hand": hand_name, "mu": mu, "ratio": r, "start": start.index,
              "verified": g.verified, "failed": list(g.verdict.failed),
-             "status": g.solution.status, "iterations": g.solution.iterations,
-             "solve_time": g.solution.solve_time, "epsilon": g.verdict.epsilon,
+             "status": g.solution.status,
+             "iterations": g.solution.iterations + g.attempts_iterations,
+             "solve_time": g.solution.solve_time + g.attempts_time,
+             "epsilon": g.verdict.epsilon,
              "torque_objective": g.torque_objective} for (mu, r), g in zip(cells, grasps)]
 
 
@@ -53,6 +55,8 @@ def main() -> None:
     ap.add_argument("--continuation", action="store_true",
                     help="warm-start each cell from the start's last verified grasp "
                          "(default: independent trials, as in the paper)")
+    ap.add_argument("--retry-cold", action="store_true",
+                    help="with --continuation: repeat a failed warm solve from the start pose")
     ap.add_argument("--out", type=Path, default=Path("out/bench/cylinder_trials.jsonl"))
     args = ap.parse_args()
 
@@ -69,7 +73,8 @@ def main() -> None:
             hand = load_hand(hand_name)
             starts = paper_starts(obj.bounding_radius, palm_normal=hand.palm_normal,
                                   n=args.starts)
-            jobs = [(hand_name, s, args.max_iter, args.continuation) for s in starts]
+            jobs = [(hand_name, s, args.max_iter, args.continuation, args.retry_cold)
+                    for s in starts]
             t0 = time.perf_counter()
             rows = [row for rows in pool.map(_start_job, jobs, chunksize=2) for row in rows]
             wall = time.perf_counter() - t0

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -30,6 +31,8 @@ class Grasp:
     contact_normals: np.ndarray  # (F, 3) outward surface normals
     joint_torques: np.ndarray  # (nθ,) N·m, τ = Σ Jᵀ f
     fingers: tuple[str, ...]
+    attempts_time: float = 0.0  # s: IPOPT time of earlier failed attempts at this trial
+    attempts_iterations: int = 0  # their iterations
 
     @property
     def verified(self) -> bool:
@@ -101,7 +104,7 @@ def synthesize(hand: HandModel, surface: ImplicitSurface, trial: TrialParams,
 
 
 def sweep_cells(hand: HandModel, surface: ImplicitSurface, trials: list[TrialParams],
-                start: Start, continuation: bool = True,
+                start: Start, continuation: bool = True, retry_cold: bool = False,
                 options: ProgramOptions = ProgramOptions(),
                 tol: Tolerances = Tolerances()) -> list[Grasp]:
     """One start through many (μ, weight) cells, easiest first (μ down, weight up).
@@ -109,8 +112,9 @@ def sweep_cells(hand: HandModel, surface: ImplicitSurface, trials: list[TrialPar
     With ``continuation`` each solve starts from the last verified grasp of this start
     (else from the start pose): on the Barrett cylinder experiment this took the median
     from 154 to 41 iterations and raised the verified share (bench/warm_start.py). Without
-    it every cell is an independent trial from the start pose, as in the paper. Grasps come
-    back in the order of ``trials``.
+    it every cell is an independent trial from the start pose, as in the paper; with
+    ``retry_cold`` a warm-started solve that fails is repeated from the start pose (the
+    Grasp then reports that second solve). Grasps come back in the order of ``trials``.
     """
     order = sorted(range(len(trials)), key=lambda i: (trials[i].weight, -trials[i].mu))
     prog = program_for(hand, type(surface), len(surface.params), options)
@@ -118,6 +122,11 @@ def sweep_cells(hand: HandModel, surface: ImplicitSurface, trials: list[TrialPar
     x0, out = x_start, {}
     for i in order:
         g = run_trial(hand, surface, trials[i], start, options, tol, x0=x0)
+        if retry_cold and not g.verified and x0 is not x_start:
+            first = g.solution
+            g = run_trial(hand, surface, trials[i], start, options, tol, x0=x_start)
+            g = dataclasses.replace(g, attempts_time=first.solve_time,
+                                    attempts_iterations=first.iterations)
         out[i] = g
         if continuation and g.verified:
             x0 = g.solution.x

@@ -104,3 +104,14 @@ def test_sweep_keeps_the_trial_order_and_cold_sweeps_equal_independent_trials():
     warm = sweep_cells(hand, obj, trials, start, continuation=True)
     assert warm[1].verified  # the easy cell, solved first from the start pose
     assert warm[1].solution.objective == pytest.approx(cold[1].solution.objective, rel=1e-9)
+
+
+def test_a_failed_warm_solve_is_retried_from_the_start_pose_and_its_time_counted():
+    hand, obj = load_hand("barrett"), cylinder()
+    start = paper_starts(obj.bounding_radius, palm_normal=hand.palm_normal)[0]
+    trials = [TrialParams(0.9, 5.0), TrialParams(0.1, 44.0)]  # the second cannot be held
+    g = sweep_cells(hand, obj, trials, start, continuation=True, retry_cold=True)
+    assert g[0].verified and not g[1].verified
+    assert g[1].attempts_iterations > 0 and g[1].attempts_time > 0
+    alone = run_trial(hand, obj, trials[1], start)
+    assert g[1].solution.objective == pytest.approx(alone.solution.objective, rel=1e-9)
