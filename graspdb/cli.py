@@ -26,6 +26,9 @@ def _synth_parser(sub) -> None:
                    help="weight / (fingers × max fingertip force), as in the paper")
     p.add_argument("--starts", type=int, default=20, help="number of starts, 1..126")
     p.add_argument("--max-iter", type=int, default=600, help="IPOPT iteration limit")
+    p.add_argument("--continuation", action="store_true",
+                   help="solve each start first at μ 0.9 and a light weight, then warm-start "
+                        "the requested trial from it (retrying from the start pose)")
     p.add_argument("--verified-only", action="store_true", help="print verified grasps only")
     p.add_argument("--json", action="store_true", help="print one JSON document")
     p.set_defaults(func=_cmd_synth)
@@ -34,7 +37,7 @@ def _synth_parser(sub) -> None:
 def _cmd_synth(args) -> int:
     from builder.program import ProgramOptions, TrialParams
     from builder.starts import paper_starts
-    from builder.synth import synthesize
+    from builder.synth import sweep_cells, synthesize
     from hands import load_hand
     from objects.registry import load_object
     from objects.superquadric import Superquadric
@@ -47,9 +50,16 @@ def _cmd_synth(args) -> int:
         weight = args.weight_ratio * len(hand.contacts) * hand.max_contact_force
     trial = TrialParams(mu=args.mu, weight=weight)
     starts = paper_starts(obj.bounding_radius, palm_normal=hand.palm_normal, n=args.starts)
-    grasps = synthesize(hand, obj, trial, starts, ProgramOptions(max_iter=args.max_iter))
+    options = ProgramOptions(max_iter=args.max_iter)
+    if args.continuation:
+        easy = TrialParams(mu=max(trial.mu, 0.9), weight=min(trial.weight, 0.22 * len(
+            hand.contacts) * hand.max_contact_force))
+        grasps = [sweep_cells(hand, obj, [easy, trial], s, True, True, options)[1]
+                  for s in starts]
+    else:
+        grasps = synthesize(hand, obj, trial, starts, options)
     shown = [g for g in grasps if g.verified or not args.verified_only]
-    times = np.array([g.solution.solve_time for g in grasps])
+    times = np.array([g.solution.solve_time + g.attempts_time for g in grasps])
     rejected = Counter(code for g in grasps for code in g.verdict.failed)
     summary = {"trials": len(grasps), "verified": sum(g.verified for g in grasps),
                "solver_success": sum(g.solution.success for g in grasps),

@@ -43,3 +43,12 @@ def test_bad_input_gets_a_clear_error_not_a_traceback(argv, needle, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert needle in err and "Traceback" not in err
+
+
+def test_synth_with_continuation_reports_the_requested_trial(capsys):
+    assert main(["synth", "--hand", "barrett", "--starts", "1", "--mu", "0.3",
+                 "--weight", "20", "--continuation", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["summary"]["trials"] == 1
+    g = doc["grasps"][0]
+    assert g["trial"] == {"mu": 0.3, "weight_N": 20.0, "gravity_object_frame": [0.0, 0.0, -1.0]}
