@@ -1,0 +1,141 @@
+"""Gaussian-process implicit surfaces (paper §5, Algorithm 1), fitted with torch.
+
+g(p) = m(p) + Σ_i α_i k(x_i, p),   k(x, x') = λ² exp(−‖x − x'‖² / σ²)          (1, 2)
+α = (K + B)⁻¹ (y − m(X)),  B = diag(noise²)                                       (3)
+
+Labels y: 0 on the surface, −1 at the centre, +1 on an enclosing sphere. The prior mean
+m(p) = ‖p − c‖ / r0 − 1 grows with the distance from the centre, so far from the data g
+tends to a positive, growing value instead of 0: a zero-mean GP has a *phantom surface*
+wherever the data run out, and the solver would happily put fingertips on it.
+
+λ and σ minimise the negative log marginal likelihood (4) by L-BFGS on log-parameters
+(torch autograd). Surface points are added where the posterior variance (6) is largest,
+evaluated for every cloud point in one batched solve, until it is below a threshold.
+Only the stored arrays are needed to evaluate g (numpy or CasADi), never torch.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from graspdb.errors import InvalidValueError
+from objects.base import ImplicitSurface, as_points
+
+N_OUTSIDE = 20  # the paper's 20 points on an enclosing sphere
+_EPS_MEAN = 1e-6  # keeps ‖p − c‖ differentiable at the centre
+
+
+def fibonacci_sphere(n: int) -> np.ndarray:
+    """n nearly uniform unit vectors, (n, 3)."""
+    i = np.arange(n) + 0.5
+    phi = np.arccos(1 - 2 * i / n)
+    theta = np.pi * (1 + 5 ** 0.5) * i
+    return np.stack([np.cos(theta) * np.sin(phi), np.sin(theta) * np.sin(phi), np.cos(phi)], 1)
+
+
+@dataclass(frozen=True, eq=False)
+class GPSurface(ImplicitSurface):
+    """A fitted GP implicit surface: everything needed to evaluate g, nothing else."""
+
+    points: np.ndarray  # (m, 3) training inputs, object frame, m
+    alpha: np.ndarray  # (m,)
+    lam: float  # λ, output scale
+    sigma: float  # σ, length scale, m
+    centre: np.ndarray  # (3,) prior-mean centre
+    r0: float  # prior-mean radius, m
+    labels: np.ndarray  # (m,) y
+    noise: np.ndarray  # (m,) output noise std
+    name: str = "gp"
+    stats: dict = field(default_factory=dict)  # fit figures: time, max variance, iterations
+
+    kind = "gp"
+
+    def mean(self, p: np.ndarray) -> np.ndarray:
+        d = np.sqrt(np.sum((p - self.centre) ** 2, axis=1) + _EPS_MEAN ** 2)
+        return d / self.r0 - 1.0
+
+    def _k(self, p: np.ndarray) -> np.ndarray:
+        d2 = np.sum((p[:, None, :] - self.points[None]) ** 2, axis=2)
+        return self.lam ** 2 * np.exp(-d2 / self.sigma ** 2)
+
+    def g(self, p) -> np.ndarray:
+        p = as_points(p)
+        return self.mean(p) + self._k(p) @ self.alpha
+
+    def grad(self, p) -> np.ndarray:
+        p = as_points(p)
+        diff = p - self.centre
+        d = np.sqrt(np.sum(diff ** 2, axis=1, keepdims=True) + _EPS_MEAN ** 2)
+        k = self._k(p) * self.alpha  # (N, m)
+        dk = -2.0 / self.sigma ** 2 * (k.sum(1, keepdims=True) * p - k @ self.points)
+        return diff / (d * self.r0) + dk
+
+    def variance(self, p) -> np.ndarray:
+        """Posterior variance (6) of g at p, (N,)."""
+        p = as_points(p)
+        K = self._k(self.points) + np.diag(self.noise ** 2)
+        ks = self._k(p)
+        return self.lam ** 2 - np.sum(ks * np.linalg.solve(K, ks.T).T, axis=1)
+
+    def signed_distance(self, p, iterations: int = 30) -> np.ndarray:
+        """Distance to the zero level set by Newton projection along ∇g (first order)."""
+        p = as_points(p)
+        q = p.copy()
+        for _ in range(iterations):
+            gr = self.grad(q)
+            q = q - (self.g(q) / np.maximum(np.sum(gr ** 2, axis=1), 1e-12))[:, None] * gr
+        return np.sign(self.g(p)) * np.linalg.norm(p - q, axis=1)
+
+    @property
+    def params(self) -> np.ndarray:
+        return np.concatenate([[self.lam, self.sigma, self.r0], self.centre,
+                               self.points.ravel(), self.alpha])
+
+    @property
+    def bounding_radius(self) -> float:
+        return float(np.max(np.linalg.norm(self.points - self.centre, axis=1)))
+
+    def to_dict(self) -> dict:
+        return {"kind": self.kind, "name": self.name, "frame": self.frame,
+                "points": self.points.tolist(), "alpha": self.alpha.tolist(),
+                "labels": self.labels.tolist(), "noise": self.noise.tolist(),
+                "lambda": self.lam, "sigma": self.sigma, "centre": self.centre.tolist(),
+                "r0": self.r0, "stats": self.stats}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> GPSurface:
+        if d.get("kind") != "gp":
+            raise InvalidValueError("GP model kind", d.get("kind"), "'gp'")
+        return cls(np.asarray(d["points"], float), np.asarray(d["alpha"], float),
+                   float(d["lambda"]), float(d["sigma"]), np.asarray(d["centre"], float),
+                   float(d["r0"]), np.asarray(d["labels"], float),
+                   np.asarray(d["noise"], float), d.get("name", "gp"), d.get("stats", {}))
+
+    # --- CasADi: parameters [λ, σ, r0, c (3), X (3m), α (m)] ------------------------------
+    @staticmethod
+    def _split(params):
+        m = (params.shape[0] - 6) // 4
+        lam, sigma, r0, c = params[0], params[1], params[2], params[3:6]
+        return lam, sigma, r0, c, params[6:6 + 3 * m], params[6 + 3 * m:], m
+
+    @staticmethod
+    def casadi_g(p, params):
+        import casadi as ca
+
+        lam, sigma, r0, c, X, alpha, m = GPSurface._split(params)
+        g = ca.sqrt(ca.sumsqr(p - c) + _EPS_MEAN ** 2) / r0 - 1.0
+        for i in range(m):
+            d2 = ca.sumsqr(p - X[3 * i:3 * i + 3])
+            g = g + alpha[i] * lam ** 2 * ca.exp(-d2 / sigma ** 2)
+        return g
+
+    @staticmethod
+    def casadi_clearance(p, params):
+        """g / ‖∇g‖: a first-order distance estimate (not a bound: g is not convex)."""
+        import casadi as ca
+
+        g = GPSurface.casadi_g(p, params)
+        return g / ca.norm_2(ca.gradient(g, p))

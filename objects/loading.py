@@ -1,0 +1,159 @@
+"""Load real objects: point clouds (xyz text with extra columns, .ply) and meshes (.ply,
+.obj, .stl) through trimesh, checked, and expressed in an object frame.
+
+The object frame (unless the caller gives one) has its origin at the centroid and its axes
+along the principal axes of the points (largest extent first), right-handed. Every loader
+returns points in that frame and the transform from the file's frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from graspdb.errors import GraspdbError, InvalidValueError
+
+POINT_SUFFIXES = (".txt", ".xyz", ".xyzrgb", ".ply")
+MESH_SUFFIXES = (".ply", ".obj", ".stl")
+MIN_POINTS = 50
+MAX_EXTENT = 1.0  # m: larger than any object these hands grasp: the file is not in metres
+
+
+class ObjectFileError(GraspdbError):
+    """A point-cloud or mesh file that cannot be made into an object."""
+
+
+@dataclass(frozen=True, eq=False)
+class LoadedObject:
+    """Points (N, 3) in the object frame, and where they came from."""
+
+    points: np.ndarray  # (N, 3) m, object frame
+    file_to_object: np.ndarray  # (4, 4): p_object = T @ p_file
+    source: str
+    kind: str  # "cloud" or "mesh"
+    mesh: trimesh.Trimesh | None = None  # in the object frame, when the file is a mesh
+    repairs: tuple[str, ...] = ()  # what was fixed on load, in words
+
+
+def principal_frame(points: np.ndarray) -> np.ndarray:
+    """4x4 transform file → object: centroid origin, principal axes, right-handed."""
+    c = points.mean(axis=0)
+    _, _, vt = np.linalg.svd(points - c, full_matrices=False)
+    R = vt.copy()  # rows: principal directions, largest variance first
+    if np.linalg.det(R) < 0:
+        R[2] *= -1
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R, -R @ c
+    return T
+
+
+def _check_points(pts: np.ndarray, source: str, scale: float = 1.0) -> np.ndarray:
+    if pts.ndim != 2 or pts.shape[1] < 3:
+        raise ObjectFileError(f"{source}: expected rows of at least 3 numbers (x y z ...), "
+                              f"got an array of shape {pts.shape}")
+    pts = pts[:, :3] * scale
+    bad = ~np.all(np.isfinite(pts), axis=1)
+    if bad.any():
+        rows = np.flatnonzero(bad)[:5] + 1
+        raise ObjectFileError(f"{source}: {bad.sum()} rows with NaN or infinite coordinates "
+                              f"(first rows: {rows.tolist()}); remove them or fix the export")
+    if len(pts) < MIN_POINTS:
+        raise ObjectFileError(f"{source}: {len(pts)} points; need at least {MIN_POINTS}")
+    extent = float(np.max(np.ptp(pts, axis=0)))
+    if extent > MAX_EXTENT:
+        raise ObjectFileError(
+            f"{source}: the object is {extent:.4g} units across; graspdb works in metres, for "
+            f"objects up to {MAX_EXTENT} m: the file is not in metres (millimetres: pass "
+            f"scale=0.001)")
+    if extent < 1e-3:
+        raise ObjectFileError(f"{source}: the object is {extent:.3g} m across (< 1 mm)")
+    return pts
+
+
+def load_points_text(path: Path) -> np.ndarray:
+    """Whitespace- or comma-separated rows: x y z [r g b ...]."""
+    if not path.read_text(errors="replace").strip():
+        raise ObjectFileError(f"{path}: the file holds no points")
+    try:
+        data = np.loadtxt(path, ndmin=2, delimiter="," if path.suffix == ".csv" else None)
+    except ValueError as exc:
+        raise ObjectFileError(f"{path}: not a table of numbers ({exc})") from exc
+    if data.size == 0:
+        raise ObjectFileError(f"{path}: the file holds no points")
+    return data
+
+
+def load_object_file(path, frame: np.ndarray | None = None, scale: float = 1.0,
+                     mesh_samples: int = 4000, seed: int = 0) -> LoadedObject:
+    """A cloud or mesh file as points in the object frame.
+
+    ``scale`` multiplies the file's coordinates into metres; ``frame`` (4x4, scaled file
+    frame → object frame) replaces the principal-axes frame.
+    """
+    if not (np.isfinite(scale) and scale > 0):
+        raise InvalidValueError("scale", scale, "a factor > 0 from file units to metres")
+    path = Path(path)
+    if not path.is_file():
+        raise ObjectFileError(f"{path}: no such file")
+    suffix = path.suffix.lower()
+    if suffix not in POINT_SUFFIXES + MESH_SUFFIXES:
+        raise ObjectFileError(f"{path}: unknown file type {suffix!r}; valid: "
+                              f"{', '.join(sorted(set(POINT_SUFFIXES + MESH_SUFFIXES)))}")
+    repairs: list[str] = []
+    mesh = None
+    if suffix in (".txt", ".xyz", ".xyzrgb"):
+        pts = _check_points(load_points_text(path), str(path), scale)
+        kind = "cloud"
+    else:
+        try:
+            geom = trimesh.load(path, force=None)
+        except Exception as exc:  # trimesh raises many types for a broken file
+            raise ObjectFileError(f"{path}: cannot be read as a mesh or cloud ({exc})") from exc
+        if isinstance(geom, trimesh.Scene):
+            geom = geom.to_geometry() if hasattr(geom, "to_geometry") else geom.dump(concatenate=True)
+        if isinstance(geom, trimesh.PointCloud):
+            pts, kind = _check_points(np.asarray(geom.vertices, float), str(path), scale), "cloud"
+        elif isinstance(geom, trimesh.Trimesh) and len(geom.faces):
+            _check_points(np.asarray(geom.vertices, float), str(path), scale)
+            geom.apply_scale(scale)
+            mesh, repairs = _repaired(geom, str(path))
+            pts, _ = trimesh.sample.sample_surface_even(mesh, mesh_samples, seed=seed)
+            kind = "mesh"
+        else:
+            raise ObjectFileError(f"{path}: holds neither triangles nor points")
+    T = principal_frame(pts) if frame is None else _check_frame(frame)
+    obj_pts = pts @ T[:3, :3].T + T[:3, 3]
+    if mesh is not None:
+        mesh = mesh.copy()
+        mesh.apply_transform(T)
+    return LoadedObject(obj_pts, T, str(path), kind, mesh, tuple(repairs))
+
+
+def _check_frame(frame) -> np.ndarray:
+    T = np.asarray(frame, dtype=float)
+    if T.shape != (4, 4) or not np.allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), atol=1e-6):
+        raise InvalidValueError("object frame", "matrix", "a 4x4 rigid transform (file → object)")
+    return T
+
+
+def _repaired(mesh: trimesh.Trimesh, source: str) -> tuple[trimesh.Trimesh, list[str]]:
+    """Keep the largest bodies, drop slivers, fill small holes; say what was done."""
+    repairs = []
+    if not mesh.is_watertight:
+        parts = mesh.split(only_watertight=False)
+        if len(parts) > 1:
+            big = max(p.area for p in parts)
+            kept = [p for p in parts if p.area > 0.01 * big]
+            dropped = len(parts) - len(kept)
+            if dropped:
+                repairs.append(f"dropped {dropped} stray fragment(s) under 1% of the largest "
+                               f"body's area")
+            mesh = trimesh.util.concatenate(kept)
+        if not mesh.is_watertight:
+            trimesh.repair.fill_holes(mesh)
+            repairs.append("filled holes" if mesh.is_watertight else
+                           "could not close every hole: the mesh stays open")
+    return mesh, repairs

@@ -1,0 +1,71 @@
+"""Loading real clouds and meshes into the object frame; bad files get clear errors."""
+
+import numpy as np
+import pytest
+
+from objects.loading import ObjectFileError, load_object_file, principal_frame
+
+
+def test_principal_frame_centres_and_aligns():
+    rng = np.random.default_rng(0)
+    pts = rng.normal(size=(500, 3)) * [0.05, 0.02, 0.01]
+    R = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+    moved = pts @ R.T + [0.3, -0.2, 0.5]
+    T = principal_frame(moved)
+    back = moved @ T[:3, :3].T + T[:3, 3]
+    assert np.allclose(back.mean(0), 0, atol=1e-12)
+    assert np.linalg.det(T[:3, :3]) == pytest.approx(1.0)
+    spread = back.std(0)
+    assert spread[0] > spread[1] > spread[2]  # largest extent along x
+
+
+@pytest.mark.parametrize("rel", ["pointclouds/find-superquadric/cylinder.xyzrgb.txt",
+                                 "pointclouds/find-superquadric/box.xyzrgb.txt",
+                                 "pointclouds/superquadric-lib/example-bottle.xyzrgb.txt"])
+def test_real_clouds_load_with_their_extra_columns(shared_data, rel):
+    obj = load_object_file(shared_data / "objects" / rel)
+    raw = np.loadtxt(shared_data / "objects" / rel)[:, :3]
+    assert obj.kind == "cloud" and len(obj.points) == len(raw)
+    back = (obj.points - obj.file_to_object[:3, 3]) @ obj.file_to_object[:3, :3]
+    assert np.allclose(back, raw, atol=1e-12)
+
+
+def test_ycb_meshes_load_watertight_in_metres(shared_data):
+    for mesh_dir in sorted((shared_data / "objects/ycb").iterdir()):
+        obj = load_object_file(mesh_dir / "decimated_3k.ply")
+        assert obj.kind == "mesh" and obj.mesh.is_watertight, mesh_dir.name
+        assert 0.03 < np.ptp(obj.points, axis=0).max() < 0.35, mesh_dir.name
+        # the samples lie on the mesh, which is in the object frame too
+        assert np.allclose(obj.mesh.nearest.on_surface(obj.points[:50])[1], 0, atol=1e-6)
+
+
+def test_an_open_artist_mesh_gets_a_stated_repair_and_a_scale(shared_data):
+    duck = shared_data / "objects/misc/duck/duck.obj"
+    with pytest.raises(ObjectFileError, match="not in metres"):
+        load_object_file(duck)
+    obj = load_object_file(duck, scale=0.05)
+    assert obj.repairs and any("fragment" in r or "hole" in r for r in obj.repairs)
+    assert 0.05 < np.ptp(obj.points, axis=0).max() < 0.12
+
+
+@pytest.mark.parametrize("content, needle", [
+    ("", "no points"),
+    ("1 2 3\n4 5\n", "not a table"),
+    ("0.1 0.2\n" * 60, "at least 3 numbers"),
+    ("0.01 0.02 0.03\n" * 10, "need at least"),
+    ("nan 0.0 0.0\n" + "0.01 0.02 0.03\n" * 60, "NaN"),
+    ("".join(f"{i} {i * 2} {i * 3}\n" for i in range(100)), "millimetres"),
+])
+def test_bad_cloud_files_get_clear_errors(tmp_path, content, needle):
+    f = tmp_path / "cloud.xyz"
+    f.write_text(content)
+    with pytest.raises(ObjectFileError, match=needle):
+        load_object_file(f)
+
+
+def test_unknown_suffix_and_missing_file(tmp_path):
+    with pytest.raises(ObjectFileError, match="valid: "):
+        (tmp_path / "x.vtk").write_text("1 2 3")
+        load_object_file(tmp_path / "x.vtk")
+    with pytest.raises(ObjectFileError, match="no such file"):
+        load_object_file(tmp_path / "missing.ply")
