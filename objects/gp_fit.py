@@ -17,7 +17,7 @@ from objects.gp import N_OUTSIDE, GPSurface, fibonacci_sphere
 
 @dataclass(frozen=True)
 class GPFitOptions:
-    variance_threshold: float = 0.01  # paper: 0.01; here relative to the prior variance λ²
+    variance_threshold: float = 1e-3  # relative to the prior variance λ² (paper: 0.01 absolute)
     n_initial: int = 30  # surface points before the first fit
     batch: int = 10  # surface points added per round
     max_surface_points: int = 380
@@ -26,6 +26,7 @@ class GPFitOptions:
     outside_factor: float = 1.5  # enclosing sphere radius / farthest cloud point
     lbfgs_iterations: int = 30
     seed: int = 0
+    sigma_max_fraction: float = 0.5  # σ ≤ this × r0: the ML optimum can over-smooth
 
 
 def _torch():
@@ -93,6 +94,8 @@ def fit_gp_surface(cloud, options: GPFitOptions = GPFitOptions(), name: str = "g
             return loss
 
         opt.step(closure)
+        with torch.no_grad():  # keep σ local enough to follow the shape
+            log_sigma.clamp_(max=float(np.log(options.sigma_max_fraction * r0)))
         with torch.no_grad():
             lam2, sigma2 = torch.exp(2 * log_lam), torch.exp(2 * log_sigma)
             K = lam2 * torch.exp(-torch.cdist(Xt, Xt) ** 2 / sigma2) + torch.diag(nt ** 2)
