@@ -80,15 +80,17 @@ def program_for(hand: HandModel, surface_type: type, n_params: int,
 
 def run_trial(hand: HandModel, surface: ImplicitSurface, trial: TrialParams, start: Start,
               options: ProgramOptions = ProgramOptions(),
-              tol: Tolerances = Tolerances(), x0: np.ndarray | None = None) -> Grasp:
-    """Solve from ``start`` (or from the primal guess ``x0``), then verify."""
+              tol: Tolerances = Tolerances(), x0: np.ndarray | None = None,
+              truth=None) -> Grasp:
+    """Solve from ``start`` (or from the primal guess ``x0``), then verify (against the
+    true surface ``truth`` too, when the model is an approximation of it)."""
     prog = program_for(hand, type(surface), len(surface.params), options)
     if x0 is None:
         x0 = prog.initial_guess(start.position, start.quaternion)
     sol = prog.solve(x0, trial, surface)
     verdict = verify_grasp(hand, surface, sol.position, sol.quaternion, sol.q, sol.forces,
                            trial.mu, trial.weight, trial.gravity, trial.torque_length,
-                           options.cone_sides, tol)
+                           options.cone_sides, tol, truth)
     hp = hand_points_in_object(hand, sol.position, sol.quaternion, sol.q)
     pts = np.array(hp.contact_points)
     tau = np.einsum("fkn,fk->n", np.array(hp.contact_jacobians), sol.forces)
@@ -98,9 +100,9 @@ def run_trial(hand: HandModel, surface: ImplicitSurface, trial: TrialParams, sta
 
 def synthesize(hand: HandModel, surface: ImplicitSurface, trial: TrialParams,
                starts: list[Start], options: ProgramOptions = ProgramOptions(),
-               tol: Tolerances = Tolerances()) -> list[Grasp]:
+               tol: Tolerances = Tolerances(), truth=None) -> list[Grasp]:
     """Run every start; every returned Grasp carries its verdict (verified or not)."""
-    return [run_trial(hand, surface, trial, s, options, tol) for s in starts]
+    return [run_trial(hand, surface, trial, s, options, tol, truth=truth) for s in starts]
 
 
 def sweep_cells(hand: HandModel, surface: ImplicitSurface, trials: list[TrialParams],

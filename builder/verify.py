@@ -31,10 +31,13 @@ class Tolerances:
     torque_limit: float = 1e-3  # relative excess over τ_max
     force_limit: float = 1e-3  # relative excess over f_max
     friction: float = 1e-3  # |f_t| ≤ μ f_n (1 + this)
+    truth_contact_distance: float = 3e-3  # m, contact to the true surface (mesh), if known
+    truth_penetration: float = 1e-3  # m, sphere overlap with the true surface, if known
 
 
 CHECKS = ("contact_distance", "pad_angle", "penetration", "joint_limit", "force_closure",
-          "balance", "torque_limit", "force_limit", "friction")
+          "balance", "torque_limit", "force_limit", "friction", "truth_contact_distance",
+          "truth_penetration")
 
 
 @dataclass(frozen=True)
@@ -57,6 +60,8 @@ class Verdict:
     max_torque_ratio: float  # max |τ_k| / τ_max,k of the reported forces
     max_force_ratio: float  # max ‖f_j‖ / f_max
     max_friction_ratio: float  # max |f_t| / (μ f_n), Coulomb (not linearised)
+    truth_contact_distance: tuple[float, ...] = ()  # m, to the true surface (when given)
+    truth_min_clearance: float = float("nan")  # m, spheres vs the true surface
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -65,8 +70,13 @@ class Verdict:
 def verify_grasp(hand: HandModel, surface: ImplicitSurface, position, quaternion_xyzw, q,
                  forces, mu: float, weight: float, gravity=(0.0, 0.0, -1.0),
                  torque_length: float = 0.05, cone_sides: int = 8,
-                 tol: Tolerances = Tolerances()) -> Verdict:
-    """Check one grasp. ``forces`` (F, 3) N are applied by the fingers on the object."""
+                 tol: Tolerances = Tolerances(), truth=None) -> Verdict:
+    """Check one grasp. ``forces`` (F, 3) N are applied by the fingers on the object.
+
+    ``truth`` (anything with ``signed_distance``, e.g. objects.mesh_truth.MeshTruth) is the
+    real surface when the model only approximates it (a GP fitted to a mesh): contacts and
+    spheres are then also measured against it.
+    """
     reasons, failed = [], []
 
     def fail(code: str, message: str) -> None:
@@ -142,6 +152,19 @@ def verify_grasp(hand: HandModel, surface: ImplicitSurface, position, quaternion
     if friction_ratio > 1 + tol.friction:
         fail("friction", f"a reported force leaves its friction cone ({friction_ratio:.2f} × μ)")
 
+    truth_dist, truth_clear = (), float("nan")
+    if truth is not None:
+        td = truth.signed_distance(pts)
+        truth_dist = tuple(map(float, td))
+        if np.max(np.abs(td)) > tol.truth_contact_distance:
+            fail("truth_contact_distance",
+                 f"contact {np.max(np.abs(td)) * 1e3:.2f} mm off the true surface")
+        if hand.spheres:
+            truth_clear = float(np.min(truth.signed_distance(centers) - radii))
+            if truth_clear < -tol.truth_penetration:
+                fail("truth_penetration",
+                     f"hand penetrates the true surface by {-truth_clear * 1e3:.2f} mm")
+
     return Verdict(
         ok=not reasons, reasons=tuple(reasons), failed=tuple(failed), contact_distance=tuple(map(float, dist)),
         contact_g=tuple(map(float, surface.g(pts))), pad_angle_deg=tuple(map(float, pad_angle)),
@@ -149,4 +172,5 @@ def verify_grasp(hand: HandModel, surface: ImplicitSurface, position, quaternion
         positively_spans=bool(spans), balance_lp_feasible=lp.feasible,
         balance_torque_sum=float(lp.torque_sum), force_residual=residual,
         max_torque_ratio=torque_ratio, max_force_ratio=force_ratio,
-        max_friction_ratio=friction_ratio)
+        max_friction_ratio=friction_ratio, truth_contact_distance=truth_dist,
+        truth_min_clearance=truth_clear)
