@@ -108,7 +108,7 @@ def synthesize(hand: HandModel, surface: ImplicitSurface, trial: TrialParams,
 def sweep_cells(hand: HandModel, surface: ImplicitSurface, trials: list[TrialParams],
                 start: Start, continuation: bool = True, retry_cold: bool = False,
                 options: ProgramOptions = ProgramOptions(),
-                tol: Tolerances = Tolerances()) -> list[Grasp]:
+                tol: Tolerances = Tolerances(), truth=None) -> list[Grasp]:
     """One start through many (μ, weight) cells, easiest first (μ down, weight up).
 
     With ``continuation`` each solve starts from the last verified grasp of this start
@@ -123,10 +123,11 @@ def sweep_cells(hand: HandModel, surface: ImplicitSurface, trials: list[TrialPar
     x_start = prog.initial_guess(start.position, start.quaternion)
     x0, out = x_start, {}
     for i in order:
-        g = run_trial(hand, surface, trials[i], start, options, tol, x0=x0)
+        g = run_trial(hand, surface, trials[i], start, options, tol, x0=x0, truth=truth)
         if retry_cold and not g.verified and x0 is not x_start:
             first = g.solution
-            g = run_trial(hand, surface, trials[i], start, options, tol, x0=x_start)
+            g = run_trial(hand, surface, trials[i], start, options, tol, x0=x_start,
+                          truth=truth)
             g = dataclasses.replace(g, attempts_time=first.solve_time,
                                     attempts_iterations=first.iterations)
         out[i] = g

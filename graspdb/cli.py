@@ -6,6 +6,7 @@ import argparse
 import json
 import sys
 from collections import Counter
+from pathlib import Path
 
 import numpy as np
 
@@ -19,6 +20,11 @@ def _synth_parser(sub) -> None:
                    help="built-in object: cylinder, sphere, box, ellipsoid")
     p.add_argument("--superquadric", nargs=5, type=float, metavar=("A", "B", "C", "E1", "E2"),
                    help="a custom superquadric instead: half-sizes (m) and exponents")
+    p.add_argument("--object-file", help="a point cloud or mesh file: fit a GP surface to it "
+                                         "(meshes also serve as the truth for the verifier)")
+    p.add_argument("--object-model", help="a model saved by `graspdb object fit`")
+    p.add_argument("--scale", type=float, default=1.0,
+                   help="with --object-file: factor from file units to metres")
     p.add_argument("--mu", type=float, default=0.5, help="friction coefficient (> 0)")
     w = p.add_mutually_exclusive_group()
     w.add_argument("--weight", type=float, help="object weight, N")
@@ -43,21 +49,38 @@ def _cmd_synth(args) -> int:
     from objects.superquadric import Superquadric
 
     hand = load_hand(args.hand)
-    obj = Superquadric(*args.superquadric) if args.superquadric else load_object(args.object)
+    truth = None
+    if args.object_file:
+        from objects.gp_fit import fit_gp_surface
+        from objects.loading import load_object_file
+        from objects.mesh_truth import MeshTruth
+
+        loaded = load_object_file(args.object_file, scale=args.scale)
+        obj = fit_gp_surface(loaded.points, name=Path(args.object_file).stem)
+        truth = MeshTruth(loaded.mesh, loaded.source) if loaded.mesh is not None else None
+    elif args.object_model:
+        from objects.models import load_model
+
+        obj = load_model(args.object_model)
+    elif args.superquadric:
+        obj = Superquadric(*args.superquadric)
+    else:
+        obj = load_object(args.object)
     if args.weight is not None:
         weight = args.weight
     else:
         weight = args.weight_ratio * len(hand.contacts) * hand.max_contact_force
     trial = TrialParams(mu=args.mu, weight=weight)
     starts = paper_starts(obj.bounding_radius, palm_normal=hand.palm_normal, n=args.starts)
-    options = ProgramOptions(max_iter=args.max_iter)
+    # large GP expressions compile slowly; CasADi's VM evaluates them well enough
+    options = ProgramOptions(max_iter=args.max_iter, compile=obj.kind == "superquadric")
     if args.continuation:
         easy = TrialParams(mu=max(trial.mu, 0.9), weight=min(trial.weight, 0.22 * len(
             hand.contacts) * hand.max_contact_force))
-        grasps = [sweep_cells(hand, obj, [easy, trial], s, True, True, options)[1]
-                  for s in starts]
+        grasps = [sweep_cells(hand, obj, [easy, trial], s, True, True, options,
+                              truth=truth)[1] for s in starts]
     else:
-        grasps = synthesize(hand, obj, trial, starts, options)
+        grasps = synthesize(hand, obj, trial, starts, options, truth=truth)
     shown = [g for g in grasps if g.verified or not args.verified_only]
     times = np.array([g.solution.solve_time + g.attempts_time for g in grasps])
     rejected = Counter(code for g in grasps for code in g.verdict.failed)
@@ -67,14 +90,14 @@ def _cmd_synth(args) -> int:
                "median_solve_time_s": float(np.median(times)),
                "p90_solve_time_s": float(np.percentile(times, 90))}
     if args.json:
-        doc = {"hand": hand.to_dict(), "object": obj.to_dict(),
+        doc = {"hand": hand.to_dict(), "object": _object_summary(obj),
                "trial": {"mu": trial.mu, "weight_N": trial.weight,
                          "gravity_object_frame": list(trial.gravity)},
                "summary": summary, "grasps": [g.to_dict() for g in shown]}
         json.dump(doc, sys.stdout, indent=1)
         print()
         return 0
-    print(f"graspdb synth: hand {hand.name}, object {obj.to_dict()}, mu {trial.mu}, "
+    print(f"graspdb synth: hand {hand.name}, object {_object_summary(obj)}, mu {trial.mu}, "
           f"weight {trial.weight:.3g} N, {len(grasps)} starts")
     for g in shown:
         _print_grasp(g)
@@ -85,6 +108,43 @@ def _cmd_synth(args) -> int:
     if rejected:
         print("failed checks among the rejected: "
               + ", ".join(f"{k} {v}" for k, v in rejected.most_common()))
+    return 0
+
+
+def _object_summary(obj) -> dict:
+    """The object's parameters; a GP's arrays are summarised (they live in its model file)."""
+    d = obj.to_dict()
+    if d["kind"] == "gp":
+        return {"kind": "gp", "name": d["name"], "frame": d["frame"],
+                "training_points": len(d["points"]), "lambda": d["lambda"],
+                "sigma": d["sigma"], "stats": d["stats"]}
+    return d
+
+
+def _object_parser(sub) -> None:
+    p = sub.add_parser("object", help="object models: fit a GP surface to a cloud or mesh")
+    osub = p.add_subparsers(dest="object_command", required=True)
+    f = osub.add_parser("fit", help="fit a GP implicit surface and save it")
+    f.add_argument("path", help="point cloud (.txt/.xyz/.ply) or mesh (.ply/.obj/.stl)")
+    f.add_argument("--out", required=True, help="model file to write (JSON)")
+    f.add_argument("--scale", type=float, default=1.0, help="file units to metres")
+    f.set_defaults(func=_cmd_object_fit)
+
+
+def _cmd_object_fit(args) -> int:
+    from objects.gp_fit import fit_gp_surface
+    from objects.loading import load_object_file
+    from objects.models import save_model
+
+    loaded = load_object_file(args.path, scale=args.scale)
+    gp = fit_gp_surface(loaded.points, name=Path(args.path).stem)
+    save_model(gp, args.out, loaded.file_to_object, loaded.source)
+    st = gp.stats
+    print(f"{args.path}: {loaded.kind}, {len(loaded.points)} points"
+          + (f"; repairs: {'; '.join(loaded.repairs)}" if loaded.repairs else ""))
+    print(f"GP: {st['training_points']} training points ({st['surface_points']} on the "
+          f"surface), λ {gp.lam:.3g}, σ {gp.sigma * 1e3:.1f} mm, max posterior variance on the "
+          f"cloud {st['max_variance_on_cloud']:.2g}, fit {st['fit_time_s']:.2f} s -> {args.out}")
     return 0
 
 
@@ -114,6 +174,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="graspdb", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     _synth_parser(sub)
+    _object_parser(sub)
     args = parser.parse_args(argv)
     try:
         return args.func(args)

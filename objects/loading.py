@@ -66,8 +66,8 @@ def _check_points(pts: np.ndarray, source: str, scale: float = 1.0) -> np.ndarra
     if extent > MAX_EXTENT:
         raise ObjectFileError(
             f"{source}: the object is {extent:.4g} units across; graspdb works in metres, for "
-            f"objects up to {MAX_EXTENT} m: the file is not in metres (millimetres: pass "
-            f"scale=0.001)")
+            f"objects up to {MAX_EXTENT} m: the file is not in metres (give a scale, e.g. "
+            f"0.001 for millimetres: --scale / scale=)")
     if extent < 1e-3:
         raise ObjectFileError(f"{source}: the object is {extent:.3g} m across (< 1 mm)")
     return pts

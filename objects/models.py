@@ -1,0 +1,49 @@
+"""Saved object models: a fitted GP (or any surface with to_dict) as a JSON file, with the
+frame and source it came from, so a later run rebuilds g from the file alone."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from graspdb.errors import GraspdbError
+from objects.base import ImplicitSurface
+from objects.gp import GPSurface
+from objects.superquadric import Superquadric
+
+SCHEMA = "graspdb.object-model/1"
+
+
+class ObjectModelError(GraspdbError):
+    """A model file that is missing, malformed or of an unknown kind."""
+
+
+def save_model(surface: ImplicitSurface, path, file_to_object=None, source: str = "") -> None:
+    doc = {"schema": SCHEMA, "source": source, "surface": surface.to_dict(),
+           "file_to_object": None if file_to_object is None else np.asarray(
+               file_to_object).tolist()}
+    Path(path).write_text(json.dumps(doc))
+
+
+def load_model(path) -> ImplicitSurface:
+    path = Path(path)
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise ObjectModelError(f"{path}: not a readable object model ({exc})") from exc
+    if not isinstance(doc, dict) or doc.get("schema") != SCHEMA:
+        raise ObjectModelError(f"{path}: schema {doc.get('schema') if isinstance(doc, dict) else None!r}; "
+                               f"valid: {SCHEMA!r} (written by `graspdb object fit`)")
+    s = doc["surface"]
+    kind = s.get("kind")
+    try:
+        if kind == "gp":
+            return GPSurface.from_dict(s)
+        if kind == "superquadric":
+            return Superquadric(*(float(s[k]) for k in Superquadric.PARAM_NAMES),
+                                name=s.get("name", "superquadric"))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ObjectModelError(f"{path}: malformed {kind} model ({exc})") from exc
+    raise ObjectModelError(f"{path}: unknown surface kind {kind!r}; valid: gp, superquadric")
