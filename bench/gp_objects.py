@@ -1,0 +1,87 @@
+"""GP surfaces on the real objects: fit figures, surface error against the mesh, and grasp
+synthesis verified against the mesh (paper §5, Tables 1, 4, 5).
+
+    python bench/gp_objects.py [--data ../shared/data] [--starts 126] [--hands icub barrett]
+
+Per object: training points, final max posterior variance (relative to λ²), fit time, the
+zero level set's distance to the mesh (mean / max over 3000 mesh surface samples, mm), then
+per hand the verified yield over the starts at μ = 0.5 (weight ratio 0.22) and the median
+solve time. Programs run in CasADi's VM (GP expressions compile slowly).
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing as mp
+import os
+from pathlib import Path
+
+import numpy as np
+
+OBJECTS = ["ycb/003_cracker_box/decimated_3k.ply", "ycb/005_tomato_soup_can/decimated_3k.ply",
+           "ycb/006_mustard_bottle/decimated_3k.ply", "ycb/011_banana/decimated_3k.ply",
+           "ycb/022_windex_bottle/decimated_3k.ply", "ycb/025_mug/decimated_3k.ply",
+           "ycb/035_power_drill/decimated_3k.ply", "misc/duck/duck.obj"]
+SCALES = {"misc/duck/duck.obj": 0.05}  # the duck's URDF scales its mesh by 0.05
+
+
+def _fit(path_scale):
+    import trimesh
+
+    from objects.gp_fit import fit_gp_surface
+    from objects.loading import load_object_file
+
+    path, scale = path_scale
+    obj = load_object_file(path, scale=scale)
+    gp = fit_gp_surface(obj.points, name=Path(path).parent.name)
+    q = trimesh.sample.sample_surface_even(obj.mesh, 3000, seed=1)[0]
+    err = np.abs(gp.signed_distance(q)) * 1e3
+    return obj, gp, err
+
+
+def _job(job):
+    from builder.program import ProgramOptions, TrialParams
+    from builder.starts import paper_starts
+    from builder.synth import run_trial
+    from hands import load_hand
+    from objects.mesh_truth import MeshTruth
+
+    rel, path, scale, hand_name, n_starts = job
+    obj, gp, err = _fit((path, scale))
+    hand = load_hand(hand_name)
+    trial = TrialParams(0.5, 0.22 * len(hand.contacts) * hand.max_contact_force)
+    starts = paper_starts(gp.bounding_radius, palm_normal=hand.palm_normal, n=n_starts)
+    grasps = [run_trial(hand, gp, trial, s, ProgramOptions(compile=False),
+                        truth=MeshTruth(obj.mesh)) for s in starts]
+    return {"object": rel, "hand": hand_name, "stats": gp.stats, "err_mean": err.mean(),
+            "err_max": err.max(), "verified": sum(g.verified for g in grasps),
+            "n": len(grasps), "median_s": float(np.median([g.solution.solve_time
+                                                          for g in grasps])),
+            "repairs": obj.repairs}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data", type=Path, default=Path(os.environ.get(
+        "GRASPDB_SHARED_DATA", Path(__file__).resolve().parents[2] / "shared" / "data")))
+    ap.add_argument("--starts", type=int, default=126)
+    ap.add_argument("--hands", nargs="+", default=["icub", "barrett"])
+    ap.add_argument("--processes", type=int, default=os.cpu_count())
+    args = ap.parse_args()
+    jobs = [(rel, str(args.data / "objects" / rel), SCALES.get(rel, 1.0), h, args.starts)
+            for rel in OBJECTS for h in args.hands]
+    with mp.get_context("spawn").Pool(args.processes) as pool:
+        rows = pool.map(_job, jobs, chunksize=1)
+    print(f"{'object':42s} {'hand':8s} pts  var/λ²   fit s  err mean/max mm  verified  "
+          f"median solve s")
+    for r in rows:
+        s = r["stats"]
+        print(f"{r['object']:42s} {r['hand']:8s} {s['training_points']:4d} "
+              f"{s['max_variance_on_cloud']:.1e} {s['fit_time_s']:6.2f}  "
+              f"{r['err_mean']:5.2f} / {r['err_max']:6.2f}     {r['verified']:3d}/{r['n']:<3d}  "
+              f"{r['median_s']:.2f}" + (f"  repairs: {'; '.join(r['repairs'])}"
+                                        if r["repairs"] else ""))
+
+
+if __name__ == "__main__":
+    main()
