@@ -129,6 +129,11 @@ def _object_parser(sub) -> None:
     f.add_argument("--out", required=True, help="model file to write (JSON)")
     f.add_argument("--scale", type=float, default=1.0, help="file units to metres")
     f.set_defaults(func=_cmd_object_fit)
+    sh = osub.add_parser("show", help="render a GP surface's zero level set to a PNG")
+    sh.add_argument("path", help="a model file (from `object fit`) or a cloud / mesh file")
+    sh.add_argument("--out", required=True, help="PNG to write")
+    sh.add_argument("--scale", type=float, default=1.0, help="file units to metres")
+    sh.set_defaults(func=_cmd_object_show)
 
 
 def _cmd_object_fit(args) -> int:
@@ -145,6 +150,27 @@ def _cmd_object_fit(args) -> int:
     print(f"GP: {st['training_points']} training points ({st['surface_points']} on the "
           f"surface), λ {gp.lam:.3g}, σ {gp.sigma * 1e3:.1f} mm, max posterior variance on the "
           f"cloud {st['max_variance_on_cloud']:.2g}, fit {st['fit_time_s']:.2f} s -> {args.out}")
+    return 0
+
+
+def _cmd_object_show(args) -> int:
+    from objects.models import load_model
+    from objects.render import render_gp
+
+    if args.path.endswith(".json"):
+        gp = load_model(args.path)
+    else:
+        from objects.gp_fit import fit_gp_surface
+        from objects.loading import load_object_file
+
+        gp = fit_gp_surface(load_object_file(args.path, scale=args.scale).points,
+                            name=Path(args.path).stem)
+    if gp.kind != "gp":
+        print(f"graspdb: error: {args.path} holds a {gp.kind}, not a GP model", file=sys.stderr)
+        return 2
+    info = render_gp(gp, args.out)
+    print(f"{args.out}: {info['level_set_points']} level-set points, max posterior variance "
+          f"{info['max_relative_variance']:.2g} λ²")
     return 0
 
 

@@ -4,9 +4,11 @@ g(p) = m(p) + Σ_i α_i k(x_i, p),   k(x, x') = λ² exp(−‖x − x'‖² / �
 α = (K + B)⁻¹ (y − m(X)),  B = diag(noise²)                                       (3)
 
 Labels y: 0 on the surface, −1 at the centre, +1 on an enclosing sphere. The prior mean
-m(p) = ‖p − c‖ / r0 − 1 grows with the distance from the centre, so far from the data g
-tends to a positive, growing value instead of 0: a zero-mean GP has a *phantom surface*
-wherever the data run out, and the solver would happily put fingertips on it.
+m(p) = ‖(p − c) / a‖ − 1 is the radial function of the ellipsoid with the cloud's bounding
+half-extents a: it grows with the distance from the object, so far from the data g tends to
+a positive, growing value instead of 0 (a zero-mean GP has a *phantom surface* wherever the
+data run out, and the solver would happily put fingertips on it), and where a single view
+saw nothing the surface falls back to that ellipsoid.
 
 λ and σ minimise the negative log marginal likelihood (4) by L-BFGS on log-parameters
 (torch autograd). Surface points are added where the posterior variance (6) is largest,
@@ -45,7 +47,7 @@ class GPSurface(ImplicitSurface):
     lam: float  # λ, output scale
     sigma: float  # σ, length scale, m
     centre: np.ndarray  # (3,) prior-mean centre
-    r0: float  # prior-mean radius, m
+    axes: np.ndarray  # (3,) prior-mean ellipsoid half-extents, m
     labels: np.ndarray  # (m,) y
     noise: np.ndarray  # (m,) output noise std
     name: str = "gp"
@@ -54,8 +56,8 @@ class GPSurface(ImplicitSurface):
     kind = "gp"
 
     def mean(self, p: np.ndarray) -> np.ndarray:
-        d = np.sqrt(np.sum((p - self.centre) ** 2, axis=1) + _EPS_MEAN ** 2)
-        return d / self.r0 - 1.0
+        u = (p - self.centre) / self.axes
+        return np.sqrt(np.sum(u ** 2, axis=1) + _EPS_MEAN ** 2) - 1.0
 
     def _k(self, p: np.ndarray) -> np.ndarray:
         d2 = np.sum((p[:, None, :] - self.points[None]) ** 2, axis=2)
@@ -67,11 +69,11 @@ class GPSurface(ImplicitSurface):
 
     def grad(self, p) -> np.ndarray:
         p = as_points(p)
-        diff = p - self.centre
-        d = np.sqrt(np.sum(diff ** 2, axis=1, keepdims=True) + _EPS_MEAN ** 2)
+        u = (p - self.centre) / self.axes
+        d = np.sqrt(np.sum(u ** 2, axis=1, keepdims=True) + _EPS_MEAN ** 2)
         k = self._k(p) * self.alpha  # (N, m)
         dk = -2.0 / self.sigma ** 2 * (k.sum(1, keepdims=True) * p - k @ self.points)
-        return diff / (d * self.r0) + dk
+        return u / (d * self.axes) + dk
 
     def variance(self, p) -> np.ndarray:
         """Posterior variance (6) of g at p, (N,)."""
@@ -91,19 +93,20 @@ class GPSurface(ImplicitSurface):
 
     @property
     def params(self) -> np.ndarray:
-        return np.concatenate([[self.lam, self.sigma, self.r0], self.centre,
+        return np.concatenate([[self.lam, self.sigma], self.axes, self.centre,
                                self.points.ravel(), self.alpha])
 
     @property
     def bounding_radius(self) -> float:
-        return float(np.max(np.linalg.norm(self.points - self.centre, axis=1)))
+        surface = self.points[self.labels == 0]
+        return float(np.max(np.linalg.norm(surface - self.centre, axis=1)))
 
     def to_dict(self) -> dict:
         return {"kind": self.kind, "name": self.name, "frame": self.frame,
                 "points": self.points.tolist(), "alpha": self.alpha.tolist(),
                 "labels": self.labels.tolist(), "noise": self.noise.tolist(),
                 "lambda": self.lam, "sigma": self.sigma, "centre": self.centre.tolist(),
-                "r0": self.r0, "stats": self.stats}
+                "axes": self.axes.tolist(), "stats": self.stats}
 
     @classmethod
     def from_dict(cls, d: dict) -> GPSurface:
@@ -111,22 +114,22 @@ class GPSurface(ImplicitSurface):
             raise InvalidValueError("GP model kind", d.get("kind"), "'gp'")
         return cls(np.asarray(d["points"], float), np.asarray(d["alpha"], float),
                    float(d["lambda"]), float(d["sigma"]), np.asarray(d["centre"], float),
-                   float(d["r0"]), np.asarray(d["labels"], float),
+                   np.asarray(d["axes"], float), np.asarray(d["labels"], float),
                    np.asarray(d["noise"], float), d.get("name", "gp"), d.get("stats", {}))
 
-    # --- CasADi: parameters [λ, σ, r0, c (3), X (3m), α (m)] ------------------------------
+    # --- CasADi: parameters [λ, σ, a (3), c (3), X (3m), α (m)] -----------------------------
     @staticmethod
     def _split(params):
-        m = (params.shape[0] - 6) // 4
-        lam, sigma, r0, c = params[0], params[1], params[2], params[3:6]
-        return lam, sigma, r0, c, params[6:6 + 3 * m], params[6 + 3 * m:], m
+        m = (params.shape[0] - 8) // 4
+        lam, sigma, a, c = params[0], params[1], params[2:5], params[5:8]
+        return lam, sigma, a, c, params[8:8 + 3 * m], params[8 + 3 * m:], m
 
     @staticmethod
     def casadi_g(p, params):
         import casadi as ca
 
-        lam, sigma, r0, c, X, alpha, m = GPSurface._split(params)
-        g = ca.sqrt(ca.sumsqr(p - c) + _EPS_MEAN ** 2) / r0 - 1.0
+        lam, sigma, a, c, X, alpha, m = GPSurface._split(params)
+        g = ca.sqrt(ca.sumsqr((p - c) / a) + _EPS_MEAN ** 2) - 1.0
         for i in range(m):
             d2 = ca.sumsqr(p - X[3 * i:3 * i + 3])
             g = g + alpha[i] * lam ** 2 * ca.exp(-d2 / sigma ** 2)

@@ -26,7 +26,7 @@ class GPFitOptions:
     outside_factor: float = 1.5  # enclosing sphere radius / farthest cloud point
     lbfgs_iterations: int = 30
     seed: int = 0
-    sigma_max_fraction: float = 0.5  # σ ≤ this × r0: the ML optimum can over-smooth
+    sigma_max_fraction: float = 0.5  # σ ≤ this × median radius: ML can over-smooth
 
 
 def _torch():
@@ -64,7 +64,8 @@ def fit_gp_surface(cloud, options: GPFitOptions = GPFitOptions(), name: str = "g
         raise InvalidValueError("point cloud", f"shape {P.shape}",
                                 f"(N, 3) with N >= {options.n_initial}")
     rng = np.random.default_rng(options.seed)
-    centre = P.mean(axis=0)
+    lo, hi = P.min(axis=0), P.max(axis=0)
+    centre, axes = (lo + hi) / 2, np.maximum((hi - lo) / 2, 1e-3)
     radii = np.linalg.norm(P - centre, axis=1)
     r0 = float(np.median(radii))
     outside = centre + options.outside_factor * radii.max() * fibonacci_sphere(N_OUTSIDE)
@@ -82,20 +83,27 @@ def fit_gp_surface(cloud, options: GPFitOptions = GPFitOptions(), name: str = "g
         noise = np.concatenate([np.full(len(fixed_X), options.noise_other),
                                 np.full(len(chosen), options.noise_surface)])
         Xt, nt = torch.tensor(X), torch.tensor(noise)
-        mean_X = torch.sqrt(((Xt - torch.tensor(centre)) ** 2).sum(1) + 1e-12) / r0 - 1
+        mean_X = torch.sqrt((((Xt - torch.tensor(centre)) / torch.tensor(axes)) ** 2).sum(1)
+                            + 1e-12) - 1
         yt = torch.tensor(y) - mean_X
         opt = torch.optim.LBFGS([log_lam, log_sigma], max_iter=options.lbfgs_iterations,
                                 line_search_fn="strong_wolfe")
 
+        # σ from 1 mm to a fraction of the object (the ML optimum can over-smooth), λ within
+        # a sane range: the line search would otherwise try matrices Cholesky cannot factor
+        s_lo, s_hi = float(np.log(1e-3)), float(np.log(options.sigma_max_fraction * r0))
+
         def closure():
             opt.zero_grad()
-            loss = negative_log_marginal_likelihood(log_lam, log_sigma, Xt, yt, nt)
+            loss = negative_log_marginal_likelihood(log_lam.clamp(-6.0, 6.0),
+                                                    log_sigma.clamp(s_lo, s_hi), Xt, yt, nt)
             loss.backward()
             return loss
 
         opt.step(closure)
-        with torch.no_grad():  # keep σ local enough to follow the shape
-            log_sigma.clamp_(max=float(np.log(options.sigma_max_fraction * r0)))
+        with torch.no_grad():
+            log_lam.clamp_(-6.0, 6.0)
+            log_sigma.clamp_(s_lo, s_hi)
         with torch.no_grad():
             lam2, sigma2 = torch.exp(2 * log_lam), torch.exp(2 * log_sigma)
             K = lam2 * torch.exp(-torch.cdist(Xt, Xt) ** 2 / sigma2) + torch.diag(nt ** 2)
@@ -114,7 +122,7 @@ def fit_gp_surface(cloud, options: GPFitOptions = GPFitOptions(), name: str = "g
              "max_variance_on_cloud": float(var[np.isfinite(var)].max()),
              "rounds": rounds, "fit_time_s": time.perf_counter() - t0,
              "hit_point_budget": bool(full)}
-    return GPSurface(X, alpha, float(lam2) ** 0.5, float(sigma2) ** 0.5, centre, r0,
+    return GPSurface(X, alpha, float(lam2) ** 0.5, float(sigma2) ** 0.5, centre, axes,
                      y, noise, name, stats)
 
 

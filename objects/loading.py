@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import trimesh
+from scipy.spatial import cKDTree
 
 from graspdb.errors import GraspdbError, InvalidValueError
 
@@ -106,6 +107,7 @@ def load_object_file(path, frame: np.ndarray | None = None, scale: float = 1.0,
     mesh = None
     if suffix in (".txt", ".xyz", ".xyzrgb"):
         pts = _check_points(load_points_text(path), str(path), scale)
+        pts, repairs = _largest_cluster(pts, str(path))
         kind = "cloud"
     else:
         try:
@@ -115,7 +117,9 @@ def load_object_file(path, frame: np.ndarray | None = None, scale: float = 1.0,
         if isinstance(geom, trimesh.Scene):
             geom = geom.to_geometry() if hasattr(geom, "to_geometry") else geom.dump(concatenate=True)
         if isinstance(geom, trimesh.PointCloud):
-            pts, kind = _check_points(np.asarray(geom.vertices, float), str(path), scale), "cloud"
+            pts = _check_points(np.asarray(geom.vertices, float), str(path), scale)
+            pts, repairs = _largest_cluster(pts, str(path))
+            kind = "cloud"
         elif isinstance(geom, trimesh.Trimesh) and len(geom.faces):
             _check_points(np.asarray(geom.vertices, float), str(path), scale)
             geom.apply_scale(scale)
@@ -130,6 +134,23 @@ def load_object_file(path, frame: np.ndarray | None = None, scale: float = 1.0,
         mesh = mesh.copy()
         mesh.apply_transform(T)
     return LoadedObject(obj_pts, T, str(path), kind, mesh, tuple(repairs))
+
+
+def _largest_cluster(pts: np.ndarray, source: str) -> tuple[np.ndarray, list[str]]:
+    """Keep the largest cluster of a cloud (neighbours closer than 4× the median spacing):
+    real segmented clouds carry stray points that would inflate the object."""
+    from scipy.sparse.csgraph import connected_components
+
+    tree = cKDTree(pts)
+    spacing = float(np.median(tree.query(pts, k=2)[0][:, 1]))
+    graph = tree.sparse_distance_matrix(tree, 4 * spacing, output_type="coo_matrix")
+    n, label = connected_components(graph, directed=False)
+    if n == 1:
+        return pts, []
+    keep = label == np.argmax(np.bincount(label))
+    kept = _check_points(pts[keep], source)
+    return kept, [f"dropped {int((~keep).sum())} outlying points ({n - 1} clusters apart from "
+                  f"the object)"]
 
 
 def _check_frame(frame) -> np.ndarray:

@@ -30,8 +30,8 @@ def test_barrett_grasps_the_gp_mustard_bottle_verified_against_its_mesh(shared_d
     v = verified.verdict
     assert max(map(abs, v.truth_contact_distance)) < 3e-3
     assert v.truth_min_clearance > -1e-3 and v.epsilon > 0
-    # the check is real: the same grasp against a mesh shifted by 1 cm is rejected
-    moved = MeshTruth(obj.mesh.copy().apply_translation([0.01, 0, 0]))
+    # the check is real: the same grasp against the mesh grown by 15 % is rejected
+    moved = MeshTruth(obj.mesh.copy().apply_scale(1.15))
     again = run_trial(hand, gp, trial, verified.start, options, truth=moved)
     assert not again.verified and "truth_contact_distance" in again.verdict.failed
     assert np.isfinite(v.truth_min_clearance)

@@ -107,3 +107,13 @@ def test_real_single_view_clouds_fit_and_close_behind(shared_data):
         for u in fibonacci_sphere(40):
             g = gp.g(gp.centre + u[None] * r[:, None])
             assert g[0] < 0 < g[-1] and np.count_nonzero(np.diff(np.sign(g))) % 2 == 1, f
+
+
+def test_object_show_renders_the_level_set(box_gp, tmp_path):
+    from objects.render import level_set_points, render_gp
+
+    box, gp = box_gp
+    pts = level_set_points(gp, n=800)
+    assert len(pts) > 700 and np.max(np.abs(box.signed_distance(pts))) < 5e-3
+    info = render_gp(gp, tmp_path / "gp.png")
+    assert (tmp_path / "gp.png").stat().st_size > 10_000 and info["level_set_points"] > 0

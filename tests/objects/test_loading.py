@@ -25,9 +25,13 @@ def test_principal_frame_centres_and_aligns():
 def test_real_clouds_load_with_their_extra_columns(shared_data, rel):
     obj = load_object_file(shared_data / "objects" / rel)
     raw = np.loadtxt(shared_data / "objects" / rel)[:, :3]
-    assert obj.kind == "cloud" and len(obj.points) == len(raw)
+    dropped = sum(int(r.split()[1]) for r in obj.repairs if r.startswith("dropped"))
+    assert obj.kind == "cloud" and len(obj.points) == len(raw) - dropped
+    assert dropped < 0.01 * len(raw)  # only strays go
     back = (obj.points - obj.file_to_object[:3, 3]) @ obj.file_to_object[:3, :3]
-    assert np.allclose(back, raw, atol=1e-12)
+    # every kept point is one of the file's points, unchanged
+    from scipy.spatial import cKDTree
+    assert np.max(cKDTree(raw).query(back)[0]) < 1e-12
 
 
 def test_ycb_meshes_load_watertight_in_metres(shared_data):
