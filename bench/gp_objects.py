@@ -40,6 +40,9 @@ def _fit(path_scale):
 
 
 def _job(job):
+    import torch
+
+    torch.set_num_threads(1)  # one process per core: torch's own threads only oversubscribe
     from builder.program import ProgramOptions, TrialParams
     from builder.starts import paper_starts
     from builder.synth import run_trial
@@ -77,7 +80,7 @@ def main() -> None:
     for r in rows:
         s = r["stats"]
         print(f"{r['object']:42s} {r['hand']:8s} {s['training_points']:4d} "
-              f"{s['max_variance_on_cloud']:.1e} {s['fit_time_s']:6.2f}  "
+              f"{s['max_relative_variance']:.1e} {s['fit_time_s']:6.2f}  "
               f"{r['err_mean']:5.2f} / {r['err_max']:6.2f}     {r['verified']:3d}/{r['n']:<3d}  "
               f"{r['median_s']:.2f}" + (f"  repairs: {'; '.join(r['repairs'])}"
                                         if r["repairs"] else ""))

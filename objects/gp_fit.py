@@ -120,6 +120,7 @@ def fit_gp_surface(cloud, options: GPFitOptions = GPFitOptions(), name: str = "g
         chosen += _spread_top(P, var, options.batch, float(sigma2) ** 0.5 / 4)
     stats = {"training_points": len(X), "surface_points": len(chosen),
              "max_variance_on_cloud": float(var[np.isfinite(var)].max()),
+             "max_relative_variance": float(var[np.isfinite(var)].max() / float(lam2)),
              "rounds": rounds, "fit_time_s": time.perf_counter() - t0,
              "hit_point_budget": bool(full)}
     return GPSurface(X, alpha, float(lam2) ** 0.5, float(sigma2) ** 0.5, centre, axes,
