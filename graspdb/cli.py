@@ -51,12 +51,10 @@ def _cmd_synth(args) -> int:
     hand = load_hand(args.hand)
     truth = None
     if args.object_file:
-        from objects.gp_fit import fit_gp_surface
-        from objects.loading import load_object_file
         from objects.mesh_truth import MeshTruth
+        from objects.models import gp_from_file
 
-        loaded = load_object_file(args.object_file, scale=args.scale)
-        obj = fit_gp_surface(loaded.points, name=Path(args.object_file).stem)
+        obj, loaded = gp_from_file(args.object_file, args.scale)
         truth = MeshTruth(loaded.mesh, loaded.source) if loaded.mesh is not None else None
     elif args.object_model:
         from objects.models import load_model
@@ -137,12 +135,9 @@ def _object_parser(sub) -> None:
 
 
 def _cmd_object_fit(args) -> int:
-    from objects.gp_fit import fit_gp_surface
-    from objects.loading import load_object_file
-    from objects.models import save_model
+    from objects.models import gp_from_file, save_model
 
-    loaded = load_object_file(args.path, scale=args.scale)
-    gp = fit_gp_surface(loaded.points, name=Path(args.path).stem)
+    gp, loaded = gp_from_file(args.path, args.scale)
     save_model(gp, args.out, loaded.file_to_object, loaded.source)
     st = gp.stats
     print(f"{args.path}: {loaded.kind}, {len(loaded.points)} points"
@@ -154,17 +149,11 @@ def _cmd_object_fit(args) -> int:
 
 
 def _cmd_object_show(args) -> int:
-    from objects.models import load_model
+    from objects.models import gp_from_file, load_model
     from objects.render import render_gp
 
-    if args.path.endswith(".json"):
-        gp = load_model(args.path)
-    else:
-        from objects.gp_fit import fit_gp_surface
-        from objects.loading import load_object_file
-
-        gp = fit_gp_surface(load_object_file(args.path, scale=args.scale).points,
-                            name=Path(args.path).stem)
+    gp = load_model(args.path) if args.path.endswith(".json") else gp_from_file(
+        args.path, args.scale)[0]
     if gp.kind != "gp":
         print(f"graspdb: error: {args.path} holds a {gp.kind}, not a GP model", file=sys.stderr)
         return 2

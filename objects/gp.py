@@ -82,14 +82,18 @@ class GPSurface(ImplicitSurface):
         ks = self._k(p)
         return self.lam ** 2 - np.sum(ks * np.linalg.solve(K, ks.T).T, axis=1)
 
-    def signed_distance(self, p, iterations: int = 30) -> np.ndarray:
-        """Distance to the zero level set by Newton projection along ∇g (first order)."""
-        p = as_points(p)
-        q = p.copy()
+    def project(self, p, iterations: int = 30) -> np.ndarray:
+        """Points moved onto g = 0 by Newton steps along ∇g, (N, 3)."""
+        q = as_points(p).copy()
         for _ in range(iterations):
             gr = self.grad(q)
             q = q - (self.g(q) / np.maximum(np.sum(gr ** 2, axis=1), 1e-12))[:, None] * gr
-        return np.sign(self.g(p)) * np.linalg.norm(p - q, axis=1)
+        return q
+
+    def signed_distance(self, p, iterations: int = 30) -> np.ndarray:
+        """Distance to the zero level set by Newton projection along ∇g (first order)."""
+        p = as_points(p)
+        return np.sign(self.g(p)) * np.linalg.norm(p - self.project(p, iterations), axis=1)
 
     @property
     def params(self) -> np.ndarray:

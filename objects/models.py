@@ -20,6 +20,15 @@ class ObjectModelError(GraspdbError):
     """A model file that is missing, malformed or of an unknown kind."""
 
 
+def gp_from_file(path, scale: float = 1.0):
+    """Load a cloud or mesh file and fit its GP: (GPSurface, LoadedObject)."""
+    from objects.gp_fit import fit_gp_surface
+    from objects.loading import load_object_file
+
+    loaded = load_object_file(path, scale=scale)
+    return fit_gp_surface(loaded.points, name=Path(path).stem), loaded
+
+
 def save_model(surface: ImplicitSurface, path, file_to_object=None, source: str = "") -> None:
     doc = {"schema": SCHEMA, "source": source, "surface": surface.to_dict(),
            "file_to_object": None if file_to_object is None else np.asarray(

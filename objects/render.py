@@ -10,10 +10,7 @@ from objects.gp import GPSurface, fibonacci_sphere
 
 def level_set_points(gp: GPSurface, n: int = 6000, iterations: int = 40) -> np.ndarray:
     """Points on g = 0: rays from the centre, each projected by Newton steps along ∇g."""
-    q = gp.centre + fibonacci_sphere(n) * gp.axes
-    for _ in range(iterations):
-        gr = gp.grad(q)
-        q = q - (gp.g(q) / np.maximum(np.sum(gr ** 2, axis=1), 1e-12))[:, None] * gr
+    q = gp.project(gp.centre + fibonacci_sphere(n) * gp.axes, iterations)
     return q[np.abs(gp.g(q)) < 1e-6]
 
 
