@@ -30,7 +30,7 @@ def main() -> None:
     args = ap.parse_args()
     real = load_hand(args.hand)
     bare = dataclasses.replace(real, spheres=())
-    weight = args.ratio * len(real.contacts) * real.max_contact_force
+    weight = real.weight_for_ratio(args.ratio)
     trial = TrialParams(args.mu, weight)
     print(f"{args.hand}, mu {args.mu}, weight {weight:.3g} N, {args.starts} starts")
     for name, make in BUILTIN_OBJECTS.items():

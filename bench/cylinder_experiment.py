@@ -33,7 +33,7 @@ def _start_job(job):
     hand_name, start, max_iter, continuation, retry = job
     hand, obj = load_hand(hand_name), load_object("cylinder")
     cells = [(mu, r) for mu in MUS for r in RATIOS]
-    trials = [TrialParams(mu=mu, weight=r * len(hand.contacts) * hand.max_contact_force)
+    trials = [TrialParams(mu=mu, weight=hand.weight_for_ratio(r))
               for mu, r in cells]
     grasps = sweep_cells(hand, obj, trials, start, continuation, retry,
                          ProgramOptions(max_iter=max_iter))

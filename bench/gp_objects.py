@@ -52,7 +52,7 @@ def _job(job):
     rel, path, scale, hand_name, n_starts = job
     obj, gp, err = _fit((path, scale))
     hand = load_hand(hand_name)
-    trial = TrialParams(0.5, 0.22 * len(hand.contacts) * hand.max_contact_force)
+    trial = TrialParams(0.5, hand.weight_for_ratio(0.22))
     starts = paper_starts(gp.bounding_radius, palm_normal=hand.palm_normal, n=n_starts)
     grasps = [run_trial(hand, gp, trial, s, ProgramOptions(compile=False),
                         truth=MeshTruth(obj.mesh)) for s in starts]

@@ -31,7 +31,7 @@ def main() -> None:
     ap.add_argument("--ratio", type=float, default=0.44)
     args = ap.parse_args()
     hand, obj = load_hand(args.hand), load_object("cylinder")
-    trial = TrialParams(args.mu, args.ratio * len(hand.contacts) * hand.max_contact_force)
+    trial = TrialParams(args.mu, hand.weight_for_ratio(args.ratio))
     programs = {}
     for name, compile_ in (("sx", False), ("compiled", True)):
         t0 = time.perf_counter()

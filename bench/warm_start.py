@@ -39,7 +39,7 @@ def main() -> None:
         x_warm = x_cold
         for ratio in RATIOS:
             for mu in MUS:
-                trial = TrialParams(mu, ratio * len(hand.contacts) * hand.max_contact_force)
+                trial = TrialParams(mu, hand.weight_for_ratio(ratio))
                 for scheme, x0 in (("cold", x_cold), ("continuation", x_warm)):
                     sol = prog.solve(x0, trial, obj)
                     ok = verify_grasp(hand, obj, sol.position, sol.quaternion, sol.q,

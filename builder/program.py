@@ -255,8 +255,12 @@ class GraspProgram:
                    tol: float = 1e-6) -> dict[str, float]:
         """Named constraints violated by more than ``tol`` at x (for diagnosing a start)."""
         gval = np.asarray(self._g_fun(x, self.parameter_vector(trial, surface))).ravel()
-        excess = np.maximum(self._lbg - gval, 0) + np.maximum(gval - self._ubg, 0)
+        excess = self._excess(gval)
         return {n: float(e) for n, e in zip(self.constraint_names, excess) if e > tol}
+
+    def _excess(self, gval: np.ndarray) -> np.ndarray:
+        """How far each constraint value lies outside its bounds (0 inside)."""
+        return np.maximum(self._lbg - gval, 0) + np.maximum(gval - self._ubg, 0)
 
     def cone_edges(self, x: np.ndarray, trial: TrialParams,
                    surface: ImplicitSurface) -> np.ndarray:
@@ -278,7 +282,7 @@ class GraspProgram:
         stats = self._solver.stats()
         x = np.asarray(res["x"]).ravel()
         gval = np.asarray(res["g"]).ravel()
-        viol = float(np.max(np.maximum(self._lbg - gval, 0) + np.maximum(gval - self._ubg, 0)))
+        viol = float(np.max(self._excess(gval)))
         quat = x[self.sl["quat"]]
         return RawSolution(
             position=x[self.sl["d"]].copy(), quaternion=quat / np.linalg.norm(quat),

@@ -67,14 +67,14 @@ def _cmd_synth(args) -> int:
     if args.weight is not None:
         weight = args.weight
     else:
-        weight = args.weight_ratio * len(hand.contacts) * hand.max_contact_force
+        weight = hand.weight_for_ratio(args.weight_ratio)
     trial = TrialParams(mu=args.mu, weight=weight)
     starts = paper_starts(obj.bounding_radius, palm_normal=hand.palm_normal, n=args.starts)
     # large GP expressions compile slowly; CasADi's VM evaluates them well enough
     options = ProgramOptions(max_iter=args.max_iter, compile=obj.kind == "superquadric")
     if args.continuation:
-        easy = TrialParams(mu=max(trial.mu, 0.9), weight=min(trial.weight, 0.22 * len(
-            hand.contacts) * hand.max_contact_force))
+        easy = TrialParams(mu=max(trial.mu, 0.9),
+                           weight=min(trial.weight, hand.weight_for_ratio(0.22)))
         grasps = [sweep_cells(hand, obj, [easy, trial], s, True, True, options,
                               truth=truth)[1] for s in starts]
     else:

@@ -267,6 +267,11 @@ class HandModel:
             cur = j.parent
         return idx[::-1]
 
+    def weight_for_ratio(self, ratio: float) -> float:
+        """Object weight (N) for the paper's weight / maximal-force ratio (§8.1), where the
+        maximal force is that of all contact fingers together."""
+        return ratio * len(self.contacts) * self.max_contact_force
+
     def mid_q(self) -> np.ndarray:
         lo, hi = self.q_bounds
         return 0.5 * (lo + hi)
