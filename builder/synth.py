@@ -10,8 +10,7 @@ import numpy as np
 
 from builder.program import GraspProgram, ProgramOptions, RawSolution, TrialParams
 from builder.starts import Start
-from builder.verify import Tolerances, Verdict, verify_grasp
-from hands.kinematics import hand_points_in_object
+from builder.verify import Tolerances, Verdict, check_grasp
 from hands.model import HandModel
 from objects.base import ImplicitSurface
 
@@ -88,14 +87,12 @@ def run_trial(hand: HandModel, surface: ImplicitSurface, trial: TrialParams, sta
     if x0 is None:
         x0 = prog.initial_guess(start.position, start.quaternion)
     sol = prog.solve(x0, trial, surface)
-    verdict = verify_grasp(hand, surface, sol.position, sol.quaternion, sol.q, sol.forces,
-                           trial.mu, trial.weight, trial.gravity, trial.torque_length,
-                           options.cone_sides, tol, truth)
-    hp = hand_points_in_object(hand, sol.position, sol.quaternion, sol.q)
-    pts = np.array(hp.contact_points)
-    tau = np.einsum("fkn,fk->n", np.array(hp.contact_jacobians), sol.forces)
+    verdict, rec = check_grasp(hand, surface, sol.position, sol.quaternion, sol.q, sol.forces,
+                               trial.mu, trial.weight, trial.gravity, trial.torque_length,
+                               options.cone_sides, tol, truth)
     return Grasp(hand.name, start, trial, sol, verdict, hand.joint_names, hand.theta(sol.q),
-                 pts, surface.normal(pts), tau, tuple(c.finger for c in hand.contacts))
+                 rec.contact_points, rec.contact_normals, rec.joint_torques,
+                 tuple(c.finger for c in hand.contacts))
 
 
 def synthesize(hand: HandModel, surface: ImplicitSurface, trial: TrialParams,

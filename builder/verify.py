@@ -67,6 +67,15 @@ class Verdict:
         return asdict(self)
 
 
+@dataclass(frozen=True, eq=False)
+class Recomputed:
+    """The verifier's own kinematics and statics of a grasp (object frame)."""
+
+    contact_points: np.ndarray  # (F, 3) m
+    contact_normals: np.ndarray  # (F, 3) outward surface normals
+    joint_torques: np.ndarray  # (nθ,) N·m, τ = Σ Jᵀ f of the reported forces
+
+
 def verify_grasp(hand: HandModel, surface: ImplicitSurface, position, quaternion_xyzw, q,
                  forces, mu: float, weight: float, gravity=(0.0, 0.0, -1.0),
                  torque_length: float = 0.05, cone_sides: int = 8,
@@ -77,6 +86,15 @@ def verify_grasp(hand: HandModel, surface: ImplicitSurface, position, quaternion
     real surface when the model only approximates it (a GP fitted to a mesh): contacts and
     spheres are then also measured against it.
     """
+    return check_grasp(hand, surface, position, quaternion_xyzw, q, forces, mu, weight,
+                       gravity, torque_length, cone_sides, tol, truth)[0]
+
+
+def check_grasp(hand: HandModel, surface: ImplicitSurface, position, quaternion_xyzw, q,
+                forces, mu: float, weight: float, gravity=(0.0, 0.0, -1.0),
+                torque_length: float = 0.05, cone_sides: int = 8,
+                tol: Tolerances = Tolerances(), truth=None) -> tuple[Verdict, Recomputed]:
+    """``verify_grasp`` that also returns what it recomputed, for reporting the grasp."""
     reasons, failed = [], []
 
     def fail(code: str, message: str) -> None:
@@ -165,7 +183,7 @@ def verify_grasp(hand: HandModel, surface: ImplicitSurface, position, quaternion
                 fail("truth_penetration",
                      f"hand penetrates the true surface by {-truth_clear * 1e3:.2f} mm")
 
-    return Verdict(
+    verdict = Verdict(
         ok=not reasons, reasons=tuple(reasons), failed=tuple(failed), contact_distance=tuple(map(float, dist)),
         contact_g=tuple(map(float, surface.g(pts))), pad_angle_deg=tuple(map(float, pad_angle)),
         min_clearance=clearance, joint_limit_excess=excess, epsilon=float(eps),
@@ -174,3 +192,4 @@ def verify_grasp(hand: HandModel, surface: ImplicitSurface, position, quaternion
         max_torque_ratio=torque_ratio, max_force_ratio=force_ratio,
         max_friction_ratio=friction_ratio, truth_contact_distance=truth_dist,
         truth_min_clearance=truth_clear)
+    return verdict, Recomputed(pts, n_out, tau)
