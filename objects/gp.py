@@ -38,6 +38,12 @@ def fibonacci_sphere(n: int) -> np.ndarray:
     return np.stack([np.cos(theta) * np.sin(phi), np.sin(theta) * np.sin(phi), np.cos(phi)], 1)
 
 
+def ellipsoid_mean(p: np.ndarray, centre: np.ndarray, axes: np.ndarray) -> np.ndarray:
+    """The prior mean m(p) = ‖(p − c) / a‖ − 1 at points p (N, 3) → (N,)."""
+    u = (p - centre) / axes
+    return np.sqrt(np.sum(u ** 2, axis=1) + _EPS_MEAN ** 2) - 1.0
+
+
 @dataclass(frozen=True, eq=False)
 class GPSurface(ImplicitSurface):
     """A fitted GP implicit surface: everything needed to evaluate g, nothing else."""
@@ -56,8 +62,7 @@ class GPSurface(ImplicitSurface):
     kind = "gp"
 
     def mean(self, p: np.ndarray) -> np.ndarray:
-        u = (p - self.centre) / self.axes
-        return np.sqrt(np.sum(u ** 2, axis=1) + _EPS_MEAN ** 2) - 1.0
+        return ellipsoid_mean(p, self.centre, self.axes)
 
     def _k(self, p: np.ndarray) -> np.ndarray:
         d2 = np.sum((p[:, None, :] - self.points[None]) ** 2, axis=2)

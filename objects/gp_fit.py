@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from graspdb.errors import InvalidValueError
-from objects.gp import N_OUTSIDE, GPSurface, fibonacci_sphere
+from objects.gp import N_OUTSIDE, GPSurface, ellipsoid_mean, fibonacci_sphere
 
 
 @dataclass(frozen=True)
@@ -83,9 +83,7 @@ def fit_gp_surface(cloud, options: GPFitOptions = GPFitOptions(), name: str = "g
         noise = np.concatenate([np.full(len(fixed_X), options.noise_other),
                                 np.full(len(chosen), options.noise_surface)])
         Xt, nt = torch.tensor(X), torch.tensor(noise)
-        mean_X = torch.sqrt((((Xt - torch.tensor(centre)) / torch.tensor(axes)) ** 2).sum(1)
-                            + 1e-12) - 1
-        yt = torch.tensor(y) - mean_X
+        yt = torch.tensor(y - ellipsoid_mean(X, centre, axes))  # residual targets
         opt = torch.optim.LBFGS([log_lam, log_sigma], max_iter=options.lbfgs_iterations,
                                 line_search_fn="strong_wolfe")
 
