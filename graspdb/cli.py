@@ -25,6 +25,9 @@ def _synth_parser(sub) -> None:
     p.add_argument("--object-model", help="a model saved by `graspdb object fit`")
     p.add_argument("--scale", type=float, default=1.0,
                    help="with --object-file: factor from file units to metres")
+    p.add_argument("--viewpoint", nargs=3, type=float, metavar=("X", "Y", "Z"),
+                    help="camera position (file frame) of a single-view cloud; default: a "
+                         ".pcd file's VIEWPOINT, else estimated from the cloud")
     p.add_argument("--mu", type=float, default=0.5, help="friction coefficient (> 0)")
     w = p.add_mutually_exclusive_group()
     w.add_argument("--weight", type=float, help="object weight, N")
@@ -54,7 +57,7 @@ def _cmd_synth(args) -> int:
         from objects.mesh_truth import MeshTruth
         from objects.models import gp_from_file
 
-        obj, loaded = gp_from_file(args.object_file, args.scale)
+        obj, loaded = gp_from_file(args.object_file, args.scale, args.viewpoint)
         truth = MeshTruth(loaded.mesh, loaded.source) if loaded.mesh is not None else None
     elif args.object_model:
         from objects.models import load_model
@@ -123,21 +126,27 @@ def _object_parser(sub) -> None:
     p = sub.add_parser("object", help="object models: fit a GP surface to a cloud or mesh")
     osub = p.add_subparsers(dest="object_command", required=True)
     f = osub.add_parser("fit", help="fit a GP implicit surface and save it")
-    f.add_argument("path", help="point cloud (.txt/.xyz/.ply) or mesh (.ply/.obj/.stl)")
+    f.add_argument("path", help="point cloud (.txt/.xyz/.ply/.pcd) or mesh (.ply/.obj/.stl)")
     f.add_argument("--out", required=True, help="model file to write (JSON)")
     f.add_argument("--scale", type=float, default=1.0, help="file units to metres")
+    f.add_argument("--viewpoint", nargs=3, type=float, metavar=("X", "Y", "Z"),
+                    help="camera position (file frame) of a single-view cloud; default: a "
+                         ".pcd file's VIEWPOINT, else estimated from the cloud")
     f.set_defaults(func=_cmd_object_fit)
     sh = osub.add_parser("show", help="render a GP surface's zero level set to a PNG")
     sh.add_argument("path", help="a model file (from `object fit`) or a cloud / mesh file")
     sh.add_argument("--out", required=True, help="PNG to write")
     sh.add_argument("--scale", type=float, default=1.0, help="file units to metres")
+    sh.add_argument("--viewpoint", nargs=3, type=float, metavar=("X", "Y", "Z"),
+                    help="camera position (file frame) of a single-view cloud; default: a "
+                         ".pcd file's VIEWPOINT, else estimated from the cloud")
     sh.set_defaults(func=_cmd_object_show)
 
 
 def _cmd_object_fit(args) -> int:
     from objects.models import gp_from_file, save_model
 
-    gp, loaded = gp_from_file(args.path, args.scale)
+    gp, loaded = gp_from_file(args.path, args.scale, args.viewpoint)
     save_model(gp, args.out, loaded.file_to_object, loaded.source)
     st = gp.stats
     print(f"{args.path}: {loaded.kind}, {len(loaded.points)} points"
@@ -153,7 +162,7 @@ def _cmd_object_show(args) -> int:
     from objects.render import render_gp
 
     gp = load_model(args.path) if args.path.endswith(".json") else gp_from_file(
-        args.path, args.scale)[0]
+        args.path, args.scale, args.viewpoint)[0]
     if gp.kind != "gp":
         print(f"graspdb: error: {args.path} holds a {gp.kind}, not a GP model", file=sys.stderr)
         return 2

@@ -55,8 +55,14 @@ def _farthest_points(P: np.ndarray, n: int, rng) -> list[int]:
     return idx
 
 
-def fit_gp_surface(cloud, options: GPFitOptions = GPFitOptions(), name: str = "gp") -> GPSurface:
-    """Algorithm 1 on a cloud (N, 3), object frame (centroid origin), metres."""
+def fit_gp_surface(cloud, options: GPFitOptions = GPFitOptions(), name: str = "gp",
+                   prior: tuple[np.ndarray, np.ndarray] | None = None,
+                   interior: tuple[np.ndarray, np.ndarray] | None = None) -> GPSurface:
+    """Algorithm 1 on a cloud (N, 3), object frame (centroid origin), metres.
+
+    ``prior`` (centre (3,), half-extents (3,)) replaces the cloud's bounding box as the
+    prior-mean ellipsoid and inside point, and ``interior`` (points (k, 3), labels (k,) < 0)
+    adds labelled points just inside a single-view cloud's visible surface."""
     torch = _torch()
     t0 = time.perf_counter()
     P = np.asarray(cloud, dtype=float)
@@ -66,11 +72,19 @@ def fit_gp_surface(cloud, options: GPFitOptions = GPFitOptions(), name: str = "g
     rng = np.random.default_rng(options.seed)
     lo, hi = P.min(axis=0), P.max(axis=0)
     centre, axes = (lo + hi) / 2, np.maximum((hi - lo) / 2, 1e-3)
+    if prior is not None:
+        centre, axes = (np.asarray(a, dtype=float) for a in prior)
     radii = np.linalg.norm(P - centre, axis=1)
     r0 = float(np.median(radii))
     outside = centre + options.outside_factor * radii.max() * fibonacci_sphere(N_OUTSIDE)
     fixed_X = np.vstack([outside, centre[None]])
-    fixed_y = np.concatenate([np.ones(N_OUTSIDE), [-1.0]])
+    # the paper labels outside points +1 for a zero-mean GP; with the growing prior mean
+    # that label would pull g far below m there (residual 1 − m ≪ 0) and bend the surface
+    # out towards them, so they carry m itself (residual 0), which is ≥ 1 on the sphere
+    fixed_y = np.concatenate([np.maximum(1.0, ellipsoid_mean(outside, centre, axes)), [-1.0]])
+    if interior is not None:
+        fixed_X = np.vstack([fixed_X, interior[0]])
+        fixed_y = np.concatenate([fixed_y, interior[1]])
     chosen = _farthest_points(P, options.n_initial, rng)
     Pt = torch.tensor(P, dtype=torch.float64)
     log_lam = torch.tensor(0.0, dtype=torch.float64, requires_grad=True)

@@ -1,9 +1,11 @@
-"""Load real objects: point clouds (xyz text with extra columns, .ply) and meshes (.ply,
-.obj, .stl) through trimesh, checked, and expressed in an object frame.
+"""Load real objects: point clouds (xyz text with extra columns, .ply, .pcd) and meshes
+(.ply, .obj, .stl) through trimesh and pypcd4, checked, and expressed in an object frame.
 
 The object frame (unless the caller gives one) has its origin at the centroid and its axes
 along the principal axes of the points (largest extent first), right-handed. Every loader
-returns points in that frame and the transform from the file's frame.
+returns points in that frame and the transform from the file's frame. A cloud that covers
+only one side of the object (one camera view) is recognised and carries a ``SingleView``
+saying how its unseen side is to be completed.
 """
 
 from __future__ import annotations
@@ -16,8 +18,9 @@ import trimesh
 from scipy.spatial import cKDTree
 
 from graspdb.errors import GraspdbError, InvalidValueError
+from objects.single_view import SingleView, complete_single_view
 
-POINT_SUFFIXES = (".txt", ".xyz", ".xyzrgb", ".ply")
+POINT_SUFFIXES = (".txt", ".xyz", ".xyzrgb", ".ply", ".pcd")
 MESH_SUFFIXES = (".ply", ".obj", ".stl")
 MIN_POINTS = 50
 MAX_EXTENT = 1.0  # m: larger than any object these hands grasp: the file is not in metres
@@ -37,6 +40,7 @@ class LoadedObject:
     kind: str  # "cloud" or "mesh"
     mesh: trimesh.Trimesh | None = None  # in the object frame, when the file is a mesh
     repairs: tuple[str, ...] = ()  # what was fixed on load, in words
+    single_view: SingleView | None = None  # set for a cloud seen from one side only
 
 
 def principal_frame(points: np.ndarray) -> np.ndarray:
@@ -87,12 +91,38 @@ def load_points_text(path: Path) -> np.ndarray:
     return data
 
 
+def load_points_pcd(path: Path) -> tuple[np.ndarray, np.ndarray | None]:
+    """A PCD file (any encoding) via pypcd4: (x y z rows, sensor position or None).
+
+    Organised clouds mark missing returns with NaN; those rows are the format's way of
+    saying "nothing here" and are dropped by the caller, not reported as corrupt."""
+    from pypcd4 import PointCloud
+
+    try:
+        pc = PointCloud.from_path(path)
+        fields = tuple(pc.fields)
+        if not {"x", "y", "z"} <= set(fields):
+            raise ObjectFileError(f"{path}: PCD fields {list(fields)} lack x, y and z")
+        xyz = np.asarray(pc.numpy(("x", "y", "z")), dtype=float)
+        vp = np.asarray(pc.metadata.viewpoint[:3], dtype=float)
+    except ObjectFileError:
+        raise
+    except Exception as exc:  # pypcd4 raises several types for a broken header or body
+        raise ObjectFileError(f"{path}: not a readable PCD file ({exc})") from exc
+    # PCL writes the identity viewpoint when the sensor pose is unknown: keep it, because
+    # PCL's own convention is that points are then in the sensor frame (camera at 0)
+    return xyz, vp
+
+
 def load_object_file(path, frame: np.ndarray | None = None, scale: float = 1.0,
-                     mesh_samples: int = 4000, seed: int = 0) -> LoadedObject:
+                     mesh_samples: int = 4000, seed: int = 0,
+                     viewpoint=None) -> LoadedObject:
     """A cloud or mesh file as points in the object frame.
 
     ``scale`` multiplies the file's coordinates into metres; ``frame`` (4x4, scaled file
-    frame → object frame) replaces the principal-axes frame.
+    frame → object frame) replaces the principal-axes frame; ``viewpoint`` (3,) is the
+    camera position in the file's frame (file units) for a single-view cloud: a .pcd
+    file's own VIEWPOINT is used when none is given, else the direction is estimated.
     """
     if not (np.isfinite(scale) and scale > 0):
         raise InvalidValueError("scale", scale, "a factor > 0 from file units to metres")
@@ -105,10 +135,24 @@ def load_object_file(path, frame: np.ndarray | None = None, scale: float = 1.0,
                               f"{', '.join(sorted(set(POINT_SUFFIXES + MESH_SUFFIXES)))}")
     repairs: list[str] = []
     mesh = None
+    if viewpoint is not None:
+        viewpoint = np.asarray(viewpoint, dtype=float)
+        if viewpoint.shape != (3,) or not np.all(np.isfinite(viewpoint)):
+            raise InvalidValueError("viewpoint", viewpoint, "3 finite numbers (x y z)")
     if suffix in (".txt", ".xyz", ".xyzrgb"):
         pts = _check_points(load_points_text(path), str(path), scale)
         pts, repairs = _largest_cluster(pts, str(path))
         kind = "cloud"
+    elif suffix == ".pcd":
+        raw, vp = load_points_pcd(path)
+        missing = ~np.all(np.isfinite(raw), axis=1)
+        if missing.any():
+            repairs.append(f"dropped {int(missing.sum())} NaN points (no sensor return)")
+        pts = _check_points(raw[~missing], str(path), scale)
+        pts, more = _largest_cluster(pts, str(path))
+        repairs += more
+        kind = "cloud"
+        viewpoint = vp if viewpoint is None else viewpoint
     else:
         try:
             geom = trimesh.load(path, force=None)
@@ -133,7 +177,13 @@ def load_object_file(path, frame: np.ndarray | None = None, scale: float = 1.0,
     if mesh is not None:
         mesh = mesh.copy()
         mesh.apply_transform(T)
-    return LoadedObject(obj_pts, T, str(path), kind, mesh, tuple(repairs))
+    single = None
+    if kind == "cloud":
+        vp_obj = None if viewpoint is None else T[:3, :3] @ (viewpoint * scale) + T[:3, 3]
+        single = complete_single_view(obj_pts, vp_obj)
+        if single is not None:
+            repairs.append(single.describe())
+    return LoadedObject(obj_pts, T, str(path), kind, mesh, tuple(repairs), single)
 
 
 def _largest_cluster(pts: np.ndarray, source: str) -> tuple[np.ndarray, list[str]]:

@@ -20,13 +20,19 @@ class ObjectModelError(GraspdbError):
     """A model file that is missing, malformed or of an unknown kind."""
 
 
-def gp_from_file(path, scale: float = 1.0):
-    """Load a cloud or mesh file and fit its GP: (GPSurface, LoadedObject)."""
+def gp_from_file(path, scale: float = 1.0, viewpoint=None):
+    """Load a cloud or mesh file and fit its GP: (GPSurface, LoadedObject). A single-view
+    cloud's GP uses the completion prior that the loader found."""
     from objects.gp_fit import fit_gp_surface
     from objects.loading import load_object_file
 
-    loaded = load_object_file(path, scale=scale)
-    return fit_gp_surface(loaded.points, name=Path(path).stem), loaded
+    loaded = load_object_file(path, scale=scale, viewpoint=viewpoint)
+    sv = loaded.single_view
+    if sv is None:
+        return fit_gp_surface(loaded.points, name=Path(path).stem), loaded
+    return fit_gp_surface(loaded.points, name=Path(path).stem,
+                          prior=(sv.prior_centre, sv.prior_axes),
+                          interior=(sv.interior, sv.interior_labels)), loaded
 
 
 def save_model(surface: ImplicitSurface, path, file_to_object=None, source: str = "") -> None:

@@ -73,3 +73,39 @@ def test_unknown_suffix_and_missing_file(tmp_path):
         load_object_file(tmp_path / "x.vtk")
     with pytest.raises(ObjectFileError, match="no such file"):
         load_object_file(tmp_path / "missing.ply")
+
+
+def test_pcd_clouds_load_with_nan_returns_dropped_and_their_viewpoint(shared_data, tmp_path):
+    """A real cloud written as binary PCD (via pypcd4) with NaN rows, as an organised
+    sensor cloud has them, and the camera's position in the VIEWPOINT header."""
+    from pypcd4 import PointCloud
+
+    raw = np.loadtxt(shared_data / "objects/pointclouds/superquadric-lib/"
+                     "example-bottle.xyzrgb.txt")[:, :3].astype(np.float32)
+    with_nan = np.vstack([raw, np.full((7, 3), np.nan, np.float32)])
+    pc = PointCloud.from_xyz_points(with_nan)
+    pc.metadata.viewpoint = (0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)
+    path = tmp_path / "bottle.pcd"
+    pc.save(path)
+    obj = load_object_file(path)
+    assert obj.kind == "cloud"
+    assert "dropped 7 NaN points (no sensor return)" in obj.repairs
+    back = (obj.points - obj.file_to_object[:3, 3]) @ obj.file_to_object[:3, :3]
+    text = load_object_file(shared_data / "objects/pointclouds/superquadric-lib/"
+                            "example-bottle.xyzrgb.txt")
+    text_back = (text.points - text.file_to_object[:3, 3]) @ text.file_to_object[:3, :3]
+    assert len(back) == len(text.points)  # the same points, the same strays dropped
+    assert np.allclose(np.sort(back, axis=0), np.sort(text_back, axis=0), atol=1e-5)
+    assert obj.single_view.source.startswith("from the viewpoint")
+    # the camera at the file's origin looks towards -x, at the object
+    v_file = obj.file_to_object[:3, :3].T @ obj.single_view.view_direction
+    assert v_file[0] < -0.9
+
+
+def test_a_pcd_without_xyz_is_refused(tmp_path):
+    from pypcd4 import PointCloud
+
+    path = tmp_path / "intensity.pcd"
+    PointCloud.from_points(np.ones((60, 1), np.float32), ("intensity",), (np.float32,)).save(path)
+    with pytest.raises(ObjectFileError, match="lack x, y and z"):
+        load_object_file(path)
