@@ -1,0 +1,108 @@
+"""Collision points (spheres with radii) from link geometry, for the program's "outside the
+object" constraints and the verifier's penetration check.
+
+Spheres stay spheres and capsules become rows of spheres along their axis. Any other closed
+shape (box, cylinder, ellipsoid, mesh) gets inscribed spheres chosen greedily: candidate
+centres inside the shape, each with the radius of its distance to the surface (so no sphere
+sticks out and forbids a pose the real link allows), and at each step the candidate that
+covers most of the not-yet-covered surface samples, until the surface is covered or the
+budget is spent. An open mesh, whose inside is undefined, is covered through its convex
+hull (slightly fatter than a concave link), and flat geometry through spheres on the
+mid-plane of its oriented bounding box.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hands.description import LinkGeometry
+
+MIN_RADIUS = 0.002  # m: thinner geometry is a marker or a dummy, not a body
+
+
+def _spread(n_max: int, length: float, r: float) -> int:
+    return int(np.clip(np.ceil(max(length - 2 * r, 0.0) / r) + 1, 1, max(n_max, 1)))
+
+
+def spheres_for(geom: LinkGeometry, max_n: int) -> list[tuple[np.ndarray, float]]:
+    """Up to ``max_n`` (centre (3,), radius) in the link frame covering ``geom``."""
+    if max_n < 1:
+        return []
+    if geom.sphere is not None:
+        c, r = geom.sphere
+        return [(np.asarray(c, float), float(r))]
+    if geom.capsule is not None:
+        a, b, r = geom.capsule
+        n = int(np.clip(np.ceil(np.linalg.norm(b - a) / r) + 1, 2, max(max_n, 2)))
+        return [((1 - t) * a + t * b, float(r)) for t in np.linspace(0, 1, n)][:max_n]
+    if geom.mesh.is_watertight:
+        return inscribed_cover(geom.mesh, max_n)
+    try:  # an open mesh has no inside: cover its convex hull, which is closed
+        return inscribed_cover(geom.mesh.convex_hull, max_n)
+    except Exception:  # qhull fails on flat or degenerate geometry
+        return _obb_spheres(geom, max_n)
+
+
+def inscribed_cover(mesh, max_n: int, n_surface: int = 400, coverage: float = 0.98):
+    """Greedy cover of the surface of a closed ``mesh`` by up to ``max_n`` inscribed spheres.
+
+    A surface sample counts as covered when it lies within the sphere's radius plus a
+    tolerance of 15 % of that radius (at least 1 mm)."""
+    import trimesh
+
+    S, face = trimesh.sample.sample_surface(mesh, n_surface, seed=0)
+    N = mesh.face_normals[face]
+    thin = float(np.min(mesh.bounding_box_oriented.primitive.extents))
+    depths = np.array([0.15, 0.3, 0.5]) * thin
+    cand = np.vstack([S - d * N for d in depths] + [mesh.centroid[None]])
+    r = trimesh.proximity.signed_distance(mesh, cand)  # + inside
+    ok = r >= MIN_RADIUS
+    cand, r = cand[ok], r[ok]
+    if not len(cand):
+        return []
+    D = np.linalg.norm(S[None, :, :] - cand[:, None, :], axis=2)
+    covers = D <= (r + np.maximum(0.15 * r, 1e-3))[:, None]  # (candidates, samples)
+    covered = np.zeros(len(S), bool)
+    out = []
+    while len(out) < max_n and covered.mean() < coverage:
+        gain = (covers & ~covered).sum(axis=1)
+        k = int(np.argmax(gain + 1e-3 * r / r.max()))  # ties: the larger sphere
+        if gain[k] == 0:
+            break
+        out.append((cand[k], float(r[k])))
+        covered |= covers[k]
+    return out
+
+
+def _obb_spheres(geom: LinkGeometry, max_n: int):
+    box = geom.mesh.bounding_box_oriented
+    T, ext = np.asarray(box.primitive.transform), np.asarray(box.primitive.extents)
+    order = np.argsort(ext)[::-1]  # largest first
+    r = float(ext[order[2]] / 2)
+    n1 = _spread(max_n, ext[order[0]], r)
+    n2 = _spread(max(max_n // n1, 1), ext[order[1]], r)
+    out = []
+    for u in np.linspace(-1, 1, n1) if n1 > 1 else [0.0]:
+        for v in np.linspace(-1, 1, n2) if n2 > 1 else [0.0]:
+            local = np.zeros(3)
+            local[order[0]] = u * max(ext[order[0]] / 2 - r, 0.0)
+            local[order[1]] = v * max(ext[order[1]] / 2 - r, 0.0)
+            out.append((T[:3, :3] @ local + T[:3, 3], r))
+    return out
+
+
+def behind_pad(spheres, point: np.ndarray, normal: np.ndarray):
+    """Spheres of a contact link that lie wholly behind the pad's tangent plane: the others
+    would forbid the very contact the pad is meant to make."""
+    return [(c, r) for c, r in spheres if float((point - c) @ normal) >= r]
+
+
+def link_spheres(parts: list[LinkGeometry], max_per_link: int, scale: float = 1.0):
+    """Spheres for one link's geometry parts, at most ``max_per_link`` in all."""
+    if not parts or max_per_link < 1:
+        return []
+    share = max(max_per_link // len(parts), 1)
+    out = []
+    for g in parts:
+        out += [(c, r * scale) for c, r in spheres_for(g, share) if r >= MIN_RADIUS]
+    return out[:max_per_link]

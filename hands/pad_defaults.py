@@ -1,0 +1,71 @@
+"""Sensible defaults for a fingertip contact from the link's geometry and its last joint.
+
+The pad faces where the finger moves when it closes: for the last revolute joint before the
+tip (axis a, pivot o) and the direction t from the pivot to the tip geometry, closing moves
+the tip along ±a × t (the sign that leads into the larger side of the joint range, since
+fingers flex further than they extend). The contact point is the middle of the distal
+surface that faces along that normal.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import trimesh
+
+from hands.model import Joint
+
+
+def chain_to(joints: dict[str, Joint], link: str, root: str) -> list[Joint]:
+    """Joints from ``root`` down to ``link`` (root first); joints: child link → joint."""
+    out, cur = [], link
+    while cur != root:
+        out.append(joints[cur])
+        cur = joints[cur].parent
+    return out[::-1]
+
+
+def _inverse(T: np.ndarray) -> np.ndarray:
+    inv = np.eye(4)
+    inv[:3, :3] = T[:3, :3].T
+    inv[:3, 3] = -T[:3, :3].T @ T[:3, 3]
+    return inv
+
+
+def default_pad(chain: list[Joint], mesh: trimesh.Trimesh | None
+                ) -> tuple[np.ndarray, np.ndarray] | None:
+    """(point, normal) in the tip link's frame, or None without geometry or a joint.
+
+    ``chain``: joints from the palm to the tip link; ``mesh``: geometry in the tip frame."""
+    k = max((i for i, j in enumerate(chain) if j.revolute), default=None)
+    if k is None or mesh is None or len(mesh.vertices) == 0:
+        return None
+    J = chain[k]
+    T = np.eye(4)  # J's child frame → tip frame is the product of the fixed joints after J
+    for j in chain[k + 1:]:
+        T = T @ j.origin
+    to_tip = _inverse(T)
+    axis = to_tip[:3, :3] @ J.axis
+    pivot = to_tip[:3, 3]
+    V = np.asarray(mesh.vertices)
+    t = V.mean(axis=0) - pivot
+    if np.linalg.norm(t) < 1e-6:
+        return None
+    t /= np.linalg.norm(t)
+    n = np.cross(axis, t)
+    if np.linalg.norm(n) < 1e-6:
+        return None
+    closing = 1.0 if abs(J.upper) >= abs(J.lower) else -1.0
+    n = closing * n / np.linalg.norm(n)
+    # the pad: the part of the distal surface that faces n (within 20°); its centre, moved
+    # onto the surface. Sampling the surface (not the vertices) keeps flat faces, which have
+    # few vertices, from being outvoted by finely meshed curved ones.
+    P, face = trimesh.sample.sample_surface(mesh, 3000, seed=0)
+    N = mesh.face_normals[face]
+    s = (P - pivot) @ t
+    distal = s >= s.min() + 0.3 * (s.max() - s.min())
+    facing = distal & (N @ n >= np.cos(np.radians(20.0)))
+    if not facing.any():  # no face looks that way: the outermost distal sample
+        return np.asarray(P[distal][np.argmax(P[distal] @ n)], float), n
+    centre = P[facing].mean(axis=0)
+    point = P[facing][np.argmin(np.linalg.norm(P[facing] - centre, axis=1))]
+    return np.asarray(point, float), n
