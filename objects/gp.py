@@ -88,11 +88,30 @@ class GPSurface(ImplicitSurface):
         return self.lam ** 2 - np.sum(ks * np.linalg.solve(K, ks.T).T, axis=1)
 
     def project(self, p, iterations: int = 30) -> np.ndarray:
-        """Points moved onto g = 0 by Newton steps along ∇g, (N, 3)."""
+        """Points moved onto g = 0 by damped Newton steps along ∇g, (N, 3).
+
+        A full step g/|∇g|² overshoots wherever ∇g is small (a saddle between lobes, a thin
+        part) and can land on a far part of the surface; steps are capped at a tenth of
+        the object's radius and halved until |g| decreases."""
         q = as_points(p).copy()
+        cap = 0.1 * self.bounding_radius
+        gq = self.g(q)
         for _ in range(iterations):
             gr = self.grad(q)
-            q = q - (self.g(q) / np.maximum(np.sum(gr ** 2, axis=1), 1e-12))[:, None] * gr
+            step = -(gq / np.maximum(np.sum(gr ** 2, axis=1), 1e-12))[:, None] * gr
+            norm = np.linalg.norm(step, axis=1, keepdims=True)
+            step *= np.minimum(1.0, cap / np.maximum(norm, 1e-15))
+            active = np.ones(len(q), bool)
+            for _ in range(6):
+                trial = q + step
+                gt = self.g(trial)
+                better = np.abs(gt) <= np.abs(gq)
+                accept = active & better
+                q[accept], gq[accept] = trial[accept], gt[accept]
+                active &= ~better
+                if not active.any():
+                    break
+                step[active] *= 0.5
         return q
 
     def signed_distance(self, p, iterations: int = 30) -> np.ndarray:

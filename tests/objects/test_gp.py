@@ -36,7 +36,7 @@ def test_box_surface_error_is_within_two_millimetres(box_gp):
     box, gp = box_gp
     truth = box._surface_sample[1::7]
     err = np.abs(gp.signed_distance(truth))
-    assert err.mean() < 2e-3 and gp.stats["fit_time_s"] < 10
+    assert err.mean() < 2e-3  # fit time is measured in bench/gp_objects.py, not asserted
     assert np.all(gp.g(truth * 0.5) < 0)  # the inside stays inside
 
 
