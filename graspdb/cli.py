@@ -16,6 +16,8 @@ from graspdb.errors import GraspdbError
 def _synth_parser(sub) -> None:
     p = sub.add_parser("synth", help="synthesise and verify grasps from several starts")
     p.add_argument("--hand", default="icub", help="built-in hand: barrett, icub")
+    p.add_argument("--hand-file", help="a hand's URDF or MJCF file (with --sidecar)")
+    p.add_argument("--sidecar", help="the hand's grasp sidecar (YAML), see docs/adding-a-hand.md")
     p.add_argument("--object", default="cylinder",
                    help="built-in object: cylinder, sphere, box, ellipsoid")
     p.add_argument("--superquadric", nargs=5, type=float, metavar=("A", "B", "C", "E1", "E2"),
@@ -47,11 +49,11 @@ def _cmd_synth(args) -> int:
     from builder.program import ProgramOptions, TrialParams
     from builder.starts import paper_starts
     from builder.synth import sweep_cells, synthesize
-    from hands import load_hand
+    from hands.registry import resolve_hand
     from objects.registry import load_object
     from objects.superquadric import Superquadric
 
-    hand = load_hand(args.hand)
+    hand = resolve_hand(args.hand, args.hand_file, args.sidecar)
     truth = None
     if args.object_file:
         from objects.mesh_truth import MeshTruth
@@ -199,6 +201,9 @@ def main(argv: list[str] | None = None) -> int:
     sub = parser.add_subparsers(dest="command", required=True)
     _synth_parser(sub)
     _object_parser(sub)
+    from graspdb.cli_hand import add_hand_parser
+
+    add_hand_parser(sub)
     args = parser.parse_args(argv)
     try:
         return args.func(args)

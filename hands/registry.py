@@ -22,3 +22,46 @@ def load_hand(name: str) -> HandModel:
     if name not in BUILTIN_HANDS:
         raise UnknownNameError("hand", name, BUILTIN_HANDS)
     return BUILTIN_HANDS[name]()
+
+
+@lru_cache(maxsize=None)
+def _imported(description: str, sidecar: str, stamp: tuple):
+    from hands.assemble import import_hand
+
+    return import_hand(description, sidecar)
+
+
+def load_hand_files(description, sidecar):
+    """An ImportedHand from a URDF/MJCF file and its sidecar (cached while both files are
+    unchanged, so a program built for it is reused)."""
+    from pathlib import Path
+
+    from hands.sidecar import SidecarError
+
+    paths = [Path(description).resolve(), Path(sidecar).resolve()]
+    for p in paths:
+        if not p.is_file():
+            raise SidecarError(f"{p}: no such file")
+    stamp = tuple(p.stat().st_mtime_ns for p in paths)
+    return _imported(str(paths[0]), str(paths[1]), stamp)
+
+
+def resolve_hand(name: str | None = None, hand_file=None, sidecar=None) -> HandModel:
+    """A built-in hand by name, or one imported from a description file and its sidecar
+    (the sidecar alone when it names its ``description``)."""
+    if sidecar is None and hand_file is None:
+        return load_hand(name)
+    if sidecar is None:
+        from hands.sidecar import SidecarError
+
+        raise SidecarError(f"{hand_file}: a description file needs its grasp sidecar "
+                           f"(--sidecar); see docs/adding-a-hand.md")
+    if hand_file is None:
+        from hands.sidecar import SidecarError, load_sidecar
+
+        sc = load_sidecar(sidecar)
+        if sc.description is None:
+            raise SidecarError(f"{sidecar}: names no description file; give the URDF/MJCF "
+                               f"file too, or add `description:` to the sidecar")
+        hand_file = sc.description
+    return load_hand_files(hand_file, sidecar).model
