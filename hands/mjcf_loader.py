@@ -6,7 +6,7 @@ several hinges gets one intermediate link per extra hinge, and a hinge placed of
 origin (``pos``) gets a fixed joint back to the body frame, so link frames are always the
 MJCF body frames. Couplings: joint equality constraints (θ₁ = c₀ + c₁θ₂) and fixed tendons
 held at a constant length by a tendon equality (two joints: θ_b = (L − a θ_a) / b). Torque
-limits: actuator ``forcerange`` × gear. Geoms with ``contype`` or ``conaffinity`` set are
+limits: the joint's ``actuatorfrcrange``, else actuator ``forcerange`` × gear. Geoms with ``contype`` or ``conaffinity`` set are
 collision geometry, the rest visual.
 """
 
@@ -60,11 +60,18 @@ def _geom_mesh(mj, m, g: int) -> tuple[str, trimesh.Trimesh, dict]:
 
 
 def _efforts(mj, m) -> dict[int, float]:
+    """Torque limit per joint id: the joint's own ``actuatorfrcrange``, else the largest
+    ``forcerange`` × gear of the actuators that drive it."""
     out: dict[int, float] = {}
+    for j in range(m.njnt):
+        if m.jnt_actfrclimited[j]:
+            out[j] = float(np.max(np.abs(m.jnt_actfrcrange[j])))
     for a in range(m.nu):
         if int(m.actuator_trntype[a]) != mj.mjtTrn.mjTRN_JOINT or not m.actuator_forcelimited[a]:
             continue
         j = int(m.actuator_trnid[a, 0])
+        if m.jnt_actfrclimited[j]:
+            continue
         tau = float(np.max(np.abs(m.actuator_forcerange[a])) * abs(m.actuator_gear[a, 0]))
         out[j] = max(out.get(j, 0.0), tau)
     return out

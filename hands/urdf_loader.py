@@ -78,7 +78,10 @@ def load_urdf(path) -> HandDescription:
     path = Path(path)
     if not path.is_file():
         raise HandFileError(f"{path}: no such URDF file")
-    try:
+    import xml.etree.ElementTree as ET
+
+    try:  # yourdfpy's parser recovers from broken XML; a truncated file must not load
+        ET.parse(path)
         urdf = yourdfpy.URDF.load(str(path), build_scene_graph=False, load_meshes=False)
     except Exception as exc:  # yourdfpy/lxml raise many types for a malformed file
         raise HandFileError(f"{path}: not a readable URDF ({exc})") from exc

@@ -1,0 +1,1 @@
+"""Real-time grasp service: numpy-only evaluation (never imports casadi, torch or sklearn)."""
