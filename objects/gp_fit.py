@@ -125,14 +125,17 @@ def fit_gp_surface(cloud, options: GPFitOptions = GPFitOptions(), name: str = "g
             var = (lam2 - (v ** 2).sum(0)).numpy()
             alpha = torch.cholesky_solve(yt[:, None], L)[:, 0].numpy()
         var[chosen] = -np.inf
-        full = len(chosen) >= options.max_surface_points
+        # full: the point budget is spent, or every cloud point is already a training point
+        full = len(chosen) >= min(options.max_surface_points, len(P))
         # relative to the prior variance λ², so the criterion does not depend on the scale of g
         if var.max() < options.variance_threshold * float(lam2) or full:
             break
         chosen += _spread_top(P, var, options.batch, float(sigma2) ** 0.5 / 4)
+    # the variance of points not in the training set (none left: the cloud is all training)
+    rest = float(var[np.isfinite(var)].max()) if np.isfinite(var).any() else 0.0
     stats = {"training_points": len(X), "surface_points": len(chosen),
-             "max_variance_on_cloud": float(var[np.isfinite(var)].max()),
-             "max_relative_variance": float(var[np.isfinite(var)].max() / float(lam2)),
+             "max_variance_on_cloud": rest,
+             "max_relative_variance": rest / float(lam2),
              "rounds": rounds, "fit_time_s": time.perf_counter() - t0,
              "hit_point_budget": bool(full)}
     return GPSurface(X, alpha, float(lam2) ** 0.5, float(sigma2) ** 0.5, centre, axes,

@@ -117,3 +117,12 @@ def test_object_show_renders_the_level_set(box_gp, tmp_path):
     assert len(pts) > 700 and np.max(np.abs(box.signed_distance(pts))) < 5e-3
     info = render_gp(gp, tmp_path / "gp.png")
     assert (tmp_path / "gp.png").stat().st_size > 10_000 and info["level_set_points"] > 0
+
+
+def test_a_cloud_small_enough_to_take_whole_is_fitted():
+    """Fewer cloud points than the budget: once all are training points the fit stops
+    (it used to fail looking for the largest variance among no points)."""
+    cloud = 0.04 * fibonacci_sphere(60)
+    gp = fit_gp_surface(cloud, GPFitOptions(n_initial=30, batch=10))
+    assert gp.stats["surface_points"] == 60 and gp.stats["max_variance_on_cloud"] == 0.0
+    assert np.max(np.abs(gp.g(cloud))) < 0.05

@@ -1,0 +1,117 @@
+"""The hand and the object inside a library: stored as JSON and as plain arrays, rebuilt.
+
+``model_json`` holds the exact model (HandModel.to_dict, surface.to_dict): the library
+rebuilds the hand and g from it alone. The same content is also laid out as datasets and
+attributes, so that a reader with h5py alone has joint names, limits and the GP's arrays.
+"""
+
+from __future__ import annotations
+
+import json
+
+import h5py
+import numpy as np
+
+from databases.schema import FRAME, STR, LibraryError
+from graspdb.errors import GraspdbError
+from hands.model import CollisionSphere, Contact, HandModel, Joint, Mimic
+from objects.base import ImplicitSurface
+from objects.gp import GPSurface
+from objects.superquadric import Superquadric
+
+SURFACE_KINDS = ("gp", "superquadric")
+#: entries of a surface's to_dict that are per-point arrays: datasets, not attributes
+ARRAY_KEYS = {"gp": {"points": "m", "alpha": "1", "labels": "1", "noise": "1"}}
+
+
+def _strings(group: h5py.Group, name: str, values, doc: str) -> None:
+    ds = group.create_dataset(name, data=np.array(list(values), dtype=object), dtype=STR)
+    ds.attrs["description"] = doc
+
+
+def write_hand(group: h5py.Group, hand: HandModel) -> None:
+    group.attrs["model_json"] = json.dumps(hand.to_dict())
+    group.attrs["name"] = hand.name
+    group.attrs["description"] = hand.description
+    group.attrs["palm_link"] = hand.palm_link
+    group.attrs["max_contact_force_N"] = hand.max_contact_force
+    _strings(group, "joint_names", hand.joint_names, "θ: every revolute joint, in order")
+    _strings(group, "finger_names", (c.finger for c in hand.contacts), "contact fingers")
+    _strings(group, "dof_names", hand.dof_names, "independent coordinates q")
+    for name, values, units in (
+            ("joint_lower", [j.lower for j in hand.revolute_joints], "rad"),
+            ("joint_upper", [j.upper for j in hand.revolute_joints], "rad"),
+            ("tau_max", hand.tau_max, "N·m")):
+        group.create_dataset(name, data=np.asarray(values, float)).attrs["units"] = units
+
+
+def hand_from_dict(d: dict, description: str = "") -> HandModel:
+    """The HandModel that HandModel.to_dict() described."""
+    joints = tuple(Joint(
+        j["name"], j["parent"], j["child"], np.asarray(j["origin"], float),
+        None if j["axis"] is None else np.asarray(j["axis"], float), j["lower"], j["upper"],
+        np.inf if j["effort"] is None else j["effort"],
+        None if j["mimic"] is None else Mimic(**j["mimic"]), j["held_at"]) for j in d["joints"])
+    contacts = tuple(Contact(c["finger"], c["link"], c["point"], c["normal"])
+                     for c in d["contacts"])
+    spheres = tuple(CollisionSphere(s["link"], s["center"], s["radius"]) for s in d["spheres"])
+    return HandModel(d["name"], d["palm_link"], joints, contacts, spheres,
+                     d["max_contact_force_N"], description, tuple(d["palm_normal"]))
+
+
+def read_hand(group: h5py.Group, path) -> HandModel:
+    try:
+        return hand_from_dict(json.loads(group.attrs["model_json"]),
+                              str(group.attrs.get("description", "")))
+    except (KeyError, TypeError, ValueError, GraspdbError) as exc:
+        raise LibraryError(f"{path}: /hand model_json is not a valid hand model ({exc})") from exc
+
+
+def write_surface(group: h5py.Group, surface: ImplicitSurface, mass_kg: float | None) -> None:
+    d = surface.to_dict()
+    kind = d.get("kind", surface.kind)
+    group.attrs["model_json"] = json.dumps(d)
+    group.attrs["kind"] = kind
+    group.attrs["name"] = str(d.get("name", ""))
+    group.attrs["frame"] = FRAME
+    group.attrs["params"] = np.asarray(surface.params, float)  # the grasp program's vector
+    group.attrs["bounding_radius_m"] = float(surface.bounding_radius)
+    if mass_kg is not None:
+        if not (np.isfinite(mass_kg) and mass_kg > 0):
+            raise LibraryError(f"invalid mass_kg: {mass_kg!r}; valid: a finite mass > 0 kg")
+        group.attrs["mass_kg"] = float(mass_kg)
+    # the kind's own entries, laid out for h5py-only readers (e.g. /object/gp/points)
+    sub = group.create_group(kind)
+    arrays = ARRAY_KEYS.get(kind, {})
+    for k, v in d.items():
+        if k in ("kind", "name", "frame"):
+            continue
+        if k in arrays:
+            sub.create_dataset(k, data=np.asarray(v, float)).attrs["units"] = arrays[k]
+        elif isinstance(v, dict) or v is None:
+            sub.attrs[f"{k}_json"] = json.dumps(v)
+        else:
+            try:
+                sub.attrs[k] = v
+            except TypeError:  # not an HDF5 type (mixed lists, ...): model_json has it anyway
+                sub.attrs[f"{k}_json"] = json.dumps(v)
+
+
+def surface_from_dict(d: dict) -> ImplicitSurface:
+    """The surface that ``to_dict()`` described (the pattern of objects.models.load_model)."""
+    kind = d.get("kind")
+    if kind == "gp":
+        return GPSurface.from_dict(d)
+    if kind == "superquadric":
+        return Superquadric(*(float(d[k]) for k in Superquadric.PARAM_NAMES),
+                            name=d.get("name", "superquadric"))
+    raise LibraryError(f"unknown surface kind {kind!r}; valid: {', '.join(SURFACE_KINDS)}")
+
+
+def read_surface(group: h5py.Group, path) -> ImplicitSurface:
+    try:
+        return surface_from_dict(json.loads(group.attrs["model_json"]))
+    except LibraryError as exc:
+        raise LibraryError(f"{path}: /object: {exc}") from exc
+    except (KeyError, TypeError, ValueError, GraspdbError) as exc:
+        raise LibraryError(f"{path}: /object model_json is not a valid surface ({exc})") from exc
