@@ -1,0 +1,133 @@
+"""The object-pose message (schema ``graspdb.pose/1``), published on ``graspdb/pose/<object>``.
+
+Any tracker can publish it: graspdb's ArUco tracker, ``graspdb pose publish``, or a bridge
+from OptiTrack or Vicon. One JSON object, UTF-8:
+
+    {"schema": "graspdb.pose/1",
+     "object": "cylinder",                 # the object's name (a key-expression chunk)
+     "frame": "world",                      # the frame the pose is given in
+     "position": [0.40, -0.10, 0.82],       # m: object-frame origin in that frame
+     "quaternion_xyzw": [0, 0, 0.3827, 0.9239],   # object frame → that frame, unit
+     "stamp": 1765700000.123,               # s since the Unix epoch (UTC), when it was seen
+     "source": "aruco",                     # who measured it (free text)
+     "reprojection_error_px": 0.41,         # optional: RMS over the markers used
+     "markers": [3, 7]}                     # optional: marker ids used
+
+A quaternion within 1e-3 of unit length is normalised; anything else is refused, as are
+NaN or infinite numbers and unknown schema versions.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from graspdb.errors import InvalidValueError
+from runtime.session import check_name
+
+POSE_SCHEMA = "graspdb.pose/1"
+UNIT_TOLERANCE = 1e-3
+_REQUIRED = ("schema", "object", "frame", "position", "quaternion_xyzw", "stamp")
+
+
+@dataclass(frozen=True)
+class PoseMessage:
+    object: str
+    frame: str
+    position: tuple[float, float, float]  # m
+    quaternion_xyzw: tuple[float, float, float, float]  # unit
+    stamp: float  # s, Unix epoch
+    source: str = ""
+    reprojection_error_px: float | None = None
+    markers: tuple[int, ...] = field(default_factory=tuple)
+
+    def age(self, now: float | None = None) -> float:
+        """Seconds since the pose was measured."""
+        return (time.time() if now is None else now) - self.stamp
+
+    def matrix(self) -> np.ndarray:
+        """4x4 transform object frame → ``frame``."""
+        from runtime.rotations import quat_to_matrix
+
+        T = np.eye(4)
+        T[:3, :3] = quat_to_matrix(np.asarray(self.quaternion_xyzw))
+        T[:3, 3] = self.position
+        return T
+
+    def to_dict(self) -> dict:
+        d = {"schema": POSE_SCHEMA, "object": self.object, "frame": self.frame,
+             "position": list(self.position), "quaternion_xyzw": list(self.quaternion_xyzw),
+             "stamp": self.stamp, "source": self.source}
+        if self.reprojection_error_px is not None:
+            d["reprojection_error_px"] = self.reprojection_error_px
+        if self.markers:
+            d["markers"] = list(self.markers)
+        return d
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict())
+
+
+def _finite(value, field_name: str, n: int | None = None):
+    if n is None:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or \
+                not math.isfinite(value):
+            raise InvalidValueError(field_name, value, "a finite number")
+        return float(value)
+    if not isinstance(value, (list, tuple)) or len(value) != n:
+        raise InvalidValueError(field_name, value, f"a list of {n} finite numbers")
+    return tuple(_finite(v, field_name) for v in value)
+
+
+def unit_quaternion(q, field_name: str = "quaternion_xyzw") -> tuple[float, ...]:
+    """Four finite numbers of length 1 ± 1e-3, normalised; else InvalidValueError."""
+    q = _finite(q, field_name, 4)
+    norm = math.sqrt(sum(v * v for v in q))
+    if abs(norm - 1.0) > UNIT_TOLERANCE:
+        raise InvalidValueError(field_name, list(q), f"a unit quaternion x y z w (its length "
+                                f"is {norm:.6g}; allowed 1 ± {UNIT_TOLERANCE})")
+    return tuple(v / norm for v in q)
+
+
+def make_pose(obj: str, position, quaternion_xyzw, frame: str = "world",
+              stamp: float | None = None, source: str = "", reprojection_error_px=None,
+              markers=()) -> PoseMessage:
+    """A validated PoseMessage (stamp defaults to now)."""
+    check_name("object", obj)
+    if not isinstance(frame, str) or not frame:
+        raise InvalidValueError("frame", frame, "a non-empty frame name")
+    err = None if reprojection_error_px is None else _finite(reprojection_error_px,
+                                                              "reprojection_error_px")
+    return PoseMessage(obj, frame, _finite(list(position), "position", 3),
+                       unit_quaternion(list(quaternion_xyzw)),
+                       time.time() if stamp is None else _finite(stamp, "stamp"),
+                       str(source), err, tuple(int(m) for m in markers))
+
+
+def parse_pose(payload) -> PoseMessage:
+    """A PoseMessage from a JSON payload (str or bytes); InvalidValueError says what's wrong."""
+    if isinstance(payload, (bytes, bytearray)):
+        payload = bytes(payload).decode("utf-8", errors="replace")
+    try:
+        doc = json.loads(payload)
+    except (TypeError, ValueError) as exc:
+        raise InvalidValueError("pose message", str(payload)[:80], f"JSON ({exc})") from exc
+    if not isinstance(doc, dict):
+        raise InvalidValueError("pose message", str(payload)[:80], "a JSON object")
+    missing = [k for k in _REQUIRED if k not in doc]
+    if missing:
+        raise InvalidValueError("pose message", f"missing {missing}",
+                                f"an object with {', '.join(_REQUIRED)}")
+    if doc["schema"] != POSE_SCHEMA:
+        raise InvalidValueError("pose schema", doc["schema"], repr(POSE_SCHEMA))
+    markers = doc.get("markers") or ()
+    if not isinstance(markers, (list, tuple)) or not all(
+            isinstance(m, int) and not isinstance(m, bool) for m in markers):
+        raise InvalidValueError("markers", markers, "a list of integer marker ids")
+    return make_pose(doc["object"], doc["position"], doc["quaternion_xyzw"], doc["frame"],
+                     doc["stamp"], doc.get("source", ""), doc.get("reprojection_error_px"),
+                     markers)
