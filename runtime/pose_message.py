@@ -54,7 +54,7 @@ class PoseMessage:
         from runtime.rotations import quat_to_matrix
 
         T = np.eye(4)
-        T[:3, :3] = quat_to_matrix(np.asarray(self.quaternion_xyzw))
+        T[:3, :3] = quat_to_matrix(np.asarray(self.quaternion_xyzw)[None])[0]
         T[:3, 3] = self.position
         return T
 

@@ -1,0 +1,86 @@
+"""The graspdb.pose/1 message and the shared zenoh configuration."""
+
+import json
+import socket
+import threading
+
+import numpy as np
+import pytest
+
+from graspdb.errors import InvalidValueError
+from runtime.pose_message import POSE_SCHEMA, make_pose, parse_pose
+from runtime.session import grasp_key, make_config, open_session, pose_key
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_round_trip_and_normalisation():
+    p = make_pose("cyl", [0.4, -0.1, 0.8], [0, 0, 0.3826834, 0.9238795 * 1.0004],
+                  stamp=1765700000.5, source="aruco", reprojection_error_px=0.4, markers=[3, 7])
+    assert np.linalg.norm(p.quaternion_xyzw) == pytest.approx(1.0, abs=1e-15)
+    back = parse_pose(p.to_json())
+    assert back == p
+    doc = json.loads(p.to_json())
+    assert doc["schema"] == POSE_SCHEMA and doc["frame"] == "world"
+    T = back.matrix()  # a rotation of 45° about z, the translation as given
+    np.testing.assert_allclose(T[:3, 3], [0.4, -0.1, 0.8])
+    np.testing.assert_allclose(T[:3, :3] @ [1, 0, 0], [np.sqrt(0.5), np.sqrt(0.5), 0],
+                               atol=1e-6)
+
+
+@pytest.mark.parametrize("change, needle", [
+    ({"schema": "graspdb.pose/2"}, "valid: 'graspdb.pose/1'"),
+    ({"position": [0, 0, float("nan")]}, "finite number"),
+    ({"position": [0, 0]}, "a list of 3"),
+    ({"quaternion_xyzw": [0, 0, 0, 2]}, "unit quaternion"),
+    ({"quaternion_xyzw": [0, 0, 0, 0]}, "unit quaternion"),
+    ({"object": "a/b"}, "one chunk of a zenoh key expression"),
+    ({"stamp": "yesterday"}, "finite number"),
+    ({"markers": ["three"]}, "integer marker ids"),
+])
+def test_bad_pose_messages_are_refused_with_the_reason(change, needle):
+    doc = {**make_pose("cyl", [0, 0, 0], [0, 0, 0, 1], stamp=1.0).to_dict(), **change}
+    with pytest.raises(InvalidValueError, match=needle):
+        parse_pose(json.dumps(doc))
+
+
+def test_missing_fields_and_non_json():
+    with pytest.raises(InvalidValueError, match="missing"):
+        parse_pose('{"schema": "graspdb.pose/1"}')
+    with pytest.raises(InvalidValueError, match="JSON"):
+        parse_pose(b"\xff not json")
+
+
+def test_keys_and_endpoint_validation():
+    assert grasp_key("barrett", "cylinder") == "graspdb/grasp/barrett/cylinder"
+    assert pose_key("duck") == "graspdb/pose/duck"
+    with pytest.raises(InvalidValueError, match="key expression"):
+        grasp_key("bar*", "cylinder")
+    with pytest.raises(InvalidValueError, match="tcp/127.0.0.1:7447"):
+        make_config(listen=["127.0.0.1:7447"])
+    with pytest.raises(InvalidValueError, match="peer, client"):
+        make_config(mode="router")
+
+
+def test_a_pose_travels_between_two_sessions_on_localhost():
+    port = _free_port()
+    got, arrived = [], threading.Event()
+    with open_session(listen=[f"tcp/127.0.0.1:{port}"]) as sub_session, \
+            open_session(connect=[f"tcp/127.0.0.1:{port}"]) as pub_session:
+        def on_pose(sample):
+            got.append(parse_pose(sample.payload.to_bytes()))
+            arrived.set()
+
+        sub = sub_session.declare_subscriber(pose_key("cyl"), on_pose)
+        pub = pub_session.declare_publisher(pose_key("cyl"))
+        sent = make_pose("cyl", [0.1, 0.2, 0.3], [0, 0, 0, 1])
+        for _ in range(50):  # the sessions need a moment to discover each other
+            pub.put(sent.to_json())
+            if arrived.wait(0.1):
+                break
+        sub.undeclare()
+    assert got and got[0] == sent
