@@ -19,7 +19,7 @@ def _free_port() -> int:
 
 
 def test_round_trip_and_normalisation():
-    p = make_pose("cyl", [0.4, -0.1, 0.8], [0, 0, 0.3826834, 0.9238795 * 1.0004],
+    p = make_pose("cyl", [0.4, -0.1, 0.8], 1.0004 * np.array([0, 0, 0.38268343, 0.92387953]),
                   stamp=1765700000.5, source="aruco", reprojection_error_px=0.4, markers=[3, 7])
     assert np.linalg.norm(p.quaternion_xyzw) == pytest.approx(1.0, abs=1e-15)
     back = parse_pose(p.to_json())
