@@ -90,6 +90,8 @@ def unit_quaternion(q, field_name: str = "quaternion_xyzw") -> tuple[float, ...]
     if abs(norm - 1.0) > UNIT_TOLERANCE:
         raise InvalidValueError(field_name, list(q), f"a unit quaternion x y z w (its length "
                                 f"is {norm:.6g}; allowed 1 ± {UNIT_TOLERANCE})")
+    if abs(norm - 1.0) < 1e-12:  # already unit: keep the bits, so parse(to_json(p)) == p
+        return q
     return tuple(v / norm for v in q)
 
 
