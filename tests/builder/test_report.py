@@ -1,0 +1,230 @@
+"""`graspdb report`: real libraries (solver results) into real images and a parsable page."""
+
+import time
+from collections import Counter
+from html.parser import HTMLParser
+from pathlib import Path
+
+import numpy as np
+import pytest
+from matplotlib.image import imread
+
+from builder.grasp_render import hand_geometry, radial_mesh, superquadric_mesh
+from builder.program import ProgramOptions, TrialParams
+from builder.report import ReportError, write_report, write_reports
+from builder.starts import paper_starts
+from builder.synth import run_trial
+from databases import GraspLibrary
+from graspdb.cli import main
+from hands import load_hand
+from objects.gp import fibonacci_sphere
+from objects.gp_fit import GPFitOptions, fit_gp_surface
+from objects.registry import load_object
+
+SPEC = {"hand": "barrett", "object": "cylinder", "mu": [0.3, 0.7], "note": "<b>&amp</b>"}
+IMAGES = {"gallery.png", "yield_vs_mu.png", "quality.png", "solve_times.png"}
+
+
+class Page(HTMLParser):
+    """Everything a test looks at in a page: images, links, text, key-value rows, tables."""
+
+    def __init__(self, text: str):
+        super().__init__()
+        self.images, self.links, self.text, self.kv, self.tables = [], [], [], {}, []
+        self._stack, self._row, self._cell = [], None, None
+        self.feed(text)
+        self.close()
+        assert not [t for t in self._stack if t in ("table", "tr", "details")], self._stack
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        if tag == "img":
+            self.images.append(a["src"])
+            return
+        if tag == "a":
+            self.links.append(a["href"])
+        if tag == "table":
+            self.tables.append((a.get("class", ""), []))
+        elif tag == "tr":
+            self._row = []
+        elif tag in ("td", "th"):
+            self._cell = []
+        if tag not in ("meta", "br"):
+            self._stack.append(tag)
+
+    def handle_endtag(self, tag):
+        assert self._stack and self._stack[-1] == tag, (tag, self._stack[-3:])
+        self._stack.pop()
+        if tag in ("td", "th"):
+            self._row.append("".join(self._cell).strip())
+            self._cell = None
+        elif tag == "tr":
+            self.tables[-1][1].append(self._row)
+            if self.tables[-1][0] == "kv":
+                self.kv[self._row[0]] = self._row[1]
+
+    def handle_data(self, data):
+        self.text.append(data)
+        if self._cell is not None:
+            self._cell.append(data)
+
+
+def check_png(path: Path) -> None:
+    img = imread(path)
+    assert img.ndim == 3 and img.shape[0] >= 150 and img.shape[1] >= 250, img.shape
+    rgb = img[..., :3].reshape(-1, 3)
+    assert np.ptp(rgb) > 0.3 and len(np.unique(rgb[::7], axis=0)) > 20, path  # not one colour
+
+
+@pytest.fixture(scope="module")
+def barrett_trials():
+    """Barrett on the cylinder: 6 starts at μ 0.3 and 0.7 (ratio 0.22), real solves."""
+    hand, obj = load_hand("barrett"), load_object("cylinder")
+    starts = paper_starts(obj.bounding_radius, palm_normal=hand.palm_normal, n=12)[:6]
+    trials = [TrialParams(mu, hand.weight_for_ratio(0.22)) for mu in (0.3, 0.7)]
+    grasps = [run_trial(hand, obj, t, s) for t in trials for s in starts]
+    assert sum(g.verified for g in grasps) >= 3
+    return hand, obj, grasps
+
+
+def make_library(path: Path, barrett_trials, clusters: bool) -> Path:
+    hand, obj, grasps = barrett_trials
+    with GraspLibrary.create(path, hand, obj, SPEC, {"hand": "a" * 64}, fsync=False) as lib:
+        for i, g in enumerate(grasps):
+            lib.append_trial(g, f"mu={g.trial.mu}|start={g.start.index}|{i}")
+        if clusters:
+            G = lib.grasps()
+            labels = np.arange(len(G)) % 3  # three clusters, representatives 0, 1, 2
+            sizes = np.bincount(labels, minlength=3)
+            mean = np.array([G.torque_objective[labels == k].mean() for k in range(3)])
+            lib.write_clusters(labels, [0, 1, 2], {
+                "size": sizes, "mean_torque_objective": mean,
+                "normalised_quality": mean.min() / mean, "label": np.array(["a", "b", "c"])},
+                {"method": "test"}, {"mean_torque_objective": "N·m"})
+        lib.finalise()
+    return path
+
+
+@pytest.fixture(scope="module")
+def clustered(tmp_path_factory, barrett_trials) -> Path:
+    return make_library(tmp_path_factory.mktemp("lib") / "barrett_cylinder.h5", barrett_trials,
+                        True)
+
+
+def test_report_of_a_clustered_library(tmp_path, clustered, barrett_trials):
+    _, _, grasps = barrett_trials
+    n, v = len(grasps), sum(g.verified for g in grasps)
+    t0 = time.perf_counter()
+    r = write_report(clustered, tmp_path / "report")
+    assert time.perf_counter() - t0 < 30
+    out = tmp_path / "report"
+    assert {p.name for p in r.files} == IMAGES | {"index.html"}
+    assert (r.n_trials, r.n_grasps, r.n_clusters, r.gallery_panels) == (n, v, 3, 3)
+    assert (r.hand, r.object) == ("barrett", "cylinder")
+    for name in IMAGES:
+        check_png(out / name)
+    raw = (out / "index.html").read_text(encoding="utf-8")
+    page = Page(raw)
+    pngs = {p.name for p in out.glob("*.png")}
+    assert set(page.images) == pngs == IMAGES  # relative paths, every image that exists
+    assert page.kv["hand"] == "barrett" and page.kv["object"] == "cylinder (superquadric)"
+    assert page.kv["trials"] == str(n) and page.kv["verified grasps"] == str(v)
+    assert page.kv["verified"] == f"{100 * v / n:.1f} %"
+    assert page.kv["schema"] == "graspdb.library/1" and page.kv["clusters"] == "3"
+    assert "<b>&amp</b>" not in raw and "&lt;b&gt;&amp;amp&lt;/b&gt;" in raw  # escaped spec
+    text = " ".join(page.text)
+    assert "no /clusters" not in text
+    cells = next(rows for _, rows in page.tables if rows[0] == ["μ", "weight (N)", "trials",
+                                                                "verified"])
+    assert [(float(m), int(t), int(w)) for m, _, t, w in cells[1:]] == [
+        (mu, 6, sum(g.verified for g in grasps if g.trial.mu == mu)) for mu in (0.3, 0.7)]
+    quality = next(rows for cls, rows in page.tables if cls == "quality")
+    head = quality[0]
+    assert head[:2] == ["cluster", "representative"]
+    assert {"size", "mean_torque_objective (N·m)", "normalised_quality", "label"} <= set(head)
+    assert [row[0] for row in quality[1:]] == ["0", "1", "2"]
+    sizes = [row[head.index("size")] for row in quality[1:]]
+    assert sum(map(int, sizes)) == v
+    failed = Counter(c for g in grasps for c in g.verdict.failed)
+    checks = [rows for _, rows in page.tables if rows and rows[0] == ["check", "trials"]]
+    if failed:
+        assert {k: int(x) for k, x in checks[0][1:]} == dict(failed)
+    else:
+        assert not checks and "No trial failed a check." in text
+
+
+def test_library_without_clusters_reports_the_best_grasps_and_says_so(tmp_path, barrett_trials):
+    path = make_library(tmp_path / "plain.h5", barrett_trials, False)
+    out = tmp_path / "out"
+    (out).mkdir()
+    (out / "quality.png").write_bytes(b"stale")  # an earlier report's: must not linger
+    r = write_report(path, out)
+    v = sum(g.verified for g in barrett_trials[2])
+    assert r.n_clusters is None and r.gallery_panels == min(6, v)
+    assert not (out / "quality.png").exists()
+    page = Page((out / "index.html").read_text(encoding="utf-8"))
+    assert set(page.images) == {p.name for p in out.glob("*.png")} == IMAGES - {"quality.png"}
+    text = " ".join(page.text)
+    assert "has no /clusters" in text and "lowest torque objective" in text
+    for name in set(page.images):
+        check_png(out / name)
+
+
+def test_gp_object_library_renders(tmp_path):
+    gp = fit_gp_surface(fibonacci_sphere(600) * 0.04,
+                        GPFitOptions(max_surface_points=60, lbfgs_iterations=10))
+    tris = radial_mesh(gp)
+    assert len(tris) > 500 and np.abs(gp.g(tris.reshape(-1, 3))).max() < 1e-4
+    hand = load_hand("barrett")
+    trial = TrialParams(0.5, hand.weight_for_ratio(0.22))
+    starts = paper_starts(gp.bounding_radius, palm_normal=hand.palm_normal, n=12)[:2]
+    path = tmp_path / "gp.h5"
+    with GraspLibrary.create(path, hand, gp, {}, {}, fsync=False) as lib:
+        for s in starts:
+            lib.append_trial(run_trial(hand, gp, trial, s, ProgramOptions(compile=False)),
+                             f"start={s.index}")
+        lib.finalise()
+    r = write_report(path, tmp_path / "out")
+    assert r.n_trials == 2 and r.object == "gp"
+    for p in r.files:
+        if p.suffix == ".png":
+            check_png(p)
+    page = Page(r.index_html.read_text(encoding="utf-8"))
+    assert page.kv["object"] == "gp (gp)" and page.kv["trials"] == "2"
+
+
+def test_surface_and_hand_geometry():
+    cyl = load_object("cylinder")
+    tris = superquadric_mesh(cyl)
+    assert np.abs(cyl.g(tris.reshape(-1, 3))).max() < 1e-6
+    hand = load_hand("barrett")
+    geo = hand_geometry(hand, hand.theta(hand.mid_q()), [0.0, 0.0, 0.1], [0, 0, 0, 1])
+    assert len(geo.segments) >= len(hand.joints) and len(geo.sphere_centres) == len(hand.spheres)
+    assert np.allclose(geo.palm, [0.0, 0.0, 0.1]) and len(geo.palm_polygon) >= 3
+
+
+def test_cli_reports_several_libraries_into_subfolders(tmp_path, clustered, barrett_trials,
+                                                       capsys):
+    other = make_library(tmp_path / "barrett_cylinder_plain.h5", barrett_trials, False)
+    out = tmp_path / "all"
+    assert main(["report", str(clustered), str(other), "--out", str(out)]) == 0
+    assert str(out / "index.html") in capsys.readouterr().out
+    page = Page((out / "index.html").read_text(encoding="utf-8"))
+    assert page.links == ["barrett_cylinder/index.html", "barrett_cylinder_plain/index.html"]
+    for link in page.links:
+        assert (out / link).is_file() and (out / link).parent.joinpath("gallery.png").is_file()
+
+
+def test_missing_or_corrupt_library_is_a_clear_error(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["report", str(tmp_path / "nope.h5"), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "nope.h5: no such grasp library file" in err and "Traceback" not in err
+    junk = tmp_path / "junk.h5"
+    junk.write_text("not a library")
+    assert main(["report", str(junk), "--out", str(out)]) == 2
+    assert "not an HDF5 file" in capsys.readouterr().err
+    assert not out.exists()  # nothing written for a library that cannot be read
+    (tmp_path / "file").write_text("")
+    with pytest.raises(ReportError, match="is a file"):
+        write_reports([junk], tmp_path / "file")
