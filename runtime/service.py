@@ -1,0 +1,272 @@
+"""GraspService: verified grasps from memory, on a zenoh queryable, for tracked objects.
+
+One wildcard queryable on ``graspdb/grasp/**`` dispatches on the key's last two chunks
+(hand, object), so that a query for a library this service does not hold still gets an
+error reply naming the ones it does (per-library queryables would leave it to time out).
+A subscriber on ``graspdb/pose/*`` keeps each object's latest pose message. ``handle`` is
+the whole computation without zenoh (tests and benches call it directly); zenoh callbacks
+may run on several threads, so shared state (poses, statistics) sits behind one lock and
+the loaded libraries are read-only.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import threading
+import time
+from collections import Counter, deque
+from pathlib import Path
+
+import numpy as np
+
+from graspdb.errors import GraspdbError, InvalidValueError
+from runtime.library_index import LibraryIndex, load_folder
+from runtime.pose_message import PoseMessage, parse_pose
+from runtime.query import REPLY_SCHEMA, Query, QueryError, parse_query
+from runtime.selection import RigidPose, grasp_json, rigid_pose, select
+from runtime.session import GRASP_PREFIX, POSE_PREFIX, open_session, pose_key
+
+log = logging.getLogger("graspdb.service")
+DEFAULT_MAX_POSE_AGE_S = 0.5
+
+
+class _Stats:
+    """Counts and server times (µs) since the last summary; thread-safe."""
+
+    def __init__(self):
+        self.lock = threading.Lock()
+        self.total = self.total_errors = 0
+        self.reset()
+
+    def reset(self) -> None:
+        self.times_us: deque[float] = deque(maxlen=100_000)  # bounded without summaries
+        self.errors: Counter = Counter()
+        self.poses = self.bad_poses = 0
+        self.since = time.monotonic()
+
+    def summary(self, reset: bool = False) -> dict:
+        with self.lock:
+            t = np.asarray(self.times_us) if self.times_us else None
+            out = {"queries": len(self.times_us), "errors": dict(self.errors),
+                   "pose_messages": self.poses, "bad_pose_messages": self.bad_poses,
+                   "interval_s": time.monotonic() - self.since,
+                   "p50_us": None if t is None else float(np.percentile(t, 50)),
+                   "p99_us": None if t is None else float(np.percentile(t, 99)),
+                   "total_queries": self.total, "total_errors": self.total_errors}
+            if reset:
+                self.reset()
+        return out
+
+
+class GraspService:
+    """Serve ``libraries`` (a LibraryIndex, or a folder of ``*.h5`` to load) over zenoh.
+
+    Session: ``session`` if given (not closed by stop), else one opened from listen/connect/
+    config_file (runtime.session). max_pose_age_s: oldest tracked pose accepted (a query may
+    set its own limit). summary_interval_s: INFO summary period (0: none).
+    """
+
+    def __init__(self, libraries, *, listen=(), connect=(), config_file=None, mode="peer",
+                 multicast=False, session=None, max_pose_age_s: float = DEFAULT_MAX_POSE_AGE_S,
+                 summary_interval_s: float = 60.0):
+        if not max_pose_age_s > 0:
+            raise InvalidValueError("max pose age", max_pose_age_s, "> 0 s")
+        self.index = libraries if isinstance(libraries, LibraryIndex) else load_folder(
+            Path(libraries))
+        self.max_pose_age_s = float(max_pose_age_s)
+        self.summary_interval_s = float(summary_interval_s)
+        self._zenoh_args = (tuple(listen), tuple(connect), config_file, mode, multicast)
+        self._session, self._owns_session = session, session is None
+        self._declared: list = []
+        self._poses: dict[str, PoseMessage] = {}
+        self._warned: set[str] = set()  # pose keys warned about in this summary interval
+        self._lock = threading.Lock()
+        self.stats = _Stats()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    # --- lifecycle -----------------------------------------------------------------------
+    def start(self) -> GraspService:
+        if self._declared:
+            return self
+        if self._session is None:
+            self._session = open_session(*self._zenoh_args)
+        self._declared = [self._session.declare_queryable(f"{GRASP_PREFIX}/**", self._on_query),
+                          self._session.declare_subscriber(f"{POSE_PREFIX}/*", self._on_pose)]
+        self._stop.clear()
+        if self.summary_interval_s > 0:
+            self._thread = threading.Thread(target=self._summaries, name="graspdb-summary",
+                                            daemon=True)
+            self._thread.start()
+        log.info("serving %d libraries on %s/** (%s); tracked poses from %s/*",
+                 len(self.index), GRASP_PREFIX, ", ".join(self.index.known()) or "none",
+                 POSE_PREFIX)
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join()
+            self._thread = None
+        for d in self._declared:
+            d.undeclare()
+        if self._declared:
+            self._log_summary()
+        self._declared = []
+        if self._owns_session and self._session is not None:
+            self._session.close()
+            self._session = None
+
+    def __enter__(self) -> GraspService:
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    def _summaries(self) -> None:
+        while not self._stop.wait(self.summary_interval_s):
+            self._log_summary()
+
+    def _log_summary(self) -> None:
+        s = self.stats.summary(reset=True)
+        with self._lock:
+            self._warned.clear()
+        p = "" if s["p50_us"] is None else \
+            f"; server time p50 {s['p50_us']:.0f} µs, p99 {s['p99_us']:.0f} µs"
+        log.info("%d queries (%d errors%s) in %.0f s%s; %d pose messages (%d ignored); "
+                 "%d queries since start", s["queries"], sum(s["errors"].values()),
+                 "".join(f", {k} {v}" for k, v in sorted(s["errors"].items())),
+                 s["interval_s"], p, s["pose_messages"], s["bad_pose_messages"],
+                 s["total_queries"])
+
+    # --- poses ---------------------------------------------------------------------------
+    def set_pose(self, msg: PoseMessage) -> None:
+        """Record ``msg`` as the object's latest tracked pose (what the subscriber does)."""
+        with self._lock:
+            self._poses[msg.object] = msg
+
+    def _on_pose(self, sample) -> None:
+        key = str(sample.key_expr)
+        try:
+            msg = parse_pose(sample.payload.to_bytes())
+            if key != pose_key(msg.object):
+                raise InvalidValueError("pose message object", msg.object,
+                                        f"the object named by its key {key}")
+        except GraspdbError as exc:
+            with self.stats.lock:
+                self.stats.bad_poses += 1
+            with self._lock:
+                first = key not in self._warned
+                self._warned.add(key)
+            # a broken tracker may publish at 100 Hz: warn once per key and summary interval
+            log.log(logging.WARNING if first else logging.DEBUG,
+                    "ignored pose message on %s: %s", key, exc)
+            return
+        with self.stats.lock:
+            self.stats.poses += 1
+        self.set_pose(msg)
+
+    def _object_pose(self, obj: str, query: Query) -> tuple[RigidPose, dict]:
+        if query.object_pose is not None:
+            p = query.object_pose
+            age = None if p.stamp is None else time.time() - p.stamp
+            return rigid_pose(p.position, p.quaternion_xyzw), {
+                "source": "query", "age_s": age, "frame": query.frame, **p.to_dict()}
+        with self._lock:
+            msg = self._poses.get(obj)
+        key = pose_key(obj)
+        if msg is None:
+            raise QueryError("no_pose", f"the query gives no object_pose and no tracked pose of "
+                             f"{obj!r} has been received on {key}")
+        if msg.frame != query.frame:
+            raise QueryError("no_pose", f"the tracked pose of {obj!r} is in frame "
+                             f"{msg.frame!r}, the query asks for {query.frame!r}")
+        age, limit = msg.age(), query.max_pose_age_s or self.max_pose_age_s
+        if not -limit <= age <= limit:  # a stamp from the future is a clock problem, too
+            raise QueryError("stale_pose", f"the tracked pose of {obj!r} on {key} is "
+                             f"{age:.3f} s old; the limit is {limit:g} s (--max-pose-age, or "
+                             "the query's max_pose_age_s); send object_pose in the query or "
+                             "check the tracker", age_s=age, max_pose_age_s=limit)
+        return rigid_pose(msg.position, msg.quaternion_xyzw), {
+            "source": "tracked", "age_s": age, "frame": msg.frame,
+            "position_m": list(msg.position), "quaternion_xyzw": list(msg.quaternion_xyzw),
+            "stamp": msg.stamp, "tracker": msg.source}
+
+    # --- queries -------------------------------------------------------------------------
+    def _library(self, key: str):
+        chunks = key.split("/")
+        prefix = GRASP_PREFIX.split("/")
+        known = self.index.known()
+        if len(chunks) == len(prefix) + 2 and chunks[:len(prefix)] == prefix:
+            lib = self.index.libraries.get((chunks[-2], chunks[-1]))
+            if lib is not None:
+                return lib
+            what = f"unknown hand/object '{chunks[-2]}/{chunks[-1]}'"
+        else:
+            what = f"key {key!r} names no single library"
+        raise QueryError("unknown_library", f"{what}; this service serves "
+                         f"{', '.join(known) or 'nothing'} (query {GRASP_PREFIX}/<hand>/"
+                         "<object>)", known=known)
+
+    def handle(self, key: str, payload, t0: float | None = None) -> tuple[bool, str]:
+        """(ok, reply JSON) for a query on ``key`` with ``payload``; never raises.
+
+        t0: perf_counter() when the query arrived (server_time_us counts from there)."""
+        t0 = time.perf_counter() if t0 is None else t0
+        err: QueryError | None = None
+        try:
+            lib = self._library(key)
+            query = parse_query(payload)
+            pose, source = self._object_pose(lib.object, query)
+            sel = select(lib, pose, query)
+            if sel.n_feasible == 0:
+                parts = ", ".join(f"{k} removes {v} of {sel.n_stored}"
+                                  for k, v in sel.removed.items())
+                raise QueryError("no_feasible_grasp", f"no stored grasp of {lib.hand}/"
+                                 f"{lib.object} satisfies the constraints: {parts}; together "
+                                 "they leave none", removed=sel.removed, n_stored=sel.n_stored)
+            head = json.dumps({"schema": REPLY_SCHEMA, "hand": lib.hand, "object": lib.object,
+                               "frame": source["frame"], "object_pose": source,
+                               "n_stored": sel.n_stored, "n_feasible": sel.n_feasible,
+                               "removed": sel.removed, "ranking": sel.ranking})
+            grasps = ", ".join(grasp_json(lib, sel, pose))
+        except QueryError as exc:
+            err = exc
+        except Exception as exc:  # noqa: BLE001 (a bug must not stop the service)
+            log.exception("query on %s failed", key)
+            err = QueryError("internal", f"internal error ({type(exc).__name__}: {exc})")
+        us = (time.perf_counter() - t0) * 1e6
+        if err is None:  # the grasps' JSON is spliced in: it is encoded per grasp already
+            text = f'{head[:-1]}, "grasps": [{grasps}], "server_time_us": {us!r}}}'
+        else:
+            err.details["server_time_us"] = us
+            text = err.to_json()
+        with self.stats.lock:
+            self.stats.times_us.append(us)
+            self.stats.total += 1
+            if err is not None:
+                self.stats.errors[err.code] += 1
+                self.stats.total_errors += 1
+        if log.isEnabledFor(logging.DEBUG):
+            log.debug("query %s: %s, %.0f µs", key, "ok" if err is None else
+                      f"error {err.code}: {err.message}", us)
+        return err is None, text
+
+    def _on_query(self, query) -> None:
+        t0 = time.perf_counter()
+        payload = query.payload
+        ok, text = self.handle(str(query.key_expr),
+                               "" if payload is None else payload.to_bytes(), t0)
+        try:
+            if ok:
+                query.reply(query.key_expr, text)
+            else:
+                query.reply_err(text)
+        except Exception:  # noqa: BLE001 (the querier may be gone; keep serving)
+            log.exception("could not reply to a query on %s", query.key_expr)
+        finally:
+            # zenoh-python sends the final reply only when the query is dropped; Python's
+            # garbage collection does not promise when, and the querier would wait for it
+            # until its timeout
+            query.drop()

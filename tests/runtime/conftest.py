@@ -1,0 +1,44 @@
+"""Real grasp libraries for the service tests (session-scoped: the solves run once)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import h5py
+import pytest
+from service_fixtures import copy_as, write_library
+
+
+@pytest.fixture(scope="session")
+def barrett_grasps():
+    """24 real Barrett trials on the cylinder (μ 0.5, ratio 0.22); most verify."""
+    from builder.program import TrialParams
+    from builder.starts import paper_starts
+    from builder.synth import run_trial
+    from hands import load_hand
+    from objects.registry import load_object
+
+    hand, obj = load_hand("barrett"), load_object("cylinder")
+    trial = TrialParams(0.5, hand.weight_for_ratio(0.22))
+    starts = paper_starts(obj.bounding_radius, palm_normal=hand.palm_normal, n=42)[:24]
+    grasps = [run_trial(hand, obj, trial, s) for s in starts]
+    assert sum(g.verified for g in grasps) >= 12
+    return hand, obj, grasps
+
+
+@pytest.fixture(scope="session")
+def library_dir(tmp_path_factory, barrett_grasps) -> Path:
+    """barrett/cylinder (density, clusters) and barrett/cylinder_b (same grasps, no density)."""
+    folder = tmp_path_factory.mktemp("libraries")
+    write_library(folder / "barrett_cylinder.h5", *barrett_grasps)
+    b = copy_as(folder / "barrett_cylinder.h5", folder / "barrett_cylinder_b.h5", "cylinder_b")
+    with h5py.File(b, "r+") as f:
+        del f["density"]
+    return folder
+
+
+@pytest.fixture(scope="session")
+def index(library_dir):
+    from runtime.library_index import load_folder
+
+    return load_folder(library_dir)
