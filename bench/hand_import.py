@@ -90,17 +90,21 @@ def main() -> None:
     args = ap.parse_args()
     jobs = [(h, args.data, o, args.starts) for o in args.objects for h in args.hands]
     t0 = time.perf_counter()
-    with mp.get_context("spawn").Pool(args.processes) as pool:
-        rows = pool.map(_job, jobs, chunksize=1)
     print(f"{'hand':16s} {'object':9s} dof F spheres import s build s compile s "
-          f"verified      median solve s  main rejections")
-    for r in rows:
-        comp = f"{r['compile_s']:9.1f}" if "compile_s" in r else f"{'-':>9s}"
-        print(f"{r['hand']:16s} {r['object']:9s} {r['dof']:3d} {r['contacts']} {r['spheres']:7d} "
-              f"{r['import_s']:8.2f} {r['build_s']:7.2f} {comp} {r['verified']:4d}/{r['n']:<4d}"
-              f" ({100 * r['verified'] / r['n']:3.0f}%) {r['median_s']:8.3f}        "
-              + ", ".join(f"{k} {v}" for k, v in r["failed"]))
+          f"verified      median solve s  main rejections", flush=True)
+    with mp.get_context("spawn").Pool(args.processes) as pool:
+        # rows print as jobs finish: the GP jobs take many minutes each
+        for r in pool.imap_unordered(_job, jobs, chunksize=1):
+            _print_row(r)
     print(f"wall {time.perf_counter() - t0:.0f} s on {args.processes} processes")
+
+
+def _print_row(r: dict) -> None:
+    comp = f"{r['compile_s']:9.1f}" if "compile_s" in r else f"{'-':>9s}"
+    print(f"{r['hand']:16s} {r['object']:9s} {r['dof']:3d} {r['contacts']} {r['spheres']:7d} "
+          f"{r['import_s']:8.2f} {r['build_s']:7.2f} {comp} {r['verified']:4d}/{r['n']:<4d}"
+          f" ({100 * r['verified'] / r['n']:3.0f}%) {r['median_s']:8.3f}        "
+          + ", ".join(f"{k} {v}" for k, v in r["failed"]), flush=True)
 
 
 if __name__ == "__main__":
