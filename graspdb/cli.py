@@ -204,6 +204,18 @@ def main(argv: list[str] | None = None) -> int:
     from graspdb.cli_hand import add_hand_parser
 
     add_hand_parser(sub)
+    from graspdb.cli_track import add_track_parser
+
+    add_track_parser(sub)
+    from graspdb.cli_build import add_build_parser
+
+    add_build_parser(sub)
+    from graspdb.cli_serve import add_serve_parser
+
+    add_serve_parser(sub)
+    from graspdb.cli_report import add_report_parser
+
+    add_report_parser(sub)
     args = parser.parse_args(argv)
     try:
         return args.func(args)

@@ -1,0 +1,57 @@
+"""What ``graspdb build`` reports: one row per library, the table printed at the end, and
+``<output>/build-summary.json`` (the same as JSON, for a nightly job's monitoring)."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+STATUSES = ("up-to-date", "built", "resumed", "failed")
+
+
+@dataclass
+class LibraryOutcome:
+    name: str
+    path: str
+    status: str  # one of STATUSES
+    trials: int = 0
+    verified: int = 0
+    median_solve_s: float | None = None  # per trial, retries included
+    wall_s: float = 0.0
+    worker_cpu_s: float = 0.0  # CPU time the workers spent on its units
+    clusters: int | None = None
+    density: str = ""
+    error: str | None = None
+
+    @property
+    def yield_pct(self) -> float | None:
+        return 100.0 * self.verified / self.trials if self.trials else None
+
+
+@dataclass
+class BuildReport:
+    spec: str
+    output: str
+    backend: str
+    wall_s: float
+    libraries: list[LibraryOutcome] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return all(o.status != "failed" for o in self.libraries)
+
+    def to_dict(self) -> dict:
+        return {"spec": self.spec, "output": self.output, "backend": self.backend,
+                "wall_s": self.wall_s, "ok": self.ok,
+                "libraries": [{**asdict(o), "yield_pct": o.yield_pct} for o in self.libraries]}
+
+    def table(self) -> str:
+        head = (f"{'library':24s} {'status':10s} {'trials':>7s} {'verified':>8s} "
+                f"{'yield':>7s} {'median solve':>12s} {'wall':>8s} {'clusters':>8s}")
+        lines = [head, "-" * len(head)]
+        for o in self.libraries:
+            y = "-" if o.yield_pct is None else f"{o.yield_pct:.1f} %"
+            m = "-" if o.median_solve_s is None else f"{o.median_solve_s * 1e3:.0f} ms"
+            c = "-" if o.clusters is None else str(o.clusters)
+            lines.append(f"{o.name:24s} {o.status:10s} {o.trials:7d} {o.verified:8d} {y:>7s} "
+                         f"{m:>12s} {o.wall_s:7.1f}s {c:>8s}")
+        return "\n".join(lines)

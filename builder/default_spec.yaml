@@ -1,0 +1,14 @@
+# The built-in nightly build of `graspdb build` (no SPEC argument): both built-in hands on
+# the paper's cylinder (radius 3 cm, height 12 cm), 42 of the paper's 126 starts, a 2 × 2
+# (μ, weight ratio) grid: 336 trials, about a minute on a 2-core machine. The output folder
+# is relative to the current directory.
+schema: graspdb.build-spec/1
+name: default
+output: graspdb-build
+hands: [barrett, icub]
+objects:
+  - builtin: cylinder
+mu: [0.5, 0.9]
+weight_ratios: [0.22, 0.44]
+starts: {scheme: paper, count: 42}
+solver: {max_iter: 600, continuation: true, retry_cold: true, compile: auto}

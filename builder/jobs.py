@@ -1,0 +1,208 @@
+"""A build spec expanded into libraries (one per hand × object) and their work units.
+
+A work unit is one start of one library taken through all of that library's (μ, weight)
+cells by ``sweep_cells`` (easiest first; with continuation each cell starts from the last
+verified grasp of this start): the scheme that gives the repo's best yields (README,
+"Measured"). Each trial has a stable key, ``mu=<μ>|w=<weight N>|start=<paper start index>``
+with Python's shortest round-trip repr of the floats, so a resumed build recognises what a
+killed one recorded.
+
+Whether a library on disk is current is decided by its input hashes (sha256): the hand (the
+description and sidecar files, or a built-in's to_dict JSON, and the resolved model in both
+cases), the object (the cloud/mesh/model file's bytes, or the surface's to_dict JSON) and
+``spec``, the part of the spec that affects the library, paths left out (their files'
+contents are hashed instead, so moving the files around rebuilds nothing).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from builder.program import ProgramOptions, TrialParams
+from builder.spec import SCHEMA, BuildSpec, HandEntry, ObjectEntry
+from builder.starts import Start, paper_starts
+from hands.model import HandModel
+from objects.base import ImplicitSurface
+
+GRAVITY = (0.0, 0.0, -1.0)  # object frame, as in the paper
+
+
+def trial_key(mu: float, weight: float, start_index: int) -> str:
+    return f"mu={float(mu)!r}|w={float(weight)!r}|start={int(start_index)}"
+
+
+def _sha(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def _sha_json(doc) -> str:
+    return _sha(json.dumps(doc, sort_keys=True, separators=(",", ":")).encode())
+
+
+@dataclass(frozen=True)
+class LibraryJob:
+    """One library to build: ``<hand>_<object>.h5`` in the output folder."""
+
+    name: str
+    hand: HandEntry
+    obj: ObjectEntry
+    spec: BuildSpec
+
+    def path(self, output: Path) -> Path:
+        return Path(output) / f"{self.name}.h5"
+
+
+def expand(spec: BuildSpec) -> list[LibraryJob]:
+    """Every (hand, object) pair, hands first, in the spec's order."""
+    return [LibraryJob(f"{h.label}_{o.label}", h, o, spec)
+            for h in spec.hands for o in spec.objects]
+
+
+def resolve_hand(entry: HandEntry) -> HandModel:
+    from hands.registry import load_hand, load_hand_files
+
+    if entry.builtin is not None:
+        return load_hand(entry.builtin)
+    return load_hand_files(entry.file, entry.sidecar).model
+
+
+@dataclass(frozen=True, eq=False)
+class ResolvedObject:
+    surface: ImplicitSurface
+    truth_mesh: object = None  # trimesh.Trimesh in the object frame when the file is a mesh
+
+
+def resolve_object(entry: ObjectEntry) -> ResolvedObject:
+    """The object's surface (a GP is fitted here, for file objects) and its mesh truth."""
+    if entry.kind == "builtin":
+        from objects.registry import load_object
+
+        return ResolvedObject(load_object(entry.builtin))
+    if entry.kind == "superquadric":
+        from objects.superquadric import Superquadric
+
+        return ResolvedObject(Superquadric(*entry.superquadric, name=entry.label))
+    if entry.kind == "model":
+        from objects.models import load_model
+
+        return ResolvedObject(load_model(entry.model))
+    from objects.models import gp_from_file
+
+    gp, loaded = gp_from_file(entry.file, entry.scale, entry.viewpoint)
+    return ResolvedObject(gp, loaded.mesh)
+
+
+def weights_N(spec: BuildSpec, hand: HandModel) -> tuple[float, ...]:
+    if spec.weights is not None:
+        return tuple(float(w) for w in spec.weights)
+    return tuple(float(hand.weight_for_ratio(r)) for r in spec.weight_ratios)
+
+
+def library_spec(job: LibraryJob, hand: HandModel) -> dict:
+    """The per-library spec stored as the library's ``spec_json``."""
+    s = job.spec
+    h, o = job.hand, job.obj
+    hand_doc = {"name": h.label, **({"builtin": h.builtin} if h.builtin else
+                                    {"file": str(h.file), "sidecar": str(h.sidecar)})}
+    obj_doc = {"name": o.label, "kind": o.kind}
+    if o.kind == "builtin":
+        obj_doc["builtin"] = o.builtin
+    elif o.kind == "superquadric":
+        obj_doc["superquadric"] = list(o.superquadric)
+    elif o.kind == "model":
+        obj_doc["model"] = str(o.model)
+    else:
+        obj_doc.update(file=str(o.file), scale=o.scale,
+                       viewpoint=None if o.viewpoint is None else list(o.viewpoint))
+    return {"schema": SCHEMA, "build": s.name, "library": job.name, "hand": hand_doc,
+            "object": obj_doc, "mu": list(s.mu),
+            "weights": None if s.weights is None else list(s.weights),
+            "weight_ratios": None if s.weight_ratios is None else list(s.weight_ratios),
+            "weights_N": list(weights_N(s, hand)), "gravity": list(GRAVITY),
+            "starts": {"scheme": s.starts.scheme, "count": s.starts.count,
+                       "standoff_m": s.starts.standoff},
+            "solver": {"max_iter": s.solver.max_iter, "continuation": s.solver.continuation,
+                       "retry_cold": s.solver.retry_cold,
+                       "compile": "auto" if s.solver.compile is None else s.solver.compile},
+            "trial_key": "mu=<mu>|w=<weight N>|start=<paper start index>"}
+
+
+def input_hashes(job: LibraryJob, hand: HandModel) -> dict[str, str]:
+    """name → sha256 of every input that shapes the library (no object fit needed)."""
+    out = {"hand_model": _sha_json(hand.to_dict())}
+    if job.hand.builtin is None:
+        out["hand_file"] = _sha(job.hand.file.read_bytes())
+        out["hand_sidecar"] = _sha(job.hand.sidecar.read_bytes())
+    o = job.obj
+    if o.kind in ("file", "model"):
+        out["object_file"] = _sha(Path(o.file or o.model).read_bytes())
+    else:
+        out["object_model"] = _sha_json(resolve_object(o).surface.to_dict())
+    section = library_spec(job, hand)
+    for k in ("build", "library"):
+        section.pop(k)
+    section["hand"] = {k: v for k, v in section["hand"].items() if k not in ("file", "sidecar")}
+    section["object"] = {k: v for k, v in section["object"].items() if k not in ("file", "model")}
+    out["spec"] = _sha_json(section)
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class LibraryTask:
+    """What a worker needs for any unit of one library (picklable, no paths: a remote
+    worker needs none of the spec's files). ``ident`` keys the worker's per-process cache."""
+
+    library: str
+    ident: str
+    hand: dict  # HandModel.to_dict()
+    surface: dict  # ImplicitSurface.to_dict()
+    truth: tuple | None  # (vertices (V, 3), faces (T, 3)) of the mesh truth, or None
+    options: ProgramOptions
+    trials: tuple[TrialParams, ...]
+    continuation: bool
+    retry_cold: bool
+
+
+@dataclass(frozen=True, eq=False)
+class WorkUnit:
+    task: LibraryTask
+    start: Start
+    keys: tuple[str, ...]  # one per task.trials entry
+
+
+def make_task(job: LibraryJob, hand: HandModel, obj: ResolvedObject,
+              hashes: dict[str, str]) -> LibraryTask:
+    s = job.spec.solver
+    compiled = obj.surface.kind == "superquadric" if s.compile is None else s.compile
+    trials = tuple(TrialParams(mu=float(m), weight=w, gravity=GRAVITY)
+                   for m in job.spec.mu for w in weights_N(job.spec, hand))
+    truth = None
+    if obj.truth_mesh is not None:
+        truth = (np.asarray(obj.truth_mesh.vertices, float),
+                 np.asarray(obj.truth_mesh.faces, np.int64))
+    return LibraryTask(job.name, f"{job.name}:{_sha_json(hashes)[:16]}", hand.to_dict(),
+                       obj.surface.to_dict(), truth,
+                       ProgramOptions(max_iter=s.max_iter, compile=compiled), trials,
+                       s.continuation, s.retry_cold)
+
+
+def starts_for(job: LibraryJob, hand: HandModel, surface: ImplicitSurface) -> list[Start]:
+    st = job.spec.starts
+    return paper_starts(surface.bounding_radius, st.standoff, palm_normal=hand.palm_normal,
+                        n=st.count)
+
+
+def work_units(task: LibraryTask, starts: list[Start], completed: set[str]) -> list[WorkUnit]:
+    """One unit per start with a trial not yet in ``completed`` (a unit killed half-way is
+    rerun whole: continuation needs its chain; the writer skips the recorded keys)."""
+    units = []
+    for s in starts:
+        keys = tuple(trial_key(t.mu, t.weight, s.index) for t in task.trials)
+        if not completed.issuperset(keys):
+            units.append(WorkUnit(task, s, keys))
+    return units

@@ -1,0 +1,244 @@
+"""The build spec of ``graspdb build``: which libraries to build, and how (YAML or TOML).
+
+    name: nightly                        # optional (default: the file's stem)
+    output: graspdb-build                # folder of the libraries, relative to the spec file
+    hands:                               # built-in names, or a description file + sidecar
+      - barrett
+      - {file: ../shared/data/hands/wonik_allegro_mjcf/right_hand.xml,
+         sidecar: hands/sidecars/allegro_right.yaml, name: allegro}
+    objects:
+      - {builtin: cylinder}              # or just: cylinder
+      - {superquadric: [0.03, 0.045, 0.06, 0.2, 0.2], name: box}
+      - {file: mug.ply, scale: 1.0, viewpoint: [0, 0, 1]}   # a GP fitted at build time
+      - {model: mustard.json}            # a model saved by `graspdb object fit`
+    mu: [0.1, 0.3, 0.5, 0.7, 0.9]        # default: the paper's
+    weight_ratios: [0.22, 0.44, 0.66]    # or weights: [9.9, 19.8] (N); default: the paper's
+    starts: {scheme: paper, count: 126, standoff: 0.06}
+    solver: {max_iter: 600, continuation: true, retry_cold: true, compile: auto}
+
+Every path in a spec is relative to the spec file's folder (a nightly job's working
+directory is arbitrary); the built-in default spec's output is relative to the current
+directory. Loading validates everything that can be checked without solving; a SpecError
+names the field (``objects[1].scale``) and what is valid.
+"""
+
+from __future__ import annotations
+
+import json
+import tomllib
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import yaml
+
+from builder.spec_reader import SpecError, FieldReader
+from graspdb.errors import InvalidValueError
+from hands.registry import BUILTIN_HANDS
+from objects.registry import BUILTIN_OBJECTS
+from objects.superquadric import Superquadric
+
+SCHEMA = "graspdb.build-spec/1"
+PAPER_MU = (0.1, 0.3, 0.5, 0.7, 0.9)  # §8.1, bench/cylinder_experiment.py
+PAPER_RATIOS = (0.22, 0.44, 0.66)  # weight / (fingers × max fingertip force)
+SCHEMES = ("paper",)
+N_PAPER_STARTS = 126  # 42 orientations × 3 positions
+DEFAULT_SPEC = Path(__file__).with_name("default_spec.yaml")
+
+
+@dataclass(frozen=True)
+class HandEntry:
+    label: str  # used in the library's file name
+    builtin: str | None = None
+    file: Path | None = None  # URDF / MJCF
+    sidecar: Path | None = None
+
+
+@dataclass(frozen=True)
+class ObjectEntry:
+    label: str
+    kind: str  # builtin | superquadric | file | model
+    builtin: str | None = None
+    superquadric: tuple[float, ...] | None = None  # a b c (m) eps1 eps2
+    file: Path | None = None  # cloud or mesh: a GP is fitted at build time
+    scale: float = 1.0  # file units → m
+    viewpoint: tuple[float, float, float] | None = None
+    model: Path | None = None  # a saved model (JSON)
+
+
+@dataclass(frozen=True)
+class StartSpec:
+    scheme: str = "paper"
+    count: int = N_PAPER_STARTS
+    standoff: float = 0.06  # m beyond the object's bounding sphere
+
+
+@dataclass(frozen=True)
+class SolverSpec:
+    max_iter: int = 600
+    continuation: bool = True  # each start through its cells easiest first (README: best)
+    retry_cold: bool = True  # a failed warm solve is retried from the start pose
+    compile: bool | None = None  # None ("auto"): compiled C for superquadrics, VM for GPs
+
+
+@dataclass(frozen=True)
+class BuildSpec:
+    name: str
+    source: str  # the file it came from (for messages)
+    hands: tuple[HandEntry, ...]
+    objects: tuple[ObjectEntry, ...]
+    mu: tuple[float, ...] = PAPER_MU
+    weights: tuple[float, ...] | None = None  # N; exactly one of weights, weight_ratios
+    weight_ratios: tuple[float, ...] | None = PAPER_RATIOS
+    starts: StartSpec = StartSpec()
+    solver: SolverSpec = SolverSpec()
+    output: Path = Path("graspdb-build")
+
+    def to_dict(self) -> dict:
+        """JSON-able, paths as absolute strings."""
+        return json.loads(json.dumps(asdict(self), default=str))
+
+
+def _hand(src: str, i: int, doc, base: Path) -> HandEntry:
+    where = f"hands[{i}]"
+    if isinstance(doc, str):
+        if doc not in BUILTIN_HANDS:
+            raise SpecError(src, where, f"unknown hand {doc!r}", "a built-in hand ("
+                            f"{', '.join(sorted(BUILTIN_HANDS))}) or {{file: PATH, sidecar: PATH}}")
+        return HandEntry(doc, builtin=doc)
+    r = FieldReader(src, where, doc, ("file", "sidecar", "name"))
+    for k in ("file", "sidecar"):
+        if k not in doc:
+            r.fail(k, "missing", "a hand from files needs both file (URDF/MJCF) and sidecar "
+                   "(YAML, see docs/adding-a-hand.md)")
+    f = r.path("file", doc["file"], base, "URDF or MJCF file")
+    sc = r.path("sidecar", doc["sidecar"], base, "grasp sidecar (YAML)")
+    return HandEntry(r.label("name", doc.get("name", sc.stem)), file=f, sidecar=sc)
+
+
+def _object(src: str, i: int, doc, base: Path) -> ObjectEntry:
+    where = f"objects[{i}]"
+    if isinstance(doc, str):
+        doc = {"builtin": doc}
+    kinds = ("builtin", "superquadric", "file", "model")
+    r = FieldReader(src, where, doc, (*kinds, "name", "scale", "viewpoint"))
+    given = [k for k in kinds if k in doc]
+    if len(given) != 1:
+        r.fail("", f"{len(given)} of {', '.join(kinds)}", "exactly one of them")
+    kind = given[0]
+    if kind != "file":
+        for k in ("scale", "viewpoint"):
+            if k in doc:
+                r.fail(k, f"given for a {kind} object", "scale and viewpoint only with file")
+    name = doc.get("name")
+    if kind == "builtin":
+        b = doc["builtin"]
+        if b not in BUILTIN_OBJECTS:
+            r.fail("builtin", f"unknown object {b!r}", ", ".join(sorted(BUILTIN_OBJECTS)))
+        return ObjectEntry(r.label("name", name or b), kind, builtin=b)
+    if kind == "superquadric":
+        sq = r.numbers("superquadric", doc["superquadric"], "a b c (m, 0.001..2) and eps1 "
+                       "eps2 (0.1..1.9, convex)", lambda x: x > 0, n=5)
+        try:
+            Superquadric(*sq)
+        except InvalidValueError as exc:
+            r.fail("superquadric", f"{list(sq)!r}: {exc.field} {exc.value!r}", exc.valid)
+        return ObjectEntry(r.label("name", name or "superquadric"), kind, superquadric=sq)
+    if kind == "model":
+        p = r.path("model", doc["model"], base, "object model (JSON from `graspdb object fit`)")
+        return ObjectEntry(r.label("name", name or p.stem), kind, model=p)
+    p = r.path("file", doc["file"], base, "point cloud or mesh file")
+    scale = r.number("scale", doc.get("scale", 1.0), "a factor > 0 from file units to "
+                     "metres", lambda x: x > 0)
+    vp = doc.get("viewpoint")
+    vp = None if vp is None else r.numbers("viewpoint", vp, "finite", lambda x: True, n=3)
+    return ObjectEntry(r.label("name", name or p.stem), kind, file=p, scale=scale, viewpoint=vp)
+
+
+def _unique(src: str, what: str, labels: list[str]) -> None:
+    seen = {}
+    for i, lab in enumerate(labels):
+        if lab in seen:
+            raise SpecError(src, f"{what}[{i}].name", f"{lab!r} again (as {what}[{seen[lab]}])",
+                            "distinct names: give each entry its own `name:`")
+        seen[lab] = i
+
+
+def parse_spec(doc, base: Path, source: str = "<spec>", output_base: Path | None = None,
+               default_name: str = "build") -> BuildSpec:
+    """A BuildSpec of a parsed document; relative paths start at ``base`` (the output folder
+    at ``output_base``, default ``base``)."""
+    keys = ("schema", "name", "output", "hands", "objects", "mu", "weights", "weight_ratios",
+            "starts", "solver")
+    r = FieldReader(source, "", doc, keys)
+    if doc.get("schema", SCHEMA) != SCHEMA:
+        r.fail("schema", f"{doc['schema']!r}", repr(SCHEMA))
+    for k in ("hands", "objects"):
+        if not isinstance(doc.get(k), list) or not doc[k]:
+            r.fail(k, "missing or empty" if not doc.get(k) else f"{doc[k]!r}", "a list of one "
+                   "or more " + ("built-in names or {file, sidecar}" if k == "hands" else
+                                 "{builtin | superquadric | file | model}"))
+    hands = [_hand(source, i, h, base) for i, h in enumerate(doc["hands"])]
+    objects = [_object(source, i, o, base) for i, o in enumerate(doc["objects"])]
+    _unique(source, "hands", [h.label for h in hands])
+    _unique(source, "objects", [o.label for o in objects])
+    mu = r.numbers("mu", doc.get("mu", list(PAPER_MU)), "0 < mu <= 5",
+                   lambda x: 0 < x <= 5)
+    if "weights" in doc and "weight_ratios" in doc:
+        r.fail("weights", "given with weight_ratios", "one of weights (N) or weight_ratios")
+    weights = ratios = None
+    if "weights" in doc:
+        weights = r.numbers("weights", doc["weights"], "a weight >= 0 N", lambda x: x >= 0)
+    else:
+        ratios = r.numbers("weight_ratios", doc.get("weight_ratios", list(PAPER_RATIOS)),
+                           "0 < ratio <= 1 (weight / all fingertips' max force)",
+                           lambda x: 0 < x <= 1)
+    s = FieldReader(source, "starts", doc.get("starts", {}), ("scheme", "count", "standoff"))
+    scheme = s.doc.get("scheme", "paper")
+    if scheme not in SCHEMES:
+        s.fail("scheme", f"{scheme!r}", ", ".join(SCHEMES) + " (the paper's 42 orientations "
+               "× 3 positions)")
+    starts = StartSpec(scheme, s.integer("count", s.doc.get("count", N_PAPER_STARTS), 1,
+                                         N_PAPER_STARTS),
+                       s.number("standoff", s.doc.get("standoff", 0.06), "0 < standoff <= "
+                                "0.5 m", lambda x: 0 < x <= 0.5))
+    v = FieldReader(source, "solver", doc.get("solver", {}),
+                ("max_iter", "continuation", "retry_cold", "compile"))
+    comp = v.doc.get("compile", "auto")
+    if comp != "auto":
+        comp = v.boolean("compile", comp)
+    solver = SolverSpec(v.integer("max_iter", v.doc.get("max_iter", 600), 1, 100000),
+                        v.boolean("continuation", v.doc.get("continuation", True)),
+                        v.boolean("retry_cold", v.doc.get("retry_cold", True)),
+                        None if comp == "auto" else comp)
+    out = Path(r.text("output", doc.get("output", "graspdb-build"), "a folder path"))
+    out = out if out.is_absolute() else (output_base or base) / out
+    return BuildSpec(r.label("name", doc.get("name", default_name)), source, tuple(hands),
+                     tuple(objects), mu, weights, ratios, starts, solver, out.resolve())
+
+
+def load_spec(path) -> BuildSpec:
+    """Read and validate a spec file (.yaml, .yml or .toml)."""
+    path = Path(path)
+    if not path.is_file():
+        raise SpecError(str(path), "(file)", "no such spec file", "an existing .yaml, .yml "
+                        "or .toml file")
+    suffix = path.suffix.lower()
+    text = path.read_text()
+    try:
+        if suffix in (".yaml", ".yml"):
+            doc = yaml.safe_load(text)
+        elif suffix == ".toml":
+            doc = tomllib.loads(text)
+        else:
+            raise SpecError(str(path), "(file)", f"suffix {path.suffix!r}", ".yaml, .yml, .toml")
+    except (yaml.YAMLError, tomllib.TOMLDecodeError) as exc:
+        raise SpecError(str(path), "(file)", f"not valid {suffix[1:].upper()} ({exc})",
+                        "a YAML or TOML document") from exc
+    return parse_spec(doc, path.parent.resolve(), str(path), default_name=path.stem)
+
+
+def default_spec() -> BuildSpec:
+    """The built-in nightly spec (builder/default_spec.yaml); output under the current
+    directory."""
+    doc = yaml.safe_load(DEFAULT_SPEC.read_text())
+    return parse_spec(doc, DEFAULT_SPEC.parent, "(built-in default spec)", Path.cwd())

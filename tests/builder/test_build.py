@@ -1,0 +1,260 @@
+"""``graspdb build`` end to end, with real solves (Barrett on the paper's cylinder, compiled
+program from the cache): round trip, determinism, Dask = local pool, incremental skip and
+rebuild, a failing library, kill -9 and resume, the density slot."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+import yaml
+
+from builder.build import build
+from builder.density_store import fit_and_store, grasp_features, load_density
+from builder.executor import Executor, solve_unit
+from builder.program import ProgramOptions, TrialParams
+from builder.spec import load_spec
+from builder.starts import paper_starts
+from builder.synth import run_trial, sweep_cells
+from databases import GraspLibrary, LibraryError
+from graspdb.cli import main
+from hands import load_hand
+from objects.registry import load_object
+
+TINY = {"name": "tiny", "hands": ["barrett"], "objects": ["cylinder"], "mu": [0.5, 0.9],
+        "weight_ratios": [0.22], "starts": {"count": 5}, "output": "libs"}
+
+
+def write_spec(folder: Path, **changes) -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / "spec.yaml"
+    path.write_text(yaml.safe_dump({**TINY, **changes}))
+    return path
+
+
+def trials_by_key(path: Path) -> dict:
+    with GraspLibrary.open(path) as lib:
+        t = lib.trials()
+        assert lib.attrs()["state"] == "final"
+    assert len(set(t.key)) == len(t.key)
+    return {k: (bool(v), p, q, j) for k, v, p, q, j in
+            zip(t.key, t.verified, t.palm_position, t.palm_quaternion_xyzw, t.joint_positions)}
+
+
+@pytest.fixture(scope="module")
+def pool_build(tmp_path_factory):
+    spec = load_spec(write_spec(tmp_path_factory.mktemp("pool")))
+    report = build(spec, workers=2, quiet=True)
+    return spec, report, spec.output / "barrett_cylinder.h5"
+
+
+def test_library_round_trip_equals_run_trial(pool_build):
+    spec, report, path = pool_build
+    assert report.ok and [o.status for o in report.libraries] == ["built"]
+    hand, cyl = load_hand("barrett"), load_object("cylinder")
+    w = hand.weight_for_ratio(0.22)
+    trials = [TrialParams(mu=0.5, weight=w), TrialParams(mu=0.9, weight=w)]
+    starts = paper_starts(cyl.bounding_radius, palm_normal=hand.palm_normal, n=5)
+    got = trials_by_key(path)
+    assert sorted(got) == sorted(f"mu={t.mu!r}|w={w!r}|start={s.index}"
+                                 for t in trials for s in starts)
+    opts = ProgramOptions(max_iter=600, compile=True)
+    for s in starts:
+        for t, g in zip(trials, sweep_cells(hand, cyl, trials, s, True, True, opts)):
+            v, p, q, j = got[f"mu={t.mu!r}|w={w!r}|start={s.index}"]
+            assert v == g.verified
+            np.testing.assert_array_equal(p, g.solution.position)
+            np.testing.assert_array_equal(q, g.solution.quaternion)
+            np.testing.assert_array_equal(j, g.joint_positions)
+        first = run_trial(hand, cyl, trials[1], s, opts)  # μ 0.9: the sweep's first cell
+        np.testing.assert_array_equal(got[f"mu=0.9|w={w!r}|start={s.index}"][1],
+                                      first.solution.position)
+    with GraspLibrary.open(path) as lib:
+        g, c = lib.grasps(), lib.clusters()
+        assert len(g) == sum(v[0] for v in got.values()) == report.libraries[0].verified
+        assert len(c) >= 1 and c.columns["size"].sum() == len(g) and (g.cluster >= 0).all()
+        assert set(c.columns) >= {"size", "mean_torque_objective", "min_torque_objective",
+                                  "mean_epsilon", "normalised_quality"}
+        assert lib.spec()["mu"] == [0.5, 0.9] and set(lib.input_hashes()) >= {"spec",
+                                                                              "hand_model"}
+    summary = json.loads((spec.output / "build-summary.json").read_text())
+    assert summary["ok"] and summary["libraries"][0]["trials"] == 10
+
+
+def test_dask_local_cluster_gives_the_same_grasps(pool_build, tmp_path):
+    spec, _, path = pool_build
+    report = build(spec, output=tmp_path, workers=2, scheduler="local-dask", quiet=True)
+    assert report.ok and "LocalCluster" in report.backend
+    a, b = trials_by_key(path), trials_by_key(tmp_path / "barrett_cylinder.h5")
+    assert sorted(a) == sorted(b)
+    assert {k for k in a if a[k][0]} == {k for k in b if b[k][0]}
+    for k in a:
+        for x, y in zip(a[k][1:], b[k][1:]):
+            np.testing.assert_allclose(x, y, rtol=0, atol=1e-9)
+
+
+def test_incremental_skip_and_rebuild(tmp_path, capsys):
+    spec_path = write_spec(tmp_path, mu=[0.9], starts={"count": 3})
+    lib = tmp_path / "libs" / "barrett_cylinder.h5"
+    assert main(["build", str(spec_path), "--workers", "1", "--quiet"]) == 0
+    stamp = lib.stat().st_mtime_ns
+    capsys.readouterr()
+    assert main(["build", str(spec_path), "--workers", "1", "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert "up-to-date" in out and "nothing to run" in out
+    assert "graspdb report " in out and "barrett_cylinder.h5 --out " in out
+    assert lib.stat().st_mtime_ns == stamp
+    spec_path = write_spec(tmp_path, mu=[0.7], starts={"count": 3})  # a changed spec
+    report = build(load_spec(spec_path), workers=1, quiet=True)
+    assert [o.status for o in report.libraries] == ["built"]
+    assert all(k.startswith("mu=0.7|") for k in trials_by_key(lib))
+    assert sorted(p.name for p in lib.parent.iterdir()) == ["barrett_cylinder.h5",
+                                                             "build-summary.json"]
+    report = build(load_spec(spec_path), workers=1, quiet=True, force=True)
+    assert [o.status for o in report.libraries] == ["built"] and len(trials_by_key(lib)) == 3
+
+
+def test_a_failing_library_fails_the_build_not_the_others(tmp_path, capsys):
+    (tmp_path / "broken.ply").write_text("ply\nformat ascii 1.0\nelement vertex 3\n"
+                                         "end_header\n1 2\n")
+    spec_path = write_spec(tmp_path, mu=[0.9], starts={"count": 2},
+                           objects=["cylinder", {"file": "broken.ply"}])
+    assert main(["build", str(spec_path), "--workers", "1", "--quiet"]) == 1
+    captured = capsys.readouterr()
+    assert "barrett_broken" in captured.err and "FAILED" in captured.err
+    summary = json.loads((tmp_path / "libs" / "build-summary.json").read_text())
+    status = {o["name"]: o["status"] for o in summary["libraries"]}
+    assert status == {"barrett_cylinder": "built", "barrett_broken": "failed"}
+    assert len(trials_by_key(tmp_path / "libs" / "barrett_cylinder.h5")) == 2
+
+
+class _FailingFor(Executor):
+    """In-process executor whose units of one library raise, as a worker's would."""
+
+    def __init__(self, library: str):
+        super().__init__()
+        self.library, self.description = library, "threads (test)"
+        self._pool = ThreadPoolExecutor(1)
+
+    def _submit(self, unit):
+        if unit.task.library == self.library:
+            return self._pool.submit(lambda: 1 / 0)
+        return self._pool.submit(solve_unit, unit)
+
+    def close(self):
+        self._pool.shutdown()
+
+
+def test_a_unit_that_raises_fails_only_its_library(tmp_path):
+    spec = load_spec(write_spec(tmp_path, mu=[0.9], starts={"count": 2},
+                                objects=["cylinder", "sphere"]))
+    report = build(spec, quiet=True, executor_factory=lambda: _FailingFor("barrett_sphere"))
+    status = {o.name: (o.status, o.error) for o in report.libraries}
+    assert status["barrett_cylinder"] == ("built", None) and not report.ok
+    assert status["barrett_sphere"][0] == "failed"
+    assert "ZeroDivisionError" in status["barrett_sphere"][1]
+    with GraspLibrary.open(spec.output / "barrett_sphere.h5") as lib:
+        assert lib.attrs()["state"] == "building"  # the next run resumes it
+    report = build(spec, workers=1, quiet=True)
+    assert [o.status for o in report.libraries] == ["up-to-date", "resumed"]
+
+
+def test_kill_9_and_resume_loses_and_duplicates_nothing(tmp_path):
+    spec_path = write_spec(tmp_path, starts={"count": 30})
+    lib = tmp_path / "libs" / "barrett_cylinder.h5"
+    journal = Path(f"{lib}.journal")
+    cmd = [sys.executable, "-m", "graspdb.cli", "build", str(spec_path), "--workers", "1",
+           "--quiet"]
+    proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 240
+    try:
+        while time.monotonic() < deadline and proc.poll() is None:
+            if journal.exists() and journal.read_bytes().count(b"\n") >= 7:  # header + 6
+                break
+            time.sleep(0.01)
+        assert proc.poll() is None, "the build ended before it could be killed"
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    lines = journal.read_bytes().split(b"\n")  # the last: empty, or a torn line
+    before = {r["trial"]["key"]: r["trial"] for r in map(json.loads, filter(None, lines[1:-1]))}
+    with GraspLibrary.open(lib) as killed:  # readable while half built
+        assert killed.attrs()["state"] == "building"
+        checkpointed = set(killed.trials().key)  # rows already moved into the file, if any
+    assert len(set(before) | checkpointed) >= 6
+    with h5py.File(lib) as f:
+        assert f.attrs["schema"] == "graspdb.library/1"
+    report = build(load_spec(spec_path), workers=2, quiet=True)
+    assert [o.status for o in report.libraries] == ["resumed"]
+    after = trials_by_key(lib)
+    assert len(after) == 60 and set(before) | checkpointed <= set(after)
+    for k, t in before.items():
+        np.testing.assert_array_equal(after[k][1], t["palm_position"])
+    assert not journal.exists()
+
+
+def test_density_store_round_trip(pool_build, tmp_path):
+    _, _, path = pool_build
+    with GraspLibrary.open(path) as lib:
+        density = load_density(lib)
+        arrays, attrs = lib.read_group("density")
+        feats = grasp_features(lib.grasps())
+    assert attrs["schema"] == "graspdb.density/1" and attrs["n_grasps"] == len(feats)
+    assert attrs["criterion"] == "bic" and density.weights.sum() == pytest.approx(1)
+    assert density.means.shape[1] == feats.shape[1]
+    assert np.all(np.isfinite(density.score_samples(feats)))
+    hand, cyl = load_hand("barrett"), load_object("cylinder")
+    g = run_trial(hand, cyl, TrialParams(0.9, 9.9), paper_starts(cyl.bounding_radius, n=1)[0])
+    assert g.verified
+    with GraspLibrary.create(tmp_path / "one.h5", hand, cyl, {}, {}) as lib:
+        lib.append_trial(g, "only")
+        outcome = fit_and_store(lib, hand)
+        assert not outcome.stored and "at least 2" in outcome.note
+        with pytest.raises(LibraryError, match="no group /density"):
+            lib.read_group("density")
+
+
+def test_a_worker_makes_the_program_once_per_process(tmp_path):
+    from builder import executor, synth
+    from builder.jobs import (expand, input_hashes, make_task, resolve_hand, resolve_object,
+                              starts_for, work_units)
+
+    job = expand(load_spec(write_spec(tmp_path, mu=[0.9], starts={"count": 3})))[0]
+    hand, obj = resolve_hand(job.hand), resolve_object(job.obj)
+    task = make_task(job, hand, obj, input_hashes(job, hand))
+    units = work_units(task, starts_for(job, hand, obj.surface), set())
+    before = synth.program_for.cache_info().misses
+    results = [solve_unit(u) for u in units]
+    assert [r.error for r in results] == [None] * 3 and len(results[0].grasps) == 1
+    assert synth.program_for.cache_info().misses - before <= 1
+    assert executor._context(task)[0] is executor._context(task)[0]  # cached hand object
+    done = {results[0].grasps[0][0]}
+    assert len(work_units(task, starts_for(job, hand, obj.surface), done)) == 2
+
+
+def test_dask_scheduler_address_and_bad_options(tmp_path):
+    from distributed import LocalCluster
+
+    from graspdb.errors import InvalidValueError
+
+    spec = load_spec(write_spec(tmp_path, mu=[0.9], starts={"count": 2}))
+    with pytest.raises(InvalidValueError, match="tcp://host:port"):
+        build(spec, scheduler="somewhere:8786", quiet=True)
+    with pytest.raises(InvalidValueError, match="--workers"):
+        build(spec, workers=0, quiet=True)
+    assert not spec.output.exists()
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as cluster:
+        report = build(spec, scheduler=cluster.scheduler_address, quiet=True)
+    assert report.ok and cluster.scheduler_address in report.backend
+    assert len(trials_by_key(spec.output / "barrett_cylinder.h5")) == 2

@@ -1,0 +1,164 @@
+"""The build spec: YAML and TOML load alike; every error names the field and what is valid."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from builder.spec import (PAPER_MU, PAPER_RATIOS, SpecError, default_spec, load_spec,
+                          parse_spec)
+from graspdb.errors import GraspdbError
+
+REPO = Path(__file__).resolve().parents[2]
+SIDECAR = REPO / "hands" / "sidecars" / "barrett_bh280.yaml"
+
+
+def parse(doc: dict, base: Path = REPO):
+    return parse_spec(doc, base, "spec.yaml")
+
+
+def error(doc: dict, base: Path = REPO) -> str:
+    with pytest.raises(SpecError) as info:
+        parse(doc, base)
+    assert isinstance(info.value, GraspdbError)
+    return str(info.value)
+
+
+BASE = {"hands": ["barrett"], "objects": ["cylinder"]}
+
+
+def test_yaml_and_toml_give_the_same_spec(tmp_path):
+    (tmp_path / "m.json").write_text("{}")
+    (tmp_path / "n.yaml").write_text(
+        "name: nightly\noutput: libs\nhands: [barrett, icub]\n"
+        "objects:\n  - builtin: cylinder\n  - {superquadric: [0.03, 0.04, 0.05, 0.5, 1.0], "
+        "name: box}\n  - {model: m.json}\n"
+        "mu: [0.5, 0.9]\nweight_ratios: [0.22]\nstarts: {scheme: paper, count: 12}\n"
+        "solver: {max_iter: 300, continuation: false, retry_cold: false, compile: true}\n")
+    (tmp_path / "n.toml").write_text(
+        'name = "nightly"\noutput = "libs"\nhands = ["barrett", "icub"]\n'
+        'mu = [0.5, 0.9]\nweight_ratios = [0.22]\n'
+        '[[objects]]\nbuiltin = "cylinder"\n'
+        '[[objects]]\nsuperquadric = [0.03, 0.04, 0.05, 0.5, 1.0]\nname = "box"\n'
+        '[[objects]]\nmodel = "m.json"\n'
+        '[starts]\nscheme = "paper"\ncount = 12\n'
+        '[solver]\nmax_iter = 300\ncontinuation = false\nretry_cold = false\ncompile = true\n')
+    y, t = load_spec(tmp_path / "n.yaml"), load_spec(tmp_path / "n.toml")
+    assert y.to_dict() | {"source": ""} == t.to_dict() | {"source": ""}
+    assert [h.label for h in y.hands] == ["barrett", "icub"]
+    assert [o.label for o in y.objects] == ["cylinder", "box", "m"]
+    assert y.objects[2].model == tmp_path / "m.json"  # relative to the spec file
+    assert y.output == tmp_path / "libs"
+    assert y.mu == (0.5, 0.9) and y.weight_ratios == (0.22,) and y.weights is None
+    assert y.starts.count == 12 and y.solver.max_iter == 300 and y.solver.compile is True
+    assert not y.solver.continuation and not y.solver.retry_cold
+
+
+def test_defaults_are_the_papers_experiment():
+    s = parse(BASE)
+    assert s.mu == PAPER_MU and s.weight_ratios == PAPER_RATIOS
+    assert s.starts.scheme == "paper" and s.starts.count == 126
+    assert s.solver.continuation and s.solver.retry_cold and s.solver.compile is None
+    assert parse({**BASE, "weights": [9.9, 19.8]}).weights == (9.9, 19.8)
+
+
+def test_builtin_default_spec(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    s = default_spec()
+    assert [h.label for h in s.hands] == ["barrett", "icub"]
+    assert [o.builtin for o in s.objects] == ["cylinder"]
+    assert s.output == tmp_path / "graspdb-build"
+    assert s.starts.count < 126
+
+
+def test_hand_from_files(shared_data):
+    urdf = shared_data / "hands" / "barrett_bh280_urdf" / "bh280.urdf"
+    s = parse({**BASE, "hands": [{"file": str(urdf), "sidecar": "hands/sidecars/"
+                                  "barrett_bh280.yaml"}]})
+    h = s.hands[0]
+    assert h.file == urdf and h.sidecar == SIDECAR and h.label == "barrett_bh280"
+
+
+def test_unknown_hand_lists_the_valid_ones():
+    msg = error({**BASE, "hands": ["barret"]})
+    assert "hands[0]" in msg and "'barret'" in msg and "barrett, icub" in msg
+
+
+def test_bad_mu_names_the_element_and_the_range():
+    msg = error({**BASE, "mu": [0.5, -0.1]})
+    assert "mu[1]" in msg and "-0.1" in msg and "0 < mu <= 5" in msg
+    assert "repeats" in error({**BASE, "mu": [0.5, 0.5]})
+    assert "a list of one or more numbers" in error({**BASE, "mu": 0.5})
+    assert "mu[0]" in error({**BASE, "mu": ["0.5"]})
+
+
+def test_weights_and_ratios():
+    assert "one of weights (N) or weight_ratios" in error(
+        {**BASE, "weights": [1.0], "weight_ratios": [0.2]})
+    msg = error({**BASE, "weight_ratios": [1.5]})
+    assert "weight_ratios[0]" in msg and "0 < ratio <= 1" in msg
+    assert "weights[0]" in error({**BASE, "weights": [-2.0]})
+
+
+def test_unknown_keys_list_the_valid_ones():
+    msg = error({**BASE, "muu": [0.5]})
+    assert "muu: unknown key" in msg and "weight_ratios" in msg and "solver" in msg
+    msg = error({**BASE, "solver": {"max_iters": 10}})
+    assert "solver.max_iters: unknown key" in msg and "max_iter" in msg
+    msg = error({**BASE, "objects": [{"builtin": "cylinder", "colour": "red"}]})
+    assert "objects[0].colour: unknown key" in msg
+
+
+def test_missing_files_are_named_with_their_field(tmp_path):
+    msg = error({**BASE, "objects": ["cylinder", {"file": "nope.ply", "scale": 0.001}]},
+                tmp_path)
+    assert "objects[1].file" in msg and "nope.ply" in msg and str(tmp_path) in msg
+    msg = error({**BASE, "hands": [{"file": "x.urdf", "sidecar": str(SIDECAR)}]})
+    assert "hands[0].file" in msg and "no such file" in msg
+    assert "hands[0].sidecar: missing" in error({**BASE, "hands": [{"file": "x.urdf"}]})
+    with pytest.raises(SpecError, match="no such spec file"):
+        load_spec(tmp_path / "absent.yaml")
+
+
+def test_wrong_types_and_values():
+    msg = error({**BASE, "objects": [{"file": "README.md", "scale": "mm"}]})
+    assert "objects[0].scale" in msg and "'mm'" in msg and "> 0" in msg
+    assert "objects[0].scale" in error({**BASE, "objects": [{"file": "README.md",
+                                                             "scale": -1}]})
+    msg = error({**BASE, "starts": {"count": 500}})
+    assert "starts.count" in msg and "1..126" in msg
+    assert "starts.count" in error({**BASE, "starts": {"count": True}})
+    assert "starts.scheme" in error({**BASE, "starts": {"scheme": "random"}})
+    msg = error({**BASE, "solver": {"continuation": "yes"}})
+    assert "solver.continuation" in msg and "true or false" in msg
+    msg = error({**BASE, "objects": [{"superquadric": [0.03, 0.04, 0.05, 3.0, 1.0]}]})
+    assert "objects[0].superquadric" in msg and "eps1" in msg
+    assert "objects[0].superquadric" in error({**BASE, "objects": [{"superquadric": [1, 2]}]})
+    assert "objects[0].builtin" in error({**BASE, "objects": ["cube"]})
+    assert "exactly one of them" in error({**BASE, "objects": [{"builtin": "cylinder",
+                                                                "model": "m.json"}]})
+    assert "scale and viewpoint only with file" in error(
+        {**BASE, "objects": [{"builtin": "cylinder", "scale": 2}]})
+    assert "hands: missing or empty" in error({"objects": ["cylinder"]})
+    assert "(top level)" in error([1, 2])
+
+
+def test_duplicate_library_names_are_refused():
+    msg = error({**BASE, "objects": ["cylinder", {"builtin": "cylinder"}]})
+    assert "objects[1].name" in msg and "distinct names" in msg
+    assert parse({**BASE, "objects": ["cylinder", {"builtin": "cylinder", "name": "c2"}]})
+    assert "letters, digits" in error({**BASE, "objects": [{"builtin": "cylinder",
+                                                            "name": "a b"}]})
+
+
+def test_invalid_yaml_and_suffix(tmp_path):
+    (tmp_path / "bad.yaml").write_text("hands: [barrett\n")
+    with pytest.raises(SpecError, match="not valid YAML"):
+        load_spec(tmp_path / "bad.yaml")
+    (tmp_path / "bad.toml").write_text("hands = [\n")
+    with pytest.raises(SpecError, match="not valid TOML"):
+        load_spec(tmp_path / "bad.toml")
+    (tmp_path / "spec.json").write_text("{}")
+    with pytest.raises(SpecError, match=r"\.yaml, \.yml, \.toml"):
+        load_spec(tmp_path / "spec.json")
