@@ -73,17 +73,20 @@ def main() -> None:
     args = ap.parse_args()
     jobs = [(rel, str(args.data / "objects" / rel), SCALES.get(rel, 1.0), h, args.starts)
             for rel in OBJECTS for h in args.hands]
-    with mp.get_context("spawn").Pool(args.processes) as pool:
-        rows = pool.map(_job, jobs, chunksize=1)
     print(f"{'object':42s} {'hand':8s} pts  var/λ²   fit s  err mean/max mm  verified  "
-          f"median solve s")
-    for r in rows:
-        s = r["stats"]
-        print(f"{r['object']:42s} {r['hand']:8s} {s['training_points']:4d} "
-              f"{s['max_relative_variance']:.1e} {s['fit_time_s']:6.2f}  "
-              f"{r['err_mean']:5.2f} / {r['err_max']:6.2f}     {r['verified']:3d}/{r['n']:<3d}  "
-              f"{r['median_s']:.2f}" + (f"  repairs: {'; '.join(r['repairs'])}"
-                                        if r["repairs"] else ""))
+          f"median solve s", flush=True)
+    with mp.get_context("spawn").Pool(args.processes) as pool:
+        for r in pool.imap_unordered(_job, jobs, chunksize=1):  # rows as jobs finish
+            _print_row(r)
+
+
+def _print_row(r: dict) -> None:
+    s = r["stats"]
+    print(f"{r['object']:42s} {r['hand']:8s} {s['training_points']:4d} "
+          f"{s['max_relative_variance']:.1e} {s['fit_time_s']:6.2f}  "
+          f"{r['err_mean']:5.2f} / {r['err_max']:6.2f}     {r['verified']:3d}/{r['n']:<3d}  "
+          f"{r['median_s']:.2f}" + (f"  repairs: {'; '.join(r['repairs'])}"
+                                    if r["repairs"] else ""), flush=True)
 
 
 if __name__ == "__main__":

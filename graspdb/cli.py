@@ -201,21 +201,13 @@ def main(argv: list[str] | None = None) -> int:
     sub = parser.add_subparsers(dest="command", required=True)
     _synth_parser(sub)
     _object_parser(sub)
-    from graspdb.cli_hand import add_hand_parser
+    # each module keeps its heavy imports inside its commands: `serve` must not load CasADi
+    from graspdb import cli_build, cli_hand, cli_report, cli_serve, cli_track
 
-    add_hand_parser(sub)
-    from graspdb.cli_track import add_track_parser
-
-    add_track_parser(sub)
-    from graspdb.cli_build import add_build_parser
-
-    add_build_parser(sub)
-    from graspdb.cli_serve import add_serve_parser
-
-    add_serve_parser(sub)
-    from graspdb.cli_report import add_report_parser
-
-    add_report_parser(sub)
+    for register in (cli_hand.add_hand_parser, cli_build.add_build_parser,
+                     cli_report.add_report_parser, cli_serve.add_serve_parser,
+                     cli_track.add_track_parser):
+        register(sub)
     args = parser.parse_args(argv)
     try:
         return args.func(args)
