@@ -13,6 +13,12 @@ import numpy as np
 from graspdb.errors import GraspdbError
 
 
+def _add_viewpoint(parser) -> None:
+    parser.add_argument("--viewpoint", nargs=3, type=float, metavar=("X", "Y", "Z"),
+                        help="camera position (file frame) of a single-view cloud; default: a "
+                             ".pcd file's VIEWPOINT, else estimated from the cloud")
+
+
 def _synth_parser(sub) -> None:
     p = sub.add_parser("synth", help="synthesise and verify grasps from several starts")
     p.add_argument("--hand", default="icub", help="built-in hand: barrett, icub")
@@ -27,9 +33,7 @@ def _synth_parser(sub) -> None:
     p.add_argument("--object-model", help="a model saved by `graspdb object fit`")
     p.add_argument("--scale", type=float, default=1.0,
                    help="with --object-file: factor from file units to metres")
-    p.add_argument("--viewpoint", nargs=3, type=float, metavar=("X", "Y", "Z"),
-                    help="camera position (file frame) of a single-view cloud; default: a "
-                         ".pcd file's VIEWPOINT, else estimated from the cloud")
+    _add_viewpoint(p)
     p.add_argument("--mu", type=float, default=0.5, help="friction coefficient (> 0)")
     w = p.add_mutually_exclusive_group()
     w.add_argument("--weight", type=float, help="object weight, N")
@@ -131,17 +135,13 @@ def _object_parser(sub) -> None:
     f.add_argument("path", help="point cloud (.txt/.xyz/.ply/.pcd) or mesh (.ply/.obj/.stl)")
     f.add_argument("--out", required=True, help="model file to write (JSON)")
     f.add_argument("--scale", type=float, default=1.0, help="file units to metres")
-    f.add_argument("--viewpoint", nargs=3, type=float, metavar=("X", "Y", "Z"),
-                    help="camera position (file frame) of a single-view cloud; default: a "
-                         ".pcd file's VIEWPOINT, else estimated from the cloud")
+    _add_viewpoint(f)
     f.set_defaults(func=_cmd_object_fit)
     sh = osub.add_parser("show", help="render a GP surface's zero level set to a PNG")
     sh.add_argument("path", help="a model file (from `object fit`) or a cloud / mesh file")
     sh.add_argument("--out", required=True, help="PNG to write")
     sh.add_argument("--scale", type=float, default=1.0, help="file units to metres")
-    sh.add_argument("--viewpoint", nargs=3, type=float, metavar=("X", "Y", "Z"),
-                    help="camera position (file frame) of a single-view cloud; default: a "
-                         ".pcd file's VIEWPOINT, else estimated from the cloud")
+    _add_viewpoint(sh)
     sh.set_defaults(func=_cmd_object_show)
 
 
