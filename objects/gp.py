@@ -101,15 +101,15 @@ class GPSurface(ImplicitSurface):
             step = -(gq / np.maximum(np.sum(gr ** 2, axis=1), 1e-12))[:, None] * gr
             norm = np.linalg.norm(step, axis=1, keepdims=True)
             step *= np.minimum(1.0, cap / np.maximum(norm, 1e-15))
-            active = np.ones(len(q), bool)
+            active = np.arange(len(q))  # points still looking for a step that lowers |g|
             for _ in range(6):
-                trial = q + step
-                gt = self.g(trial)
-                better = np.abs(gt) <= np.abs(gq)
-                accept = active & better
-                q[accept], gq[accept] = trial[accept], gt[accept]
-                active &= ~better
-                if not active.any():
+                trial = q[active] + step[active]
+                gt = self.g(trial)  # only where a step is still pending
+                better = np.abs(gt) <= np.abs(gq[active])
+                done = active[better]
+                q[done], gq[done] = trial[better], gt[better]
+                active = active[~better]
+                if not len(active):
                     break
                 step[active] *= 0.5
         return q
