@@ -67,7 +67,7 @@ def _reroot(desc: HandDescription, palm: str):
     for k in range(len(chain) - 1, 0, -1):  # anchor down to the palm
         to_palm[chain[k]] = T
         T = T @ by_child[chain[k - 1]].origin
-    keep, joints = set(to_palm), []
+    joints = []
     frontier = list(to_palm)
     while frontier:
         link = frontier.pop()
@@ -77,7 +77,6 @@ def _reroot(desc: HandDescription, palm: str):
             if link in to_palm and link != palm:
                 j = dataclasses.replace(j, parent=palm, origin=to_palm[link] @ j.origin)
             joints.append(j)
-            keep.add(j.child)
             frontier.append(j.child)
     order = {j.name: i for i, j in enumerate(desc.joints)}
     joints.sort(key=lambda j: order[j.name])
@@ -146,7 +145,7 @@ def check_hand(desc: HandDescription, sc: Sidecar) -> tuple[list[str], ImportedH
             if held is not None and not lo - 1e-9 <= held <= hi + 1e-9:
                 problems.append(f"held.{j.name}: {held} rad is outside its limits [{lo}, {hi}]")
             j = dataclasses.replace(j, lower=lo, upper=hi, effort=max(effort, 1e-9), mimic=mimic,
-                                    held_at=held, axis=j.axis)
+                                    held_at=held)
         fixed.append(j)
     problems += [f"coupling loop {loop}" for loop in _coupling_loops(fixed)]
     # geometry in model link frames (merged links carried into the palm)
@@ -166,7 +165,7 @@ def check_hand(desc: HandDescription, sc: Sidecar) -> tuple[list[str], ImportedH
                             f"{sc.palm_link!r}; links: {', '.join(sorted(sub))}")
             continue
         chain = chain_to(by_child, f.link, sc.palm_link)
-        mesh, tip_T = _tip_geometry(desc, chain, f.link)
+        mesh = _tip_geometry(desc, chain)
         point, normal = f.point, f.normal
         if point is None or normal is None:
             guess = default_pad(chain, mesh)
@@ -219,17 +218,17 @@ def check_hand(desc: HandDescription, sc: Sidecar) -> tuple[list[str], ImportedH
     return [], ImportedHand(model, desc, sc, link_meshes, tuple(notes))
 
 
-def _tip_geometry(desc, chain, link):
+def _tip_geometry(desc, chain):
     """The tip link's geometry in its frame, or its nearest ancestor's carried into it."""
     T = np.eye(4)
     for j in reversed(chain):
         mesh = desc.link_mesh(j.child)
         if mesh is not None:
-            return mesh.copy().apply_transform(np.linalg.inv(T)), T
+            return mesh.copy().apply_transform(np.linalg.inv(T))
         if j.revolute:
             break  # beyond a moving joint the geometry moves relative to the tip
         T = j.origin @ T
-    return None, None
+    return None
 
 
 def _spheres(desc, sc, sub, to_palm, pads):

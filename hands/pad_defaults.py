@@ -56,9 +56,9 @@ def default_pad(chain: list[Joint], mesh: trimesh.Trimesh | None
         return None
     closing = 1.0 if abs(J.upper) >= abs(J.lower) else -1.0
     n = closing * n / np.linalg.norm(n)
-    # the pad: the part of the distal surface that faces n (within 20°); its centre, moved
-    # onto the surface. Sampling the surface (not the vertices) keeps flat faces, which have
-    # few vertices, from being outvoted by finely meshed curved ones.
+    # the pad: the part of the distal surface that faces n (within 20°); the surface sample
+    # nearest its centre. Sampling the surface (not the vertices) keeps flat faces, which
+    # have few vertices, from being outvoted by finely meshed curved ones.
     P, face = trimesh.sample.sample_surface(mesh, 3000, seed=0)
     N = mesh.face_normals[face]
     s = (P - pivot) @ t
