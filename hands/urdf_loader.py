@@ -42,7 +42,8 @@ def _resolve_mesh(filename: str, urdf_dir: Path) -> Path:
     return path
 
 
-def _geometry(link: str, item, urdf_dir: Path, collision: bool) -> LinkGeometry | None:
+def _geometry(link: str, item, urdf_dir: Path, collision: bool,
+              meshes: dict) -> LinkGeometry | None:
     g, T = item.geometry, np.asarray(item.origin if item.origin is not None else np.eye(4))
     if g.sphere is not None:
         r = float(g.sphere.radius)
@@ -58,10 +59,13 @@ def _geometry(link: str, item, urdf_dir: Path, collision: bool) -> LinkGeometry 
         return LinkGeometry(link, "cylinder", mesh, collision)
     if g.mesh is not None:
         path = _resolve_mesh(g.mesh.filename, urdf_dir)
-        try:
-            mesh = trimesh.load(path, force="mesh")
-        except Exception as exc:  # trimesh raises many types for a broken file
-            raise HandFileError(f"mesh {path} of link {link!r} cannot be read ({exc})") from exc
+        if path not in meshes:  # visual and collision often name the same file: read it once
+            try:
+                meshes[path] = trimesh.load(path, force="mesh")
+            except Exception as exc:  # trimesh raises many types for a broken file
+                raise HandFileError(f"mesh {path} of link {link!r} cannot be read "
+                                    f"({exc})") from exc
+        mesh = meshes[path].copy()  # scaled and placed per use below
         scale = g.mesh.scale
         if scale is not None:
             mesh.apply_scale(np.broadcast_to(np.asarray(scale, float), 3)
@@ -111,11 +115,11 @@ def load_urdf(path) -> HandDescription:
                           float(j.mimic.offset or 0.0))
         axis = np.asarray(j.axis if j.axis is not None else (1.0, 0.0, 0.0), float)
         joints.append(Joint(j.name, j.parent, j.child, origin, axis, lo, hi, effort, mimic))
-    geometry = []
+    geometry, meshes = [], {}
     for link in urdf.link_map.values():
         for items, collision in ((link.collisions, True), (link.visuals, False)):
             for item in items:
-                geom = _geometry(link.name, item, path.parent, collision)
+                geom = _geometry(link.name, item, path.parent, collision, meshes)
                 if geom is not None:
                     geometry.append(geom)
     children = {j.child for j in joints}
