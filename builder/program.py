@@ -37,6 +37,9 @@ from hands.model import HandModel
 from objects.base import ImplicitSurface
 
 
+HESSIANS = ("exact", "limited-memory")
+
+
 @dataclass(frozen=True)
 class ProgramOptions:
     cone_sides: int = 8
@@ -49,6 +52,10 @@ class ProgramOptions:
     linear_solver: str = "mumps"
     print_level: int = 0
     compile: bool = True  # generated C, cached on disk (see builder/compiled.py)
+    # "exact" or "limited-memory" (IPOPT's L-BFGS); None = the surface kind's choice
+    # (``ImplicitSurface.program_hessian``): a GP's exact Hessian needs third derivatives of
+    # an m-term kernel sum at every point, about 70 % of an iteration (bench/gp_solver.py)
+    hessian: str | None = None
     ipopt_extra: tuple[tuple[str, object], ...] = ()  # further IPOPT options, (name, value)
 
 
@@ -196,6 +203,9 @@ class GraspProgram:
         self._g_fun = ca.Function("constraints", [x, P], [ca.vertcat(*g)])
         self._edges_fun = ca.Function("cone_edges", [x, P], [ca.vertcat(*edge_expr)])
         nlp = {"x": x, "p": P, "f": objective, "g": ca.vertcat(*g)}
+        self.hessian = options.hessian or surface_type.program_hessian
+        if self.hessian not in HESSIANS:
+            raise InvalidValueError("Hessian", self.hessian, " or ".join(map(repr, HESSIANS)))
         opts = {
             "expand": True, "print_time": False, "error_on_fail": False,
             "ipopt": {"print_level": options.print_level, "sb": "yes",
@@ -204,6 +214,7 @@ class GraspProgram:
                       "linear_solver": options.linear_solver,
                       "mu_strategy": "adaptive",
                       "obj_scaling_factor": options.objective_scaling,
+                      "hessian_approximation": self.hessian,
                       **dict(options.ipopt_extra)},
         }
         try:
@@ -235,6 +246,7 @@ class GraspProgram:
                 "variables": {k: s.stop - s.start for k, s in self.sl.items()},
                 "n_variables": self.nx, "n_constraints": len(self.constraint_names),
                 "n_parameters": self.n_params, "constraints": list(self.constraint_names),
+                "hessian": self.hessian,
                 "build_time_s": self.build_time}
 
     def parameter_vector(self, trial: TrialParams, surface: ImplicitSurface,

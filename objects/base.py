@@ -30,6 +30,9 @@ class ImplicitSurface(ABC):
     """An object's surface as the zero level set of g; numpy and CasADi evaluation."""
 
     kind: str = "abstract"
+    # the grasp program's Hessian (builder.program.HESSIANS): exact where the expression is
+    # small; a kind whose second derivatives dominate an iteration may choose limited-memory
+    program_hessian: str = "exact"
     frame: str = "object"
 
     @property

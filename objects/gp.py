@@ -60,6 +60,9 @@ class GPSurface(ImplicitSurface):
     stats: dict = field(default_factory=dict)  # fit figures: time, max variance, iterations
 
     kind = "gp"
+    # exact: 12 ms per iteration, 70 % of it in the Hessian; limited-memory: 4 ms with as
+    # many iterations and at least as many verified grasps (bench/gp_solver.py)
+    program_hessian = "limited-memory"
 
     def mean(self, p: np.ndarray) -> np.ndarray:
         return ellipsoid_mean(p, self.centre, self.axes)

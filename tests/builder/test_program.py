@@ -115,3 +115,19 @@ def test_a_failed_warm_solve_is_retried_from_the_start_pose_and_its_time_counted
     assert g[1].attempts_iterations > 0 and g[1].attempts_time > 0
     alone = run_trial(hand, obj, trials[1], start)
     assert g[1].solution.objective == pytest.approx(alone.solution.objective, rel=1e-9)
+
+
+def test_hessian_defaults_to_the_surface_kinds_choice_and_rejects_unknown_names(
+        barrett_program):
+    from builder.program import GraspProgram
+    from objects.gp import GPSurface
+
+    assert barrett_program.describe()["hessian"] == "exact"
+    hand, m = load_hand("barrett"), 5
+    gp_prog = GraspProgram(hand, GPSurface, 8 + 4 * m, ProgramOptions(compile=False))
+    assert gp_prog.describe()["hessian"] == "limited-memory"
+    forced = GraspProgram(hand, GPSurface, 8 + 4 * m,
+                          ProgramOptions(compile=False, hessian="exact"))
+    assert forced.describe()["hessian"] == "exact"
+    with pytest.raises(InvalidValueError, match="limited-memory"):
+        GraspProgram(hand, Superquadric, 5, ProgramOptions(compile=False, hessian="bfgs"))
