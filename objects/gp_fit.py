@@ -1,18 +1,38 @@
 """Fit a GPSurface to a point cloud: Algorithm 1 of the paper, with torch for the maths.
 
-torch does the two heavy parts: the marginal-likelihood fit (autograd through a Cholesky
-factor) and the posterior variance of every cloud point in one batched triangular solve.
+Surface points are added in rounds where the posterior variance on the cloud is largest;
+λ, σ minimise the negative log marginal likelihood (4) by torch L-BFGS.
+
+Two schedules for the hyperparameters (``GPFitOptions.hyper_schedule``):
+
+* ``"every_round"`` (this module's earlier behaviour): L-BFGS every round,
+  then a fresh Cholesky factor and variance for every cloud point.
+* ``"growth"`` (default): L-BFGS only when the surface set has grown by ``hyper_growth``
+  since the last optimisation, warm-started, and again on the final set before the fit is
+  accepted. In between, λ, σ are fixed, so the Cholesky factor of K + B only gains rows: it
+  is grown by a block update and each cloud point's variance loses only the new rows of
+  L⁻¹k* (O(b·m·N) per round instead of O(m²·N) for the full triangular solve).
+
+The stopping rule is the same for both: max posterior variance on the cloud < threshold·λ²,
+or the point budget spent, judged with hyperparameters optimised on the final set (if they
+moved enough there for the test to fail, rounds go on). The fit runs on one torch thread
+by default (``torch_threads``): see GPFitOptions.
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
 
 from graspdb.errors import InvalidValueError
 from objects.gp import N_OUTSIDE, GPSurface, ellipsoid_mean, fibonacci_sphere
+
+SCHEDULES = ("growth", "every_round")
+_LOG_LAM_RANGE = (-6.0, 6.0)  # λ within a sane range: see _log_bounds
 
 
 @dataclass(frozen=True)
@@ -27,6 +47,13 @@ class GPFitOptions:
     lbfgs_iterations: int = 30
     seed: int = 0
     sigma_max_fraction: float = 0.5  # σ ≤ this × median radius: ML can over-smooth
+    hyper_schedule: str = "growth"  # or "every_round" (the earlier one, slower): module doc
+    hyper_growth: float = 1.5  # "growth": re-optimise once the surface set is this × larger
+    autograd_nll: bool = False  # L-BFGS gradient by autograd through Cholesky (slower)
+    # torch intra-op threads during the fit, restored after; None: leave torch's setting.
+    # The matrices (m ≤ ~400) gain nothing from more on 2 cores, and while another process
+    # holds a core, OpenMP threads wait on each other: a fit took ~16 s with 2, 0.26 s with 1
+    torch_threads: int | None = 1
 
 
 def _torch():
@@ -46,6 +73,126 @@ def negative_log_marginal_likelihood(log_lam, log_sigma, X, y, noise):
     return 0.5 * (y[:, None] * a).sum() + torch.log(torch.diagonal(L)).sum()
 
 
+def nll_with_gradient(log_lam, log_sigma, d2, y, noise2):
+    """Eq. (4) and its gradient in (log λ, log σ), analytically, without autograd.
+
+    d2 (m, m) squared distances between the inputs, m²; y (m,) residual targets; noise2
+    (m,) noise variances. Returns (scalar, (2,)) torch tensors. The gradient is
+    ½ tr((K⁻¹ − ααᵀ) ∂K/∂θ), with ∂K/∂log λ = 2λ²E and ∂K/∂log σ = 2λ²E∘d2/σ²: one
+    Cholesky inverse instead of autograd's backward pass through the factorisation."""
+    torch = _torch()
+    lam2, sigma2 = torch.exp(2 * log_lam), torch.exp(2 * log_sigma)
+    KE = lam2 * torch.exp(-d2 / sigma2)  # the kernel part of K
+    K = KE + torch.diag(noise2)
+    L = torch.linalg.cholesky(K)
+    a = torch.cholesky_solve(y[:, None], L)[:, 0]
+    nll = 0.5 * (y @ a) + torch.log(torch.diagonal(L)).sum()
+    WK = (torch.cholesky_inverse(L) - torch.outer(a, a)) * KE  # K, W symmetric: tr = Σ∘
+    return nll, torch.stack([WK.sum(), (WK * d2).sum() / sigma2])
+
+
+def _kernel(A, B, lam2: float, sigma2: float):
+    """k(A, B) = λ² exp(−‖a − b‖² / σ²) for A (n, 3), B (k, 3) torch → (n, k)."""
+    torch = _torch()
+    return lam2 * torch.exp(-torch.cdist(A, B) ** 2 / sigma2)
+
+
+class IncrementalPosterior:
+    """Cholesky factor L of K + B over the training inputs, and the posterior variance (6)
+    of every cloud point, for fixed λ, σ; training rows are appended in blocks.
+
+    Keeps V = L⁻¹ k(X, P) (m, N): appending b inputs adds b rows to L and to V, and the
+    variance of each cloud point drops by the squared norms of V's new rows."""
+
+    def __init__(self, cloud, X, noise, lam: float, sigma: float, capacity: int = 0):
+        """cloud (N, 3), X (m, 3), noise (m,) std, all float64 torch; λ, σ in g units, m.
+        ``capacity``: the most rows expected, so V's buffer is allocated once."""
+        torch = _torch()
+        self.cloud, self.lam2, self.sigma2 = cloud, float(lam) ** 2, float(sigma) ** 2
+        self.X = X
+        K = _kernel(X, X, self.lam2, self.sigma2) + torch.diag(noise ** 2)
+        self.L = torch.linalg.cholesky(K)
+        self._V = torch.empty(max(capacity, len(X)), len(cloud), dtype=torch.float64)
+        self._V[:len(X)] = torch.linalg.solve_triangular(
+            self.L, _kernel(X, cloud, self.lam2, self.sigma2), upper=False)
+        self.var = self.lam2 - (self._V[:len(X)] ** 2).sum(0)  # (N,)
+
+    def __len__(self) -> int:
+        return len(self.X)
+
+    def append(self, Xb, noise_b) -> None:
+        """Add training inputs Xb (b, 3) with noise std noise_b (b,): O(b·m·(m + N))."""
+        torch = _torch()
+        m, b = len(self.X), len(Xb)
+        if m + b > len(self._V):  # past the capacity: grow the buffer (a copy)
+            grown = torch.empty(2 * (m + b), len(self.cloud), dtype=torch.float64)
+            grown[:m] = self._V[:m]
+            self._V = grown
+        # [[L, 0], [C, D]] factors [[K, k], [kᵀ, Kbb]] with C = (L⁻¹k)ᵀ, D Dᵀ = Kbb − C Cᵀ
+        C = torch.linalg.solve_triangular(self.L, _kernel(self.X, Xb, self.lam2, self.sigma2),
+                                          upper=False).T
+        Kbb = _kernel(Xb, Xb, self.lam2, self.sigma2) + torch.diag(noise_b ** 2)
+        D = torch.linalg.cholesky(Kbb - C @ C.T)
+        L = torch.zeros(m + b, m + b, dtype=torch.float64)
+        L[:m, :m], L[m:, :m], L[m:, m:] = self.L, C, D
+        # the new rows of L⁻¹k*: D⁻¹ (k(Xb, P) − C V)
+        Vb = torch.linalg.solve_triangular(
+            D, _kernel(Xb, self.cloud, self.lam2, self.sigma2) - C @ self._V[:m], upper=False)
+        self._V[m:m + b] = Vb
+        self.var = self.var - (Vb ** 2).sum(0)
+        self.L, self.X = L, torch.cat([self.X, Xb])
+
+    def alpha(self, y):
+        """(K + B)⁻¹ y for y (m,) torch → (m,)."""
+        torch = _torch()
+        return torch.cholesky_solve(y[:, None], self.L)[:, 0]
+
+
+def _log_bounds(r0: float, options: GPFitOptions):
+    """Bounds on (log λ, log σ), (2,) torch each: σ from 1 mm to a fraction of the object
+    (the ML optimum can over-smooth), λ within a sane range: the line search would otherwise
+    try matrices Cholesky cannot factor."""
+    torch = _torch()
+    lo = torch.tensor([_LOG_LAM_RANGE[0], np.log(1e-3)], dtype=torch.float64)
+    hi = torch.tensor([_LOG_LAM_RANGE[1], np.log(options.sigma_max_fraction * r0)],
+                      dtype=torch.float64)
+    return lo, hi
+
+
+def optimise_hyperparameters(params, X, y, noise, bounds, options: GPFitOptions) -> int:
+    """L-BFGS on params = (log λ, log σ) (2,) torch leaf, in place, from its current value.
+
+    X (m, 3), y (m,) residual targets, noise (m,) std; ``bounds`` (lo, hi) from
+    _log_bounds. Returns the number of NLL evaluations."""
+    torch = _torch()
+    lo, hi = bounds
+    opt = torch.optim.LBFGS([params], max_iter=options.lbfgs_iterations,
+                            line_search_fn="strong_wolfe")
+    d2, noise2 = torch.cdist(X, X) ** 2, noise ** 2  # fixed while λ, σ move
+    evaluations = 0
+
+    def closure():
+        nonlocal evaluations
+        evaluations += 1
+        opt.zero_grad()
+        if options.autograd_nll:
+            c = params.clamp(lo, hi)
+            loss = negative_log_marginal_likelihood(c[0], c[1], X, y, noise)
+            loss.backward()
+            return loss
+        with torch.no_grad():
+            c = params.clamp(lo, hi)
+            loss, grad = nll_with_gradient(c[0], c[1], d2, y, noise2)
+            # as autograd through clamp: no gradient where a parameter is held at a bound
+            params.grad = torch.where((params >= lo) & (params <= hi), grad, 0.0)
+        return loss
+
+    opt.step(closure)
+    with torch.no_grad():
+        params.copy_(params.clamp(lo, hi))
+    return evaluations
+
+
 def _farthest_points(P: np.ndarray, n: int, rng) -> list[int]:
     idx = [int(rng.integers(len(P)))]
     d = np.linalg.norm(P - P[idx[0]], axis=1)
@@ -55,99 +202,211 @@ def _farthest_points(P: np.ndarray, n: int, rng) -> list[int]:
     return idx
 
 
-def fit_gp_surface(cloud, options: GPFitOptions = GPFitOptions(), name: str = "gp",
-                   prior: tuple[np.ndarray, np.ndarray] | None = None,
-                   interior: tuple[np.ndarray, np.ndarray] | None = None) -> GPSurface:
-    """Algorithm 1 on a cloud (N, 3), object frame (centroid origin), metres.
+def _fixed_points(P, options: GPFitOptions, prior, interior, centre_inside: bool = True):
+    """The labelled non-surface points and the prior mean's ellipsoid (the centre, labelled
+    −1, only when ``centre_inside``).
 
-    ``prior`` (centre (3,), half-extents (3,)) replaces the cloud's bounding box as the
-    prior-mean ellipsoid and inside point, and ``interior`` (points (k, 3), labels (k,) < 0)
-    adds labelled points just inside a single-view cloud's visible surface."""
-    torch = _torch()
-    t0 = time.perf_counter()
-    P = np.asarray(cloud, dtype=float)
-    if P.ndim != 2 or P.shape[1] != 3 or len(P) < options.n_initial:
-        raise InvalidValueError("point cloud", f"shape {P.shape}",
-                                f"(N, 3) with N >= {options.n_initial}")
-    rng = np.random.default_rng(options.seed)
+    Returns X (k, 3), y (k,), centre (3,), axes (3,), r0 (median cloud radius, m)."""
     lo, hi = P.min(axis=0), P.max(axis=0)
     centre, axes = (lo + hi) / 2, np.maximum((hi - lo) / 2, 1e-3)
     if prior is not None:
         centre, axes = (np.asarray(a, dtype=float) for a in prior)
     radii = np.linalg.norm(P - centre, axis=1)
-    r0 = float(np.median(radii))
     outside = centre + options.outside_factor * radii.max() * fibonacci_sphere(N_OUTSIDE)
-    fixed_X = np.vstack([outside, centre[None]])
+    X = np.vstack([outside, centre[None]]) if centre_inside else outside
     # the paper labels outside points +1 for a zero-mean GP; with the growing prior mean
     # that label would pull g far below m there (residual 1 − m ≪ 0) and bend the surface
     # out towards them, so they carry m itself (residual 0), which is ≥ 1 on the sphere
-    fixed_y = np.concatenate([np.maximum(1.0, ellipsoid_mean(outside, centre, axes)), [-1.0]])
+    y = np.concatenate([np.maximum(1.0, ellipsoid_mean(outside, centre, axes)),
+                        [-1.0] if centre_inside else []])
     if interior is not None:
-        fixed_X = np.vstack([fixed_X, interior[0]])
-        fixed_y = np.concatenate([fixed_y, interior[1]])
-    chosen = _farthest_points(P, options.n_initial, rng)
-    Pt = torch.tensor(P, dtype=torch.float64)
-    log_lam = torch.tensor(0.0, dtype=torch.float64, requires_grad=True)
-    log_sigma = torch.tensor(float(np.log(r0)), dtype=torch.float64, requires_grad=True)
+        X = np.vstack([X, interior[0]])
+        y = np.concatenate([y, interior[1]])
+    return X, y, centre, axes, float(np.median(radii))
+
+
+def _check_options(P: np.ndarray, options: GPFitOptions) -> None:
+    if P.ndim != 2 or P.shape[1] != 3 or len(P) < options.n_initial:
+        raise InvalidValueError("point cloud", f"shape {P.shape}",
+                                f"(N, 3) with N >= {options.n_initial}")
+    if options.hyper_schedule not in SCHEDULES:
+        raise InvalidValueError("hyper_schedule", options.hyper_schedule, " or ".join(SCHEDULES))
+    if options.hyper_schedule == "growth" and not options.hyper_growth > 1.0:
+        raise InvalidValueError("hyper_growth", options.hyper_growth, "a factor > 1")
+    if options.torch_threads is not None and options.torch_threads < 1:
+        raise InvalidValueError("torch_threads", options.torch_threads, "None or >= 1")
+
+
+@contextmanager
+def _torch_threads(n: int | None) -> Iterator[None]:
+    """torch's intra-op thread count set to n inside, put back after (None: untouched)."""
+    torch = _torch()
+    before = torch.get_num_threads()
+    if n is None or n == before:
+        yield
+        return
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
+def _optimisation_due(options: GPFitOptions, n_surface: int, n_at_last: int | None) -> bool:
+    """Whether λ, σ are re-optimised at the start of a round with n_surface points."""
+    if n_at_last is None:
+        return True
+    if options.hyper_schedule == "every_round":
+        return n_surface != n_at_last
+    return n_surface >= options.hyper_growth * n_at_last
+
+
+def fit_gp_surface(cloud, options: GPFitOptions = GPFitOptions(), name: str = "gp",
+                   prior: tuple[np.ndarray, np.ndarray] | None = None,
+                   interior: tuple[np.ndarray, np.ndarray] | None = None,
+                   centre_inside: bool = True) -> GPSurface:
+    """Algorithm 1 on a cloud (N, 3), object frame (centroid origin), metres.
+
+    ``prior`` (centre (3,), half-extents (3,)) replaces the cloud's bounding box as the
+    prior-mean ellipsoid and inside point; ``interior`` (points (k, 3), labels (k,): < 0
+    inside, > 0 outside) adds labelled off-surface points (a single view's, a mesh's); with
+    ``centre_inside`` False the centre is not labelled −1 (it lies outside a banana)."""
+    _torch()  # the import (~0.6 s, once per process) is not part of the fit time
+    t0 = time.perf_counter()
+    P = np.asarray(cloud, dtype=float)
+    _check_options(P, options)
+    with _torch_threads(options.torch_threads):
+        return _fit(P, options, name, prior, interior, t0, centre_inside)
+
+
+def _fit(P: np.ndarray, options: GPFitOptions, name: str, prior, interior,
+         t0: float, centre_inside: bool = True) -> GPSurface:
+    """fit_gp_surface's rounds on a checked cloud P (N, 3); t0: its start (perf_counter, s)."""
+    fit = _Algorithm1(P, options, prior, interior, centre_inside)
     rounds = 0
     while True:
         rounds += 1
-        X = np.vstack([fixed_X, P[chosen]])
-        y = np.concatenate([fixed_y, np.zeros(len(chosen))])
-        noise = np.concatenate([np.full(len(fixed_X), options.noise_other),
-                                np.full(len(chosen), options.noise_surface)])
+        fit.update_posterior()
+        done = fit.stop()
+        if done and fit.optimised_at != len(fit.chosen):
+            # the stop is judged, and the model returned, with λ, σ of the final set
+            fit.reoptimise()
+            done = fit.stop()
+        new = [] if done else _spread_top(P, fit.var, options.batch, fit.post.sigma2 ** 0.5 / 4)
+        if not new:  # done, or (degenerate) no candidate left to add
+            break
+        fit.chosen += new
+    return fit.surface(name, rounds, time.perf_counter() - t0)
+
+
+class _Algorithm1:
+    """The state of one fit: training set, hyperparameters, posterior on the cloud.
+
+    Invariant: ``post`` always belongs to the current training set and to λ, σ = exp(params).
+    """
+
+    def __init__(self, P: np.ndarray, options: GPFitOptions, prior, interior,
+                 centre_inside: bool = True):
+        torch = _torch()
+        self.P, self.options = P, options
+        self.fixed_X, self.fixed_y, self.centre, self.axes, r0 = _fixed_points(
+            P, options, prior, interior, centre_inside)
+        self.chosen = _farthest_points(P, options.n_initial, np.random.default_rng(options.seed))
+        self.cloud = torch.tensor(P, dtype=torch.float64)
+        self.params = torch.tensor([0.0, np.log(r0)], dtype=torch.float64, requires_grad=True)
+        self.bounds = _log_bounds(r0, options)
+        self.budget = min(options.max_surface_points, len(P))
+        self.capacity = len(self.fixed_X) + self.budget + options.batch
+        self.post: IncrementalPosterior | None = None
+        self.optimised_at: int | None = None  # surface points at the last L-BFGS
+        self.n_opt = self.n_eval = 0
+        self.var, self.full = np.empty(0), False
+
+    def training(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """X (m, 3), labels y (m,), noise std (m,): fixed points first, then surface points in
+        the order chosen, so a round only appends rows."""
+        o = self.options
+        X = np.vstack([self.fixed_X, self.P[self.chosen]])
+        y = np.concatenate([self.fixed_y, np.zeros(len(self.chosen))])
+        noise = np.concatenate([np.full(len(self.fixed_X), o.noise_other),
+                                np.full(len(self.chosen), o.noise_surface)])
+        return X, y, noise
+
+    def residual(self, X: np.ndarray, y: np.ndarray):
+        """Targets y − m(X) for the zero-mean GP on the residual, torch (m,)."""
+        return _torch().tensor(y - ellipsoid_mean(X, self.centre, self.axes))
+
+    def reoptimise(self) -> None:
+        """λ, σ by L-BFGS on the current training set, warm-started from the last optimum,
+        then the posterior from scratch with them."""
+        torch = _torch()
+        X, y, noise = self.training()
         Xt, nt = torch.tensor(X), torch.tensor(noise)
-        yt = torch.tensor(y - ellipsoid_mean(X, centre, axes))  # residual targets
-        opt = torch.optim.LBFGS([log_lam, log_sigma], max_iter=options.lbfgs_iterations,
-                                line_search_fn="strong_wolfe")
+        self.n_eval += optimise_hyperparameters(self.params, Xt, self.residual(X, y), nt,
+                                                self.bounds, self.options)
+        self.n_opt, self.optimised_at = self.n_opt + 1, len(self.chosen)
+        lam, sigma = torch.exp(self.params.detach()).tolist()
+        self.post = IncrementalPosterior(self.cloud, Xt, nt, lam, sigma, self.capacity)
 
-        # σ from 1 mm to a fraction of the object (the ML optimum can over-smooth), λ within
-        # a sane range: the line search would otherwise try matrices Cholesky cannot factor
-        s_lo, s_hi = float(np.log(1e-3)), float(np.log(options.sigma_max_fraction * r0))
+    def update_posterior(self) -> None:
+        """At the start of a round: re-optimise if the schedule says so, else append the
+        surface points added since the last round to the factor (same λ, σ)."""
+        if _optimisation_due(self.options, len(self.chosen), self.optimised_at):
+            self.reoptimise()
+            return
+        torch = _torch()
+        X, _, noise = self.training()
+        m = len(self.post)
+        self.post.append(torch.tensor(X[m:]), torch.tensor(noise[m:]))
 
-        def closure():
-            opt.zero_grad()
-            loss = negative_log_marginal_likelihood(log_lam.clamp(-6.0, 6.0),
-                                                    log_sigma.clamp(s_lo, s_hi), Xt, yt, nt)
-            loss.backward()
-            return loss
-
-        opt.step(closure)
-        with torch.no_grad():
-            log_lam.clamp_(-6.0, 6.0)
-            log_sigma.clamp_(s_lo, s_hi)
-        with torch.no_grad():
-            lam2, sigma2 = torch.exp(2 * log_lam), torch.exp(2 * log_sigma)
-            K = lam2 * torch.exp(-torch.cdist(Xt, Xt) ** 2 / sigma2) + torch.diag(nt ** 2)
-            L = torch.linalg.cholesky(K)
-            ks = lam2 * torch.exp(-torch.cdist(Pt, Xt) ** 2 / sigma2)  # (N, m)
-            v = torch.linalg.solve_triangular(L, ks.T, upper=False)
-            var = (lam2 - (v ** 2).sum(0)).numpy()
-            alpha = torch.cholesky_solve(yt[:, None], L)[:, 0].numpy()
-        var[chosen] = -np.inf
-        # full: the point budget is spent, or every cloud point is already a training point
-        full = len(chosen) >= min(options.max_surface_points, len(P))
+    def stop(self) -> bool:
+        """Algorithm 1's test; sets ``var`` (N,), the cloud's variance (−∞ on training
+        points), and ``full``: the point budget is spent, or the cloud is all training."""
+        self.var = self.post.var.numpy().copy()
+        self.var[self.chosen] = -np.inf
+        self.full = len(self.chosen) >= self.budget
         # relative to the prior variance λ², so the criterion does not depend on the scale of g
-        if var.max() < options.variance_threshold * float(lam2) or full:
-            break
-        chosen += _spread_top(P, var, options.batch, float(sigma2) ** 0.5 / 4)
-    # the variance of points not in the training set (none left: the cloud is all training)
-    rest = float(var[np.isfinite(var)].max()) if np.isfinite(var).any() else 0.0
-    stats = {"training_points": len(X), "surface_points": len(chosen),
-             "max_variance_on_cloud": rest,
-             "max_relative_variance": rest / float(lam2),
-             "rounds": rounds, "fit_time_s": time.perf_counter() - t0,
-             "hit_point_budget": bool(full)}
-    return GPSurface(X, alpha, float(lam2) ** 0.5, float(sigma2) ** 0.5, centre, axes,
-                     y, noise, name, stats)
+        thr = self.options.variance_threshold * self.post.lam2
+        return bool(self.var.max() < thr or self.full)
+
+    def surface(self, name: str, rounds: int, seconds: float) -> GPSurface:
+        """The fitted model with its stats, from the current posterior."""
+        X, y, noise = self.training()
+        alpha = self.post.alpha(self.residual(X, y)).numpy()
+        finite = np.isfinite(self.var)  # none: the cloud is all training points
+        rest = float(self.var[finite].max()) if finite.any() else 0.0
+        stats = {"training_points": len(X), "surface_points": len(self.chosen),
+                 "max_variance_on_cloud": rest,
+                 "max_relative_variance": rest / self.post.lam2,
+                 "rounds": rounds, "fit_time_s": seconds,
+                 "hit_point_budget": bool(self.full),
+                 "hyper_schedule": self.options.hyper_schedule,
+                 "hyper_optimisations": self.n_opt, "nll_evaluations": self.n_eval}
+        return GPSurface(X, alpha, self.post.lam2 ** 0.5, self.post.sigma2 ** 0.5,
+                         self.centre, self.axes, y, noise, name, stats)
 
 
-def _spread_top(P, var, k, min_gap) -> list[int]:
-    """Up to k cloud points of largest variance, at least ``min_gap`` apart."""
-    out = []
-    for i in np.argsort(-var):
-        if not np.isfinite(var[i]) or len(out) == k:
+def _spread_top(P: np.ndarray, var: np.ndarray, k: int, min_gap: float) -> list[int]:
+    """Up to k cloud points of largest (finite) variance, at least ``min_gap`` apart (m).
+
+    P (N, 3), var (N,). Greedy in order of decreasing variance, as the scalar loop was, but
+    over blocks of candidates with their pairwise distances computed at once."""
+    finite = np.flatnonzero(np.isfinite(var))
+    order = finite[np.argsort(-var[finite])]
+    out: list[int] = []
+    block = max(8 * k, 64)
+    for start in range(0, len(order), block):
+        cand = order[start:start + block]
+        free = np.ones(len(cand), dtype=bool)
+        if out:
+            gap = np.linalg.norm(P[cand][:, None] - P[out][None], axis=2)
+            free &= np.all(gap >= min_gap, axis=1)
+        near = np.linalg.norm(P[cand][:, None] - P[cand][None], axis=2) < min_gap
+        while len(out) < k and free.any():
+            i = int(np.argmax(free))  # the free candidate of largest variance
+            out.append(int(cand[i]))
+            free &= ~near[i]
+            free[i] = False  # (min_gap may be 0)
+        if len(out) == k:
             break
-        if all(np.linalg.norm(P[i] - P[j]) >= min_gap for j in out):
-            out.append(int(i))
     return out

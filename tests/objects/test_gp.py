@@ -7,8 +7,10 @@ import numpy as np
 import pytest
 import torch
 
+from graspdb.errors import InvalidValueError
 from objects.gp import GPSurface, fibonacci_sphere
-from objects.gp_fit import GPFitOptions, fit_gp_surface, negative_log_marginal_likelihood
+from objects.gp_fit import (GPFitOptions, IncrementalPosterior, _spread_top, fit_gp_surface,
+                            negative_log_marginal_likelihood, nll_with_gradient)
 from objects.superquadric import Superquadric
 
 R = 0.04
@@ -126,3 +128,140 @@ def test_a_cloud_small_enough_to_take_whole_is_fitted():
     gp = fit_gp_surface(cloud, GPFitOptions(n_initial=30, batch=10))
     assert gp.stats["surface_points"] == 60 and gp.stats["max_variance_on_cloud"] == 0.0
     assert np.max(np.abs(gp.g(cloud))) < 0.05
+
+
+# --- the fit's machinery: analytic NLL gradient, incremental posterior, schedule ----------
+
+def _random_training(m, seed):
+    rng = np.random.default_rng(seed)
+    X = torch.tensor(rng.normal(size=(m, 3)) * 0.04)
+    noise = torch.tensor(np.where(rng.random(m) < 0.2, 0.05, 0.01))
+    return X, noise, rng
+
+
+def test_analytic_nll_gradient_equals_autograd():
+    X, noise, rng = _random_training(60, 5)
+    y = torch.tensor(rng.normal(size=60) * 0.2)
+    for log_lam, log_sigma in [(-1.5, np.log(0.02)), (0.4, np.log(0.06))]:
+        p = torch.tensor([log_lam, log_sigma], dtype=torch.float64, requires_grad=True)
+        ref = negative_log_marginal_likelihood(p[0], p[1], X, y, noise)
+        (ref_grad,) = torch.autograd.grad(ref, p)
+        nll, grad = nll_with_gradient(p[0].detach(), p[1].detach(), torch.cdist(X, X) ** 2,
+                                      y, noise ** 2)
+        assert float(nll) == pytest.approx(float(ref.detach()), rel=1e-12)
+        assert torch.allclose(grad, ref_grad, rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize("capacity", [0, 200])  # 0: the buffer has to grow on the way
+def test_incrementally_grown_posterior_equals_the_one_from_scratch(capacity):
+    X, noise, rng = _random_training(90, 6)
+    cloud = torch.tensor(rng.normal(size=(700, 3)) * 0.05)
+    lam, sigma = 0.15, 0.025
+    grown = IncrementalPosterior(cloud, X[:21], noise[:21], lam, sigma, capacity)
+    for a, b in [(21, 31), (31, 32), (32, 90)]:  # blocks of 10, 1 and 58 rows
+        grown.append(X[a:b], noise[a:b])
+    scratch = IncrementalPosterior(cloud, X, noise, lam, sigma)
+    assert torch.allclose(grown.L, scratch.L, rtol=0, atol=1e-10)
+    assert torch.allclose(grown.var, scratch.var, rtol=0, atol=1e-10)
+    y = torch.tensor(rng.normal(size=90))
+    assert torch.allclose(grown.alpha(y), scratch.alpha(y), rtol=1e-10, atol=1e-10)
+    # and both are the posterior variance (6) as GPSurface evaluates it (numpy, no factor)
+    gp = GPSurface(X.numpy(), np.zeros(90), lam, sigma, np.zeros(3), np.ones(3),
+                   np.zeros(90), noise.numpy())
+    assert np.allclose(grown.var.numpy(), gp.variance(cloud.numpy()), rtol=0, atol=1e-10)
+
+
+def _stop_reason_and_consistency(gp, cloud, options):
+    """The fit's stopping rule holds, and α and its stats belong to the returned λ, σ."""
+    s = gp.stats
+    assert s["hit_point_budget"] or s["max_relative_variance"] < options.variance_threshold
+    assert s["hit_point_budget"] == (s["surface_points"] >= options.max_surface_points)
+    residual = gp.labels - gp.mean(gp.points)
+    alpha = np.linalg.solve(gp._k(gp.points) + np.diag(gp.noise ** 2), residual)
+    assert np.allclose(gp.alpha, alpha, rtol=0, atol=1e-9 * np.abs(alpha).max())
+    surface = gp.points[gp.labels == 0]
+    rest = ~np.any(np.all(cloud[:, None] == surface[None], axis=2), axis=1)
+    var = gp.variance(cloud[rest])
+    assert s["max_variance_on_cloud"] == pytest.approx(var.max(), rel=1e-8)
+    assert s["max_relative_variance"] == pytest.approx(var.max() / gp.lam ** 2, rel=1e-8)
+    # λ, σ were optimised on the final training set: λ at a stationary point of (4), σ
+    # there too or held at its upper bound σ ≤ ½ median radius (there on these shapes)
+    X, y = torch.tensor(gp.points), torch.tensor(residual)
+    _, grad = nll_with_gradient(torch.tensor(np.log(gp.lam)), torch.tensor(np.log(gp.sigma)),
+                                torch.cdist(X, X) ** 2, y, torch.tensor(gp.noise ** 2))
+    r0 = np.median(np.linalg.norm(cloud - gp.centre, axis=1))
+    assert abs(float(grad[0])) < 1e-3
+    assert abs(float(grad[1])) < 1e-3 or gp.sigma == pytest.approx(
+        options.sigma_max_fraction * r0, rel=1e-9)
+
+
+@pytest.mark.parametrize("threshold, budget", [(0.01, 380), (0.002, 120)])
+def test_scheduled_fit_stops_by_its_rule_with_consistent_alpha(threshold, budget):
+    """Growth schedule: by the variance threshold (first) or the point budget (second)."""
+    cloud = Superquadric(0.03, 0.04, 0.05, 0.3, 0.3)._surface_sample[::6]
+    options = GPFitOptions(variance_threshold=threshold, max_surface_points=budget)
+    gp = fit_gp_surface(cloud, options)
+    assert gp.stats["hit_point_budget"] == (budget == 120)
+    assert gp.stats["hyper_schedule"] == "growth"
+    assert 1 < gp.stats["hyper_optimisations"] < gp.stats["rounds"]
+    _stop_reason_and_consistency(gp, cloud, options)
+
+
+def test_every_round_schedule_is_kept_and_agrees_with_the_growth_schedule(box_gp):
+    box, new = box_gp
+    options = GPFitOptions(variance_threshold=0.002, hyper_schedule="every_round")
+    cloud = box._surface_sample[::3]
+    old = fit_gp_surface(cloud, options)
+    assert old.stats["hyper_optimisations"] == old.stats["rounds"]
+    _stop_reason_and_consistency(old, cloud, options)
+    assert new.stats["training_points"] == old.stats["training_points"]
+    assert new.lam == pytest.approx(old.lam, rel=0.02)
+    assert new.sigma == pytest.approx(old.sigma, rel=0.02)
+    truth = box._surface_sample[1::7]
+    err_old, err_new = (np.abs(gp.signed_distance(truth)).mean() for gp in (old, new))
+    assert err_new < max(1.2 * err_old, err_old + 1e-4)
+
+
+def test_every_round_with_autograd_gives_the_analytic_gradient_fit():
+    cloud = 0.04 * fibonacci_sphere(400)
+    a, b = (fit_gp_surface(cloud, GPFitOptions(hyper_schedule="every_round",
+                                               max_surface_points=80, autograd_nll=grad))
+            for grad in (True, False))
+    assert np.array_equal(a.points, b.points)
+    assert a.lam == pytest.approx(b.lam, rel=1e-6) and a.sigma == pytest.approx(b.sigma,
+                                                                                rel=1e-6)
+
+
+def _spread_top_reference(P, var, k, min_gap):
+    """The scalar greedy loop _spread_top replaced."""
+    out = []
+    for i in np.argsort(-var, kind="stable"):
+        if not np.isfinite(var[i]) or len(out) == k:
+            break
+        if all(np.linalg.norm(P[i] - P[j]) >= min_gap for j in out):
+            out.append(int(i))
+    return out
+
+
+@pytest.mark.parametrize("k, min_gap", [(10, 0.01), (10, 0.0), (25, 0.03), (5, 1.0)])
+def test_spread_top_picks_what_the_scalar_loop_picked(k, min_gap):
+    rng = np.random.default_rng(7)
+    P = rng.normal(size=(3000, 3)) * 0.05
+    var = rng.random(3000)  # distinct values: no ties to order differently
+    var[rng.choice(3000, 500, replace=False)] = -np.inf  # already training points
+    assert _spread_top(P, var, k, min_gap) == _spread_top_reference(P, var, k, min_gap)
+
+
+def test_an_unknown_schedule_is_refused():
+    with pytest.raises(InvalidValueError):
+        fit_gp_surface(0.04 * fibonacci_sphere(100), GPFitOptions(hyper_schedule="weekly"))
+    with pytest.raises(InvalidValueError):
+        fit_gp_surface(0.04 * fibonacci_sphere(100), GPFitOptions(hyper_growth=1.0))
+
+
+def test_the_fit_puts_torch_thread_count_back():
+    before = torch.get_num_threads()
+    cloud = 0.04 * fibonacci_sphere(100)
+    fit_gp_surface(cloud, GPFitOptions(max_surface_points=40, torch_threads=1))
+    fit_gp_surface(cloud, GPFitOptions(max_surface_points=40, torch_threads=None))
+    assert torch.get_num_threads() == before
