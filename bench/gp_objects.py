@@ -4,9 +4,12 @@ synthesis verified against the mesh (paper §5, Tables 1, 4, 5).
     python bench/gp_objects.py [--data ../shared/data] [--starts 126] [--hands icub barrett]
 
 Per object: training points, final max posterior variance (relative to λ²), fit time, the
-zero level set's distance to the mesh (mean / max over 3000 mesh surface samples, mm), then
-per hand the verified yield over the starts at μ = 0.5 (weight ratio 0.22) and the median
-solve time. Programs run in CasADi's VM (GP expressions compile slowly).
+zero level set's error in both directions (objects/surface_error.py): mesh → GP over 3000
+mesh surface samples (mean / max), and GP → mesh over samples of the GP's own level set
+(mean / 95th percentile / max, and the share beyond 3 mm: phantom surface), in mm; then per
+hand the verified yield over the starts at μ = 0.5 (weight ratio 0.22) and the median solve
+time. Programs run in CasADi's VM with the limited-memory Hessian (bench/gp_solver.py): a
+GP's expression is too large to compile.
 """
 
 from __future__ import annotations
@@ -28,14 +31,14 @@ SCALES = {"misc/duck/duck.obj": 0.05}  # the duck's URDF scales its mesh by 0.05
 def _fit(path_scale):
     import trimesh
 
-    from objects.gp_fit import fit_gp_surface
-    from objects.loading import load_object_file
+    from objects.mesh_truth import MeshTruth
+    from objects.models import gp_from_file
+    from objects.surface_error import surface_error
 
     path, scale = path_scale
-    obj = load_object_file(path, scale=scale)
-    gp = fit_gp_surface(obj.points, name=Path(path).parent.name)
+    gp, obj = gp_from_file(path, scale=scale)
     q = trimesh.sample.sample_surface_even(obj.mesh, 3000, seed=1)[0]
-    err = np.abs(gp.signed_distance(q)) * 1e3
+    err = surface_error(gp, q, MeshTruth(obj.mesh).signed_distance, gp.centre, gp.axes)
     return obj, gp, err
 
 
@@ -56,8 +59,8 @@ def _job(job):
     starts = paper_starts(gp.bounding_radius, palm_normal=hand.palm_normal, n=n_starts)
     grasps = [run_trial(hand, gp, trial, s, ProgramOptions(compile=False),
                         truth=MeshTruth(obj.mesh)) for s in starts]
-    return {"object": rel, "hand": hand_name, "stats": gp.stats, "err_mean": err.mean(),
-            "err_max": err.max(), "verified": sum(g.verified for g in grasps),
+    return {"object": rel, "hand": hand_name, "stats": gp.stats, "err": err,
+            "verified": sum(g.verified for g in grasps),
             "n": len(grasps), "median_s": float(np.median([g.solution.solve_time
                                                           for g in grasps])),
             "repairs": obj.repairs}
@@ -73,18 +76,21 @@ def main() -> None:
     args = ap.parse_args()
     jobs = [(rel, str(args.data / "objects" / rel), SCALES.get(rel, 1.0), h, args.starts)
             for rel in OBJECTS for h in args.hands]
-    print(f"{'object':42s} {'hand':8s} pts  var/λ²   fit s  err mean/max mm  verified  "
-          f"median solve s", flush=True)
+    print(f"{'object':42s} {'hand':8s} pts  var/λ²   fit s  mesh→GP mean/max mm  "
+          f"GP→mesh mean/p95/max mm  >3mm  verified  median solve s", flush=True)
     with mp.get_context("spawn").Pool(args.processes) as pool:
         for r in pool.imap_unordered(_job, jobs, chunksize=1):  # rows as jobs finish
             _print_row(r)
 
 
 def _print_row(r: dict) -> None:
-    s = r["stats"]
+    s, e = r["stats"], r["err"]
     print(f"{r['object']:42s} {r['hand']:8s} {s['training_points']:4d} "
           f"{s['max_relative_variance']:.1e} {s['fit_time_s']:6.2f}  "
-          f"{r['err_mean']:5.2f} / {r['err_max']:6.2f}     {r['verified']:3d}/{r['n']:<3d}  "
+          f"{1e3 * e.truth_to_model_mean:5.2f} / {1e3 * e.truth_to_model_max:5.1f}      "
+          f"{1e3 * e.model_to_truth_mean:5.2f} / {1e3 * e.model_to_truth_p95:4.1f} / "
+          f"{1e3 * e.model_to_truth_max:5.1f}  {100 * e.model_far_fraction:4.1f}%  "
+          f"{r['verified']:3d}/{r['n']:<3d}  "
           f"{r['median_s']:.2f}" + (f"  repairs: {'; '.join(r['repairs'])}"
                                     if r["repairs"] else ""), flush=True)
 

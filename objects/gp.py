@@ -44,6 +44,13 @@ def ellipsoid_mean(p: np.ndarray, centre: np.ndarray, axes: np.ndarray) -> np.nd
     return np.sqrt(np.sum(u ** 2, axis=1) + _EPS_MEAN ** 2) - 1.0
 
 
+def ellipsoid_mean_gradient(p: np.ndarray, centre: np.ndarray, axes: np.ndarray) -> np.ndarray:
+    """∇m at points p (N, 3) → (N, 3), 1/m."""
+    u = (p - centre) / axes
+    d = np.sqrt(np.sum(u ** 2, axis=1, keepdims=True) + _EPS_MEAN ** 2)
+    return u / (d * axes)
+
+
 @dataclass(frozen=True, eq=False)
 class GPSurface(ImplicitSurface):
     """A fitted GP implicit surface: everything needed to evaluate g, nothing else."""
@@ -77,11 +84,9 @@ class GPSurface(ImplicitSurface):
 
     def grad(self, p) -> np.ndarray:
         p = as_points(p)
-        u = (p - self.centre) / self.axes
-        d = np.sqrt(np.sum(u ** 2, axis=1, keepdims=True) + _EPS_MEAN ** 2)
         k = self._k(p) * self.alpha  # (N, m)
         dk = -2.0 / self.sigma ** 2 * (k.sum(1, keepdims=True) * p - k @ self.points)
-        return u / (d * self.axes) + dk
+        return ellipsoid_mean_gradient(p, self.centre, self.axes) + dk
 
     def variance(self, p) -> np.ndarray:
         """Posterior variance (6) of g at p, (N,)."""

@@ -21,18 +21,40 @@ class ObjectModelError(GraspdbError):
 
 
 def gp_from_file(path, scale: float = 1.0, viewpoint=None):
-    """Load a cloud or mesh file and fit its GP: (GPSurface, LoadedObject). A single-view
-    cloud's GP uses the completion prior that the loader found."""
+    """Load a cloud or mesh file and fit its GP: (GPSurface, LoadedObject).
+
+    A single-view cloud's GP uses the completion prior that the loader found. A mesh also
+    says which side is inside: its GP gets labelled points along the normals and in the
+    empty parts of the prior's ellipsoid (objects/off_surface.py), and the centre is
+    labelled inside only if the mesh contains it."""
     from objects.gp_fit import fit_gp_surface
     from objects.loading import load_object_file
 
     loaded = load_object_file(path, scale=scale, viewpoint=viewpoint)
-    sv = loaded.single_view
-    if sv is None:
-        return fit_gp_surface(loaded.points, name=Path(path).stem), loaded
-    return fit_gp_surface(loaded.points, name=Path(path).stem,
-                          prior=(sv.prior_centre, sv.prior_axes),
-                          interior=(sv.interior, sv.interior_labels)), loaded
+    sv, name = loaded.single_view, Path(path).stem
+    if sv is not None:
+        return fit_gp_surface(loaded.points, name=name,
+                              prior=(sv.prior_centre, sv.prior_axes),
+                              interior=(sv.interior, sv.interior_labels)), loaded
+    if loaded.mesh is not None:
+        return fit_gp_surface(loaded.points, name=name,
+                              **mesh_labels(loaded.mesh, loaded.points)), loaded
+    return fit_gp_surface(loaded.points, name=name), loaded
+
+
+def mesh_labels(mesh, points: np.ndarray) -> dict:
+    """fit_gp_surface arguments that a watertight mesh provides: the prior ellipsoid of the
+    training points' box, labelled off-surface and carving points, and whether the centre
+    is inside."""
+    from objects.off_surface import mesh_carving_points, mesh_off_surface_points
+
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    centre, axes = (lo + hi) / 2, np.maximum((hi - lo) / 2, 1e-3)
+    near = mesh_off_surface_points(mesh, centre, axes)
+    carve = mesh_carving_points(mesh, centre, axes)
+    return {"prior": (centre, axes),
+            "interior": (np.vstack([near[0], carve[0]]), np.concatenate([near[1], carve[1]])),
+            "centre_inside": bool(mesh.contains(centre[None])[0])}
 
 
 def save_model(surface: ImplicitSurface, path, file_to_object=None, source: str = "") -> None:
