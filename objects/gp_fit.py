@@ -30,6 +30,9 @@ import numpy as np
 
 from graspdb.errors import InvalidValueError
 from objects.gp import N_OUTSIDE, GPSurface, ellipsoid_mean, fibonacci_sphere
+from objects.gp_likelihood import optimise_hyperparameters
+from objects.gp_posterior import IncrementalPosterior
+from objects.sampling import farthest_points
 
 SCHEDULES = ("growth", "every_round")
 _LOG_LAM_RANGE = (-6.0, 6.0)  # λ within a sane range: see _log_bounds
@@ -62,92 +65,6 @@ def _torch():
     return torch
 
 
-def negative_log_marginal_likelihood(log_lam, log_sigma, X, y, noise):
-    """Paper eq. (4) as a torch scalar; X (m,3), y (m,) residual targets, noise (m,)."""
-    torch = _torch()
-    lam2, sigma2 = torch.exp(2 * log_lam), torch.exp(2 * log_sigma)
-    d2 = torch.cdist(X, X) ** 2
-    K = lam2 * torch.exp(-d2 / sigma2) + torch.diag(noise ** 2)
-    L = torch.linalg.cholesky(K)
-    a = torch.cholesky_solve(y[:, None], L)
-    return 0.5 * (y[:, None] * a).sum() + torch.log(torch.diagonal(L)).sum()
-
-
-def nll_with_gradient(log_lam, log_sigma, d2, y, noise2):
-    """Eq. (4) and its gradient in (log λ, log σ), analytically, without autograd.
-
-    d2 (m, m) squared distances between the inputs, m²; y (m,) residual targets; noise2
-    (m,) noise variances. Returns (scalar, (2,)) torch tensors. The gradient is
-    ½ tr((K⁻¹ − ααᵀ) ∂K/∂θ), with ∂K/∂log λ = 2λ²E and ∂K/∂log σ = 2λ²E∘d2/σ²: one
-    Cholesky inverse instead of autograd's backward pass through the factorisation."""
-    torch = _torch()
-    lam2, sigma2 = torch.exp(2 * log_lam), torch.exp(2 * log_sigma)
-    KE = lam2 * torch.exp(-d2 / sigma2)  # the kernel part of K
-    K = KE + torch.diag(noise2)
-    L = torch.linalg.cholesky(K)
-    a = torch.cholesky_solve(y[:, None], L)[:, 0]
-    nll = 0.5 * (y @ a) + torch.log(torch.diagonal(L)).sum()
-    WK = (torch.cholesky_inverse(L) - torch.outer(a, a)) * KE  # K, W symmetric: tr = Σ∘
-    return nll, torch.stack([WK.sum(), (WK * d2).sum() / sigma2])
-
-
-def _kernel(A, B, lam2: float, sigma2: float):
-    """k(A, B) = λ² exp(−‖a − b‖² / σ²) for A (n, 3), B (k, 3) torch → (n, k)."""
-    torch = _torch()
-    return lam2 * torch.exp(-torch.cdist(A, B) ** 2 / sigma2)
-
-
-class IncrementalPosterior:
-    """Cholesky factor L of K + B over the training inputs, and the posterior variance (6)
-    of every cloud point, for fixed λ, σ; training rows are appended in blocks.
-
-    Keeps V = L⁻¹ k(X, P) (m, N): appending b inputs adds b rows to L and to V, and the
-    variance of each cloud point drops by the squared norms of V's new rows."""
-
-    def __init__(self, cloud, X, noise, lam: float, sigma: float, capacity: int = 0):
-        """cloud (N, 3), X (m, 3), noise (m,) std, all float64 torch; λ, σ in g units, m.
-        ``capacity``: the most rows expected, so V's buffer is allocated once."""
-        torch = _torch()
-        self.cloud, self.lam2, self.sigma2 = cloud, float(lam) ** 2, float(sigma) ** 2
-        self.X = X
-        K = _kernel(X, X, self.lam2, self.sigma2) + torch.diag(noise ** 2)
-        self.L = torch.linalg.cholesky(K)
-        self._V = torch.empty(max(capacity, len(X)), len(cloud), dtype=torch.float64)
-        self._V[:len(X)] = torch.linalg.solve_triangular(
-            self.L, _kernel(X, cloud, self.lam2, self.sigma2), upper=False)
-        self.var = self.lam2 - (self._V[:len(X)] ** 2).sum(0)  # (N,)
-
-    def __len__(self) -> int:
-        return len(self.X)
-
-    def append(self, Xb, noise_b) -> None:
-        """Add training inputs Xb (b, 3) with noise std noise_b (b,): O(b·m·(m + N))."""
-        torch = _torch()
-        m, b = len(self.X), len(Xb)
-        if m + b > len(self._V):  # past the capacity: grow the buffer (a copy)
-            grown = torch.empty(2 * (m + b), len(self.cloud), dtype=torch.float64)
-            grown[:m] = self._V[:m]
-            self._V = grown
-        # [[L, 0], [C, D]] factors [[K, k], [kᵀ, Kbb]] with C = (L⁻¹k)ᵀ, D Dᵀ = Kbb − C Cᵀ
-        C = torch.linalg.solve_triangular(self.L, _kernel(self.X, Xb, self.lam2, self.sigma2),
-                                          upper=False).T
-        Kbb = _kernel(Xb, Xb, self.lam2, self.sigma2) + torch.diag(noise_b ** 2)
-        D = torch.linalg.cholesky(Kbb - C @ C.T)
-        L = torch.zeros(m + b, m + b, dtype=torch.float64)
-        L[:m, :m], L[m:, :m], L[m:, m:] = self.L, C, D
-        # the new rows of L⁻¹k*: D⁻¹ (k(Xb, P) − C V)
-        Vb = torch.linalg.solve_triangular(
-            D, _kernel(Xb, self.cloud, self.lam2, self.sigma2) - C @ self._V[:m], upper=False)
-        self._V[m:m + b] = Vb
-        self.var = self.var - (Vb ** 2).sum(0)
-        self.L, self.X = L, torch.cat([self.X, Xb])
-
-    def alpha(self, y):
-        """(K + B)⁻¹ y for y (m,) torch → (m,)."""
-        torch = _torch()
-        return torch.cholesky_solve(y[:, None], self.L)[:, 0]
-
-
 def _log_bounds(r0: float, options: GPFitOptions):
     """Bounds on (log λ, log σ), (2,) torch each: σ from 1 mm to a fraction of the object
     (the ML optimum can over-smooth), λ within a sane range: the line search would otherwise
@@ -157,49 +74,6 @@ def _log_bounds(r0: float, options: GPFitOptions):
     hi = torch.tensor([_LOG_LAM_RANGE[1], np.log(options.sigma_max_fraction * r0)],
                       dtype=torch.float64)
     return lo, hi
-
-
-def optimise_hyperparameters(params, X, y, noise, bounds, options: GPFitOptions) -> int:
-    """L-BFGS on params = (log λ, log σ) (2,) torch leaf, in place, from its current value.
-
-    X (m, 3), y (m,) residual targets, noise (m,) std; ``bounds`` (lo, hi) from
-    _log_bounds. Returns the number of NLL evaluations."""
-    torch = _torch()
-    lo, hi = bounds
-    opt = torch.optim.LBFGS([params], max_iter=options.lbfgs_iterations,
-                            line_search_fn="strong_wolfe")
-    d2, noise2 = torch.cdist(X, X) ** 2, noise ** 2  # fixed while λ, σ move
-    evaluations = 0
-
-    def closure():
-        nonlocal evaluations
-        evaluations += 1
-        opt.zero_grad()
-        if options.autograd_nll:
-            c = params.clamp(lo, hi)
-            loss = negative_log_marginal_likelihood(c[0], c[1], X, y, noise)
-            loss.backward()
-            return loss
-        with torch.no_grad():
-            c = params.clamp(lo, hi)
-            loss, grad = nll_with_gradient(c[0], c[1], d2, y, noise2)
-            # as autograd through clamp: no gradient where a parameter is held at a bound
-            params.grad = torch.where((params >= lo) & (params <= hi), grad, 0.0)
-        return loss
-
-    opt.step(closure)
-    with torch.no_grad():
-        params.copy_(params.clamp(lo, hi))
-    return evaluations
-
-
-def _farthest_points(P: np.ndarray, n: int, rng) -> list[int]:
-    idx = [int(rng.integers(len(P)))]
-    d = np.linalg.norm(P - P[idx[0]], axis=1)
-    for _ in range(n - 1):
-        idx.append(int(np.argmax(d)))
-        d = np.minimum(d, np.linalg.norm(P - P[idx[-1]], axis=1))
-    return idx
 
 
 def _fixed_points(P, options: GPFitOptions, prior, interior, centre_inside: bool = True):
@@ -311,7 +185,7 @@ class _Algorithm1:
         self.P, self.options = P, options
         self.fixed_X, self.fixed_y, self.centre, self.axes, r0 = _fixed_points(
             P, options, prior, interior, centre_inside)
-        self.chosen = _farthest_points(P, options.n_initial, np.random.default_rng(options.seed))
+        self.chosen = farthest_points(P, options.n_initial, np.random.default_rng(options.seed))
         self.cloud = torch.tensor(P, dtype=torch.float64)
         self.params = torch.tensor([0.0, np.log(r0)], dtype=torch.float64, requires_grad=True)
         self.bounds = _log_bounds(r0, options)
@@ -343,7 +217,8 @@ class _Algorithm1:
         X, y, noise = self.training()
         Xt, nt = torch.tensor(X), torch.tensor(noise)
         self.n_eval += optimise_hyperparameters(self.params, Xt, self.residual(X, y), nt,
-                                                self.bounds, self.options)
+                                                self.bounds, self.options.lbfgs_iterations,
+                                                self.options.autograd_nll)
         self.n_opt, self.optimised_at = self.n_opt + 1, len(self.chosen)
         lam, sigma = torch.exp(self.params.detach()).tolist()
         self.post = IncrementalPosterior(self.cloud, Xt, nt, lam, sigma, self.capacity)

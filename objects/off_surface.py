@@ -24,10 +24,10 @@ def mesh_off_surface_points(mesh: trimesh.Trimesh, centre: np.ndarray, axes: np.
                             seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """Up to 2n points (k, 3) in the mesh's frame (m) and their labels (k,): inside < 0,
     outside > 0. ``centre`` and ``axes`` (3,) are the GP prior's ellipsoid."""
-    from objects.gp_fit import _farthest_points  # the same spreading as the surface points
+    from objects.sampling import farthest_points  # the same spreading as the GP fit
 
     pts, faces = trimesh.sample.sample_surface_even(mesh, max(8 * n, 500), seed=seed)
-    pick = _farthest_points(pts, min(n, len(pts)), np.random.default_rng(seed))
+    pick = farthest_points(pts, min(n, len(pts)), np.random.default_rng(seed))
     p, normal = pts[pick], mesh.face_normals[faces[pick]]
     slope = np.linalg.norm(ellipsoid_mean_gradient(p, centre, axes), axis=1)
     delta0 = delta_fraction * float(np.min(axes))
@@ -62,7 +62,7 @@ def mesh_carving_points(mesh: trimesh.Trimesh, centre: np.ndarray, axes: np.ndar
     out. Candidates lie on a 24³ grid over the ellipsoid's box, at least
     ``min_distance_fraction`` × the narrowest half-extent outside the mesh."""
     from objects.gp import ellipsoid_mean
-    from objects.gp_fit import _farthest_points
+    from objects.sampling import farthest_points
 
     axis = [np.linspace(c - a, c + a, 24) for c, a in zip(centre, axes)]
     grid = np.stack(np.meshgrid(*axis, indexing="ij"), -1).reshape(-1, 3)
@@ -74,6 +74,6 @@ def mesh_carving_points(mesh: trimesh.Trimesh, centre: np.ndarray, axes: np.ndar
     cand, d = grid[far], dist[far]
     if not len(cand):
         return np.zeros((0, 3)), np.zeros(0)
-    pick = _farthest_points(cand, min(n, len(cand)), np.random.default_rng(seed))
+    pick = farthest_points(cand, min(n, len(cand)), np.random.default_rng(seed))
     slope = np.linalg.norm(ellipsoid_mean_gradient(cand[pick], centre, axes), axis=1)
     return cand[pick], d[pick] * slope

@@ -122,10 +122,10 @@ def interior_points(points: np.ndarray, view_direction: np.ndarray, axes: np.nda
     """
     from scipy.spatial import cKDTree
 
-    from objects.gp_fit import _farthest_points  # the same spreading as the surface points
+    from objects.sampling import farthest_points  # the same spreading as the GP fit
 
     v = np.asarray(view_direction, float)
-    idx = _farthest_points(points, min(n, len(points)), np.random.default_rng(0))
+    idx = farthest_points(points, min(n, len(points)), np.random.default_rng(0))
     _, nbr = cKDTree(points).query(points[idx], k=min(k, len(points)))
     Q = points[nbr] - points[nbr].mean(axis=1, keepdims=True)
     normals = np.linalg.eigh(np.einsum("nki,nkj->nij", Q, Q))[1][:, :, 0]

@@ -9,8 +9,9 @@ import torch
 
 from graspdb.errors import InvalidValueError
 from objects.gp import GPSurface, fibonacci_sphere
-from objects.gp_fit import (GPFitOptions, IncrementalPosterior, _spread_top, fit_gp_surface,
-                            negative_log_marginal_likelihood, nll_with_gradient)
+from objects.gp_fit import GPFitOptions, _spread_top, fit_gp_surface
+from objects.gp_likelihood import negative_log_marginal_likelihood, nll_with_gradient
+from objects.gp_posterior import IncrementalPosterior
 from objects.superquadric import Superquadric
 
 R = 0.04
