@@ -57,6 +57,10 @@ class GPFitOptions:
     # The matrices (m ≤ ~400) gain nothing from more on 2 cores, and while another process
     # holds a core, OpenMP threads wait on each other: a fit took ~16 s with 2, 0.26 s with 1
     torch_threads: int | None = 1
+    # where torch computes: "cpu", "cuda", or "auto" (cuda when torch sees one). The
+    # batched variance of every cloud point is the part a GPU would take; at m ≤ ~500 the
+    # CPU is fast (0.13–0.23 s), and no GPU was available to measure the cuda path on
+    device: str = "cpu"
 
 
 def _torch():
@@ -65,14 +69,31 @@ def _torch():
     return torch
 
 
+DEVICES = ("cpu", "cuda", "auto")
+
+
+def resolve_device(device: str) -> str:
+    """"cpu" or "cuda" for GPFitOptions.device; an unknown name or a cuda that torch cannot
+    see is an InvalidValueError that says so."""
+    if device not in DEVICES:
+        raise InvalidValueError("GP fit device", device, " or ".join(map(repr, DEVICES)))
+    if device == "cpu":
+        return "cpu"
+    has_cuda = _torch().cuda.is_available()
+    if device == "cuda" and not has_cuda:
+        raise InvalidValueError("GP fit device", device, "'cpu' or 'auto' (torch sees no CUDA)")
+    return "cuda" if has_cuda else "cpu"
+
+
 def _log_bounds(r0: float, options: GPFitOptions):
     """Bounds on (log λ, log σ), (2,) torch each: σ from 1 mm to a fraction of the object
     (the ML optimum can over-smooth), λ within a sane range: the line search would otherwise
     try matrices Cholesky cannot factor."""
     torch = _torch()
-    lo = torch.tensor([_LOG_LAM_RANGE[0], np.log(1e-3)], dtype=torch.float64)
+    dev = resolve_device(options.device)
+    lo = torch.tensor([_LOG_LAM_RANGE[0], np.log(1e-3)], dtype=torch.float64, device=dev)
     hi = torch.tensor([_LOG_LAM_RANGE[1], np.log(options.sigma_max_fraction * r0)],
-                      dtype=torch.float64)
+                      dtype=torch.float64, device=dev)
     return lo, hi
 
 
@@ -109,6 +130,7 @@ def _check_options(P: np.ndarray, options: GPFitOptions) -> None:
         raise InvalidValueError("hyper_growth", options.hyper_growth, "a factor > 1")
     if options.torch_threads is not None and options.torch_threads < 1:
         raise InvalidValueError("torch_threads", options.torch_threads, "None or >= 1")
+    resolve_device(options.device)
 
 
 @contextmanager
@@ -186,8 +208,10 @@ class _Algorithm1:
         self.fixed_X, self.fixed_y, self.centre, self.axes, r0 = _fixed_points(
             P, options, prior, interior, centre_inside)
         self.chosen = farthest_points(P, options.n_initial, np.random.default_rng(options.seed))
-        self.cloud = torch.tensor(P, dtype=torch.float64)
-        self.params = torch.tensor([0.0, np.log(r0)], dtype=torch.float64, requires_grad=True)
+        self.device = resolve_device(options.device)
+        self.cloud = self._tensor(P)
+        self.params = torch.tensor([0.0, np.log(r0)], dtype=torch.float64,
+                                   device=self.device, requires_grad=True)
         self.bounds = _log_bounds(r0, options)
         self.budget = min(options.max_surface_points, len(P))
         self.capacity = len(self.fixed_X) + self.budget + options.batch
@@ -206,16 +230,20 @@ class _Algorithm1:
                                 np.full(len(self.chosen), o.noise_surface)])
         return X, y, noise
 
+    def _tensor(self, a: np.ndarray):
+        torch = _torch()
+        return torch.tensor(a, dtype=torch.float64, device=self.device)
+
     def residual(self, X: np.ndarray, y: np.ndarray):
         """Targets y − m(X) for the zero-mean GP on the residual, torch (m,)."""
-        return _torch().tensor(y - ellipsoid_mean(X, self.centre, self.axes))
+        return self._tensor(y - ellipsoid_mean(X, self.centre, self.axes))
 
     def reoptimise(self) -> None:
         """λ, σ by L-BFGS on the current training set, warm-started from the last optimum,
         then the posterior from scratch with them."""
         torch = _torch()
         X, y, noise = self.training()
-        Xt, nt = torch.tensor(X), torch.tensor(noise)
+        Xt, nt = self._tensor(X), self._tensor(noise)
         self.n_eval += optimise_hyperparameters(self.params, Xt, self.residual(X, y), nt,
                                                 self.bounds, self.options.lbfgs_iterations,
                                                 self.options.autograd_nll)
@@ -229,15 +257,14 @@ class _Algorithm1:
         if _optimisation_due(self.options, len(self.chosen), self.optimised_at):
             self.reoptimise()
             return
-        torch = _torch()
         X, _, noise = self.training()
         m = len(self.post)
-        self.post.append(torch.tensor(X[m:]), torch.tensor(noise[m:]))
+        self.post.append(self._tensor(X[m:]), self._tensor(noise[m:]))
 
     def stop(self) -> bool:
         """Algorithm 1's test; sets ``var`` (N,), the cloud's variance (−∞ on training
         points), and ``full``: the point budget is spent, or the cloud is all training."""
-        self.var = self.post.var.numpy().copy()
+        self.var = self.post.var.cpu().numpy().copy()
         self.var[self.chosen] = -np.inf
         self.full = len(self.chosen) >= self.budget
         # relative to the prior variance λ², so the criterion does not depend on the scale of g
@@ -247,7 +274,7 @@ class _Algorithm1:
     def surface(self, name: str, rounds: int, seconds: float) -> GPSurface:
         """The fitted model with its stats, from the current posterior."""
         X, y, noise = self.training()
-        alpha = self.post.alpha(self.residual(X, y)).numpy()
+        alpha = self.post.alpha(self.residual(X, y)).cpu().numpy()
         finite = np.isfinite(self.var)  # none: the cloud is all training points
         rest = float(self.var[finite].max()) if finite.any() else 0.0
         stats = {"training_points": len(X), "surface_points": len(self.chosen),
@@ -256,7 +283,8 @@ class _Algorithm1:
                  "rounds": rounds, "fit_time_s": seconds,
                  "hit_point_budget": bool(self.full),
                  "hyper_schedule": self.options.hyper_schedule,
-                 "hyper_optimisations": self.n_opt, "nll_evaluations": self.n_eval}
+                 "hyper_optimisations": self.n_opt, "nll_evaluations": self.n_eval,
+                 "device": self.device}
         return GPSurface(X, alpha, self.post.lam2 ** 0.5, self.post.sigma2 ** 0.5,
                          self.centre, self.axes, y, noise, name, stats)
 

@@ -31,7 +31,8 @@ class IncrementalPosterior:
         self.X = X
         K = _kernel(X, X, self.lam2, self.sigma2) + torch.diag(noise ** 2)
         self.L = torch.linalg.cholesky(K)
-        self._V = torch.empty(max(capacity, len(X)), len(cloud), dtype=torch.float64)
+        self._V = torch.empty(max(capacity, len(X)), len(cloud), dtype=torch.float64,
+                              device=cloud.device)
         self._V[:len(X)] = torch.linalg.solve_triangular(
             self.L, _kernel(X, cloud, self.lam2, self.sigma2), upper=False)
         self.var = self.lam2 - (self._V[:len(X)] ** 2).sum(0)  # (N,)
@@ -44,7 +45,8 @@ class IncrementalPosterior:
         torch = _torch()
         m, b = len(self.X), len(Xb)
         if m + b > len(self._V):  # past the capacity: grow the buffer (a copy)
-            grown = torch.empty(2 * (m + b), len(self.cloud), dtype=torch.float64)
+            grown = torch.empty(2 * (m + b), len(self.cloud), dtype=torch.float64,
+                                device=self.cloud.device)
             grown[:m] = self._V[:m]
             self._V = grown
         # [[L, 0], [C, D]] factors [[K, k], [kᵀ, Kbb]] with C = (L⁻¹k)ᵀ, D Dᵀ = Kbb − C Cᵀ
@@ -52,7 +54,7 @@ class IncrementalPosterior:
                                           upper=False).T
         Kbb = _kernel(Xb, Xb, self.lam2, self.sigma2) + torch.diag(noise_b ** 2)
         D = torch.linalg.cholesky(Kbb - C @ C.T)
-        L = torch.zeros(m + b, m + b, dtype=torch.float64)
+        L = torch.zeros(m + b, m + b, dtype=torch.float64, device=self.cloud.device)
         L[:m, :m], L[m:, :m], L[m:, m:] = self.L, C, D
         # the new rows of L⁻¹k*: D⁻¹ (k(Xb, P) − C V)
         Vb = torch.linalg.solve_triangular(

@@ -266,3 +266,21 @@ def test_the_fit_puts_torch_thread_count_back():
     fit_gp_surface(cloud, GPFitOptions(max_surface_points=40, torch_threads=1))
     fit_gp_surface(cloud, GPFitOptions(max_surface_points=40, torch_threads=None))
     assert torch.get_num_threads() == before
+
+
+def test_fit_device_auto_matches_cpu_and_bad_devices_are_refused():
+    import torch
+
+    cloud = R * fibonacci_sphere(200)
+    opts = dict(max_surface_points=60)
+    cpu = fit_gp_surface(cloud, GPFitOptions(device="cpu", **opts))
+    auto = fit_gp_surface(cloud, GPFitOptions(device="auto", **opts))
+    assert cpu.stats["device"] == "cpu"
+    assert auto.stats["device"] == ("cuda" if torch.cuda.is_available() else "cpu")
+    # on a CUDA machine this compares the GPU fit with the CPU one
+    np.testing.assert_allclose(auto.alpha, cpu.alpha, rtol=1e-6, atol=1e-8)
+    with pytest.raises(InvalidValueError, match="'cpu' or 'cuda' or 'auto'"):
+        fit_gp_surface(cloud, GPFitOptions(device="tpu"))
+    if not torch.cuda.is_available():
+        with pytest.raises(InvalidValueError, match="sees no CUDA"):
+            fit_gp_surface(cloud, GPFitOptions(device="cuda"))
