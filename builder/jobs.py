@@ -128,7 +128,8 @@ def library_spec(job: LibraryJob, hand: HandModel) -> dict:
                        "standoff_m": s.starts.standoff},
             "solver": {"max_iter": s.solver.max_iter, "continuation": s.solver.continuation,
                        "retry_cold": s.solver.retry_cold,
-                       "compile": "auto" if s.solver.compile is None else s.solver.compile},
+                       "compile": "auto" if s.solver.compile is None else s.solver.compile,
+                       "hessian": s.solver.hessian or "auto"},
             "trial_key": "mu=<mu>|w=<weight N>|start=<paper start index>"}
 
 
@@ -187,7 +188,8 @@ def make_task(job: LibraryJob, hand: HandModel, obj: ResolvedObject,
                  np.asarray(obj.truth_mesh.faces, np.int64))
     return LibraryTask(job.name, f"{job.name}:{_sha_json(hashes)[:16]}", hand.to_dict(),
                        obj.surface.to_dict(), truth,
-                       ProgramOptions(max_iter=s.max_iter, compile=compiled), trials,
+                       ProgramOptions(max_iter=s.max_iter, compile=compiled,
+                                      hessian=s.hessian), trials,
                        s.continuation, s.retry_cold)
 
 

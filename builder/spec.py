@@ -14,7 +14,7 @@
     mu: [0.1, 0.3, 0.5, 0.7, 0.9]        # default: the paper's
     weight_ratios: [0.22, 0.44, 0.66]    # or weights: [9.9, 19.8] (N); default: the paper's
     starts: {scheme: paper, count: 126, standoff: 0.06}
-    solver: {max_iter: 600, continuation: true, retry_cold: true, compile: auto}
+    solver: {max_iter: 600, continuation: true, retry_cold: true, compile: auto, hessian: auto}
 
 Every path in a spec is relative to the spec file's folder (a nightly job's working
 directory is arbitrary); the built-in default spec's output is relative to the current
@@ -31,6 +31,7 @@ from pathlib import Path
 
 import yaml
 
+from builder.program import HESSIANS
 from builder.spec_reader import SpecError, FieldReader
 from graspdb.errors import InvalidValueError
 from hands.registry import BUILTIN_HANDS
@@ -78,6 +79,9 @@ class SolverSpec:
     continuation: bool = True  # each start through its cells easiest first (README: best)
     retry_cold: bool = True  # a failed warm solve is retried from the start pose
     compile: bool | None = None  # None ("auto"): compiled C for superquadrics, VM for GPs
+    # None ("auto"): the surface kind's choice, exact for superquadrics, limited-memory for
+    # GPs (bench/gp_solver.py); or one of builder.program.HESSIANS
+    hessian: str | None = None
 
 
 @dataclass(frozen=True)
@@ -202,14 +206,17 @@ def parse_spec(doc, base: Path, source: str = "<spec>", output_base: Path | None
                        s.number("standoff", s.doc.get("standoff", 0.06), "0 < standoff <= "
                                 "0.5 m", lambda x: 0 < x <= 0.5))
     v = FieldReader(source, "solver", doc.get("solver", {}),
-                ("max_iter", "continuation", "retry_cold", "compile"))
+                ("max_iter", "continuation", "retry_cold", "compile", "hessian"))
     comp = v.doc.get("compile", "auto")
     if comp != "auto":
         comp = v.boolean("compile", comp)
+    hess = v.doc.get("hessian", "auto")
+    if hess != "auto" and hess not in HESSIANS:
+        v.fail("hessian", f"{hess!r}", ", ".join(("auto",) + HESSIANS))
     solver = SolverSpec(v.integer("max_iter", v.doc.get("max_iter", 600), 1, 100000),
                         v.boolean("continuation", v.doc.get("continuation", True)),
                         v.boolean("retry_cold", v.doc.get("retry_cold", True)),
-                        None if comp == "auto" else comp)
+                        None if comp == "auto" else comp, None if hess == "auto" else hess)
     out = Path(r.text("output", doc.get("output", "graspdb-build"), "a folder path"))
     out = out if out.is_absolute() else (output_base or base) / out
     return BuildSpec(r.label("name", doc.get("name", default_name)), source, tuple(hands),

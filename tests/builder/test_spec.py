@@ -162,3 +162,17 @@ def test_invalid_yaml_and_suffix(tmp_path):
     (tmp_path / "spec.json").write_text("{}")
     with pytest.raises(SpecError, match=r"\.yaml, \.yml, \.toml"):
         load_spec(tmp_path / "spec.json")
+
+
+def test_solver_hessian_auto_or_a_named_one_reaches_the_program_options():
+    from builder.jobs import expand, make_task, resolve_hand, resolve_object
+
+    assert parse(BASE).solver.hessian is None  # auto: the surface kind's choice
+    s = parse({**BASE, "solver": {"hessian": "limited-memory"}})
+    assert s.solver.hessian == "limited-memory"
+    job = expand(s)[0]
+    task = make_task(job, resolve_hand(job.hand), resolve_object(job.obj), {})
+    assert task.options.hessian == "limited-memory"
+    msg = error({**BASE, "solver": {"hessian": "bfgs"}})
+    assert "solver.hessian" in msg and "'bfgs'" in msg
+    assert "auto, exact, limited-memory" in msg
