@@ -47,3 +47,21 @@ def test_cli_reports_a_millimetre_mesh_instead_of_a_traceback(shared_data, capsy
     assert main(["object", "fit", str(shared_data / "objects/misc/duck/duck.obj"),
                  "--out", "/dev/null"]) == 2
     assert "not in metres" in capsys.readouterr().err
+
+
+def test_a_banana_mesh_gives_a_gp_without_a_phantom_solid(shared_data):
+    """The banana's box centre lies outside the banana: labelled inside (the paper's single
+    inside point) it grew a phantom solid, a fifth of the level set > 3 mm off the mesh."""
+    import trimesh
+
+    from objects.mesh_truth import MeshTruth
+    from objects.models import gp_from_file
+    from objects.surface_error import surface_error
+
+    gp, loaded = gp_from_file(shared_data / "objects/ycb/011_banana/decimated_3k.ply")
+    assert not loaded.mesh.contains(gp.centre[None])[0]  # (by 1 mm: under the hollow side)
+    q = trimesh.sample.sample_surface_even(loaded.mesh, 1000, seed=1)[0]
+    e = surface_error(gp, q, MeshTruth(loaded.mesh).signed_distance, gp.centre, gp.axes,
+                      n=1000)
+    assert e.truth_to_model_mean < 1e-3 and e.model_to_truth_mean < 1e-3
+    assert e.model_far_fraction < 0.02 and e.model_to_truth_max < 6e-3
