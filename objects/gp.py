@@ -44,6 +44,13 @@ def ellipsoid_mean(p: np.ndarray, centre: np.ndarray, axes: np.ndarray) -> np.nd
     return np.sqrt(np.sum(u ** 2, axis=1) + _EPS_MEAN ** 2) - 1.0
 
 
+def box_prior(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The default prior ellipsoid of points (N, 3): (centre (3,), half-extents (3,)) of
+    their axis-aligned bounding box, m; half-extents at least 1 mm (a flat cloud)."""
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    return (lo + hi) / 2, np.maximum((hi - lo) / 2, 1e-3)
+
+
 def ellipsoid_mean_gradient(p: np.ndarray, centre: np.ndarray, axes: np.ndarray) -> np.ndarray:
     """∇m at points p (N, 3) → (N, 3), 1/m."""
     u = (p - centre) / axes

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from graspdb.errors import InvalidValueError
-from objects.gp import N_OUTSIDE, GPSurface, ellipsoid_mean, fibonacci_sphere
+from objects.gp import N_OUTSIDE, GPSurface, box_prior, ellipsoid_mean, fibonacci_sphere
 from objects.gp_likelihood import optimise_hyperparameters
 from objects.gp_posterior import IncrementalPosterior
 from objects.sampling import farthest_points
@@ -102,8 +102,7 @@ def _fixed_points(P, options: GPFitOptions, prior, interior, centre_inside: bool
     −1, only when ``centre_inside``).
 
     Returns X (k, 3), y (k,), centre (3,), axes (3,), r0 (median cloud radius, m)."""
-    lo, hi = P.min(axis=0), P.max(axis=0)
-    centre, axes = (lo + hi) / 2, np.maximum((hi - lo) / 2, 1e-3)
+    centre, axes = box_prior(P)
     if prior is not None:
         centre, axes = (np.asarray(a, dtype=float) for a in prior)
     radii = np.linalg.norm(P - centre, axis=1)

@@ -10,7 +10,7 @@ import numpy as np
 
 from graspdb.errors import GraspdbError
 from objects.base import ImplicitSurface
-from objects.gp import GPSurface
+from objects.gp import GPSurface, box_prior
 from objects.superquadric import Superquadric
 
 SCHEMA = "graspdb.object-model/1"
@@ -48,8 +48,7 @@ def mesh_labels(mesh, points: np.ndarray) -> dict:
     is inside."""
     from objects.off_surface import mesh_carving_points, mesh_off_surface_points
 
-    lo, hi = points.min(axis=0), points.max(axis=0)
-    centre, axes = (lo + hi) / 2, np.maximum((hi - lo) / 2, 1e-3)
+    centre, axes = box_prior(points)
     near = mesh_off_surface_points(mesh, centre, axes)
     carve = mesh_carving_points(mesh, centre, axes)
     return {"prior": (centre, axes),

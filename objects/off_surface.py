@@ -16,7 +16,8 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
-from objects.gp import ellipsoid_mean_gradient
+from objects.gp import ellipsoid_mean, ellipsoid_mean_gradient
+from objects.sampling import farthest_points  # the same spreading as the GP fit
 
 
 def mesh_off_surface_points(mesh: trimesh.Trimesh, centre: np.ndarray, axes: np.ndarray,
@@ -24,8 +25,6 @@ def mesh_off_surface_points(mesh: trimesh.Trimesh, centre: np.ndarray, axes: np.
                             seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """Up to 2n points (k, 3) in the mesh's frame (m) and their labels (k,): inside < 0,
     outside > 0. ``centre`` and ``axes`` (3,) are the GP prior's ellipsoid."""
-    from objects.sampling import farthest_points  # the same spreading as the GP fit
-
     pts, faces = trimesh.sample.sample_surface_even(mesh, max(8 * n, 500), seed=seed)
     pick = farthest_points(pts, min(n, len(pts)), np.random.default_rng(seed))
     p, normal = pts[pick], mesh.face_normals[faces[pick]]
@@ -61,9 +60,6 @@ def mesh_carving_points(mesh: trimesh.Trimesh, centre: np.ndarray, axes: np.ndar
     point is within a length scale, g < 0 in the air: a phantom solid. These points carve it
     out. Candidates lie on a 24³ grid over the ellipsoid's box, at least
     ``min_distance_fraction`` × the narrowest half-extent outside the mesh."""
-    from objects.gp import ellipsoid_mean
-    from objects.sampling import farthest_points
-
     axis = [np.linspace(c - a, c + a, 24) for c, a in zip(centre, axes)]
     grid = np.stack(np.meshgrid(*axis, indexing="ij"), -1).reshape(-1, 3)
     grid = grid[ellipsoid_mean(grid, centre, axes) < 0]

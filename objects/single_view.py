@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from objects.gp import fibonacci_sphere
+from objects.gp import box_prior, fibonacci_sphere
 
 SINGLE_VIEW_COVERAGE = 0.8  # below this fraction of covered directions a cloud is a shell
 _CONE_DEG = 20.0  # a direction is covered when a point lies within this angle of it
@@ -77,8 +77,7 @@ def completion_prior(points: np.ndarray, view_direction: np.ndarray
     visible front, at least as deep as the narrower lateral extent."""
     v = np.asarray(view_direction, float)
     k = int(np.argmax(np.abs(v)))  # the frame axis nearest the view
-    lo, hi = points.min(axis=0), points.max(axis=0)
-    centre, axes = (lo + hi) / 2, np.maximum((hi - lo) / 2, 1e-3)
+    centre, axes = box_prior(points)
     s = np.sign(v[k])
     u = s * points[:, k]  # depth, growing away from the camera
     lateral = [axes[i] for i in range(3) if i != k]
