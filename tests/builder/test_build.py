@@ -169,7 +169,10 @@ def test_a_unit_that_raises_fails_only_its_library(tmp_path):
 
 
 def test_kill_9_and_resume_loses_and_duplicates_nothing(tmp_path):
-    spec_path = write_spec(tmp_path, starts={"count": 30})
+    # 504 trials (~10 s of solving): the kill after the 6th journaled trial must land long
+    # before the library is finished and its journal removed, even when this test process
+    # is starved on a loaded machine (60 trials, ~1.5 s, once finished before the kill)
+    spec_path = write_spec(tmp_path, starts={"count": 126}, weight_ratios=[0.22, 0.44])
     lib = tmp_path / "libs" / "barrett_cylinder.h5"
     journal = Path(f"{lib}.journal")
     cmd = [sys.executable, "-m", "graspdb.cli", "build", str(spec_path), "--workers", "1",
@@ -197,7 +200,7 @@ def test_kill_9_and_resume_loses_and_duplicates_nothing(tmp_path):
     report = build(load_spec(spec_path), workers=2, quiet=True)
     assert [o.status for o in report.libraries] == ["resumed"]
     after = trials_by_key(lib)
-    assert len(after) == 60 and set(before) | checkpointed <= set(after)
+    assert len(after) == 504 and set(before) | checkpointed <= set(after)
     for k, t in before.items():
         np.testing.assert_array_equal(after[k][1], t["palm_position"])
     assert not journal.exists()
