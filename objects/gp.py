@@ -3,7 +3,9 @@
 g(p) = m(p) + Σ_i α_i k(x_i, p),   k(x, x') = λ² exp(−‖x − x'‖² / σ²)          (1, 2)
 α = (K + B)⁻¹ (y − m(X)),  B = diag(noise²)                                       (3)
 
-Labels y: 0 on the surface, −1 at the centre, +1 on an enclosing sphere. The prior mean
+Labels y: 0 on the surface, −1 at the centre (when it is inside), the prior mean (≥ 1) on an
+enclosing sphere, and signed off-surface labels where a mesh or a single view provides them
+(objects/off_surface.py, objects/single_view.py). The prior mean
 m(p) = ‖(p − c) / a‖ − 1 is the radial function of the ellipsoid with the cloud's bounding
 half-extents a: it grows with the distance from the object, so far from the data g tends to
 a positive, growing value instead of 0 (a zero-mean GP has a *phantom surface* wherever the
@@ -11,8 +13,9 @@ data run out, and the solver would happily put fingertips on it), and where a si
 saw nothing the surface falls back to that ellipsoid.
 
 λ and σ minimise the negative log marginal likelihood (4) by L-BFGS on log-parameters
-(torch autograd). Surface points are added where the posterior variance (6) is largest,
-evaluated for every cloud point in one batched solve, until it is below a threshold.
+(torch, objects/gp_likelihood.py). Surface points are added where the posterior variance
+(6) of the cloud points is largest (objects/gp_posterior.py), until it is below a threshold;
+objects/gp_fit.py runs the rounds.
 Only the stored arrays are needed to evaluate g (numpy or CasADi), never torch.
 """
 
