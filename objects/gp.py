@@ -21,7 +21,6 @@ Only the stored arrays are needed to evaluate g (numpy or CasADi), never torch.
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -77,8 +76,9 @@ class GPSurface(ImplicitSurface):
     stats: dict = field(default_factory=dict)  # fit figures: time, max variance, iterations
 
     kind = "gp"
-    # exact: 12 ms per iteration, 70 % of it in the Hessian; limited-memory: 4 ms with as
-    # many iterations and at least as many verified grasps (bench/gp_solver.py)
+    # exact: 12–26 ms per iteration, 70 % of it in the Hessian; limited-memory: 4.6–9.5 ms,
+    # 1.6–4.4× less solve time in all, verified yield mixed (Barrett 25 exact vs 22 of 48
+    # starts over three objects; bench/gp_solver.py)
     program_hessian = "limited-memory"
 
     def mean(self, p: np.ndarray) -> np.ndarray:

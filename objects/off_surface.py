@@ -17,6 +17,7 @@ import numpy as np
 import trimesh
 
 from objects.gp import ellipsoid_mean, ellipsoid_mean_gradient
+from objects.mesh_truth import MeshTruth
 from objects.sampling import farthest_points  # the same spreading as the GP fit
 
 
@@ -29,6 +30,7 @@ def mesh_off_surface_points(mesh: trimesh.Trimesh, centre: np.ndarray, axes: np.
     pick = farthest_points(pts, min(n, len(pts)), np.random.default_rng(seed))
     p, normal = pts[pick], mesh.face_normals[faces[pick]]
     slope = np.linalg.norm(ellipsoid_mean_gradient(p, centre, axes), axis=1)
+    truth = MeshTruth(mesh)
     delta0 = delta_fraction * float(np.min(axes))
     out_x, out_y = [], []
     for side in (-1.0, 1.0):  # inside, then outside
@@ -39,9 +41,8 @@ def mesh_off_surface_points(mesh: trimesh.Trimesh, centre: np.ndarray, axes: np.
             if not todo.any():
                 break
             q = p[todo] + side * delta[todo, None] * normal[todo]
-            # trimesh: signed distance positive inside; side · (−sd) ≥ δ/2 means deep enough
-            sd = -trimesh.proximity.signed_distance(mesh, q)
-            good = side * sd >= 0.5 * delta[todo]
+            # sd < 0 inside: side · sd ≥ δ/2 means deep enough on that side
+            good = side * truth.signed_distance(q) >= 0.5 * delta[todo]
             ok[np.flatnonzero(todo)[good]] = True
             delta[todo & ~ok] *= 0.5
         out_x.append(p[ok] + side * delta[ok, None] * normal[ok])
@@ -65,7 +66,7 @@ def mesh_carving_points(mesh: trimesh.Trimesh, centre: np.ndarray, axes: np.ndar
     grid = grid[ellipsoid_mean(grid, centre, axes) < 0]
     if not len(grid):
         return np.zeros((0, 3)), np.zeros(0)
-    dist = -trimesh.proximity.signed_distance(mesh, grid)  # > 0 outside
+    dist = MeshTruth(mesh).signed_distance(grid)  # > 0 outside
     far = dist >= min_distance_fraction * float(np.min(axes))
     cand, d = grid[far], dist[far]
     if not len(cand):

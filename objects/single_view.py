@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from objects.gp import box_prior, fibonacci_sphere
+from objects.sampling import farthest_points  # the same spreading as the GP fit
 
 SINGLE_VIEW_COVERAGE = 0.8  # below this fraction of covered directions a cloud is a shell
 _CONE_DEG = 20.0  # a direction is covered when a point lies within this angle of it
@@ -120,8 +121,6 @@ def interior_points(points: np.ndarray, view_direction: np.ndarray, axes: np.nda
     the camera; δ is a fifth of the narrowest half-extent.
     """
     from scipy.spatial import cKDTree
-
-    from objects.sampling import farthest_points  # the same spreading as the GP fit
 
     v = np.asarray(view_direction, float)
     idx = farthest_points(points, min(n, len(points)), np.random.default_rng(0))

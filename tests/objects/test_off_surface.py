@@ -7,6 +7,7 @@ import trimesh
 
 from objects.gp import ellipsoid_mean, ellipsoid_mean_gradient
 from objects.gp_fit import fit_gp_surface
+from objects.mesh_truth import MeshTruth
 from objects.models import mesh_labels
 from objects.off_surface import mesh_carving_points, mesh_off_surface_points
 from objects.surface_error import surface_error
@@ -40,7 +41,7 @@ def test_thin_walls_halve_delta_instead_of_crossing_them():
     X, y = mesh_off_surface_points(wall, centre, axes, n=30)
     inner = X[y < 0]
     assert len(inner) > 0
-    depth = trimesh.proximity.signed_distance(wall, inner)  # trimesh: > 0 inside
+    depth = -MeshTruth(wall).signed_distance(inner)  # > 0 inside
     assert np.all(depth > 0) and np.all(depth <= 0.002 + 1e-9)
 
 
@@ -49,7 +50,7 @@ def test_carving_points_lie_in_the_hole_outside_the_mesh(torus):
     X, y = mesh_carving_points(torus, centre, axes, n=20)
     assert len(X) > 0 and not torus.contains(X).any()
     assert np.all(ellipsoid_mean(X, centre, axes) < 0)  # where the prior says "solid"
-    dist = -trimesh.proximity.signed_distance(torus, X)
+    dist = MeshTruth(torus).signed_distance(X)
     slope = np.linalg.norm(ellipsoid_mean_gradient(X, centre, axes), axis=1)
     np.testing.assert_allclose(y, dist * slope, rtol=1e-9)
     assert np.any(np.linalg.norm(X[:, :2], axis=1) < 0.035 - 0.003)  # some are in the hole
@@ -60,15 +61,12 @@ def test_mesh_labels_remove_the_phantom_filling_of_the_hole(torus):
     centre, axes = _prior(torus)
     q = trimesh.sample.sample_surface_even(torus, 1000, seed=1)[0]
 
-    def truth(p):
-        return -trimesh.proximity.signed_distance(torus, p)
-
     plain = fit_gp_surface(cloud)
     labels = mesh_labels(torus, cloud)
     assert labels["centre_inside"] is False
     labelled = fit_gp_surface(cloud, **labels)
-    e_plain = surface_error(plain, q, truth, centre, axes, n=1500)
-    e_lab = surface_error(labelled, q, truth, centre, axes, n=1500)
+    e_plain = surface_error(plain, q, MeshTruth(torus).signed_distance, centre, axes, n=1500)
+    e_lab = surface_error(labelled, q, MeshTruth(torus).signed_distance, centre, axes, n=1500)
     # without labels the box centre (in the hole) is labelled inside: the hole fills in
     assert plain.g(centre[None])[0] < 0
     assert labelled.g(centre[None])[0] > 0
