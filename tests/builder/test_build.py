@@ -17,6 +17,7 @@ import h5py
 import numpy as np
 import pytest
 import yaml
+from threadpoolctl import threadpool_limits
 
 from builder.build import build
 from builder.density_store import fit_and_store, grasp_features, load_density
@@ -68,19 +69,26 @@ def test_library_round_trip_equals_run_trial(pool_build):
     assert sorted(got) == sorted(f"mu={t.mu!r}|w={w!r}|start={s.index}"
                                  for t in trials for s in starts)
     opts = ProgramOptions(max_iter=600, compile=True)
+    # the workers solve on one BLAS/OpenMP thread; so must the reference, for equal bits
+    with threadpool_limits(limits=1):
+        ref = {s.index: (sweep_cells(hand, cyl, trials, s, True, True, opts),
+                         run_trial(hand, cyl, trials[1], s, opts)) for s in starts}
     for s in starts:
-        for t, g in zip(trials, sweep_cells(hand, cyl, trials, s, True, True, opts)):
+        sweep, first = ref[s.index]
+        for t, g in zip(trials, sweep):
             v, p, q, j = got[f"mu={t.mu!r}|w={w!r}|start={s.index}"]
             assert v == g.verified
             np.testing.assert_array_equal(p, g.solution.position)
             np.testing.assert_array_equal(q, g.solution.quaternion)
             np.testing.assert_array_equal(j, g.joint_positions)
-        first = run_trial(hand, cyl, trials[1], s, opts)  # μ 0.9: the sweep's first cell
+        # μ 0.9: the sweep's first cell, solved from the start pose like a lone trial
         np.testing.assert_array_equal(got[f"mu=0.9|w={w!r}|start={s.index}"][1],
                                       first.solution.position)
     with GraspLibrary.open(path) as lib:
         g, c = lib.grasps(), lib.clusters()
         assert len(g) == sum(v[0] for v in got.values()) == report.libraries[0].verified
+        # these cells verify 125 of 126 starts (README), so 0 of 10 is a regression
+        assert len(g) > 0, "no verified grasp in 10 easy Barrett cylinder trials"
         assert len(c) >= 1 and c.columns["size"].sum() == len(g) and (g.cluster >= 0).all()
         assert set(c.columns) >= {"size", "mean_torque_objective", "min_torque_objective",
                                   "mean_epsilon", "normalised_quality"}
@@ -217,8 +225,11 @@ def test_density_store_round_trip(pool_build, tmp_path):
     assert density.means.shape[1] == feats.shape[1]
     assert np.all(np.isfinite(density.score_samples(feats)))
     hand, cyl = load_hand("barrett"), load_object("cylinder")
-    g = run_trial(hand, cyl, TrialParams(0.9, 9.9), paper_starts(cyl.bounding_radius, n=1)[0])
-    assert g.verified
+    # one verified grasp: the first start that gives one on this CPU (μ 0.9 at 9.9 N
+    # verifies nearly every start, so none of 8 is a regression)
+    g = next((g for s in paper_starts(cyl.bounding_radius, palm_normal=hand.palm_normal, n=8)
+              if (g := run_trial(hand, cyl, TrialParams(0.9, 9.9), s)).verified), None)
+    assert g is not None, "none of 8 starts verified μ 0.9, 9.9 N on the cylinder"
     with GraspLibrary.create(tmp_path / "one.h5", hand, cyl, {}, {}) as lib:
         lib.append_trial(g, "only")
         outcome = fit_and_store(lib, hand)

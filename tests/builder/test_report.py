@@ -83,7 +83,10 @@ def barrett_trials():
     starts = paper_starts(obj.bounding_radius, palm_normal=hand.palm_normal, n=12)[:6]
     trials = [TrialParams(mu, hand.weight_for_ratio(0.22)) for mu in (0.3, 0.7)]
     grasps = [run_trial(hand, obj, t, s) for t in trials for s in starts]
-    assert sum(g.verified for g in grasps) >= 3
+    # three clusters need three grasps: μ 0.7 alone verifies ~97 % of its starts (README),
+    # so fewer than 3 of 12 is a regression, whatever this CPU's rounding
+    n = sum(g.verified for g in grasps)
+    assert n >= 3, f"only {n} of 12 Barrett cylinder trials verified"
     return hand, obj, grasps
 
 
@@ -177,20 +180,26 @@ def test_gp_object_library_renders(tmp_path):
     assert len(tris) > 500 and np.abs(gp.g(tris.reshape(-1, 3))).max() < 1e-4
     hand = load_hand("barrett")
     trial = TrialParams(0.5, hand.weight_for_ratio(0.22))
-    starts = paper_starts(gp.bounding_radius, palm_normal=hand.palm_normal, n=12)[:2]
+    starts = paper_starts(gp.bounding_radius, palm_normal=hand.palm_normal, n=12)[:6]
     path = tmp_path / "gp.h5"
+    n = 0
     with GraspLibrary.create(path, hand, gp, {}, {}, fsync=False) as lib:
+        # trials until one verifies (which start does so differs between CPUs), so the
+        # gallery has a grasp to draw and the failed trials are in the library too
         for s in starts:
-            lib.append_trial(run_trial(hand, gp, trial, s, ProgramOptions(compile=False)),
-                             f"start={s.index}")
+            g = run_trial(hand, gp, trial, s, ProgramOptions(compile=False))
+            lib.append_trial(g, f"start={s.index}")
+            n += 1
+            if g.verified:
+                break
         lib.finalise()
     r = write_report(path, tmp_path / "out")
-    assert r.n_trials == 2 and r.object == "gp"
+    assert r.n_trials == n and r.n_grasps == 1 and r.object == "gp"
     for p in r.files:
         if p.suffix == ".png":
             check_png(p)
     page = Page(r.index_html.read_text(encoding="utf-8"))
-    assert page.kv["object"] == "gp (gp)" and page.kv["trials"] == "2"
+    assert page.kv["object"] == "gp (gp)" and page.kv["trials"] == str(n)
 
 
 def test_surface_and_hand_geometry():

@@ -48,13 +48,42 @@ def same_json(a, b) -> bool:
 
 @pytest.fixture(scope="module")
 def barrett_trials():
-    """Six real trials of the Barrett on the cylinder (μ 0.5, ratio 0.44): 3 fail, 3 verify."""
+    """Six real Barrett trials on the cylinder (μ 0.5), three verified and three failed by
+    construction, so every count below holds on any CPU.
+
+    Which starts converge differs between machines (IPOPT/MUMPS/BLAS round differently), so
+    the verified ones are the first three of the paper's 12 starts that verify at ratio 0.44
+    (that cell verifies about 80 % of its starts), and the failed ones carry a weight ratio of
+    1.2: 54 N against at most 3 × 15 N of finger force, which no solver outcome can balance.
+    """
     hand, obj = load_hand("barrett"), load_object("cylinder")
-    trial = TrialParams(0.5, hand.weight_for_ratio(0.44))
-    starts = paper_starts(obj.bounding_radius, palm_normal=hand.palm_normal, n=12)[:6]
-    grasps = [run_trial(hand, obj, trial, s) for s in starts]
-    assert 0 < sum(g.verified for g in grasps) < len(grasps)
+    ok_trial = TrialParams(0.5, hand.weight_for_ratio(0.44))
+    heavy = TrialParams(0.5, hand.weight_for_ratio(1.2))
+    assert heavy.weight > len(hand.contacts) * hand.max_contact_force
+    starts = paper_starts(obj.bounding_radius, palm_normal=hand.palm_normal, n=12)
+    ok = []
+    for s in starts:
+        g = run_trial(hand, obj, ok_trial, s)
+        if g.verified:
+            ok.append(g)
+            if len(ok) == 3:
+                break
+    assert len(ok) == 3, f"only {len(ok)} of 12 starts verified at μ 0.5, ratio 0.44"
+    failed = [run_trial(hand, obj, heavy, s) for s in starts[:3]]
+    assert not any(g.verified for g in failed)
+    grasps = [ok[0], failed[0], ok[1], ok[2], failed[1], failed[2]]  # grasps[3] verifies
     return hand, obj, grasps
+
+
+def cells(grasps) -> list[dict]:
+    """The summary's cells, worked out from the trials themselves (sorted by μ, weight)."""
+    out: dict = {}
+    for g in grasps:
+        c = out.setdefault((g.trial.mu, g.trial.weight), {
+            "mu": g.trial.mu, "weight_N": g.trial.weight, "trials": 0, "verified": 0})
+        c["trials"] += 1
+        c["verified"] += int(g.verified)
+    return [out[k] for k in sorted(out)]
 
 
 @pytest.fixture
@@ -125,8 +154,7 @@ def test_every_trial_and_grasp_reads_back_exactly(library, barrett_trials):
         summary = lib.summary()
         assert summary["n_trials"] == 6 and summary["n_grasps"] == len(verified)
         assert summary["failed_checks"] == dict(Counter(c for g in grasps for c in g.verdict.failed))
-        assert summary["cells"] == [{"mu": 0.5, "weight_N": grasps[0].trial.weight, "trials": 6,
-                                     "verified": len(verified)}]
+        assert summary["cells"] == cells(grasps)
         with pytest.raises(LibraryError, match=r"grasp row 3; valid: 0\.\.2"):
             lib.grasp(len(verified))
     with h5py.File(library) as f:

@@ -1,5 +1,6 @@
 """GP implicit surfaces: analytic shapes, the phantom surface, NLL gradient, round trips."""
 
+import dataclasses
 import json
 
 import casadi as ca
@@ -202,6 +203,10 @@ def test_scheduled_fit_stops_by_its_rule_with_consistent_alpha(threshold, budget
     cloud = Superquadric(0.03, 0.04, 0.05, 0.3, 0.3)._surface_sample[::6]
     options = GPFitOptions(variance_threshold=threshold, max_surface_points=budget)
     gp = fit_gp_surface(cloud, options)
+    # which rule fires is by a wide margin, not by rounding: at 0.01 the variance is below
+    # the threshold at 180 points and at 0.0028 by 380 (so budget 380 is never reached); at
+    # 0.002 it is still 0.041 (20×) when the 120-point budget runs out (measured on two
+    # OpenBLAS kernels, which round differently)
     assert gp.stats["hit_point_budget"] == (budget == 120)
     assert gp.stats["hyper_schedule"] == "growth"
     assert 1 < gp.stats["hyper_optimisations"] < gp.stats["rounds"]
@@ -215,7 +220,9 @@ def test_every_round_schedule_is_kept_and_agrees_with_the_growth_schedule(box_gp
     old = fit_gp_surface(cloud, options)
     assert old.stats["hyper_optimisations"] == old.stats["rounds"]
     _stop_reason_and_consistency(old, cloud, options)
-    assert new.stats["training_points"] == old.stats["training_points"]
+    # the two schedules may stop one round apart: the stopping test compares a variance
+    # with a threshold, and different λ, σ on the way round differently
+    assert abs(new.stats["training_points"] - old.stats["training_points"]) <= options.batch
     assert new.lam == pytest.approx(old.lam, rel=0.02)
     assert new.sigma == pytest.approx(old.sigma, rel=0.02)
     truth = box._surface_sample[1::7]
@@ -224,10 +231,13 @@ def test_every_round_schedule_is_kept_and_agrees_with_the_growth_schedule(box_gp
 
 
 def test_every_round_with_autograd_gives_the_analytic_gradient_fit():
+    """One round on the same seeded points (no greedy choice that a rounding-level tie could
+    flip): L-BFGS with autograd and with the analytic gradient land on the same λ, σ."""
     cloud = 0.04 * fibonacci_sphere(400)
-    a, b = (fit_gp_surface(cloud, GPFitOptions(hyper_schedule="every_round",
-                                               max_surface_points=80, autograd_nll=grad))
+    opts = GPFitOptions(hyper_schedule="every_round", max_surface_points=30)
+    a, b = (fit_gp_surface(cloud, dataclasses.replace(opts, autograd_nll=grad))
             for grad in (True, False))
+    assert a.stats["rounds"] == b.stats["rounds"] == 1
     assert np.array_equal(a.points, b.points)
     assert a.lam == pytest.approx(b.lam, rel=1e-6) and a.sigma == pytest.approx(b.sigma,
                                                                                 rel=1e-6)
@@ -277,8 +287,11 @@ def test_fit_device_auto_matches_cpu_and_bad_devices_are_refused():
     auto = fit_gp_surface(cloud, GPFitOptions(device="auto", **opts))
     assert cpu.stats["device"] == "cpu"
     assert auto.stats["device"] == ("cuda" if torch.cuda.is_available() else "cpu")
-    # on a CUDA machine this compares the GPU fit with the CPU one
-    np.testing.assert_allclose(auto.alpha, cpu.alpha, rtol=1e-6, atol=1e-8)
+    if auto.stats["device"] == "cpu":  # the same computation: the same bits
+        np.testing.assert_array_equal(auto.alpha, cpu.alpha)
+    else:  # a GPU rounds differently and may pick other points: compare the surfaces
+        probe = R * fibonacci_sphere(300) * np.linspace(0.8, 1.2, 300)[:, None]
+        np.testing.assert_allclose(auto.g(probe), cpu.g(probe), atol=1e-3)
     with pytest.raises(InvalidValueError, match="'cpu' or 'cuda' or 'auto'"):
         fit_gp_surface(cloud, GPFitOptions(device="tpu"))
     if not torch.cuda.is_available():

@@ -22,7 +22,10 @@ def barrett_grasps():
     trial = TrialParams(0.5, hand.weight_for_ratio(0.22))
     starts = paper_starts(obj.bounding_radius, palm_normal=hand.palm_normal, n=42)[:24]
     grasps = [run_trial(hand, obj, trial, s) for s in starts]
-    assert sum(g.verified for g in grasps) >= 12
+    # the service tests need a dozen grasps; this cell verifies ~94 % of its starts (README),
+    # so fewer than 12 of 24 is a real regression, not another CPU's rounding
+    n = sum(g.verified for g in grasps)
+    assert n >= 12, f"only {n} of 24 Barrett cylinder trials verified (μ 0.5, ratio 0.22)"
     return hand, obj, grasps
 
 

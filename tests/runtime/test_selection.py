@@ -102,7 +102,7 @@ def test_support_plane_removes_exactly_the_grasps_that_cross_it(service, world_p
     G, pts, radii, _ = world_points
     rng = np.random.default_rng(3)
     seen_partial = 0
-    for rot in Rotation.random(30, random_state=4):
+    for i, rot in enumerate(Rotation.random(30, random_state=4)):
         t = rng.uniform(-0.5, 0.5, 3)
         normal = rng.normal(size=3)
         normal /= np.linalg.norm(normal)
@@ -110,6 +110,14 @@ def test_support_plane_removes_exactly_the_grasps_that_cross_it(service, world_p
         point = t + normal * rng.uniform(-0.12, 0.02)
         world = rot.apply(pts.reshape(-1, 3)).reshape(pts.shape) + t
         lowest = ((world - point) @ normal - radii).min(axis=1)
+        if i % 2:
+            # every other plane sits at the grasps' median height, so it cuts between them
+            # whichever grasps the solver found (a random height alone may miss them all)
+            # (midway between the two middle heights: no grasp sits on the boundary, where
+            # the test's and the service's rounding could disagree)
+            s = np.sort(lowest)
+            shift = 0.5 * float(s[len(s) // 2 - 1] + s[len(s) // 2]) - 0.004
+            point, lowest = point + shift * normal, lowest - shift
         expected = np.flatnonzero(lowest >= 0.004)
         ok, text = service.handle(KEY, json.dumps({
             "schema": "graspdb.query/1", "object_pose": pose_doc(rot, t), "n": 64,
@@ -127,7 +135,7 @@ def test_support_plane_removes_exactly_the_grasps_that_cross_it(service, world_p
         for g in doc["grasps"]:
             assert g["plane_clearance_m"] == pytest.approx(lowest[g["row"]], abs=1e-12)
         seen_partial += 0 < len(expected) < len(G)
-    assert seen_partial >= 5  # the planes really cut between grasps
+    assert seen_partial >= 15  # the median planes really cut between grasps
 
 
 def test_a_table_under_the_cylinder_removes_the_grasps_reaching_below_it(service, world_points):
@@ -137,6 +145,15 @@ def test_a_table_under_the_cylinder_removes_the_grasps_reaching_below_it(service
     doc = ask(service, object_pose=pose_doc(Rotation.identity(), t), n=64,
               support_plane={"point_m": [0, 0, 0.75], "normal": [0, 0, 1]})
     below = ((pts[:, :, 2] + t[2] - radii) < 0.75).any(axis=1)
+    assert below.sum() < len(G)
+    assert sorted(g["row"] for g in doc["grasps"]) == np.flatnonzero(~below).tolist()
+    # a table at the grasps' median lowest height removes some and keeps others, on any set
+    lowest_z = (pts[:, :, 2] + t[2] - radii).min(axis=1)
+    z = np.sort(lowest_z)
+    table = 0.5 * float(z[len(z) // 2 - 1] + z[len(z) // 2])  # between two grasps
+    doc = ask(service, object_pose=pose_doc(Rotation.identity(), t), n=64,
+              support_plane={"point_m": [0, 0, table], "normal": [0, 0, 1]})
+    below = lowest_z < table
     assert 0 < below.sum() < len(G)
     assert sorted(g["row"] for g in doc["grasps"]) == np.flatnonzero(~below).tolist()
 

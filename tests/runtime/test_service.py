@@ -57,8 +57,9 @@ def test_round_trip_in_one_process(running, index):
                            support_plane=([0, 0, 0.70], [0, 0, 1]))
     assert reply.hand == "barrett" and reply.object == "cylinder" and reply.frame == "world"
     assert reply.object_pose.source == "query" and reply.object_pose.age_s is None
-    assert len(reply.grasps) == 2 and reply.n_stored == index.libraries[
-        ("barrett", "cylinder")].n_grasps
+    # how many grasps survive the table depends on which the solver found: count them
+    assert reply.n_feasible >= 1 and len(reply.grasps) == min(2, reply.n_feasible)
+    assert reply.n_stored == index.libraries[("barrett", "cylinder")].n_grasps
     assert 0 < reply.server_time_us < 1e5
     g = reply.grasps[0]
     assert g.origin == "stored-verified" and g.log_likelihood is not None

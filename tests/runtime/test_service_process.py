@@ -18,8 +18,10 @@ import pytest
 from service_fixtures import endpoint
 
 from graspdb.cli import main
-from runtime.client import GraspClient, ServiceError
+from runtime.client import GraspClient, ServiceError, query_document
+from runtime.library_index import load_folder
 from runtime.pose_message import make_pose
+from runtime.service import GraspService
 from runtime.session import pose_key
 
 REPO = Path(__file__).resolve().parents[2]
@@ -65,12 +67,21 @@ def _request(client, *args, **kw):
             time.sleep(0.05)
 
 
-def test_round_trip_across_two_processes(server):
+def test_round_trip_across_two_processes(server, library_dir):
     ep, proc, err = server
     with GraspClient(connect=[ep]) as client:
         reply = _request(client, "barrett", "cylinder", ([0.1, 0.2, 0.3], [0, 0, 0, 1]), n=3,
                          approach_cone=([0, 0, -1], 2.0), timeout=0.5)
-        assert len(reply.grasps) == 3 and len({g.cluster for g in reply.grasps}) == 3
+        # the same query answered in this process from the same files: which grasps pass
+        # the cone depends on the solves, the service process must agree with it exactly
+        doc = query_document(([0.1, 0.2, 0.3], [0, 0, 0, 1]), n=3,
+                             approach_cone=([0, 0, -1], 2.0))
+        local = json.loads(GraspService(load_folder(library_dir), summary_interval_s=0).handle(
+            "graspdb/grasp/barrett/cylinder", json.dumps(doc))[1])
+        assert [g.row for g in reply.grasps] == [g["row"] for g in local["grasps"]]
+        assert len(reply.grasps) == min(3, reply.n_feasible) > 0
+        clusters = {g.cluster for g in reply.grasps}
+        assert len(clusters) == len(reply.grasps)  # one per cluster while clusters remain
         assert all(g.origin == "stored-verified" for g in reply.grasps)
         # a tracked pose published from this process reaches the service's subscriber
         pub = client.session.declare_publisher(pose_key("cylinder_b"))
@@ -92,7 +103,8 @@ def test_graspdb_query_command(server, capsys):
             "--connect", ep]
     assert main(argv + ["--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
-    assert doc["schema"] == "graspdb.reply/1" and len(doc["grasps"]) == 2
+    assert doc["schema"] == "graspdb.reply/1" and len(doc["grasps"]) == min(2, doc["n_feasible"])
+    assert doc["n_feasible"] >= 1
     assert set(doc["removed"]) == {"support_plane", "approach_cone"}
     assert main(argv + ["--palm-position", "0.4", "0", "1.0", "--palm-quaternion", "1", "0",
                         "0", "0"]) == 0

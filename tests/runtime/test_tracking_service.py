@@ -66,7 +66,10 @@ def test_frame_to_grasp_reply_through_the_service(index):
             lib = service.index.libraries[("barrett", "cylinder")]
             g = reply.grasps[0]
             expected = T[:3, :3] @ lib.palm_position[g.row] + T[:3, 3]
-            assert np.linalg.norm(g.palm_position - expected) < 2e-3
+            # the palm error is the tracking error plus the rotation error times the palm's
+            # distance from the object origin (which grasp ranks first depends on the solves)
+            bound = t_err * 1e-3 + np.radians(r_err) * np.linalg.norm(lib.palm_position[g.row])
+            assert np.linalg.norm(g.palm_position - expected) < bound + 1e-6
         tracker.close()
     # frame → reply includes the client's polling; the first includes route set-up
     assert np.median(latencies) < 1.0, latencies
