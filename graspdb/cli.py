@@ -202,11 +202,11 @@ def main(argv: list[str] | None = None) -> int:
     _synth_parser(sub)
     _object_parser(sub)
     # each module keeps its heavy imports inside its commands: `serve` must not load CasADi
-    from graspdb import cli_build, cli_hand, cli_report, cli_serve, cli_track
+    from graspdb import cli_build, cli_hand, cli_report, cli_serve, cli_track, cli_validate
 
     for register in (cli_hand.add_hand_parser, cli_build.add_build_parser,
                      cli_report.add_report_parser, cli_serve.add_serve_parser,
-                     cli_track.add_track_parser):
+                     cli_track.add_track_parser, cli_validate.add_validate_parser):
         register(sub)
     args = parser.parse_args(argv)
     try:

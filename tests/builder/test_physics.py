@@ -1,0 +1,191 @@
+"""MuJoCo hold test (builder/physics): known answers, then real Barrett grasps."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import h5py
+import mujoco as mj
+import numpy as np
+import pytest
+
+from builder.physics import (DIRECTIONS, GraspState, HoldSettings, NotSimulableError,
+                             PhysicsError, hold_test, read_validation, validate_library)
+from builder.physics.control import ControlSettings, FingerController
+from builder.physics.object_mesh import object_geometry, superquadric_mesh
+from builder.physics.scene import build_scene
+from builder.physics.sources import hand_source
+from builder.program import TrialParams
+from builder.starts import paper_starts
+from builder.synth import run_trial
+from databases import GraspLibrary
+from graspdb.cli import main
+from hands.barrett import DISTAL_RATIO
+from hands.registry import load_hand
+from objects.registry import load_object
+
+SPEC = {"hand": {"name": "barrett", "builtin": "barrett"},
+        "object": {"name": "cylinder", "kind": "builtin", "builtin": "cylinder"}}
+
+
+def state(g, **change) -> GraspState:
+    s = g.solution
+    return dataclasses.replace(GraspState(s.position, s.quaternion, g.joint_positions,
+                                          g.contact_normals, s.forces, g.trial.mu,
+                                          g.trial.weight, np.asarray(g.trial.gravity)), **change)
+
+
+@pytest.fixture(scope="module")
+def cylinder_geometry():
+    return object_geometry(SPEC, load_object("cylinder"))
+
+
+@pytest.fixture(scope="module")
+def barrett():
+    """Real grasps: the Barrett on the built-in cylinder, μ 0.5, weight ratio 0.22."""
+    hand, obj = load_hand("barrett"), load_object("cylinder")
+    trial = TrialParams(0.5, hand.weight_for_ratio(0.22))
+    starts = paper_starts(obj.bounding_radius, palm_normal=hand.palm_normal, n=12)
+    grasps = [g for g in (run_trial(hand, obj, trial, s) for s in starts) if g.verified]
+    assert grasps, "no verified Barrett grasp from 12 starts"
+    return hand, obj, grasps
+
+
+@pytest.fixture(scope="module")
+def scene(shared_data, barrett, cylinder_geometry):
+    hand = barrett[0]
+    return build_scene(hand, hand_source(hand.name, SPEC), cylinder_geometry)
+
+
+def test_superquadric_mesh_is_the_surface():
+    m = superquadric_mesh(0.03, 0.04, 0.05, 1.0, 1.0)  # an ellipsoid
+    assert m.is_watertight and m.is_convex
+    assert m.volume == pytest.approx(4 / 3 * np.pi * 0.03 * 0.04 * 0.05, rel=0.01)
+    sq = load_object("cylinder")
+    v = superquadric_mesh(sq.a, sq.b, sq.c, sq.eps1, sq.eps2).vertices
+    assert np.abs(sq.g(v)).max() < 1e-9  # vertices on the surface
+
+
+def test_free_fall_without_a_hand(cylinder_geometry):
+    """No hand: the object falls g t²/2 in each direction (within 2 %) and nothing holds."""
+    sc = build_scene(None, None, cylinder_geometry)
+    z = np.zeros((3, 3))
+    g = GraspState(np.zeros(3), np.array([0, 0, 0, 1.0]), np.zeros(0), z, z, 0.5, 2.0)
+    r = hold_test(sc, g, HoldSettings(stop_displacement=None))
+    assert r.directions == DIRECTIONS
+    np.testing.assert_allclose(r.displacement, 9.81 / 2, rtol=0.02)
+    assert np.all(r.rotation < 1e-6)
+    assert not r.held.any()
+
+
+def test_hand_geometry_and_couplings_from_the_urdf(scene, barrett):
+    """MuJoCo's URDF import keeps the <mimic> couplings as joint equalities; the fingertip
+    pads land on the stored contact points; a closing servo keeps distal = 0.3443 proximal."""
+    m, hand = scene.model, barrett[0]
+    coupled = {(mj.mj_id2name(m, mj.mjtObj.mjOBJ_JOINT, int(m.eq_obj1id[e])),
+                mj.mj_id2name(m, mj.mjtObj.mjOBJ_JOINT, int(m.eq_obj2id[e]))): m.eq_data[e, 1]
+               for e in range(m.neq) if m.eq_type[e] == mj.mjtEq.mjEQ_JOINT}
+    for k in (1, 2, 3):
+        assert coupled[(f"hand/bh_j{k}3_joint", f"hand/bh_j{k}2_joint")] == pytest.approx(
+            DISTAL_RATIO, abs=1e-4)
+    assert coupled[("hand/bh_j21_joint", "hand/bh_j11_joint")] == 1.0
+    g = barrett[2][0]
+    d = mj.MjData(m)
+    scene.reset(d, g.solution.position, g.solution.quaternion, g.joint_positions, 0.5, 1.0)
+    for c, b, p in zip(hand.contacts, scene.finger_bodies, g.contact_points):
+        # the URDF writes π/2 as 1.5708: < 1e-6 m (tests/hands/test_reference_barrett.py)
+        np.testing.assert_allclose(d.xpos[b] + d.xmat[b].reshape(3, 3) @ c.point, p, atol=1e-6)
+    d.qpos[scene.object_qpos:scene.object_qpos + 3] = 1.0  # object out of the way
+    d.ctrl[scene.actuators] = hand.theta([0.3, 1.0, 1.0, 1.0])
+    mj.mj_step(m, d, nstep=500)
+    th = d.qpos[scene.joint_qpos]
+    for k in (1, 2, 3):
+        i, j = hand.joint_names.index(f"bh_j{k}2_joint"), hand.joint_names.index(f"bh_j{k}3_joint")
+        assert th[i] > 0.5 and th[j] == pytest.approx(DISTAL_RATIO * th[i], abs=2e-3)
+    assert np.all(np.abs(d.actuator_force[scene.actuators]) <= hand.tau_max + 1e-9)
+
+
+def test_compliance_reaches_the_planned_normal_forces(scene, barrett):
+    """Eq. 17 with the object welded still: after 0.6 s each finger's measured normal force
+    is near the planned one (where half the fingertip limit suffices)."""
+    hand = barrett[0]
+    g = state(barrett[2][0])
+    ctrl = FingerController(scene, g.joint_positions, g.contact_normals, g.contact_forces)
+    d = mj.MjData(scene.model)
+    scene.reset(d, g.palm_position, g.palm_quaternion_xyzw, g.joint_positions, 2.0, 1.0)
+    ctrl.start(d)
+    d.eq_active[scene.pin] = 1
+    for _ in range(300):
+        mj.mj_step(scene.model, d, nstep=2)
+        ctrl.update(d)
+    f = ctrl.normal_forces(d)
+    reachable = ctrl.f_d < 0.5 * hand.max_contact_force
+    np.testing.assert_allclose(f[reachable], ctrl.f_d[reachable], atol=0.1 * ctrl.f_d.max())
+
+
+def test_friction_decides_the_hold(scene, barrett):
+    """μ 2 on a light object (1/10 of the weight): some real grasp holds in all 7 directions;
+    at μ 0.02 none of those holds in all of them, and fewer hold the designed way."""
+    strong, weak = [], []
+    for g in barrett[2]:
+        s = state(g)
+        strong.append(hold_test(scene, dataclasses.replace(s, mu=2.0, weight=s.weight / 10)))
+        weak.append(hold_test(scene, dataclasses.replace(s, mu=0.02)))
+    firm = [i for i, r in enumerate(strong) if r.held_all]
+    assert firm, [r.held.astype(int).tolist() for r in strong]
+    assert not any(weak[i].held_all for i in firm)
+    assert sum(r.held_designed for r in weak) < sum(r.held_designed for r in strong)
+    for r in strong + weak:
+        assert r.initial_penetration >= 0 and r.initial_penetration < 0.02
+
+
+def test_squeeze_closes_at_most_its_angle(scene, barrett):
+    g = state(barrett[2][0])
+    ctrl = FingerController(scene, g.joint_positions, g.contact_normals, g.contact_forces,
+                            ControlSettings(mode="squeeze"))
+    d = mj.MjData(scene.model)
+    scene.reset(d, g.palm_position, g.palm_quaternion_xyzw, g.joint_positions, 0.5, 1.0)
+    ctrl.start(d)
+    step = ctrl.q - ctrl.q_seated
+    assert np.abs(step).max() <= 0.1 + 1e-12
+    assert step[barrett[0].dof_names.index("bh_j11_joint")] == 0.0  # the shared spread stays
+
+
+def test_validate_library_writes_physics(tmp_path, shared_data, barrett, capsys):
+    hand, obj, grasps = barrett
+    path = tmp_path / "barrett_cylinder.h5"
+    with GraspLibrary.create(path, hand, obj, SPEC, {}) as lib:
+        for i, g in enumerate(grasps[:3]):
+            lib.append_trial(g, f"k{i}")
+    r = validate_library(path)
+    n = min(3, len(grasps))
+    assert r.held.shape == (n, 7) and r.displacement.shape == (n, 7)
+    arrays, attrs = read_validation(path)
+    np.testing.assert_array_equal(arrays["held"], r.held)
+    assert list(attrs["directions"]) == list(DIRECTIONS) and attrs["n_grasps"] == n
+    np.testing.assert_allclose(arrays["load_direction"][:, 0], [g.trial.gravity for g in
+                                                                grasps[:n]])
+    with h5py.File(path) as f:  # the library stays a valid library
+        assert f["physics/held"].shape == (n, 7)
+    with GraspLibrary.open(path, "a") as lib:
+        assert lib.n_grasps == n
+        lib.append_trial(grasps[0], "again")
+    with pytest.raises(PhysicsError, match="written for"):
+        read_validation(path)
+    assert main(["validate", str(path), "--no-write"]) == 0
+    out = capsys.readouterr().out
+    assert f"{n + 1} grasps" in out and "designed" in out
+    bad = tmp_path / "bad.h5"
+    bad.write_text("not hdf5")
+    assert main(["validate", str(bad)]) == 2
+    assert "not an HDF5 file" in capsys.readouterr().err
+
+
+def test_builtin_icub_is_not_simulable(tmp_path):
+    with pytest.raises(NotSimulableError, match="iKin"):
+        hand_source("icub", {"hand": {"builtin": "icub"}})
+    path = tmp_path / "icub.h5"
+    GraspLibrary.create(path, load_hand("icub"), load_object("cylinder"),
+                        {"hand": {"builtin": "icub"}, "object": SPEC["object"]}, {}).close()
+    r = validate_library(path)
+    assert r.not_simulable and "iKin" in r.not_simulable and r.n_grasps == 0
