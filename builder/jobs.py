@@ -130,6 +130,7 @@ def library_spec(job: LibraryJob, hand: HandModel) -> dict:
                        "retry_cold": s.solver.retry_cold,
                        "compile": "auto" if s.solver.compile is None else s.solver.compile,
                        "hessian": s.solver.hessian or "auto"},
+            "margins": s.margins.to_dict(),
             "trial_key": "mu=<mu>|w=<weight N>|start=<paper start index>"}
 
 
@@ -167,6 +168,15 @@ class LibraryTask:
     trials: tuple[TrialParams, ...]
     continuation: bool
     retry_cold: bool
+    geometry: object = None  # hands.real_geometry.HandGeometry: the verifier's real hand
+
+
+def hand_geometry_for(entry: HandEntry, hand: HandModel):
+    """The real geometry the verifier checks a library's grasps with (None for a built-in
+    without a description file, the iCub)."""
+    from hands.real_geometry import hand_geometry
+
+    return hand_geometry(hand, None if entry.builtin is not None else entry.file)
 
 
 @dataclass(frozen=True, eq=False)
@@ -189,8 +199,8 @@ def make_task(job: LibraryJob, hand: HandModel, obj: ResolvedObject,
     return LibraryTask(job.name, f"{job.name}:{_sha_json(hashes)[:16]}", hand.to_dict(),
                        obj.surface.to_dict(), truth,
                        ProgramOptions(max_iter=s.max_iter, compile=compiled,
-                                      hessian=s.hessian), trials,
-                       s.continuation, s.retry_cold)
+                                      hessian=s.hessian, margins=job.spec.margins), trials,
+                       s.continuation, s.retry_cold, hand_geometry_for(job.hand, hand))
 
 
 def starts_for(job: LibraryJob, hand: HandModel, surface: ImplicitSurface) -> list[Start]:

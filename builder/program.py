@@ -4,23 +4,27 @@ Decision variables (object frame):
     d ∈ R³          palm position (m)
     quat ∈ R⁴       palm orientation, x y z w, ‖quat‖ = 1
     q ∈ R^nq        independent joint coordinates (rad), within limits and couplings
+    p ∈ R^{3F}      the contact points (m), one per contact finger
     φ ∈ R^{F·m}     force-closure coefficients, φ ≥ φ_min, Σφ = 1          (paper eq. 11)
     ᾱ ∈ R^{F·m}     gravity-balance cone coefficients, in units of f_max  (paper eq. 15)
 
 Parameters per solve: μ, weight (N), gravity direction (object frame), torque length L (m),
 a collision-radius scale (1 = the hand's radii; smaller values serve a continuation), and the
 object's shape parameters.  Constraints, all named in ``constraint_names``:
-    g(p_j) = 0                       fingertips on the surface                 (8)
-    n_pad,j · n_surf(p_j) ≤ −cos θ   the pad, not the back of the finger, touches
+    g(p_j) = 0                       contacts on the object's surface           (8)
+    p_j = T_j S_j(−R_jᵀ n(p_j))      ... and on the finger's pad, where the pad's normal
+                                     opposes the object's (rolling contact, hands.pads)
+    R_j a_j · n(p_j) ≤ −cos β_j      on the touching side of the pad
     Σ φ_ij w_ij = 0, Σ φ = 1         force closure                             (11)
     Σ ᾱ_ij w_ij = −W_ext / f_max     gravity balance                           (15)
-    ‖Σ_i ᾱ_ij l_ij‖² ≤ 1             bounded finger force
-    |τ_k| ≤ τ_max,k,  τ = Σ_j J_jᵀ f_j  joint torque limits                  (13, 14)
+    ‖Σ_i ᾱ_ij l_ij‖² ≤ 1, Σ_i ᾱ_ij ≥ ᾱ_min   bounded finger force, a least normal force
+    |τ_k| ≤ τ_max,k,  τ = Σ_j J_j(p_j)ᵀ f_j  joint torque limits              (13, 14)
     clearance(c_k) ≥ r_k             collision spheres outside the object      (16)
 Objective: Σ_k (τ_k / τ_max,k)², the (normalised) joint torque norm              (12)
 with primitive wrenches w_ij = [l_ij; p_j × l_ij / L] and friction-cone edges l_ij of an
-m-sided pyramid around the inward surface normal (appendix 13.2, but about the surface
-normal rather than the fingertip frame, so the cone is the physical one).
+m-sided pyramid around the inward surface normal with the margin's μ(1 − m_μ) (appendix
+13.2, but about the surface normal rather than the fingertip frame, so the cone is the
+physical one).
 """
 
 from __future__ import annotations
@@ -31,8 +35,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from builder.compiled import compiled_nlp_library, compiler
+from builder.margins import Margins
 from graspdb.errors import InvalidValueError, SolverError
-from hands.kinematics import casadi_ops, hand_points, quat_to_matrix, to_object_frame
+from hands.kinematics import (casadi_ops, hand_points, hand_points_in_object, quat_to_matrix,
+                              to_object_frame)
 from hands.model import HandModel
 from objects.base import ImplicitSurface
 
@@ -44,7 +50,7 @@ HESSIANS = ("exact", "limited-memory")
 class ProgramOptions:
     cone_sides: int = 8
     phi_min: float = 1e-3  # force-closure coefficients bounded away from 0 (Σφ = 1)
-    pad_angle_max_deg: float = 60.0  # max angle between pad normal and −surface normal
+    margins: Margins = Margins()  # friction margin and least normal force (builder/margins)
     max_iter: int = 600  # ~10% of the starts that converge need 300–600 iterations
     objective_scaling: float = 10.0  # IPOPT obj_scaling_factor: fewer iterations (bench)
     tol: float = 1e-6
@@ -89,6 +95,7 @@ class RawSolution:
     q: np.ndarray  # (nq,) rad
     phi: np.ndarray  # (F, m)
     forces: np.ndarray  # (F, 3) N, object frame, applied by the fingers on the object
+    contact_points: np.ndarray  # (F, 3) m, object frame, where each pad touches
     objective: float
     status: str
     success: bool
@@ -122,7 +129,8 @@ class GraspProgram:
         self.F, self.m = F, m
         lay = _Layout()
         self.sl = {k: lay.add(k, n) for k, n in
-                   (("d", 3), ("quat", 4), ("q", nq), ("phi", F * m), ("alpha", F * m))}
+                   (("d", 3), ("quat", 4), ("q", nq), ("p", 3 * F), ("phi", F * m),
+                    ("alpha", F * m))}
         self.nx = sum(lay.sizes.values())
         x = ca.SX.sym("x", self.nx)
         P = ca.SX.sym("p", 7 + n_shape_params)
@@ -130,6 +138,7 @@ class GraspProgram:
         self.n_params = P.shape[0]
 
         d, quat, q = x[self.sl["d"]], x[self.sl["quat"]], x[self.sl["q"]]
+        pts = ca.reshape(x[self.sl["p"]], 3, F)  # column j: contact of finger j
         phi = ca.reshape(x[self.sl["phi"]], m, F)  # column j: finger j
         alpha = ca.reshape(x[self.sl["alpha"]], m, F)
         C, c = hand.coupling
@@ -152,17 +161,25 @@ class GraspProgram:
                 ubg.append(hi)
 
         add(ca.dot(quat, quat) - 1.0, "quat_norm", 0.0, 0.0)
-        cos_max = float(np.cos(np.deg2rad(options.pad_angle_max_deg)))
         fc_wrench, gb_wrench = ca.DM.zeros(6, 1), ca.DM.zeros(6, 1)
         tau = ca.DM.zeros(len(hand.joint_names), 1)
+        # the cones the forces must keep inside: μ less the friction margin
+        mu_in = mu * (1.0 - options.margins.friction)
+        # Σ_i ᾱ_ij l_ij · n_in = Σ_i ᾱ_ij / √(1+μ²): the least normal force as a linear bound
+        alpha_min = options.margins.min_normal_force_ratio * ca.sqrt(1 + mu_in ** 2)
         self._force_expr, edge_expr = [], []
         for j, contact in enumerate(hand.contacts):
-            p = hp.contact_points[j]
+            p = pts[:, j]
             g_p, grad = surf(p, shape)
             add(g_p, f"contact_surface[{contact.finger}]", 0.0, 0.0)
             n_out = grad / ca.norm_2(grad)
-            add(ca.dot(hp.pad_normals[j], n_out), f"pad_alignment[{contact.finger}]",
-                -ca.inf, -cos_max)
+            R_l, o_l = hp.link_frames[contact.link]
+            # rolling contact: the pad touches where its outward normal is −n_out
+            on_pad = o_l + ca.mtimes(R_l, contact.pad.casadi_support(
+                -ca.mtimes(R_l.T, n_out), ca))
+            add(p - on_pad, f"contact_on_pad[{contact.finger}]", 0.0, 0.0)
+            add(ca.dot(hp.pad_normals[j], n_out), f"pad_patch[{contact.finger}]",
+                -ca.inf, -contact.pad.cos_half_angle)
             n_in = -n_out
             hint = hp.tangent_hints[j]
             t1 = hint - ca.dot(hint, n_in) * n_in
@@ -174,16 +191,20 @@ class GraspProgram:
             for i in range(m):
                 ang = 2 * np.pi * i / m
                 # cos on one tangent, sin on the other: an actual cone, not a fan
-                l_ij = (n_in + mu * (np.cos(ang) * t1 + np.sin(ang) * t2)) / ca.sqrt(1 + mu ** 2)
+                l_ij = ((n_in + mu_in * (np.cos(ang) * t1 + np.sin(ang) * t2))
+                        / ca.sqrt(1 + mu_in ** 2))
                 edge_expr.append(l_ij.T)
                 w_ij = ca.vertcat(l_ij, ca.cross(p, l_ij) / L)
                 fc_wrench = fc_wrench + phi[i, j] * w_ij
                 gb_wrench = gb_wrench + alpha[i, j] * w_ij
                 f_j = f_j + alpha[i, j] * l_ij
             add(ca.dot(f_j, f_j), f"finger_force[{contact.finger}]", -ca.inf, 1.0)
+            add(ca.sum1(alpha[:, j]) - alpha_min, f"normal_force_min[{contact.finger}]",
+                0.0, ca.inf)
             force = hand.max_contact_force * f_j
             self._force_expr.append(force)
-            tau = tau + ca.mtimes(hp.contact_jacobians[j].T, force)
+            J = hp.point_jacobian(hand, contact.link, p, ops)  # at the rolling contact
+            tau = tau + ca.mtimes(J.T, force)
         add(fc_wrench, "force_closure", 0.0, 0.0)
         add(ca.sum1(ca.vec(phi)), "force_closure_sum", 1.0, 1.0)
         gb_target = -(weight / hand.max_contact_force) * ca.vertcat(grav, ca.DM.zeros(3, 1))
@@ -259,6 +280,9 @@ class GraspProgram:
         x0[self.sl["d"]] = position
         x0[self.sl["quat"]] = np.asarray(quaternion) / np.linalg.norm(quaternion)
         x0[self.sl["q"]] = self.hand.mid_q() if q is None else q
+        # contacts start at the pads' middles, where the start pose puts them
+        hp = hand_points_in_object(self.hand, position, x0[self.sl["quat"]], x0[self.sl["q"]])
+        x0[self.sl["p"]] = np.array(hp.contact_points).ravel()
         x0[self.sl["phi"]] = 1.0 / (self.F * self.m)
         x0[self.sl["alpha"]] = 0.1
         return x0
@@ -300,6 +324,7 @@ class GraspProgram:
             position=x[self.sl["d"]].copy(), quaternion=quat / np.linalg.norm(quat),
             q=x[self.sl["q"]].copy(), phi=x[self.sl["phi"]].reshape(self.F, self.m),
             forces=np.asarray(self._outputs(x, p)).T.copy(),
+            contact_points=x[self.sl["p"]].reshape(self.F, 3).copy(),
             objective=float(res["f"]), status=str(stats.get("return_status", "unknown")),
             success=bool(stats.get("success", False)), iterations=int(stats.get("iter_count", -1)),
             solve_time=elapsed, constraint_violation=viol, x=x)

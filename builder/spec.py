@@ -15,6 +15,7 @@
     weight_ratios: [0.22, 0.44, 0.66]    # or weights: [9.9, 19.8] (N); default: the paper's
     starts: {scheme: paper, count: 126, standoff: 0.06}
     solver: {max_iter: 600, continuation: true, retry_cold: true, compile: auto, hessian: auto}
+    margins: {friction: 0.1, epsilon_min: 0.002, min_normal_force_ratio: 0.05}  # builder/margins
 
 Every path in a spec is relative to the spec file's folder (a nightly job's working
 directory is arbitrary); the built-in default spec's output is relative to the current
@@ -31,6 +32,7 @@ from pathlib import Path
 
 import yaml
 
+from builder.margins import Margins
 from builder.program import HESSIANS
 from builder.spec_reader import SpecError, FieldReader
 from graspdb.errors import InvalidValueError
@@ -96,6 +98,7 @@ class BuildSpec:
     starts: StartSpec = StartSpec()
     solver: SolverSpec = SolverSpec()
     output: Path = Path("graspdb-build")
+    margins: Margins = Margins()
 
     def to_dict(self) -> dict:
         """JSON-able, paths as absolute strings."""
@@ -172,7 +175,7 @@ def parse_spec(doc, base: Path, source: str = "<spec>", output_base: Path | None
     """A BuildSpec of a parsed document; relative paths start at ``base`` (the output folder
     at ``output_base``, default ``base``)."""
     keys = ("schema", "name", "output", "hands", "objects", "mu", "weights", "weight_ratios",
-            "starts", "solver")
+            "starts", "solver", "margins")
     r = FieldReader(source, "", doc, keys)
     if doc.get("schema", SCHEMA) != SCHEMA:
         r.fail("schema", f"{doc['schema']!r}", repr(SCHEMA))
@@ -217,10 +220,22 @@ def parse_spec(doc, base: Path, source: str = "<spec>", output_base: Path | None
                         v.boolean("continuation", v.doc.get("continuation", True)),
                         v.boolean("retry_cold", v.doc.get("retry_cold", True)),
                         None if comp == "auto" else comp, None if hess == "auto" else hess)
+    g = FieldReader(source, "margins", doc.get("margins", {}),
+                    ("friction", "epsilon_min", "min_normal_force_ratio"))
+    d = Margins()
+    margins = Margins(
+        g.number("friction", g.doc.get("friction", d.friction), "0 <= friction <= 0.9 (the "
+                 "share of μ kept in reserve)", lambda x: 0 <= x <= 0.9),
+        g.number("epsilon_min", g.doc.get("epsilon_min", d.epsilon_min),
+                 "0 <= epsilon_min <= 0.5", lambda x: 0 <= x <= 0.5),
+        g.number("min_normal_force_ratio", g.doc.get("min_normal_force_ratio",
+                                                     d.min_normal_force_ratio),
+                 "0 <= ratio <= 0.5 (of the fingertip force limit)", lambda x: 0 <= x <= 0.5))
     out = Path(r.text("output", doc.get("output", "graspdb-build"), "a folder path"))
     out = out if out.is_absolute() else (output_base or base) / out
     return BuildSpec(r.label("name", doc.get("name", default_name)), source, tuple(hands),
-                     tuple(objects), mu, weights, ratios, starts, solver, out.resolve())
+                     tuple(objects), mu, weights, ratios, starts, solver, out.resolve(),
+                     margins)
 
 
 def load_spec(path) -> BuildSpec:

@@ -79,17 +79,21 @@ def program_for(hand: HandModel, surface_type: type, n_params: int,
 
 def run_trial(hand: HandModel, surface: ImplicitSurface, trial: TrialParams, start: Start,
               options: ProgramOptions = ProgramOptions(),
-              tol: Tolerances = Tolerances(), x0: np.ndarray | None = None,
-              truth=None) -> Grasp:
+              tol: Tolerances | None = None, x0: np.ndarray | None = None,
+              truth=None, geometry=None) -> Grasp:
     """Solve from ``start`` (or from the primal guess ``x0``), then verify (against the
-    true surface ``truth`` too, when the model is an approximation of it)."""
+    true surface ``truth`` too, when the model is an approximation of it, and with the
+    hand's real geometry ``geometry`` when given). ``tol`` defaults to the program's
+    margins."""
     prog = program_for(hand, type(surface), len(surface.params), options)
+    if tol is None:
+        tol = Tolerances(margins=options.margins)
     if x0 is None:
         x0 = prog.initial_guess(start.position, start.quaternion)
     sol = prog.solve(x0, trial, surface)
     verdict, rec = check_grasp(hand, surface, sol.position, sol.quaternion, sol.q, sol.forces,
                                trial.mu, trial.weight, trial.gravity, trial.torque_length,
-                               options.cone_sides, tol, truth)
+                               options.cone_sides, tol, truth, sol.contact_points, geometry)
     return Grasp(hand.name, start, trial, sol, verdict, hand.joint_names, hand.theta(sol.q),
                  rec.contact_points, rec.contact_normals, rec.joint_torques,
                  tuple(c.finger for c in hand.contacts))
@@ -97,15 +101,16 @@ def run_trial(hand: HandModel, surface: ImplicitSurface, trial: TrialParams, sta
 
 def synthesize(hand: HandModel, surface: ImplicitSurface, trial: TrialParams,
                starts: list[Start], options: ProgramOptions = ProgramOptions(),
-               tol: Tolerances = Tolerances(), truth=None) -> list[Grasp]:
+               tol: Tolerances | None = None, truth=None, geometry=None) -> list[Grasp]:
     """Run every start; every returned Grasp carries its verdict (verified or not)."""
-    return [run_trial(hand, surface, trial, s, options, tol, truth=truth) for s in starts]
+    return [run_trial(hand, surface, trial, s, options, tol, truth=truth, geometry=geometry)
+            for s in starts]
 
 
 def sweep_cells(hand: HandModel, surface: ImplicitSurface, trials: list[TrialParams],
                 start: Start, continuation: bool = True, retry_cold: bool = False,
                 options: ProgramOptions = ProgramOptions(),
-                tol: Tolerances = Tolerances(), truth=None) -> list[Grasp]:
+                tol: Tolerances | None = None, truth=None, geometry=None) -> list[Grasp]:
     """One start through many (μ, weight) cells, easiest first (μ down, weight up).
 
     With ``continuation`` each solve starts from the last verified grasp of this start
@@ -120,11 +125,12 @@ def sweep_cells(hand: HandModel, surface: ImplicitSurface, trials: list[TrialPar
     x_start = prog.initial_guess(start.position, start.quaternion)
     x0, out = x_start, {}
     for i in order:
-        g = run_trial(hand, surface, trials[i], start, options, tol, x0=x0, truth=truth)
+        g = run_trial(hand, surface, trials[i], start, options, tol, x0=x0, truth=truth,
+                      geometry=geometry)
         if retry_cold and not g.verified and x0 is not x_start:
             first = g.solution
             g = run_trial(hand, surface, trials[i], start, options, tol, x0=x_start,
-                          truth=truth)
+                          truth=truth, geometry=geometry)
             g = dataclasses.replace(g, attempts_time=first.solve_time,
                                     attempts_iterations=first.iterations)
         out[i] = g

@@ -2,9 +2,12 @@
 
 From the palm pose, the joint coordinates and the contact forces alone, it recomputes the
 kinematics in numpy, measures contacts and collision spheres against the true surface,
-checks joint limits, tests force closure with qhull (Ferrari–Canny ε on the L1 grasp wrench
-space) and an LP, and checks that the reported forces hold the weight within the exact
-Coulomb cones, the force limit and the joint torque limits. A second LP (conservative force
+checks that each contact lies where its finger's pad touches for the surface's normal there
+(rolling contact), measures the hand's real collision geometry against the object, checks
+joint limits, tests force closure with qhull (Ferrari–Canny ε on the L1 grasp wrench space,
+at least the margin's ε_min) and an LP, and checks that the reported forces hold the weight
+within the Coulomb cones less the friction margin, each finger pushing at least the least
+normal force, within the force limit and the joint torque limits. A second LP (conservative force
 bound) gives the minimal Σ|τ| independently of the solver.
 """
 
@@ -16,28 +19,34 @@ import numpy as np
 
 from builder.quality import (ferrari_canny_epsilon, friction_cone_edges, gravity_balance,
                              positively_spans, primitive_wrenches)
+from builder.margins import Margins
 from hands.kinematics import hand_points_in_object
 from hands.model import HandModel
+from hands.real_geometry import HandGeometry
 from objects.base import ImplicitSurface
 
 
 @dataclass(frozen=True)
 class Tolerances:
     contact_distance: float = 1e-3  # m, |distance of a contact to the surface|
+    pad_distance: float = 5e-4  # m, contact to where its pad touches for that normal
+    pad_angle_slack_deg: float = 1.0  # beyond the pad's own half angle
     penetration: float = 5e-4  # m, a collision sphere may overlap the surface by this much
     joint_limit: float = 1e-6  # rad
-    pad_angle_max_deg: float = 60.0 + 1.0
     force_residual: float = 1e-3  # relative to max(weight, f_max): Σf + W = 0, Σp×f = 0
     torque_limit: float = 1e-3  # relative excess over τ_max
     force_limit: float = 1e-3  # relative excess over f_max
-    friction: float = 1e-3  # |f_t| ≤ μ f_n (1 + this)
+    friction: float = 1e-3  # |f_t| ≤ μ (1 − m_μ) f_n (1 + this)
     truth_contact_distance: float = 3e-3  # m, contact to the true surface (mesh), if known
     truth_penetration: float = 1e-3  # m, sphere overlap with the true surface, if known
+    real_penetration: float = 1e-3  # m, the real hand geometry inside the object
+    margins: Margins = Margins()  # friction margin, ε_min, least normal force
 
 
-CHECKS = ("contact_distance", "pad_angle", "penetration", "joint_limit", "force_closure",
-          "balance", "torque_limit", "force_limit", "friction", "truth_contact_distance",
-          "truth_penetration")
+CHECKS = ("contact_distance", "pad_contact", "pad_angle", "penetration", "joint_limit",
+          "force_closure", "epsilon_margin", "balance", "torque_limit", "force_limit",
+          "friction", "normal_force", "truth_contact_distance", "truth_penetration",
+          "real_penetration")
 
 
 @dataclass(frozen=True)
@@ -49,7 +58,7 @@ class Verdict:
     failed: tuple[str, ...]  # the failed checks' codes (see CHECKS)
     contact_distance: tuple[float, ...]  # m, signed, to the true surface
     contact_g: tuple[float, ...]  # g at the contacts
-    pad_angle_deg: tuple[float, ...]
+    pad_angle_deg: tuple[float, ...]  # between each pad's axis and −n (its tilt)
     min_clearance: float  # m: min over spheres of (distance to surface − radius)
     joint_limit_excess: float  # rad, max violation (0 if within)
     epsilon: float  # Ferrari–Canny Q1 of the unit primitive wrenches (torque length L)
@@ -62,6 +71,10 @@ class Verdict:
     max_friction_ratio: float  # max |f_t| / (μ f_n), Coulomb (not linearised)
     truth_contact_distance: tuple[float, ...] = ()  # m, to the true surface (when given)
     truth_min_clearance: float = float("nan")  # m, spheres vs the true surface
+    pad_distance: tuple[float, ...] = ()  # m, each contact to where its pad touches
+    min_normal_force: float = float("nan")  # N, the least finger's normal force
+    real_penetration: float = float("nan")  # m, deepest real hand geometry (nan: none known)
+    real_geometry: str = ""  # the description file the real geometry came from
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -79,58 +92,95 @@ class Recomputed:
 def verify_grasp(hand: HandModel, surface: ImplicitSurface, position, quaternion_xyzw, q,
                  forces, mu: float, weight: float, gravity=(0.0, 0.0, -1.0),
                  torque_length: float = 0.05, cone_sides: int = 8,
-                 tol: Tolerances = Tolerances(), truth=None) -> Verdict:
-    """Check one grasp. ``forces`` (F, 3) N are applied by the fingers on the object.
+                 tol: Tolerances = Tolerances(), truth=None, contact_points=None,
+                 geometry: HandGeometry | None = None) -> Verdict:
+    """Check one grasp. ``forces`` (F, 3) N are applied by the fingers on the object at
+    ``contact_points`` (F, 3) m (the pads' middles when None).
 
     ``truth`` (anything with ``signed_distance``, e.g. objects.mesh_truth.MeshTruth) is the
     real surface when the model only approximates it (a GP fitted to a mesh): contacts and
-    spheres are then also measured against it.
+    spheres are then also measured against it. ``geometry`` is the hand's real collision
+    geometry (hands.real_geometry): its penetration into the object is measured too.
     """
     return check_grasp(hand, surface, position, quaternion_xyzw, q, forces, mu, weight,
-                       gravity, torque_length, cone_sides, tol, truth)[0]
+                       gravity, torque_length, cone_sides, tol, truth, contact_points,
+                       geometry)[0]
 
 
-def check_grasp(hand: HandModel, surface: ImplicitSurface, position, quaternion_xyzw, q,
-                forces, mu: float, weight: float, gravity=(0.0, 0.0, -1.0),
-                torque_length: float = 0.05, cone_sides: int = 8,
-                tol: Tolerances = Tolerances(), truth=None) -> tuple[Verdict, Recomputed]:
-    """``verify_grasp`` that also returns what it recomputed, for reporting the grasp."""
-    reasons, failed = [], []
+class _Failures:
+    def __init__(self):
+        self.codes, self.reasons = [], []
 
-    def fail(code: str, message: str) -> None:
-        failed.append(code)
-        reasons.append(message)
+    def __call__(self, code: str, message: str) -> None:
+        self.codes.append(code)
+        self.reasons.append(message)
 
-    hp = hand_points_in_object(hand, position, quaternion_xyzw, q)
-    pts = np.array(hp.contact_points)
-    jac = np.array(hp.contact_jacobians)  # (F, 3, nθ)
-    theta = hand.theta(q)
 
+def _contacts(hand, hp, surface, pts, tol, fail) -> dict:
+    """Contacts on the surface, on their pads where the normals oppose, on the pads' side."""
     dist = surface.signed_distance(pts)
     if np.max(np.abs(dist)) > tol.contact_distance:
         fail("contact_distance", f"contact off the surface by {np.max(np.abs(dist)) * 1e3:.2f} mm")
     n_out = surface.normal(pts)
-    pad = np.array(hp.pad_normals)
-    pad_angle = np.degrees(np.arccos(np.clip(np.sum(-pad * n_out, axis=1), -1, 1)))
-    if np.max(pad_angle) > tol.pad_angle_max_deg:
-        fail("pad_angle", f"finger pad turned {np.max(pad_angle):.0f}° away from the surface")
+    pad_dist, pad_angle, over = [], [], []
+    for j, c in enumerate(hand.contacts):
+        R, o = (np.asarray(v, float) for v in hp.link_frames[c.link])
+        touch = o.ravel() + R @ c.pad.support(-(n_out[j] @ R))[0]
+        pad_dist.append(float(np.linalg.norm(pts[j] - touch)))
+        angle = float(np.degrees(np.arccos(np.clip(-(R @ c.pad.axis) @ n_out[j], -1, 1))))
+        pad_angle.append(angle)
+        over.append(angle - c.pad.half_angle_deg)
+    if max(pad_dist) > tol.pad_distance:
+        fail("pad_contact", f"a contact is {max(pad_dist) * 1e3:.2f} mm from where its pad "
+                            f"touches (the pad's normal does not oppose the surface's there)")
+    if max(over) > tol.pad_angle_slack_deg:
+        fail("pad_angle", f"a finger touches {max(over):.0f}° beyond its pad's side")
+    return {"dist": dist, "n_out": n_out, "pad_dist": pad_dist, "pad_angle": pad_angle}
 
+
+def _clearances(hand, hp, surface, truth, geometry, tol, fail) -> dict:
+    """Collision spheres, and the real hand geometry, outside the model and true surfaces."""
+    out = {"clearance": float("inf"), "truth_clear": float("nan"),
+           "real": float("nan"), "source": ""}
     if hand.spheres:
         centers = np.array(hp.sphere_centers)
         radii = np.array([s.radius for s in hand.spheres])
-        clearance = float(np.min(surface.signed_distance(centers) - radii))
+        out["clearance"] = float(np.min(surface.signed_distance(centers) - radii))
+        if truth is not None:
+            out["truth_clear"] = float(np.min(truth.signed_distance(centers) - radii))
+            if out["truth_clear"] < -tol.truth_penetration:
+                fail("truth_penetration",
+                     f"hand penetrates the true surface by {-out['truth_clear'] * 1e3:.2f} mm")
+    if out["clearance"] < -tol.penetration:
+        fail("penetration", f"hand penetrates the object by {-out['clearance'] * 1e3:.2f} mm")
+    if geometry is not None:
+        P = geometry.points(hp.link_frames)
+        depth = _depth_inside(truth if truth is not None else surface, P)
+        out["real"], out["source"] = depth, geometry.source
+        if out["real"] > tol.real_penetration:
+            fail("real_penetration", f"the real hand geometry is {out['real'] * 1e3:.2f} mm "
+                                     f"inside the object")
+    return out
+
+
+def _depth_inside(body, P: np.ndarray) -> float:
+    """Deepest of the points P (N, 3) inside ``body`` (m, 0 when none is): a distance query
+    only for the points that can be inside (g < 0 is exact for an implicit surface; for a
+    mesh, those in its bounding box)."""
+    if hasattr(body, "g"):
+        P = P[body.g(P) < 0]
     else:
-        clearance = float("inf")
-    if clearance < -tol.penetration:
-        fail("penetration", f"hand penetrates the object by {-clearance * 1e3:.2f} mm")
+        lo, hi = body.mesh.bounds
+        P = P[np.all((P >= lo) & (P <= hi), axis=1)]
+    if len(P) == 0:
+        return 0.0
+    return float(max(np.max(-body.signed_distance(P)), 0.0))
 
-    lo = np.array([j.lower for j in hand.revolute_joints])
-    hi = np.array([j.upper for j in hand.revolute_joints])
-    free = np.array([j.held_at is None for j in hand.revolute_joints])
-    excess = float(np.max(np.where(free, np.maximum(lo - theta, theta - hi), 0.0), initial=0.0))
-    if excess > tol.joint_limit:
-        fail("joint_limit", f"joint limit exceeded by {excess:.2e} rad")
 
+def _statics(hand, hp, pts, n_out, forces, mu, weight, gravity, torque_length, cone_sides,
+             tol, fail) -> dict:
+    """Closure with its margin, balance, and the forces within cones and limits."""
+    m = tol.margins
     # Force closure under the real Coulomb cones: a fine inscribed pyramid (4× the program's
     # sides, its own tangent basis) is inside the true cone, so passing here is conservative
     edges = np.stack([friction_cone_edges(-n, mu, 4 * cone_sides) for n in n_out])
@@ -139,14 +189,15 @@ def check_grasp(hand: HandModel, surface: ImplicitSurface, position, quaternion_
     spans = positively_spans(wrenches)
     if not (eps > 0 and spans):
         fail("force_closure", f"not force closure (epsilon {eps:.3g})")
-
+    elif eps < m.epsilon_min:
+        fail("epsilon_margin", f"epsilon {eps:.3g} below the margin {m.epsilon_min:g}")
+    jac = np.array([hp.point_jacobian(hand, c.link, p) for c, p in zip(hand.contacts, pts)])
     w_ext = np.concatenate([weight * np.asarray(gravity, float), np.zeros(3)])
     lp = gravity_balance(pts, edges, jac, hand.tau_max, hand.max_contact_force, w_ext,
                          torque_length)
     # The LP's force bound (Σ cone coefficients ≤ f_max) is a conservative inner bound of
     # ‖f‖ ≤ f_max, so an infeasible LP does not reject a grasp whose reported forces pass
     # the exact checks below; those forces are themselves the certificate of balance.
-
     f = np.asarray(forces, dtype=float).reshape(len(hand.contacts), 3)
     res_f = np.sum(f, axis=0) + w_ext[:3]
     res_t = np.sum(np.cross(pts, f), axis=0)
@@ -167,29 +218,61 @@ def check_grasp(hand: HandModel, surface: ImplicitSurface, position, quaternion_
     friction_ratio = float(np.max(np.where(loaded, ft / (mu * np.maximum(fn, 1e-300)), 0.0)))
     if np.any(loaded & (fn <= 0)):
         friction_ratio = float("inf")  # a loaded finger pulling on the object
-    if friction_ratio > 1 + tol.friction:
-        fail("friction", f"a reported force leaves its friction cone ({friction_ratio:.2f} × μ)")
+    if friction_ratio > (1 - m.friction) * (1 + tol.friction):
+        fail("friction", f"a reported force uses {friction_ratio:.2f} × μ of friction "
+                         f"(margin: at most {1 - m.friction:.2f} × μ)")
+    f_min = m.min_normal_force_ratio * hand.max_contact_force
+    if float(np.min(fn)) < f_min * (1 - tol.force_limit):
+        fail("normal_force", f"a finger pushes with {np.min(fn):.3g} N, less than the "
+                             f"least normal force {f_min:.3g} N")
+    return {"eps": eps, "spans": spans, "lp": lp, "residual": residual, "tau": tau,
+            "torque_ratio": torque_ratio, "force_ratio": force_ratio,
+            "friction_ratio": friction_ratio, "min_fn": float(np.min(fn))}
 
-    truth_dist, truth_clear = (), float("nan")
+
+def check_grasp(hand: HandModel, surface: ImplicitSurface, position, quaternion_xyzw, q,
+                forces, mu: float, weight: float, gravity=(0.0, 0.0, -1.0),
+                torque_length: float = 0.05, cone_sides: int = 8,
+                tol: Tolerances = Tolerances(), truth=None, contact_points=None,
+                geometry: HandGeometry | None = None) -> tuple[Verdict, Recomputed]:
+    """``verify_grasp`` that also returns what it recomputed, for reporting the grasp."""
+    fail = _Failures()
+    hp = hand_points_in_object(hand, position, quaternion_xyzw, q)
+    pts = np.array(hp.contact_points if contact_points is None else contact_points, float)
+    pts = pts.reshape(len(hand.contacts), 3)
+    theta = hand.theta(q)
+
+    ct = _contacts(hand, hp, surface, pts, tol, fail)
+    cl = _clearances(hand, hp, surface, truth, geometry, tol, fail)
+
+    lo = np.array([j.lower for j in hand.revolute_joints])
+    hi = np.array([j.upper for j in hand.revolute_joints])
+    free = np.array([j.held_at is None for j in hand.revolute_joints])
+    excess = float(np.max(np.where(free, np.maximum(lo - theta, theta - hi), 0.0), initial=0.0))
+    if excess > tol.joint_limit:
+        fail("joint_limit", f"joint limit exceeded by {excess:.2e} rad")
+
+    st = _statics(hand, hp, pts, ct["n_out"], forces, mu, weight, gravity, torque_length,
+                  cone_sides, tol, fail)
+
+    truth_dist = ()
     if truth is not None:
         td = truth.signed_distance(pts)
         truth_dist = tuple(map(float, td))
         if np.max(np.abs(td)) > tol.truth_contact_distance:
             fail("truth_contact_distance",
                  f"contact {np.max(np.abs(td)) * 1e3:.2f} mm off the true surface")
-        if hand.spheres:
-            truth_clear = float(np.min(truth.signed_distance(centers) - radii))
-            if truth_clear < -tol.truth_penetration:
-                fail("truth_penetration",
-                     f"hand penetrates the true surface by {-truth_clear * 1e3:.2f} mm")
 
     verdict = Verdict(
-        ok=not reasons, reasons=tuple(reasons), failed=tuple(failed), contact_distance=tuple(map(float, dist)),
-        contact_g=tuple(map(float, surface.g(pts))), pad_angle_deg=tuple(map(float, pad_angle)),
-        min_clearance=clearance, joint_limit_excess=excess, epsilon=float(eps),
-        positively_spans=bool(spans), balance_lp_feasible=lp.feasible,
-        balance_torque_sum=float(lp.torque_sum), force_residual=residual,
-        max_torque_ratio=torque_ratio, max_force_ratio=force_ratio,
-        max_friction_ratio=friction_ratio, truth_contact_distance=truth_dist,
-        truth_min_clearance=truth_clear)
-    return verdict, Recomputed(pts, n_out, tau)
+        ok=not fail.codes, reasons=tuple(fail.reasons), failed=tuple(fail.codes),
+        contact_distance=tuple(map(float, ct["dist"])),
+        contact_g=tuple(map(float, surface.g(pts))), pad_angle_deg=tuple(ct["pad_angle"]),
+        min_clearance=cl["clearance"], joint_limit_excess=excess, epsilon=float(st["eps"]),
+        positively_spans=bool(st["spans"]), balance_lp_feasible=st["lp"].feasible,
+        balance_torque_sum=float(st["lp"].torque_sum), force_residual=st["residual"],
+        max_torque_ratio=st["torque_ratio"], max_force_ratio=st["force_ratio"],
+        max_friction_ratio=st["friction_ratio"], truth_contact_distance=truth_dist,
+        truth_min_clearance=cl["truth_clear"], pad_distance=tuple(ct["pad_dist"]),
+        min_normal_force=st["min_fn"], real_penetration=cl["real"],
+        real_geometry=cl["source"])
+    return verdict, Recomputed(pts, ct["n_out"], st["tau"])

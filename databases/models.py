@@ -15,6 +15,7 @@ import numpy as np
 from databases.schema import FRAME, STR, LibraryError
 from graspdb.errors import GraspdbError
 from hands.model import CollisionSphere, Contact, HandModel, Joint, Mimic
+from hands.pads import FingertipPad
 from objects.base import ImplicitSurface
 from objects.gp import GPSurface
 from objects.superquadric import Superquadric
@@ -52,7 +53,9 @@ def hand_from_dict(d: dict, description: str = "") -> HandModel:
         None if j["axis"] is None else np.asarray(j["axis"], float), j["lower"], j["upper"],
         np.inf if j["effort"] is None else j["effort"],
         None if j["mimic"] is None else Mimic(**j["mimic"]), j["held_at"]) for j in d["joints"])
-    contacts = tuple(Contact(c["finger"], c["link"], c["point"], c["normal"])
+    # libraries written before pads carry none: theirs was the point pad
+    contacts = tuple(Contact(c["finger"], c["link"], c["point"], c["normal"],
+                             FingertipPad.from_dict(c["pad"]) if c.get("pad") else None)
                      for c in d["contacts"])
     spheres = tuple(CollisionSphere(s["link"], s["center"], s["radius"]) for s in d["spheres"])
     return HandModel(d["name"], d["palm_link"], joints, contacts, spheres,

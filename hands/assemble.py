@@ -20,8 +20,9 @@ from graspdb.errors import GraspdbError
 from hands.collision_points import behind_pad, link_spheres
 from hands.description import HandDescription
 from hands.model import CollisionSphere, Contact, HandModel, Joint, Mimic
-from hands.pad_defaults import chain_to, default_pad
-from hands.sidecar import Sidecar, SidecarError, load_sidecar
+from hands.pad_defaults import chain_to, closing_directions, default_pad
+from hands.pad_fit import fit_pad
+from hands.sidecar import PadSpec, Sidecar, SidecarError, load_sidecar
 
 MAX_PAD_DISTANCE = 0.010  # m: a contact point farther than this from its link's geometry
 NOTE_PAD_DISTANCE = 0.002  # m: farther than this is worth a note (a pad not in the mesh?)
@@ -167,6 +168,13 @@ def check_hand(desc: HandDescription, sc: Sidecar) -> tuple[list[str], ImportedH
         chain = chain_to(by_child, f.link, sc.palm_link)
         mesh = _tip_geometry(desc, chain)
         point, normal = f.point, f.normal
+        spec = f.pad or (PadSpec("point") if point is not None else PadSpec())
+        if spec.kind == "fit":
+            contact = _fitted_contact(f, spec, chain, mesh, problems, notes)
+            if contact is not None:
+                contacts.append(contact)
+                pads[f.link] = (contact.point, contact.normal)
+            continue
         if point is None or normal is None:
             guess = default_pad(chain, mesh)
             if guess is None:
@@ -216,6 +224,31 @@ def check_hand(desc: HandDescription, sc: Sidecar) -> tuple[list[str], ImportedH
     except GraspdbError as exc:
         return [str(exc)], None
     return [], ImportedHand(model, desc, sc, link_meshes, tuple(notes))
+
+
+def _fitted_contact(f, spec, chain, mesh, problems, notes) -> Contact | None:
+    """The contact of finger ``f`` on a pad fitted to its tip geometry (hands.pad_fit)."""
+    found = closing_directions(chain, mesh)
+    if found is None:
+        problems.append(f"finger {f.name!r}: link {f.link!r} has no geometry (nor has its "
+                        f"parent) to fit a pad to; give point and normal with pad: "
+                        f"{{kind: point}}")
+        return None
+    _, normal, along = found
+    if f.normal is not None:
+        normal = np.asarray(f.normal, float)
+    fit = fit_pad(mesh, normal, along, spec.half_angle_deg, spec.edge_radius,
+                  spec.side_half_angle_deg)
+    notes.append(f"finger {f.name}: pad fitted to the geometry of {f.link} (axis "
+                 f"{np.round(fit.pad.axis, 3).tolist()}, ρ {fit.pad.radius * 1e3:.1f} mm): "
+                 f"{fit.rms_error * 1e3:.2f} mm rms, {fit.max_error * 1e3:.2f} mm max; the "
+                 f"link reaches {fit.inside * 1e3:.2f} mm beyond it")
+    if fit.max_error > MAX_PAD_DISTANCE:
+        problems.append(f"finger {f.name!r}: the pad fitted to {f.link!r} is "
+                        f"{fit.max_error * 1e3:.1f} mm off its geometry (more than "
+                        f"{MAX_PAD_DISTANCE * 1e3:.0f} mm): narrow pad.half_angle_deg or "
+                        f"pad.side_half_angle_deg, or give pad: {{kind: point}}")
+    return Contact.on_pad(f.name, f.link, fit.pad)
 
 
 def _tip_geometry(desc, chain):

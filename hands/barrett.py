@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from hands.model import CollisionSphere, Contact, HandModel, Joint, Mimic
+from hands.pads import FingertipPad, pad_frame
 from hands.transforms import rot_z, xyz_rpy
 
 DISTAL_RATIO = 0.84 / 2.44  # 0.3443
@@ -21,11 +22,23 @@ TAU_MAX = 1.92  # N·m
 F_MAX = 15.0  # N
 HALF_PI = np.pi / 2
 
-#: pad of the distal link, in the distal link frame (pad faces +x of the tip frame, which is
-#: the distal frame turned 40° about z; the tactile pad spans y = 0.022..0.057 m there)
+#: the distal link's tip frame is its frame turned 40° about z; its pad faces +x there,
+#: tilted 10° towards the tip (the front face of finger_tip.stl has normal (0.985, 0.174))
 _TIP_TURN = rot_z(0.698132)[:3, :3]
-_PAD_POINT = _TIP_TURN @ np.array([0.0095, 0.045, 0.0])
-_PAD_NORMAL = _TIP_TURN @ np.array([1.0, 0.0, 0.0])
+_PAD_AXIS = _TIP_TURN @ np.array([0.985, 0.174, 0.0]) / np.linalg.norm([0.985, 0.174, 0.0])
+_PAD_ALONG = _TIP_TURN @ np.array([0.0, 1.0, 0.0])  # from the knuckle towards the tip
+#: the fingertip pad: an ellipsoid grown by 8 mm fitted to the support function of the
+#: URDF's finger_tip.stl over the directions within 60° of the pad axis and 25° of the
+#: finger's mid-plane (hands.pad_fit.fit_pad; tests/hands/test_pads.py refits it from the
+#: shared mesh): 0.47 mm rms, 1.66 mm max, the mesh at most 0.73 mm beyond the pad. Tilted
+#: further across the width the finger touches with its side rim, which this ellipsoid
+#: does not model (2.6 mm off at 45°), so those contacts are not pad.
+PAD = FingertipPad(np.array([-0.017287, 0.015866, 0.000577]), pad_frame(_PAD_AXIS, _PAD_ALONG),
+                   np.array([0.001394, 0.026205, 0.013426]), 0.008, 60.0, 25.0)
+#: spheres inscribed in finger_tip.stl (hands.collision_points.inscribed_cover, 4 spheres):
+#: inside the real finger, and behind the pad on its side
+_DISTAL_SPHERES = (((-0.0352, 0.0334, 0.0066), 0.0055), ((-0.0171, 0.0152, -0.0052), 0.0057),
+                   ((-0.0278, 0.0248, 0.0041), 0.0061), ((-0.0349, 0.0339, 0.0039), 0.0057))
 
 
 def _finger(k: int, base: np.ndarray, spread: Joint | None) -> list[Joint]:
@@ -48,16 +61,14 @@ def barrett_bh280() -> HandModel:
     knuckle = xyz_rpy((-0.05, 0.0, 0.0339), (HALF_PI, 0, 0))
     joints = (_finger(1, knuckle, j11) + _finger(2, knuckle, j21)
               + _finger(3, xyz_rpy((0.0, -0.05, 0.0754), (HALF_PI, 0, HALF_PI)), None))
-    contacts = tuple(Contact(f"finger{k}", f"bh_finger_{k}3_link", _PAD_POINT, _PAD_NORMAL)
+    contacts = tuple(Contact.on_pad(f"finger{k}", f"bh_finger_{k}3_link", PAD)
                      for k in (1, 2, 3))
     spheres = []
     for k in (1, 2, 3):
         # proximal link runs along −x of its frame (0.07 m), ~25 mm thick
         spheres += [CollisionSphere(f"bh_finger_{k}2_link", (x, 0.001, 0.0), 0.0125)
                     for x in (-0.018, -0.040, -0.060)]
-        # distal link, behind the pad (pad plane at x = 0.0095 of the tip frame)
-        spheres += [CollisionSphere(f"bh_finger_{k}3_link", _TIP_TURN @ np.array([-0.002, y, 0.0]),
-                                    0.0105) for y in (0.012, 0.030)]
+        spheres += [CollisionSphere(f"bh_finger_{k}3_link", c, r) for c, r in _DISTAL_SPHERES]
     # palm face at z ≈ 0.077 m: a 2 × 3 grid of spheres just under it
     spheres += [CollisionSphere("bh_base_link", (x, y, 0.060), 0.017)
                 for x in (-0.022, 0.022) for y in (-0.035, 0.0, 0.028)]

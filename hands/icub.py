@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from hands.model import CollisionSphere, Contact, HandModel, Joint, Mimic
+from hands.pads import sphere_pad
 from hands.transforms import dh_tail, rot_z
 
 TAU_MAX = 0.0215  # N·m
@@ -65,12 +66,11 @@ _LINKS = {
 }
 PALM = "r_hand"
 CONTACT_FINGERS = ("thumb", "index", "middle")
-#: the fingertip as a 6 mm cap centred 6 mm behind the tip frame origin; the contact is the
-#: middle of the pad (pad side = +z). Tilting it towards the tip (a pinch point) was tried:
-#: at 30° the verified yield on an ellipsoid fell from 18 to 7 of 30 starts.
+#: the fingertip as a sphere of 6 mm centred 6 mm behind the tip frame origin, touching on
+#: its pad side (+z) within 60° of the pad's middle: the contact rolls over it to where the
+#: object's normal opposes the sphere's (rolling contact, hands.pads).
 _CAP_RADIUS = 0.006
-_PAD_NORMAL = (0.0, 0.0, 1.0)
-_PAD_POINT = (-_CAP_RADIUS, 0.0, _CAP_RADIUS)
+PAD = sphere_pad((-_CAP_RADIUS, 0.0, 0.0), _CAP_RADIUS, (0.0, 0.0, 1.0), half_angle_deg=60.0)
 _PHALANX_RADIUS = 0.0055
 
 
@@ -102,7 +102,7 @@ def icub_right_hand() -> HandModel:
     # inner palm face at z ≈ 0 (the palm mesh spans x −0.07..0.03, y −0.04..0.03, z −0.04..0)
     spheres += [CollisionSphere(PALM, (x, y, -0.010), 0.010)
                 for x in (-0.045, -0.022, 0.0) for y in (-0.02, 0.0, 0.02)]
-    contacts = tuple(Contact(f, f"{f}_tip", _PAD_POINT, _PAD_NORMAL) for f in CONTACT_FINGERS)
+    contacts = tuple(Contact.on_pad(f, f"{f}_tip", PAD) for f in CONTACT_FINGERS)
     return HandModel(
         name="icub", palm_link=PALM, joints=tuple(joints), contacts=contacts,
         spheres=tuple(spheres), max_contact_force=F_MAX,

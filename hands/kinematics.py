@@ -84,12 +84,21 @@ class HandPoints:
     (3, nθ) position Jacobians with respect to all joint angles θ.
     """
 
-    contact_points: list
-    pad_normals: list
+    contact_points: list  # the pads' middles
+    pad_normals: list  # the pads' axes
     tangent_hints: list
-    contact_jacobians: list
+    contact_jacobians: list  # at the pads' middles
     sphere_centers: list
     link_frames: dict  # link -> (R (3,3), p (3,))
+    joint_axes: dict = None  # joint name -> (unit axis (3,), a point on it (3,))
+
+    def point_jacobian(self, hand: HandModel, link: str, p, ops=NUMPY):
+        """(3, nθ) Jacobian of a point ``p`` (same frame) fixed on ``link``."""
+        cols = [ops.zeros3() for _ in hand.joint_names]
+        for k in hand.finger_joints(link):
+            z, o = self.joint_axes[hand.joint_names[k]]
+            cols[k] = ops.cross(z, p - o)  # revolute joint: v = ω × r
+        return _hstack(cols, ops)
 
 
 def ordered_joints(hand: HandModel):
@@ -132,20 +141,17 @@ def hand_points(hand: HandModel, theta: Any, ops=NUMPY) -> HandPoints:
         R, p = frames[link]
         return p + ops.mm(R, ops.const(local))
 
-    pts, normals, hints, jacs = [], [], [], []
+    pts, normals, hints = [], [], []
     for c in hand.contacts:
-        pc = point(c.link, c.point)
         R, _ = frames[c.link]
-        pts.append(pc)
+        pts.append(point(c.link, c.point))
         normals.append(ops.mm(R, ops.const(c.normal)))
         hints.append(ops.mm(R, ops.const(tangent_hint(c.normal))))
-        cols = [ops.zeros3() for _ in hand.joint_names]
-        for k in hand.finger_joints(c.link):
-            z, o = axes[hand.joint_names[k]]
-            cols[k] = ops.cross(z, pc - o)  # revolute joint: v = ω × r
-        jacs.append(_hstack(cols, ops))
     centers = [point(s.link, s.center) for s in hand.spheres]
-    return HandPoints(pts, normals, hints, jacs, centers, frames)
+    hp = HandPoints(pts, normals, hints, [], centers, frames, axes)
+    hp.contact_jacobians.extend(hp.point_jacobian(hand, c.link, p, ops)
+                                for c, p in zip(hand.contacts, pts))
+    return hp
 
 
 def _hstack(cols, ops):
@@ -177,9 +183,10 @@ def to_object_frame(hp: HandPoints, R, d, ops=NUMPY) -> HandPoints:
         return ops.mm(R, v)
 
     frames = {k: (ops.mm(R, Rl), P(pl)) for k, (Rl, pl) in hp.link_frames.items()}
+    axes = {k: (V(z), P(o)) for k, (z, o) in hp.joint_axes.items()}
     return HandPoints([P(p) for p in hp.contact_points], [V(n) for n in hp.pad_normals],
                       [V(t) for t in hp.tangent_hints], [ops.mm(R, J) for J in hp.contact_jacobians],
-                      [P(c) for c in hp.sphere_centers], frames)
+                      [P(c) for c in hp.sphere_centers], frames, axes)
 
 
 def hand_points_in_object(hand: HandModel, position, quaternion_xyzw, q) -> HandPoints:

@@ -16,6 +16,7 @@ from functools import cached_property
 import numpy as np
 
 from graspdb.errors import HandModelError, UnknownNameError
+from hands.pads import FingertipPad, point_pad
 
 
 def _as_vec(x, n: int, what: str) -> np.ndarray:
@@ -75,14 +76,17 @@ class Joint:
 class Contact:
     """The fingertip contact of one contact finger, in the frame of ``link``.
 
-    ``normal`` is the outward normal of the finger pad (pointing from the finger towards the
-    object it touches); ``point`` lies on the pad surface.
+    ``pad`` is the finger's contact surface (``hands.pads``): the contact point rolls over it
+    to where the pad's normal opposes the object's. ``point`` and ``normal`` are the pad's
+    middle and axis (outward, from the finger towards the object it touches). Without a
+    pad, the contact is a fixed point with a 60° tilt bound (``hands.pads.point_pad``).
     """
 
     finger: str
     link: str
     point: np.ndarray  # (3,) m
     normal: np.ndarray  # (3,) unit
+    pad: FingertipPad | None = None
 
     def __post_init__(self):
         object.__setattr__(self, "point", _as_vec(self.point, 3, f"contact {self.finger} point"))
@@ -90,6 +94,18 @@ class Contact:
         if np.linalg.norm(n) < 1e-9:
             raise HandModelError(f"contact {self.finger}: pad normal has zero length")
         object.__setattr__(self, "normal", n / np.linalg.norm(n))
+        if self.pad is None:
+            object.__setattr__(self, "pad", point_pad(self.point, self.normal))
+        elif (np.linalg.norm(self.pad.middle - self.point) > 1e-6
+              or self.pad.axis @ self.normal < 1 - 1e-9):
+            raise HandModelError(f"contact {self.finger}: point and normal must be the pad's "
+                                 f"middle {self.pad.middle.tolist()} and axis "
+                                 f"{self.pad.axis.tolist()} (use Contact.on_pad)")
+
+    @classmethod
+    def on_pad(cls, finger: str, link: str, pad: FingertipPad) -> Contact:
+        """The contact of ``finger`` on ``pad`` (link frame of ``link``)."""
+        return cls(finger, link, pad.middle, pad.axis, pad)
 
 
 @dataclass(frozen=True, eq=False)
@@ -293,7 +309,8 @@ class HandModel:
                 "held_at": j.held_at,
             } for j in self.joints],
             "contacts": [{"finger": c.finger, "link": c.link, "point": c.point.tolist(),
-                          "normal": c.normal.tolist()} for c in self.contacts],
+                          "normal": c.normal.tolist(), "pad": c.pad.to_dict()}
+                         for c in self.contacts],
             "spheres": [{"link": s.link, "center": s.center.tolist(), "radius": s.radius}
                         for s in self.spheres],
         }

@@ -36,6 +36,13 @@ def default_pad(chain: list[Joint], mesh: trimesh.Trimesh | None
     """(point, normal) in the tip link's frame, or None without geometry or a joint.
 
     ``chain``: joints from the palm to the tip link; ``mesh``: geometry in the tip frame."""
+    found = closing_directions(chain, mesh)
+    return None if found is None else found[:2]
+
+
+def closing_directions(chain: list[Joint], mesh: trimesh.Trimesh | None):
+    """(point, normal, along) in the tip frame: the default pad point and normal, and the
+    unit direction from the last joint's pivot towards the tip geometry; or None."""
     k = max((i for i, j in enumerate(chain) if j.revolute), default=None)
     if k is None or mesh is None or len(mesh.vertices) == 0:
         return None
@@ -65,7 +72,7 @@ def default_pad(chain: list[Joint], mesh: trimesh.Trimesh | None
     distal = s >= s.min() + 0.3 * (s.max() - s.min())
     facing = distal & (N @ n >= np.cos(np.radians(20.0)))
     if not facing.any():  # no face looks that way: the outermost distal sample
-        return np.asarray(P[distal][np.argmax(P[distal] @ n)], float), n
+        return np.asarray(P[distal][np.argmax(P[distal] @ n)], float), n, t
     centre = P[facing].mean(axis=0)
     point = P[facing][np.argmin(np.linalg.norm(P[facing] - centre, axis=1))]
-    return np.asarray(point, float), n
+    return np.asarray(point, float), n, t

@@ -12,8 +12,11 @@
       all: null                   #   for every joint, replacing the file's efforts
       joints: {thj0: 0.5}         #   per joint, wins over both
     fingers:                      # the contact fingers (2 or more), in order
-      - {name: index, link: ff_tip}                   # point and normal from the geometry
-      - {name: thumb, link: th_tip, point: [0, 0, 0.04], normal: [1, 0, 0]}  # link frame
+      - {name: index, link: ff_tip}                   # pad fitted to the tip geometry
+      - {name: thumb, link: th_tip, normal: [1, 0, 0],  # the pad's axis, link frame
+         pad: {half_angle_deg: 60, side_half_angle_deg: 30, edge_radius: 0.004}}
+      - {name: little, link: lf_tip, point: [0, 0, 0.04], normal: [1, 0, 0],
+         pad: {kind: point}}                          # a fixed point, 60° tilt bound
     held: {rfj0: 0.0}             # joints held still, rad
     couplings:                    # couplings the file lacks: follower: {follows, multiplier, offset}
       thj3: {follows: thj2, multiplier: 1.0, offset: 0.0}
@@ -54,6 +57,45 @@ class FingerSpec:
     link: str
     point: tuple[float, float, float] | None = None  # m, link frame; None: from geometry
     normal: tuple[float, float, float] | None = None  # unit, link frame; None: from geometry
+    pad: PadSpec | None = None  # None: a pad fitted to the tip geometry with the defaults
+
+
+@dataclass(frozen=True)
+class PadSpec:
+    """How a finger's pad is made: ``point`` (a fixed point with a tilt bound, the model
+    before rolling contact) or ``fit`` (hands.pad_fit, to the tip link's geometry)."""
+
+    kind: str = "fit"
+    half_angle_deg: float = 60.0
+    side_half_angle_deg: float = 90.0
+    edge_radius: float | None = None  # m; None: fitted too
+
+
+PAD_KEYS = {"kind", "half_angle_deg", "side_half_angle_deg", "edge_radius"}
+PAD_KINDS = ("fit", "point")
+
+
+def _pad_spec(doc, where: str) -> PadSpec:
+    if not isinstance(doc, dict):
+        raise SidecarError(f"{where}: expected a mapping with keys {sorted(PAD_KEYS)}, "
+                           f"got {doc!r}")
+    _unknown(doc, PAD_KEYS, where + ": ")
+    kind = doc.get("kind", "fit")
+    if kind not in PAD_KINDS:
+        raise SidecarError(f"{where}.kind: {kind!r}; valid: {', '.join(PAD_KINDS)}")
+    out = {"kind": kind}
+    for key, hi in (("half_angle_deg", 90.0), ("side_half_angle_deg", 90.0)):
+        if key in doc:
+            v = _number(doc[key], f"{where}.{key}")
+            if v > hi:
+                raise SidecarError(f"{where}.{key}: {v}; valid: 0 < angle <= {hi} deg")
+            out[key] = v
+    if doc.get("edge_radius") is not None:
+        v = _number(doc["edge_radius"], f"{where}.edge_radius")
+        if v >= 0.05:
+            raise SidecarError(f"{where}.edge_radius: {v} m; valid: 0 < r < 0.05 m")
+        out["edge_radius"] = v
+    return PadSpec(**out)
 
 
 @dataclass(frozen=True)
@@ -138,12 +180,15 @@ def parse_sidecar(doc, source: str = "<sidecar>", base: Path | None = None) -> S
     for k, f in enumerate(doc["fingers"]):
         fw = f"{w}fingers[{k}]"
         if not isinstance(f, dict) or "link" not in f:
-            raise SidecarError(f"{fw}: expected {{name, link, [point], [normal]}}, got {f!r}")
-        _unknown(f, {"name", "link", "point", "normal"}, fw + ": ")
+            raise SidecarError(f"{fw}: expected {{name, link, [point], [normal], [pad]}}, "
+                               f"got {f!r}")
+        _unknown(f, {"name", "link", "point", "normal", "pad"}, fw + ": ")
         fingers.append(FingerSpec(str(f.get("name", f["link"])), str(f["link"]),
                                   None if f.get("point") is None else _vec3(f["point"], fw + ".point"),
                                   None if f.get("normal") is None else
-                                  _vec3(f["normal"], fw + ".normal", unit=True)))
+                                  _vec3(f["normal"], fw + ".normal", unit=True),
+                                  None if f.get("pad") is None else
+                                  _pad_spec(f["pad"], fw + ".pad")))
     names = [f.name for f in fingers]
     if len(set(names)) != len(names):
         raise SidecarError(f"{w}fingers: names {names} are not unique")

@@ -8,10 +8,14 @@ palm_normal: [0, 0, 1]
 max_contact_force: 15.0          # N per fingertip (paper §8.1.1)
 torque_limits:
   all: 1.92                      # N·m per joint (paper §8.1.1); the URDF's effort 30 is the motor's stall figure
-fingers:                         # the tactile pad of each distal link: (0.0095, 0.045, 0) m of the tip frame, which is
-                                 # the distal frame turned 40° about z (the built-in hand's pad)
-  - {name: finger1, link: bh_finger_13_link, point: [-0.021648, 0.0405785, 0.0], normal: [0.7660443, 0.6427878, 0.0]}
-  - {name: finger2, link: bh_finger_23_link, point: [-0.021648, 0.0405785, 0.0], normal: [0.7660443, 0.6427878, 0.0]}
-  - {name: finger3, link: bh_finger_33_link, point: [-0.021648, 0.0405785, 0.0], normal: [0.7660443, 0.6427878, 0.0]}
+fingers:                         # each distal link's pad: fitted to finger_tip.stl facing the pad's axis (the distal
+                                 # frame's +x turned 50° about z: 40° to the tip frame, 10° more to the front face),
+                                 # as the built-in hand's (hands/barrett.py)
+  - {name: finger1, link: bh_finger_13_link, normal: [0.642709, 0.766438, 0.0],
+     pad: {half_angle_deg: 60, side_half_angle_deg: 25, edge_radius: 0.008}}
+  - {name: finger2, link: bh_finger_23_link, normal: [0.642709, 0.766438, 0.0],
+     pad: {half_angle_deg: 60, side_half_angle_deg: 25, edge_radius: 0.008}}
+  - {name: finger3, link: bh_finger_33_link, normal: [0.642709, 0.766438, 0.0],
+     pad: {half_angle_deg: 60, side_half_angle_deg: 25, edge_radius: 0.008}}
 collision:
   max_spheres_per_link: 6

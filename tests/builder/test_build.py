@@ -29,6 +29,7 @@ from builder.synth import run_trial, sweep_cells
 from databases import GraspLibrary, LibraryError
 from graspdb.cli import main
 from hands import load_hand
+from hands.real_geometry import hand_geometry
 from objects.registry import load_object
 
 TINY = {"name": "tiny", "hands": ["barrett"], "objects": ["cylinder"], "mu": [0.5, 0.9],
@@ -70,9 +71,12 @@ def test_library_round_trip_equals_run_trial(pool_build):
                                  for t in trials for s in starts)
     opts = ProgramOptions(max_iter=600, compile=True)
     # the workers solve on one BLAS/OpenMP thread; so must the reference, for equal bits
+    geometry = hand_geometry(hand)  # the build verifies against the URDF's meshes too
     with threadpool_limits(limits=1):
-        ref = {s.index: (sweep_cells(hand, cyl, trials, s, True, True, opts),
-                         run_trial(hand, cyl, trials[1], s, opts)) for s in starts}
+        ref = {s.index: (sweep_cells(hand, cyl, trials, s, True, True, opts,
+                                     geometry=geometry),
+                         run_trial(hand, cyl, trials[1], s, opts, geometry=geometry))
+               for s in starts}
     for s in starts:
         sweep, first = ref[s.index]
         for t, g in zip(trials, sweep):

@@ -38,9 +38,13 @@ def test_program_is_inspectable_without_solving(barrett_program):
     d = barrett_program.describe()
     hand = load_hand("barrett")
     F, m = 3, 8
-    assert d["variables"] == {"d": 3, "quat": 4, "q": 4, "phi": F * m, "alpha": F * m}
+    assert d["variables"] == {"d": 3, "quat": 4, "q": 4, "p": 3 * F, "phi": F * m,
+                              "alpha": F * m}
     names = d["constraints"]
     assert sum(n.startswith("contact_surface") for n in names) == F
+    assert sum(n.startswith("contact_on_pad[") for n in names) == 3 * F  # rolling contact
+    assert sum(n.startswith("pad_patch[") for n in names) == F
+    assert sum(n.startswith("normal_force_min[") for n in names) == F
     assert sum(n.startswith("force_closure[") for n in names) == 6
     assert sum(n.startswith("gravity_balance[") for n in names) == 6
     assert sum(n.startswith("collision[") for n in names) == len(hand.spheres)
@@ -71,8 +75,7 @@ def test_one_program_serves_many_parameters(barrett_program):
         assert np.all(np.isfinite(r.x)) and r.iterations > 0 and r.status
         if r.success:
             assert np.sum(r.forces, axis=0) == pytest.approx([0, 0, w], abs=1e-4)
-            assert np.max(np.abs(obj.signed_distance(np.array(hand_points_in_object(
-                hand, r.position, r.quaternion, r.q).contact_points)))) < 1e-5
+            assert np.max(np.abs(obj.signed_distance(r.contact_points))) < 1e-5
     assert results[0].objective != results[1].objective
     assert barrett_program.build_time == built  # no rebuild
     assert program_for(hand, Superquadric, 5, barrett_program.options) is barrett_program
@@ -99,8 +102,8 @@ def test_bad_trial_parameters_are_refused(kwargs):
 
 @pytest.mark.parametrize("mu", [0.1, 0.5, 0.9])
 def test_the_programs_friction_cones_are_real_cones(barrett_program, mu):
-    """Every edge is unit, at atan(μ) from the inward normal, evenly spread around it
-    (using cos for both tangents would collapse the pyramid into a fan)."""
+    """Every edge is unit, at atan(μ (1 − m_μ)) from the inward normal (the friction
+    margin), evenly spread around it (cos for both tangents would make a fan)."""
     hand, obj = load_hand("barrett"), cylinder()
     trial = TrialParams(mu=mu, weight=5.0)
     start = paper_starts(obj.bounding_radius, palm_normal=hand.palm_normal)[4]
@@ -110,7 +113,8 @@ def test_the_programs_friction_cones_are_real_cones(barrett_program, mu):
                                          x[barrett_program.sl["q"]]).contact_points)
     for e, n_out in zip(edges, obj.normal(pts)):
         assert np.allclose(np.linalg.norm(e, axis=1), 1.0)
-        assert np.allclose(np.degrees(np.arccos(e @ -n_out)), np.degrees(np.arctan(mu)))
+        mu_in = mu * (1 - barrett_program.options.margins.friction)
+        assert np.allclose(np.degrees(np.arccos(e @ -n_out)), np.degrees(np.arctan(mu_in)))
         radial = e - np.outer(e @ -n_out, -n_out)
         radial /= np.linalg.norm(radial, axis=1, keepdims=True)
         steps = np.degrees(np.arccos(np.clip(np.sum(radial * np.roll(radial, -1, 0), 1), -1, 1)))

@@ -3,8 +3,11 @@
 import numpy as np
 import pytest
 
-from builder.verify import verify_grasp
+from builder.margins import Margins
+from builder.verify import Tolerances, verify_grasp
 from hands.model import CollisionSphere, Contact, HandModel, Joint
+from hands.pads import sphere_pad
+from hands.real_geometry import HandGeometry
 from hands.transforms import xyz_rpy
 from objects.superquadric import Superquadric
 
@@ -103,3 +106,67 @@ def test_a_contact_off_the_surface_is_rejected():
     v = verify_grasp(hand, SPHERE, moved, IDENTITY_POSE[1], q,
                      equator_forces((0, 120, 240), 1.0, 0.5), 0.5, 1.0, torque_length=R)
     assert not v.ok and any("off the surface" in r for r in v.reasons)
+
+
+def test_margins_reject_forces_at_the_cone_edge_a_finger_that_barely_pushes_and_a_low_epsilon():
+    angles = (0, 120, 240)
+    hand, q = probe_hand(angles), np.zeros(3)
+    f = equator_forces(angles, 1.0, 0.5) * np.array([0.8 / 0.95, 0.8 / 0.95, 1.0])  # 0.95 μ
+    strict, none = Tolerances(), Tolerances(margins=Margins(0.0, 0.0, 0.0))
+    v = verify_grasp(hand, SPHERE, *IDENTITY_POSE, q, f, 0.5, 1.0, torque_length=R, tol=strict)
+    assert v.failed == ("friction",) and v.max_friction_ratio == pytest.approx(0.95, rel=1e-6)
+    assert verify_grasp(hand, SPHERE, *IDENTITY_POSE, q, f, 0.5, 1.0, torque_length=R,
+                        tol=none).ok
+    # a 0.1 N object: each finger squeezes 0.083 N, under the least 0.05 × 10 N
+    light = equator_forces(angles, 0.1, 0.5)
+    v = verify_grasp(hand, SPHERE, *IDENTITY_POSE, q, light, 0.5, 0.1, torque_length=R)
+    assert v.failed == ("normal_force",)
+    assert v.min_normal_force == pytest.approx(1.25 * 0.1 / 3 / 0.5, rel=1e-9)
+    v = verify_grasp(hand, SPHERE, *IDENTITY_POSE, q, equator_forces(angles, 1.0, 0.5), 0.5,
+                     1.0, torque_length=R, tol=Tolerances(margins=Margins(epsilon_min=0.5)))
+    assert v.failed == ("epsilon_margin",) and 0 < v.epsilon < 0.5
+
+
+def rolling_probe(angles_deg, r=0.01, lever=0.04) -> HandModel:
+    """probe_hand with round fingertips of radius r touching the sphere at the equator."""
+    base = probe_hand(angles_deg, lever=lever)
+    contacts = []
+    for c, a in zip(base.contacts, np.radians(angles_deg)):
+        out = np.array([np.cos(a), np.sin(a), 0.0])
+        contacts.append(Contact.on_pad(c.finger, c.link, sphere_pad(-out * (lever - r), r, -out)))
+    return HandModel("rolling", "palm", base.joints, tuple(contacts), (), 10.0)
+
+
+def test_a_contact_must_be_where_its_round_pad_touches():
+    angles = (0, 120, 240)
+    hand, q = rolling_probe(angles), np.zeros(3)
+    f = equator_forces(angles, 1.0, 0.5)
+    pts = np.array([R * np.array([np.cos(a), np.sin(a), 0.0]) for a in np.radians(angles)])
+    v = verify_grasp(hand, SPHERE, *IDENTITY_POSE, q, f, 0.5, 1.0, torque_length=R,
+                     contact_points=pts)
+    assert v.ok, v.reasons
+    assert max(v.pad_distance) < 1e-12 and max(v.pad_angle_deg) < 1e-6
+    # 2 mm along the sphere: still on the object, but not where the fingertip touches it
+    turn = 0.002 / R
+    moved = pts.copy()
+    moved[0] = R * np.array([np.cos(turn), np.sin(turn), 0.0])
+    v = verify_grasp(hand, SPHERE, *IDENTITY_POSE, q, f, 0.5, 1.0, torque_length=R,
+                     contact_points=moved)
+    assert "pad_contact" in v.failed and "contact_distance" not in v.failed
+    assert v.pad_distance[0] > 1e-3
+
+
+def test_the_real_hand_geometry_inside_the_object_is_rejected():
+    angles = (0, 120, 240)
+    hand, q, f = probe_hand(angles), np.zeros(3), equator_forces(angles, 1.0, 0.5)
+    # link f0's frame sits 9 cm out on +x: a sample 3 cm towards the centre is 1 cm outside
+    # the sphere (5 cm), one 4 cm in is on it (the contact), one 4.3 cm in is 3 mm inside
+    clear = HandGeometry("probe", {"f0": np.array([[-0.03, 0.0, 0.0], [-0.04, 0.0, 0.0]])})
+    inside = HandGeometry("probe", {"f0": np.array([[-0.03, 0.0, 0.0], [-0.043, 0.0, 0.0]])})
+    v = verify_grasp(hand, SPHERE, *IDENTITY_POSE, q, f, 0.5, 1.0, torque_length=R,
+                     geometry=clear)
+    assert v.ok and v.real_penetration == 0.0 and v.real_geometry == "probe"
+    v = verify_grasp(hand, SPHERE, *IDENTITY_POSE, q, f, 0.5, 1.0, torque_length=R,
+                     geometry=inside)
+    assert v.failed == ("real_penetration",)
+    assert v.real_penetration == pytest.approx(0.003, abs=1e-6)

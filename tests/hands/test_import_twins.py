@@ -7,12 +7,18 @@ import numpy as np
 import pytest
 
 from hands.kinematics import hand_points
+from hands.pad_fit import cap_directions
 from hands.registry import load_hand, load_hand_files
 
 SIDECARS = Path(__file__).resolve().parents[2] / "hands" / "sidecars"
 FILES = {"barrett_bh280": "hands/barrett_bh280_urdf/bh280.urdf",
          "icub_right_hand": "hands/icub_right_hand_urdf/icub_right_hand.urdf",
          "allegro_right": "hands/wonik_allegro_mjcf/right_hand.xml"}
+
+
+#: the MJCF's fingertip capsules (size 0.012 0.01 at z 0.019; the thumb's 0.012 0.008 at 0.035)
+CAPSULE_ENDS = {"ff_tip": (0.009, 0.029), "mf_tip": (0.009, 0.029), "rf_tip": (0.009, 0.029),
+                "th_tip": (0.027, 0.043)}
 
 
 def imported(shared_data, name):
@@ -29,8 +35,10 @@ def test_barrett_twin_fingertips_agree_exactly(shared_data):
     rng = np.random.default_rng(0)
     for q in [a.q_bounds[0], a.q_bounds[1]] + [rng.uniform(*a.q_bounds) for _ in range(20)]:
         pa, pb = hand_points(a, a.theta(q)), hand_points(b, b.theta(q[perm]))
-        # the URDF's 1.5708 for π/2 tilts frames by 3.7e-6 rad (see test_reference_barrett.py)
-        np.testing.assert_allclose(pa.contact_points, pb.contact_points, atol=1e-6)
+        # the URDF's 1.5708 for π/2 tilts frames by 3.7e-6 rad (see test_reference_barrett.py);
+        # both pads are fitted to finger_tip.stl, the imported one with its own pad frame
+        # (from the joint towards the mesh's centroid), so their middles differ a little
+        np.testing.assert_allclose(pa.contact_points, pb.contact_points, atol=2e-4)
         np.testing.assert_allclose(pa.pad_normals, pb.pad_normals, atol=1e-5)
 
 
@@ -69,10 +77,18 @@ def test_shared_sidecars_give_valid_models(shared_data, name, fingers):
 
 
 def test_allegro_pads_default_from_geometry_face_the_palm_side(shared_data):
-    """The Allegro sidecar gives no contact points: each lands on its fingertip capsule's
-    surface (radius 12 mm), on the side the finger closes towards (+x)."""
+    """The Allegro sidecar gives no contact points: each finger's pad is fitted to its
+    fingertip capsule (radius 12 mm, axis along z), on the side the finger closes towards
+    (+x): it is the capsule, and its middle lies on the capsule's surface."""
     hand = imported(shared_data, "allegro_right")
     for c in hand.model.contacts:
         assert c.normal @ [1, 0, 0] > 0.99
         assert abs(np.hypot(c.point[0], c.point[1]) - 0.012) < 1e-3
-    assert any("from geometry" in n for n in hand.notes)
+        assert c.pad.radius == pytest.approx(0.012, abs=5e-4)
+        # every touching direction lands on the capsule: radius 12 mm about its axis segment
+        nu = cap_directions(c.pad.rotation, c.pad.half_angle_deg, 200)
+        pts = c.pad.support(nu)
+        z = np.clip(pts[:, 2], *sorted(CAPSULE_ENDS[c.link]))
+        radial = np.linalg.norm(pts - np.c_[np.zeros((len(z), 2)), z], axis=1)
+        np.testing.assert_allclose(radial, 0.012, atol=5e-4)
+    assert sum("pad fitted" in n for n in hand.notes) == 4

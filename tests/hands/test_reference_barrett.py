@@ -116,11 +116,14 @@ def test_contact_points_match_urdf(hand, urdf_exact):
         for contact, p, n in zip(hand.contacts, hp.contact_points, hp.pad_normals):
             T = urdf_exact.get_transform(contact.link, PALM)
             np.testing.assert_allclose(p, T[:3, :3] @ contact.point + T[:3, 3], atol=1e-9)
-            # the pad faces +x of the URDF's fixed tip frame bh_finger_k4_link (40° turn)
+            # the pad faces the front face of finger_tip.stl: +x of the URDF's fixed tip
+            # frame bh_finger_k4_link (40° turn) tilted 10° towards the tip
             tip = urdf_exact.get_transform(contact.link.replace("3_link", "4_link"), PALM)
-            np.testing.assert_allclose(n, tip[:3, 0], atol=1e-9)
-            np.testing.assert_allclose(p, tip[:3, :3] @ [0.0095, 0.045, 0.0] + tip[:3, 3],
-                                       atol=1e-9)
+            front = np.array([0.985, 0.174, 0.0]) / np.linalg.norm([0.985, 0.174, 0.0])
+            np.testing.assert_allclose(n, tip[:3, :3] @ front, atol=1e-9)
+            # its middle lies on the front face, 24.9 mm along the tip frame's y
+            np.testing.assert_allclose(p, tip[:3, :3] @ [0.00621, 0.0249, 0.00058] + tip[:3, 3],
+                                       atol=1e-5)
 
 
 def test_mimic_multipliers_match_urdf(hand, urdf_raw):

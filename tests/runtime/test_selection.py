@@ -47,6 +47,16 @@ def world_points(lib, barrett_grasps):
     return G, np.array(pts), radii, hand
 
 
+def split_height(heights) -> float:
+    """A height between the grasps' heights near their median, at the widest gap there:
+    grasps that rest on the same face share a height up to the solver's tolerance, and a
+    plane through such a tie would test rounding, not the selection."""
+    h = np.sort(np.asarray(heights, float))
+    n = len(h)
+    k = n // 4 + int(np.argmax(np.diff(h)[n // 4: max(3 * n // 4, n // 4 + 1)])) + 1
+    return 0.5 * float(h[k - 1] + h[k])
+
+
 def ask(service, **fields) -> dict:
     ok, text = service.handle(KEY, json.dumps({"schema": "graspdb.query/1", **fields}))
     assert ok, text
@@ -115,8 +125,7 @@ def test_support_plane_removes_exactly_the_grasps_that_cross_it(service, world_p
             # whichever grasps the solver found (a random height alone may miss them all)
             # (midway between the two middle heights: no grasp sits on the boundary, where
             # the test's and the service's rounding could disagree)
-            s = np.sort(lowest)
-            shift = 0.5 * float(s[len(s) // 2 - 1] + s[len(s) // 2]) - 0.004
+            shift = split_height(lowest) - 0.004
             point, lowest = point + shift * normal, lowest - shift
         expected = np.flatnonzero(lowest >= 0.004)
         ok, text = service.handle(KEY, json.dumps({
@@ -142,15 +151,17 @@ def test_a_table_under_the_cylinder_removes_the_grasps_reaching_below_it(service
     G, pts, radii, _ = world_points
     # cylinder upright on a table at z = 0.75: its bottom cap (z_o = −0.06) on the table
     t = np.array([0.4, 0.0, 0.81])
+    # 1 mm of clearance: a fingertip on the bottom cap touches the table (and would tie with
+    # it at the solver's tolerance, 1e-7 m, without one)
     doc = ask(service, object_pose=pose_doc(Rotation.identity(), t), n=64,
-              support_plane={"point_m": [0, 0, 0.75], "normal": [0, 0, 1]})
-    below = ((pts[:, :, 2] + t[2] - radii) < 0.75).any(axis=1)
+              support_plane={"point_m": [0, 0, 0.75], "normal": [0, 0, 1],
+                             "clearance_m": 0.001})
+    below = ((pts[:, :, 2] + t[2] - radii) < 0.751).any(axis=1)
     assert below.sum() < len(G)
     assert sorted(g["row"] for g in doc["grasps"]) == np.flatnonzero(~below).tolist()
     # a table at the grasps' median lowest height removes some and keeps others, on any set
     lowest_z = (pts[:, :, 2] + t[2] - radii).min(axis=1)
-    z = np.sort(lowest_z)
-    table = 0.5 * float(z[len(z) // 2 - 1] + z[len(z) // 2])  # between two grasps
+    table = split_height(lowest_z)  # between two grasps
     doc = ask(service, object_pose=pose_doc(Rotation.identity(), t), n=64,
               support_plane={"point_m": [0, 0, table], "normal": [0, 0, 1]})
     below = lowest_z < table

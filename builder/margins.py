@@ -1,0 +1,35 @@
+"""Safety margins of a stored grasp: how far inside friction and closure it must stay.
+
+A grasp at the very edge of its friction cones, or with a Ferrari–Canny ε of 0.001, holds
+only if the model is exact: a 1–3° error in a real contact normal breaks it. The program
+keeps the forces inside the cone of μ·(1 − ``friction``) and every finger pushing with at
+least ``min_normal_force_ratio`` × f_max; the verifier checks both with the real μ and
+rejects grasps whose ε (unit primitive wrenches, the real cones) is below ``epsilon_min``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from graspdb.errors import InvalidValueError
+
+
+@dataclass(frozen=True)
+class Margins:
+    friction: float = 0.1  # m_μ: forces within μ(1 − m_μ); 0 = the Coulomb limit itself
+    epsilon_min: float = 0.002  # least Ferrari–Canny ε (torque length 0.05 m, L1 wrenches)
+    min_normal_force_ratio: float = 0.05  # each finger pushes ≥ this × f_max (N / N)
+
+    def __post_init__(self):
+        for name, value, lo, hi in (("friction", self.friction, 0.0, 0.9),
+                                    ("epsilon_min", self.epsilon_min, 0.0, 0.5),
+                                    ("min_normal_force_ratio", self.min_normal_force_ratio,
+                                     0.0, 0.5)):
+            if not (np.isfinite(value) and lo <= value <= hi):
+                raise InvalidValueError(f"margin {name}", value, f"{lo} <= {name} <= {hi}")
+
+    def to_dict(self) -> dict:
+        return {"friction": self.friction, "epsilon_min": self.epsilon_min,
+                "min_normal_force_ratio": self.min_normal_force_ratio}

@@ -1,0 +1,84 @@
+"""Fit a fingertip pad (hands.pads) to a link's real geometry, and say how far off it is.
+
+A convex body is fixed by its support function h(ν) = max_x x·ν. The pad's is
+h_pad(ν) = centre·ν + ‖A Rᵀν‖ + ρ, so fitting centre and A to the mesh's own support
+function over the pad's directions (those within the half angle of the pad axis) makes the
+pad touch a plane of normal −ν exactly where the real finger would, up to the residual.
+The mesh's support is taken over its convex hull, which is what a convex object meets.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hands.pads import FingertipPad, pad_frame
+
+EDGE_RADIUS = 0.001  # m: ρ, the rim's rounding; the ellipsoid takes the rest of the shape
+
+
+def cap_directions(axis_pad_frame_rotation: np.ndarray, half_angle_deg: float,
+                   n: int = 600, side_half_angle_deg: float = 90.0) -> np.ndarray:
+    """Unit directions (≤ n, 3), link frame, evenly spread within the half angle of the pad
+    axis (column 0 of the rotation) and the side half angle of its x-y plane."""
+    k = np.arange(n) + 0.5
+    cos_b = np.cos(np.radians(half_angle_deg))
+    z = 1 - (1 - cos_b) * k / n  # uniform in area on the cap
+    phi = np.pi * (3 - np.sqrt(5)) * k
+    r = np.sqrt(1 - z ** 2)
+    local = np.stack([z, r * np.cos(phi), r * np.sin(phi)], axis=1)  # pad frame, x = axis
+    local = local[np.abs(local[:, 2]) <= np.sin(np.radians(side_half_angle_deg)) + 1e-12]
+    return local @ axis_pad_frame_rotation.T
+
+
+@dataclass(frozen=True)
+class PadFit:
+    """A fitted pad and its support-function error against the real geometry (m)."""
+
+    pad: FingertipPad
+    max_error: float  # max |h_pad − h_mesh| over the cap's directions
+    rms_error: float
+    inside: float  # m: how far the real geometry reaches beyond the pad (max h_mesh − h_pad)
+
+
+def support_error(pad: FingertipPad, vertices: np.ndarray, n: int = 600) -> np.ndarray:
+    """h_pad(ν) − h_mesh(ν) (n,) over the pad's directions: > 0 where the pad sticks out
+    of the real finger, < 0 where the finger reaches beyond the pad."""
+    nu = cap_directions(pad.rotation, pad.half_angle_deg, n, pad.side_half_angle_deg)
+    h_mesh = np.max(nu @ np.asarray(vertices, float).T, axis=1)
+    h_pad = np.sum(pad.support(nu) * nu, axis=1)
+    return h_pad - h_mesh
+
+
+def fit_pad(mesh, axis, along=None, half_angle_deg: float = 75.0,
+            edge_radius: float | None = EDGE_RADIUS, side_half_angle_deg: float = 90.0) -> PadFit:
+    """The pad (link frame) that best matches ``mesh`` (a trimesh in the link frame) on the
+    side that faces ``axis``; ``along`` orients the pad frame (towards the tip).
+    ``edge_radius`` None fits ρ too (a round tip: a capsule's end, a sphere)."""
+    from scipy.optimize import least_squares
+
+    R = pad_frame(axis, along)
+    V = np.asarray(mesh.convex_hull.vertices, float)
+    nu = cap_directions(R, half_angle_deg, 600, side_half_angle_deg)
+    h_mesh = np.max(nu @ V.T, axis=1)
+    local = nu @ R  # pad frame
+    extent = np.ptp(V @ R, axis=0) / 2
+    rho0 = EDGE_RADIUS if edge_radius is None else edge_radius
+
+    def residual(x):
+        c, a = x[:3], x[3:6]
+        rho = x[6] if edge_radius is None else edge_radius
+        return nu @ c + np.linalg.norm(local * a, axis=1) + rho - h_mesh
+
+    x0 = np.concatenate([V.mean(axis=0), np.maximum(extent - rho0, 1e-4)])
+    lo = np.concatenate([np.full(3, -np.inf), np.full(3, 1e-4)])
+    hi = np.concatenate([np.full(3, np.inf), np.full(3, 0.199)])
+    if edge_radius is None:
+        x0, lo, hi = np.append(x0, rho0), np.append(lo, 5e-4), np.append(hi, 0.05)
+    sol = least_squares(residual, x0, bounds=(lo, hi), x_scale=1e-3)
+    rho = float(sol.x[6]) if edge_radius is None else edge_radius
+    pad = FingertipPad(sol.x[:3], R, sol.x[3:6], rho, half_angle_deg, side_half_angle_deg)
+    err = support_error(pad, V)
+    return PadFit(pad, float(np.max(np.abs(err))), float(np.sqrt(np.mean(err ** 2))),
+                  float(max(-np.min(err), 0.0)))

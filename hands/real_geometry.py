@@ -1,0 +1,121 @@
+"""The hand's real geometry, for checks that must not trust the program's own spheres.
+
+The grasp program keeps a hand out of the object with a few collision spheres and touches it
+with a pad model; both approximate the links. The verifier measures penetration with the
+links' own collision meshes from the hand's description file: a dense sample of each link's
+surface, carried through the forward kinematics, against the object's true surface.
+
+Where a description is: an imported hand's own file; the built-in Barrett's published URDF
+in the shared data folder (its link frames and joint names equal the built-in model's,
+tests/hands/test_reference_barrett.py). The built-in iCub follows iKin, which no description
+file matches, so it has none (``hand_geometry`` says so and returns None).
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from graspdb.errors import HandModelError
+
+REPO = Path(__file__).resolve().parents[1]
+
+#: built-in hand → (description file under the shared data folder, why it matches)
+BUILTIN_DESCRIPTIONS = {
+    "barrett": ("hands/barrett_bh280_urdf/bh280.urdf",
+                "the published BH8-280 URDF; the built-in model's link frames and joint names "
+                "equal it (tests/hands/test_reference_barrett.py)"),
+}
+#: built-in hands without a matching description file, and why
+NOT_DESCRIBED = {
+    "icub": "the built-in iCub follows iKin's kinematics, which no description file matches "
+            "(the iCub URDF has other joint limits and an extra middle-finger joint); import "
+            "the URDF with its sidecar (hands/sidecars/icub_right_hand.yaml) instead",
+}
+
+
+class SharedDataError(HandModelError):
+    """The shared data folder, or a file expected in it, is missing."""
+
+
+def shared_data_root() -> Path:
+    """$GRASPDB_SHARED_DATA, else ../shared/data next to the repository or the current
+    directory; a SharedDataError naming every place looked at when none exists."""
+    env = os.environ.get("GRASPDB_SHARED_DATA")
+    candidates = [Path(env)] if env else []
+    candidates += [REPO.parent / "shared" / "data", Path.cwd().parent / "shared" / "data"]
+    for c in candidates:
+        if c.is_dir():
+            return c
+    raise SharedDataError("shared data folder not found; looked at "
+                          + ", ".join(str(c) for c in candidates)
+                          + " (set GRASPDB_SHARED_DATA)")
+
+
+def builtin_description(name: str) -> Path:
+    """The description file of built-in hand ``name`` (SharedDataError if absent)."""
+    if name not in BUILTIN_DESCRIPTIONS:
+        why = NOT_DESCRIBED.get(name, f"described built-ins: {', '.join(BUILTIN_DESCRIPTIONS)}")
+        raise SharedDataError(f"built-in hand {name!r} has no description file: {why}")
+    path = shared_data_root() / BUILTIN_DESCRIPTIONS[name][0]
+    if not path.is_file():
+        raise SharedDataError(f"{path}: the {name} description file is missing")
+    return path
+
+
+@dataclass(frozen=True, eq=False)
+class HandGeometry:
+    """Surface samples of each link's collision geometry, in the link's frame (m)."""
+
+    source: str  # the description file
+    samples: dict  # link → (n, 3)
+
+    @property
+    def n_points(self) -> int:
+        return sum(len(v) for v in self.samples.values())
+
+    def points(self, link_frames: dict) -> np.ndarray:
+        """Every sample (N, 3) in the frame of ``link_frames`` (link → (R, p))."""
+        out = [v @ np.asarray(link_frames[k][0]).T + np.asarray(link_frames[k][1]).ravel()
+               for k, v in self.samples.items() if k in link_frames]
+        return np.vstack(out) if out else np.zeros((0, 3))
+
+
+def sample_links(meshes: dict, source: str, spacing: float = 0.003,
+                 max_per_link: int = 800) -> HandGeometry:
+    """Samples about ``spacing`` m apart (by area) on each link mesh (link → trimesh)."""
+    import trimesh
+
+    samples = {}
+    for link, mesh in meshes.items():
+        if mesh is None or len(mesh.faces) == 0:
+            continue
+        n = int(np.clip(mesh.area / spacing ** 2, 50, max_per_link))
+        pts, _ = trimesh.sample.sample_surface(mesh, n, seed=0)
+        samples[link] = np.vstack([np.asarray(pts, float), np.asarray(mesh.vertices, float)
+                                   [:: max(1, len(mesh.vertices) // n)]])
+    return HandGeometry(source, samples)
+
+
+@lru_cache(maxsize=8)
+def _from_file(path: str, links: tuple[str, ...]) -> HandGeometry:
+    from hands.assemble import load_description
+
+    desc = load_description(path)
+    return sample_links({k: desc.link_mesh(k) for k in links}, path)
+
+
+def hand_geometry(hand, description: str | Path | None = None) -> HandGeometry | None:
+    """The real geometry of ``hand`` (a HandModel): from ``description`` when given (an
+    imported hand's file), else the built-in's description file; None for a built-in that
+    has none (the iCub). Raises SharedDataError when a described built-in's file is missing.
+    """
+    if description is None:
+        if hand.name in NOT_DESCRIBED:
+            return None
+        description = builtin_description(hand.name)
+    return _from_file(str(Path(description).resolve()), tuple(hand.links))
