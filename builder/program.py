@@ -14,7 +14,7 @@ object's shape parameters.  Constraints, all named in ``constraint_names``:
     g(p_j) = 0                       contacts on the object's surface           (8)
     p_j = T_j S_j(−R_jᵀ n(p_j))      ... and on the finger's pad, where the pad's normal
                                      opposes the object's (rolling contact, hands.pads)
-    R_j a_j · n(p_j) ≤ −cos β_j      on the touching side of the pad
+    R_j a_j · n(p_j) ≤ −cos β_j      on the touching side of the pad, and within its face
     Σ φ_ij w_ij = 0, Σ φ = 1         force closure                             (11)
     Σ ᾱ_ij w_ij = −W_ext / f_max     gravity balance                           (15)
     ‖Σ_i ᾱ_ij l_ij‖² ≤ 1, Σ_i ᾱ_ij ≥ ᾱ_min   bounded finger force, a least normal force
@@ -174,12 +174,20 @@ class GraspProgram:
             add(g_p, f"contact_surface[{contact.finger}]", 0.0, 0.0)
             n_out = grad / ca.norm_2(grad)
             R_l, o_l = hp.link_frames[contact.link]
+            pad = contact.pad
             # rolling contact: the pad touches where its outward normal is −n_out
-            on_pad = o_l + ca.mtimes(R_l, contact.pad.casadi_support(
-                -ca.mtimes(R_l.T, n_out), ca))
-            add(p - on_pad, f"contact_on_pad[{contact.finger}]", 0.0, 0.0)
+            touch = pad.casadi_support(-ca.mtimes(R_l.T, n_out), ca)  # link frame
+            add(p - (o_l + ca.mtimes(R_l, touch)), f"contact_on_pad[{contact.finger}]", 0.0, 0.0)
+            if pad.extent is not None:  # ... and on the real face
+                local = ca.mtimes(ca.DM(pad.rotation).T, touch - ca.DM(pad.centre))
+                y0, y1, z0, z1 = pad.extent
+                add(local[1], f"pad_extent_y[{contact.finger}]", y0, y1)
+                add(local[2], f"pad_extent_z[{contact.finger}]", z0, z1)
             add(ca.dot(hp.pad_normals[j], n_out), f"pad_patch[{contact.finger}]",
                 -ca.inf, -contact.pad.cos_half_angle)
+            if pad.side_half_angle_deg < 90.0:  # not tilted across the pad beyond its side
+                side = ca.dot(ca.mtimes(R_l, ca.DM(pad.rotation[:, 2])), n_out)
+                add(side ** 2, f"pad_side[{contact.finger}]", -ca.inf, pad.sin_side_angle ** 2)
             n_in = -n_out
             hint = hp.tangent_hints[j]
             t1 = hint - ca.dot(hint, n_in) * n_in

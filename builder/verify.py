@@ -40,13 +40,14 @@ class Tolerances:
     truth_contact_distance: float = 3e-3  # m, contact to the true surface (mesh), if known
     truth_penetration: float = 1e-3  # m, sphere overlap with the true surface, if known
     real_penetration: float = 1e-3  # m, the real hand geometry inside the object
+    real_contact_distance: float = 2e-3  # m, a contact off its real fingertip's surface
     margins: Margins = Margins()  # friction margin, ε_min, least normal force
 
 
 CHECKS = ("contact_distance", "pad_contact", "pad_angle", "penetration", "joint_limit",
           "force_closure", "epsilon_margin", "balance", "torque_limit", "force_limit",
           "friction", "normal_force", "truth_contact_distance", "truth_penetration",
-          "real_penetration")
+          "real_penetration", "real_contact")
 
 
 @dataclass(frozen=True)
@@ -75,6 +76,7 @@ class Verdict:
     min_normal_force: float = float("nan")  # N, the least finger's normal force
     real_penetration: float = float("nan")  # m, deepest real hand geometry (nan: none known)
     real_geometry: str = ""  # the description file the real geometry came from
+    real_contact_distance: tuple[float, ...] = ()  # m, each contact to its real fingertip
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -122,26 +124,34 @@ def _contacts(hand, hp, surface, pts, tol, fail) -> dict:
     if np.max(np.abs(dist)) > tol.contact_distance:
         fail("contact_distance", f"contact off the surface by {np.max(np.abs(dist)) * 1e3:.2f} mm")
     n_out = surface.normal(pts)
-    pad_dist, pad_angle, over = [], [], []
+    pad_dist, pad_angle, over, off_face, local = [], [], [], [], []
     for j, c in enumerate(hand.contacts):
         R, o = (np.asarray(v, float) for v in hp.link_frames[c.link])
-        touch = o.ravel() + R @ c.pad.support(-(n_out[j] @ R))[0]
-        pad_dist.append(float(np.linalg.norm(pts[j] - touch)))
-        angle = float(np.degrees(np.arccos(np.clip(-(R @ c.pad.axis) @ n_out[j], -1, 1))))
+        nu = -(n_out[j] @ R)  # the pad's outward normal there, link frame
+        touch = c.pad.support(nu)[0]
+        local.append((pts[j] - o.ravel()) @ R)
+        pad_dist.append(float(np.linalg.norm(local[-1] - touch)))
+        angle = float(np.degrees(np.arccos(np.clip(nu @ c.pad.axis, -1, 1))))
+        side = float(np.degrees(np.arcsin(np.clip(abs(nu @ c.pad.rotation[:, 2]), 0, 1))))
         pad_angle.append(angle)
-        over.append(angle - c.pad.half_angle_deg)
+        over.append(max(angle - c.pad.half_angle_deg, side - c.pad.side_half_angle_deg))
+        off_face.append(not c.pad.on_face(touch, tol.pad_distance)[0])
     if max(pad_dist) > tol.pad_distance:
         fail("pad_contact", f"a contact is {max(pad_dist) * 1e3:.2f} mm from where its pad "
                             f"touches (the pad's normal does not oppose the surface's there)")
     if max(over) > tol.pad_angle_slack_deg:
         fail("pad_angle", f"a finger touches {max(over):.0f}° beyond its pad's side")
-    return {"dist": dist, "n_out": n_out, "pad_dist": pad_dist, "pad_angle": pad_angle}
+    if any(off_face):
+        fail("pad_angle", "a finger touches beyond its pad's face")
+    return {"dist": dist, "n_out": n_out, "pad_dist": pad_dist, "pad_angle": pad_angle,
+            "local": local}
 
 
-def _clearances(hand, hp, surface, truth, geometry, tol, fail) -> dict:
-    """Collision spheres, and the real hand geometry, outside the model and true surfaces."""
+def _clearances(hand, hp, surface, truth, geometry, local, tol, fail) -> dict:
+    """Collision spheres, and the real hand geometry, outside the model and true surfaces;
+    the contacts (``local``: each in its link's frame) on the real fingertips."""
     out = {"clearance": float("inf"), "truth_clear": float("nan"),
-           "real": float("nan"), "source": ""}
+           "real": float("nan"), "source": "", "finger_off": ()}
     if hand.spheres:
         centers = np.array(hp.sphere_centers)
         radii = np.array([s.radius for s in hand.spheres])
@@ -157,6 +167,12 @@ def _clearances(hand, hp, surface, truth, geometry, tol, fail) -> dict:
         P = geometry.points(hp.link_frames)
         depth = _depth_inside(truth if truth is not None else surface, P)
         out["real"], out["source"] = depth, geometry.source
+        # the pad model is a fit: each contact must also lie on its real fingertip
+        off = [geometry.distance_to_link(c.link, p) for c, p in zip(hand.contacts, local)]
+        out["finger_off"] = tuple(off)
+        if np.nanmax(np.r_[off, 0.0]) > tol.real_contact_distance:
+            fail("real_contact", f"a contact is {np.nanmax(off) * 1e3:.2f} mm off its real "
+                                 f"fingertip (the pad model leaves the finger there)")
         if out["real"] > tol.real_penetration:
             fail("real_penetration", f"the real hand geometry is {out['real'] * 1e3:.2f} mm "
                                      f"inside the object")
@@ -243,7 +259,7 @@ def check_grasp(hand: HandModel, surface: ImplicitSurface, position, quaternion_
     theta = hand.theta(q)
 
     ct = _contacts(hand, hp, surface, pts, tol, fail)
-    cl = _clearances(hand, hp, surface, truth, geometry, tol, fail)
+    cl = _clearances(hand, hp, surface, truth, geometry, ct["local"], tol, fail)
 
     lo = np.array([j.lower for j in hand.revolute_joints])
     hi = np.array([j.upper for j in hand.revolute_joints])
@@ -274,5 +290,5 @@ def check_grasp(hand: HandModel, surface: ImplicitSurface, position, quaternion_
         max_friction_ratio=st["friction_ratio"], truth_contact_distance=truth_dist,
         truth_min_clearance=cl["truth_clear"], pad_distance=tuple(ct["pad_dist"]),
         min_normal_force=st["min_fn"], real_penetration=cl["real"],
-        real_geometry=cl["source"])
+        real_geometry=cl["source"], real_contact_distance=cl["finger_off"])
     return verdict, Recomputed(pts, ct["n_out"], st["tau"])

@@ -239,6 +239,8 @@ def _fitted_contact(f, spec, chain, mesh, problems, notes) -> Contact | None:
         normal = np.asarray(f.normal, float)
     fit = fit_pad(mesh, normal, along, spec.half_angle_deg, spec.edge_radius,
                   spec.side_half_angle_deg)
+    if spec.extent is not None:
+        fit = dataclasses.replace(fit, pad=dataclasses.replace(fit.pad, extent=spec.extent))
     notes.append(f"finger {f.name}: pad fitted to the geometry of {f.link} (axis "
                  f"{np.round(fit.pad.axis, 3).tolist()}, ρ {fit.pad.radius * 1e3:.1f} mm): "
                  f"{fit.rms_error * 1e3:.2f} mm rms, {fit.max_error * 1e3:.2f} mm max; the "

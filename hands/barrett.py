@@ -33,8 +33,13 @@ _PAD_ALONG = _TIP_TURN @ np.array([0.0, 1.0, 0.0])  # from the knuckle towards t
 #: shared mesh): 0.47 mm rms, 1.66 mm max, the mesh at most 0.73 mm beyond the pad. Tilted
 #: further across the width the finger touches with its side rim, which this ellipsoid
 #: does not model (2.6 mm off at 45°), so those contacts are not pad.
+#: Contacts stay within the finger's outline, pad-frame y and z of finger_tip.stl's front
+#: half less 1 mm (hands.pad_fit.face_extent): a flat face's contact point runs far for a
+#: small tilt, and would otherwise leave the real finger. (The front face alone, tip-frame
+#: y 0.020–0.051 m, left 3 of 24 cylinder starts converging.)
+EXTENT = (-0.03171, 0.03255, -0.01048, 0.01052)
 PAD = FingertipPad(np.array([-0.017287, 0.015866, 0.000577]), pad_frame(_PAD_AXIS, _PAD_ALONG),
-                   np.array([0.001394, 0.026205, 0.013426]), 0.008, 60.0, 25.0)
+                   np.array([0.001394, 0.026205, 0.013426]), 0.008, 60.0, 25.0, EXTENT)
 #: spheres inscribed in finger_tip.stl (hands.collision_points.inscribed_cover, 4 spheres):
 #: inside the real finger, and behind the pad on its side
 _DISTAL_SPHERES = (((-0.0352, 0.0334, 0.0066), 0.0055), ((-0.0171, 0.0152, -0.0052), 0.0057),

@@ -16,6 +16,7 @@ import numpy as np
 from hands.pads import FingertipPad, pad_frame
 
 EDGE_RADIUS = 0.001  # m: ρ, the rim's rounding; the ellipsoid takes the rest of the shape
+FACE_INSET = 0.001  # m: a contact stays this far inside the finger's outline
 
 
 def cap_directions(axis_pad_frame_rotation: np.ndarray, half_angle_deg: float,
@@ -51,6 +52,18 @@ def support_error(pad: FingertipPad, vertices: np.ndarray, n: int = 600) -> np.n
     return h_pad - h_mesh
 
 
+def face_extent(vertices: np.ndarray, centre, R, inset: float = FACE_INSET):
+    """(y_min, y_max, z_min, z_max) m, pad frame about ``centre``: the finger's front half
+    (pad-frame x ≥ the centre's) across and along, less ``inset`` at each side."""
+    local = (np.asarray(vertices, float) - centre) @ R
+    front = local[local[:, 0] >= 0.0]
+    if len(front) < 3:
+        front = local
+    (y0, z0), (y1, z1) = front[:, 1:].min(axis=0), front[:, 1:].max(axis=0)
+    ins_y, ins_z = min(inset, (y1 - y0) / 4), min(inset, (z1 - z0) / 4)
+    return (float(y0 + ins_y), float(y1 - ins_y), float(z0 + ins_z), float(z1 - ins_z))
+
+
 def fit_pad(mesh, axis, along=None, half_angle_deg: float = 75.0,
             edge_radius: float | None = EDGE_RADIUS, side_half_angle_deg: float = 90.0) -> PadFit:
     """The pad (link frame) that best matches ``mesh`` (a trimesh in the link frame) on the
@@ -78,7 +91,8 @@ def fit_pad(mesh, axis, along=None, half_angle_deg: float = 75.0,
         x0, lo, hi = np.append(x0, rho0), np.append(lo, 5e-4), np.append(hi, 0.05)
     sol = least_squares(residual, x0, bounds=(lo, hi), x_scale=1e-3)
     rho = float(sol.x[6]) if edge_radius is None else edge_radius
-    pad = FingertipPad(sol.x[:3], R, sol.x[3:6], rho, half_angle_deg, side_half_angle_deg)
+    pad = FingertipPad(sol.x[:3], R, sol.x[3:6], rho, half_angle_deg, side_half_angle_deg,
+                       face_extent(V, sol.x[:3], R))
     err = support_error(pad, V)
     return PadFit(pad, float(np.max(np.abs(err))), float(np.sqrt(np.mean(err ** 2))),
                   float(max(-np.min(err), 0.0)))

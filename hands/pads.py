@@ -60,6 +60,10 @@ class FingertipPad:
     half_angle_deg: float = 60.0  # the touching part: normals within this of the pad axis
     side_half_angle_deg: float = 90.0  # ... and within this of the pad's x-y plane (a long
     # pad's flat sides are not pad: a finger tilted across its width touches with its rim)
+    # (y_min, y_max, z_min, z_max) m: where on the pad a contact may lie, in the pad frame
+    # about ``centre``: a flat face's contact point moves far for a small tilt, and must stay
+    # on the real face; None: anywhere the angles allow
+    extent: tuple[float, float, float, float] | None = None
 
     def __post_init__(self):
         c = np.asarray(self.centre, float).reshape(-1)
@@ -80,6 +84,12 @@ class FingertipPad:
             if not (np.isfinite(v) and 0.0 < v <= 90.0):
                 raise HandModelError(f"pad {name} {v!r}; valid: (0, 90] deg")
             object.__setattr__(self, name, float(v))
+        if self.extent is not None:
+            e = tuple(float(v) for v in self.extent)
+            if len(e) != 4 or not all(np.isfinite(e)) or e[0] >= e[1] or e[2] >= e[3]:
+                raise HandModelError(f"pad extent {self.extent!r}; valid: (y_min, y_max, "
+                                     "z_min, z_max) m with min < max")
+            object.__setattr__(self, "extent", e)
         object.__setattr__(self, "centre", c)
         object.__setattr__(self, "rotation", R)
         object.__setattr__(self, "semi_axes", A)
@@ -108,6 +118,16 @@ class FingertipPad:
         return ((local[:, 0] >= self.cos_half_angle - 1e-12)
                 & (np.abs(local[:, 2]) <= self.sin_side_angle + 1e-12))
 
+    def on_face(self, points, tol: float = 1e-9) -> np.ndarray:
+        """Whether link-frame points (N, 3) lie within the pad's extent, give or take ``tol``
+        m (True without an extent)."""
+        local = (np.atleast_2d(np.asarray(points, float)) - self.centre) @ self.rotation
+        if self.extent is None:
+            return np.ones(len(local), bool)
+        y0, y1, z0, z1 = self.extent
+        return ((local[:, 1] >= y0 - tol) & (local[:, 1] <= y1 + tol)
+                & (local[:, 2] >= z0 - tol) & (local[:, 2] <= z1 + tol))
+
     def support(self, nu) -> np.ndarray:
         """Points (N, 3), link frame, where the pad's outward normal is ν (N, 3) (link frame,
         unit)."""
@@ -134,7 +154,8 @@ class FingertipPad:
         return {"centre": self.centre.tolist(), "rotation": self.rotation.tolist(),
                 "semi_axes": self.semi_axes.tolist(), "radius": self.radius,
                 "half_angle_deg": self.half_angle_deg,
-                "side_half_angle_deg": self.side_half_angle_deg}
+                "side_half_angle_deg": self.side_half_angle_deg,
+                "extent": None if self.extent is None else list(self.extent)}
 
     @classmethod
     def from_dict(cls, d: dict) -> FingertipPad:
@@ -142,11 +163,12 @@ class FingertipPad:
             return cls(np.asarray(d["centre"], float), np.asarray(d["rotation"], float),
                        np.asarray(d["semi_axes"], float), float(d["radius"]),
                        float(d.get("half_angle_deg", 60.0)),
-                       float(d.get("side_half_angle_deg", 90.0)))
+                       float(d.get("side_half_angle_deg", 90.0)),
+                       None if d.get("extent") is None else tuple(d["extent"]))
         except (KeyError, TypeError, ValueError) as exc:
             raise HandModelError(f"not a pad description ({exc}); valid keys: centre, "
                                  "rotation, semi_axes, radius, half_angle_deg, "
-                                 "side_half_angle_deg") from exc
+                                 "side_half_angle_deg, extent") from exc
 
 
 def point_pad(point, normal, half_angle_deg: float = 60.0) -> FingertipPad:

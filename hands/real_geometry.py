@@ -14,7 +14,7 @@ file matches, so it has none (``hand_geometry`` says so and returns None).
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 
@@ -23,6 +23,7 @@ import numpy as np
 from graspdb.errors import HandModelError
 
 REPO = Path(__file__).resolve().parents[1]
+_TRIMESH: dict = {}  # (id(HandGeometry), link) → trimesh.Trimesh, built once per process
 
 #: built-in hand → (description file under the shared data folder, why it matches)
 BUILTIN_DESCRIPTIONS = {
@@ -69,10 +70,25 @@ def builtin_description(name: str) -> Path:
 
 @dataclass(frozen=True, eq=False)
 class HandGeometry:
-    """Surface samples of each link's collision geometry, in the link's frame (m)."""
+    """Surface samples of each link's collision geometry, in the link's frame (m), and the
+    meshes of the links that carry a contact (for distances to the real fingertip)."""
 
     source: str  # the description file
     samples: dict  # link → (n, 3)
+    meshes: dict = field(default_factory=dict)  # link → (vertices (V, 3), faces (T, 3))
+
+    def distance_to_link(self, link: str, point) -> float:
+        """Unsigned distance (m) of a link-frame point to ``link``'s real surface (nan when
+        the link's mesh is not kept)."""
+        if link not in self.meshes:
+            return float("nan")
+        import trimesh
+
+        mesh = _TRIMESH.get((id(self), link))
+        if mesh is None:
+            mesh = trimesh.Trimesh(*self.meshes[link], process=False)
+            _TRIMESH[(id(self), link)] = mesh
+        return float(abs(trimesh.proximity.signed_distance(mesh, [np.asarray(point)])[0]))
 
     @property
     def n_points(self) -> int:
@@ -86,8 +102,9 @@ class HandGeometry:
 
 
 def sample_links(meshes: dict, source: str, spacing: float = 0.003,
-                 max_per_link: int = 800) -> HandGeometry:
-    """Samples about ``spacing`` m apart (by area) on each link mesh (link → trimesh)."""
+                 max_per_link: int = 800, keep: tuple[str, ...] = ()) -> HandGeometry:
+    """Samples about ``spacing`` m apart (by area) on each link mesh (link → trimesh); the
+    meshes of the ``keep`` links are kept whole."""
     import trimesh
 
     samples = {}
@@ -98,15 +115,17 @@ def sample_links(meshes: dict, source: str, spacing: float = 0.003,
         pts, _ = trimesh.sample.sample_surface(mesh, n, seed=0)
         samples[link] = np.vstack([np.asarray(pts, float), np.asarray(mesh.vertices, float)
                                    [:: max(1, len(mesh.vertices) // n)]])
-    return HandGeometry(source, samples)
+    kept = {k: (np.asarray(meshes[k].vertices, float), np.asarray(meshes[k].faces, np.int64))
+            for k in keep if meshes.get(k) is not None}
+    return HandGeometry(source, samples, kept)
 
 
 @lru_cache(maxsize=8)
-def _from_file(path: str, links: tuple[str, ...]) -> HandGeometry:
+def _from_file(path: str, links: tuple[str, ...], tips: tuple[str, ...]) -> HandGeometry:
     from hands.assemble import load_description
 
     desc = load_description(path)
-    return sample_links({k: desc.link_mesh(k) for k in links}, path)
+    return sample_links({k: desc.link_mesh(k) for k in links}, path, keep=tips)
 
 
 def hand_geometry(hand, description: str | Path | None = None) -> HandGeometry | None:
@@ -118,4 +137,5 @@ def hand_geometry(hand, description: str | Path | None = None) -> HandGeometry |
         if hand.name in NOT_DESCRIBED:
             return None
         description = builtin_description(hand.name)
-    return _from_file(str(Path(description).resolve()), tuple(hand.links))
+    return _from_file(str(Path(description).resolve()), tuple(hand.links),
+                      tuple(c.link for c in hand.contacts))

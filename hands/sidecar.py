@@ -69,9 +69,10 @@ class PadSpec:
     half_angle_deg: float = 60.0
     side_half_angle_deg: float = 90.0
     edge_radius: float | None = None  # m; None: fitted too
+    extent: tuple[float, float, float, float] | None = None  # m, pad frame; None: fitted
 
 
-PAD_KEYS = {"kind", "half_angle_deg", "side_half_angle_deg", "edge_radius"}
+PAD_KEYS = {"kind", "half_angle_deg", "side_half_angle_deg", "edge_radius", "extent"}
 PAD_KINDS = ("fit", "point")
 
 
@@ -95,6 +96,14 @@ def _pad_spec(doc, where: str) -> PadSpec:
         if v >= 0.05:
             raise SidecarError(f"{where}.edge_radius: {v} m; valid: 0 < r < 0.05 m")
         out["edge_radius"] = v
+    if doc.get("extent") is not None:
+        e = doc["extent"]
+        if not isinstance(e, list) or len(e) != 4 or not all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) for v in e) \
+                or not (e[0] < e[1] and e[2] < e[3]) or max(map(abs, e)) > 0.1:
+            raise SidecarError(f"{where}.extent: {e!r}; valid: [y_min, y_max, z_min, z_max] "
+                               "m in the pad frame about its centre, min < max, |v| <= 0.1")
+        out["extent"] = tuple(float(v) for v in e)
     return PadSpec(**out)
 
 

@@ -10,7 +10,7 @@ torque_limits:
   all: 1.92                      # N·m per joint (paper §8.1.1); the URDF's effort 30 is the motor's stall figure
 fingers:                         # each distal link's pad: fitted to finger_tip.stl facing the pad's axis (the distal
                                  # frame's +x turned 50° about z: 40° to the tip frame, 10° more to the front face),
-                                 # as the built-in hand's (hands/barrett.py)
+                                 # as the built-in hand's (hands/barrett.py), contacts kept within the finger's outline
   - {name: finger1, link: bh_finger_13_link, normal: [0.642709, 0.766438, 0.0],
      pad: {half_angle_deg: 60, side_half_angle_deg: 25, edge_radius: 0.008}}
   - {name: finger2, link: bh_finger_23_link, normal: [0.642709, 0.766438, 0.0],

@@ -170,3 +170,22 @@ def test_the_real_hand_geometry_inside_the_object_is_rejected():
                      geometry=inside)
     assert v.failed == ("real_penetration",)
     assert v.real_penetration == pytest.approx(0.003, abs=1e-6)
+
+
+def test_a_contact_off_its_real_fingertip_is_rejected():
+    """The pad is a model of the fingertip: with the link's real mesh at hand, each contact
+    must lie on it (within 2 mm); a fingertip mesh 5 mm short of the contact fails."""
+    import trimesh
+
+    angles = (0, 120, 240)
+    hand, q, f = probe_hand(angles), np.zeros(3), equator_forces(angles, 1.0, 0.5)
+    samples = {"f0": np.array([[-0.03, 0.0, 0.0]])}
+    for shift, ok in ((0.0, True), (0.005, False)):
+        tip = trimesh.creation.box((0.02, 0.01, 0.01))  # its −x face at the contact (−0.04)
+        tip.apply_translation([-0.03 + shift, 0.0, 0.0])
+        geo = HandGeometry("probe", samples, {"f0": (tip.vertices, tip.faces)})
+        v = verify_grasp(hand, SPHERE, *IDENTITY_POSE, q, f, 0.5, 1.0, torque_length=R,
+                         geometry=geo)
+        assert v.ok == ok and v.real_contact_distance[0] == pytest.approx(shift, abs=1e-9)
+        assert np.isnan(v.real_contact_distance[1])  # f1 has no mesh here: not measured
+        assert ok or v.failed == ("real_contact",)
