@@ -5,7 +5,9 @@ margins, side by side in one run.
 bound (the Barrett's old point 6.8 mm outside its fingertip, its old distal spheres; the
 Allegro's default point on its capsule), no margins, and no check of the real hand geometry.
 *after*: rolling contact on pads fitted to the fingertip meshes, friction margin 0.1, ε ≥
-0.002, least normal force 5 % of f_max, and the verifier's real-geometry penetration check.
+0.002, least normal force 5 % of f_max, and the verifier's real-geometry checks;
+*after + all loads*: the program also balances the weight along ±x, ±y, ±z
+(``margins.all_loads``), and the verifier checks those forces.
 
 Every verified grasp then goes through the MuJoCo hold test (builder/physics: the hand from
 its URDF/MJCF, the object a free convex-decomposed body at the trial's weight and μ, eq. 17
@@ -48,8 +50,9 @@ from objects.models import gp_from_file  # noqa: E402
 from objects.mesh_truth import MeshTruth  # noqa: E402
 from objects.registry import load_object  # noqa: E402
 
-BEFORE = Margins(0.0, 0.0, 0.0)
-AFTER = Margins()
+BEFORE = Margins(0.0, 0.0, 0.0, False)
+AFTER = Margins(all_loads=False)
+ALL_LOADS = Margins(all_loads=True)
 YCB = ("005_tomato_soup_can", "006_mustard_bottle")
 
 
@@ -84,8 +87,15 @@ def run(label, hand, hand_spec, surface, truth, obj_spec, margins, geometry, sta
     scene = build_scene(hand, hand_source(hand.name, hand_spec), object_geometry(obj_spec, surface))
     held = []
     for g in ok:
+        # as `graspdb validate` does: the planned grip for every load, when there is one
+        forces = np.asarray(g.solution.forces, float)
+        grip = np.asarray(g.verdict.all_loads_squeeze)
+        if len(grip):
+            n = g.contact_normals
+            fn = -np.sum(n * forces, axis=1)
+            forces = forces - (np.maximum(grip, fn) - fn)[:, None] * n
         st = GraspState(g.solution.position, g.solution.quaternion, g.joint_positions,
-                        g.contact_normals, g.solution.forces, trial.mu, trial.weight,
+                        g.contact_normals, forces, trial.mu, trial.weight,
                         np.asarray(trial.gravity))
         held.append(hold_test(scene, st))
     des = np.mean([h.held_designed for h in held]) if held else float("nan")
@@ -119,6 +129,8 @@ def main() -> None:
         starts, trial)
     run("after, Barrett, cylinder", new, spec, cyl, None, sq, AFTER, hand_geometry(new),
         starts, trial)
+    run("after + all loads, Barrett, cylinder", new, spec, cyl, None, sq, ALL_LOADS,
+        hand_geometry(new), starts, trial)
     if a.no_allegro:
         return
     data = shared_data_root()
@@ -137,9 +149,10 @@ def main() -> None:
             st = paper_starts(gp.bounding_radius, palm_normal=hands["after"].palm_normal,
                               n=a.allegro_starts)
             w = TrialParams(a.mu, hands["after"].weight_for_ratio(a.ratio))
-            for label, margins in (("before", BEFORE), ("after", AFTER)):
-                h = hands[label]
-                geo = hand_geometry(h, mjcf) if label == "after" else None
+            for label, margins in (("before", BEFORE), ("after", AFTER),
+                                   ("after + all loads", ALL_LOADS)):
+                h = hands["before" if label == "before" else "after"]
+                geo = hand_geometry(h, mjcf) if label != "before" else None
                 run(f"{label}, Allegro, {name}", h, hspec, gp, truth, ospec, margins, geo,
                     st, w)
 

@@ -5,7 +5,11 @@
 schema: graspdb.build-spec/1
 name: default
 output: graspdb-build
-hands: [barrett, icub]
+hands:
+  - barrett
+  # the iCub's 0.3 N fingertips rarely hold the weight along every axis (5 of 168 trials
+  # verify with it), and no description file lets its grasps be simulated
+  - {builtin: icub, all_loads: false}
 objects:
   - builtin: cylinder
 mu: [0.5, 0.9]

@@ -16,6 +16,7 @@ contents are hashed instead, so moving the files around rebuilds nothing).
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 from dataclasses import dataclass
@@ -130,7 +131,7 @@ def library_spec(job: LibraryJob, hand: HandModel) -> dict:
                        "retry_cold": s.solver.retry_cold,
                        "compile": "auto" if s.solver.compile is None else s.solver.compile,
                        "hessian": s.solver.hessian or "auto"},
-            "margins": s.margins.to_dict(),
+            "margins": margins_for(job).to_dict(),
             "trial_key": "mu=<mu>|w=<weight N>|start=<paper start index>"}
 
 
@@ -171,6 +172,12 @@ class LibraryTask:
     geometry: object = None  # hands.real_geometry.HandGeometry: the verifier's real hand
 
 
+def margins_for(job: LibraryJob):
+    """The spec's margins with the hand's own ``all_loads`` where it gives one."""
+    m = job.spec.margins
+    return m if job.hand.all_loads is None else dataclasses.replace(m, all_loads=job.hand.all_loads)
+
+
 def hand_geometry_for(entry: HandEntry, hand: HandModel):
     """The real geometry the verifier checks a library's grasps with (None for a built-in
     without a description file, the iCub)."""
@@ -199,7 +206,7 @@ def make_task(job: LibraryJob, hand: HandModel, obj: ResolvedObject,
     return LibraryTask(job.name, f"{job.name}:{_sha_json(hashes)[:16]}", hand.to_dict(),
                        obj.surface.to_dict(), truth,
                        ProgramOptions(max_iter=s.max_iter, compile=compiled,
-                                      hessian=s.hessian, margins=job.spec.margins), trials,
+                                      hessian=s.hessian, margins=margins_for(job)), trials,
                        s.continuation, s.retry_cold, hand_geometry_for(job.hand, hand))
 
 

@@ -5,6 +5,8 @@ only if the model is exact: a 1–3° error in a real contact normal breaks it. 
 keeps the forces inside the cone of μ·(1 − ``friction``) and every finger pushing with at
 least ``min_normal_force_ratio`` × f_max; the verifier checks both with the real μ and
 rejects grasps whose ε (unit primitive wrenches, the real cones) is below ``epsilon_min``.
+It also works out the least grip that holds the weight along every axis (the verdict's
+``all_loads_squeeze``); with ``all_loads`` a grasp without one is rejected.
 """
 
 from __future__ import annotations
@@ -21,6 +23,11 @@ class Margins:
     friction: float = 0.1  # m_μ: forces within μ(1 − m_μ); 0 = the Coulomb limit itself
     epsilon_min: float = 0.002  # least Ferrari–Canny ε (torque length 0.05 m, L1 wrenches)
     min_normal_force_ratio: float = 0.05  # each finger pushes ≥ this × f_max (N / N)
+    # plan and check forces for the weight along ±x, ±y, ±z too (the program's β, the
+    # verifier's certificate): a grasp that can hold its weight from any axis direction, and
+    # the grip that does so. Barrett, cylinder, μ 0.5, ratio 0.22 (bench/physics.py): 38 of
+    # 42 starts verify instead of 25; in MuJoCo 100 % hold the designed load, 64 % all six
+    all_loads: bool = True
 
     def __post_init__(self):
         for name, value, lo, hi in (("friction", self.friction, 0.0, 0.9),
@@ -32,4 +39,5 @@ class Margins:
 
     def to_dict(self) -> dict:
         return {"friction": self.friction, "epsilon_min": self.epsilon_min,
-                "min_normal_force_ratio": self.min_normal_force_ratio}
+                "min_normal_force_ratio": self.min_normal_force_ratio,
+                "all_loads": self.all_loads}

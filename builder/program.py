@@ -7,6 +7,7 @@ Decision variables (object frame):
     p ∈ R^{3F}      the contact points (m), one per contact finger
     φ ∈ R^{F·m}     force-closure coefficients, φ ≥ φ_min, Σφ = 1          (paper eq. 11)
     ᾱ ∈ R^{F·m}     gravity-balance cone coefficients, in units of f_max  (paper eq. 15)
+    β ∈ R^{6·F·m}   with margins.all_loads: the same for the weight along ±x, ±y, ±z
 
 Parameters per solve: μ, weight (N), gravity direction (object frame), torque length L (m),
 a collision-radius scale (1 = the hand's radii; smaller values serve a continuation), and the
@@ -96,6 +97,7 @@ class RawSolution:
     phi: np.ndarray  # (F, m)
     forces: np.ndarray  # (F, 3) N, object frame, applied by the fingers on the object
     contact_points: np.ndarray  # (F, 3) m, object frame, where each pad touches
+    axis_forces: np.ndarray | None  # (6, F, 3) N for the weight along +x +y +z −x −y −z
     objective: float
     status: str
     success: bool
@@ -128,9 +130,9 @@ class GraspProgram:
         F, m, nq = len(hand.contacts), options.cone_sides, len(hand.dof_names)
         self.F, self.m = F, m
         lay = _Layout()
-        self.sl = {k: lay.add(k, n) for k, n in
-                   (("d", 3), ("quat", 4), ("q", nq), ("p", 3 * F), ("phi", F * m),
-                    ("alpha", F * m))}
+        blocks = [("d", 3), ("quat", 4), ("q", nq), ("p", 3 * F), ("phi", F * m),
+                  ("alpha", F * m)] + ([("beta", 6 * F * m)] if options.margins.all_loads else [])
+        self.sl = {k: lay.add(k, n) for k, n in blocks}
         self.nx = sum(lay.sizes.values())
         x = ca.SX.sym("x", self.nx)
         P = ca.SX.sym("p", 7 + n_shape_params)
@@ -168,6 +170,7 @@ class GraspProgram:
         # Σ_i ᾱ_ij l_ij · n_in = Σ_i ᾱ_ij / √(1+μ²): the least normal force as a linear bound
         alpha_min = options.margins.min_normal_force_ratio * ca.sqrt(1 + mu_in ** 2)
         self._force_expr, edge_expr = [], []
+        wrenches, edges_j, jacs = [], [], []  # per finger: (m) w_ij, (m) l_ij, J_j
         for j, contact in enumerate(hand.contacts):
             p = pts[:, j]
             g_p, grad = surf(p, shape)
@@ -196,6 +199,8 @@ class GraspProgram:
             t1 = t1 / ca.sqrt(ca.sumsqr(t1) + 1e-6)
             t2 = ca.cross(n_in, t1)
             f_j = ca.DM.zeros(3, 1)
+            wrenches.append([])
+            edges_j.append([])
             for i in range(m):
                 ang = 2 * np.pi * i / m
                 # cos on one tangent, sin on the other: an actual cone, not a fan
@@ -203,6 +208,8 @@ class GraspProgram:
                         / ca.sqrt(1 + mu_in ** 2))
                 edge_expr.append(l_ij.T)
                 w_ij = ca.vertcat(l_ij, ca.cross(p, l_ij) / L)
+                wrenches[j].append(w_ij)
+                edges_j[j].append(l_ij)
                 fc_wrench = fc_wrench + phi[i, j] * w_ij
                 gb_wrench = gb_wrench + alpha[i, j] * w_ij
                 f_j = f_j + alpha[i, j] * l_ij
@@ -212,6 +219,7 @@ class GraspProgram:
             force = hand.max_contact_force * f_j
             self._force_expr.append(force)
             J = hp.point_jacobian(hand, contact.link, p, ops)  # at the rolling contact
+            jacs.append(J)
             tau = tau + ca.mtimes(J.T, force)
         add(fc_wrench, "force_closure", 0.0, 0.0)
         add(ca.sum1(ca.vec(phi)), "force_closure_sum", 1.0, 1.0)
@@ -221,6 +229,27 @@ class GraspProgram:
         tau_scaled = ca.vertcat(*[tau[k] / hand.tau_max[k] for k in loaded])
         for row, k in enumerate(loaded):
             add(tau_scaled[row], f"joint_torque[{hand.joint_names[k]}]", -1.0, 1.0)
+        axis_forces = []
+        if options.margins.all_loads:
+            # the weight along ±x, ±y, ±z too, each with forces of its own within the same
+            # cones and limits (the grasp then can hold a load from any axis direction)
+            beta = ca.reshape(x[self.sl["beta"]], m, 6 * F)
+            for k, axis in enumerate(np.vstack([np.eye(3), -np.eye(3)])):
+                wrench, tau_k = ca.DM.zeros(6, 1), ca.DM.zeros(len(hand.joint_names), 1)
+                for j, contact in enumerate(hand.contacts):
+                    b = beta[:, k * F + j]
+                    f_kj = sum((b[i] * edges_j[j][i] for i in range(m)), ca.DM.zeros(3, 1))
+                    wrench = wrench + sum((b[i] * wrenches[j][i] for i in range(m)),
+                                          ca.DM.zeros(6, 1))
+                    add(ca.dot(f_kj, f_kj), f"axis_force[{k}:{contact.finger}]", -ca.inf, 1.0)
+                    axis_forces.append(hand.max_contact_force * f_kj)
+                    tau_k = tau_k + ca.mtimes(jacs[j].T, hand.max_contact_force * f_kj)
+                target = -(weight / hand.max_contact_force) * ca.vertcat(ca.DM(axis),
+                                                                         ca.DM.zeros(3, 1))
+                add(wrench - target, f"axis_balance[{k}]", 0.0, 0.0)
+                for kk in loaded:
+                    add(tau_k[kk] / hand.tau_max[kk],
+                        f"axis_torque[{k}:{hand.joint_names[kk]}]", -1.0, 1.0)
         for k, (sphere, center) in enumerate(zip(hand.spheres, hp.sphere_centers)):
             add(clearance(center, shape) - radius_scale * sphere.radius,
                 f"collision[{k}:{sphere.link}]", 0.0, ca.inf)
@@ -229,6 +258,8 @@ class GraspProgram:
         self._lbg, self._ubg = np.array(lbg), np.array(ubg)
         objective = ca.sumsqr(tau_scaled)
         self._outputs = ca.Function("outputs", [x, P], [ca.horzcat(*self._force_expr)])
+        self._axis_outputs = (ca.Function("axis_forces", [x, P], [ca.horzcat(*axis_forces)])
+                              if axis_forces else None)
         self._g_fun = ca.Function("constraints", [x, P], [ca.vertcat(*g)])
         self._edges_fun = ca.Function("cone_edges", [x, P], [ca.vertcat(*edge_expr)])
         nlp = {"x": x, "p": P, "f": objective, "g": ca.vertcat(*g)}
@@ -266,6 +297,8 @@ class GraspProgram:
         lbx[self.sl["q"]], ubx[self.sl["q"]] = lo, hi
         lbx[self.sl["phi"]], ubx[self.sl["phi"]] = self.options.phi_min, 1.0
         lbx[self.sl["alpha"]], ubx[self.sl["alpha"]] = 0.0, 2.0
+        if "beta" in self.sl:
+            lbx[self.sl["beta"]], ubx[self.sl["beta"]] = 0.0, 2.0
         return lbx, ubx
 
     # --- inspection -------------------------------------------------------------------
@@ -293,6 +326,8 @@ class GraspProgram:
         x0[self.sl["p"]] = np.array(hp.contact_points).ravel()
         x0[self.sl["phi"]] = 1.0 / (self.F * self.m)
         x0[self.sl["alpha"]] = 0.1
+        if "beta" in self.sl:
+            x0[self.sl["beta"]] = 0.1
         return x0
 
     def violations(self, x: np.ndarray, trial: TrialParams, surface: ImplicitSurface,
@@ -333,6 +368,8 @@ class GraspProgram:
             q=x[self.sl["q"]].copy(), phi=x[self.sl["phi"]].reshape(self.F, self.m),
             forces=np.asarray(self._outputs(x, p)).T.copy(),
             contact_points=x[self.sl["p"]].reshape(self.F, 3).copy(),
+            axis_forces=None if self._axis_outputs is None else
+            np.asarray(self._axis_outputs(x, p)).T.reshape(6, self.F, 3).copy(),
             objective=float(res["f"]), status=str(stats.get("return_status", "unknown")),
             success=bool(stats.get("success", False)), iterations=int(stats.get("iter_count", -1)),
             solve_time=elapsed, constraint_violation=viol, x=x)

@@ -214,3 +214,78 @@ def gravity_balance(
     a = res.x[:n_a].reshape(f, m)
     forces = np.einsum("fi,fik->fk", a, e)
     return GravityBalance(True, forces, t_map @ res.x[:n_a], float(res.fun), str(res.message))
+
+
+@dataclass(frozen=True)
+class Squeeze:
+    """Result of ``squeeze_for_all_loads``: feasible, the least normal force bound (F,) N,
+    the forces (K, F, 3) N balancing each load, solver status text."""
+
+    feasible: bool
+    normal_forces: np.ndarray | None
+    forces: np.ndarray | None
+    message: str
+
+
+def squeeze_for_all_loads(points: np.ndarray, edges: np.ndarray, jacobians: np.ndarray,
+                          tau_max: np.ndarray, f_max: float, loads: np.ndarray,
+                          torque_length: float) -> Squeeze:
+    """The least per-finger normal forces with which every load can be held (LP).
+
+    Over cone coefficients a^k_ij ≥ 0 per load k and N ≥ 0: Σ_ij a^k_ij [l_ij; p_j × l_ij]
+    = −load_k (force N, torque N·m about the object origin, torque rows / torque_length),
+    the normal component of finger j's force Σ_i a^k_ij l_ij·n_j ≤ N_j for every k,
+    Σ_i a^k_ij ≤ f_max, |Σ_j J_jᵀ f^k_j| ≤ τ_max; minimises Σ N_j. Feasible iff each load
+    can be balanced within the cones and limits; N is the grip a hand must be able to
+    reach at each finger to hold them all (not a model of how a real hand's forces share
+    a load, which depends on its stiffness).
+    points (F, 3) m, edges (F, m, 3) unit cone edges (their mean direction is the inward
+    normal n_j), jacobians (F, 3, n), loads (K, 6).
+    """
+    p, e = np.asarray(points, float), np.asarray(edges, float)
+    jac, tau_max = np.asarray(jacobians, float), np.asarray(tau_max, float)
+    loads = np.atleast_2d(np.asarray(loads, float))
+    f, m, _ = e.shape
+    K, n_joints, n_a = len(loads), tau_max.shape[0], f * m
+    normals = e.mean(axis=1)
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    g = primitive_wrenches(p, e, torque_length).T  # (6, F*m)
+    t_map = np.einsum("fkn,fik->nfi", jac, e).reshape(n_joints, n_a)  # tau = T a
+    comp = np.einsum("fik,fk->fi", e, normals)  # (F, m) normal component of each edge
+    normal_rows = np.zeros((f, n_a))
+    for j in range(f):
+        normal_rows[j, j * m:(j + 1) * m] = comp[j]
+    finger_sum = np.kron(np.eye(f), np.ones((1, m)))
+    nv = K * n_a + f  # variables: a^1 … a^K, then N
+    rows_eq, rhs_eq, rows_ub, rhs_ub = [], [], [], []
+    for k, load in enumerate(loads):
+        block = np.zeros((6, nv))
+        block[:, k * n_a:(k + 1) * n_a] = g
+        rhs = -load.copy()
+        rhs[3:] /= torque_length
+        rows_eq.append(block)
+        rhs_eq.append(rhs)
+        nrm = np.zeros((f, nv))
+        nrm[:, k * n_a:(k + 1) * n_a] = normal_rows
+        nrm[:, K * n_a:] = -np.eye(f)
+        rows_ub.append(nrm)
+        rhs_ub.append(np.zeros(f))
+        for sign in (1.0, -1.0):
+            tq = np.zeros((n_joints, nv))
+            tq[:, k * n_a:(k + 1) * n_a] = sign * t_map
+            rows_ub.append(tq)
+            rhs_ub.append(tau_max)
+        lim = np.zeros((f, nv))
+        lim[:, k * n_a:(k + 1) * n_a] = finger_sum
+        rows_ub.append(lim)
+        rhs_ub.append(np.full(f, float(f_max)))
+    cost = np.zeros(nv)
+    cost[K * n_a:] = 1.0
+    res = linprog(cost, A_ub=np.vstack(rows_ub), b_ub=np.concatenate(rhs_ub),
+                  A_eq=np.vstack(rows_eq), b_eq=np.concatenate(rhs_eq),
+                  bounds=[(0.0, None)] * nv, method="highs", options=_HIGHS_OPTIONS)
+    if res.status != 0:
+        return Squeeze(False, None, None, str(res.message))
+    a = res.x[:K * n_a].reshape(K, f, m)
+    return Squeeze(True, res.x[K * n_a:].copy(), np.einsum("kfi,fid->kfd", a, e),
+                   str(res.message))

@@ -4,6 +4,7 @@
     output: graspdb-build                # folder of the libraries, relative to the spec file
     hands:                               # built-in names, or a description file + sidecar
       - barrett
+      - {builtin: icub, all_loads: false}  # this hand's margins.all_loads
       - {file: ../shared/data/hands/wonik_allegro_mjcf/right_hand.xml,
          sidecar: hands/sidecars/allegro_right.yaml, name: allegro}
     objects:
@@ -15,7 +16,7 @@
     weight_ratios: [0.22, 0.44, 0.66]    # or weights: [9.9, 19.8] (N); default: the paper's
     starts: {scheme: paper, count: 126, standoff: 0.06}
     solver: {max_iter: 600, continuation: true, retry_cold: true, compile: auto, hessian: auto}
-    margins: {friction: 0.1, epsilon_min: 0.002, min_normal_force_ratio: 0.05}  # builder/margins
+    margins: {friction: 0.1, epsilon_min: 0.002, min_normal_force_ratio: 0.05, all_loads: true}
 
 Every path in a spec is relative to the spec file's folder (a nightly job's working
 directory is arbitrary); the built-in default spec's output is relative to the current
@@ -54,6 +55,7 @@ class HandEntry:
     builtin: str | None = None
     file: Path | None = None  # URDF / MJCF
     sidecar: Path | None = None
+    all_loads: bool | None = None  # this hand's margins.all_loads; None: the spec's
 
 
 @dataclass(frozen=True)
@@ -112,14 +114,24 @@ def _hand(src: str, i: int, doc, base: Path) -> HandEntry:
             raise SpecError(src, where, f"unknown hand {doc!r}", "a built-in hand ("
                             f"{', '.join(sorted(BUILTIN_HANDS))}) or {{file: PATH, sidecar: PATH}}")
         return HandEntry(doc, builtin=doc)
-    r = FieldReader(src, where, doc, ("file", "sidecar", "name"))
+    if isinstance(doc, dict) and "builtin" in doc:
+        r = FieldReader(src, where, doc, ("builtin", "name", "all_loads"))
+        name = doc["builtin"]
+        if name not in BUILTIN_HANDS:
+            r.fail("builtin", f"{name!r}", f"a built-in hand ({', '.join(sorted(BUILTIN_HANDS))})")
+        all_loads = None if "all_loads" not in doc else r.boolean("all_loads", doc["all_loads"])
+        return HandEntry(r.label("name", doc.get("name", name)), builtin=name,
+                         all_loads=all_loads)
+    r = FieldReader(src, where, doc, ("file", "sidecar", "name", "all_loads"))
     for k in ("file", "sidecar"):
         if k not in doc:
             r.fail(k, "missing", "a hand from files needs both file (URDF/MJCF) and sidecar "
                    "(YAML, see docs/adding-a-hand.md)")
     f = r.path("file", doc["file"], base, "URDF or MJCF file")
     sc = r.path("sidecar", doc["sidecar"], base, "grasp sidecar (YAML)")
-    return HandEntry(r.label("name", doc.get("name", sc.stem)), file=f, sidecar=sc)
+    all_loads = None if "all_loads" not in doc else r.boolean("all_loads", doc["all_loads"])
+    return HandEntry(r.label("name", doc.get("name", sc.stem)), file=f, sidecar=sc,
+                     all_loads=all_loads)
 
 
 def _object(src: str, i: int, doc, base: Path) -> ObjectEntry:
@@ -221,7 +233,7 @@ def parse_spec(doc, base: Path, source: str = "<spec>", output_base: Path | None
                         v.boolean("retry_cold", v.doc.get("retry_cold", True)),
                         None if comp == "auto" else comp, None if hess == "auto" else hess)
     g = FieldReader(source, "margins", doc.get("margins", {}),
-                    ("friction", "epsilon_min", "min_normal_force_ratio"))
+                    ("friction", "epsilon_min", "min_normal_force_ratio", "all_loads"))
     d = Margins()
     margins = Margins(
         g.number("friction", g.doc.get("friction", d.friction), "0 <= friction <= 0.9 (the "
@@ -230,7 +242,8 @@ def parse_spec(doc, base: Path, source: str = "<spec>", output_base: Path | None
                  "0 <= epsilon_min <= 0.5", lambda x: 0 <= x <= 0.5),
         g.number("min_normal_force_ratio", g.doc.get("min_normal_force_ratio",
                                                      d.min_normal_force_ratio),
-                 "0 <= ratio <= 0.5 (of the fingertip force limit)", lambda x: 0 <= x <= 0.5))
+                 "0 <= ratio <= 0.5 (of the fingertip force limit)", lambda x: 0 <= x <= 0.5),
+        g.boolean("all_loads", g.doc.get("all_loads", d.all_loads)))
     out = Path(r.text("output", doc.get("output", "graspdb-build"), "a folder path"))
     out = out if out.is_absolute() else (output_base or base) / out
     return BuildSpec(r.label("name", doc.get("name", default_name)), source, tuple(hands),

@@ -93,7 +93,8 @@ def run_trial(hand: HandModel, surface: ImplicitSurface, trial: TrialParams, sta
     sol = prog.solve(x0, trial, surface)
     verdict, rec = check_grasp(hand, surface, sol.position, sol.quaternion, sol.q, sol.forces,
                                trial.mu, trial.weight, trial.gravity, trial.torque_length,
-                               options.cone_sides, tol, truth, sol.contact_points, geometry)
+                               options.cone_sides, tol, truth, sol.contact_points, geometry,
+                               sol.axis_forces)
     return Grasp(hand.name, start, trial, sol, verdict, hand.joint_names, hand.theta(sol.q),
                  rec.contact_points, rec.contact_normals, rec.joint_torques,
                  tuple(c.finger for c in hand.contacts))

@@ -17,8 +17,9 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from builder.quality import (ferrari_canny_epsilon, friction_cone_edges, gravity_balance,
-                             positively_spans, primitive_wrenches)
+from builder.quality import (Squeeze, ferrari_canny_epsilon, friction_cone_edges,
+                             gravity_balance, positively_spans, primitive_wrenches,
+                             squeeze_for_all_loads)
 from builder.margins import Margins
 from hands.kinematics import hand_points_in_object
 from hands.model import HandModel
@@ -47,7 +48,7 @@ class Tolerances:
 CHECKS = ("contact_distance", "pad_contact", "pad_angle", "penetration", "joint_limit",
           "force_closure", "epsilon_margin", "balance", "torque_limit", "force_limit",
           "friction", "normal_force", "truth_contact_distance", "truth_penetration",
-          "real_penetration", "real_contact")
+          "real_penetration", "real_contact", "all_loads")
 
 
 @dataclass(frozen=True)
@@ -77,6 +78,9 @@ class Verdict:
     real_penetration: float = float("nan")  # m, deepest real hand geometry (nan: none known)
     real_geometry: str = ""  # the description file the real geometry came from
     real_contact_distance: tuple[float, ...] = ()  # m, each contact to its real fingertip
+    # the least grip (N per finger) that holds the weight along the designed direction and
+    # ±x, ±y, ±z within the limits (builder.quality.squeeze_for_all_loads); () if none does
+    all_loads_squeeze: tuple[float, ...] = ()
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -194,7 +198,7 @@ def _depth_inside(body, P: np.ndarray) -> float:
 
 
 def _statics(hand, hp, pts, n_out, forces, mu, weight, gravity, torque_length, cone_sides,
-             tol, fail) -> dict:
+             tol, fail, axis_forces=None) -> dict:
     """Closure with its margin, balance, and the forces within cones and limits."""
     m = tol.margins
     # Force closure under the real Coulomb cones: a fine inscribed pyramid (4× the program's
@@ -243,14 +247,71 @@ def _statics(hand, hp, pts, n_out, forces, mu, weight, gravity, torque_length, c
                              f"least normal force {f_min:.3g} N")
     return {"eps": eps, "spans": spans, "lp": lp, "residual": residual, "tau": tau,
             "torque_ratio": torque_ratio, "force_ratio": force_ratio,
-            "friction_ratio": friction_ratio, "min_fn": float(np.min(fn))}
+            "friction_ratio": friction_ratio, "min_fn": float(np.min(fn)),
+            "squeeze": _squeeze(hand, pts, n_out, jac, mu, weight, gravity, torque_length,
+                                cone_sides, tol, fail, axis_forces)}
+
+
+#: the loads a stored grasp is asked to hold besides its designed one: its weight along
+#: ±x, ±y, ±z of the object frame (the physics test's directions)
+AXIS_LOADS = np.vstack([np.eye(3), -np.eye(3)])
+
+
+def _axis_certificate(hand, pts, n_out, jac, mu, weight, axis_forces, torque_length, tol):
+    """Whether the program's own forces for the weight along each axis (6, F, 3) N pass the
+    exact checks the designed forces pass: balance, cones less the margin, limits."""
+    m = tol.margins
+    for load, f in zip(AXIS_LOADS, np.asarray(axis_forces, float)):
+        res = (np.linalg.norm(f.sum(axis=0) + weight * load)
+               + np.linalg.norm(np.sum(np.cross(pts, f), axis=0)) / torque_length)
+        fn = np.sum(f * -n_out, axis=1)
+        ft = np.linalg.norm(f + fn[:, None] * n_out, axis=1)
+        loaded = np.linalg.norm(f, axis=1) > 1e-6 * hand.max_contact_force
+        if np.any(loaded & (fn <= 0)):
+            return False
+        fr = np.max(np.where(loaded, ft / (mu * np.maximum(fn, 1e-300)), 0.0))
+        tau = np.einsum("fkn,fk->n", jac, f)
+        if (res > tol.force_residual * max(weight, hand.max_contact_force)
+                or fr > (1 - m.friction) * (1 + tol.friction)
+                or np.max(np.linalg.norm(f, axis=1)) > hand.max_contact_force * (1 + tol.force_limit)
+                or np.max(np.abs(tau) / hand.tau_max) > 1 + tol.torque_limit):
+            return False
+    return True
+
+
+def _squeeze(hand, pts, n_out, jac, mu, weight, gravity, torque_length, cone_sides, tol,
+             fail, axis_forces=None):
+    """The least grip (normal force per finger) with which the grasp holds its weight along
+    the designed direction and all six axes, inside the cones less the friction margin. With
+    the program's forces for the axis loads (``axis_forces``) those are checked exactly
+    instead: the LP's force bound is conservative and may refuse what they show."""
+    m = tol.margins
+    if weight <= 0:
+        return None
+    if axis_forces is not None and m.all_loads:
+        if not _axis_certificate(hand, pts, n_out, jac, mu, weight, axis_forces,
+                                 torque_length, tol):
+            fail("all_loads", "the forces planned for the weight along an axis fail the check")
+        f = np.asarray(axis_forces, float)
+        N = np.max(np.sum(f * -n_out[None], axis=2), axis=0)
+        return Squeeze(True, N, f, "the program's forces for the axis loads")
+    edges = np.stack([friction_cone_edges(-n, mu * (1 - m.friction), 4 * cone_sides)
+                      for n in n_out])
+    dirs = np.vstack([np.asarray(gravity, float), AXIS_LOADS])
+    loads = np.hstack([weight * dirs, np.zeros((len(dirs), 3))])
+    sq = squeeze_for_all_loads(pts, edges, jac, hand.tau_max, hand.max_contact_force, loads,
+                               torque_length)
+    if m.all_loads and not sq.feasible:
+        fail("all_loads", "no grip within the limits holds the weight along every axis")
+    return sq
 
 
 def check_grasp(hand: HandModel, surface: ImplicitSurface, position, quaternion_xyzw, q,
                 forces, mu: float, weight: float, gravity=(0.0, 0.0, -1.0),
                 torque_length: float = 0.05, cone_sides: int = 8,
                 tol: Tolerances = Tolerances(), truth=None, contact_points=None,
-                geometry: HandGeometry | None = None) -> tuple[Verdict, Recomputed]:
+                geometry: HandGeometry | None = None,
+                axis_forces=None) -> tuple[Verdict, Recomputed]:
     """``verify_grasp`` that also returns what it recomputed, for reporting the grasp."""
     fail = _Failures()
     hp = hand_points_in_object(hand, position, quaternion_xyzw, q)
@@ -269,7 +330,7 @@ def check_grasp(hand: HandModel, surface: ImplicitSurface, position, quaternion_
         fail("joint_limit", f"joint limit exceeded by {excess:.2e} rad")
 
     st = _statics(hand, hp, pts, ct["n_out"], forces, mu, weight, gravity, torque_length,
-                  cone_sides, tol, fail)
+                  cone_sides, tol, fail, axis_forces)
 
     truth_dist = ()
     if truth is not None:
@@ -290,5 +351,7 @@ def check_grasp(hand: HandModel, surface: ImplicitSurface, position, quaternion_
         max_friction_ratio=st["friction_ratio"], truth_contact_distance=truth_dist,
         truth_min_clearance=cl["truth_clear"], pad_distance=tuple(ct["pad_dist"]),
         min_normal_force=st["min_fn"], real_penetration=cl["real"],
-        real_geometry=cl["source"], real_contact_distance=cl["finger_off"])
+        real_geometry=cl["source"], real_contact_distance=cl["finger_off"],
+        all_loads_squeeze=() if st["squeeze"] is None or not st["squeeze"].feasible
+        else tuple(map(float, st["squeeze"].normal_forces)))
     return verdict, Recomputed(pts, ct["n_out"], st["tau"])

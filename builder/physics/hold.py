@@ -7,7 +7,8 @@ real hand geometry (MuJoCo collides each mesh as its convex hull) against the ob
 convex pieces, where the grasp program saw collision spheres and a contact point.
 
 Then the fingers close on the object (builder/physics/control.py: eq. 17 up to the planned
-normal forces, or the squeeze) for ``settle_s`` without any load, with the object welded at
+normal forces — for a grasp planned to hold its weight along every axis, the grip that does
+so, the verdict's ``all_loads_squeeze`` — or the squeeze) for ``settle_s`` without any load, with the object welded at
 its pose (an equality constraint, as if it stood on a table): the planned
 forces balance the object's weight only together with it, so a free object would be pushed
 out of the hand by them before any load came on. From that settled state (copied, so every
@@ -66,11 +67,18 @@ class GraspState:
     gravity: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, -1.0]))
 
     @classmethod
-    def from_table(cls, grasps, i: int, gravity) -> GraspState:
+    def from_table(cls, grasps, i: int, gravity, grip=None) -> GraspState:
+        """Row i of a GraspTable; ``grip`` (F,) N, when given, raises each finger's planned
+        normal force to it (the verdict's ``all_loads_squeeze``: the grip that holds the
+        weight along every axis), keeping the planned tangential forces."""
+        forces = np.asarray(grasps.contact_forces[i], float)
+        if grip is not None and len(grip):
+            n = np.asarray(grasps.contact_normals[i], float)
+            fn = -np.sum(n * forces, axis=1)
+            forces = forces - (np.maximum(np.asarray(grip, float), fn) - fn)[:, None] * n
         return cls(grasps.palm_position[i], grasps.palm_quaternion_xyzw[i],
-                   grasps.joint_positions[i], grasps.contact_normals[i],
-                   grasps.contact_forces[i], float(grasps.mu[i]), float(grasps.weight[i]),
-                   np.asarray(gravity, float))
+                   grasps.joint_positions[i], grasps.contact_normals[i], forces,
+                   float(grasps.mu[i]), float(grasps.weight[i]), np.asarray(gravity, float))
 
 
 @dataclass(frozen=True, eq=False)

@@ -98,9 +98,11 @@ def validate_library(path, settings: HoldSettings = HoldSettings(),
     vectors = np.zeros((n, D, 3))
     pen, wall = np.zeros(n), np.zeros(n)
     backed, settled, planned = np.zeros((n, F)), np.zeros((n, F)), np.zeros((n, F))
+    with GraspLibrary.open(path) as lib:  # each grasp's grip for every load, if planned
+        grips = [lib.verdict(int(t)).all_loads_squeeze for t in grasps.trial]
     for i in range(n):
-        r = hold_test(scene, GraspState.from_table(grasps, i, trials.gravity[grasps.trial[i]]),
-                      settings)
+        r = hold_test(scene, GraspState.from_table(grasps, i, trials.gravity[grasps.trial[i]],
+                                                   grips[i]), settings)
         held[i], out["displacement"][i], out["rotation"][i] = r.held, r.displacement, r.rotation
         vectors[i], pen[i], wall[i] = r.vectors, r.initial_penetration, r.wall_s
         backed[i], settled[i], planned[i] = (r.backed_off, r.settled_normal_forces,

@@ -108,7 +108,8 @@ def test_hand_geometry_and_couplings_from_the_urdf(scene, barrett):
     th = d.qpos[scene.joint_qpos]
     for k in (1, 2, 3):
         i, j = hand.joint_names.index(f"bh_j{k}2_joint"), hand.joint_names.index(f"bh_j{k}3_joint")
-        assert th[i] > 0.5 and th[j] == pytest.approx(DISTAL_RATIO * th[i], abs=2e-3)
+        # the coupling is a (soft) equality constraint: within 0.3° of the ratio
+        assert th[i] > 0.5 and th[j] == pytest.approx(DISTAL_RATIO * th[i], abs=5e-3)
     assert np.all(np.abs(d.actuator_force[scene.actuators]) <= hand.tau_max + 1e-9)
 
 

@@ -38,8 +38,9 @@ def test_program_is_inspectable_without_solving(barrett_program):
     d = barrett_program.describe()
     hand = load_hand("barrett")
     F, m = 3, 8
+    # β: forces for the weight along ±x, ±y, ±z (margins.all_loads, on by default)
     assert d["variables"] == {"d": 3, "quat": 4, "q": 4, "p": 3 * F, "phi": F * m,
-                              "alpha": F * m}
+                              "alpha": F * m, "beta": 6 * F * m}
     names = d["constraints"]
     assert sum(n.startswith("contact_surface") for n in names) == F
     assert sum(n.startswith("contact_on_pad[") for n in names) == 3 * F  # rolling contact
@@ -160,3 +161,28 @@ def test_hessian_defaults_to_the_surface_kinds_choice_and_rejects_unknown_names(
     assert forced.describe()["hessian"] == "exact"
     with pytest.raises(InvalidValueError, match="limited-memory"):
         GraspProgram(hand, Superquadric, 5, ProgramOptions(compile=False, hessian="bfgs"))
+
+
+def test_all_loads_adds_forces_for_the_weight_along_each_axis_and_they_verify():
+    """With margins.all_loads the program carries forces for the weight along ±x, ±y, ±z
+    (β, 6 × F × m) with their balance and torque limits; a verified grasp's forces for each
+    axis balance that load (the verifier's certificate)."""
+    from builder.margins import Margins
+
+    hand, obj = load_hand("barrett"), cylinder()
+    opts = ProgramOptions(margins=Margins(all_loads=True))
+    prog = program_for(hand, Superquadric, 5, opts)
+    d = prog.describe()
+    assert d["variables"]["beta"] == 6 * 3 * 8
+    names = d["constraints"]
+    assert sum(n.startswith("axis_balance[") for n in names) == 6 * 6
+    trial = TrialParams(0.5, 0.22 * 3 * 15.0)
+    for start in paper_starts(obj.bounding_radius, palm_normal=hand.palm_normal)[:8]:
+        g = run_trial(hand, obj, trial, start, opts)
+        if g.verified:
+            break
+    assert g.verified, "none of 8 starts verified with all loads"
+    axes = np.vstack([np.eye(3), -np.eye(3)])
+    for f, axis in zip(g.solution.axis_forces, axes):
+        np.testing.assert_allclose(f.sum(axis=0), -trial.weight * axis, atol=1e-3)
+    assert len(g.verdict.all_loads_squeeze) == 3

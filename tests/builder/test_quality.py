@@ -154,3 +154,29 @@ def test_gravity_balance_infeasible_with_tight_limits(kwargs):
     assert not res.feasible
     assert res.forces is None and res.joint_torques is None
     assert np.isnan(res.torque_sum)
+
+
+def test_the_least_grip_for_every_axis_load_of_three_equator_contacts():
+    """Three fingers at 120° on the equator of a sphere, μ 0.5, a 1 N weight: along ±z each
+    finger's friction carries a third, so each needs (1/3)/μ' N (μ' the pyramid's friction
+    straight up: its steepest edge's vertical over normal component); the sideways loads
+    need more of the fingers they push against; too weak a finger (f_max 0.5 N) makes it
+    infeasible."""
+    from builder.quality import squeeze_for_all_loads
+
+    points, edges = _sphere_grasp(_equator_dirs(), 0.5, 32)
+    jac, tau = np.zeros((3, 3, 3)), np.ones(3)
+    axes = np.vstack([np.eye(3), -np.eye(3)])
+    loads = np.hstack([axes, np.zeros((6, 3))])
+    inward = -points / RADIUS
+    mu_up = np.max(edges[:, :, 2] / np.einsum("fmd,fd->fm", edges, inward), axis=1)
+    down = squeeze_for_all_loads(points, edges, jac, tau, 10.0, loads[5:], RADIUS)
+    np.testing.assert_allclose(down.normal_forces, (1 / 3) / mu_up, rtol=1e-6)
+    np.testing.assert_allclose(down.forces[0].sum(axis=0), [0, 0, 1], atol=1e-9)
+    every = squeeze_for_all_loads(points, edges, jac, tau, 10.0, loads, RADIUS)
+    assert every.feasible and np.all(every.normal_forces >= down.normal_forces - 1e-9)
+    for k, load in enumerate(loads):  # each load balanced, no finger beyond its grip
+        np.testing.assert_allclose(every.forces[k].sum(axis=0), -load[:3], atol=1e-9)
+        fn = np.einsum("fd,fd->f", every.forces[k], -points / RADIUS)
+        assert np.all(fn <= every.normal_forces + 1e-9)
+    assert not squeeze_for_all_loads(points, edges, jac, tau, 0.5, loads, RADIUS).feasible

@@ -52,12 +52,13 @@ def barrett_trials():
     construction, so every count below holds on any CPU.
 
     Which starts converge differs between machines (IPOPT/MUMPS/BLAS round differently), so
-    the verified ones are the first three of the paper's 12 starts that verify at ratio 0.44
-    (that cell verifies about 80 % of its starts), and the failed ones carry a weight ratio of
-    1.2: 54 N against at most 3 × 15 N of finger force, which no solver outcome can balance.
+    the verified ones are the first three of the paper's 12 starts that verify at ratio 0.22
+    (that cell verifies about 90 % of its starts, bench/physics.py), and the failed ones carry
+    a weight ratio of 1.2: 54 N against at most 3 × 15 N of finger force, which no solver
+    outcome can balance.
     """
     hand, obj = load_hand("barrett"), load_object("cylinder")
-    ok_trial = TrialParams(0.5, hand.weight_for_ratio(0.44))
+    ok_trial = TrialParams(0.5, hand.weight_for_ratio(0.22))
     heavy = TrialParams(0.5, hand.weight_for_ratio(1.2))
     assert heavy.weight > len(hand.contacts) * hand.max_contact_force
     starts = paper_starts(obj.bounding_radius, palm_normal=hand.palm_normal, n=12)
@@ -68,7 +69,7 @@ def barrett_trials():
             ok.append(g)
             if len(ok) == 3:
                 break
-    assert len(ok) == 3, f"only {len(ok)} of 12 starts verified at μ 0.5, ratio 0.44"
+    assert len(ok) == 3, f"only {len(ok)} of 12 starts verified at μ 0.5, ratio 0.22"
     failed = [run_trial(hand, obj, heavy, s) for s in starts[:3]]
     assert not any(g.verified for g in failed)
     grasps = [ok[0], failed[0], ok[1], ok[2], failed[1], failed[2]]  # grasps[3] verifies

@@ -153,12 +153,16 @@ def test_a_table_under_the_cylinder_removes_the_grasps_reaching_below_it(service
     t = np.array([0.4, 0.0, 0.81])
     # 1 mm of clearance: a fingertip on the bottom cap touches the table (and would tie with
     # it at the solver's tolerance, 1e-7 m, without one)
-    doc = ask(service, object_pose=pose_doc(Rotation.identity(), t), n=64,
-              support_plane={"point_m": [0, 0, 0.75], "normal": [0, 0, 1],
-                             "clearance_m": 0.001})
+    ok, text = service.handle(KEY, json.dumps({
+        "schema": "graspdb.query/1", "object_pose": pose_doc(Rotation.identity(), t), "n": 64,
+        "support_plane": {"point_m": [0, 0, 0.75], "normal": [0, 0, 1], "clearance_m": 0.001}}))
+    doc = json.loads(text)
     below = ((pts[:, :, 2] + t[2] - radii) < 0.751).any(axis=1)
-    assert below.sum() < len(G)
-    assert sorted(g["row"] for g in doc["grasps"]) == np.flatnonzero(~below).tolist()
+    if below.all():  # every grasp the solver found reaches under the cap: none is left
+        assert not ok and doc["error"]["code"] == "no_feasible_grasp"
+        assert doc["error"]["removed"] == {"support_plane": len(G)}
+    else:
+        assert ok and sorted(g["row"] for g in doc["grasps"]) == np.flatnonzero(~below).tolist()
     # a table at the grasps' median lowest height removes some and keeps others, on any set
     lowest_z = (pts[:, :, 2] + t[2] - radii).min(axis=1)
     table = split_height(lowest_z)  # between two grasps
