@@ -30,13 +30,21 @@ def _start_job(job):
     from hands import load_hand
     from objects.registry import load_object
 
+    from builder.margins import Margins
+    from hands.real_geometry import hand_geometry
+
     hand_name, start, max_iter, continuation, retry = job
     hand, obj = load_hand(hand_name), load_object("cylinder")
     cells = [(mu, r) for mu in MUS for r in RATIOS]
     trials = [TrialParams(mu=mu, weight=hand.weight_for_ratio(r))
               for mu, r in cells]
+    # as the default build spec: every axis load for the Barrett, not for the iCub (whose
+    # 0.3 N fingertips rarely hold them); the Barrett's real geometry checked (the iCub has
+    # no description file that matches its iKin model)
+    margins = Margins(all_loads=hand_name != "icub")
     grasps = sweep_cells(hand, obj, trials, start, continuation, retry,
-                         ProgramOptions(max_iter=max_iter))
+                         ProgramOptions(max_iter=max_iter, margins=margins),
+                         geometry=hand_geometry(hand))
     return [{"hand": hand_name, "mu": mu, "ratio": r, "start": start.index,
              "verified": g.verified, "failed": list(g.verdict.failed),
              "status": g.solution.status,
