@@ -230,6 +230,9 @@ class _Build:
                     os.replace(a.building, a.target)
                 self.say(f"{a.job.name}: {o.verified} of {o.trials} trials verified, "
                          f"{o.clusters} cluster(s), {o.density} -> {a.target} (final)")
+                if self.spec.validate:
+                    _validate(a.target, o)
+                    self.say(f"{a.job.name}: {o.validation}")
         except Exception as exc:  # noqa: BLE001
             o.error = f"finishing: {exc!r}"
         finally:
@@ -278,6 +281,26 @@ class _Build:
             if self.bar is not None:
                 self.bar.close()
         return [outcomes[j.name] for j in expand(self.spec)]
+
+
+def _validate(path: Path, o: LibraryOutcome) -> None:
+    """The spec's ``validate``: the library's grasps held in MuJoCo (written to /physics).
+    A hand that cannot be simulated, or a simulation that cannot be set up, is noted; the
+    library, verified statically, stays built."""
+    from builder.physics.validate import validate_library
+
+    try:
+        r = validate_library(path)
+    except Exception as exc:  # noqa: BLE001 - noted, the library itself is fine
+        o.validation = f"not validated: {type(exc).__name__}: {exc}"
+        return
+    if r.not_simulable:
+        o.validation = f"not validated: {r.not_simulable}"
+        return
+    s = r.summary()
+    o.hold_designed, o.hold_all_axes = s["hold_rate_designed"], s["hold_rate_all6"]
+    o.validation = (f"MuJoCo: {100 * o.hold_designed:.0f} % of {r.n_grasps} grasps hold the "
+                    f"designed load, {100 * o.hold_all_axes:.0f} % all six axes (/physics)")
 
 
 def build(spec: BuildSpec, output=None, workers: int | None = None,

@@ -21,6 +21,10 @@ class LibraryOutcome:
     clusters: int | None = None
     density: str = ""
     error: str | None = None
+    # with the spec's validate: the MuJoCo hold rates (builder/physics), or why there are none
+    hold_designed: float | None = None
+    hold_all_axes: float | None = None
+    validation: str = ""
 
     @property
     def yield_pct(self) -> float | None:
@@ -45,13 +49,22 @@ class BuildReport:
                 "libraries": [{**asdict(o), "yield_pct": o.yield_pct} for o in self.libraries]}
 
     def table(self) -> str:
+        held = any(o.validation for o in self.libraries)
         head = (f"{'library':24s} {'status':10s} {'trials':>7s} {'verified':>8s} "
-                f"{'yield':>7s} {'median solve':>12s} {'wall':>8s} {'clusters':>8s}")
+                f"{'yield':>7s} {'median solve':>12s} {'wall':>8s} {'clusters':>8s}"
+                + (f" {'held -z':>7s} {'all 6':>6s}" if held else ""))
         lines = [head, "-" * len(head)]
         for o in self.libraries:
             y = "-" if o.yield_pct is None else f"{o.yield_pct:.1f} %"
             m = "-" if o.median_solve_s is None else f"{o.median_solve_s * 1e3:.0f} ms"
             c = "-" if o.clusters is None else str(o.clusters)
-            lines.append(f"{o.name:24s} {o.status:10s} {o.trials:7d} {o.verified:8d} {y:>7s} "
-                         f"{m:>12s} {o.wall_s:7.1f}s {c:>8s}")
-        return "\n".join(lines)
+            row = (f"{o.name:24s} {o.status:10s} {o.trials:7d} {o.verified:8d} {y:>7s} "
+                   f"{m:>12s} {o.wall_s:7.1f}s {c:>8s}")
+            if held:
+                h = [("-" if v is None else f"{100 * v:.0f} %")
+                     for v in (o.hold_designed, o.hold_all_axes)]
+                row += f" {h[0]:>7s} {h[1]:>6s}"
+            lines.append(row)
+        notes = [f"{o.name}: {o.validation}" for o in self.libraries
+                 if o.validation and o.hold_designed is None]
+        return "\n".join(lines + notes)

@@ -17,6 +17,7 @@
     starts: {scheme: paper, count: 126, standoff: 0.06}
     solver: {max_iter: 600, continuation: true, retry_cold: true, compile: auto, hessian: auto}
     margins: {friction: 0.1, epsilon_min: 0.002, min_normal_force_ratio: 0.05, all_loads: true}
+    validate: false                      # true: every library's grasps held in MuJoCo too
 
 Every path in a spec is relative to the spec file's folder (a nightly job's working
 directory is arbitrary); the built-in default spec's output is relative to the current
@@ -101,6 +102,7 @@ class BuildSpec:
     solver: SolverSpec = SolverSpec()
     output: Path = Path("graspdb-build")
     margins: Margins = Margins()
+    validate: bool = False  # hold every stored grasp in MuJoCo (builder/physics) when built
 
     def to_dict(self) -> dict:
         """JSON-able, paths as absolute strings."""
@@ -187,7 +189,7 @@ def parse_spec(doc, base: Path, source: str = "<spec>", output_base: Path | None
     """A BuildSpec of a parsed document; relative paths start at ``base`` (the output folder
     at ``output_base``, default ``base``)."""
     keys = ("schema", "name", "output", "hands", "objects", "mu", "weights", "weight_ratios",
-            "starts", "solver", "margins")
+            "starts", "solver", "margins", "validate")
     r = FieldReader(source, "", doc, keys)
     if doc.get("schema", SCHEMA) != SCHEMA:
         r.fail("schema", f"{doc['schema']!r}", repr(SCHEMA))
@@ -248,7 +250,7 @@ def parse_spec(doc, base: Path, source: str = "<spec>", output_base: Path | None
     out = out if out.is_absolute() else (output_base or base) / out
     return BuildSpec(r.label("name", doc.get("name", default_name)), source, tuple(hands),
                      tuple(objects), mu, weights, ratios, starts, solver, out.resolve(),
-                     margins)
+                     margins, r.boolean("validate", doc.get("validate", False)))
 
 
 def load_spec(path) -> BuildSpec:

@@ -276,3 +276,26 @@ def test_dask_scheduler_address_and_bad_options(tmp_path):
         report = build(spec, scheduler=cluster.scheduler_address, quiet=True)
     assert report.ok and cluster.scheduler_address in report.backend
     assert len(trials_by_key(spec.output / "barrett_cylinder.h5")) == 2
+
+
+def test_validate_in_the_spec_holds_every_grasp_in_physics(tmp_path, shared_data):
+    """``validate: true``: each library's grasps go through the MuJoCo hold test as it is
+    finished; the rates reach the report and the summary, /physics the library; a hand that
+    cannot be simulated (the iCub built-in) is noted, its library still built."""
+    from builder.physics.validate import read_validation
+
+    spec = load_spec(write_spec(tmp_path, hands=["barrett", "icub"], mu=[0.9],
+                                starts={"count": 3}, validate=True))
+    report = build(spec, workers=1, quiet=True)
+    assert report.ok
+    out = {o.name: o for o in report.libraries}
+    b, i = out["barrett_cylinder"], out["icub_cylinder"]
+    assert b.verified > 0, "no verified grasp in 3 easy Barrett trials"
+    arrays, attrs = read_validation(spec.output / "barrett_cylinder.h5")
+    assert b.hold_designed == pytest.approx(float(np.mean(arrays["held"][:, 0])))
+    assert b.hold_all_axes == pytest.approx(float(np.mean(arrays["held"][:, 1:].all(axis=1))))
+    assert attrs["n_grasps"] == b.verified and "MuJoCo" in b.validation
+    assert i.status == "built" and i.hold_designed is None and "not simulable" in i.validation
+    assert "held -z" in report.table() and "icub_cylinder: not validated" in report.table()
+    summary = json.loads((spec.output / "build-summary.json").read_text())
+    assert summary["libraries"][0]["hold_designed"] == b.hold_designed

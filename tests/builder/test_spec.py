@@ -197,3 +197,5 @@ def test_margins_and_a_hands_own_all_loads_reach_the_program_options():
     msg = error({**BASE, "margins": {"epsilon": 0.1}})
     assert "epsilon_min" in msg and "all_loads" in msg  # the valid keys
     assert "hands[0].builtin" in error({**BASE, "hands": [{"builtin": "shadow"}]})
+    assert parse(BASE).validate is False and parse({**BASE, "validate": True}).validate
+    assert "validate" in error({**BASE, "validate": "yes"})
