@@ -29,6 +29,9 @@ def add_serve_parser(sub) -> None:
     p.add_argument("--multicast", action="store_true", help="enable multicast scouting")
     p.add_argument("--max-pose-age", type=float, default=0.5, metavar="S",
                    help="oldest tracked object pose used, s (default 0.5)")
+    p.add_argument("--require-sim", action="store_true",
+                   help="serve only grasps that held in the physics test in every direction "
+                        "(graspdb validate); unvalidated libraries answer not_validated")
     p.add_argument("--summary-interval", type=float, default=60.0, metavar="S",
                    help="seconds between INFO summaries (count, errors, p50/p99); 0: none")
     p.add_argument("--log-level", default="INFO",
@@ -79,7 +82,8 @@ def _cmd_serve(args) -> int:
     service = GraspService(index, listen=listen, connect=args.connect,
                            config_file=args.config, multicast=args.multicast,
                            max_pose_age_s=args.max_pose_age,
-                           summary_interval_s=args.summary_interval)
+                           summary_interval_s=args.summary_interval,
+                           require_sim=args.require_sim)
     done = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: done.set())

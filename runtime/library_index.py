@@ -80,6 +80,9 @@ class LoadedLibrary:
     order: np.ndarray  # (N,) int
     static_json: tuple[str, ...]
     notes: tuple[str, ...] = ()
+    # (N,) bool: held in MuJoCo against the designed load and along all six axes
+    # (`graspdb validate`, /physics); None when the library was not validated
+    sim_held: np.ndarray | None = None
 
     @property
     def n_grasps(self) -> int:
@@ -125,6 +128,23 @@ def _density(lib, joint_names: tuple[str, ...], notes: list[str]) -> GraspDensit
         return None
 
 
+def _sim_held(lib, n: int, notes: list[str]) -> np.ndarray | None:
+    """Row i: grasp i held in every direction of the physics test, from /physics."""
+    from databases import LibraryError
+
+    try:
+        arrays, attrs = lib.read_group("physics")
+    except LibraryError:
+        return None  # not validated
+    held = np.asarray(arrays.get("held", np.zeros((0, 0))))
+    if int(attrs.get("n_grasps", -1)) != n or held.dtype != bool or held.ndim != 2 \
+            or held.shape[0] != n:
+        notes.append(f"/physics ignored (written for {attrs.get('n_grasps')} grasps, "
+                     f"held {held.shape}; the library has {n}): run graspdb validate again")
+        return None
+    return held.all(axis=1)
+
+
 def _finite(v) -> float | None:
     v = float(v)
     return v if np.isfinite(v) else None  # JSON has no NaN
@@ -164,6 +184,7 @@ def load_library(path) -> LoadedLibrary:
                                f"grasps' {G.joint_names}")
         notes: list[str] = []
         density = _density(lib, tuple(G.joint_names), notes)
+        sim_held = _sim_held(lib, len(G), notes)
         library_id = str(attrs["library_id"])
     q = G.palm_quaternion_xyzw / np.linalg.norm(G.palm_quaternion_xyzw, axis=1, keepdims=True)
     q = np.where(q[:, 3:4] < 0, -q, q)  # one sign per rotation, as matrix_to_quat returns
@@ -192,7 +213,7 @@ def load_library(path) -> LoadedLibrary:
         _frozen(G.torque_objective), _frozen(G.epsilon), _frozen(G.cluster, np.int64),
         _frozen(columns), _frozen(p.T), _frozen(approach),
         None if loglik is None else _frozen(loglik), density, _frozen(order, np.int64),
-        static, tuple(notes))
+        static, tuple(notes), None if sim_held is None else _frozen(sim_held, bool))
 
 
 @dataclass(frozen=True)

@@ -23,14 +23,14 @@ REPLY_SCHEMA = "graspdb.reply/1"
 DEFAULT_ROTATION_WEIGHT = 0.1  # m / rad
 MAX_N = 64
 _FIELDS = ("schema", "frame", "object_pose", "palm_pose", "support_plane", "approach_cone",
-           "n", "seed", "max_pose_age_s")
+           "n", "seed", "max_pose_age_s", "require_sim")
 
 
 class QueryError(GraspdbError):
     """A query the service refuses; becomes an error reply ``{"error": {code, message, …}}``.
 
     code: malformed_json, schema, invalid_value, unknown_library, no_pose, stale_pose,
-    no_feasible_grasp, internal.
+    not_validated, no_feasible_grasp, internal.
     """
 
     def __init__(self, code: str, message: str, **details):
@@ -201,6 +201,7 @@ class Query:
     seed: int | None = None
     frame: str = "world"
     max_pose_age_s: float | None = None  # None: the service's --max-pose-age
+    require_sim: bool = False  # only grasps that held in the physics test in every direction
 
     def __post_init__(self) -> None:
         if type(self.n) is not int or not 1 <= self.n <= MAX_N:
@@ -212,6 +213,8 @@ class Query:
             raise InvalidValueError("frame", self.frame, "a non-empty frame name")
         if self.max_pose_age_s is not None and not self.max_pose_age_s > 0:
             raise InvalidValueError("max_pose_age_s", self.max_pose_age_s, "> 0 s or null")
+        if not isinstance(self.require_sim, bool):
+            raise InvalidValueError("require_sim", self.require_sim, "true or false")
 
     def to_dict(self) -> dict:
         d: dict = {"schema": QUERY_SCHEMA, "frame": self.frame, "n": self.n}
@@ -221,6 +224,8 @@ class Query:
                 d[name] = value.to_dict()
         if self.seed is not None:
             d["seed"] = self.seed
+        if self.require_sim:
+            d["require_sim"] = True
         if self.max_pose_age_s is not None:
             d["max_pose_age_s"] = self.max_pose_age_s
         return d
@@ -262,7 +267,7 @@ def parse_query(payload) -> Query:
         if doc.get("max_pose_age_s") is not None:
             kw["max_pose_age_s"] = _number(doc["max_pose_age_s"], "max_pose_age_s")
         return Query(n=doc.get("n", 1), seed=doc.get("seed"), frame=doc.get("frame", "world"),
-                     **kw)
+                     require_sim=doc.get("require_sim", False), **kw)
     except InvalidValueError as exc:
         raise _invalid(exc) from None
 

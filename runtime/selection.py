@@ -17,7 +17,7 @@ from functools import lru_cache
 import numpy as np
 
 from runtime.library_index import ORIGIN, LoadedLibrary
-from runtime.query import Query
+from runtime.query import Query, QueryError
 
 __all__ = ["ORIGIN", "RigidPose", "Selection", "grasp_json", "pose_matrix", "rigid_pose",
            "select"]
@@ -106,6 +106,13 @@ def select(lib: LoadedLibrary, pose: RigidPose, query: Query) -> Selection:
     removed: dict = {}
     extra: dict = {}
     plane, cone, palm = query.support_plane, query.approach_cone, query.palm_pose
+    if query.require_sim:
+        if lib.sim_held is None:
+            raise QueryError("not_validated", f"{lib.hand}/{lib.object} has no physics "
+                             "validation (/physics); run `graspdb validate` on "
+                             f"{lib.path}, or query without require_sim")
+        removed["require_sim"] = int(N - lib.sim_held.sum())
+        feasible &= lib.sim_held
     if plane is not None:
         n_w = np.asarray(plane.normal)
         offset = float(n_w @ (t - np.asarray(plane.point)))  # height of the object origin

@@ -11,6 +11,8 @@ the loaded libraries are read-only.
 
 from __future__ import annotations
 
+import dataclasses
+
 import json
 import logging
 import threading
@@ -69,9 +71,11 @@ class GraspService:
 
     def __init__(self, libraries, *, listen=(), connect=(), config_file=None, mode="peer",
                  multicast=False, session=None, max_pose_age_s: float = DEFAULT_MAX_POSE_AGE_S,
-                 summary_interval_s: float = 60.0):
+                 summary_interval_s: float = 60.0, require_sim: bool = False):
         if not max_pose_age_s > 0:
             raise InvalidValueError("max pose age", max_pose_age_s, "> 0 s")
+        # every query as if it said "require_sim": true (only grasps held in physics)
+        self.require_sim = bool(require_sim)
         self.index = libraries if isinstance(libraries, LibraryIndex) else load_folder(
             Path(libraries))
         self.max_pose_age_s = float(max_pose_age_s)
@@ -218,6 +222,8 @@ class GraspService:
         try:
             lib = self._library(key)
             query = parse_query(payload)
+            if self.require_sim and not query.require_sim:
+                query = dataclasses.replace(query, require_sim=True)
             pose, source = self._object_pose(lib.object, query)
             sel = select(lib, pose, query)
             if sel.n_feasible == 0:
