@@ -12,7 +12,6 @@ the loaded libraries are read-only.
 from __future__ import annotations
 
 import dataclasses
-
 import json
 import logging
 import threading
