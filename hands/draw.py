@@ -1,5 +1,6 @@
 """Draw a hand so a person can check its sidecar by eye: link geometry, fingertip contacts
-with their pad normals, and the collision points with their radii, in the palm frame."""
+with their pad normals, the pads' touching parts, and the collision points with their radii,
+in the palm frame: three views and a close-up of the first finger's tip."""
 
 from __future__ import annotations
 
@@ -21,9 +22,25 @@ def _decimated(mesh):
         return mesh.submesh([keep], append=True)
 
 
+def _pad_points(hand: HandModel, hp) -> np.ndarray:
+    """Points (N, 3), palm frame, of every pad's touching part (where contacts may lie)."""
+    from hands.pad_fit import cap_directions
+
+    out = []
+    for c in hand.contacts:
+        R, p = (np.asarray(v, float) for v in hp.link_frames[c.link])
+        nu = cap_directions(c.pad.rotation, c.pad.half_angle_deg, 300,
+                            c.pad.side_half_angle_deg)
+        pts = c.pad.support(nu)
+        pts = pts[c.pad.on_face(pts)]
+        out.append(pts @ R.T + p.ravel())
+    return np.vstack(out) if out else np.zeros((0, 3))
+
+
 def draw_hand(hand: HandModel, link_meshes: dict, out_png, q=None, title: str = "",
               ax_views=((25, 35), (25, 125), (85, -90))) -> dict:
-    """Three views at coordinates ``q`` (default: mid-range); returns what was drawn."""
+    """Three views at coordinates ``q`` (default: mid-range) and a close-up of the first
+    contact finger's tip (1540 × 1320 px); returns what was drawn."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -44,32 +61,39 @@ def draw_hand(hand: HandModel, link_meshes: dict, out_png, q=None, title: str = 
     radii = np.array([s.radius for s in hand.spheres])
     contacts = np.array([np.ravel(c) for c in hp.contact_points])
     normals = np.array([np.ravel(n) for n in hp.pad_normals])
+    pads = _pad_points(hand, hp)
     pts = np.vstack([tris.reshape(-1, 3), centres, contacts])
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     mid, half = (lo + hi) / 2, float(np.max(hi - lo)) / 2 + 0.01
-    fig = plt.figure(figsize=(14, 5))
+    fig = plt.figure(figsize=(14, 12))
     u, v = np.mgrid[0:2 * np.pi:10j, 0:np.pi:6j]
     unit = np.stack([np.cos(u) * np.sin(v), np.sin(u) * np.sin(v), np.cos(v)], -1)
-    for k, (elev, azim) in enumerate(ax_views):
-        ax = fig.add_subplot(1, 3, k + 1, projection="3d")
+    views = [(e, a, mid, half) for e, a in ax_views]
+    if len(contacts):  # the first finger's tip, 3 cm around its pad
+        views.append((ax_views[0][0], ax_views[0][1], contacts[0], 0.03))
+    for k, (elev, azim, centre, extent) in enumerate(views):
+        ax = fig.add_subplot(2, 2, k + 1, projection="3d")
         if len(tris):
             ax.add_collection3d(Poly3DCollection(tris, facecolor=(0.6, 0.6, 0.65, 0.25),
                                                  edgecolor="none"))
         for c, r in zip(centres, radii):
             s = c + r * unit
             ax.plot_wireframe(s[..., 0], s[..., 1], s[..., 2], color="tab:blue", lw=0.3)
-        ax.scatter(*contacts.T, color="red", s=25, label="contact points")
+        ax.scatter(*pads.T, color="orange", s=1, alpha=0.5, label="pads (touching part)")
+        ax.scatter(*contacts.T, color="red", s=25, label="pad middles")
         ax.quiver(*contacts.T, *(0.02 * normals).T, color="red", lw=1.2)
         ax.quiver(0, 0, 0, *(0.05 * np.asarray(hand.palm_normal)), color="green", lw=1.5)
-        for setlim, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), mid):
-            setlim(c - half, c + half)
+        for setlim, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), centre):
+            setlim(c - extent, c + extent)
         ax.set_box_aspect((1, 1, 1))
         ax.view_init(elev=elev, azim=azim)
         ax.set_xlabel("x (m)"), ax.set_ylabel("y (m)"), ax.set_zlabel("z (m)")
     fig.axes[0].legend(loc="upper left", fontsize=8)
-    fig.suptitle(title or f"{hand.name}: links (grey), collision points (blue), contacts and "
-                          f"pad normals (red), palm normal (green); palm frame {hand.palm_link}")
-    fig.savefig(out_png, dpi=90)
+    fig.suptitle(title or f"{hand.name}: links (grey), collision points (blue), pads (orange), "
+                          f"pad middles and axes (red), palm normal (green); palm frame "
+                          f"{hand.palm_link}; bottom right: {hand.contacts[0].finger}'s tip")
+    fig.savefig(out_png, dpi=110)
     plt.close(fig)
     return {"links": len(link_meshes), "spheres": int(len(radii)),
-            "contacts": int(len(contacts)), "triangles": int(len(tris))}
+            "contacts": int(len(contacts)), "triangles": int(len(tris)),
+            "pad_points": int(len(pads))}
