@@ -1,6 +1,8 @@
 """Fingertip pads: support points on analytic bodies, CasADi = numpy, fits to known shapes
 and to the Barrett's real fingertip mesh."""
 
+from pathlib import Path
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -13,6 +15,7 @@ from hands.pad_fit import cap_directions, fit_pad, support_error
 from hands.pads import FingertipPad, pad_frame, point_pad, sphere_pad
 
 RNG = np.random.default_rng(3)
+REPO = Path(__file__).resolve().parents[2]
 
 
 def unit(n):
@@ -109,3 +112,17 @@ def test_the_barrett_pad_is_the_fit_to_its_real_fingertip(shared_data):
                                                   [-0.021648, 0.0405785, 0.0]])
     assert abs(sd[0]) < 1e-3 and sd[1] < -6e-3
     assert all(c.pad is BARRETT_PAD for c in load_hand("barrett").contacts)
+
+
+def test_hand_show_draws_the_pads_large_enough_to_judge(shared_data, tmp_path):
+    from matplotlib.image import imread
+
+    from hands.draw import draw_hand
+    from hands.registry import load_hand_files
+
+    imported = load_hand_files(shared_data / "hands/wonik_allegro_mjcf/right_hand.xml",
+                               REPO / "hands/sidecars/allegro_right.yaml")
+    out = tmp_path / "allegro.png"
+    drawn = draw_hand(imported.model, imported.link_meshes, out)
+    assert drawn["contacts"] == 4 and drawn["pad_points"] > 4 * 50
+    assert imread(out).shape[:2] == (1320, 1540)
