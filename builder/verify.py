@@ -42,13 +42,15 @@ class Tolerances:
     truth_penetration: float = 1e-3  # m, sphere overlap with the true surface, if known
     real_penetration: float = 1e-3  # m, the real hand geometry inside the object
     real_contact_distance: float = 2e-3  # m, a contact off its real fingertip's surface
+    truth_normal_angle_deg: float = 20.0  # model normal vs the true surface's (a mesh)
     margins: Margins = Margins()  # friction margin, ε_min, least normal force
 
 
 CHECKS = ("contact_distance", "pad_contact", "pad_angle", "penetration", "joint_limit",
           "force_closure", "epsilon_margin", "balance", "torque_limit", "force_limit",
           "friction", "normal_force", "truth_contact_distance", "truth_penetration",
-          "real_penetration", "real_contact", "all_loads")
+          "real_penetration", "real_contact", "all_loads", "truth_normal",
+          "truth_force_closure")
 
 
 @dataclass(frozen=True)
@@ -81,6 +83,8 @@ class Verdict:
     # the least grip (N per finger) that holds the weight along the designed direction and
     # ±x, ±y, ±z within the limits (builder.quality.squeeze_for_all_loads); () if none does
     all_loads_squeeze: tuple[float, ...] = ()
+    truth_normal_angle_deg: tuple[float, ...] = ()  # model normal vs the true surface's
+    truth_epsilon: float = float("nan")  # ε with the true surface's normals (a mesh)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -181,6 +185,23 @@ def _clearances(hand, hp, surface, truth, geometry, local, tol, fail) -> dict:
             fail("real_penetration", f"the real hand geometry is {out['real'] * 1e3:.2f} mm "
                                      f"inside the object")
     return out
+
+
+def _true_normals(truth, pts, n_model, mu, torque_length, cone_sides, tol, fail):
+    """The model's normals against the true surface's, and closure with the true ones: a
+    model normal far from the truth (a GP across a thin wall) misplaces the friction cone."""
+    n_true = truth.normal(pts)
+    angle = np.degrees(np.arccos(np.clip(np.sum(n_true * n_model, axis=1), -1, 1)))
+    if np.max(angle) > tol.truth_normal_angle_deg:
+        fail("truth_normal", f"a contact's model normal is {np.max(angle):.0f}° from the true "
+                             f"surface's (more than {tol.truth_normal_angle_deg:g}°)")
+    edges = np.stack([friction_cone_edges(-n, mu, 4 * cone_sides) for n in n_true])
+    wrenches = primitive_wrenches(pts, edges, torque_length)
+    eps = ferrari_canny_epsilon(wrenches)
+    if not (eps > 0 and positively_spans(wrenches)):
+        fail("truth_force_closure", f"not force closure with the true surface's normals "
+                                    f"(epsilon {eps:.3g})")
+    return tuple(map(float, angle)), float(eps)
 
 
 def _depth_inside(body, P: np.ndarray) -> float:
@@ -332,13 +353,16 @@ def check_grasp(hand: HandModel, surface: ImplicitSurface, position, quaternion_
     st = _statics(hand, hp, pts, ct["n_out"], forces, mu, weight, gravity, torque_length,
                   cone_sides, tol, fail, axis_forces)
 
-    truth_dist = ()
+    truth_dist, truth_angle, truth_eps = (), (), float("nan")
     if truth is not None:
         td = truth.signed_distance(pts)
         truth_dist = tuple(map(float, td))
         if np.max(np.abs(td)) > tol.truth_contact_distance:
             fail("truth_contact_distance",
                  f"contact {np.max(np.abs(td)) * 1e3:.2f} mm off the true surface")
+        if hasattr(truth, "normal"):
+            truth_angle, truth_eps = _true_normals(truth, pts, ct["n_out"], mu, torque_length,
+                                                   cone_sides, tol, fail)
 
     verdict = Verdict(
         ok=not fail.codes, reasons=tuple(fail.reasons), failed=tuple(fail.codes),
@@ -353,5 +377,6 @@ def check_grasp(hand: HandModel, surface: ImplicitSurface, position, quaternion_
         min_normal_force=st["min_fn"], real_penetration=cl["real"],
         real_geometry=cl["source"], real_contact_distance=cl["finger_off"],
         all_loads_squeeze=() if st["squeeze"] is None or not st["squeeze"].feasible
-        else tuple(map(float, st["squeeze"].normal_forces)))
+        else tuple(map(float, st["squeeze"].normal_forces)),
+        truth_normal_angle_deg=truth_angle, truth_epsilon=truth_eps)
     return verdict, Recomputed(pts, ct["n_out"], st["tau"])

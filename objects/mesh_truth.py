@@ -20,3 +20,19 @@ class MeshTruth:
 
     def signed_distance(self, p) -> np.ndarray:
         return -trimesh.proximity.signed_distance(self.mesh, as_points(p))
+
+    def normal(self, p, radius: float = 0.003) -> np.ndarray:
+        """Outward unit normals (N, 3) of the mesh at points p near it: the area-weighted
+        mean of the face normals within ``radius`` m of the nearest surface point (a scan's
+        facets are noisy; one facet's normal is not the surface's)."""
+        p = as_points(p)
+        closest, _, tri = trimesh.proximity.closest_point(self.mesh, p)
+        centres = self.mesh.triangles_center
+        normals, area = self.mesh.face_normals, self.mesh.area_faces
+        out = np.empty_like(p)
+        for i, c in enumerate(closest):
+            near = np.flatnonzero(np.linalg.norm(centres - c, axis=1) <= radius)
+            near = near if len(near) else np.array([tri[i]])
+            v = (normals[near] * area[near, None]).sum(axis=0)
+            out[i] = v / np.linalg.norm(v)
+        return out

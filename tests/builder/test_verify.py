@@ -189,3 +189,35 @@ def test_a_contact_off_its_real_fingertip_is_rejected():
         assert v.ok == ok and v.real_contact_distance[0] == pytest.approx(shift, abs=1e-9)
         assert np.isnan(v.real_contact_distance[1])  # f1 has no mesh here: not measured
         assert ok or v.failed == ("real_contact",)
+
+
+def test_closure_is_also_checked_with_the_true_surfaces_normals():
+    """With a mesh as the truth, the model's normals are compared with the mesh's and force
+    closure is tested with the mesh's: the sphere's own mesh agrees (ε as the model's); a
+    slab whose top face holds the three contacts (every true normal +z, all pushing down) is
+    refused on both counts, and the same sphere turned inside out (normals inward, as a GP
+    across a thin wall can make them) by the angle (flipping every normal keeps closure)."""
+    import trimesh
+
+    from objects.mesh_truth import MeshTruth
+
+    angles = (0, 120, 240)
+    hand, q, f = probe_hand(angles), np.zeros(3), equator_forces(angles, 1.0, 0.5)
+    ball = trimesh.creation.icosphere(5, R)
+    v = verify_grasp(hand, SPHERE, *IDENTITY_POSE, q, f, 0.5, 1.0, torque_length=R,
+                     truth=MeshTruth(ball))
+    assert v.ok, v.reasons
+    assert max(v.truth_normal_angle_deg) < 1.0
+    assert v.truth_epsilon == pytest.approx(v.epsilon, rel=0.05)
+    slab = trimesh.creation.box((0.3, 0.3, 0.02)).apply_translation([0, 0, -0.01])
+    v = verify_grasp(hand, SPHERE, *IDENTITY_POSE, q, f, 0.5, 1.0, torque_length=R,
+                     truth=MeshTruth(slab))
+    assert {"truth_normal", "truth_force_closure"} <= set(v.failed)
+    np.testing.assert_allclose(v.truth_normal_angle_deg, 90.0, atol=1e-6)
+    inside_out = ball.copy()
+    inside_out.invert()
+    truth = MeshTruth(inside_out)
+    np.testing.assert_allclose(truth.normal([[R, 0, 0]]), [[-1, 0, 0]], atol=1e-3)
+    v = verify_grasp(hand, SPHERE, *IDENTITY_POSE, q, f, 0.5, 1.0, torque_length=R,
+                     truth=truth)
+    assert "truth_normal" in v.failed and min(v.truth_normal_angle_deg) > 179.0
