@@ -33,15 +33,16 @@ def _start_job(job):
     from builder.margins import Margins
     from hands.real_geometry import hand_geometry
 
-    hand_name, start, max_iter, continuation, retry = job
+    hand_name, start, max_iter, continuation, retry, all_loads = job
     hand, obj = load_hand(hand_name), load_object("cylinder")
     cells = [(mu, r) for mu in MUS for r in RATIOS]
     trials = [TrialParams(mu=mu, weight=hand.weight_for_ratio(r))
               for mu, r in cells]
-    # as the default build spec: every axis load for the Barrett, not for the iCub (whose
-    # 0.3 N fingertips rarely hold them); the Barrett's real geometry checked (the iCub has
-    # no description file that matches its iKin model)
-    margins = Margins(all_loads=hand_name != "icub")
+    # "default" as the default build spec: every axis load for the Barrett, not for the
+    # iCub (whose 0.3 N fingertips rarely hold them); the Barrett's real geometry checked
+    # (the iCub has no description file that matches its iKin model)
+    margins = Margins(all_loads=hand_name != "icub" if all_loads == "default"
+                      else all_loads == "on")
     grasps = sweep_cells(hand, obj, trials, start, continuation, retry,
                          ProgramOptions(max_iter=max_iter, margins=margins),
                          geometry=hand_geometry(hand))
@@ -65,6 +66,9 @@ def main() -> None:
                          "(default: independent trials, as in the paper)")
     ap.add_argument("--retry-cold", action="store_true",
                     help="with --continuation: repeat a failed warm solve from the start pose")
+    ap.add_argument("--all-loads", choices=("default", "on", "off"), default="default",
+                    help="margins.all_loads: default = as the default build spec (Barrett "
+                         "on, iCub off)")
     ap.add_argument("--out", type=Path, default=Path("out/bench/cylinder_trials.jsonl"))
     args = ap.parse_args()
 
@@ -75,14 +79,15 @@ def main() -> None:
     obj = load_object("cylinder")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     scheme = "continuation across cells" if args.continuation else "independent trials"
-    print(f"cylinder {obj.to_dict()}, {args.processes} processes, {scheme}")
+    print(f"cylinder {obj.to_dict()}, {args.processes} processes, {scheme}, "
+          f"all_loads {args.all_loads}")
     with mp.get_context("spawn").Pool(args.processes) as pool, open(args.out, "w") as fh:
         for hand_name in args.hands:
             hand = load_hand(hand_name)
             starts = paper_starts(obj.bounding_radius, palm_normal=hand.palm_normal,
                                   n=args.starts)
-            jobs = [(hand_name, s, args.max_iter, args.continuation, args.retry_cold)
-                    for s in starts]
+            jobs = [(hand_name, s, args.max_iter, args.continuation, args.retry_cold,
+                     args.all_loads) for s in starts]
             t0 = time.perf_counter()
             rows = [row for rows in pool.map(_start_job, jobs, chunksize=2) for row in rows]
             wall = time.perf_counter() - t0
