@@ -6,10 +6,12 @@ schema: graspdb.build-spec/1
 name: default
 output: graspdb-build
 hands:
-  - barrett
-  # the iCub's 0.3 N fingertips rarely hold the weight along every axis (5 of 168 trials
-  # verify with it), and no description file lets its grasps be simulated
-  - {builtin: icub, all_loads: false}
+  # planned to hold its weight along every axis too (builder/margins.py): 97 % of its grasps
+  # hold the designed load in MuJoCo and 62 % all six axes (`graspdb validate`)
+  - {builtin: barrett, all_loads: true}
+  # not the iCub: its 0.3 N fingertips rarely can (5 of 168 trials verify with it), and no
+  # description file lets its grasps be simulated
+  - icub
 objects:
   - builtin: cylinder
 mu: [0.5, 0.9]

@@ -26,8 +26,11 @@ class Margins:
     # plan and check forces for the weight along ±x, ±y, ±z too (the program's β, the
     # verifier's certificate): a grasp that can hold its weight from any axis direction, and
     # the grip that does so. Barrett, cylinder, μ 0.5, ratio 0.22 (bench/physics.py): 38 of
-    # 42 starts verify instead of 25; in MuJoCo 100 % hold the designed load, 64 % all six
-    all_loads: bool = True
+    # 42 starts verify instead of 25; in MuJoCo 100 % hold the designed load, 64 % all six.
+    # Off by default: heavy objects and low μ cannot be held along every axis (the paper's
+    # cylinder experiment: 456 instead of 1138 of 1890 Barrett trials verify); the default
+    # build spec turns it on for the Barrett
+    all_loads: bool = False
 
     def __post_init__(self):
         for name, value, lo, hi in (("friction", self.friction, 0.0, 0.9),

@@ -4,7 +4,7 @@
     output: graspdb-build                # folder of the libraries, relative to the spec file
     hands:                               # built-in names, or a description file + sidecar
       - barrett
-      - {builtin: icub, all_loads: false}  # this hand's margins.all_loads
+      - {builtin: icub, all_loads: true}   # this hand's margins.all_loads
       - {file: ../shared/data/hands/wonik_allegro_mjcf/right_hand.xml,
          sidecar: hands/sidecars/allegro_right.yaml, name: allegro}
     objects:
@@ -16,7 +16,7 @@
     weight_ratios: [0.22, 0.44, 0.66]    # or weights: [9.9, 19.8] (N); default: the paper's
     starts: {scheme: paper, count: 126, standoff: 0.06}
     solver: {max_iter: 600, continuation: true, retry_cold: true, compile: auto, hessian: auto}
-    margins: {friction: 0.1, epsilon_min: 0.002, min_normal_force_ratio: 0.05, all_loads: true}
+    margins: {friction: 0.1, epsilon_min: 0.002, min_normal_force_ratio: 0.05, all_loads: false}
     validate: false                      # true: every library's grasps held in MuJoCo too
 
 Every path in a spec is relative to the spec file's folder (a nightly job's working

@@ -40,6 +40,8 @@ def _synth_parser(sub) -> None:
     w.add_argument("--weight-ratio", type=float, default=0.44,
                    help="weight / (fingers × max fingertip force), as in the paper")
     p.add_argument("--starts", type=int, default=20, help="number of starts, 1..126")
+    p.add_argument("--all-loads", action="store_true",
+                   help="plan for the weight along ±x, ±y, ±z too (builder/margins.py)")
     p.add_argument("--max-iter", type=int, default=600, help="IPOPT iteration limit")
     p.add_argument("--continuation", action="store_true",
                    help="solve each start first at μ 0.9 and a light weight, then warm-start "
@@ -80,14 +82,27 @@ def _cmd_synth(args) -> int:
     trial = TrialParams(mu=args.mu, weight=weight)
     starts = paper_starts(obj.bounding_radius, palm_normal=hand.palm_normal, n=args.starts)
     # large GP expressions compile slowly; CasADi's VM evaluates them well enough
-    options = ProgramOptions(max_iter=args.max_iter, compile=obj.kind == "superquadric")
+    from builder.margins import Margins
+
+    options = ProgramOptions(max_iter=args.max_iter, compile=obj.kind == "superquadric",
+                             margins=Margins(all_loads=args.all_loads))
+    from hands.real_geometry import hand_geometry
+
+    # the verifier checks the real hand (its description file) as a build does
+    description = args.hand_file
+    if description is None and args.sidecar is not None:
+        from hands.sidecar import load_sidecar
+
+        description = load_sidecar(args.sidecar).description
+    geometry = hand_geometry(hand, description)
     if args.continuation:
         easy = TrialParams(mu=max(trial.mu, 0.9),
                            weight=min(trial.weight, hand.weight_for_ratio(0.22)))
         grasps = [sweep_cells(hand, obj, [easy, trial], s, True, True, options,
-                              truth=truth)[1] for s in starts]
+                              truth=truth, geometry=geometry)[1] for s in starts]
     else:
-        grasps = synthesize(hand, obj, trial, starts, options, truth=truth)
+        grasps = synthesize(hand, obj, trial, starts, options, truth=truth,
+                            geometry=geometry)
     shown = [g for g in grasps if g.verified or not args.verified_only]
     times = np.array([g.solution.solve_time + g.attempts_time for g in grasps])
     rejected = Counter(code for g in grasps for code in g.verdict.failed)

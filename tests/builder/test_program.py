@@ -38,9 +38,9 @@ def test_program_is_inspectable_without_solving(barrett_program):
     d = barrett_program.describe()
     hand = load_hand("barrett")
     F, m = 3, 8
-    # β: forces for the weight along ±x, ±y, ±z (margins.all_loads, on by default)
+    # (β, the forces for the weight along ±x, ±y, ±z, only with margins.all_loads)
     assert d["variables"] == {"d": 3, "quat": 4, "q": 4, "p": 3 * F, "phi": F * m,
-                              "alpha": F * m, "beta": 6 * F * m}
+                              "alpha": F * m}
     names = d["constraints"]
     assert sum(n.startswith("contact_surface") for n in names) == F
     assert sum(n.startswith("contact_on_pad[") for n in names) == 3 * F  # rolling contact

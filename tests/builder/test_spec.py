@@ -184,7 +184,8 @@ def test_margins_and_a_hands_own_all_loads_reach_the_program_options():
 
     assert parse(BASE).margins == Margins()
     s = parse({**BASE, "hands": ["barrett", {"builtin": "icub", "all_loads": False}],
-               "margins": {"friction": 0.2, "epsilon_min": 0.01, "min_normal_force_ratio": 0.1}})
+               "margins": {"friction": 0.2, "epsilon_min": 0.01, "min_normal_force_ratio": 0.1,
+                           "all_loads": True}})
     jobs = {j.hand.label: j for j in expand(s)}
     for name, all_loads in (("barrett", True), ("icub", False)):
         job = jobs[name]
