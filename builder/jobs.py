@@ -181,9 +181,18 @@ def margins_for(job: LibraryJob):
 def hand_geometry_for(entry: HandEntry, hand: HandModel):
     """The real geometry the verifier checks a library's grasps with (None for a built-in
     without a description file, the iCub)."""
-    from hands.real_geometry import hand_geometry
+    from hands.real_geometry import SharedDataError, hand_geometry
 
-    return hand_geometry(hand, None if entry.builtin is not None else entry.file)
+    if entry.builtin is None:
+        return hand_geometry(hand, entry.file)
+    try:
+        return hand_geometry(hand)
+    except SharedDataError as exc:  # a machine without the shared data: say what is lost
+        import warnings
+
+        warnings.warn(f"{entry.label}: grasps verified without the real hand geometry ({exc})",
+                      stacklevel=2)
+        return None
 
 
 @dataclass(frozen=True, eq=False)

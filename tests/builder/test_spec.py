@@ -200,3 +200,19 @@ def test_margins_and_a_hands_own_all_loads_reach_the_program_options():
     assert "hands[0].builtin" in error({**BASE, "hands": [{"builtin": "shadow"}]})
     assert parse(BASE).validate is False and parse({**BASE, "validate": True}).validate
     assert "validate" in error({**BASE, "validate": "yes"})
+
+
+def test_a_builtin_hand_without_the_shared_data_is_verified_without_real_geometry_and_says_so(
+        monkeypatch):
+    import hands.real_geometry as rg
+    from builder.jobs import expand, hand_geometry_for, resolve_hand
+
+    def missing():
+        raise rg.SharedDataError("shared data folder not found; looked at /nowhere")
+
+    monkeypatch.setattr(rg, "shared_data_root", missing)
+    rg._from_file.cache_clear()
+    job = expand(parse(BASE))[0]
+    with pytest.warns(UserWarning, match="barrett: grasps verified without the real hand "
+                                         "geometry .*looked at /nowhere"):
+        assert hand_geometry_for(job.hand, resolve_hand(job.hand)) is None
