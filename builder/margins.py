@@ -17,6 +17,10 @@ import numpy as np
 
 from graspdb.errors import InvalidValueError
 
+#: what ``all_loads`` asks a grasp to hold besides its designed load: its weight along +x, +y,
+#: +z, −x, −y, −z of the object frame (unit directions, the program's and verifier's order)
+AXIS_LOADS = np.vstack([np.eye(3), -np.eye(3)])
+
 
 @dataclass(frozen=True)
 class Margins:

@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from builder.compiled import compiled_nlp_library, compiler
-from builder.margins import Margins
+from builder.margins import AXIS_LOADS, Margins
 from graspdb.errors import InvalidValueError, SolverError
 from hands.kinematics import (casadi_ops, hand_points, hand_points_in_object, quat_to_matrix,
                               to_object_frame)
@@ -234,7 +234,7 @@ class GraspProgram:
             # the weight along ±x, ±y, ±z too, each with forces of its own within the same
             # cones and limits (the grasp then can hold a load from any axis direction)
             beta = ca.reshape(x[self.sl["beta"]], m, 6 * F)
-            for k, axis in enumerate(np.vstack([np.eye(3), -np.eye(3)])):
+            for k, axis in enumerate(AXIS_LOADS):
                 wrench, tau_k = ca.DM.zeros(6, 1), ca.DM.zeros(len(hand.joint_names), 1)
                 for j, contact in enumerate(hand.contacts):
                     b = beta[:, k * F + j]

@@ -20,7 +20,7 @@ import numpy as np
 from builder.quality import (Squeeze, ferrari_canny_epsilon, friction_cone_edges,
                              gravity_balance, positively_spans, primitive_wrenches,
                              squeeze_for_all_loads)
-from builder.margins import Margins
+from builder.margins import AXIS_LOADS, Margins
 from hands.kinematics import hand_points_in_object
 from hands.model import HandModel
 from hands.real_geometry import HandGeometry
@@ -147,10 +147,9 @@ def _contacts(hand, hp, surface, pts, tol, fail) -> dict:
     if max(pad_dist) > tol.pad_distance:
         fail("pad_contact", f"a contact is {max(pad_dist) * 1e3:.2f} mm from where its pad "
                             f"touches (the pad's normal does not oppose the surface's there)")
-    if max(over) > tol.pad_angle_slack_deg:
-        fail("pad_angle", f"a finger touches {max(over):.0f}° beyond its pad's side")
-    if any(off_face):
-        fail("pad_angle", "a finger touches beyond its pad's face")
+    if max(over) > tol.pad_angle_slack_deg or any(off_face):
+        fail("pad_angle", f"a finger touches {max(over):.0f}° beyond its pad's side"
+             if max(over) > tol.pad_angle_slack_deg else "a finger touches beyond its pad's face")
     return {"dist": dist, "n_out": n_out, "pad_dist": pad_dist, "pad_angle": pad_angle,
             "local": local}
 
@@ -187,6 +186,15 @@ def _clearances(hand, hp, surface, truth, geometry, local, tol, fail) -> dict:
     return out
 
 
+def _closure(pts, n_out, mu, torque_length, cone_sides):
+    """(cone edges (F, 4m, 3), ε, positively spans) for contacts with outward normals n_out:
+    force closure under the real Coulomb cones, by a fine inscribed pyramid (4× the program's
+    sides, its own tangent basis) inside the true cone, so passing here is conservative."""
+    edges = np.stack([friction_cone_edges(-n, mu, 4 * cone_sides) for n in n_out])
+    wrenches = primitive_wrenches(pts, edges, torque_length)
+    return edges, ferrari_canny_epsilon(wrenches), positively_spans(wrenches)
+
+
 def _true_normals(truth, pts, n_model, mu, torque_length, cone_sides, tol, fail):
     """The model's normals against the true surface's, and closure with the true ones: a
     model normal far from the truth (a GP across a thin wall) misplaces the friction cone."""
@@ -195,10 +203,8 @@ def _true_normals(truth, pts, n_model, mu, torque_length, cone_sides, tol, fail)
     if np.max(angle) > tol.truth_normal_angle_deg:
         fail("truth_normal", f"a contact's model normal is {np.max(angle):.0f}° from the true "
                              f"surface's (more than {tol.truth_normal_angle_deg:g}°)")
-    edges = np.stack([friction_cone_edges(-n, mu, 4 * cone_sides) for n in n_true])
-    wrenches = primitive_wrenches(pts, edges, torque_length)
-    eps = ferrari_canny_epsilon(wrenches)
-    if not (eps > 0 and positively_spans(wrenches)):
+    _, eps, spans = _closure(pts, n_true, mu, torque_length, cone_sides)
+    if not (eps > 0 and spans):
         fail("truth_force_closure", f"not force closure with the true surface's normals "
                                     f"(epsilon {eps:.3g})")
     return tuple(map(float, angle)), float(eps)
@@ -218,16 +224,45 @@ def _depth_inside(body, P: np.ndarray) -> float:
     return float(max(np.max(-body.signed_distance(P)), 0.0))
 
 
+def _force_figures(hand, pts, n_out, jac, f, load, mu, torque_length) -> dict:
+    """Balance residual, torques and the force, torque and Coulomb friction ratios of
+    finger forces f (F, 3) N against a load force (3,) N applied at the object origin."""
+    res_t = np.sum(np.cross(pts, f), axis=0)
+    residual = float(np.linalg.norm(np.sum(f, axis=0) + load)
+                     + np.linalg.norm(res_t) / torque_length)
+    tau = np.einsum("fkn,fk->n", jac, f)
+    fn = np.sum(f * -n_out, axis=1)
+    ft = np.linalg.norm(f + fn[:, None] * n_out, axis=1)
+    # a finger that pushes with (numerically) nothing carries no friction to check
+    loaded = np.linalg.norm(f, axis=1) > 1e-6 * hand.max_contact_force
+    friction_ratio = float(np.max(np.where(loaded, ft / (mu * np.maximum(fn, 1e-300)), 0.0)))
+    if np.any(loaded & (fn <= 0)):
+        friction_ratio = float("inf")  # a loaded finger pulling on the object
+    return {"residual": residual, "tau": tau, "fn": fn, "friction_ratio": friction_ratio,
+            "torque_ratio": float(np.max(np.abs(tau) / hand.tau_max)),
+            "force_ratio": float(np.max(np.linalg.norm(f, axis=1)) / hand.max_contact_force)}
+
+
+def _force_failures(fig: dict, hand, weight: float, tol: Tolerances) -> list[tuple[str, str]]:
+    """(code, message) of each limit the forces of ``_force_figures`` break."""
+    out, m = [], tol.margins
+    if fig["residual"] > tol.force_residual * max(weight, hand.max_contact_force):
+        out.append(("balance", f"reported forces leave {fig['residual']:.3g} N unbalanced"))
+    if fig["torque_ratio"] > 1 + tol.torque_limit:
+        out.append(("torque_limit", f"joint torque at {fig['torque_ratio']:.2f} × its limit"))
+    if fig["force_ratio"] > 1 + tol.force_limit:
+        out.append(("force_limit", f"finger force at {fig['force_ratio']:.2f} × the limit"))
+    if fig["friction_ratio"] > (1 - m.friction) * (1 + tol.friction):
+        out.append(("friction", f"a reported force uses {fig['friction_ratio']:.2f} × μ of "
+                                f"friction (margin: at most {1 - m.friction:.2f} × μ)"))
+    return out
+
+
 def _statics(hand, hp, pts, n_out, forces, mu, weight, gravity, torque_length, cone_sides,
              tol, fail, axis_forces=None) -> dict:
     """Closure with its margin, balance, and the forces within cones and limits."""
     m = tol.margins
-    # Force closure under the real Coulomb cones: a fine inscribed pyramid (4× the program's
-    # sides, its own tangent basis) is inside the true cone, so passing here is conservative
-    edges = np.stack([friction_cone_edges(-n, mu, 4 * cone_sides) for n in n_out])
-    wrenches = primitive_wrenches(pts, edges, torque_length)
-    eps = ferrari_canny_epsilon(wrenches)
-    spans = positively_spans(wrenches)
+    edges, eps, spans = _closure(pts, n_out, mu, torque_length, cone_sides)
     if not (eps > 0 and spans):
         fail("force_closure", f"not force closure (epsilon {eps:.3g})")
     elif eps < m.epsilon_min:
@@ -240,64 +275,28 @@ def _statics(hand, hp, pts, n_out, forces, mu, weight, gravity, torque_length, c
     # ‖f‖ ≤ f_max, so an infeasible LP does not reject a grasp whose reported forces pass
     # the exact checks below; those forces are themselves the certificate of balance.
     f = np.asarray(forces, dtype=float).reshape(len(hand.contacts), 3)
-    res_f = np.sum(f, axis=0) + w_ext[:3]
-    res_t = np.sum(np.cross(pts, f), axis=0)
-    residual = float(np.linalg.norm(res_f) + np.linalg.norm(res_t) / torque_length)
-    if residual > tol.force_residual * max(weight, hand.max_contact_force):
-        fail("balance", f"reported forces leave {residual:.3g} N unbalanced")
-    tau = np.einsum("fkn,fk->n", jac, f)
-    torque_ratio = float(np.max(np.abs(tau) / hand.tau_max))
-    if torque_ratio > 1 + tol.torque_limit:
-        fail("torque_limit", f"joint torque at {torque_ratio:.2f} × its limit")
-    force_ratio = float(np.max(np.linalg.norm(f, axis=1)) / hand.max_contact_force)
-    if force_ratio > 1 + tol.force_limit:
-        fail("force_limit", f"finger force at {force_ratio:.2f} × the limit")
-    fn = np.sum(f * -n_out, axis=1)
-    ft = np.linalg.norm(f + fn[:, None] * n_out, axis=1)
-    # a finger that pushes with (numerically) nothing carries no friction to check
-    loaded = np.linalg.norm(f, axis=1) > 1e-6 * hand.max_contact_force
-    friction_ratio = float(np.max(np.where(loaded, ft / (mu * np.maximum(fn, 1e-300)), 0.0)))
-    if np.any(loaded & (fn <= 0)):
-        friction_ratio = float("inf")  # a loaded finger pulling on the object
-    if friction_ratio > (1 - m.friction) * (1 + tol.friction):
-        fail("friction", f"a reported force uses {friction_ratio:.2f} × μ of friction "
-                         f"(margin: at most {1 - m.friction:.2f} × μ)")
+    fig = _force_figures(hand, pts, n_out, jac, f, w_ext[:3], mu, torque_length)
+    for code, message in _force_failures(fig, hand, weight, tol):
+        fail(code, message)
+    fn = fig["fn"]
     f_min = m.min_normal_force_ratio * hand.max_contact_force
     if float(np.min(fn)) < f_min * (1 - tol.force_limit):
         fail("normal_force", f"a finger pushes with {np.min(fn):.3g} N, less than the "
                              f"least normal force {f_min:.3g} N")
-    return {"eps": eps, "spans": spans, "lp": lp, "residual": residual, "tau": tau,
-            "torque_ratio": torque_ratio, "force_ratio": force_ratio,
-            "friction_ratio": friction_ratio, "min_fn": float(np.min(fn)),
+    return {"eps": eps, "spans": spans, "lp": lp, "residual": fig["residual"],
+            "tau": fig["tau"], "torque_ratio": fig["torque_ratio"],
+            "force_ratio": fig["force_ratio"], "friction_ratio": fig["friction_ratio"],
+            "min_fn": float(np.min(fn)),
             "squeeze": _squeeze(hand, pts, n_out, jac, mu, weight, gravity, torque_length,
                                 cone_sides, tol, fail, axis_forces)}
-
-
-#: the loads a stored grasp is asked to hold besides its designed one: its weight along
-#: ±x, ±y, ±z of the object frame (the physics test's directions)
-AXIS_LOADS = np.vstack([np.eye(3), -np.eye(3)])
 
 
 def _axis_certificate(hand, pts, n_out, jac, mu, weight, axis_forces, torque_length, tol):
     """Whether the program's own forces for the weight along each axis (6, F, 3) N pass the
     exact checks the designed forces pass: balance, cones less the margin, limits."""
-    m = tol.margins
-    for load, f in zip(AXIS_LOADS, np.asarray(axis_forces, float)):
-        res = (np.linalg.norm(f.sum(axis=0) + weight * load)
-               + np.linalg.norm(np.sum(np.cross(pts, f), axis=0)) / torque_length)
-        fn = np.sum(f * -n_out, axis=1)
-        ft = np.linalg.norm(f + fn[:, None] * n_out, axis=1)
-        loaded = np.linalg.norm(f, axis=1) > 1e-6 * hand.max_contact_force
-        if np.any(loaded & (fn <= 0)):
-            return False
-        fr = np.max(np.where(loaded, ft / (mu * np.maximum(fn, 1e-300)), 0.0))
-        tau = np.einsum("fkn,fk->n", jac, f)
-        if (res > tol.force_residual * max(weight, hand.max_contact_force)
-                or fr > (1 - m.friction) * (1 + tol.friction)
-                or np.max(np.linalg.norm(f, axis=1)) > hand.max_contact_force * (1 + tol.force_limit)
-                or np.max(np.abs(tau) / hand.tau_max) > 1 + tol.torque_limit):
-            return False
-    return True
+    return not any(_force_failures(_force_figures(hand, pts, n_out, jac, f, weight * load,
+                                                  mu, torque_length), hand, weight, tol)
+                   for load, f in zip(AXIS_LOADS, np.asarray(axis_forces, float)))
 
 
 def _squeeze(hand, pts, n_out, jac, mu, weight, gravity, torque_length, cone_sides, tol,
