@@ -237,15 +237,13 @@ def parse_spec(doc, base: Path, source: str = "<spec>", output_base: Path | None
     g = FieldReader(source, "margins", doc.get("margins", {}),
                     ("friction", "epsilon_min", "min_normal_force_ratio", "all_loads"))
     d = Margins()
-    margins = Margins(
-        g.number("friction", g.doc.get("friction", d.friction), "0 <= friction <= 0.9 (the "
-                 "share of μ kept in reserve)", lambda x: 0 <= x <= 0.9),
-        g.number("epsilon_min", g.doc.get("epsilon_min", d.epsilon_min),
-                 "0 <= epsilon_min <= 0.5", lambda x: 0 <= x <= 0.5),
-        g.number("min_normal_force_ratio", g.doc.get("min_normal_force_ratio",
-                                                     d.min_normal_force_ratio),
-                 "0 <= ratio <= 0.5 (of the fingertip force limit)", lambda x: 0 <= x <= 0.5),
-        g.boolean("all_loads", g.doc.get("all_loads", d.all_loads)))
+    values = {k: g.number(k, g.doc.get(k, getattr(d, k)), "a finite number")
+              for k in ("friction", "epsilon_min", "min_normal_force_ratio")}
+    try:  # the ranges are Margins' own
+        margins = Margins(**values, all_loads=g.boolean("all_loads",
+                                                        g.doc.get("all_loads", d.all_loads)))
+    except InvalidValueError as exc:
+        g.fail(exc.field.removeprefix("margin "), f"{exc.value!r}", exc.valid)
     out = Path(r.text("output", doc.get("output", "graspdb-build"), "a folder path"))
     out = out if out.is_absolute() else (output_base or base) / out
     return BuildSpec(r.label("name", doc.get("name", default_name)), source, tuple(hands),
