@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import cached_property, lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +23,6 @@ import numpy as np
 from graspdb.errors import HandModelError
 
 REPO = Path(__file__).resolve().parents[1]
-_TRIMESH: dict = {}  # (id(HandGeometry), link) → trimesh.Trimesh, built once per process
 
 #: built-in hand → (description file under the shared data folder, why it matches)
 BUILTIN_DESCRIPTIONS = {
@@ -84,11 +83,19 @@ class HandGeometry:
             return float("nan")
         import trimesh
 
-        mesh = _TRIMESH.get((id(self), link))
-        if mesh is None:
-            mesh = trimesh.Trimesh(*self.meshes[link], process=False)
-            _TRIMESH[(id(self), link)] = mesh
+        mesh = self._trimeshes.get(link)
+        if mesh is None:  # built once per object and process (the arrays travel, not these)
+            mesh = self._trimeshes[link] = trimesh.Trimesh(*self.meshes[link], process=False)
         return float(abs(trimesh.proximity.signed_distance(mesh, [np.asarray(point)])[0]))
+
+    @cached_property
+    def _trimeshes(self) -> dict:
+        return {}
+
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        state.pop("_trimeshes", None)  # trimesh objects stay in the process that made them
+        return state
 
     @property
     def n_points(self) -> int:
