@@ -34,7 +34,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from builder.margins import Margins  # noqa: E402
-from builder.physics.hold import GraspState, hold_test  # noqa: E402
+from builder.physics.hold import GraspState, gripped, hold_test  # noqa: E402
 from builder.physics.object_mesh import object_geometry  # noqa: E402
 from builder.physics.scene import build_scene  # noqa: E402
 from builder.physics.sources import hand_source  # noqa: E402
@@ -88,12 +88,7 @@ def run(label, hand, hand_spec, surface, truth, obj_spec, margins, geometry, sta
     held = []
     for g in ok:
         # as `graspdb validate` does: the planned grip for every load, when there is one
-        forces = np.asarray(g.solution.forces, float)
-        grip = np.asarray(g.verdict.all_loads_squeeze)
-        if len(grip):
-            n = g.contact_normals
-            fn = -np.sum(n * forces, axis=1)
-            forces = forces - (np.maximum(grip, fn) - fn)[:, None] * n
+        forces = gripped(g.solution.forces, g.contact_normals, g.verdict.all_loads_squeeze)
         st = GraspState(g.solution.position, g.solution.quaternion, g.joint_positions,
                         g.contact_normals, forces, trial.mu, trial.weight,
                         np.asarray(trial.gravity))

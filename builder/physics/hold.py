@@ -71,14 +71,21 @@ class GraspState:
         """Row i of a GraspTable; ``grip`` (F,) N, when given, raises each finger's planned
         normal force to it (the verdict's ``all_loads_squeeze``: the grip that holds the
         weight along every axis), keeping the planned tangential forces."""
-        forces = np.asarray(grasps.contact_forces[i], float)
-        if grip is not None and len(grip):
-            n = np.asarray(grasps.contact_normals[i], float)
-            fn = -np.sum(n * forces, axis=1)
-            forces = forces - (np.maximum(np.asarray(grip, float), fn) - fn)[:, None] * n
         return cls(grasps.palm_position[i], grasps.palm_quaternion_xyzw[i],
-                   grasps.joint_positions[i], grasps.contact_normals[i], forces,
+                   grasps.joint_positions[i], grasps.contact_normals[i],
+                   gripped(grasps.contact_forces[i], grasps.contact_normals[i], grip),
                    float(grasps.mu[i]), float(grasps.weight[i]), np.asarray(gravity, float))
+
+
+def gripped(forces, normals, grip=None) -> np.ndarray:
+    """Finger forces (F, 3) N with each normal component raised to ``grip`` (F,) N where it is
+    less (the tangential parts kept); the forces as they are without a grip."""
+    forces = np.asarray(forces, float)
+    if grip is None or not len(grip):
+        return forces
+    n = np.asarray(normals, float)
+    fn = -np.sum(n * forces, axis=1)
+    return forces - (np.maximum(np.asarray(grip, float), fn) - fn)[:, None] * n
 
 
 @dataclass(frozen=True, eq=False)
