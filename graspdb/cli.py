@@ -87,14 +87,10 @@ def _cmd_synth(args) -> int:
     options = ProgramOptions(max_iter=args.max_iter, compile=obj.kind == "superquadric",
                              margins=Margins(all_loads=args.all_loads))
     from hands.real_geometry import hand_geometry
+    from hands.registry import description_file
 
     # the verifier checks the real hand (its description file) as a build does
-    description = args.hand_file
-    if description is None and args.sidecar is not None:
-        from hands.sidecar import load_sidecar
-
-        description = load_sidecar(args.sidecar).description
-    geometry = hand_geometry(hand, description)
+    geometry = hand_geometry(hand, description_file(args.hand_file, args.sidecar))
     if args.continuation:
         easy = TrialParams(mu=max(trial.mu, 0.9),
                            weight=min(trial.weight, hand.weight_for_ratio(0.22)))

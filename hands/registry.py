@@ -57,11 +57,20 @@ def resolve_hand(name: str | None = None, hand_file=None, sidecar=None) -> HandM
         raise SidecarError(f"{hand_file}: a description file needs its grasp sidecar "
                            f"(--sidecar); see docs/adding-a-hand.md")
     if hand_file is None:
-        from hands.sidecar import SidecarError, load_sidecar
+        from hands.sidecar import SidecarError
 
-        sc = load_sidecar(sidecar)
-        if sc.description is None:
+        hand_file = description_file(None, sidecar)
+        if hand_file is None:
             raise SidecarError(f"{sidecar}: names no description file; give the URDF/MJCF "
                                f"file too, or add `description:` to the sidecar")
-        hand_file = sc.description
     return load_hand_files(hand_file, sidecar).model
+
+
+def description_file(hand_file=None, sidecar=None):
+    """The URDF/MJCF file of a hand given as (file, sidecar): the file, else the one the
+    sidecar names; None for a built-in (neither given) or a sidecar that names none."""
+    if hand_file is not None or sidecar is None:
+        return hand_file
+    from hands.sidecar import load_sidecar
+
+    return load_sidecar(sidecar).description
