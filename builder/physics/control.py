@@ -124,14 +124,20 @@ class FingerController:
     def normal_forces(self, d: mj.MjData) -> np.ndarray:
         """(F,) N: normal force of each contact finger's tip link on the object, now."""
         f = np.zeros(len(self.f_d))
+        for k, i in self._object_contacts(d, self._finger_of_geom):
+            mj.mj_contactForce(self.scene.model, d, k, self._f6)
+            f[i] += self._f6[0]
+        return f
+
+    def _object_contacts(self, d: mj.MjData, finger_of_geom: np.ndarray):
+        """(contact index, finger) of each contact between the object and a hand geom that
+        ``finger_of_geom`` assigns to a finger (≥ 0)."""
         for k in range(d.ncon):
             g1, g2 = d.contact[k].geom
-            i = self._finger_of_geom[g1] if self._is_object[g2] else (
-                self._finger_of_geom[g2] if self._is_object[g1] else -1)
+            i = finger_of_geom[g1] if self._is_object[g2] else (
+                finger_of_geom[g2] if self._is_object[g1] else -1)
             if i >= 0:
-                mj.mj_contactForce(self.scene.model, d, k, self._f6)
-                f[i] += self._f6[0]
-        return f
+                yield k, i
 
     def closing_directions(self, d: mj.MjData) -> np.ndarray:
         """(F, nq): v_i = Cᵀ Jᵢᵀ n_pad, restricted to each finger's own coordinates."""
@@ -147,12 +153,8 @@ class FingerController:
     def finger_penetration(self, d: mj.MjData) -> np.ndarray:
         """(F,) m: deepest contact of any geom of each finger's chain with the object."""
         depth = np.zeros(len(self.f_d))
-        for k in range(d.ncon):
-            g1, g2 = d.contact[k].geom
-            i = self._chain_of_geom[g1] if self._is_object[g2] else (
-                self._chain_of_geom[g2] if self._is_object[g1] else -1)
-            if i >= 0:
-                depth[i] = max(depth[i], -float(d.contact[k].dist))
+        for k, i in self._object_contacts(d, self._chain_of_geom):
+            depth[i] = max(depth[i], -float(d.contact[k].dist))
         return depth
 
     def seat(self, d: mj.MjData) -> np.ndarray:
