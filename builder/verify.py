@@ -139,10 +139,8 @@ def _contacts(hand, hp, surface, pts, tol, fail) -> dict:
         touch = c.pad.support(nu)[0]
         local.append((pts[j] - o.ravel()) @ R)
         pad_dist.append(float(np.linalg.norm(local[-1] - touch)))
-        angle = float(np.degrees(np.arccos(np.clip(nu @ c.pad.axis, -1, 1))))
-        side = float(np.degrees(np.arcsin(np.clip(abs(nu @ c.pad.rotation[:, 2]), 0, 1))))
-        pad_angle.append(angle)
-        over.append(max(angle - c.pad.half_angle_deg, side - c.pad.side_half_angle_deg))
+        pad_angle.append(float(c.pad.tilt_deg(nu)[0][0]))
+        over.append(float(c.pad.tilt_excess_deg(nu)[0]))
         off_face.append(not c.pad.on_face(touch, tol.pad_distance)[0])
     if max(pad_dist) > tol.pad_distance:
         fail("pad_contact", f"a contact is {max(pad_dist) * 1e3:.2f} mm from where its pad "

@@ -112,11 +112,22 @@ class FingertipPad:
     def sin_side_angle(self) -> float:
         return float(np.sin(np.radians(self.side_half_angle_deg)))
 
+    def tilt_deg(self, nu) -> tuple[np.ndarray, np.ndarray]:
+        """(angle from the pad axis, angle out of the pad's x-y plane) (N,) deg of outward
+        normals ν (N, 3), link frame."""
+        local = np.atleast_2d(np.asarray(nu, float)) @ self.rotation
+        return (np.degrees(np.arccos(np.clip(local[:, 0], -1, 1))),
+                np.degrees(np.arcsin(np.clip(np.abs(local[:, 2]), 0, 1))))
+
+    def tilt_excess_deg(self, nu) -> np.ndarray:
+        """(N,) deg by which normals ν (N, 3), link frame, lie beyond the touching part (the
+        half angle or the side angle, whichever is exceeded more; ≤ 0 on it)."""
+        angle, side = self.tilt_deg(nu)
+        return np.maximum(angle - self.half_angle_deg, side - self.side_half_angle_deg)
+
     def allows(self, nu) -> np.ndarray:
         """Whether the outward normals ν (N, 3), link frame, lie on the pad's touching part."""
-        local = np.atleast_2d(np.asarray(nu, float)) @ self.rotation
-        return ((local[:, 0] >= self.cos_half_angle - 1e-12)
-                & (np.abs(local[:, 2]) <= self.sin_side_angle + 1e-12))
+        return self.tilt_excess_deg(nu) <= 1e-9
 
     def on_face(self, points, tol: float = 1e-9) -> np.ndarray:
         """Whether link-frame points (N, 3) lie within the pad's extent, give or take ``tol``
