@@ -27,6 +27,7 @@ from builder.physics.object_mesh import object_geometry
 from builder.physics.scene import SceneSettings, build_scene
 from builder.physics.sources import NotSimulableError, PhysicsError, hand_source
 from databases import GraspLibrary
+from databases.rows import verdict_from_json
 
 GROUP = "physics"
 DEEP = 0.002  # m: initial penetrations deeper than this are counted in the summary
@@ -98,8 +99,9 @@ def validate_library(path, settings: HoldSettings = HoldSettings(),
     vectors = np.zeros((n, D, 3))
     pen, wall = np.zeros(n), np.zeros(n)
     backed, settled, planned = np.zeros((n, F)), np.zeros((n, F)), np.zeros((n, F))
-    with GraspLibrary.open(path) as lib:  # each grasp's grip for every load, if planned
-        grips = [lib.verdict(int(t)).all_loads_squeeze for t in grasps.trial]
+    # each grasp's grip for every load, if it was planned for them (its trial's verdict)
+    grips = [verdict_from_json(trials.verdict_json[int(t)]).all_loads_squeeze
+             for t in grasps.trial]
     for i in range(n):
         r = hold_test(scene, GraspState.from_table(grasps, i, trials.gravity[grasps.trial[i]],
                                                    grips[i]), settings)
