@@ -3,8 +3,9 @@
 From one library file it writes into a folder: ``gallery.png`` (one grasp per cluster, its
 representative; without /clusters the lowest-Σ|τ| grasps, and the page says so),
 ``yield_vs_mu.png`` (paper Figs. 10, 15), ``quality.png`` (per-cluster columns, paper
-Tables 2–3; only with /clusters), ``solve_times.png`` and ``index.html`` tying them
-together. Several libraries get a subfolder each and an index linking them.
+Tables 2–3; only with /clusters), ``solve_times.png``, ``physics_failures.png`` (grasps
+that let go in the MuJoCo hold test; only with a fresh /physics, see builder.report_physics)
+and ``index.html`` tying them together. Several libraries get a subfolder each and an index linking them.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ import numpy as np
 import graspdb
 from builder import report_figures as figs
 from builder.report_html import esc, html_page, html_table, kv_table
+from builder.report_physics import physics_section, read_physics
 from builder.grasp_render import surface_mesh
 from databases import GraspLibrary
 from graspdb.errors import GraspdbError
@@ -30,7 +32,8 @@ from graspdb.errors import GraspdbError
 MAX_PANELS = 40  # gallery panels at most (one per cluster)
 BEST_WITHOUT_CLUSTERS = 6
 TOP_GRASPS = 10
-CONDITIONAL = ("quality.png",)  # written only when there is something to show
+#: written only when there is something to show
+CONDITIONAL = ("quality.png", "physics_failures.png")
 #: the paper's per-cluster figures first (Tables 2-3), any other stored column after them
 PREFERRED = ("size", "mean_torque_objective", "min_torque_objective",
              "representative_torque_objective", "normalised_quality",
@@ -56,6 +59,7 @@ class ReportResult:
     n_clusters: int | None  # None: the library has no /clusters
     gallery_panels: int
     seconds: float
+    hold_rate_designed: float | None = None  # None: no fresh /physics in the library
 
 
 @dataclass(frozen=True)
@@ -143,6 +147,7 @@ def write_report(library, out_dir) -> ReportResult:
         hand, surface = lib.hand_model(), lib.surface()
         c = lib.clusters() if s["n_clusters"] is not None else None
         qual = _cluster_rows(lib, G, c) if c is not None else None
+        phys = read_physics(lib)
     name = f"{s['hand']} on {s['object']}"
     written: dict[str, Path] = {}
     notes = []
@@ -160,7 +165,8 @@ def write_report(library, out_dir) -> ReportResult:
                      f"holds {len(G)} (the newer ones are unclustered).")
     heading = (f"{name}: one representative grasp per cluster ({len(c)} clusters)" if c is not None
                else f"{name}: lowest-Σ|τ| grasps (not clustered)")
-    n_panels = figs.gallery(out / "gallery.png", panels, G, hand, surface_mesh(surface),
+    tris = surface_mesh(surface)
+    n_panels = figs.gallery(out / "gallery.png", panels, G, hand, tris,
                             surface.bounding_radius, heading)
     written["gallery"] = out / "gallery.png"
 
@@ -175,11 +181,16 @@ def write_report(library, out_dir) -> ReportResult:
     figs.solve_times(out / "solve_times.png", T.solve_time_s, T.verified,
                      f"{name}: IPOPT solve time per trial")
     written["solve_times"] = out / "solve_times.png"
+    physics_html, fail_png = physics_section(Path(library), phys, G, hand, tris,
+                                             surface.bounding_radius, out, name)
+    if fail_png is not None:
+        written["physics_failures"] = fail_png
     for stale in CONDITIONAL:  # an earlier report's image this library no longer has
         if out / stale not in written.values():
             (out / stale).unlink(missing_ok=True)
 
-    body = _body(Path(library), s, attrs, spec, hashes, T, G, c, qual, notes, written, out)
+    body = _body(Path(library), s, attrs, spec, hashes, T, G, c, qual, notes, written, out,
+                 physics_html)
     seconds = time.perf_counter() - t0
     body += (f"<p><small>Written {esc(datetime.now(timezone.utc).isoformat(timespec='seconds'))}"
              f" by graspdb {esc(graspdb.__version__)} in {seconds:.1f} s.</small></p>")
@@ -187,10 +198,13 @@ def write_report(library, out_dir) -> ReportResult:
     index.write_text(html_page(f"grasp library {name}", body), encoding="utf-8")
     return ReportResult(Path(library), out, index, tuple(written.values()) + (index,),
                         s["hand"], s["object"], s["n_trials"], s["n_grasps"],
-                        None if c is None else len(c), n_panels, seconds)
+                        None if c is None else len(c), n_panels, seconds,
+                        None if phys.reason or not len(phys.held)
+                        else float(phys.held[:, 0].mean()))
 
 
-def _body(path, s, attrs, spec, hashes, T, G, c, qual, notes, written, out) -> str:
+def _body(path, s, attrs, spec, hashes, T, G, c, qual, notes, written, out,
+          physics_html: str) -> str:
     n, v = s["n_trials"], s["n_grasps"]
     rel = {k: p.relative_to(out).as_posix() for k, p in written.items()}
     parts = [f"<h1>Grasp library: {esc(s['hand'])} on {esc(s['object'])}</h1>"]
@@ -223,6 +237,7 @@ def _body(path, s, attrs, spec, hashes, T, G, c, qual, notes, written, out) -> s
         ["μ", "weight (N)", "trials", "verified"],
         [(x["mu"], x["weight_N"], x["trials"], x["verified"]) for x in s["cells"]]) + "</details>")
 
+    parts.append(physics_html)
     parts.append("<h2>Quality per cluster</h2>")
     if qual is None:
         parts.append("<p>No /clusters in this library.</p>")
@@ -272,11 +287,14 @@ def write_reports(libraries: Sequence, out_dir) -> MultiReport:
         f'<tr><td><a href="{esc(n)}/index.html">{esc(r.library.name)}</a></td><td>{esc(r.hand)}'
         f"</td><td>{esc(r.object)}</td><td>{r.n_trials}</td><td>{r.n_grasps}</td><td>"
         f"{100 * r.n_grasps / r.n_trials if r.n_trials else 0:.1f} %</td><td>"
-        f"{'–' if r.n_clusters is None else r.n_clusters}</td></tr>\n"
+        f"{'–' if r.n_clusters is None else r.n_clusters}</td><td>"
+        f"{'–' if r.hold_rate_designed is None else f'{100 * r.hold_rate_designed:.0f} %'}"
+        "</td></tr>\n"
         for n, r in zip(names, reports))
     body = ("<h1>Grasp libraries</h1><table><thead><tr><th>library</th><th>hand</th>"
             "<th>object</th><th>trials</th><th>verified</th><th>verified %</th>"
-            f"<th>clusters</th></tr></thead><tbody>\n{rows}</tbody></table>")
+            "<th>clusters</th><th>held in physics (designed)</th></tr></thead><tbody>\n"
+            f"{rows}</tbody></table>")
     out.mkdir(parents=True, exist_ok=True)
     index = out / "index.html"
     index.write_text(html_page("grasp libraries", body), encoding="utf-8")

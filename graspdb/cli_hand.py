@@ -1,4 +1,5 @@
-"""``graspdb hand check|show``: validate an imported hand and draw it."""
+"""``graspdb hand check|show|geometry``: validate an imported hand, draw it, list its links'
+geometry (to place a pad by hand)."""
 
 from __future__ import annotations
 
@@ -19,6 +20,11 @@ def add_hand_parser(sub) -> None:
                            help="independent joint coordinates, rad (default: mid-range)")
             c.add_argument("--out", required=True, help="PNG to write")
         c.set_defaults(func=func)
+    g = hs.add_parser("geometry", help="list each link's geometry in its own frame (no "
+                                       "sidecar needed): kind, collision or visual, bounds")
+    g.add_argument("file", help="the hand's URDF (.urdf) or MJCF (.xml) file")
+    g.add_argument("--link", action="append", help="only this link (repeatable)")
+    g.set_defaults(func=_cmd_geometry)
 
 
 def _cmd_check(args) -> int:
@@ -74,4 +80,39 @@ def _cmd_show(args) -> int:
     info = draw_hand(m, hand.link_meshes, args.out, q)
     print(f"{args.out}: {info['links']} links, {info['contacts']} contacts, "
           f"{info['spheres']} collision points")
+    return 0
+
+
+def _cmd_geometry(args) -> int:
+    from graspdb.errors import UnknownNameError
+    from hands.assemble import load_description
+
+    desc = load_description(args.file)
+    links = sorted(desc.links)
+    for name in args.link or ():
+        if name not in desc.links:
+            raise UnknownNameError("link", name, links)
+    print(f"{desc.source} ({desc.format.upper()}): geometry per link, in the link's own frame "
+          f"(mm)")
+    for link in args.link or links:
+        parts = desc.link_geometry(link)
+        if not parts:
+            print(f"{link}: no geometry")
+            continue
+        print(f"{link}:")
+        for g in parts:
+            lo, hi = g.mesh.bounds * 1e3
+            shape = ""
+            if g.sphere is not None:
+                shape = (f", sphere centre {np.round(np.asarray(g.sphere[0]) * 1e3, 2).tolist()}"
+                         f" r {g.sphere[1] * 1e3:.2f}")
+            elif g.capsule is not None:
+                a, b, r = g.capsule
+                shape = (f", capsule {np.round(np.asarray(a) * 1e3, 2).tolist()} → "
+                         f"{np.round(np.asarray(b) * 1e3, 2).tolist()} r {r * 1e3:.2f}")
+            print(f"  {g.kind:9s} {'collision' if g.collision else 'visual':9s} "
+                  f"x [{lo[0]:+.1f}, {hi[0]:+.1f}] y [{lo[1]:+.1f}, {hi[1]:+.1f}] "
+                  f"z [{lo[2]:+.1f}, {hi[2]:+.1f}], centroid "
+                  f"{np.round(g.mesh.centroid * 1e3, 1).tolist()}, "
+                  f"{len(g.mesh.vertices)} vertices{shape}")
     return 0

@@ -219,8 +219,11 @@ def check_hand(desc: HandDescription, sc: Sidecar) -> tuple[list[str], ImportedH
                           f"sidecar {sc.source}", palm_normal or (0.0, 0.0, 1.0))
         if palm_normal is None:
             model = dataclasses.replace(model, palm_normal=_default_palm_normal(model))
-            notes.append(f"palm normal towards the fingertips "
-                         f"{np.round(model.palm_normal, 3).tolist()}")
+            notes.append(f"palm normal (the side the hand grasps on) from the palm origin "
+                         f"towards the mean fingertip contact at mid-range: "
+                         f"{np.round(model.palm_normal, 3).tolist()}; where the palm face "
+                         f"looks elsewhere, set palm_normal in the sidecar")
+        notes += _narrowed_ranges(model)
     except GraspdbError as exc:
         return [str(exc)], None
     return [], ImportedHand(model, desc, sc, link_meshes, tuple(notes))
@@ -283,6 +286,22 @@ def _spheres(desc, sc, sub, to_palm, pads):
         parts = [g for g in desc.geometry if g.link == link and g.collision]
         for c, r in link_spheres(parts, sc.max_spheres_per_link, sc.radius_scale):
             out.append(CollisionSphere(sc.palm_link, T[:3, :3] @ c + T[:3, 3], r))
+    return out
+
+
+def _narrowed_ranges(model: HandModel) -> list[str]:
+    """A note per independent joint whose usable range a coupling narrows: a follower's own
+    limits cut the leader's (hands.model.HandModel.q_bounds)."""
+    lo, hi = model.q_bounds
+    out = []
+    for name, a, b in zip(model.dof_names, lo, hi):
+        j = model.joint(name)
+        if a > j.lower + 1e-9 or b < j.upper - 1e-9:
+            by = [f.name for f in model.revolute_joints
+                  if f.mimic is not None and f.mimic.joint == name]
+            out.append(f"joint {name!r}: its range [{j.lower:+.4g}, {j.upper:+.4g}] rad is "
+                       f"narrowed to [{a:+.4g}, {b:+.4g}] rad by the limits of "
+                       f"{', '.join(by) or 'the joints coupled to it'}")
     return out
 
 

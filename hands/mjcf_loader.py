@@ -4,10 +4,15 @@
 Each body becomes a link. A hinge joint becomes a revolute joint into its body; a body with
 several hinges gets one intermediate link per extra hinge, and a hinge placed off the body
 origin (``pos``) gets a fixed joint back to the body frame, so link frames are always the
-MJCF body frames. Couplings: joint equality constraints (θ₁ = c₀ + c₁θ₂) and fixed tendons
-held at a constant length by a tendon equality (two joints: θ_b = (L − a θ_a) / b). Torque
-limits: the joint's ``actuatorfrcrange``, else actuator ``forcerange`` × gear. Geoms with ``contype`` or ``conaffinity`` set are
-collision geometry, the rest visual.
+MJCF body frames. Couplings: joint equality constraints (θ₁ = c₀ + c₁θ₂); fixed tendons
+held at a constant length by a tendon equality (two joints: θ_b = (L − a θ_a) / b); and
+fixed tendons driven by an actuator of their own (the J0 = J1 + J2 kind, one motor for two
+joints) whose joints have no actuator of their own: the pair is underactuated, and since the
+hand model has one coordinate per motor it is imported as an equal split, a θ_a = b θ_b
+(the split a free finger takes; in contact the real split depends on the load), with a
+note. Torque limits: the joint's ``actuatorfrcrange``, else actuator ``forcerange`` × gear
+(× the tendon coefficient for a tendon actuator). Geoms with ``contype`` or ``conaffinity``
+set are collision geometry, the rest visual.
 """
 
 from __future__ import annotations
@@ -74,7 +79,54 @@ def _efforts(mj, m) -> dict[int, float]:
             continue
         tau = float(np.max(np.abs(m.actuator_forcerange[a])) * abs(m.actuator_gear[a, 0]))
         out[j] = max(out.get(j, 0.0), tau)
+    for a in range(m.nu):  # a tendon actuator's force F gives joint torques coef · F
+        if int(m.actuator_trntype[a]) != mj.mjtTrn.mjTRN_TENDON or not m.actuator_forcelimited[a]:
+            continue
+        F = float(np.max(np.abs(m.actuator_forcerange[a])) * abs(m.actuator_gear[a, 0]))
+        for j, coef in _fixed_tendon_joints(mj, m, int(m.actuator_trnid[a, 0])) or ():
+            if not m.jnt_actfrclimited[j]:
+                out[j] = max(out.get(j, 0.0), F * abs(coef))
     return out
+
+
+def _fixed_tendon_joints(mj, m, k: int) -> list[tuple[int, float]] | None:
+    """(joint id, coefficient) of fixed tendon ``k``; None for a spatial tendon."""
+    adr, num = int(m.tendon_adr[k]), int(m.tendon_num[k])
+    if any(int(m.wrap_type[adr + i]) != mj.mjtWrap.mjWRAP_JOINT for i in range(num)):
+        return None
+    return [(int(m.wrap_objid[adr + i]), float(m.wrap_prm[adr + i])) for i in range(num)]
+
+
+def _actuated_tendons(mj, m, jname, notes, out: dict[str, Mimic]) -> None:
+    """Couplings of fixed tendons that a motor drives (see the module docstring)."""
+    own = {int(m.actuator_trnid[a, 0]) for a in range(m.nu)
+           if int(m.actuator_trntype[a]) == mj.mjtTrn.mjTRN_JOINT}
+    for a in range(m.nu):
+        if int(m.actuator_trntype[a]) != mj.mjtTrn.mjTRN_TENDON:
+            continue
+        k = int(m.actuator_trnid[a, 0])
+        pairs = _fixed_tendon_joints(mj, m, k)
+        tname = mj.mj_id2name(m, mj.mjtObj.mjOBJ_TENDON, k) or f"tendon{k}"
+        if pairs is None:
+            notes.append(f"actuated spatial tendon {tname!r} is not a joint coupling; its "
+                         f"joints import as independent")
+            continue
+        names = [jname(j) for j, _ in pairs]
+        if any(j in own for j, _ in pairs) or any(n in out for n in names):
+            notes.append(f"actuated fixed tendon {tname!r} drives {names}, which also have "
+                         f"actuators or couplings of their own: imported as independent")
+            continue
+        if len(pairs) != 2:
+            notes.append(f"actuated fixed tendon {tname!r} drives {len(pairs)} joints {names}; "
+                         f"graspdb couples two joints, so they import as independent (give "
+                         f"couplings in the sidecar to tie them)")
+            continue
+        (ja, ca), (jb, cb) = pairs
+        out[jname(jb)] = Mimic(jname(ja), ca / cb, 0.0)
+        notes.append(f"actuated fixed tendon {tname!r} ({ca:g}·{jname(ja)} + {cb:g}·"
+                     f"{jname(jb)}, one motor for two joints) imported as the equal split "
+                     f"{jname(jb)} = {ca / cb:g}·{jname(ja)}; in contact the real split "
+                     f"depends on the load")
 
 
 def _couplings(mj, m, jname, notes) -> dict[str, Mimic]:
@@ -98,16 +150,16 @@ def _couplings(mj, m, jname, notes) -> dict[str, Mimic]:
             out[jname(a)] = Mimic(jname(b), float(data[1]), float(data[0]))
         elif t == E.mjEQ_TENDON and int(m.eq_obj2id[e]) < 0:
             k = int(m.eq_obj1id[e])
-            adr, num = int(m.tendon_adr[k]), int(m.tendon_num[k])
-            if any(int(m.wrap_type[adr + i]) != mj.mjtWrap.mjWRAP_JOINT for i in range(num)):
+            pairs = _fixed_tendon_joints(mj, m, k)
+            if pairs is None:
                 continue  # a spatial tendon does not couple joint angles linearly
-            if num != 2:
-                raise HandFileError(f"fixed tendon {k} couples {num} joints; graspdb "
+            if len(pairs) != 2:
+                raise HandFileError(f"fixed tendon {k} couples {len(pairs)} joints; graspdb "
                                     f"represents couplings of two joints")
-            (ja, ca), (jb, cb) = ((int(m.wrap_objid[adr + i]), float(m.wrap_prm[adr + i]))
-                                  for i in range(2))
+            (ja, ca), (jb, cb) = pairs
             out[jname(jb)] = Mimic(jname(ja), -ca / cb, float(data[0]) / cb)
             notes.append(f"fixed tendon couples {jname(jb)!r} to {jname(ja)!r}")
+    _actuated_tendons(mj, m, jname, notes, out)
     return out
 
 

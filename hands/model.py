@@ -134,7 +134,8 @@ class HandModel:
     spheres: tuple[CollisionSphere, ...] = ()
     max_contact_force: float = 10.0  # N, per fingertip
     description: str = ""
-    palm_normal: tuple[float, float, float] = (0.0, 0.0, 1.0)  # palm frame, out of the palm
+    # palm frame: the side the hand grasps on (out of the palm face); starts aim it at the object
+    palm_normal: tuple[float, float, float] = (0.0, 0.0, 1.0)
 
     def __post_init__(self):
         object.__setattr__(self, "joints", tuple(self.joints))

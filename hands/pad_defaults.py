@@ -2,9 +2,11 @@
 
 The pad faces where the finger moves when it closes: for the last revolute joint before the
 tip (axis a, pivot o) and the direction t from the pivot to the tip geometry, closing moves
-the tip along ±a × t (the sign that leads into the larger side of the joint range, since
-fingers flex further than they extend). The contact point is the middle of the distal
-surface that faces along that normal.
+the tip along ±a × t. The sign is the one that leads into the larger side of the finger's
+flexion range (fingers flex further than they extend), summed over every joint of the chain
+whose axis is parallel to a — not the last joint's range alone, which on some hands is
+small, mostly negative or coupled. The contact point is the middle of the distal surface
+that faces along that normal.
 """
 
 from __future__ import annotations
@@ -40,6 +42,28 @@ def default_pad(chain: list[Joint], mesh: trimesh.Trimesh | None
     return None if found is None else found[:2]
 
 
+def closing_sign(chain: list[Joint], k: int) -> float:
+    """+1 if the finger closes towards positive angles of joint ``chain[k]``, else −1: the
+    flexion range on each side, over the chain's joints whose axes are parallel to its axis
+    (each read in the convention of chain[k]'s axis), decides."""
+    R = np.eye(3)  # chain root → each joint's frame (after its origin), at θ = 0
+    frames = []
+    for j in chain:
+        R = R @ j.origin[:3, :3]
+        frames.append(R)
+    ref = frames[k] @ chain[k].axis
+    plus = minus = 0.0
+    for i, j in enumerate(chain):
+        if not j.revolute:
+            continue
+        c = float((frames[i] @ j.axis) @ ref)
+        if abs(c) < 0.9:  # a spread or twist joint: not flexion
+            continue
+        up, down = max(j.upper, 0.0), max(-j.lower, 0.0)
+        plus, minus = (plus + up, minus + down) if c > 0 else (plus + down, minus + up)
+    return 1.0 if plus >= minus else -1.0
+
+
 def closing_directions(chain: list[Joint], mesh: trimesh.Trimesh | None):
     """(point, normal, along) in the tip frame: the default pad point and normal, and the
     unit direction from the last joint's pivot towards the tip geometry; or None."""
@@ -61,8 +85,7 @@ def closing_directions(chain: list[Joint], mesh: trimesh.Trimesh | None):
     n = np.cross(axis, t)
     if np.linalg.norm(n) < 1e-6:
         return None
-    closing = 1.0 if abs(J.upper) >= abs(J.lower) else -1.0
-    n = closing * n / np.linalg.norm(n)
+    n = closing_sign(chain, k) * n / np.linalg.norm(n)
     # the pad: the part of the distal surface that faces n (within 20°); the surface sample
     # nearest its centre. Sampling the surface (not the vertices) keeps flat faces, which
     # have few vertices, from being outvoted by finely meshed curved ones.

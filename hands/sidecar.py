@@ -4,8 +4,9 @@
     name: allegro                 # the hand's name in graspdb
     description: right_hand.xml   # optional: the description file, relative to this file
     palm_link: palm               # the palm frame (a link / body of the file)
-    palm_normal: [1, 0, 0]        # optional, palm frame: out of the palm face (default: from
-                                  #   the palm origin towards the fingertips)
+    palm_normal: [1, 0, 0]        # optional, palm frame: the side the hand grasps on, out of
+                                  #   the palm face (default: from the palm origin towards the
+                                  #   mean fingertip contact at mid-range; `hand check` prints it)
     max_contact_force: 10.0       # N per fingertip
     torque_limits:                # N·m
       default: 0.7                #   for joints the file gives no effort

@@ -237,3 +237,58 @@ def test_missing_or_corrupt_library_is_a_clear_error(tmp_path, capsys):
     (tmp_path / "file").write_text("")
     with pytest.raises(ReportError, match="is a file"):
         write_reports([junk], tmp_path / "file")
+
+
+def physics_group(n: int) -> dict:
+    """A /physics as `graspdb validate` writes it, with hold results known by construction:
+    even rows hold everywhere but row 0 lets go along +x; odd rows fall in the designed
+    direction (moving 10·(i+1) mm)."""
+    held = np.ones((n, 7), bool)
+    held[1::2, 0] = False
+    held[0, 1] = False
+    disp = np.zeros((n, 7))
+    disp[~held] = 0.05
+    disp[1::2, 0] = 0.01 * (np.arange(1, n, 2) + 1)
+    return {"held": held, "displacement_m": disp, "rotation_rad": np.where(held, 0.0, 0.5),
+            "initial_penetration_m": np.linspace(0.0, 0.003, n)}
+
+
+def test_report_shows_hold_rates_and_the_grasps_that_let_go(tmp_path, barrett_trials):
+    path = make_library(tmp_path / "phys.h5", barrett_trials, False)
+    out = tmp_path / "before"
+    write_report(path, out)
+    assert "has no /physics" in " ".join(Page((out / "index.html").read_text("utf-8")).text)
+    with GraspLibrary.open(path, "a") as lib:
+        n = lib.n_grasps
+        G = lib.grasps()
+        directions = ["designed", "+x", "-x", "+y", "-y", "+z", "-z"]
+        lib.write_group("physics", physics_group(n), {"directions": directions, "n_grasps": n})
+    r = write_report(path, tmp_path / "after")
+    page = Page((tmp_path / "after" / "index.html").read_text("utf-8"))
+    held = physics_group(n)["held"]
+    assert r.hold_rate_designed == pytest.approx(held[:, 0].mean())
+    assert page.kv["grasps simulated"] == str(n)
+    assert page.kv["held, designed direction"] == f"{100 * held[:, 0].mean():.0f} %"
+    assert page.kv["held, all six axis directions"] == f"{100 * held[:, 1:].all(1).mean():.0f} %"
+    assert page.kv["initial penetration > 2 mm"] == \
+        f"{100 * np.mean(np.linspace(0, 0.003, n) > 0.002):.0f} %"
+    cells = next(rows for _, rows in page.tables if rows[0][:3] == ["μ", "weight (N)", "grasps"])
+    for mu, w, k, designed, six in cells[1:]:
+        sel = (G.mu == float(mu)) & (G.weight == pytest.approx(float(w), rel=1e-3))
+        assert int(k) == sel.sum() and designed == f"{100 * held[sel, 0].mean():.0f} %"
+    assert sum(int(row[2]) for row in cells[1:]) == n
+    # the failure table: designed-direction failures first, the one that moved most on top
+    fails = next(rows for _, rows in page.tables if rows[0][:2] == ["grasp", "μ"]
+                 and "let go along" in rows[0])
+    assert n <= 12  # 12 trials: every failing row fits the table's 10
+    assert [int(row[0]) for row in fails[1:]] == list(range(1, n, 2))[::-1] + [0]
+    assert fails[-1][3] == "+x" and fails[1][3] == "designed"
+    assert "physics_failures.png" in page.images
+    check_png(tmp_path / "after" / "physics_failures.png")
+    # grasps appended since: /physics is stale, and the page says so instead of showing it
+    with GraspLibrary.open(path, "a") as lib:
+        lib.append_trial(next(g for g in barrett_trials[2] if g.verified), "again")
+    write_report(path, tmp_path / "after")
+    page = Page((tmp_path / "after" / "index.html").read_text("utf-8"))
+    assert "stale" in " ".join(page.text) and "physics_failures.png" not in page.images
+    assert not (tmp_path / "after" / "physics_failures.png").exists()

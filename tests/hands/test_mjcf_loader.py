@@ -149,3 +149,88 @@ def test_polynomial_coupling_and_broken_files_are_refused(tmp_path):
         load_mjcf(g)
     with pytest.raises(HandFileError, match="no such MJCF"):
         load_mjcf(tmp_path / "none.xml")
+
+
+def test_an_actuated_fixed_tendon_couples_its_two_joints(tmp_path):
+    """One motor on a J0 = a + b tendon (no actuator on a or b): the pair is not two free
+    coordinates. It imports as the equal split b = a, says so, and the tendon actuator's
+    force range becomes both joints' torque limit (coef × F × gear)."""
+    f = tmp_path / "tendon_motor.xml"
+    f.write_text(_MJCF.format(extra='<tendon><fixed name="j0"><joint joint="a" coef="1"/>'
+                                    '<joint joint="b" coef="1"/></fixed></tendon><actuator>'
+                                    '<position tendon="j0" forcerange="-0.5 0.5" '
+                                    'forcelimited="true"/></actuator>'))
+    d = load_mjcf(f)
+    b = d.joint("b")
+    assert (b.mimic.joint, b.mimic.multiplier, b.mimic.offset) == ("a", 1.0, 0.0)
+    assert d.joint("a").mimic is None
+    assert d.joint("a").effort == pytest.approx(0.5) and b.effort == pytest.approx(0.5)
+    assert any("one motor for two joints" in n and "equal split" in n for n in d.notes)
+    hand = _model(d, "base", ["l1", "tip"])
+    assert hand.dof_names == ("a",)  # one coordinate per motor
+    # a joint with a motor of its own keeps the pair independent, and the note says why
+    f.write_text(_MJCF.format(extra='<tendon><fixed name="j0"><joint joint="a" coef="1"/>'
+                                    '<joint joint="b" coef="1"/></fixed></tendon><actuator>'
+                                    '<position tendon="j0"/><position joint="b"/></actuator>'))
+    d = load_mjcf(f)
+    assert d.joint("b").mimic is None
+    assert any("actuators or couplings of their own" in n for n in d.notes)
+
+
+def _allegro_variant(shared_data, tmp_path, distal: str) -> "Path":
+    """The shared Allegro with its (non-thumb) distal joint class replaced by ``distal``."""
+    src = shared_data / ALLEGRO
+    text = src.read_text().replace('meshdir="assets"', f'meshdir="{src.parent / "assets"}"')
+    old = '<default class="distal">\n        <joint range="-0.227 1.618"/>'
+    assert old in text
+    out = tmp_path / "allegro_variant.xml"
+    out.write_text(text.replace(old, f'<default class="distal">\n        {distal}'))
+    return out
+
+
+@pytest.mark.parametrize("distal", [
+    '<joint axis="0 -1 0" range="-1.618 0.227"/>',  # the same hand, the axis written the other way
+    '<joint range="-1.0 0.1"/>',  # a tip joint that mostly bends back: the finger still closes
+])
+def test_the_default_pad_faces_where_the_whole_finger_closes(shared_data, tmp_path, distal):
+    """The pad side comes from the finger's flexion range over all its parallel joints, not
+    from the last joint's range alone (which put it on the back of a fingertip whose distal
+    range was mostly negative)."""
+    from hands.assemble import import_hand
+
+    sidecar = "hands/sidecars/allegro_right.yaml"
+    ref = import_hand(shared_data / ALLEGRO, sidecar).model
+    var = import_hand(_allegro_variant(shared_data, tmp_path, distal), sidecar).model
+    for a, b in zip(ref.contacts, var.contacts):
+        np.testing.assert_allclose(b.normal, a.normal, atol=1e-9)
+        np.testing.assert_allclose(b.point, a.point, atol=1e-9)
+        assert a.normal @ [1, 0, 0] > 0.99  # out of the palm side of the tip (+x)
+
+
+def test_a_coupling_that_narrows_a_range_is_noted(tmp_path):
+    f = tmp_path / "narrow.xml"  # b = 2a: a can only use half of b's range
+    f.write_text(_MJCF.format(extra='<equality><joint joint1="b" joint2="a" '
+                                    'polycoef="0 2 0 0 0"/></equality>'))
+    doc = {"name": "t", "palm_link": "base", "torque_limits": {"all": 1.0},
+           "fingers": [{"name": t, "link": t, "point": [0, 0, 0], "normal": [1, 0, 0]}
+                       for t in ("l1", "tip")]}
+    d = load_mjcf(f)
+    problems, hand = check_hand(d, parse_sidecar(doc))
+    assert not problems
+    b = d.joint("b").upper  # the file's ±1 (degrees: no angle="radian") in rad
+    assert hand.model.q_bounds[1][0] == pytest.approx(b / 2)
+    note = next(n for n in hand.notes if "narrowed" in n)
+    assert "'a'" in note and f"[{-b / 2:+.4g}, {b / 2:+.4g}]" in note and "of b" in note
+
+
+def test_hand_geometry_lists_a_links_shapes(shared_data, capsys):
+    from graspdb.cli import main
+
+    assert main(["hand", "geometry", str(shared_data / ALLEGRO), "--link", "ff_tip"]) == 0
+    out = capsys.readouterr().out
+    line = next(x for x in out.splitlines() if "capsule" in x)
+    # the MJCF's fingertip capsule: r 12 mm, axis from z 9 to 29 mm in ff_tip's frame
+    assert "collision" in line and "r 12.00" in line and "[0.0, 0.0, 9.0]" in line
+    assert main(["hand", "geometry", str(shared_data / ALLEGRO), "--link", "nope"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown link 'nope'" in err and "ff_tip" in err
