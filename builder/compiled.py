@@ -54,3 +54,22 @@ def compiled_nlp_library(sx_solver, cc: str) -> Path:
             raise SolverError(f"compiling the grasp program failed: {proc.stderr[-2000:]}")
         os.replace(partial, target)
         return target
+
+
+def compiled_c_library(source: bytes, stem: str, cc: str, libs: tuple[str, ...] = ()) -> Path:
+    """Shared library of the C ``source``, compiled on first use and cached by its hash."""
+    digest = hashlib.sha256(source).hexdigest()[:20]
+    target = cache_dir() / f"{stem}_{digest}.so"
+    if target.exists():
+        return target
+    target.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        src = Path(tmp, f"{stem}.c")
+        src.write_bytes(source)
+        partial = target.with_suffix(f".{os.getpid()}.tmp")
+        proc = subprocess.run([cc, "-fPIC", "-shared", "-O2", str(src), "-o", str(partial),
+                               *libs], capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise SolverError(f"compiling {stem} failed: {proc.stderr[-2000:]}")
+        os.replace(partial, target)
+    return target

@@ -121,8 +121,13 @@ class GraspProgram:
     """Build once per (hand, surface kind); ``solve`` many times with new parameters."""
 
     def __init__(self, hand: HandModel, surface_type: type[ImplicitSurface],
-                 n_shape_params: int, options: ProgramOptions = ProgramOptions()):
+                 n_shape_params: int, options: ProgramOptions = ProgramOptions(),
+                 surface: ImplicitSurface | None = None):
+        """``surface``: the object itself, for a kind the program embeds (sdf_grid); the
+        program then serves that object only (builder/program_surface.py)."""
         import casadi as ca
+
+        from builder.program_surface import SurfaceCalls
 
         self.hand, self.surface_type, self.options = hand, surface_type, options
         self.library = None  # path of the compiled program, when there is one
@@ -147,11 +152,9 @@ class GraspProgram:
         theta = ca.mtimes(ca.DM(C), q) + ca.DM(c)
         ops = casadi_ops()
         hp = to_object_frame(hand_points(hand, theta, ops), quat_to_matrix(quat, ops), d, ops)
-        # surface functions of a free point, then applied to the kinematic expressions
-        pt, sh = ca.SX.sym("pt", 3), ca.SX.sym("shape", n_shape_params)
-        g_pt = surface_type.casadi_g(pt, sh)
-        surf = ca.Function("surface", [pt, sh], [g_pt, ca.gradient(g_pt, pt)])
-        clearance = ca.Function("clearance", [pt, sh], [surface_type.casadi_clearance(pt, sh)])
+        # the surface at the kinematic expressions: fed as parameters or embedded
+        calls = SurfaceCalls(surface_type, n_shape_params, surface)
+        surf, clearance = calls.value_and_gradient, calls.clearance
 
         g, names, lbg, ubg = [], [], [], []
 
@@ -262,12 +265,15 @@ class GraspProgram:
                               if axis_forces else None)
         self._g_fun = ca.Function("constraints", [x, P], [ca.vertcat(*g)])
         self._edges_fun = ca.Function("cone_edges", [x, P], [ca.vertcat(*edge_expr)])
+        self.embedded, self._prepare = calls.embedded, calls.prepare
+        self._surface_key = surface.program_key() if calls.embedded else None
         nlp = {"x": x, "p": P, "f": objective, "g": ca.vertcat(*g)}
         self.hessian = options.hessian or surface_type.program_hessian
         if self.hessian not in HESSIANS:
             raise InvalidValueError("Hessian", self.hessian, " or ".join(map(repr, HESSIANS)))
         opts = {
-            "expand": True, "print_time": False, "error_on_fail": False,
+            # expand would inline the surface calls, which have no SX form
+            "expand": not calls.embedded, "print_time": False, "error_on_fail": False,
             "ipopt": {"print_level": options.print_level, "sb": "yes",
                       "max_iter": options.max_iter, "tol": options.tol,
                       "constr_viol_tol": options.constr_viol_tol,
@@ -279,7 +285,9 @@ class GraspProgram:
         }
         try:
             self._solver = ca.nlpsol("grasp", "ipopt", nlp, opts)
-            cc = compiler() if options.compile else None
+            # a program with calls into the grid library runs in CasADi's VM (its
+            # generated C would have to link that library)
+            cc = compiler() if options.compile and not calls.embedded else None
             if cc is not None:
                 library = compiled_nlp_library(self._solver, cc)
                 compiled_opts = {k: v for k, v in opts.items() if k != "expand"}
@@ -333,6 +341,7 @@ class GraspProgram:
     def violations(self, x: np.ndarray, trial: TrialParams, surface: ImplicitSurface,
                    tol: float = 1e-6) -> dict[str, float]:
         """Named constraints violated by more than ``tol`` at x (for diagnosing a start)."""
+        self._prepare()
         gval = np.asarray(self._g_fun(x, self.parameter_vector(trial, surface))).ravel()
         excess = self._excess(gval)
         return {n: float(e) for n, e in zip(self.constraint_names, excess) if e > tol}
@@ -344,6 +353,7 @@ class GraspProgram:
     def cone_edges(self, x: np.ndarray, trial: TrialParams,
                    surface: ImplicitSurface) -> np.ndarray:
         """The program's own friction-cone edges at x, (F, m, 3), object frame."""
+        self._prepare()
         e = np.asarray(self._edges_fun(x, self.parameter_vector(trial, surface)))
         return e.reshape(self.F, self.m, 3)
 
@@ -353,7 +363,11 @@ class GraspProgram:
         """One IPOPT run from x0; ``radius_scale`` < 1 shrinks the collision spheres."""
         if not isinstance(surface, self.surface_type):
             raise SolverError(f"program built for {self.surface_type.kind}, got {surface.kind}")
+        if self._surface_key is not None and surface.program_key() != self._surface_key:
+            raise SolverError(f"program built with the {self.surface_type.kind} surface "
+                              f"{self._surface_key}, got {surface.program_key()}")
         p = self.parameter_vector(trial, surface, radius_scale)
+        self._prepare()
         t0 = time.perf_counter()
         res = self._solver(x0=x0, p=p, lbx=self._lbx, ubx=self._ubx, lbg=self._lbg,
                            ubg=self._ubg)

@@ -72,9 +72,18 @@ class Grasp:
 
 @lru_cache(maxsize=16)
 def program_for(hand: HandModel, surface_type: type, n_params: int,
-                options: ProgramOptions) -> GraspProgram:
-    """One compiled program per (hand, surface kind, options) and process."""
-    return GraspProgram(hand, surface_type, n_params, options)
+                options: ProgramOptions, surface: ImplicitSurface | None = None
+                ) -> GraspProgram:
+    """One compiled program per (hand, surface kind, options) and process; for a kind the
+    program embeds (sdf_grid), one per surface object too (``surface``, by identity)."""
+    return GraspProgram(hand, surface_type, n_params, options, surface)
+
+
+def program_of(hand: HandModel, surface: ImplicitSurface,
+               options: ProgramOptions) -> GraspProgram:
+    """The program that solves on ``surface``."""
+    embedded = surface if getattr(surface, "embedded", False) else None
+    return program_for(hand, type(surface), len(surface.params), options, embedded)
 
 
 def run_trial(hand: HandModel, surface: ImplicitSurface, trial: TrialParams, start: Start,
@@ -85,7 +94,7 @@ def run_trial(hand: HandModel, surface: ImplicitSurface, trial: TrialParams, sta
     true surface ``truth`` too, when the model is an approximation of it, and with the
     hand's real geometry ``geometry`` when given). ``tol`` defaults to the program's
     margins."""
-    prog = program_for(hand, type(surface), len(surface.params), options)
+    prog = program_of(hand, surface, options)
     if tol is None:
         tol = Tolerances(margins=options.margins)
     if x0 is None:
@@ -122,7 +131,7 @@ def sweep_cells(hand: HandModel, surface: ImplicitSurface, trials: list[TrialPar
     Grasp then reports that second solve). Grasps come back in the order of ``trials``.
     """
     order = sorted(range(len(trials)), key=lambda i: (trials[i].weight, -trials[i].mu))
-    prog = program_for(hand, type(surface), len(surface.params), options)
+    prog = program_of(hand, surface, options)
     x_start = prog.initial_guess(start.position, start.quaternion)
     x0, out = x_start, {}
     for i in order:

@@ -20,9 +20,13 @@ from objects.base import ImplicitSurface
 from objects.gp import GPSurface
 from objects.superquadric import Superquadric
 
-SURFACE_KINDS = ("gp", "superquadric")
+SURFACE_KINDS = ("gp", "sdf_grid", "superquadric")
 #: entries of a surface's to_dict that are per-point arrays: datasets, not attributes
-ARRAY_KEYS = {"gp": {"points": "m", "alpha": "1", "labels": "1", "noise": "1"}}
+ARRAY_KEYS = {"gp": {"points": "m", "alpha": "1", "labels": "1", "noise": "1"},
+              "sdf_grid": {"coefficients": "m"}}
+#: arrays too large for an attribute: kept out of model_json, read back from their dataset
+LARGE_KEYS = {"sdf_grid": ("coefficients",)}
+MAX_SURFACE_ARRAY = 128 ** 3  # values: objects.sdf_fit.MAX_N nodes per axis
 
 
 def _strings(group: h5py.Group, name: str, values, doc: str) -> None:
@@ -73,7 +77,8 @@ def read_hand(group: h5py.Group, path) -> HandModel:
 def write_surface(group: h5py.Group, surface: ImplicitSurface, mass_kg: float | None) -> None:
     d = surface.to_dict()
     kind = d.get("kind", surface.kind)
-    group.attrs["model_json"] = json.dumps(d)
+    large = LARGE_KEYS.get(kind, ())
+    group.attrs["model_json"] = json.dumps({k: v for k, v in d.items() if k not in large})
     group.attrs["kind"] = kind
     group.attrs["name"] = str(d.get("name", ""))
     group.attrs["frame"] = FRAME
@@ -90,7 +95,11 @@ def write_surface(group: h5py.Group, surface: ImplicitSurface, mass_kg: float | 
         if k in ("kind", "name", "frame"):
             continue
         if k in arrays:
-            sub.create_dataset(k, data=np.asarray(v, float)).attrs["units"] = arrays[k]
+            a = np.asarray(v, float)
+            if kind == "sdf_grid" and k == "coefficients":
+                a = a.reshape((int(d["n"]),) * 3)  # [i, j, k]: x, y, z node indices
+            sub.create_dataset(k, data=a, compression="gzip" if a.size > 4096 else None
+                               ).attrs["units"] = arrays[k]
         elif isinstance(v, dict) or v is None:
             sub.attrs[f"{k}_json"] = json.dumps(v)
         else:
@@ -108,12 +117,25 @@ def surface_from_dict(d: dict) -> ImplicitSurface:
     if kind == "superquadric":
         return Superquadric(*(float(d[k]) for k in Superquadric.PARAM_NAMES),
                             name=d.get("name", "superquadric"))
+    if kind == "sdf_grid":
+        from objects.sdf_grid import GridSDF
+
+        return GridSDF.from_dict(d)
     raise LibraryError(f"unknown surface kind {kind!r}; valid: {', '.join(SURFACE_KINDS)}")
 
 
 def read_surface(group: h5py.Group, path) -> ImplicitSurface:
     try:
-        return surface_from_dict(json.loads(group.attrs["model_json"]))
+        d = json.loads(group.attrs["model_json"])
+        for k in LARGE_KEYS.get(d.get("kind"), ()):
+            ds = group.get(f"{d['kind']}/{k}")
+            if not isinstance(ds, h5py.Dataset):
+                raise LibraryError(f"/object/{d['kind']}/{k} is missing")
+            if ds.size > MAX_SURFACE_ARRAY:  # read nothing a file merely claims to hold
+                raise LibraryError(f"/object/{d['kind']}/{k} holds {ds.size} values; valid: "
+                                   f"at most {MAX_SURFACE_ARRAY}")
+            d[k] = ds[...].ravel()
+        return surface_from_dict(d)
     except LibraryError as exc:
         raise LibraryError(f"{path}: /object: {exc}") from exc
     except (KeyError, TypeError, ValueError, GraspdbError) as exc:

@@ -1,0 +1,125 @@
+"""Real objects: the GP program against the grid surrogate program, side by side in one run.
+
+For each shared YCB mesh (and the duck) and each hand: *gp* fits the GP to the mesh
+(objects.models.gp_from_file) and solves with the GP in the program (limited-memory
+Hessian, CasADi's VM); *grid* builds the tricubic signed-distance grid from the mesh
+(objects/sdf_fit.py) and solves with it (exact Hessian, compiled tricubic calls). Both are
+verified against the mesh itself (MeshTruth) and with the hand's real geometry, with the
+same starts, μ and weight ratio. Printed per (object, hand, model): preparation time (GP fit
+or grid build), program build, median and p90 solve time, iterations, verified yield, and
+the surrogate's error against the mesh (grid) or the GP's fit figures.
+
+    python bench/real_objects.py [--starts 42] [--objects NAME ...] [--hands barrett ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from builder.program import ProgramOptions, TrialParams  # noqa: E402
+from builder.starts import paper_starts  # noqa: E402
+from builder.synth import program_of, run_trial  # noqa: E402
+from hands import load_hand  # noqa: E402
+from hands.real_geometry import hand_geometry, shared_data_root  # noqa: E402
+from hands.registry import load_hand_files  # noqa: E402
+from objects.loading import load_object_file  # noqa: E402
+from objects.mesh_truth import MeshTruth  # noqa: E402
+from objects.models import gp_from_file  # noqa: E402
+from objects.sdf_fit import grid_from_mesh  # noqa: E402
+
+OBJECTS = ("003_cracker_box", "005_tomato_soup_can", "006_mustard_bottle", "011_banana",
+           "022_windex_bottle", "025_mug", "035_power_drill", "duck")
+
+
+def object_file(data: Path, name: str) -> Path:
+    if name == "duck":
+        found = sorted((data / "objects/misc").rglob("*.obj")) + sorted(
+            (data / "objects/misc").rglob("*.ply"))
+        return next(p for p in found if "duck" in str(p).lower())
+    folder = data / "objects/ycb" / name
+    for f in ("google_16k_nontextured.ply", "decimated_3k.ply"):
+        if (folder / f).is_file():
+            return folder / f
+    return next(folder.glob("*.ply"))
+
+
+def hands(data: Path, names):
+    for name in names:
+        if name == "allegro":
+            mjcf = data / "hands/wonik_allegro_mjcf/right_hand.xml"
+            h = load_hand_files(mjcf, REPO / "hands/sidecars/allegro_right.yaml").model
+            yield name, h, hand_geometry(h, mjcf)
+        else:
+            h = load_hand(name)
+            yield name, h, hand_geometry(h)
+
+
+def run(label, hand, surface, truth, geometry, starts, trial, prep_s, extra):
+    # as the build does: the GP program stays in the VM (its C would be ≈ 100 MB); the grid
+    # program calls the compiled tricubic library whatever this flag says
+    opts = ProgramOptions(compile=False)
+    t0 = time.perf_counter()
+    program_of(hand, surface, opts)
+    build = time.perf_counter() - t0
+    grasps = [run_trial(hand, surface, trial, s, opts, truth=truth, geometry=geometry)
+              for s in starts]
+    t = np.array([g.solution.solve_time for g in grasps])
+    it = np.array([g.solution.iterations for g in grasps])
+    v = sum(g.verified for g in grasps)
+    print(f"| {label} | {prep_s:.1f} | {build:.1f} | {np.median(t):.2f} | "
+          f"{np.quantile(t, 0.9):.2f} | {np.median(it):.0f} | "
+          f"{1e3 * np.median(t / np.maximum(it, 1)):.1f} | {v}/{len(grasps)} | {extra} |",
+          flush=True)
+    return t, v
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--starts", type=int, default=42)
+    ap.add_argument("--objects", nargs="+", default=list(OBJECTS))
+    ap.add_argument("--hands", nargs="+", default=["barrett", "icub", "allegro"])
+    ap.add_argument("--mu", type=float, default=0.5)
+    ap.add_argument("--ratio", type=float, default=0.22)
+    ap.add_argument("--models", nargs="+", default=["gp", "grid"], choices=["gp", "grid"])
+    a = ap.parse_args()
+    data = shared_data_root()
+    print("| object, hand, model | prepare s | program build s | median solve s | p90 solve s |"
+          " median iterations | ms / iteration | verified | surface |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for name in a.objects:
+        path = object_file(data, name)
+        loaded = load_object_file(path)
+        truth = MeshTruth(loaded.mesh, str(path))
+        models = {}
+        if "gp" in a.models:
+            t0 = time.perf_counter()
+            gp, _ = gp_from_file(path)
+            models["gp"] = (gp, time.perf_counter() - t0,
+                            f"GP m = {len(gp.points)}, {len(loaded.mesh.vertices)} vertices")
+        if "grid" in a.models:
+            t0 = time.perf_counter()
+            grid = grid_from_mesh(loaded.mesh, name)
+            e = grid.error
+            models["grid"] = (grid, time.perf_counter() - t0,
+                              f"grid {grid.n}³, spacing {np.round(grid.spacing * 1e3, 1).tolist()}"
+                              f" mm; error max {e['max_m'] * 1e3:.2f} mm, p99 "
+                              f"{e['p99_m'] * 1e3:.2f} mm")
+        for hname, hand, geo in hands(data, a.hands):
+            radius = max(s.bounding_radius for s, _, _ in models.values())
+            starts = paper_starts(radius, palm_normal=hand.palm_normal, n=a.starts)
+            trial = TrialParams(a.mu, hand.weight_for_ratio(a.ratio))
+            for m, (surface, prep, extra) in models.items():
+                run(f"{name}, {hname}, {m}", hand, surface, truth, geo, starts, trial, prep,
+                    extra)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,214 @@
+/* Tricubic B-spline signed distance (objects/sdf_grid.py) as CasADi external functions.
+ *
+ * The grasp program (SX) calls g(p) once per contact and collision sphere; CasADi takes
+ * its derivatives through jac_*, jac_jac_* and jac_jac_jac_* below (the gradient appears
+ * in the program's constraints, so IPOPT's exact Hessian needs third derivatives).
+ * A grid lives in one of SLOTS slots, filled from Python (graspdb_sdf_set, via ctypes);
+ * function sdf<k> evaluates slot k. Values match GridSDF._eval in numpy: the spline on its
+ * box [o + h, o + (n - 2) h], plus sqrt(|p - q|^2 + eps^2) - eps beyond it (q: p clamped).
+ */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+typedef long long int casadi_int;
+
+#define SLOTS 32
+#define EPS_OUT 1e-4
+
+typedef struct {
+  int n;
+  double o[3], h[3];
+  double *c; /* n^3, x fastest */
+} grid_t;
+
+static grid_t grids[SLOTS];
+
+int graspdb_sdf_set(int slot, int n, const double *o, const double *h, const double *c) {
+  if (slot < 0 || slot >= SLOTS || n < 4) return 1;
+  size_t m = (size_t)n * n * n;
+  double *copy = (double *)malloc(m * sizeof(double));
+  if (!copy) return 2;
+  memcpy(copy, c, m * sizeof(double));
+  free(grids[slot].c);
+  grids[slot].c = copy;
+  grids[slot].n = n;
+  memcpy(grids[slot].o, o, 3 * sizeof(double));
+  memcpy(grids[slot].h, h, 3 * sizeof(double));
+  return 0;
+}
+
+int graspdb_sdf_slots(void) { return SLOTS; }
+
+/* weights of coefficients i-1..i+2 at offset t, derivative orders 0..3 */
+static void weights(double t, double w[4][4]) {
+  double s = 1.0 - t, t2 = t * t, t3 = t2 * t;
+  w[0][0] = s * s * s / 6.0;
+  w[0][1] = (3 * t3 - 6 * t2 + 4) / 6.0;
+  w[0][2] = (-3 * t3 + 3 * t2 + 3 * t + 1) / 6.0;
+  w[0][3] = t3 / 6.0;
+  w[1][0] = -0.5 * s * s;
+  w[1][1] = 1.5 * t2 - 2 * t;
+  w[1][2] = -1.5 * t2 + t + 0.5;
+  w[1][3] = 0.5 * t2;
+  w[2][0] = s;
+  w[2][1] = 3 * t - 2;
+  w[2][2] = -3 * t + 1;
+  w[2][3] = t;
+  w[3][0] = -1;
+  w[3][1] = 3;
+  w[3][2] = -3;
+  w[3][3] = 1;
+}
+
+/* value v, gradient d1[3], Hessian d2[9] (col-major), third derivatives d3[27]
+   (d3[a + 3b + 9c] = d^3 g / dp_a dp_b dp_c), each up to ``order`` */
+static int eval(int slot, const double *p, int order, double *v, double *d1, double *d2,
+                double *d3) {
+  if (slot < 0 || slot >= SLOTS || !grids[slot].c) return 1;
+  const grid_t *g = &grids[slot];
+  int n = g->n, i[3], clamped[3], a, b, c;
+  double q[3], e[3], t, w[3][4][4], r[3];
+  for (a = 0; a < 3; ++a) {
+    if (!isfinite(p[a])) return 2;
+    double lo = g->o[a] + g->h[a], hi = g->o[a] + g->h[a] * (n - 2);
+    q[a] = p[a] < lo ? lo : (p[a] > hi ? hi : p[a]);
+    e[a] = p[a] - q[a];
+    clamped[a] = e[a] != 0.0;
+    double u = (q[a] - g->o[a]) / g->h[a];
+    int k = (int)floor(u);
+    i[a] = k < 1 ? 1 : (k > n - 3 ? n - 3 : k);
+    t = u - i[a];
+    weights(t, w[a]);
+    r[a] = 1.0 / g->h[a];
+  }
+  /* every derivative combination (dx, dy, dz), dx + dy + dz <= order */
+  double acc[4][4][4];
+  memset(acc, 0, sizeof(acc));
+  for (c = 0; c < 4; ++c)
+    for (b = 0; b < 4; ++b) {
+      const double *row = g->c + (size_t)(i[0] - 1) + (size_t)n * ((i[1] - 1 + b) +
+                                                                    (size_t)n * (i[2] - 1 + c));
+      for (a = 0; a < 4; ++a) {
+        double cv = row[a];
+        for (int dz = 0; dz <= order; ++dz)
+          for (int dy = 0; dy + dz <= order; ++dy) {
+            double wyz = w[1][dy][b] * w[2][dz][c] * cv;
+            for (int dx = 0; dx + dy + dz <= order; ++dx) acc[dx][dy][dz] += w[0][dx][a] * wyz;
+          }
+      }
+    }
+  double s2 = e[0] * e[0] + e[1] * e[1] + e[2] * e[2] + EPS_OUT * EPS_OUT, s = sqrt(s2);
+  *v = acc[0][0][0] + s - EPS_OUT;
+  if (order < 1) return 0;
+  for (a = 0; a < 3; ++a) {
+    int d[3] = {0, 0, 0};
+    d[a] = 1;
+    d1[a] = clamped[a] ? e[a] / s : acc[d[0]][d[1]][d[2]] * r[a];
+  }
+  if (order < 2) return 0;
+  for (a = 0; a < 3; ++a)
+    for (b = 0; b < 3; ++b) {
+      double x = 0.0;
+      if (clamped[a] && clamped[b]) {
+        x = (a == b ? 1.0 / s : 0.0) - e[a] * e[b] / (s2 * s);
+      } else if (!clamped[a] && !clamped[b]) {
+        int d[3] = {0, 0, 0};
+        d[a] += 1;
+        d[b] += 1;
+        x = acc[d[0]][d[1]][d[2]] * r[a] * r[b];
+      }
+      d2[a + 3 * b] = x;
+    }
+  if (order < 3) return 0;
+  for (a = 0; a < 3; ++a)
+    for (b = 0; b < 3; ++b)
+      for (c = 0; c < 3; ++c) {
+        double x = 0.0;
+        if (clamped[a] && clamped[b] && clamped[c]) {
+          double s3 = s2 * s, s5 = s3 * s2;
+          x = -((a == b) * e[c] + (a == c) * e[b] + (b == c) * e[a]) / s3 +
+              3 * e[a] * e[b] * e[c] / s5;
+        } else if (!clamped[a] && !clamped[b] && !clamped[c]) {
+          int d[3] = {0, 0, 0};
+          d[a] += 1;
+          d[b] += 1;
+          d[c] += 1;
+          x = acc[d[0]][d[1]][d[2]] * r[a] * r[b] * r[c];
+        }
+        d3[a + 3 * b + 9 * c] = x;
+      }
+  return 0;
+}
+
+/* sparsity patterns: {nrow, ncol, colind[ncol + 1], row[nnz]} */
+static const casadi_int sp_p[] = {3, 1, 0, 3, 0, 1, 2};
+static const casadi_int sp_1[] = {1, 1, 0, 1, 0};
+static const casadi_int sp_13[] = {1, 3, 0, 1, 2, 3, 0, 0, 0};
+static const casadi_int sp_33[] = {3, 3, 0, 3, 6, 9, 0, 1, 2, 0, 1, 2, 0, 1, 2};
+static const casadi_int sp_93[] = {9, 3, 0, 9, 18, 27, 0, 1, 2, 3, 4, 5, 6, 7, 8,
+                                   0, 1, 2, 3, 4, 5, 6, 7, 8, 0, 1, 2, 3, 4, 5, 6, 7, 8};
+static const casadi_int sp_31_0[] = {3, 1, 0, 0};
+static const casadi_int sp_91_0[] = {9, 1, 0, 0};
+static const casadi_int sp_93_0[] = {9, 3, 0, 0, 0, 0};
+static const casadi_int sp_33_0[] = {3, 3, 0, 0, 0, 0};
+
+/* one set of four functions per slot */
+#define SDF_SLOT(K)                                                                          \
+  casadi_int sdf##K##_n_in(void) { return 1; }                                               \
+  casadi_int sdf##K##_n_out(void) { return 1; }                                              \
+  const casadi_int *sdf##K##_sparsity_in(casadi_int i) { return sp_p; }                      \
+  const casadi_int *sdf##K##_sparsity_out(casadi_int i) { return sp_1; }                     \
+  int sdf##K(const double **arg, double **res, casadi_int *iw, double *w, int mem) {         \
+    double v;                                                                                \
+    if (eval(K, arg[0], 0, &v, 0, 0, 0)) return 1;                                           \
+    if (res[0]) res[0][0] = v;                                                               \
+    return 0;                                                                                \
+  }                                                                                          \
+  casadi_int jac_sdf##K##_n_in(void) { return 2; }                                           \
+  casadi_int jac_sdf##K##_n_out(void) { return 1; }                                          \
+  const casadi_int *jac_sdf##K##_sparsity_in(casadi_int i) { return i == 0 ? sp_p : sp_1; }  \
+  const casadi_int *jac_sdf##K##_sparsity_out(casadi_int i) { return sp_13; }                \
+  int jac_sdf##K(const double **arg, double **res, casadi_int *iw, double *w, int mem) {     \
+    double v, d1[3];                                                                         \
+    if (eval(K, arg[0], 1, &v, d1, 0, 0)) return 1;                                          \
+    if (res[0]) memcpy(res[0], d1, sizeof(d1));                                              \
+    return 0;                                                                                \
+  }                                                                                          \
+  casadi_int jac_jac_sdf##K##_n_in(void) { return 3; }                                       \
+  casadi_int jac_jac_sdf##K##_n_out(void) { return 2; }                                      \
+  const casadi_int *jac_jac_sdf##K##_sparsity_in(casadi_int i) {                             \
+    return i == 0 ? sp_p : (i == 1 ? sp_1 : sp_13);                                          \
+  }                                                                                          \
+  const casadi_int *jac_jac_sdf##K##_sparsity_out(casadi_int i) {                            \
+    return i == 0 ? sp_33 : sp_31_0;                                                         \
+  }                                                                                          \
+  int jac_jac_sdf##K(const double **arg, double **res, casadi_int *iw, double *w, int mem) { \
+    double v, d1[3], d2[9];                                                                  \
+    if (eval(K, arg[0], 2, &v, d1, d2, 0)) return 1;                                         \
+    if (res[0]) memcpy(res[0], d2, sizeof(d2));                                              \
+    return 0;                                                                                \
+  }                                                                                          \
+  casadi_int jac_jac_jac_sdf##K##_n_in(void) { return 5; }                                   \
+  casadi_int jac_jac_jac_sdf##K##_n_out(void) { return 6; }                                  \
+  const casadi_int *jac_jac_jac_sdf##K##_sparsity_in(casadi_int i) {                         \
+    static const casadi_int *s[] = {sp_p, sp_1, sp_13, sp_33, sp_31_0};                      \
+    return s[i];                                                                             \
+  }                                                                                          \
+  const casadi_int *jac_jac_jac_sdf##K##_sparsity_out(casadi_int i) {                        \
+    static const casadi_int *s[] = {sp_93, sp_91_0, sp_93_0, sp_33_0, sp_31_0, sp_33_0};     \
+    return s[i];                                                                             \
+  }                                                                                          \
+  int jac_jac_jac_sdf##K(const double **arg, double **res, casadi_int *iw, double *w,        \
+                         int mem) {                                                          \
+    double v, d1[3], d2[9], d3[27];                                                          \
+    if (eval(K, arg[0], 3, &v, d1, d2, d3)) return 1;                                        \
+    if (res[0]) memcpy(res[0], d3, sizeof(d3));                                              \
+    return 0;                                                                                \
+  }
+
+SDF_SLOT(0) SDF_SLOT(1) SDF_SLOT(2) SDF_SLOT(3) SDF_SLOT(4) SDF_SLOT(5) SDF_SLOT(6) SDF_SLOT(7)
+SDF_SLOT(8) SDF_SLOT(9) SDF_SLOT(10) SDF_SLOT(11) SDF_SLOT(12) SDF_SLOT(13) SDF_SLOT(14)
+SDF_SLOT(15) SDF_SLOT(16) SDF_SLOT(17) SDF_SLOT(18) SDF_SLOT(19) SDF_SLOT(20) SDF_SLOT(21)
+SDF_SLOT(22) SDF_SLOT(23) SDF_SLOT(24) SDF_SLOT(25) SDF_SLOT(26) SDF_SLOT(27) SDF_SLOT(28)
+SDF_SLOT(29) SDF_SLOT(30) SDF_SLOT(31)
