@@ -31,8 +31,9 @@ def compiler() -> str | None:
     return shutil.which(os.environ.get("CC", "gcc"))
 
 
-def compiled_nlp_library(sx_solver, cc: str) -> Path:
-    """Shared library with the NLP functions of ``sx_solver``, compiled on first use."""
+def compiled_nlp_library(sx_solver, cc: str, extra_sources: tuple[bytes, ...] = ()) -> Path:
+    """Shared library with the NLP functions of ``sx_solver``, compiled on first use, with
+    ``extra_sources`` (C the program calls, e.g. builder/sdf_tricubic.c) compiled in."""
     with tempfile.TemporaryDirectory() as tmp:
         cwd = os.getcwd()
         os.chdir(tmp)  # CasADi writes the file into the working directory
@@ -41,15 +42,21 @@ def compiled_nlp_library(sx_solver, cc: str) -> Path:
         finally:
             os.chdir(cwd)
         source = Path(tmp, "grasp_nlp.c").read_bytes()
-        digest = hashlib.sha256(source).hexdigest()[:20]
+        h = hashlib.sha256(source)
+        extras = []
+        for k, extra in enumerate(extra_sources):
+            h.update(extra)
+            extras.append(Path(tmp, f"extra_{k}.c"))
+            extras[-1].write_bytes(extra)
+        digest = h.hexdigest()[:20]
         target = cache_dir() / f"grasp_nlp_{digest}.so"
         if target.exists():
             return target
         target.parent.mkdir(parents=True, exist_ok=True)
         src = Path(tmp, "grasp_nlp.c")
         partial = target.with_suffix(f".{os.getpid()}.tmp")
-        proc = subprocess.run([cc, "-fPIC", "-shared", "-O1", str(src), "-o", str(partial)],
-                              capture_output=True, text=True)
+        proc = subprocess.run([cc, "-fPIC", "-shared", "-O1", str(src), *map(str, extras),
+                               "-o", str(partial), "-lm"], capture_output=True, text=True)
         if proc.returncode != 0:
             raise SolverError(f"compiling the grasp program failed: {proc.stderr[-2000:]}")
         os.replace(partial, target)

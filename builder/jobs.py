@@ -94,6 +94,17 @@ def resolve_object(entry: ObjectEntry) -> ResolvedObject:
         return ResolvedObject(load_model(entry.model))
     from objects.models import gp_from_file
 
+    if entry.surface == "grid":
+        from objects.loading import load_object_file
+        from objects.sdf_fit import grid_from_mesh, grid_from_surface
+
+        loaded = load_object_file(entry.file, scale=entry.scale, viewpoint=entry.viewpoint)
+        source = {"file": str(entry.file), "scale": entry.scale}
+        if loaded.mesh is not None:  # the mesh's own distance: no GP needed
+            return ResolvedObject(grid_from_mesh(loaded.mesh, entry.label, source=source),
+                                  loaded.mesh)
+        gp, _ = gp_from_file(entry.file, entry.scale, entry.viewpoint)
+        return ResolvedObject(grid_from_surface(gp, entry.label, source=source))
     gp, loaded = gp_from_file(entry.file, entry.scale, entry.viewpoint)
     return ResolvedObject(gp, loaded.mesh)
 
@@ -119,7 +130,8 @@ def library_spec(job: LibraryJob, hand: HandModel) -> dict:
         obj_doc["model"] = str(o.model)
     else:
         obj_doc.update(file=str(o.file), scale=o.scale,
-                       viewpoint=None if o.viewpoint is None else list(o.viewpoint))
+                       viewpoint=None if o.viewpoint is None else list(o.viewpoint),
+                       surface=o.surface)
     return {"schema": SCHEMA, "build": s.name, "library": job.name, "hand": hand_doc,
             "object": obj_doc, "mu": list(s.mu),
             "weights": None if s.weights is None else list(s.weights),
@@ -205,7 +217,9 @@ class WorkUnit:
 def make_task(job: LibraryJob, hand: HandModel, obj: ResolvedObject,
               hashes: dict[str, str]) -> LibraryTask:
     s = job.spec.solver
-    compiled = obj.surface.kind == "superquadric" if s.compile is None else s.compile
+    # the GP program stays in the VM (its C would be ≈ 100 MB); the grid program is small
+    compiled = (obj.surface.kind in ("superquadric", "sdf_grid") if s.compile is None
+                else s.compile)
     trials = tuple(TrialParams(mu=float(m), weight=w, gravity=GRAVITY)
                    for m in job.spec.mu for w in weights_N(job.spec, hand))
     truth = None

@@ -128,6 +128,7 @@ class GraspProgram:
         import casadi as ca
 
         from builder.program_surface import SurfaceCalls
+        from builder.sdf_external import SOURCE as SDF_SOURCE, program_loader
 
         self.hand, self.surface_type, self.options = hand, surface_type, options
         self.library = None  # path of the compiled program, when there is one
@@ -285,11 +286,14 @@ class GraspProgram:
         }
         try:
             self._solver = ca.nlpsol("grasp", "ipopt", nlp, opts)
-            # a program with calls into the grid library runs in CasADi's VM (its
-            # generated C would have to link that library)
-            cc = compiler() if options.compile and not calls.embedded else None
+            cc = compiler() if options.compile else None
             if cc is not None:
-                library = compiled_nlp_library(self._solver, cc)
+                # a program calling the grid's tricubic functions gets their C compiled in,
+                # with slots of its own that prepare() fills
+                extra = (SDF_SOURCE.read_bytes(),) if calls.embedded else ()
+                library = compiled_nlp_library(self._solver, cc, extra)
+                if calls.embedded:
+                    self._prepare = program_loader(library, calls.slot, calls.surface)
                 compiled_opts = {k: v for k, v in opts.items() if k != "expand"}
                 self._solver = ca.nlpsol("grasp", "ipopt", str(library), compiled_opts)
                 self.library = library

@@ -27,7 +27,8 @@ class SurfaceCalls:
                 raise ValueError(f"a {surface_type.kind} program embeds its surface: pass it")
             from builder.sdf_external import surface_functions
 
-            g, g_grad, self.prepare = surface_functions(surface)
+            g, g_grad, self.slot, self.prepare = surface_functions(surface)
+            self.surface = surface
             self._surf = lambda p, shape: g_grad(p)
             self._clear = lambda p, shape: g(p)
             return

@@ -87,9 +87,34 @@ def _load(lib, slot: int, grid, key: str) -> None:
 _keep: dict[int, tuple] = {}
 
 
+_programs: dict[str, tuple[ctypes.CDLL, dict]] = {}  # compiled program → (handle, slot → key)
+
+
+def program_loader(library_path, slot: int, grid):
+    """A ``prepare()`` for a compiled program that has this C compiled in (its own copy of
+    the slots): loads ``grid`` into the program's slot whenever it holds another."""
+    key = grid.program_key()
+
+    def prepare() -> None:
+        with _lock:
+            if str(library_path) not in _programs:
+                lib = ctypes.CDLL(str(library_path))
+                lib.graspdb_sdf_set.argtypes = [ctypes.c_int, ctypes.c_int] + [
+                    ctypes.POINTER(ctypes.c_double)] * 3
+                _programs[str(library_path)] = (lib, {})
+            lib, loaded = _programs[str(library_path)]
+            if loaded.get(slot) != key:
+                c = np.ascontiguousarray(grid.coefficients.ravel(order="F"), float)
+                o, h = (np.ascontiguousarray(v, float) for v in (grid.origin, grid.spacing))
+                if lib.graspdb_sdf_set(slot, grid.n, _ptr(o), _ptr(h), _ptr(c)) != 0:
+                    raise SolverError(f"could not load the sdf_grid {key} into its program")
+                loaded[slot] = key
+    return prepare
+
+
 def surface_functions(grid):
-    """(g, (g, ∇g)) of an SX point for ``grid``, and a ``prepare()`` that re-asserts its
-    slot (call it before evaluating anything built from them)."""
+    """(g, (g, ∇g)) of an SX point for ``grid``, its slot, and a ``prepare()`` that
+    re-asserts the slot (call it before evaluating anything built from them)."""
     import casadi as ca
 
     path, _, _ = library()
@@ -99,4 +124,4 @@ def surface_functions(grid):
     value = f(p)
     g = ca.Function("sdf_g", [p], [value])
     g_grad = ca.Function("sdf_g_grad", [p], [value, ca.gradient(value, p)])
-    return g, g_grad, lambda: ensure(slot, grid)
+    return g, g_grad, slot, lambda: ensure(slot, grid)

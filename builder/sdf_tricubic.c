@@ -24,6 +24,16 @@ typedef struct {
 
 static grid_t grids[SLOTS];
 
+/* The program's derivatives call these functions many times at the same point (once per
+   derivative direction), so each slot remembers its last CACHE points, all orders. */
+#define CACHE 256
+typedef struct {
+  double p[3], v, d1[3], d2[9], d3[27];
+  int valid;
+} entry_t;
+static entry_t cache[SLOTS][CACHE];
+
+
 int graspdb_sdf_set(int slot, int n, const double *o, const double *h, const double *c) {
   if (slot < 0 || slot >= SLOTS || n < 4) return 1;
   size_t m = (size_t)n * n * n;
@@ -35,6 +45,7 @@ int graspdb_sdf_set(int slot, int n, const double *o, const double *h, const dou
   grids[slot].n = n;
   memcpy(grids[slot].o, o, 3 * sizeof(double));
   memcpy(grids[slot].h, h, 3 * sizeof(double));
+  memset(cache[slot], 0, sizeof(cache[slot]));
   return 0;
 }
 
@@ -61,10 +72,39 @@ static void weights(double t, double w[4][4]) {
   w[3][3] = 1;
 }
 
+static int eval_all(int slot, const double *p, double *v, double *d1, double *d2, double *d3);
+
+static unsigned hash3(const double *p) {
+  unsigned long long h = 1469598103934665603ULL, x;
+  for (int a = 0; a < 3; ++a) {
+    memcpy(&x, &p[a], sizeof(x));
+    h = (h ^ x) * 1099511628211ULL;
+  }
+  return (unsigned)(h ^ (h >> 29)) % CACHE;
+}
+
 /* value v, gradient d1[3], Hessian d2[9] (col-major), third derivatives d3[27]
-   (d3[a + 3b + 9c] = d^3 g / dp_a dp_b dp_c), each up to ``order`` */
+   (d3[a + 3b + 9c] = d^3 g / dp_a dp_b dp_c); null pointers are skipped */
 static int eval(int slot, const double *p, int order, double *v, double *d1, double *d2,
                 double *d3) {
+  (void)order;
+  if (slot < 0 || slot >= SLOTS || !grids[slot].c) return 1;
+  entry_t *e = &cache[slot][hash3(p)];
+  if (!(e->valid && e->p[0] == p[0] && e->p[1] == p[1] && e->p[2] == p[2])) {
+    if (eval_all(slot, p, &e->v, e->d1, e->d2, e->d3)) return 2;
+    memcpy(e->p, p, sizeof(e->p));
+    e->valid = 1;
+  }
+  *v = e->v;
+  if (d1) memcpy(d1, e->d1, sizeof(e->d1));
+  if (d2) memcpy(d2, e->d2, sizeof(e->d2));
+  if (d3) memcpy(d3, e->d3, sizeof(e->d3));
+  return 0;
+}
+
+static int eval_all(int slot, const double *p, double *v, double *d1, double *d2,
+                    double *d3) {
+  const int order = 3;
   if (slot < 0 || slot >= SLOTS || !grids[slot].c) return 1;
   const grid_t *g = &grids[slot];
   int n = g->n, i[3], clamped[3], a, b, c;
@@ -100,13 +140,11 @@ static int eval(int slot, const double *p, int order, double *v, double *d1, dou
     }
   double s2 = e[0] * e[0] + e[1] * e[1] + e[2] * e[2] + EPS_OUT * EPS_OUT, s = sqrt(s2);
   *v = acc[0][0][0] + s - EPS_OUT;
-  if (order < 1) return 0;
   for (a = 0; a < 3; ++a) {
     int d[3] = {0, 0, 0};
     d[a] = 1;
     d1[a] = clamped[a] ? e[a] / s : acc[d[0]][d[1]][d[2]] * r[a];
   }
-  if (order < 2) return 0;
   for (a = 0; a < 3; ++a)
     for (b = 0; b < 3; ++b) {
       double x = 0.0;
@@ -120,7 +158,6 @@ static int eval(int slot, const double *p, int order, double *v, double *d1, dou
       }
       d2[a + 3 * b] = x;
     }
-  if (order < 3) return 0;
   for (a = 0; a < 3; ++a)
     for (b = 0; b < 3; ++b)
       for (c = 0; c < 3; ++c) {

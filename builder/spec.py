@@ -11,6 +11,7 @@
       - {builtin: cylinder}              # or just: cylinder
       - {superquadric: [0.03, 0.045, 0.06, 0.2, 0.2], name: box}
       - {file: mug.ply, scale: 1.0, viewpoint: [0, 0, 1]}   # a GP fitted at build time
+      - {file: can.ply, surface: grid}   # a mesh's signed-distance grid in the program
       - {model: mustard.json}            # a model saved by `graspdb object fit`
     mu: [0.1, 0.3, 0.5, 0.7, 0.9]        # default: the paper's
     weight_ratios: [0.22, 0.44, 0.66]    # or weights: [9.9, 19.8] (N); default: the paper's
@@ -68,7 +69,13 @@ class ObjectEntry:
     file: Path | None = None  # cloud or mesh: a GP is fitted at build time
     scale: float = 1.0  # file units → m
     viewpoint: tuple[float, float, float] | None = None
+    # the program's surface for a file: "gp" (the GP itself) or "grid" (a tricubic
+    # signed-distance grid of the mesh, or of the GP for a cloud: objects/sdf_fit.py)
+    surface: str = "gp"
     model: Path | None = None  # a saved model (JSON)
+
+
+SURFACES = ("gp", "grid")
 
 
 @dataclass(frozen=True)
@@ -141,15 +148,16 @@ def _object(src: str, i: int, doc, base: Path) -> ObjectEntry:
     if isinstance(doc, str):
         doc = {"builtin": doc}
     kinds = ("builtin", "superquadric", "file", "model")
-    r = FieldReader(src, where, doc, (*kinds, "name", "scale", "viewpoint"))
+    r = FieldReader(src, where, doc, (*kinds, "name", "scale", "viewpoint", "surface"))
     given = [k for k in kinds if k in doc]
     if len(given) != 1:
         r.fail("", f"{len(given)} of {', '.join(kinds)}", "exactly one of them")
     kind = given[0]
     if kind != "file":
-        for k in ("scale", "viewpoint"):
+        for k in ("scale", "viewpoint", "surface"):
             if k in doc:
-                r.fail(k, f"given for a {kind} object", "scale and viewpoint only with file")
+                r.fail(k, f"given for a {kind} object", "scale, viewpoint and surface only "
+                                                        "with file")
     name = doc.get("name")
     if kind == "builtin":
         b = doc["builtin"]
@@ -172,7 +180,11 @@ def _object(src: str, i: int, doc, base: Path) -> ObjectEntry:
                      "metres", lambda x: x > 0)
     vp = doc.get("viewpoint")
     vp = None if vp is None else r.numbers("viewpoint", vp, "finite", lambda x: True, n=3)
-    return ObjectEntry(r.label("name", name or p.stem), kind, file=p, scale=scale, viewpoint=vp)
+    surface = doc.get("surface", "gp")
+    if surface not in SURFACES:
+        r.fail("surface", repr(surface), " or ".join(map(repr, SURFACES)))
+    return ObjectEntry(r.label("name", name or p.stem), kind, file=p, scale=scale, viewpoint=vp,
+                       surface=surface)
 
 
 def _unique(src: str, what: str, labels: list[str]) -> None:

@@ -18,7 +18,7 @@ import numpy as np
 from graspdb.errors import InvalidValueError
 from objects.sdf_grid import MARGIN_NODES, GridSDF
 
-N = 64  # nodes per axis: 262,144 coefficients, 2 MiB (one program per n serves every object)
+N = 48  # nodes per axis: 110,592 coefficients, 0.9 MiB
 CAP = 0.03  # m: nodes nearer the surface than this get an accurate distance
 ERROR_BAND = 0.01  # m each side of the surface where the error is measured
 ERROR_SAMPLES = 4000

@@ -138,7 +138,7 @@ def test_wrong_types_and_values():
     assert "objects[0].builtin" in error({**BASE, "objects": ["cube"]})
     assert "exactly one of them" in error({**BASE, "objects": [{"builtin": "cylinder",
                                                                 "model": "m.json"}]})
-    assert "scale and viewpoint only with file" in error(
+    assert "scale, viewpoint and surface only with file" in error(
         {**BASE, "objects": [{"builtin": "cylinder", "scale": 2}]})
     assert "hands: missing or empty" in error({"objects": ["cylinder"]})
     assert "(top level)" in error([1, 2])
@@ -216,3 +216,21 @@ def test_a_builtin_hand_without_the_shared_data_is_verified_without_real_geometr
     with pytest.warns(UserWarning, match="barrett: grasps verified without the real hand "
                                          "geometry .*looked at /nowhere"):
         assert hand_geometry_for(job.hand, resolve_hand(job.hand)) is None
+
+
+def test_a_file_object_can_ask_for_the_grid_surface(shared_data, tmp_path):
+    from builder.jobs import resolve_object
+
+    can = shared_data / "objects/ycb/005_tomato_soup_can/decimated_3k.ply"
+    spec = parse({**BASE, "objects": [{"file": str(can), "surface": "grid", "name": "can"}]})
+    entry = spec.objects[0]
+    assert entry.surface == "grid" and parse({**BASE, "objects": [
+        {"file": str(can)}]}).objects[0].surface == "gp"
+    msg = error({**BASE, "objects": [{"file": str(can), "surface": "mesh"}]})
+    assert "objects[0].surface" in msg and "'gp' or 'grid'" in msg
+    assert "only with file" in error({**BASE, "objects": [{"builtin": "cylinder",
+                                                           "surface": "grid"}]})
+    obj = resolve_object(entry)  # the mesh's own signed distance, no GP fitted
+    assert obj.surface.kind == "sdf_grid" and obj.truth_mesh is not None
+    assert obj.surface.source["built_from"] == "mesh" and obj.surface.error["max_m"] < 3e-3
+    assert obj.surface.name == "can"
