@@ -145,7 +145,8 @@ class _Build:
                 self.say(f"{job.name}: {target} is no readable library; moved it to "
                          f"{target.name}.unreadable", error=True)
             lib = GraspLibrary.create(building, hand, obj.surface, library_spec(job, hand),
-                                      hashes, overwrite=True)
+                                      hashes, overwrite=True,
+                                      file_to_object=obj.file_to_object)
         try:
             if o.status == "resumed":
                 from objects.loading import load_object_file

@@ -76,6 +76,7 @@ def resolve_hand(entry: HandEntry) -> HandModel:
 class ResolvedObject:
     surface: ImplicitSurface
     truth_mesh: object = None  # trimesh.Trimesh in the object frame when the file is a mesh
+    file_to_object: np.ndarray | None = None  # (4, 4) p_object = T @ p_file, for a file
 
 
 def resolve_object(entry: ObjectEntry) -> ResolvedObject:
@@ -100,13 +101,14 @@ def resolve_object(entry: ObjectEntry) -> ResolvedObject:
 
         loaded = load_object_file(entry.file, scale=entry.scale, viewpoint=entry.viewpoint)
         source = {"file": str(entry.file), "scale": entry.scale}
+        T = loaded.file_to_object
         if loaded.mesh is not None:  # the mesh's own distance: no GP needed
             return ResolvedObject(grid_from_mesh(loaded.mesh, entry.label, source=source),
-                                  loaded.mesh)
+                                  loaded.mesh, T)
         gp, _ = gp_from_file(entry.file, entry.scale, entry.viewpoint)
-        return ResolvedObject(grid_from_surface(gp, entry.label, source=source))
+        return ResolvedObject(grid_from_surface(gp, entry.label, source=source), None, T)
     gp, loaded = gp_from_file(entry.file, entry.scale, entry.viewpoint)
-    return ResolvedObject(gp, loaded.mesh)
+    return ResolvedObject(gp, loaded.mesh, loaded.file_to_object)
 
 
 def weights_N(spec: BuildSpec, hand: HandModel) -> tuple[float, ...]:

@@ -74,7 +74,8 @@ def read_hand(group: h5py.Group, path) -> HandModel:
         raise LibraryError(f"{path}: /hand model_json is not a valid hand model ({exc})") from exc
 
 
-def write_surface(group: h5py.Group, surface: ImplicitSurface, mass_kg: float | None) -> None:
+def write_surface(group: h5py.Group, surface: ImplicitSurface, mass_kg: float | None,
+                  file_to_object=None) -> None:
     d = surface.to_dict()
     kind = d.get("kind", surface.kind)
     large = LARGE_KEYS.get(kind, ())
@@ -84,6 +85,15 @@ def write_surface(group: h5py.Group, surface: ImplicitSurface, mass_kg: float | 
     group.attrs["frame"] = FRAME
     group.attrs["params"] = np.asarray(surface.params, float)  # the grasp program's vector
     group.attrs["bounding_radius_m"] = float(surface.bounding_radius)
+    if file_to_object is not None:
+        T = np.asarray(file_to_object, float)
+        if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+            raise LibraryError(f"invalid file_to_object of shape {T.shape}; valid: a finite "
+                               "4x4 transform")
+        group.attrs["file_to_object"] = T
+        group.attrs["file_to_object_description"] = (
+            "p_object = T @ p_file (homogeneous): the object frame of every grasp from the "
+            "coordinates of the file the object was read from")
     if mass_kg is not None:
         if not (np.isfinite(mass_kg) and mass_kg > 0):
             raise LibraryError(f"invalid mass_kg: {mass_kg!r}; valid: a finite mass > 0 kg")

@@ -33,6 +33,9 @@ def _synth_parser(sub) -> None:
     p.add_argument("--object-model", help="a model saved by `graspdb object fit`")
     p.add_argument("--scale", type=float, default=1.0,
                    help="with --object-file: factor from file units to metres")
+    p.add_argument("--surface", choices=("gp", "grid"), default="gp",
+                   help="with --object-file: the program's surface, the fitted GP or a "
+                        "tricubic signed-distance grid (of the mesh; of the GP for a cloud)")
     _add_viewpoint(p)
     p.add_argument("--mu", type=float, default=0.5, help="friction coefficient (> 0)")
     w = p.add_mutually_exclusive_group()
@@ -60,13 +63,25 @@ def _cmd_synth(args) -> int:
     from objects.superquadric import Superquadric
 
     hand = resolve_hand(args.hand, args.hand_file, args.sidecar)
-    truth = None
+    truth, file_to_object = None, None
     if args.object_file:
         from objects.mesh_truth import MeshTruth
         from objects.models import gp_from_file
 
-        obj, loaded = gp_from_file(args.object_file, args.scale, args.viewpoint)
+        if args.surface == "grid":
+            from objects.loading import load_object_file
+            from objects.sdf_fit import grid_from_mesh, grid_from_surface
+
+            loaded = load_object_file(args.object_file, scale=args.scale,
+                                      viewpoint=args.viewpoint)
+            name = Path(args.object_file).stem
+            obj = (grid_from_mesh(loaded.mesh, name) if loaded.mesh is not None else
+                   grid_from_surface(gp_from_file(args.object_file, args.scale,
+                                                  args.viewpoint)[0], name))
+        else:
+            obj, loaded = gp_from_file(args.object_file, args.scale, args.viewpoint)
         truth = MeshTruth(loaded.mesh, loaded.source) if loaded.mesh is not None else None
+        file_to_object = loaded.file_to_object
     elif args.object_model:
         from objects.models import load_model
 
@@ -84,7 +99,8 @@ def _cmd_synth(args) -> int:
     # large GP expressions compile slowly; CasADi's VM evaluates them well enough
     from builder.margins import Margins
 
-    options = ProgramOptions(max_iter=args.max_iter, compile=obj.kind == "superquadric",
+    options = ProgramOptions(max_iter=args.max_iter,
+                             compile=obj.kind in ("superquadric", "sdf_grid"),
                              margins=Margins(all_loads=args.all_loads))
     from hands.real_geometry import hand_geometry
     from hands.registry import description_file
@@ -108,7 +124,9 @@ def _cmd_synth(args) -> int:
                "median_solve_time_s": float(np.median(times)),
                "p90_solve_time_s": float(np.percentile(times, 90))}
     if args.json:
-        doc = {"hand": hand.to_dict(), "object": _object_summary(obj),
+        doc = {"hand": hand.to_dict(),
+               "object": {**_object_summary(obj), "file_to_object": None if file_to_object
+                          is None else np.asarray(file_to_object).tolist()},
                "trial": {"mu": trial.mu, "weight_N": trial.weight,
                          "gravity_object_frame": list(trial.gravity)},
                "summary": summary, "grasps": [g.to_dict() for g in shown]}
@@ -136,6 +154,8 @@ def _object_summary(obj) -> dict:
         return {"kind": "gp", "name": d["name"], "frame": d["frame"],
                 "training_points": len(d["points"]), "lambda": d["lambda"],
                 "sigma": d["sigma"], "stats": d["stats"]}
+    if d["kind"] == "sdf_grid":
+        return {k: v for k, v in d.items() if k != "coefficients"}
     return d
 
 

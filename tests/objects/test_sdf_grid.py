@@ -61,7 +61,7 @@ def test_compiled_tricubic_matches_numpy_to_the_third_derivative(sphere_grid):
     casadi = pytest.importorskip("casadi")
     from builder.sdf_external import surface_functions
 
-    g, g_grad, prepare = surface_functions(sphere_grid)
+    g, g_grad, _, prepare = surface_functions(sphere_grid)
     prepare()
     x = casadi.SX.sym("x", 3)
     v, gr = g_grad(x)
@@ -112,3 +112,23 @@ def test_a_library_stores_the_grid_as_a_dataset_and_reads_it_back(sphere_grid, t
     with h5py.File(path) as f:  # h5py alone sees the grid, and model_json stays small
         assert f["object/sdf_grid/coefficients"].shape == (40, 40, 40)
         assert len(f["object"].attrs["model_json"]) < 10_000
+
+
+def test_a_library_of_a_file_object_says_how_to_get_back_to_the_file(tmp_path, shared_data):
+    import h5py
+
+    from databases import GraspLibrary
+    from hands import load_hand
+    from objects.loading import load_object_file
+
+    can = shared_data / "objects/ycb/005_tomato_soup_can/decimated_3k.ply"
+    loaded = load_object_file(can)
+    grid = grid_from_mesh(loaded.mesh, "can", n=24)
+    path = tmp_path / "can.h5"
+    GraspLibrary.create(path, load_hand("barrett"), grid, {}, {},
+                        file_to_object=loaded.file_to_object).close()
+    with h5py.File(path) as f:
+        T = f["object"].attrs["file_to_object"]
+    raw = trimesh.load(can, force="mesh")  # the file's own vertices, in its frame
+    p_obj = (T[:3, :3] @ np.asarray(raw.vertices).T).T + T[:3, 3]
+    np.testing.assert_allclose(p_obj, loaded.mesh.vertices, atol=1e-9)
