@@ -22,6 +22,7 @@ N = 48  # nodes per axis: 110,592 coefficients, 0.9 MiB
 CAP = 0.03  # m: nodes nearer the surface than this get an accurate distance
 ERROR_BAND = 0.01  # m each side of the surface where the error is measured
 ERROR_SAMPLES = 4000
+FAR_STEP = 4  # far nodes: the nearest of every 4th sample (50,000; ≈ 1 mm apart on a can)
 MAX_N = 128  # nodes per axis at most (2.1 M coefficients, 16 MiB)
 
 
@@ -57,11 +58,14 @@ def grid_from_mesh(mesh, name: str, n: int = N, cap: float = CAP,
     X = _nodes(origin, n, spacing)
     samples, face = trimesh.sample.sample_surface(mesh, 200_000, seed=seed)
     d, k = cKDTree(samples).query(X, distance_upper_bound=cap, workers=-1)
-    # far nodes (a dense tree is slow for them): the nearest of a coarse sample, whose
-    # error (a few mm) does not matter there, while its slope keeps the normals defined
+    # far nodes (the dense tree is slow for them): the nearest of a sparser sample. Its
+    # error does not matter there, but its slope does (the program's normals at points
+    # still far from the surface). Barrett on the cylinder's mesh grid, 12 starts: 8
+    # verified with every 50th sample, 9 with every 4th, 10 with exact distances
+    # everywhere (too slow on a 16k-face mesh: 28 s per 20k nodes)
     far = np.flatnonzero(~np.isfinite(d))
-    d[far], k[far] = cKDTree(samples[::50]).query(X[far], workers=-1)
-    k[far] *= 50
+    d[far], k[far] = cKDTree(samples[::FAR_STEP]).query(X[far], workers=-1)
+    k[far] *= FAR_STEP
     near = np.flatnonzero(d < 2 * spacing.max())
     closest, exact, tri = trimesh.proximity.closest_point(mesh, X[near])
     d[near] = exact
