@@ -183,8 +183,10 @@ def _object(src: str, i: int, doc, base: Path) -> ObjectEntry:
     surface = doc.get("surface", "gp")
     if surface not in SURFACES:
         r.fail("surface", repr(surface), " or ".join(map(repr, SURFACES)))
-    return ObjectEntry(r.label("name", name or p.stem), kind, file=p, scale=scale, viewpoint=vp,
-                       surface=surface)
+    from objects.loading import object_name
+
+    return ObjectEntry(r.label("name", name or object_name(p)), kind, file=p, scale=scale,
+                       viewpoint=vp, surface=surface)
 
 
 def _unique(src: str, what: str, labels: list[str]) -> None:

@@ -74,7 +74,9 @@ def _cmd_synth(args) -> int:
 
             loaded = load_object_file(args.object_file, scale=args.scale,
                                       viewpoint=args.viewpoint)
-            name = Path(args.object_file).stem
+            from objects.loading import object_name
+
+            name = object_name(args.object_file)
             obj = (grid_from_mesh(loaded.mesh, name) if loaded.mesh is not None else
                    grid_from_surface(gp_from_file(args.object_file, args.scale,
                                                   args.viewpoint)[0], name))

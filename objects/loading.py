@@ -10,6 +10,8 @@ saying how its unseen side is to be completed.
 
 from __future__ import annotations
 
+import re
+
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -228,3 +230,15 @@ def _repaired(mesh: trimesh.Trimesh, source: str) -> tuple[trimesh.Trimesh, list
             repairs.append("filled holes" if mesh.is_watertight else
                            "could not close every hole: the mesh stays open")
     return mesh, repairs
+
+
+#: file stems that say how a file was made, not what it shows (YCB's scans and the like)
+GENERIC_STEMS = re.compile(r"^(decimated(_\d+k)?|google_\d+k(_\w+)?|(non)?textured|"
+                           r"model(_\w+)?|mesh|points?|cloud|poisson(_\w+)?|tsdf(_\w+)?)$")
+
+
+def object_name(path) -> str:
+    """The object's name from its file: the stem, or the folder's name when the stem only
+    says how the file was made (``005_tomato_soup_can/decimated_3k.ply`` → the can)."""
+    p = Path(path)
+    return p.parent.name if GENERIC_STEMS.match(p.stem.lower()) and p.parent.name else p.stem

@@ -31,7 +31,9 @@ def gp_from_file(path, scale: float = 1.0, viewpoint=None):
     from objects.loading import load_object_file
 
     loaded = load_object_file(path, scale=scale, viewpoint=viewpoint)
-    sv, name = loaded.single_view, Path(path).stem
+    from objects.loading import object_name
+
+    sv, name = loaded.single_view, object_name(path)
     if sv is not None:
         return fit_gp_surface(loaded.points, name=name,
                               prior=(sv.prior_centre, sv.prior_axes),

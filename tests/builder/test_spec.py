@@ -234,3 +234,9 @@ def test_a_file_object_can_ask_for_the_grid_surface(shared_data, tmp_path):
     assert obj.surface.kind == "sdf_grid" and obj.truth_mesh is not None
     assert obj.surface.source["built_from"] == "mesh" and obj.surface.error["max_m"] < 3e-3
     assert obj.surface.name == "can"
+
+
+def test_a_file_object_is_named_after_its_folder_when_the_file_name_is_generic(shared_data):
+    can = shared_data / "objects/ycb/005_tomato_soup_can/decimated_3k.ply"
+    assert parse({**BASE, "objects": [{"file": str(can)}]}).objects[0].label == \
+        "005_tomato_soup_can"

@@ -109,3 +109,13 @@ def test_a_pcd_without_xyz_is_refused(tmp_path):
     PointCloud.from_points(np.ones((60, 1), np.float32), ("intensity",), (np.float32,)).save(path)
     with pytest.raises(ObjectFileError, match="lack x, y and z"):
         load_object_file(path)
+
+
+def test_an_object_is_named_after_its_folder_when_its_file_name_says_only_how_it_was_made():
+    from objects.loading import object_name
+
+    assert object_name("ycb/005_tomato_soup_can/decimated_3k.ply") == "005_tomato_soup_can"
+    assert object_name("ycb/006_mustard_bottle/google_16k_nontextured.ply") == \
+        "006_mustard_bottle"
+    assert object_name("misc/duck/duck.obj") == "duck"
+    assert object_name("scans/mug.ply") == "mug"
