@@ -44,35 +44,40 @@ def nll_with_gradient(log_lam, log_sigma, d2, y, noise2):
 
 def optimise_hyperparameters(params, X, y, noise, bounds, max_iter: int = 30,
                              autograd: bool = False) -> int:
-    """L-BFGS on params = (log λ, log σ) (2,) torch leaf, in place, from its current value.
+    """L-BFGS-B on params = (log λ, log σ) (2,) torch tensor, in place, from its current value.
 
     X (m, 3), y (m,) residual targets, noise (m,) std; ``bounds`` (lo, hi) from
     objects.gp_fit._log_bounds; ``autograd``: the gradient by autograd through the Cholesky
-    factor (slower; kept as the reference). Returns the number of NLL evaluations."""
+    factor (slower; kept as the reference). Returns the number of NLL evaluations.
+
+    scipy's L-BFGS-B rather than torch.optim.LBFGS: it keeps the bounds itself (no clamp),
+    and torch's optimiser imports torch._dynamo on first use, 5.6 s of a 13 s fit of the
+    mustard bottle's 16k-face scan (cProfile, this machine)."""
+    from scipy.optimize import minimize
+
     torch = _torch()
     lo, hi = bounds
-    opt = torch.optim.LBFGS([params], max_iter=max_iter,
-                            line_search_fn="strong_wolfe")
     d2, noise2 = torch.cdist(X, X) ** 2, noise ** 2  # fixed while λ, σ move
     evaluations = 0
 
-    def closure():
+    def fun(v):
         nonlocal evaluations
         evaluations += 1
-        opt.zero_grad()
+        t = torch.as_tensor(v, dtype=params.dtype, device=params.device)
         if autograd:
-            c = params.clamp(lo, hi)
-            loss = negative_log_marginal_likelihood(c[0], c[1], X, y, noise)
+            t = t.clone().requires_grad_(True)
+            loss = negative_log_marginal_likelihood(t[0], t[1], X, y, noise)
             loss.backward()
-            return loss
+            return float(loss.detach()), t.grad.cpu().numpy().astype(float)
         with torch.no_grad():
-            c = params.clamp(lo, hi)
-            loss, grad = nll_with_gradient(c[0], c[1], d2, y, noise2)
-            # as autograd through clamp: no gradient where a parameter is held at a bound
-            params.grad = torch.where((params >= lo) & (params <= hi), grad, 0.0)
-        return loss
+            loss, grad = nll_with_gradient(t[0], t[1], d2, y, noise2)
+        return float(loss), grad.cpu().numpy().astype(float)
 
-    opt.step(closure)
     with torch.no_grad():
-        params.copy_(params.clamp(lo, hi))
+        x0 = torch.maximum(torch.minimum(params.detach(), hi), lo).cpu().numpy()
+    res = minimize(fun, x0, jac=True, method="L-BFGS-B",
+                   bounds=list(zip(lo.cpu().tolist(), hi.cpu().tolist())),
+                   options={"maxiter": max_iter})
+    with torch.no_grad():
+        params.copy_(torch.as_tensor(res.x, dtype=params.dtype, device=params.device))
     return evaluations
