@@ -36,3 +36,22 @@ class MeshTruth:
             v = (normals[near] * area[near, None]).sum(axis=0)
             out[i] = v / np.linalg.norm(v)
         return out
+
+
+def approximate_signed_distance(mesh: trimesh.Trimesh, p, samples: int = 50_000,
+                                seed: int = 0) -> np.ndarray:
+    """Signed distance (N,) (m, > 0 outside) to the nearest of ``samples`` surface samples,
+    the sign from the mesh's inside test (watertight) or the sample's face normal. Within
+    about half the samples' spacing (≈ 0.5 mm on a can) of the exact one and some 10× faster
+    than trimesh's point-to-triangle search: for labels that need a side and a rough
+    distance, not the verifier's truth."""
+    from scipy.spatial import cKDTree
+
+    p = as_points(p)
+    pts, face = trimesh.sample.sample_surface(mesh, samples, seed=seed)
+    d, k = cKDTree(pts).query(p, workers=-1)
+    if mesh.is_watertight:
+        inside = mesh.contains(p)
+    else:
+        inside = np.einsum("ij,ij->i", p - pts[k], mesh.face_normals[face[k]]) < 0
+    return np.where(inside, -d, d)

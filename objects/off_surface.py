@@ -17,7 +17,7 @@ import numpy as np
 import trimesh
 
 from objects.gp import ellipsoid_mean, ellipsoid_mean_gradient
-from objects.mesh_truth import MeshTruth
+from objects.mesh_truth import MeshTruth, approximate_signed_distance
 from objects.sampling import farthest_points  # the same spreading as the GP fit
 
 
@@ -66,7 +66,9 @@ def mesh_carving_points(mesh: trimesh.Trimesh, centre: np.ndarray, axes: np.ndar
     grid = grid[ellipsoid_mean(grid, centre, axes) < 0]
     if not len(grid):
         return np.zeros((0, 3)), np.zeros(0)
-    dist = MeshTruth(mesh).signed_distance(grid)  # > 0 outside
+    # > 0 outside; a threshold and a label need no exact distance (the exact search was
+    # 2.8 s of a 13 s GP fit of a 16k-face scan)
+    dist = approximate_signed_distance(mesh, grid)
     far = dist >= min_distance_fraction * float(np.min(axes))
     cand, d = grid[far], dist[far]
     if not len(cand):

@@ -52,7 +52,8 @@ def test_carving_points_lie_in_the_hole_outside_the_mesh(torus):
     assert np.all(ellipsoid_mean(X, centre, axes) < 0)  # where the prior says "solid"
     dist = MeshTruth(torus).signed_distance(X)
     slope = np.linalg.norm(ellipsoid_mean_gradient(X, centre, axes), axis=1)
-    np.testing.assert_allclose(y, dist * slope, rtol=1e-9)
+    # labels from the nearest of 50k surface samples: within half a millimetre of exact
+    np.testing.assert_array_less(np.abs(y / slope - dist), 5e-4)
     assert np.any(np.linalg.norm(X[:, :2], axis=1) < 0.035 - 0.003)  # some are in the hole
 
 
