@@ -5,7 +5,8 @@ For each shared YCB mesh (and the duck) and each hand: *gp* fits the GP to the m
 Hessian, CasADi's VM); *grid* builds the tricubic signed-distance grid from the mesh
 (objects/sdf_fit.py) and solves with it (exact Hessian, compiled tricubic calls). Both are
 verified against the mesh itself (MeshTruth) and with the hand's real geometry, with the
-same starts, μ and weight ratio. Printed per (object, hand, model): preparation time (GP fit
+same starts, μ and weight ratio. Each program runs as a build runs it: the GP's in the VM,
+the grid's compiled (the first grid program of a hand compiles once, then is cached). Printed per (object, hand, model): preparation time (GP fit
 or grid build), program build, median and p90 solve time, iterations, verified yield, and
 the surrogate's error against the mesh (grid) or the GP's fit figures.
 
@@ -63,9 +64,9 @@ def hands(data: Path, names):
 
 
 def run(label, hand, surface, truth, geometry, starts, trial, prep_s, extra):
-    # as the build does: the GP program stays in the VM (its C would be ≈ 100 MB); the grid
-    # program calls the compiled tricubic library whatever this flag says
-    opts = ProgramOptions(compile=False)
+    # as the build does: the GP program stays in the VM (its C would be ≈ 100 MB), the grid
+    # program is compiled (with the tricubic C linked in)
+    opts = ProgramOptions(compile=surface.kind == "sdf_grid")
     t0 = time.perf_counter()
     program_of(hand, surface, opts)
     build = time.perf_counter() - t0

@@ -56,7 +56,11 @@ class GridSDF(ImplicitSurface):
 
     kind = "sdf_grid"
     embedded = True  # the program embeds this object's spline (builder/program_surface.py)
-    program_hessian = "exact"  # 64 coefficients per point: second derivatives are cheap
+    # limited-memory: with the exact Hessian, IPOPT took about twice the iterations and
+    # mostly ended in restoration failures or the iteration cap (Barrett on the soup can's
+    # grid, 12 starts: 0 verified and 3 converged exact, 4 and 9 limited-memory; Allegro, 4
+    # starts: 0 and 2 converged)
+    program_hessian = "limited-memory"
 
     def __post_init__(self):
         c = np.asarray(self.coefficients, float)
