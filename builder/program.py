@@ -154,7 +154,8 @@ class GraspProgram:
         ops = casadi_ops()
         hp = to_object_frame(hand_points(hand, theta, ops), quat_to_matrix(quat, ops), d, ops)
         # the surface at the kinematic expressions: fed as parameters or embedded
-        calls = SurfaceCalls(surface_type, n_shape_params, surface)
+        cc = compiler() if options.compile else None
+        calls = SurfaceCalls(surface_type, n_shape_params, surface, for_codegen=cc is not None)
         surf, clearance = calls.value_and_gradient, calls.clearance
 
         g, names, lbg, ubg = [], [], [], []
@@ -286,7 +287,6 @@ class GraspProgram:
         }
         try:
             self._solver = ca.nlpsol("grasp", "ipopt", nlp, opts)
-            cc = compiler() if options.compile else None
             if cc is not None:
                 # a program calling the grid's tricubic functions gets their C compiled in,
                 # with slots of its own that prepare() fills

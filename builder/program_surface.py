@@ -20,14 +20,15 @@ import casadi as ca
 class SurfaceCalls:
     """The program's two surface functions of an SX point: (g, ∇g) and the clearance."""
 
-    def __init__(self, surface_type, n_shape_params: int, surface=None):
+    def __init__(self, surface_type, n_shape_params: int, surface=None,
+                 for_codegen: bool = False):
         self.embedded = bool(getattr(surface_type, "embedded", False))
         if self.embedded:
             if surface is None:
                 raise ValueError(f"a {surface_type.kind} program embeds its surface: pass it")
             from builder.sdf_external import surface_functions
 
-            g, g_grad, self.slot, self.prepare = surface_functions(surface)
+            g, g_grad, self.slot, self.prepare = surface_functions(surface, for_codegen)
             self.surface = surface
             self._surf = lambda p, shape: g_grad(p)
             self._clear = lambda p, shape: g(p)

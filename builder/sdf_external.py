@@ -109,16 +109,24 @@ def program_loader(library_path, slot: int, grid):
                 if lib.graspdb_sdf_set(slot, grid.n, _ptr(o), _ptr(h), _ptr(c)) != 0:
                     raise SolverError(f"could not load the sdf_grid {key} into its program")
                 loaded[slot] = key
+        # the program's other functions (forces, constraint values) run in CasADi's VM and
+        # call the shared library's slot of the same number
+        ensure(slot, grid)
     return prepare
 
 
-def surface_functions(grid):
+def surface_functions(grid, for_codegen: bool = False):
     """(g, (g, ∇g)) of an SX point for ``grid``, its slot, and a ``prepare()`` that
-    re-asserts the slot (call it before evaluating anything built from them)."""
+    re-asserts the slot (call it before evaluating anything built from them).
+
+    ``for_codegen``: the functions of slot 0, whatever slot ``grid`` would get. A compiled
+    program has its own copy of the slots (program_loader), so its code need not depend on
+    the slot: one compiled program per hand then serves every object. (The returned
+    prepare() is only right for the uncompiled program.)"""
     import casadi as ca
 
     path, _, _ = library()
-    slot = slot_for(grid)
+    slot = slot_for(grid) if not for_codegen else 0
     f = ca.external(f"sdf{slot}", str(path))
     p = ca.SX.sym("p", 3)
     value = f(p)

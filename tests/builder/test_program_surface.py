@@ -73,3 +73,30 @@ def test_two_grids_in_one_process_keep_their_own_values(setup):
         vb = b.violations(x, trial, other, tol=-np.inf)
         assert va["contact_surface[finger1]"] == pytest.approx(abs(grid.g(p0[None])[0]))
         assert vb["contact_surface[finger1]"] == pytest.approx(abs(other.g(p0[None])[0]))
+
+
+def test_compiled_grid_programs_of_two_objects_share_code_and_keep_their_grids(setup):
+    from builder.compiled import compiler
+
+    if compiler() is None:
+        pytest.skip("no C compiler")
+    hand, cyl, grid = setup
+    other = grid_from_mesh(superquadric_mesh(0.04, 0.02, 0.05, 0.5, 1.0), "other", n=40)
+    opts = ProgramOptions()  # compiled
+    a, b = program_of(hand, grid, opts), program_of(hand, other, opts)
+    assert a.library is not None and a.library == b.library  # one compiled program per hand
+    trial = TrialParams(0.5, hand.weight_for_ratio(0.22))
+    start = paper_starts(cyl.bounding_radius, palm_normal=hand.palm_normal, n=12)[0]
+    x = a.initial_guess(start.position, start.quaternion)
+    p0 = x[a.sl["p"]].reshape(-1, 3)[0]
+    for _ in range(2):
+        va = a.violations(x, trial, grid, tol=-np.inf)
+        vb = b.violations(x, trial, other, tol=-np.inf)
+        assert va["contact_surface[finger1]"] == pytest.approx(abs(grid.g(p0[None])[0]))
+        assert vb["contact_surface[finger1]"] == pytest.approx(abs(other.g(p0[None])[0]))
+    # and a compiled solve reports forces computed on its own grid
+    ga = run_trial(hand, grid, trial, start, opts)
+    gb = run_trial(hand, other, trial, start, opts)
+    for g, s in ((ga, grid), (gb, other)):
+        if g.solution.success:
+            assert np.abs(s.g(g.solution.contact_points)).max() < 1e-5
