@@ -169,9 +169,11 @@ def _clearances(hand, hp, surface, truth, geometry, local, tol, fail) -> dict:
     if out["clearance"] < -tol.penetration:
         fail("penetration", f"hand penetrates the object by {-out['clearance'] * 1e3:.2f} mm")
     if geometry is not None:
-        P = geometry.points(hp.link_frames)
-        depth = _depth_inside(truth if truth is not None else surface, P)
-        out["real"], out["source"] = depth, geometry.source
+        body = truth if truth is not None else surface
+        depths = {k: _depth_inside(body, geometry.points({k: hp.link_frames[k]}))
+                  for k in geometry.samples if k in hp.link_frames}
+        deepest = max(depths, key=depths.get) if depths else ""
+        out["real"], out["source"] = depths.get(deepest, 0.0), geometry.source
         # the pad model is a fit: each contact must also lie on its real fingertip
         off = [geometry.distance_to_link(c.link, p) for c, p in zip(hand.contacts, local)]
         out["finger_off"] = tuple(off)
@@ -180,7 +182,7 @@ def _clearances(hand, hp, surface, truth, geometry, local, tol, fail) -> dict:
                                  f"fingertip (the pad model leaves the finger there)")
         if out["real"] > tol.real_penetration:
             fail("real_penetration", f"the real hand geometry is {out['real'] * 1e3:.2f} mm "
-                                     f"inside the object")
+                                     f"inside the object (deepest: link {deepest})")
     return out
 
 

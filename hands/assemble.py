@@ -17,7 +17,7 @@ import numpy as np
 import trimesh
 
 from graspdb.errors import GraspdbError
-from hands.collision_points import behind_pad, link_spheres
+from hands.collision_points import behind_pad, link_spheres, outer_points
 from hands.description import HandDescription
 from hands.model import CollisionSphere, Contact, HandModel, Joint, Mimic
 from hands.pad_defaults import chain_to, closing_directions, default_pad
@@ -279,6 +279,8 @@ def _spheres(desc, sc, sub, to_palm, pads):
         found = link_spheres(parts, sc.max_spheres_per_link, sc.radius_scale)
         if link in pads:
             found = behind_pad(found, *pads[link])
+        elif sc.outer_points_per_link:  # not on a fingertip: its pad must touch
+            found = found + outer_points(parts, found, sc.outer_points_per_link)
         out += [CollisionSphere(link, c, r) for c, r in found]
     for link, T in to_palm.items():  # links merged into the palm
         if link == sc.palm_link or link in sc.exclude_links:

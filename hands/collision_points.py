@@ -106,3 +106,43 @@ def link_spheres(parts: list[LinkGeometry], max_per_link: int, scale: float = 1.
     for g in parts:
         out += [(c, r * scale) for c, r in spheres_for(g, share) if r >= MIN_RADIUS]
     return out[:max_per_link]
+
+
+def outer_points(parts: list[LinkGeometry], spheres, max_points: int,
+                 spacing: float = 0.004, slack: float = 5e-4):
+    """Zero-radius collision points on the link's collision surface where its inscribed
+    ``spheres`` leave it uncovered (a box's corners and edges), up to ``max_points``,
+    spread by farthest-point sampling. Inscribed spheres never forbid a pose the real
+    link allows, but let those corners into the object (measured: Allegro phalanges 1.8–3.7
+    mm inside the soup can); these points keep them out, at one surface evaluation each."""
+    import trimesh
+
+    if max_points < 1 or not parts:
+        return []
+    meshes = [g.mesh for g in parts if g.mesh is not None and len(g.mesh.faces)]
+    if not meshes:
+        return []
+    mesh = trimesh.util.concatenate(meshes)
+    n = int(np.clip(mesh.area / spacing ** 2, 50, 5000))
+    P, _ = trimesh.sample.sample_surface(mesh, n, seed=0)
+    P = np.vstack([P, mesh.vertices])  # a box's corners are vertices: exact candidates
+    if spheres:
+        C = np.array([c for c, _ in spheres])
+        R = np.array([r for _, r in spheres])
+        gap = np.min(np.linalg.norm(P[:, None, :] - C[None], axis=2) - R[None], axis=1)
+        P = P[gap > slack]
+    if not len(P):
+        return []
+    # the bare samples nearest the bounding box's corners first (corners stick out most),
+    # then the farthest from those picked
+    corners = np.asarray(mesh.bounding_box_oriented.vertices)
+    pick = list(dict.fromkeys(int(np.argmin(np.linalg.norm(P - c, axis=1))) for c in corners))
+    pick = pick[:max_points]
+    d = np.min(np.linalg.norm(P[:, None] - P[pick][None], axis=2), axis=1)
+    while len(pick) < min(max_points, len(P)):
+        k = int(np.argmax(d))
+        if d[k] <= 0:
+            break
+        pick.append(k)
+        d = np.minimum(d, np.linalg.norm(P - P[k], axis=1))
+    return [(P[k].copy(), 0.0) for k in pick]

@@ -27,6 +27,7 @@
       max_spheres_per_link: 6
       radius_scale: 1.0
       extra_spheres: [{link: palm, center: [0, 0, 0.01], radius: 0.01}]
+      outer_points_per_link: 0    # points on corners the inscribed spheres leave bare
 
 Only the structure is checked here; names are checked against the file by
 ``hands.assemble.check_hand``, which lists every problem at once.
@@ -45,7 +46,8 @@ from graspdb.errors import HandModelError
 SCHEMA = "graspdb.hand-sidecar/1"
 _TOP = {"schema", "name", "description", "palm_link", "palm_normal", "max_contact_force",
         "torque_limits", "fingers", "held", "couplings", "joint_limits", "collision"}
-_COLLISION = {"exclude_links", "max_spheres_per_link", "radius_scale", "extra_spheres"}
+_COLLISION = {"exclude_links", "max_spheres_per_link", "radius_scale", "extra_spheres",
+              "outer_points_per_link"}
 
 
 class SidecarError(HandModelError):
@@ -141,6 +143,7 @@ class Sidecar:
     max_spheres_per_link: int = 6
     radius_scale: float = 1.0
     extra_spheres: tuple[SphereSpec, ...] = ()
+    outer_points_per_link: int = 0  # hands.collision_points.outer_points; 0: none
 
 
 def _vec3(value, where: str, unit: bool = False):
@@ -234,6 +237,10 @@ def parse_sidecar(doc, source: str = "<sidecar>", base: Path | None = None) -> S
     desc = doc.get("description")
     if desc is not None and base is not None:
         desc = str((base / desc).resolve())
+    outer = col.get("outer_points_per_link", 0)
+    if not isinstance(outer, int) or isinstance(outer, bool) or not 0 <= outer <= 64:
+        raise SidecarError(f"{w}collision.outer_points_per_link: {outer!r}; valid: an "
+                           f"integer 0..64")
     max_spheres = col.get("max_spheres_per_link", 6)
     if not isinstance(max_spheres, int) or max_spheres < 0:
         raise SidecarError(f"{w}collision.max_spheres_per_link: expected an integer >= 0")
@@ -253,7 +260,8 @@ def parse_sidecar(doc, source: str = "<sidecar>", base: Path | None = None) -> S
         exclude_links=tuple(str(x) for x in col.get("exclude_links") or ()),
         max_spheres_per_link=max_spheres,
         radius_scale=_number(col.get("radius_scale", 1.0), w + "collision.radius_scale"),
-        extra_spheres=tuple(extra))
+        extra_spheres=tuple(extra),
+        outer_points_per_link=outer)
 
 
 def load_sidecar(path) -> Sidecar:

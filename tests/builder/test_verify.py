@@ -170,6 +170,7 @@ def test_the_real_hand_geometry_inside_the_object_is_rejected():
                      geometry=inside)
     assert v.failed == ("real_penetration",)
     assert v.real_penetration == pytest.approx(0.003, abs=1e-6)
+    assert "3.00 mm inside the object (deepest: link f0)" in v.reasons[0]
 
 
 def test_a_contact_off_its_real_fingertip_is_rejected():

@@ -101,6 +101,7 @@ def test_several_problems_are_listed_together(allegro, shared_data, tmp_path):
     ({**BASE, "joint_limits": {"ffj0": [1, 0]}}, "lower 1.0 > upper 0.0"),
     ({**BASE, "couplings": {"ffj1": {"multiplier": 2}}}, "expected {follows"),
     ({**BASE, "collision": {"radius": 1}}, "collision: unknown key(s) ['radius']"),
+    ({**BASE, "collision": {"outer_points_per_link": -1}}, "valid: an integer 0..64"),
 ])
 def test_malformed_sidecars(doc, needle):
     with pytest.raises(SidecarError) as err:
@@ -115,3 +116,35 @@ def test_unreadable_sidecar_files(tmp_path):
     bad.write_text("name: [unclosed")
     with pytest.raises(SidecarError, match="not valid YAML"):
         load_sidecar(bad)
+
+
+def test_outer_points_cover_the_box_corners_the_inscribed_spheres_leave(allegro):
+    import numpy as np
+    import trimesh
+
+    from hands.collision_points import inscribed_cover, outer_points
+
+    plain = check_hand(allegro, parse_sidecar(BASE))[1].model
+    doc = {**BASE, "collision": {"outer_points_per_link": 8}}
+    outer = check_hand(allegro, parse_sidecar(doc))[1].model
+    points = [s for s in outer.spheres if s.radius == 0.0]
+    tips = {c.link for c in outer.contacts}
+    assert points and not any(s.link in tips for s in points)  # the pads stay free to touch
+    assert len(outer.spheres) - len(points) == len(plain.spheres)  # the spheres unchanged
+    per_link = {}
+    for s in points:
+        per_link[s.link] = per_link.get(s.link, 0) + 1
+    assert max(per_link.values()) <= 8
+    # on a box: the points lie on its surface, outside every inscribed sphere, and the
+    # corners (which no inscribed sphere reaches) get a point each
+    box = trimesh.creation.box(extents=(0.02, 0.028, 0.016))
+    from hands.description import LinkGeometry
+
+    spheres = inscribed_cover(box, 4)
+    pts = np.array([c for c, _ in outer_points([LinkGeometry("l", "box", box, True)],
+                                               spheres, 8)])
+    assert np.abs(trimesh.proximity.signed_distance(box, pts)).max() < 1e-9
+    for c, r in spheres:
+        assert np.all(np.linalg.norm(pts - c, axis=1) > r)
+    corners = np.array(box.vertices)
+    assert np.min(np.linalg.norm(pts[:, None] - corners[None], axis=2), axis=0).max() < 1e-9  # on them
