@@ -95,7 +95,7 @@ def resolve_object(entry: ObjectEntry) -> ResolvedObject:
         return ResolvedObject(load_model(entry.model))
     from objects.models import gp_from_file
 
-    if entry.surface == "grid":
+    if entry.surface in ("grid", "auto"):
         from objects.loading import load_object_file
         from objects.sdf_fit import grid_from_mesh, grid_from_surface
 
@@ -105,8 +105,9 @@ def resolve_object(entry: ObjectEntry) -> ResolvedObject:
         if loaded.mesh is not None:  # the mesh's own distance: no GP needed
             return ResolvedObject(grid_from_mesh(loaded.mesh, entry.label, source=source),
                                   loaded.mesh, T)
-        gp, _ = gp_from_file(entry.file, entry.scale, entry.viewpoint)
-        return ResolvedObject(grid_from_surface(gp, entry.label, source=source), None, T)
+        if entry.surface == "grid":
+            gp, _ = gp_from_file(entry.file, entry.scale, entry.viewpoint)
+            return ResolvedObject(grid_from_surface(gp, entry.label, source=source), None, T)
     gp, loaded = gp_from_file(entry.file, entry.scale, entry.viewpoint)
     return ResolvedObject(gp, loaded.mesh, loaded.file_to_object)
 

@@ -11,7 +11,7 @@
       - {builtin: cylinder}              # or just: cylinder
       - {superquadric: [0.03, 0.045, 0.06, 0.2, 0.2], name: box}
       - {file: mug.ply, scale: 1.0, viewpoint: [0, 0, 1]}   # a GP fitted at build time
-      - {file: can.ply, surface: grid}   # a mesh's signed-distance grid in the program
+      - {file: can.ply, surface: gp}     # the GP in the program (default for a mesh: grid)
       - {model: mustard.json}            # a model saved by `graspdb object fit`
     mu: [0.1, 0.3, 0.5, 0.7, 0.9]        # default: the paper's
     weight_ratios: [0.22, 0.44, 0.66]    # or weights: [9.9, 19.8] (N); default: the paper's
@@ -69,13 +69,14 @@ class ObjectEntry:
     file: Path | None = None  # cloud or mesh: a GP is fitted at build time
     scale: float = 1.0  # file units → m
     viewpoint: tuple[float, float, float] | None = None
-    # the program's surface for a file: "gp" (the GP itself) or "grid" (a tricubic
-    # signed-distance grid of the mesh, or of the GP for a cloud: objects/sdf_fit.py)
-    surface: str = "gp"
+    # the program's surface for a file: "grid" (a tricubic signed-distance grid of the
+    # mesh, or of the GP for a cloud: objects/sdf_fit.py), "gp" (the GP itself), or "auto"
+    # (grid for a mesh, gp for a cloud: README "The grid surrogate" for the measurements)
+    surface: str = "auto"
     model: Path | None = None  # a saved model (JSON)
 
 
-SURFACES = ("gp", "grid")
+SURFACES = ("auto", "grid", "gp")
 
 
 @dataclass(frozen=True)
@@ -180,7 +181,7 @@ def _object(src: str, i: int, doc, base: Path) -> ObjectEntry:
                      "metres", lambda x: x > 0)
     vp = doc.get("viewpoint")
     vp = None if vp is None else r.numbers("viewpoint", vp, "finite", lambda x: True, n=3)
-    surface = doc.get("surface", "gp")
+    surface = doc.get("surface", "auto")
     if surface not in SURFACES:
         r.fail("surface", repr(surface), " or ".join(map(repr, SURFACES)))
     from objects.loading import object_name

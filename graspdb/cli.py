@@ -33,9 +33,10 @@ def _synth_parser(sub) -> None:
     p.add_argument("--object-model", help="a model saved by `graspdb object fit`")
     p.add_argument("--scale", type=float, default=1.0,
                    help="with --object-file: factor from file units to metres")
-    p.add_argument("--surface", choices=("gp", "grid"), default="gp",
-                   help="with --object-file: the program's surface, the fitted GP or a "
-                        "tricubic signed-distance grid (of the mesh; of the GP for a cloud)")
+    p.add_argument("--surface", choices=("auto", "grid", "gp"), default="auto",
+                   help="with --object-file: the program's surface, a tricubic signed-"
+                        "distance grid (of the mesh; of the GP for a cloud) or the fitted "
+                        "GP; auto: the grid for a mesh, the GP for a cloud")
     _add_viewpoint(p)
     p.add_argument("--mu", type=float, default=0.5, help="friction coefficient (> 0)")
     w = p.add_mutually_exclusive_group()
@@ -68,19 +69,20 @@ def _cmd_synth(args) -> int:
         from objects.mesh_truth import MeshTruth
         from objects.models import gp_from_file
 
-        if args.surface == "grid":
-            from objects.loading import load_object_file
+        obj = None
+        if args.surface in ("grid", "auto"):
+            from objects.loading import load_object_file, object_name
             from objects.sdf_fit import grid_from_mesh, grid_from_surface
 
             loaded = load_object_file(args.object_file, scale=args.scale,
                                       viewpoint=args.viewpoint)
-            from objects.loading import object_name
-
             name = object_name(args.object_file)
-            obj = (grid_from_mesh(loaded.mesh, name) if loaded.mesh is not None else
-                   grid_from_surface(gp_from_file(args.object_file, args.scale,
-                                                  args.viewpoint)[0], name))
-        else:
+            if loaded.mesh is not None:
+                obj = grid_from_mesh(loaded.mesh, name)
+            elif args.surface == "grid":
+                obj = grid_from_surface(gp_from_file(args.object_file, args.scale,
+                                                     args.viewpoint)[0], name)
+        if obj is None:
             obj, loaded = gp_from_file(args.object_file, args.scale, args.viewpoint)
         truth = MeshTruth(loaded.mesh, loaded.source) if loaded.mesh is not None else None
         file_to_object = loaded.file_to_object

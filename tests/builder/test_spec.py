@@ -225,15 +225,20 @@ def test_a_file_object_can_ask_for_the_grid_surface(shared_data, tmp_path):
     spec = parse({**BASE, "objects": [{"file": str(can), "surface": "grid", "name": "can"}]})
     entry = spec.objects[0]
     assert entry.surface == "grid" and parse({**BASE, "objects": [
-        {"file": str(can)}]}).objects[0].surface == "gp"
+        {"file": str(can)}]}).objects[0].surface == "auto"
     msg = error({**BASE, "objects": [{"file": str(can), "surface": "mesh"}]})
-    assert "objects[0].surface" in msg and "'gp' or 'grid'" in msg
+    assert "objects[0].surface" in msg and "'auto' or 'grid' or 'gp'" in msg
     assert "only with file" in error({**BASE, "objects": [{"builtin": "cylinder",
                                                            "surface": "grid"}]})
     obj = resolve_object(entry)  # the mesh's own signed distance, no GP fitted
     assert obj.surface.kind == "sdf_grid" and obj.truth_mesh is not None
     assert obj.surface.source["built_from"] == "mesh" and obj.surface.error["max_m"] < 3e-3
     assert obj.surface.name == "can"
+    auto = resolve_object(parse({**BASE, "objects": [{"file": str(can)}]}).objects[0])
+    assert auto.surface.kind == "sdf_grid"  # auto: a mesh gets the grid
+    gp = resolve_object(parse({**BASE, "objects": [{"file": str(can), "surface": "gp"}]}
+                              ).objects[0])
+    assert gp.surface.kind == "gp" and gp.file_to_object is not None
 
 
 def test_a_file_object_is_named_after_its_folder_when_the_file_name_is_generic(shared_data):
