@@ -83,22 +83,26 @@ static unsigned hash3(const double *p) {
   return (unsigned)(h ^ (h >> 29)) % CACHE;
 }
 
-/* value v, gradient d1[3], Hessian d2[9] (col-major), third derivatives d3[27]
-   (d3[a + 3b + 9c] = d^3 g / dp_a dp_b dp_c); null pointers are skipped */
-static int eval(int slot, const double *p, int order, double *v, double *d1, double *d2,
-                double *d3) {
-  (void)order;
-  if (slot < 0 || slot >= SLOTS || !grids[slot].c) return 1;
+/* the cached value and derivatives of slot's grid at p (computed on a miss), or null */
+static const entry_t *lookup(int slot, const double *p) {
+  if (slot < 0 || slot >= SLOTS || !grids[slot].c) return 0;
   entry_t *e = &cache[slot][hash3(p)];
   if (!(e->valid && e->p[0] == p[0] && e->p[1] == p[1] && e->p[2] == p[2])) {
-    if (eval_all(slot, p, &e->v, e->d1, e->d2, e->d3)) return 2;
+    if (eval_all(slot, p, &e->v, e->d1, e->d2, e->d3)) return 0;
     memcpy(e->p, p, sizeof(e->p));
     e->valid = 1;
   }
-  *v = e->v;
-  if (d1) memcpy(d1, e->d1, sizeof(e->d1));
-  if (d2) memcpy(d2, e->d2, sizeof(e->d2));
-  if (d3) memcpy(d3, e->d3, sizeof(e->d3));
+  return e;
+}
+
+/* derivative order 0..3 of slot's grid at p into out (1, 3, 9, 27 values: the value,
+   gradient, Hessian col-major, d3[a + 3b + 9c] = d^3 g / dp_a dp_b dp_c) */
+static int put(int slot, const double *p, int order, double *out) {
+  static const int size[4] = {1, 3, 9, 27};
+  const entry_t *e = lookup(slot, p);
+  if (!e) return 1;
+  const double *src[4] = {&e->v, e->d1, e->d2, e->d3};
+  if (out) memcpy(out, src[order], size[order] * sizeof(double));
   return 0;
 }
 
@@ -190,59 +194,29 @@ static const casadi_int sp_91_0[] = {9, 1, 0, 0};
 static const casadi_int sp_93_0[] = {9, 3, 0, 0, 0, 0};
 static const casadi_int sp_33_0[] = {3, 3, 0, 0, 0, 0};
 
-/* one set of four functions per slot */
-#define SDF_SLOT(K)                                                                          \
-  casadi_int sdf##K##_n_in(void) { return 1; }                                               \
-  casadi_int sdf##K##_n_out(void) { return 1; }                                              \
-  const casadi_int *sdf##K##_sparsity_in(casadi_int i) { return sp_p; }                      \
-  const casadi_int *sdf##K##_sparsity_out(casadi_int i) { return sp_1; }                     \
-  int sdf##K(const double **arg, double **res, casadi_int *iw, double *w, int mem) {         \
-    double v;                                                                                \
-    if (eval(K, arg[0], 0, &v, 0, 0, 0)) return 1;                                           \
-    if (res[0]) res[0][0] = v;                                                               \
-    return 0;                                                                                \
-  }                                                                                          \
-  casadi_int jac_sdf##K##_n_in(void) { return 2; }                                           \
-  casadi_int jac_sdf##K##_n_out(void) { return 1; }                                          \
-  const casadi_int *jac_sdf##K##_sparsity_in(casadi_int i) { return i == 0 ? sp_p : sp_1; }  \
-  const casadi_int *jac_sdf##K##_sparsity_out(casadi_int i) { return sp_13; }                \
-  int jac_sdf##K(const double **arg, double **res, casadi_int *iw, double *w, int mem) {     \
-    double v, d1[3];                                                                         \
-    if (eval(K, arg[0], 1, &v, d1, 0, 0)) return 1;                                          \
-    if (res[0]) memcpy(res[0], d1, sizeof(d1));                                              \
-    return 0;                                                                                \
-  }                                                                                          \
-  casadi_int jac_jac_sdf##K##_n_in(void) { return 3; }                                       \
-  casadi_int jac_jac_sdf##K##_n_out(void) { return 2; }                                      \
-  const casadi_int *jac_jac_sdf##K##_sparsity_in(casadi_int i) {                             \
-    return i == 0 ? sp_p : (i == 1 ? sp_1 : sp_13);                                          \
-  }                                                                                          \
-  const casadi_int *jac_jac_sdf##K##_sparsity_out(casadi_int i) {                            \
-    return i == 0 ? sp_33 : sp_31_0;                                                         \
-  }                                                                                          \
-  int jac_jac_sdf##K(const double **arg, double **res, casadi_int *iw, double *w, int mem) { \
-    double v, d1[3], d2[9];                                                                  \
-    if (eval(K, arg[0], 2, &v, d1, d2, 0)) return 1;                                         \
-    if (res[0]) memcpy(res[0], d2, sizeof(d2));                                              \
-    return 0;                                                                                \
-  }                                                                                          \
-  casadi_int jac_jac_jac_sdf##K##_n_in(void) { return 5; }                                   \
-  casadi_int jac_jac_jac_sdf##K##_n_out(void) { return 6; }                                  \
-  const casadi_int *jac_jac_jac_sdf##K##_sparsity_in(casadi_int i) {                         \
-    static const casadi_int *s[] = {sp_p, sp_1, sp_13, sp_33, sp_31_0};                      \
-    return s[i];                                                                             \
-  }                                                                                          \
-  const casadi_int *jac_jac_jac_sdf##K##_sparsity_out(casadi_int i) {                        \
-    static const casadi_int *s[] = {sp_93, sp_91_0, sp_93_0, sp_33_0, sp_31_0, sp_33_0};     \
-    return s[i];                                                                             \
-  }                                                                                          \
-  int jac_jac_jac_sdf##K(const double **arg, double **res, casadi_int *iw, double *w,        \
-                         int mem) {                                                          \
-    double v, d1[3], d2[9], d3[27];                                                          \
-    if (eval(K, arg[0], 3, &v, d1, d2, d3)) return 1;                                        \
-    if (res[0]) memcpy(res[0], d3, sizeof(d3));                                              \
-    return 0;                                                                                \
+/* per derivative order: the inputs (nominal inputs and outputs of the order below) and
+   outputs (their Jacobian blocks) CasADi expects of sdf, jac_sdf, jac_jac_sdf, jac_jac_jac_sdf */
+static const casadi_int n_in[4] = {1, 2, 3, 5}, n_out[4] = {1, 1, 2, 6};
+static const casadi_int *sp_in[4][5] = {
+    {sp_p}, {sp_p, sp_1}, {sp_p, sp_1, sp_13}, {sp_p, sp_1, sp_13, sp_33, sp_31_0}};
+static const casadi_int *sp_out[4][6] = {
+    {sp_1}, {sp_13}, {sp_33, sp_31_0}, {sp_93, sp_91_0, sp_93_0, sp_33_0, sp_31_0, sp_33_0}};
+
+#define SDF_FUNCTION(NAME, K, ORDER)                                                      \
+  casadi_int NAME##_n_in(void) { return n_in[ORDER]; }                                    \
+  casadi_int NAME##_n_out(void) { return n_out[ORDER]; }                                  \
+  const casadi_int *NAME##_sparsity_in(casadi_int i) { return sp_in[ORDER][i]; }          \
+  const casadi_int *NAME##_sparsity_out(casadi_int i) { return sp_out[ORDER][i]; }        \
+  int NAME(const double **arg, double **res, casadi_int *iw, double *w, int mem) {        \
+    return put(K, arg[0], ORDER, res[0]);                                                 \
   }
+
+/* one set of four functions per slot */
+#define SDF_SLOT(K)                                                                       \
+  SDF_FUNCTION(sdf##K, K, 0)                                                              \
+  SDF_FUNCTION(jac_sdf##K, K, 1)                                                          \
+  SDF_FUNCTION(jac_jac_sdf##K, K, 2)                                                      \
+  SDF_FUNCTION(jac_jac_jac_sdf##K, K, 3)
 
 SDF_SLOT(0) SDF_SLOT(1) SDF_SLOT(2) SDF_SLOT(3) SDF_SLOT(4) SDF_SLOT(5) SDF_SLOT(6) SDF_SLOT(7)
 SDF_SLOT(8) SDF_SLOT(9) SDF_SLOT(10) SDF_SLOT(11) SDF_SLOT(12) SDF_SLOT(13) SDF_SLOT(14)
