@@ -32,11 +32,17 @@ def library() -> tuple[Path, ctypes.CDLL, int]:
         raise SolverError("sdf_grid surfaces need a C compiler for their tricubic functions "
                           "(gcc or $CC; GRASPDB_COMPILE=0 turns compiling off): none found")
     path = compiled_c_library(SOURCE.read_bytes(), "sdf_tricubic", cc, libs=("-lm",))
+    lib = _bind(path)
+    return path, lib, int(lib.graspdb_sdf_slots())
+
+
+def _bind(path) -> ctypes.CDLL:
+    """A library with this C in it (the shared one, or a compiled program), loaded."""
     lib = ctypes.CDLL(str(path))
     lib.graspdb_sdf_set.argtypes = [ctypes.c_int, ctypes.c_int] + [
         ctypes.POINTER(ctypes.c_double)] * 3
     lib.graspdb_sdf_set.restype = ctypes.c_int
-    return path, lib, int(lib.graspdb_sdf_slots())
+    return lib
 
 
 _assigned: OrderedDict[str, int] = OrderedDict()  # grid key -> slot, oldest first
@@ -49,7 +55,7 @@ def _ptr(a: np.ndarray):
 
 def slot_for(grid) -> int:
     """The slot assigned to ``grid`` (assigned now if it has none), holding its data."""
-    path, lib, n_slots = library()
+    _, lib, n_slots = library()
     key = grid.program_key()
     with _lock:
         if key in _assigned:
@@ -62,6 +68,7 @@ def slot_for(grid) -> int:
             _assigned[key] = slot
         if _loaded.get(slot) != key:
             _load(lib, slot, grid, key)
+            _loaded[slot] = key
     return slot
 
 
@@ -72,19 +79,16 @@ def ensure(slot: int, grid) -> None:
     with _lock:
         if _loaded.get(slot) != key:
             _load(lib, slot, grid, key)
+            _loaded[slot] = key
             _assigned[key] = slot
 
 
 def _load(lib, slot: int, grid, key: str) -> None:
+    """Copy ``grid`` into ``slot`` of ``lib`` (the C keeps its own copy)."""
     c = np.ascontiguousarray(grid.coefficients.ravel(order="F"), float)
     o, h = (np.ascontiguousarray(v, float) for v in (grid.origin, grid.spacing))
     if lib.graspdb_sdf_set(slot, grid.n, _ptr(o), _ptr(h), _ptr(c)) != 0:
-        raise SolverError(f"could not load the sdf_grid {key} into slot {slot}")
-    _loaded[slot] = key
-    _keep[slot] = (grid, c)  # the grid stays alive while a slot refers to its key
-
-
-_keep: dict[int, tuple] = {}
+        raise SolverError(f"could not load the sdf_grid {key} into slot {slot} of {lib._name}")
 
 
 _programs: dict[str, tuple[ctypes.CDLL, dict]] = {}  # compiled program → (handle, slot → key)
@@ -98,16 +102,10 @@ def program_loader(library_path, slot: int, grid):
     def prepare() -> None:
         with _lock:
             if str(library_path) not in _programs:
-                lib = ctypes.CDLL(str(library_path))
-                lib.graspdb_sdf_set.argtypes = [ctypes.c_int, ctypes.c_int] + [
-                    ctypes.POINTER(ctypes.c_double)] * 3
-                _programs[str(library_path)] = (lib, {})
+                _programs[str(library_path)] = (_bind(library_path), {})
             lib, loaded = _programs[str(library_path)]
             if loaded.get(slot) != key:
-                c = np.ascontiguousarray(grid.coefficients.ravel(order="F"), float)
-                o, h = (np.ascontiguousarray(v, float) for v in (grid.origin, grid.spacing))
-                if lib.graspdb_sdf_set(slot, grid.n, _ptr(o), _ptr(h), _ptr(c)) != 0:
-                    raise SolverError(f"could not load the sdf_grid {key} into its program")
+                _load(lib, slot, grid, key)
                 loaded[slot] = key
         # the program's other functions (forces, constraint values) run in CasADi's VM and
         # call the shared library's slot of the same number

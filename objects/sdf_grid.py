@@ -20,6 +20,7 @@ against the source's own signed distance near the surface, measured at build tim
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -147,7 +148,11 @@ class GridSDF(ImplicitSurface):
         return np.zeros(0)
 
     def program_key(self) -> str:
-        """Identifies the spline a program embeds."""
+        """Identifies the spline a program embeds (hashed once: every solve asks)."""
+        return self._program_key
+
+    @cached_property
+    def _program_key(self) -> str:
         import hashlib
 
         h = hashlib.sha256(self.coefficients.tobytes())
