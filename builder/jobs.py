@@ -93,23 +93,11 @@ def resolve_object(entry: ObjectEntry) -> ResolvedObject:
         from objects.models import load_model
 
         return ResolvedObject(load_model(entry.model))
-    from objects.models import gp_from_file
+    from objects.models import surface_from_file
 
-    if entry.surface in ("grid", "auto"):
-        from objects.loading import load_object_file
-        from objects.sdf_fit import grid_from_mesh, grid_from_surface
-
-        loaded = load_object_file(entry.file, scale=entry.scale, viewpoint=entry.viewpoint)
-        source = {"file": str(entry.file), "scale": entry.scale}
-        T = loaded.file_to_object
-        if loaded.mesh is not None:  # the mesh's own distance: no GP needed
-            return ResolvedObject(grid_from_mesh(loaded.mesh, entry.label, source=source),
-                                  loaded.mesh, T)
-        if entry.surface == "grid":
-            gp, _ = gp_from_file(entry.file, entry.scale, entry.viewpoint)
-            return ResolvedObject(grid_from_surface(gp, entry.label, source=source), None, T)
-    gp, loaded = gp_from_file(entry.file, entry.scale, entry.viewpoint)
-    return ResolvedObject(gp, loaded.mesh, loaded.file_to_object)
+    surface, loaded = surface_from_file(entry.file, entry.scale, entry.viewpoint, entry.surface,
+                                        entry.label)
+    return ResolvedObject(surface, loaded.mesh, loaded.file_to_object)
 
 
 def weights_N(spec: BuildSpec, hand: HandModel) -> tuple[float, ...]:

@@ -41,6 +41,7 @@ from builder.spec_reader import SpecError, FieldReader
 from graspdb.errors import InvalidValueError
 from hands.registry import BUILTIN_HANDS
 from objects.registry import BUILTIN_OBJECTS
+from objects.sdf_fit import FILE_SURFACES as SURFACES
 from objects.superquadric import Superquadric
 
 SCHEMA = "graspdb.build-spec/1"
@@ -76,7 +77,6 @@ class ObjectEntry:
     model: Path | None = None  # a saved model (JSON)
 
 
-SURFACES = ("auto", "grid", "gp")
 
 
 @dataclass(frozen=True)

@@ -20,6 +20,8 @@ def _add_viewpoint(parser) -> None:
 
 
 def _synth_parser(sub) -> None:
+    from objects.sdf_fit import FILE_SURFACES  # numpy only: the parser stays quick
+
     p = sub.add_parser("synth", help="synthesise and verify grasps from several starts")
     p.add_argument("--hand", default="icub", help="built-in hand: barrett, icub")
     p.add_argument("--hand-file", help="a hand's URDF or MJCF file (with --sidecar)")
@@ -33,7 +35,7 @@ def _synth_parser(sub) -> None:
     p.add_argument("--object-model", help="a model saved by `graspdb object fit`")
     p.add_argument("--scale", type=float, default=1.0,
                    help="with --object-file: factor from file units to metres")
-    p.add_argument("--surface", choices=("auto", "grid", "gp"), default="auto",
+    p.add_argument("--surface", choices=FILE_SURFACES, default="auto",
                    help="with --object-file: the program's surface, a tricubic signed-"
                         "distance grid (of the mesh; of the GP for a cloud) or the fitted "
                         "GP; auto: the grid for a mesh, the GP for a cloud")
@@ -67,23 +69,10 @@ def _cmd_synth(args) -> int:
     truth, file_to_object = None, None
     if args.object_file:
         from objects.mesh_truth import MeshTruth
-        from objects.models import gp_from_file
+        from objects.models import surface_from_file
 
-        obj = None
-        if args.surface in ("grid", "auto"):
-            from objects.loading import load_object_file, object_name
-            from objects.sdf_fit import grid_from_mesh, grid_from_surface
-
-            loaded = load_object_file(args.object_file, scale=args.scale,
-                                      viewpoint=args.viewpoint)
-            name = object_name(args.object_file)
-            if loaded.mesh is not None:
-                obj = grid_from_mesh(loaded.mesh, name)
-            elif args.surface == "grid":
-                obj = grid_from_surface(gp_from_file(args.object_file, args.scale,
-                                                     args.viewpoint)[0], name)
-        if obj is None:
-            obj, loaded = gp_from_file(args.object_file, args.scale, args.viewpoint)
+        obj, loaded = surface_from_file(args.object_file, args.scale, args.viewpoint,
+                                        args.surface)
         truth = MeshTruth(loaded.mesh, loaded.source) if loaded.mesh is not None else None
         file_to_object = loaded.file_to_object
     elif args.object_model:

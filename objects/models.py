@@ -27,21 +27,46 @@ def gp_from_file(path, scale: float = 1.0, viewpoint=None):
     says which side is inside: its GP gets labelled points along the normals and in the
     empty parts of the prior's ellipsoid (objects/off_surface.py), and the centre is
     labelled inside only if the mesh contains it."""
-    from objects.gp_fit import fit_gp_surface
-    from objects.loading import load_object_file
+    from objects.loading import load_object_file, object_name
 
     loaded = load_object_file(path, scale=scale, viewpoint=viewpoint)
-    from objects.loading import object_name
+    return _fit_gp(loaded, object_name(path)), loaded
 
-    sv, name = loaded.single_view, object_name(path)
+
+def _fit_gp(loaded, name: str) -> GPSurface:
+    from objects.gp_fit import fit_gp_surface
+
+    sv = loaded.single_view
     if sv is not None:
         return fit_gp_surface(loaded.points, name=name,
                               prior=(sv.prior_centre, sv.prior_axes),
-                              interior=(sv.interior, sv.interior_labels)), loaded
+                              interior=(sv.interior, sv.interior_labels))
     if loaded.mesh is not None:
         return fit_gp_surface(loaded.points, name=name,
-                              **mesh_labels(loaded.mesh, loaded.points)), loaded
-    return fit_gp_surface(loaded.points, name=name), loaded
+                              **mesh_labels(loaded.mesh, loaded.points))
+    return fit_gp_surface(loaded.points, name=name)
+
+
+def surface_from_file(path, scale: float = 1.0, viewpoint=None, surface: str = "auto",
+                      name: str | None = None):
+    """(program surface, LoadedObject) of a cloud or mesh file, the file read once.
+
+    ``surface``: "grid", the tricubic signed-distance grid of the mesh itself (no GP fit) or,
+    for a cloud, of its GP (objects/sdf_fit.py); "gp", the fitted GP; "auto", the grid for a
+    mesh and the GP for a cloud. ``name`` names a grid (default objects.loading.object_name,
+    which also names a GP, as gp_from_file does)."""
+    from objects.loading import load_object_file, object_name
+    from objects.sdf_fit import FILE_SURFACES, grid_from_mesh, grid_from_surface
+
+    if surface not in FILE_SURFACES:
+        raise ObjectModelError(f"surface {surface!r}; valid: {', '.join(FILE_SURFACES)}")
+    loaded = load_object_file(path, scale=scale, viewpoint=viewpoint)
+    if surface == "gp" or (surface == "auto" and loaded.mesh is None):
+        return _fit_gp(loaded, object_name(path)), loaded
+    name, source = name or object_name(path), {"file": str(path), "scale": scale}
+    if loaded.mesh is not None:  # the mesh's own distance: no GP needed
+        return grid_from_mesh(loaded.mesh, name, source=source), loaded
+    return grid_from_surface(_fit_gp(loaded, object_name(path)), name, source=source), loaded
 
 
 def mesh_labels(mesh, points: np.ndarray) -> dict:

@@ -18,6 +18,9 @@ import numpy as np
 from graspdb.errors import InvalidValueError
 from objects.sdf_grid import MARGIN_NODES, GridSDF
 
+#: what a file object's program surface may be (build spec objects[].surface, synth
+#: --surface; objects.models.surface_from_file): the grid, the GP, or auto (grid for a mesh)
+FILE_SURFACES = ("auto", "grid", "gp")
 N = 48  # nodes per axis: 110,592 coefficients, 0.9 MiB
 CAP = 0.03  # m: nodes nearer the surface than this get an accurate distance
 ERROR_BAND = 0.01  # m each side of the surface where the error is measured
