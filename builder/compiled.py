@@ -48,35 +48,33 @@ def compiled_nlp_library(sx_solver, cc: str, extra_sources: tuple[bytes, ...] = 
             h.update(extra)
             extras.append(Path(tmp, f"extra_{k}.c"))
             extras[-1].write_bytes(extra)
-        digest = h.hexdigest()[:20]
-        target = cache_dir() / f"grasp_nlp_{digest}.so"
-        if target.exists():
-            return target
-        target.parent.mkdir(parents=True, exist_ok=True)
-        src = Path(tmp, "grasp_nlp.c")
-        partial = target.with_suffix(f".{os.getpid()}.tmp")
-        proc = subprocess.run([cc, "-fPIC", "-shared", "-O1", str(src), *map(str, extras),
-                               "-o", str(partial), "-lm"], capture_output=True, text=True)
-        if proc.returncode != 0:
-            raise SolverError(f"compiling the grasp program failed: {proc.stderr[-2000:]}")
-        os.replace(partial, target)
-        return target
+        target = cache_dir() / f"grasp_nlp_{h.hexdigest()[:20]}.so"
+        return _compile(target, [Path(tmp, "grasp_nlp.c"), *extras], cc, ("-O1", "-lm"),
+                        "the grasp program")
 
 
 def compiled_c_library(source: bytes, stem: str, cc: str, libs: tuple[str, ...] = ()) -> Path:
     """Shared library of the C ``source``, compiled on first use and cached by its hash."""
-    digest = hashlib.sha256(source).hexdigest()[:20]
-    target = cache_dir() / f"{stem}_{digest}.so"
+    target = cache_dir() / f"{stem}_{hashlib.sha256(source).hexdigest()[:20]}.so"
     if target.exists():
         return target
-    target.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as tmp:
         src = Path(tmp, f"{stem}.c")
         src.write_bytes(source)
-        partial = target.with_suffix(f".{os.getpid()}.tmp")
-        proc = subprocess.run([cc, "-fPIC", "-shared", "-O2", str(src), "-o", str(partial),
-                               *libs], capture_output=True, text=True)
-        if proc.returncode != 0:
-            raise SolverError(f"compiling {stem} failed: {proc.stderr[-2000:]}")
-        os.replace(partial, target)
+        return _compile(target, [src], cc, ("-O2", *libs), stem)
+
+
+def _compile(target: Path, sources: list[Path], cc: str, flags: tuple[str, ...],
+             what: str) -> Path:
+    """``target`` (named by its sources' hash) compiled from ``sources`` unless it exists:
+    written under a temporary name, then renamed, so concurrent workers never see half."""
+    if target.exists():
+        return target
+    target.parent.mkdir(parents=True, exist_ok=True)
+    partial = target.with_suffix(f".{os.getpid()}.tmp")
+    proc = subprocess.run([cc, "-fPIC", "-shared", *map(str, sources), "-o", str(partial),
+                           *flags], capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise SolverError(f"compiling {what} failed: {proc.stderr[-2000:]}")
+    os.replace(partial, target)
     return target
