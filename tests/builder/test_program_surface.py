@@ -59,20 +59,26 @@ def test_solves_land_on_the_true_surface(setup):
     assert all(g.verdict is not None for g in grasps)
 
 
+def assert_each_sees_its_grid(hand, cyl, *programs):
+    """Alternate evaluations of (program, grid) pairs: each must see its own grid's g at
+    the first contact of the first start. Returns (trial, start)."""
+    trial = TrialParams(0.5, hand.weight_for_ratio(0.22))
+    start = paper_starts(cyl.bounding_radius, palm_normal=hand.palm_normal, n=12)[0]
+    x = programs[0][0].initial_guess(start.position, start.quaternion)
+    p0 = x[programs[0][0].sl["p"]].reshape(-1, 3)[0]
+    for _ in range(2):
+        for prog, grid in programs:
+            v = prog.violations(x, trial, grid, tol=-np.inf)
+            assert v["contact_surface[finger1]"] == pytest.approx(abs(grid.g(p0[None])[0]))
+    return trial, start
+
+
 def test_two_grids_in_one_process_keep_their_own_values(setup):
     hand, cyl, grid = setup
     other = grid_from_mesh(superquadric_mesh(0.04, 0.02, 0.05, 0.5, 1.0), "other", n=40)
     a, b = program_of(hand, grid, OPTS), program_of(hand, other, OPTS)
     assert a is not b
-    trial = TrialParams(0.5, hand.weight_for_ratio(0.22))
-    start = paper_starts(cyl.bounding_radius, palm_normal=hand.palm_normal, n=12)[0]
-    x = a.initial_guess(start.position, start.quaternion)
-    p0 = x[a.sl["p"]].reshape(-1, 3)[0]
-    for _ in range(2):  # alternate: each evaluation must see its own grid
-        va = a.violations(x, trial, grid, tol=-np.inf)
-        vb = b.violations(x, trial, other, tol=-np.inf)
-        assert va["contact_surface[finger1]"] == pytest.approx(abs(grid.g(p0[None])[0]))
-        assert vb["contact_surface[finger1]"] == pytest.approx(abs(other.g(p0[None])[0]))
+    assert_each_sees_its_grid(hand, cyl, (a, grid), (b, other))
 
 
 def test_compiled_grid_programs_of_two_objects_share_code_and_keep_their_grids(setup):
@@ -85,15 +91,7 @@ def test_compiled_grid_programs_of_two_objects_share_code_and_keep_their_grids(s
     opts = ProgramOptions()  # compiled
     a, b = program_of(hand, grid, opts), program_of(hand, other, opts)
     assert a.library is not None and a.library == b.library  # one compiled program per hand
-    trial = TrialParams(0.5, hand.weight_for_ratio(0.22))
-    start = paper_starts(cyl.bounding_radius, palm_normal=hand.palm_normal, n=12)[0]
-    x = a.initial_guess(start.position, start.quaternion)
-    p0 = x[a.sl["p"]].reshape(-1, 3)[0]
-    for _ in range(2):
-        va = a.violations(x, trial, grid, tol=-np.inf)
-        vb = b.violations(x, trial, other, tol=-np.inf)
-        assert va["contact_surface[finger1]"] == pytest.approx(abs(grid.g(p0[None])[0]))
-        assert vb["contact_surface[finger1]"] == pytest.approx(abs(other.g(p0[None])[0]))
+    trial, start = assert_each_sees_its_grid(hand, cyl, (a, grid), (b, other))
     # and a compiled solve reports forces computed on its own grid
     ga = run_trial(hand, grid, trial, start, opts)
     gb = run_trial(hand, other, trial, start, opts)
