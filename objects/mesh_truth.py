@@ -50,8 +50,14 @@ def approximate_signed_distance(mesh: trimesh.Trimesh, p, samples: int = 50_000,
     p = as_points(p)
     pts, face = trimesh.sample.sample_surface(mesh, samples, seed=seed)
     d, k = cKDTree(pts).query(p, workers=-1)
+    return np.where(inside_mesh(mesh, p, pts[k], mesh.face_normals[face[k]]), -d, d)
+
+
+def inside_mesh(mesh: trimesh.Trimesh, p: np.ndarray, anchors: np.ndarray,
+                normals: np.ndarray) -> np.ndarray:
+    """Which of the points p (N, 3) are inside ``mesh``: its own inside test when it is
+    watertight, else the side of each point's nearest surface point ``anchors`` (N, 3)
+    that its face normal ``normals`` (N, 3) says."""
     if mesh.is_watertight:
-        inside = mesh.contains(p)
-    else:
-        inside = np.einsum("ij,ij->i", p - pts[k], mesh.face_normals[face[k]]) < 0
-    return np.where(inside, -d, d)
+        return mesh.contains(p)
+    return np.einsum("ij,ij->i", p - anchors, normals) < 0

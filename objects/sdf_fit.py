@@ -56,6 +56,8 @@ def grid_from_mesh(mesh, name: str, n: int = N, cap: float = CAP,
     import trimesh
     from scipy.spatial import cKDTree
 
+    from objects.mesh_truth import MeshTruth, inside_mesh
+
     t0 = time.perf_counter()
     origin, spacing = _axes(mesh.bounds[0], mesh.bounds[1], n, cap)
     X = _nodes(origin, n, spacing)
@@ -72,21 +74,17 @@ def grid_from_mesh(mesh, name: str, n: int = N, cap: float = CAP,
     near = np.flatnonzero(d < 2 * spacing.max())
     closest, exact, tri = trimesh.proximity.closest_point(mesh, X[near])
     d[near] = exact
-    if mesh.is_watertight:
-        inside = mesh.contains(X)
-    else:  # the nearest sample's face says which side a node is on
-        kk = np.minimum(k, len(samples) - 1)
-        inside = np.einsum("ij,ij->i", X - samples[kk], mesh.face_normals[face[kk]]) < 0
-        inside[near] = np.einsum("ij,ij->i", X[near] - closest,
-                                 mesh.face_normals[tri]) < 0
-    values = np.where(inside, -d, d).reshape(n, n, n)
+    # the side: the nearest sample's face, or the nearest triangle's for near nodes
+    kk = np.minimum(k, len(samples) - 1)
+    anchors, normals = samples[kk], mesh.face_normals[face[kk]]
+    anchors[near], normals[near] = closest, mesh.face_normals[tri]
+    values = np.where(inside_mesh(mesh, X, anchors, normals), -d, d).reshape(n, n, n)
     radius = float(np.max(np.linalg.norm(mesh.vertices, axis=1)))
     grid = GridSDF(origin, spacing, _coefficients(values), radius, cap, name,
                    dict(source or {}, built_from="mesh", watertight=bool(mesh.is_watertight),
                         faces=int(len(mesh.faces))))
-    truth = lambda p: -trimesh.proximity.signed_distance(mesh, p)  # noqa: E731 (+ outside)
     pts = _band_points(samples, mesh.face_normals[face], seed)
-    return _with_error(grid, truth, pts, time.perf_counter() - t0)
+    return _with_error(grid, MeshTruth(mesh).signed_distance, pts, time.perf_counter() - t0)
 
 
 def grid_from_surface(surface, name: str, n: int = N, cap: float = CAP,
