@@ -38,6 +38,7 @@ from objects.sdf_fit import grid_from_mesh  # noqa: E402
 
 OBJECTS = ("003_cracker_box", "005_tomato_soup_can", "006_mustard_bottle", "011_banana",
            "022_windex_bottle", "025_mug", "035_power_drill", "duck")
+SCALES = {"duck": 0.05}  # file units → m (the duck's URDF scales its mesh by 0.05)
 
 
 def object_file(data: Path, name: str) -> Path:
@@ -97,12 +98,13 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|---|---|")
     for name in a.objects:
         path = object_file(data, name)
-        loaded = load_object_file(path)
+        scale = SCALES.get(name, 1.0)
+        loaded = load_object_file(path, scale=scale)
         truth = MeshTruth(loaded.mesh, str(path))
         models = {}
         if "gp" in a.models:
             t0 = time.perf_counter()
-            gp, _ = gp_from_file(path)
+            gp, _ = gp_from_file(path, scale)
             models["gp"] = (gp, time.perf_counter() - t0,
                             f"GP m = {len(gp.points)}, {len(loaded.mesh.vertices)} vertices")
         if "grid" in a.models:
