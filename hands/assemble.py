@@ -17,17 +17,19 @@ import numpy as np
 import trimesh
 
 from graspdb.errors import GraspdbError
-from hands.collision_points import behind_pad, link_spheres, outer_points
+from hands.collision_points import behind_pad, link_spheres, off_pad, outer_points
 from hands.description import HandDescription
 from hands.model import CollisionSphere, Contact, HandModel, Joint, Mimic
 from hands.pad_defaults import chain_to, closing_directions, default_pad
 from hands.pad_fit import fit_pad
+from hands.pads import point_pad
 from hands.sidecar import PadSpec, Sidecar, SidecarError, load_sidecar
 
 MAX_PAD_DISTANCE = 0.010  # m: a contact point farther than this from its link's geometry
 NOTE_PAD_DISTANCE = 0.002  # m: farther than this is worth a note (a pad not in the mesh?)
 MAX_RADIUS = 0.1  # m: no collision point of a hand is this fat
 MAX_EFFORT = 100.0  # N·m: a larger file "effort" is a placeholder, not a finger's limit
+PAD_CLEAR_DEG = 15.0  # deg: a fingertip's outer points face this much beyond its pad's angles
 
 
 @dataclass(frozen=True, eq=False)
@@ -159,7 +161,7 @@ def check_hand(desc: HandDescription, sc: Sidecar) -> tuple[list[str], ImportedH
             merged.setdefault(g.link, []).append(g.mesh)
     link_meshes = {k: trimesh.util.concatenate(v) for k, v in merged.items()}
     by_child = {j.child: j for j in fixed}
-    contacts, pads = [], {}
+    contacts = []
     for f in sc.fingers:
         if f.link not in sub:
             problems.append(f"finger {f.name!r}: link {f.link!r} is not under the palm "
@@ -173,7 +175,6 @@ def check_hand(desc: HandDescription, sc: Sidecar) -> tuple[list[str], ImportedH
             contact = _fitted_contact(f, spec, chain, mesh, problems, notes)
             if contact is not None:
                 contacts.append(contact)
-                pads[f.link] = (contact.point, contact.normal)
             continue
         if point is None or normal is None:
             guess = default_pad(chain, mesh)
@@ -199,9 +200,7 @@ def check_hand(desc: HandDescription, sc: Sidecar) -> tuple[list[str], ImportedH
                 notes.append(f"finger {f.name}: contact point {dist * 1e3:.1f} mm off the "
                              f"geometry of {f.link} (a pad or skin the mesh lacks?)")
         contacts.append(Contact(f.name, f.link, point, normal))
-        pads[f.link] = (np.asarray(point, float), np.asarray(normal, float) /
-                        np.linalg.norm(normal))
-    spheres = _spheres(desc, sc, sub, to_palm, pads)
+    spheres = _spheres(desc, sc, sub, to_palm, {c.link: c for c in contacts})
     for s in sc.extra_spheres:
         if s.link not in sub:
             problems.append(f"collision.extra_spheres: link {s.link!r} is not under the palm")
@@ -269,7 +268,7 @@ def _tip_geometry(desc, chain):
     return None
 
 
-def _spheres(desc, sc, sub, to_palm, pads):
+def _spheres(desc, sc, sub, to_palm, tips: dict):
     out = []
     for link in sorted(sub):
         if link in sc.exclude_links:
@@ -277,10 +276,14 @@ def _spheres(desc, sc, sub, to_palm, pads):
         parts = [g for g in desc.geometry if g.link == link and g.collision] or \
                 [g for g in desc.geometry if g.link == link]
         found = link_spheres(parts, sc.max_spheres_per_link, sc.radius_scale)
-        if link in pads:
-            found = behind_pad(found, *pads[link])
-        elif sc.outer_points_per_link:  # not on a fingertip: its pad must touch
-            found = found + outer_points(parts, found, sc.outer_points_per_link)
+        tip = tips.get(link)
+        if tip is not None:
+            found = behind_pad(found, tip.point, tip.normal)
+        if sc.outer_points_per_link:  # on a fingertip: off its pad, which must touch
+            keep = None if tip is None else off_pad(
+                tip.pad if tip.pad is not None else point_pad(tip.point, tip.normal),
+                PAD_CLEAR_DEG)
+            found = found + outer_points(parts, found, sc.outer_points_per_link, keep=keep)
         out += [CollisionSphere(link, c, r) for c, r in found]
     for link, T in to_palm.items():  # links merged into the palm
         if link == sc.palm_link or link in sc.exclude_links:

@@ -108,13 +108,25 @@ def link_spheres(parts: list[LinkGeometry], max_per_link: int, scale: float = 1.
     return out[:max_per_link]
 
 
+def off_pad(pad, clear_deg: float = 15.0):
+    """A ``keep`` rule for a fingertip's outer points: where its surface faces at least
+    ``clear_deg`` beyond the touching part of its ``pad`` (hands.pads.FingertipPad: its
+    half angle and side angle), i.e. on the finger's sides and back. The pad touches only
+    where the surface faces within those angles, so these points leave its contacts free."""
+    def keep(P, N):
+        return pad.tilt_excess_deg(N) >= clear_deg
+    return keep
+
+
 def outer_points(parts: list[LinkGeometry], spheres, max_points: int,
-                 spacing: float = 0.004, slack: float = 5e-4):
+                 spacing: float = 0.004, slack: float = 5e-4, keep=None):
     """Zero-radius collision points on the link's collision surface where its inscribed
     ``spheres`` leave it uncovered (a box's corners and edges), up to ``max_points``,
     spread by farthest-point sampling. Inscribed spheres never forbid a pose the real
     link allows, but let those corners into the object (measured: Allegro phalanges 1.8–3.7
-    mm inside the soup can); these points keep them out, at one surface evaluation each."""
+    mm inside the soup can); these points keep them out, at one surface evaluation each.
+    ``keep(points (N, 3), outward normals (N, 3)) -> (N,) bool`` restricts where they may
+    lie (a fingertip's: away from its pad, see ``off_pad``)."""
     import trimesh
 
     if max_points < 1 or not parts:
@@ -124,9 +136,12 @@ def outer_points(parts: list[LinkGeometry], spheres, max_points: int,
         return []
     mesh = trimesh.util.concatenate(meshes)
     n = int(np.clip(mesh.area / spacing ** 2, 50, 5000))
-    P, _ = trimesh.sample.sample_surface(mesh, n, seed=0)
+    P, face = trimesh.sample.sample_surface(mesh, n, seed=0)
+    normals = np.vstack([mesh.face_normals[face], mesh.vertex_normals])
     P = np.vstack([P, mesh.vertices])  # a box's corners are vertices: exact candidates
-    if spheres:
+    if keep is not None:
+        P = P[keep(P, normals)]
+    if spheres and len(P):
         C = np.array([c for c, _ in spheres])
         R = np.array([r for _, r in spheres])
         gap = np.min(np.linalg.norm(P[:, None, :] - C[None], axis=2) - R[None], axis=1)

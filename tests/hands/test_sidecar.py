@@ -128,9 +128,18 @@ def test_outer_points_cover_the_box_corners_the_inscribed_spheres_leave(allegro)
     doc = {**BASE, "collision": {"outer_points_per_link": 8}}
     outer = check_hand(allegro, parse_sidecar(doc))[1].model
     points = [s for s in outer.spheres if s.radius == 0.0]
-    tips = {c.link for c in outer.contacts}
-    assert points and not any(s.link in tips for s in points)  # the pads stay free to touch
-    assert len(outer.spheres) - len(points) == len(plain.spheres)  # the spheres unchanged
+    assert points and len(outer.spheres) - len(points) == len(plain.spheres)  # spheres kept
+    # on a fingertip only off its pad: none on (or within 1 mm of) the part of the pad
+    # that may touch, where it would sit on the contact itself
+    rng = np.random.default_rng(0)
+    nu = rng.normal(size=(20000, 3))
+    nu = nu / np.linalg.norm(nu, axis=1, keepdims=True)
+    for c in outer.contacts:
+        on_tip = np.array([s.center for s in points if s.link == c.link])
+        assert len(on_tip), f"no outer point on fingertip {c.link}"
+        touching = c.pad.support(nu[c.pad.allows(nu)])
+        gap = np.linalg.norm(on_tip[:, None] - touching[None], axis=2).min()
+        assert gap > 1e-3, (c.link, gap)
     per_link = {}
     for s in points:
         per_link[s.link] = per_link.get(s.link, 0) + 1
