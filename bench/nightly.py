@@ -1,0 +1,117 @@
+"""A nightly build of real objects: the shared YCB meshes × Barrett, iCub, Allegro on 2 workers.
+
+    python bench/nightly.py [--starts 126] [--hands barrett icub allegro] [--objects ...]
+                            [--workers 2] [--keep DIR]
+
+The spec is what a nightly job would run: the 8 shared meshes (the YCB Google 16k scans
+and the toy duck, an open mesh, at its URDF's scale 0.05), the grid surrogate in the
+program, every grasp verified against the mesh and the hand's real geometry; the built-in
+Barrett and iCub and the Allegro from its MJCF + sidecar; the paper's starts, μ {0.5, 0.9}
+× weight ratio {0.22, 0.44}, continuation and cold retries, compiled programs, on the local
+process pool. Printed: the build's table, its wall time, trials/s, and per hand the
+verified yield and the median solve.
+
+With ``--starts`` below 126 the wall time is also extrapolated to the full 126 starts (the
+workers' CPU time in trials scaled by 126 / starts; the rest of the wall time — grid
+builds, compiles, clustering, density fits — counted once), stated as an extrapolation.
+The program cache (``GRASPDB_CACHE``) is used as a nightly job would; a cold cache adds one
+compile per hand.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from builder.build import build  # noqa: E402
+from builder.spec import parse_spec  # noqa: E402
+from hands.real_geometry import shared_data_root  # noqa: E402
+
+MESHES = ("003_cracker_box", "005_tomato_soup_can", "006_mustard_bottle", "011_banana",
+          "022_windex_bottle", "025_mug", "035_power_drill", "duck")
+
+
+def hand_entries(data: Path, names) -> list:
+    out = []
+    for name in names:
+        if name == "allegro":
+            out.append({"file": str(data / "hands/wonik_allegro_mjcf/right_hand.xml"),
+                        "sidecar": str(REPO / "hands/sidecars/allegro_right.yaml"),
+                        "name": "allegro"})
+        else:
+            out.append(name)
+    return out
+
+
+def object_entries(data: Path, names) -> list:
+    out = []
+    for name in names:
+        if name == "duck":  # an open mesh, at its URDF's scale (file units → m)
+            out.append({"file": str(data / "objects/misc/duck/duck.obj"), "scale": 0.05,
+                        "name": "duck"})
+            continue
+        folder = data / "objects/ycb" / name
+        f = folder / "google_16k_nontextured.ply"
+        out.append({"file": str(f if f.is_file() else next(folder.glob("*.ply"))),
+                    "name": name.split("_", 1)[1]})
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--starts", type=int, default=126)
+    ap.add_argument("--hands", nargs="+", default=["barrett", "icub", "allegro"])
+    ap.add_argument("--objects", nargs="+", default=list(MESHES))
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--keep", type=Path, help="write the libraries here (default: a temp dir)")
+    a = ap.parse_args()
+    data = shared_data_root()
+    doc = {"name": "nightly-bench", "hands": hand_entries(data, a.hands),
+           "objects": object_entries(data, a.objects), "mu": [0.5, 0.9],
+           "weight_ratios": [0.22, 0.44], "starts": {"scheme": "paper", "count": a.starts},
+           "solver": {"continuation": True, "retry_cold": True, "compile": "auto"}}
+    with tempfile.TemporaryDirectory() as tmp:
+        out = a.keep or Path(tmp)
+        spec = parse_spec({**doc, "output": str(out)}, out, "(bench/nightly.py)")
+        t0 = time.perf_counter()
+        report = build(spec, workers=a.workers, force=True, quiet=True)
+        wall = time.perf_counter() - t0
+    print(report.table())
+    trials = sum(o.trials for o in report.libraries)
+    cpu = sum(o.worker_cpu_s for o in report.libraries)  # the workers' time in trials
+    print(f"\n{len(report.libraries)} libraries, {trials} trials on {a.workers} workers: "
+          f"wall {wall / 60:.1f} min, {trials / wall:.2f} trials/s; the workers' CPU time in "
+          f"trials {cpu / 60:.1f} min ({cpu / max(wall * a.workers, 1e-9):.0%} of "
+          f"{a.workers} × wall)")
+    by_hand: dict[str, list] = {}
+    for o in report.libraries:
+        by_hand.setdefault(o.name.split("-")[0], []).append(o)
+    for hand, libs in by_hand.items():
+        t = sum(o.trials for o in libs)
+        v = sum(o.verified for o in libs)
+        med = sorted(o.median_solve_s for o in libs if o.median_solve_s is not None)
+        print(f"{hand}: {v}/{t} verified ({100 * v / max(t, 1):.1f} %), median of the "
+              f"libraries' median solves {1e3 * med[len(med) // 2]:.0f} ms" if med else hand)
+    if a.starts < 126:
+        # the trials scale with the starts; the rest (grid builds, compiles, clustering,
+        # density fits, idle workers) is counted once, as it is
+        extra = max(wall - cpu / a.workers, 0.0)
+        full = extra + cpu / a.workers * 126 / a.starts
+        print(f"extrapolated to 126 starts ({126 * trials // a.starts} trials): about "
+              f"{full / 3600:.2f} h (an extrapolation from {a.starts} starts, not a run)")
+    failed = [o for o in report.libraries if o.status == "failed"]
+    for o in failed:
+        print(f"FAILED {o.name}: {o.error}")
+    print(json.dumps({"wall_s": wall, "trials": trials, "workers": a.workers,
+                      "starts": a.starts}))
+
+
+if __name__ == "__main__":
+    main()
