@@ -3,12 +3,15 @@
 For each shared YCB mesh (and the duck) and each hand: *gp* fits the GP to the mesh
 (objects.models.gp_from_file) and solves with the GP in the program (limited-memory
 Hessian, CasADi's VM); *grid* builds the tricubic signed-distance grid from the mesh
-(objects/sdf_fit.py) and solves with it (exact Hessian, compiled tricubic calls). Both are
-verified against the mesh itself (MeshTruth) and with the hand's real geometry, with the
-same starts, μ and weight ratio. Each program runs as a build runs it: the GP's in the VM,
-the grid's compiled (the first grid program of a hand compiles once, then is cached). Printed per (object, hand, model): preparation time (GP fit
-or grid build), program build, median and p90 solve time, iterations, verified yield, and
-the surrogate's error against the mesh (grid) or the GP's fit figures.
+(objects/sdf_fit.py) and solves with it (compiled, with the tricubic C linked in; the first
+grid program of a hand compiles once, then is cached; the Hessian its kind asks for). Both
+are verified against the mesh itself (MeshTruth) and with the hand's real geometry, with
+the same starts, μ and weight ratio. Printed per (object, hand, model): preparation time
+(GP fit or grid build), program build, median and p90 solve time, iterations, verified
+yield, and the surrogate's error against the mesh (grid) or the GP's fit figures. Each hand first
+solves the paper's cylinder (its superquadric, compiled, exact Hessian) from the same number
+of starts, and the last table gives each real object's median solve as a multiple of that
+hand's cylinder median in this run (issue 14's target: ≤ 3×).
 
     python bench/real_objects.py [--starts 42] [--objects NAME ...] [--hands barrett ...]
 """
@@ -34,6 +37,7 @@ from hands.registry import load_hand_files  # noqa: E402
 from objects.loading import load_object_file  # noqa: E402
 from objects.mesh_truth import MeshTruth  # noqa: E402
 from objects.models import gp_from_file  # noqa: E402
+from objects.registry import load_object  # noqa: E402
 from objects.sdf_fit import grid_from_mesh  # noqa: E402
 
 OBJECTS = ("003_cracker_box", "005_tomato_soup_can", "006_mustard_bottle", "011_banana",
@@ -66,8 +70,8 @@ def hands(data: Path, names):
 
 def run(label, hand, surface, truth, geometry, starts, trial, prep_s, extra):
     # as the build does: the GP program stays in the VM (its C would be ≈ 100 MB), the grid
-    # program is compiled (with the tricubic C linked in)
-    opts = ProgramOptions(compile=surface.kind == "sdf_grid")
+    # program and the superquadric's are compiled (the grid's with the tricubic C linked in)
+    opts = ProgramOptions(compile=surface.kind != "gp")
     t0 = time.perf_counter()
     program_of(hand, surface, opts)
     build = time.perf_counter() - t0
@@ -96,6 +100,13 @@ def main() -> None:
     print("| object, hand, model | prepare s | program build s | median solve s | p90 solve s |"
           " median iterations | ms / iteration | verified | surface |")
     print("|---|---|---|---|---|---|---|---|---|")
+    hand_list = list(hands(data, a.hands))
+    cyl, medians = load_object("cylinder"), {}
+    for hname, hand, geo in hand_list:
+        starts = paper_starts(cyl.bounding_radius, palm_normal=hand.palm_normal, n=a.starts)
+        t, _ = run(f"cylinder, {hname}, superquadric", hand, cyl, None, geo, starts,
+                   TrialParams(a.mu, hand.weight_for_ratio(a.ratio)), 0.0, "the baseline")
+        medians[hname, "cylinder"] = float(np.median(t))
     for name in a.objects:
         path = object_file(data, name)
         scale = SCALES.get(name, 1.0)
@@ -115,13 +126,22 @@ def main() -> None:
                               f"grid {grid.n}³, spacing {np.round(grid.spacing * 1e3, 1).tolist()}"
                               f" mm; error max {e['max_m'] * 1e3:.2f} mm, p99 "
                               f"{e['p99_m'] * 1e3:.2f} mm")
-        for hname, hand, geo in hands(data, a.hands):
+        for hname, hand, geo in hand_list:
             radius = max(s.bounding_radius for s, _, _ in models.values())
             starts = paper_starts(radius, palm_normal=hand.palm_normal, n=a.starts)
             trial = TrialParams(a.mu, hand.weight_for_ratio(a.ratio))
             for m, (surface, prep, extra) in models.items():
-                run(f"{name}, {hname}, {m}", hand, surface, truth, geo, starts, trial, prep,
-                    extra)
+                t, _ = run(f"{name}, {hname}, {m}", hand, surface, truth, geo, starts, trial,
+                           prep, extra)
+                medians[hname, name, m] = float(np.median(t))
+    print("\n| object, model | " + " | ".join(f"{h} median / cylinder" for h, _, _ in hand_list)
+          + " |")
+    print("|---|" + "---|" * len(hand_list))
+    for name in a.objects:
+        for m in a.models:
+            cells = [f"{medians[h, name, m] / medians[h, 'cylinder']:.1f}×"
+                     for h, _, _ in hand_list]
+            print(f"| {name}, {m} | " + " | ".join(cells) + " |")
 
 
 if __name__ == "__main__":
