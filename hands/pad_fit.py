@@ -17,6 +17,13 @@ from hands.pads import FingertipPad, pad_frame
 
 EDGE_RADIUS = 0.001  # m: ρ, the rim's rounding; the ellipsoid takes the rest of the shape
 FACE_INSET = 0.001  # m: a contact stays this far inside the finger's outline
+# m: the least semi-axis of a round tip's ellipsoid (ρ fitted too). The exact fit of a
+# capsule is a segment (semi-axes ≈ 0) grown by ρ, whose contact point runs along the side
+# by 7 mm for 0.6° of tilt: the program's contact is then all but undetermined, and IPOPT
+# did not converge (Allegro on the cylinder, 8 starts: 0 converged; with 2 mm, 6, the tip
+# 0.8 mm off its capsule at most). Spheres are unaffected (a 2 mm sphere grown by ρ − 2 mm).
+MIN_ROUND_SEMI_AXIS = 0.002
+MIN_SEMI_AXIS = 1e-4  # m: a pad with a given edge radius (a flat face: the user's shape)
 
 
 def cap_directions(axis_pad_frame_rotation: np.ndarray, half_angle_deg: float,
@@ -65,10 +72,13 @@ def face_extent(vertices: np.ndarray, centre, R, inset: float = FACE_INSET):
 
 
 def fit_pad(mesh, axis, along=None, half_angle_deg: float = 75.0,
-            edge_radius: float | None = EDGE_RADIUS, side_half_angle_deg: float = 90.0) -> PadFit:
+            edge_radius: float | None = EDGE_RADIUS, side_half_angle_deg: float = 90.0,
+            min_semi_axis: float | None = None) -> PadFit:
     """The pad (link frame) that best matches ``mesh`` (a trimesh in the link frame) on the
     side that faces ``axis``; ``along`` orients the pad frame (towards the tip).
-    ``edge_radius`` None fits ρ too (a round tip: a capsule's end, a sphere)."""
+    ``edge_radius`` None fits ρ too (a round tip: a capsule's end, a sphere).
+    ``min_semi_axis`` (m) bounds the ellipsoid's semi-axes from below; None:
+    MIN_ROUND_SEMI_AXIS when ρ is fitted, else MIN_SEMI_AXIS."""
     from scipy.optimize import least_squares
 
     R = pad_frame(axis, along)
@@ -85,7 +95,10 @@ def fit_pad(mesh, axis, along=None, half_angle_deg: float = 75.0,
         return nu @ c + np.linalg.norm(local * a, axis=1) + rho - h_mesh
 
     x0 = np.concatenate([V.mean(axis=0), np.maximum(extent - rho0, 1e-4)])
-    lo = np.concatenate([np.full(3, -np.inf), np.full(3, 1e-4)])
+    if min_semi_axis is None:
+        min_semi_axis = MIN_ROUND_SEMI_AXIS if edge_radius is None else MIN_SEMI_AXIS
+    x0[3:6] = np.maximum(x0[3:6], min_semi_axis)
+    lo = np.concatenate([np.full(3, -np.inf), np.full(3, min_semi_axis)])
     hi = np.concatenate([np.full(3, np.inf), np.full(3, 0.199)])
     if edge_radius is None:
         x0, lo, hi = np.append(x0, rho0), np.append(lo, 5e-4), np.append(hi, 0.05)

@@ -79,16 +79,17 @@ def test_shared_sidecars_give_valid_models(shared_data, name, fingers):
 def test_allegro_pads_default_from_geometry_face_the_palm_side(shared_data):
     """The Allegro sidecar gives no contact points: each finger's pad is fitted to its
     fingertip capsule (radius 12 mm, axis along z), on the side the finger closes towards
-    (+x): it is the capsule, and its middle lies on the capsule's surface."""
+    (+x): within 1 mm of the capsule (its ellipsoid kept 2 mm thick, hands/pad_fit.py),
+    and its middle lies on the capsule's surface."""
     hand = imported(shared_data, "allegro_right")
     for c in hand.model.contacts:
         assert c.normal @ [1, 0, 0] > 0.99
         assert abs(np.hypot(c.point[0], c.point[1]) - 0.012) < 1e-3
-        assert c.pad.radius == pytest.approx(0.012, abs=5e-4)
+        assert c.pad.radius + c.pad.semi_axes.min() == pytest.approx(0.012, abs=1e-3)
         # every touching direction lands on the capsule: radius 12 mm about its axis segment
         nu = cap_directions(c.pad.rotation, c.pad.half_angle_deg, 200)
         pts = c.pad.support(nu)
         z = np.clip(pts[:, 2], *sorted(CAPSULE_ENDS[c.link]))
         radial = np.linalg.norm(pts - np.c_[np.zeros((len(z), 2)), z], axis=1)
-        np.testing.assert_allclose(radial, 0.012, atol=5e-4)
+        np.testing.assert_allclose(radial, 0.012, atol=1e-3)
     assert sum("pad fitted" in n for n in hand.notes) == 4

@@ -92,8 +92,17 @@ def test_a_fit_recovers_a_sphere_and_a_capsule():
     assert fit.max_error < 2e-4  # the icosphere's facets are ~0.1 mm inside the sphere
     np.testing.assert_allclose(fit.pad.middle, [0.012, 0.03, -0.001], atol=2e-4)
     cap = trimesh.creation.capsule(0.02, 0.012, count=[48, 48])  # axis z, ends z = 0, 0.02
+    exact = fit_pad(cap, (1, 0, 0), (0, 0, 1), 75.0, None, min_semi_axis=1e-4)
+    assert exact.max_error < 3e-4 and exact.pad.radius == pytest.approx(0.012, abs=5e-4)
+    # the default keeps a round tip's ellipsoid ≥ 2 mm thick: within 1 mm of the capsule,
+    # and its contact point no longer runs along the side for a hair of tilt
     fit = fit_pad(cap, (1, 0, 0), (0, 0, 1), 75.0, None)
-    assert fit.max_error < 3e-4 and fit.pad.radius == pytest.approx(0.012, abs=5e-4)
+    assert fit.max_error < 1e-3 and fit.pad.semi_axes.min() >= 0.002 - 1e-12
+    tilt = np.radians(0.6)  # about the capsule's cross axis, towards its tip
+    nu = np.array([[1.0, 0.0, 0.0], [np.cos(tilt), 0.0, np.sin(tilt)]])
+    run_exact = np.linalg.norm(np.diff(exact.pad.support(nu), axis=0))
+    run = np.linalg.norm(np.diff(fit.pad.support(nu), axis=0))
+    assert run_exact > 5e-3 and run < 1e-3, (run_exact, run)
 
 
 def test_the_barrett_pad_is_the_fit_to_its_real_fingertip(shared_data):
