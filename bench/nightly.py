@@ -90,10 +90,8 @@ def main() -> None:
           f"wall {wall / 60:.1f} min, {trials / wall:.2f} trials/s; the workers' CPU time in "
           f"trials {cpu / 60:.1f} min ({cpu / max(wall * a.workers, 1e-9):.0%} of "
           f"{a.workers} × wall)")
-    by_hand: dict[str, list] = {}
-    for o in report.libraries:
-        by_hand.setdefault(o.name.split("-")[0], []).append(o)
-    for hand, libs in by_hand.items():
+    for hand in a.hands:  # libraries are named <hand>_<object>
+        libs = [o for o in report.libraries if o.name.startswith(f"{hand}_")]
         t = sum(o.trials for o in libs)
         v = sum(o.verified for o in libs)
         med = sorted(o.median_solve_s for o in libs if o.median_solve_s is not None)
