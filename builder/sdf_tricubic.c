@@ -5,7 +5,7 @@
  * in the program's constraints, so IPOPT's exact Hessian needs third derivatives).
  * A grid lives in one of SLOTS slots, filled from Python (graspdb_sdf_set, via ctypes);
  * function sdf<k> evaluates slot k. Values match GridSDF._eval in numpy: the spline on its
- * box [o + h, o + (n - 2) h], continued linearly beyond it (eval_all).
+ * box [o + h, o + (n - 2) h], plus sqrt(|p - q|^2 + eps^2) - eps beyond it (q: p clamped).
  */
 #include <math.h>
 #include <stdlib.h>
@@ -14,6 +14,7 @@
 typedef long long int casadi_int;
 
 #define SLOTS 32
+#define EPS_OUT 1e-4
 
 typedef struct {
   int n;
@@ -105,15 +106,9 @@ static int put(int slot, const double *p, int order, double *out) {
   return 0;
 }
 
-/* Beyond the spline's box a point p is clamped onto it (q) and the spline is continued
-   linearly along the clamped axes C: g(p) = s(q) + sum_{a in C} s_a(q) e_a, e = p - q. This
-   is C^1 across the box (a kink there stalled IPOPT on hands that start outside it), and
-   grows outward: on a box face padded away from the object, s_a > 0. Its derivative along
-   the multi-index I is S_I + sum_{a in C} S_{Ia} e_a if I has no clamped axis, S_I if it has
-   one, and 0 if more (S: the spline's derivatives at q, per unit length). */
 static int eval_all(int slot, const double *p, double *v, double *d1, double *d2,
                     double *d3) {
-  enum { ORDER = 4 }; /* third derivatives of g need the spline's fourth beyond the box */
+  const int order = 3;
   if (slot < 0 || slot >= SLOTS || !grids[slot].c) return 1;
   const grid_t *g = &grids[slot];
   int n = g->n, i[3], clamped[3], a, b, c;
@@ -131,8 +126,7 @@ static int eval_all(int slot, const double *p, double *v, double *d1, double *d2
     weights(t, w[a]);
     r[a] = 1.0 / g->h[a];
   }
-  /* acc[dx][dy][dz]: the spline's derivative (index units), dx + dy + dz <= ORDER, each <= 3
-     (a cubic's fourth derivative along one axis is 0) */
+  /* every derivative combination (dx, dy, dz), dx + dy + dz <= order */
   double acc[4][4][4];
   memset(acc, 0, sizeof(acc));
   for (c = 0; c < 4; ++c)
@@ -141,49 +135,50 @@ static int eval_all(int slot, const double *p, double *v, double *d1, double *d2
                                                                     (size_t)n * (i[2] - 1 + c));
       for (a = 0; a < 4; ++a) {
         double cv = row[a];
-        for (int dz = 0; dz <= 3; ++dz)
-          for (int dy = 0; dy <= 3 && dy + dz <= ORDER; ++dy) {
+        for (int dz = 0; dz <= order; ++dz)
+          for (int dy = 0; dy + dz <= order; ++dy) {
             double wyz = w[1][dy][b] * w[2][dz][c] * cv;
-            for (int dx = 0; dx <= 3 && dx + dy + dz <= ORDER; ++dx)
-              acc[dx][dy][dz] += w[0][dx][a] * wyz;
+            for (int dx = 0; dx + dy + dz <= order; ++dx) acc[dx][dy][dz] += w[0][dx][a] * wyz;
           }
       }
     }
-  double rp[3][5]; /* powers of 1 / h per axis: index units to metres */
+  double s2 = e[0] * e[0] + e[1] * e[1] + e[2] * e[2] + EPS_OUT * EPS_OUT, s = sqrt(s2);
+  *v = acc[0][0][0] + s - EPS_OUT;
   for (a = 0; a < 3; ++a) {
-    rp[a][0] = 1.0;
-    for (int k = 1; k < 5; ++k) rp[a][k] = rp[a][k - 1] * r[a];
+    int d[3] = {0, 0, 0};
+    d[a] = 1;
+    d1[a] = clamped[a] ? e[a] / s : acc[d[0]][d[1]][d[2]] * r[a];
   }
-#define SPLINE(D) (acc[(D)[0]][(D)[1]][(D)[2]] * rp[0][(D)[0]] * rp[1][(D)[1]] * rp[2][(D)[2]])
-  /* out[m][k]: g's derivative of order m along the axes of k = idx0 + 3 idx1 + 9 idx2 */
-  double out[4][27];
-  for (int m = 0; m <= 3; ++m) {
-    int count = m == 0 ? 1 : (m == 1 ? 3 : (m == 2 ? 9 : 27));
-    for (int k = 0; k < count; ++k) {
-      int idx[3] = {k % 3, (k / 3) % 3, k / 9}, d[3] = {0, 0, 0}, nc = 0;
-      for (int j = 0; j < m; ++j) {
-        d[idx[j]] += 1;
-        nc += clamped[idx[j]];
-      }
+  for (a = 0; a < 3; ++a)
+    for (b = 0; b < 3; ++b) {
       double x = 0.0;
-      if (nc <= 1) {
-        x = SPLINE(d);
-        if (nc == 0)
-          for (a = 0; a < 3; ++a)
-            if (clamped[a]) {
-              int da[3] = {d[0], d[1], d[2]};
-              da[a] += 1;
-              x += SPLINE(da) * e[a];
-            }
+      if (clamped[a] && clamped[b]) {
+        x = (a == b ? 1.0 / s : 0.0) - e[a] * e[b] / (s2 * s);
+      } else if (!clamped[a] && !clamped[b]) {
+        int d[3] = {0, 0, 0};
+        d[a] += 1;
+        d[b] += 1;
+        x = acc[d[0]][d[1]][d[2]] * r[a] * r[b];
       }
-      out[m][k] = x;
+      d2[a + 3 * b] = x;
     }
-  }
-#undef SPLINE
-  *v = out[0][0];
-  memcpy(d1, out[1], 3 * sizeof(double));
-  memcpy(d2, out[2], 9 * sizeof(double));
-  memcpy(d3, out[3], 27 * sizeof(double));
+  for (a = 0; a < 3; ++a)
+    for (b = 0; b < 3; ++b)
+      for (c = 0; c < 3; ++c) {
+        double x = 0.0;
+        if (clamped[a] && clamped[b] && clamped[c]) {
+          double s3 = s2 * s, s5 = s3 * s2;
+          x = -((a == b) * e[c] + (a == c) * e[b] + (b == c) * e[a]) / s3 +
+              3 * e[a] * e[b] * e[c] / s5;
+        } else if (!clamped[a] && !clamped[b] && !clamped[c]) {
+          int d[3] = {0, 0, 0};
+          d[a] += 1;
+          d[b] += 1;
+          d[c] += 1;
+          x = acc[d[0]][d[1]][d[2]] * r[a] * r[b] * r[c];
+        }
+        d3[a + 3 * b + 9 * c] = x;
+      }
   return 0;
 }
 

@@ -44,27 +44,10 @@ def _nodes(origin, n, spacing) -> np.ndarray:
     return np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3)
 
 
-PAD_NODES = 8  # nodes of linear extrapolation on each side before the spline filter
-
-
 def _coefficients(values: np.ndarray) -> np.ndarray:
-    """The interpolating cubic B-spline's coefficients of node ``values`` (n, n, n). The
-    filter's boundary rule (mirror) would bend the spline flat at the outer nodes, and the
-    program continues the spline linearly beyond its box with the slope it has there: so the
-    values are first extended linearly by PAD_NODES per side (the boundary's influence
-    decays by 0.27 per node, to 3e-5 at the box), filtered, and cropped back."""
     from scipy import ndimage
 
-    k = PAD_NODES
-    v = np.asarray(values, float)
-    for axis in range(3):
-        v = np.moveaxis(v, axis, 0)
-        j = np.arange(1, k + 1).reshape(-1, 1, 1)
-        before = v[0] - j[::-1] * (v[1] - v[0])
-        after = v[-1] + j * (v[-1] - v[-2])
-        v = np.moveaxis(np.concatenate([before, v, after]), 0, axis)
-    c = ndimage.spline_filter(v, order=3, mode="mirror")
-    return np.ascontiguousarray(c[k:-k, k:-k, k:-k])
+    return ndimage.spline_filter(values, order=3, mode="mirror")
 
 
 def grid_from_mesh(mesh, name: str, n: int = N, cap: float = CAP,

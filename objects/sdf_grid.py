@@ -10,8 +10,8 @@ coefficients (scipy.ndimage.spline_filter), so the spline passes through the nod
 
 Grid: n × n × n nodes origin + spacing ⊙ (i, j, k) (the spacing per axis, so one grid size
 fits long and flat objects alike); knots of the uniform cubic B-spline in index units at −2, −1, …, n + 1, so
-coefficient i's basis is centred on node i and the spline is defined on [1, n − 2] per axis. Beyond that box the spline is
-continued linearly (C¹), so g keeps growing away from the object.
+coefficient i's basis is centred on node i and the spline is defined on [1, n − 2] per axis. Beyond that box a point is clamped onto
+it and the distance to the box is added, so g keeps growing away from the object.
 Node distances are accurate within ``cap`` (m) of the surface, coarser beyond it (the band
 near the surface is what the program's constraints need; further out only the slope is used). ``error`` records the surrogate's error
 against the source's own signed distance near the surface, measured at build time.
@@ -28,18 +28,18 @@ from graspdb.errors import InvalidValueError
 from objects.base import ImplicitSurface, as_points
 
 MARGIN_NODES = 2  # nodes beyond the band on each side, so the band lies in the spline's domain
+EPS_OUT = 1e-4  # m: √(|p − q|² + ε²) − ε, the distance beyond the box, smooth where it starts
 
 
 def _weights(t: np.ndarray):
     """Uniform cubic B-spline weights of the 4 coefficients i−1 … i+2 at offset t ∈ [0, 1],
-    and their first, second and third derivatives: four (N, 4) arrays."""
+    and their first and second derivatives: three (N, 4) arrays."""
     t2, t3 = t * t, t * t * t
     s = 1.0 - t
     w = np.stack([s ** 3, 3 * t3 - 6 * t2 + 4, -3 * t3 + 3 * t2 + 3 * t + 1, t3], -1) / 6.0
     dw = np.stack([-0.5 * s ** 2, 1.5 * t2 - 2 * t, -1.5 * t2 + t + 0.5, 0.5 * t2], -1)
     ddw = np.stack([s, 3 * t - 2, -3 * t + 1, t], -1)
-    dddw = np.broadcast_to(np.array([-1.0, 3.0, -3.0, 1.0]), t.shape + (4,))
-    return w, dw, ddw, dddw
+    return w, dw, ddw
 
 
 @dataclass(frozen=True, eq=False)
@@ -89,52 +89,38 @@ class GridSDF(ImplicitSurface):
         return self.origin + self.spacing, self.origin + self.spacing * (self.n - 2)
 
     def _eval(self, p: np.ndarray, order: int):
-        """Value (N,), gradient (N, 3) and Hessian (N, 3, 3) up to ``order``.
-
-        Beyond the spline's box p is clamped onto it (q) and the spline continued linearly
-        along the clamped axes C: g = s(q) + Σ_{a∈C} ∂_a s(q) e_a, e = p − q. C¹ across the
-        box, and growing outward (s's outward slope is > 0 on a face padded away from the
-        object). Its derivative along a multi-index I: S_I + Σ_{a∈C} S_{I+a} e_a if I holds no
-        clamped axis, S_I if it holds one, 0 if more."""
+        """Value (N,), gradient (N, 3) and Hessian (N, 3, 3) up to ``order``."""
         lo, hi = self.domain
         q = np.clip(p, lo, hi)
-        e = p - q
-        clamped = e != 0
         u = (q - self.origin) / self.spacing
         i = np.clip(np.floor(u).astype(int), 1, self.n - 3)  # t reaches 1 at the last node
         t = u - i
-        W = [_weights(t[:, a]) for a in range(3)]  # per axis: weights by order, each (N, 4)
+        W = [_weights(t[:, a]) for a in range(3)]  # per axis: (w, dw, ddw), each (N, 4)
         k = np.arange(-1, 3)
         C = self.coefficients[(i[:, 0, None] + k)[:, :, None, None],
                               (i[:, 1, None] + k)[:, None, :, None],
                               (i[:, 2, None] + k)[:, None, None, :]]  # (N, 4, 4, 4)
-        h = self.spacing
 
-        def spline(d):  # the spline's derivative along the orders d = (dx, dy, dz), per m
-            return (np.einsum("nijk,ni,nj,nk->n", C, W[0][d[0]], W[1][d[1]], W[2][d[2]])
-                    / np.prod(h ** np.asarray(d)))
+        def term(dx, dy, dz):
+            return np.einsum("nijk,ni,nj,nk->n", C, W[0][dx], W[1][dy], W[2][dz])
 
-        def deriv(axes):  # g's derivative along the axes (a tuple of 0..2)
-            d = np.bincount(np.asarray(axes, int), minlength=3)
-            nc = clamped[:, list(axes)].sum(axis=1) if axes else np.zeros(len(p), int)
-            x = spline(d)
-            beyond = np.zeros(len(p))
-            for a in range(3):
-                if clamped[:, a].any():
-                    da = d.copy()
-                    da[a] += 1
-                    beyond += np.where(clamped[:, a], spline(da) * e[:, a], 0.0)
-            return np.where(nc == 0, x + beyond, np.where(nc == 1, x, 0.0))
-
-        value = deriv(())
+        outside = p - q
+        smooth = np.sqrt(np.sum(outside ** 2, axis=1) + EPS_OUT ** 2)
+        value = term(0, 0, 0) + smooth - EPS_OUT
         if order == 0:
             return value, None, None
-        grad = np.stack([deriv((a,)) for a in range(3)], -1)
+        h = self.spacing
+        grad = np.stack([term(1, 0, 0), term(0, 1, 0), term(0, 0, 1)], -1) / h
+        # a clamped axis: the spline is constant along it, the box distance's slope counts
+        grad = np.where(outside != 0, outside / smooth[:, None], grad)
         if order == 1:
             return value, grad, None
         H = np.empty((len(p), 3, 3))
         for a, b in ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)):
-            H[:, a, b] = H[:, b, a] = deriv((a, b))
+            d = [0, 0, 0]
+            d[a] += 1
+            d[b] += 1
+            H[:, a, b] = H[:, b, a] = term(*d) / (h[a] * h[b])
         return value, grad, H
 
     def g(self, p) -> np.ndarray:

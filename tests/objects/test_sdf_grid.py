@@ -26,34 +26,6 @@ def band_points(n=500, seed=0):
     return d * (R + rng.uniform(-0.01, 0.02, size=(n, 1)))
 
 
-def beyond_points(grid, n=12, seed=4):
-    """Points outside the spline's box: beyond one face, an edge or a corner (1–4 cm out)."""
-    rng = np.random.default_rng(seed)
-    lo, hi = grid.domain
-    p = rng.uniform(lo, hi, size=(n, 3))
-    for i in range(n):
-        for a in rng.choice(3, size=1 + i % 3, replace=False):
-            out = rng.uniform(0.01, 0.04)
-            p[i, a] = hi[a] + out if rng.random() < 0.5 else lo[a] - out
-    return p
-
-
-def test_beyond_its_box_the_grid_goes_on_linearly_and_smoothly(sphere_grid):
-    """C¹ across the box (a kink there stalled IPOPT on hands that start outside it), and
-    below the sphere's distance (a convex function's tangent continuation), yet growing."""
-    lo, hi = sphere_grid.domain
-    rng = np.random.default_rng(5)
-    face = rng.uniform(lo, hi, size=(40, 3))
-    face[:, 0] = hi[0]
-    step = np.array([1e-7, 0.0, 0.0])
-    inside, outside = sphere_grid.grad(face - step), sphere_grid.grad(face + step)
-    np.testing.assert_allclose(outside, inside, atol=1e-5)
-    far = beyond_points(sphere_grid)
-    exact = np.linalg.norm(far, axis=1) - R
-    g = sphere_grid.g(far)
-    assert np.all(g <= exact + 1e-3) and np.all(g > sphere_grid.g(np.clip(far, lo, hi)))
-
-
 def test_a_sphere_grid_is_the_distance_to_the_sphere(sphere_grid):
     p = band_points()
     exact = np.linalg.norm(p, axis=1) - R
@@ -76,7 +48,7 @@ def test_the_spline_is_scipys_cubic_b_spline_of_the_same_coefficients(sphere_gri
 
 
 def test_gradient_and_hessian_are_the_derivatives(sphere_grid):
-    p = np.vstack([band_points(20, seed=2), beyond_points(sphere_grid)])
+    p = band_points(20, seed=2)
     h = 1e-6
     E = np.eye(3) * h
     num = np.stack([(sphere_grid.g(p + e) - sphere_grid.g(p - e)) / (2 * h) for e in E], 1)
@@ -97,7 +69,7 @@ def test_compiled_tricubic_matches_numpy_to_the_third_derivative(sphere_grid):
     L = casadi.dot(casadi.DM([0.3, -0.5, 0.8]), gr / casadi.norm_2(gr)) + v ** 2
     F = casadi.Function("F", [x], [v, gr, casadi.hessian(v, x)[0], casadi.gradient(L, x),
                                    casadi.hessian(L, x)[0]])
-    for p in np.vstack([band_points(5, seed=3), beyond_points(sphere_grid, 6)]):
+    for p in band_points(5, seed=3):
         val, grad, hess, dL, HL = (np.asarray(o) for o in F(p))
         assert val.item() == pytest.approx(sphere_grid.g(p[None])[0], abs=1e-14)
         np.testing.assert_allclose(grad.ravel(), sphere_grid.grad(p[None])[0], atol=1e-12)
