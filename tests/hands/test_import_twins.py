@@ -92,4 +92,4 @@ def test_allegro_pads_default_from_geometry_face_the_palm_side(shared_data):
         z = np.clip(pts[:, 2], *sorted(CAPSULE_ENDS[c.link]))
         radial = np.linalg.norm(pts - np.c_[np.zeros((len(z), 2)), z], axis=1)
         np.testing.assert_allclose(radial, 0.012, atol=1e-3)
-    assert sum("pad fitted" in n for n in hand.notes) == 4
+    assert sum("pad fitted" in n and "kept 2 mm thick" in n for n in hand.notes) == 4
