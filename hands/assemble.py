@@ -243,14 +243,12 @@ def _fitted_contact(f, spec, chain, mesh, problems, notes) -> Contact | None:
                   spec.side_half_angle_deg)
     if spec.extent is not None:
         fit = dataclasses.replace(fit, pad=dataclasses.replace(fit.pad, extent=spec.extent))
-    thick = (spec.edge_radius is None
-             and fit.pad.semi_axes.min() <= MIN_ROUND_SEMI_AXIS * (1 + 1e-6))
     notes.append(f"finger {f.name}: pad fitted to the geometry of {f.link} (axis "
                  f"{np.round(fit.pad.axis, 3).tolist()}, ρ {fit.pad.radius * 1e3:.1f} mm): "
                  f"{fit.rms_error * 1e3:.2f} mm rms, {fit.max_error * 1e3:.2f} mm max; the "
                  f"link reaches {fit.inside * 1e3:.2f} mm beyond it"
                  + (f" (its ellipsoid kept {MIN_ROUND_SEMI_AXIS * 1e3:.0f} mm thick, so the "
-                    f"contact point is well defined on a flat side)" if thick else ""))
+                    f"contact point is well defined on a flat side)" if fit.thickened else ""))
     if fit.max_error > MAX_PAD_DISTANCE:
         problems.append(f"finger {f.name!r}: the pad fitted to {f.link!r} is "
                         f"{fit.max_error * 1e3:.1f} mm off its geometry (more than "

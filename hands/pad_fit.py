@@ -48,6 +48,7 @@ class PadFit:
     max_error: float  # max |h_pad − h_mesh| over the cap's directions
     rms_error: float
     inside: float  # m: how far the real geometry reaches beyond the pad (max h_mesh − h_pad)
+    thickened: bool = False  # a round tip's ellipsoid held at MIN_ROUND_SEMI_AXIS
 
 
 def support_error(pad: FingertipPad, vertices: np.ndarray, n: int = 600) -> np.ndarray:
@@ -94,10 +95,9 @@ def fit_pad(mesh, axis, along=None, half_angle_deg: float = 75.0,
         rho = x[6] if edge_radius is None else edge_radius
         return nu @ c + np.linalg.norm(local * a, axis=1) + rho - h_mesh
 
-    x0 = np.concatenate([V.mean(axis=0), np.maximum(extent - rho0, 1e-4)])
     if min_semi_axis is None:
         min_semi_axis = MIN_ROUND_SEMI_AXIS if edge_radius is None else MIN_SEMI_AXIS
-    x0[3:6] = np.maximum(x0[3:6], min_semi_axis)
+    x0 = np.concatenate([V.mean(axis=0), np.maximum(extent - rho0, min_semi_axis)])
     lo = np.concatenate([np.full(3, -np.inf), np.full(3, min_semi_axis)])
     hi = np.concatenate([np.full(3, np.inf), np.full(3, 0.199)])
     if edge_radius is None:
@@ -107,5 +107,7 @@ def fit_pad(mesh, axis, along=None, half_angle_deg: float = 75.0,
     pad = FingertipPad(sol.x[:3], R, sol.x[3:6], rho, half_angle_deg, side_half_angle_deg,
                        face_extent(V, sol.x[:3], R))
     err = support_error(pad, V)
+    thickened = (min_semi_axis >= MIN_ROUND_SEMI_AXIS
+                 and pad.semi_axes.min() <= min_semi_axis * (1 + 1e-6))
     return PadFit(pad, float(np.max(np.abs(err))), float(np.sqrt(np.mean(err ** 2))),
-                  float(max(-np.min(err), 0.0)))
+                  float(max(-np.min(err), 0.0)), thickened)
