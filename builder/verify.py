@@ -170,10 +170,14 @@ def _clearances(hand, hp, surface, truth, geometry, local, tol, fail) -> dict:
         fail("penetration", f"hand penetrates the object by {-out['clearance'] * 1e3:.2f} mm")
     if geometry is not None:
         body = truth if truth is not None else surface
-        depths = {k: _depth_inside(body, geometry.points({k: hp.link_frames[k]}))
-                  for k in geometry.samples if k in hp.link_frames}
-        deepest = max(depths, key=depths.get) if depths else ""
-        out["real"], out["source"] = depths.get(deepest, 0.0), geometry.source
+        links = [k for k in geometry.samples if k in hp.link_frames]
+        # one truth query over every link's samples (in geometry.points' order), then the
+        # deepest point's link
+        depth = _depths_inside(body, geometry.points(hp.link_frames))
+        owner = np.repeat(np.arange(len(links)), [len(geometry.samples[k]) for k in links])
+        k = int(np.argmax(depth)) if len(depth) else -1
+        deepest = links[owner[k]] if k >= 0 and depth[k] > 0 else (links[0] if links else "")
+        out["real"], out["source"] = (float(depth[k]) if k >= 0 else 0.0), geometry.source
         # the pad model is a fit: each contact must also lie on its real fingertip
         off = [geometry.distance_to_link(c.link, p) for c, p in zip(hand.contacts, local)]
         out["finger_off"] = tuple(off)
@@ -210,18 +214,19 @@ def _true_normals(truth, pts, n_model, mu, torque_length, cone_sides, tol, fail)
     return tuple(map(float, angle)), float(eps)
 
 
-def _depth_inside(body, P: np.ndarray) -> float:
-    """Deepest of the points P (N, 3) inside ``body`` (m, 0 when none is): a distance query
-    only for the points that can be inside (g < 0 is exact for an implicit surface; for a
-    mesh, those in its bounding box)."""
+def _depths_inside(body, P: np.ndarray) -> np.ndarray:
+    """How deep (m, ≥ 0; 0 outside) each of the points P (N, 3) is inside ``body``: a
+    distance query only for the points that can be inside (g < 0 is exact for an implicit
+    surface; for a mesh, those in its bounding box)."""
     if hasattr(body, "g"):
-        P = P[body.g(P) < 0]
+        can = body.g(P) < 0
     else:
         lo, hi = body.mesh.bounds
-        P = P[np.all((P >= lo) & (P <= hi), axis=1)]
-    if len(P) == 0:
-        return 0.0
-    return float(max(np.max(-body.signed_distance(P)), 0.0))
+        can = np.all((P >= lo) & (P <= hi), axis=1)
+    depth = np.zeros(len(P))
+    if np.any(can):
+        depth[can] = np.maximum(-body.signed_distance(P[can]), 0.0)
+    return depth
 
 
 def _force_figures(hand, pts, n_out, jac, f, load, mu, torque_length) -> dict:
