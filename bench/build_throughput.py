@@ -25,13 +25,13 @@ PAPER_S = {"barrett": 12.14, "icub": 2.65}  # mean s per solve, 2013 CPU
 
 
 def _spec(doc: dict, out: Path):
-    from builder.spec import parse_spec
+    from graspdb.builder.spec import parse_spec
 
     return parse_spec({**doc, "output": str(out)}, out, "(bench)")
 
 
 def throughput(starts: int) -> None:
-    from builder.build import build
+    from graspdb.builder.build import build
 
     doc = {"name": "throughput", "hands": ["barrett"], "objects": ["cylinder"],
            "mu": [0.5, 0.7, 0.9], "weight_ratios": [0.22, 0.44], "starts": {"count": starts}}
@@ -62,8 +62,8 @@ def throughput(starts: int) -> None:
 def paper(workers: int) -> None:
     import numpy as np
 
-    from builder.build import build
-    from databases import GraspLibrary
+    from graspdb.builder.build import build
+    from graspdb.databases import GraspLibrary
 
     doc = {"name": "paper", "hands": ["barrett", "icub"], "objects": ["cylinder"]}
     with tempfile.TemporaryDirectory() as tmp:

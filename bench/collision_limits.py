@@ -13,12 +13,12 @@ import dataclasses
 
 import numpy as np
 
-from builder.program import ProgramOptions, TrialParams
-from builder.starts import paper_starts
-from builder.synth import program_for
-from builder.verify import verify_grasp
-from hands import load_hand
-from objects.registry import BUILTIN_OBJECTS
+from graspdb.builder.program import ProgramOptions, TrialParams
+from graspdb.builder.starts import paper_starts
+from graspdb.builder.synth import program_for
+from graspdb.builder.verify import verify_grasp
+from graspdb.hands import load_hand
+from graspdb.objects.registry import BUILTIN_OBJECTS
 
 
 def main() -> None:

@@ -25,13 +25,13 @@ RATIOS = (0.22, 0.44, 0.66)
 
 def _start_job(job):
     """All 15 cells of one start (one worker keeps its compiled program across jobs)."""
-    from builder.program import ProgramOptions, TrialParams
-    from builder.synth import sweep_cells
-    from hands import load_hand
-    from objects.registry import load_object
+    from graspdb.builder.program import ProgramOptions, TrialParams
+    from graspdb.builder.synth import sweep_cells
+    from graspdb.hands import load_hand
+    from graspdb.objects.registry import load_object
 
-    from builder.margins import Margins
-    from hands.real_geometry import hand_geometry
+    from graspdb.builder.margins import Margins
+    from graspdb.hands.real_geometry import hand_geometry
 
     hand_name, start, max_iter, continuation, retry, all_loads = job
     hand, obj = load_hand(hand_name), load_object("cylinder")
@@ -72,9 +72,9 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=Path("out/bench/cylinder_trials.jsonl"))
     args = ap.parse_args()
 
-    from builder.starts import paper_starts
-    from hands import load_hand
-    from objects.registry import load_object
+    from graspdb.builder.starts import paper_starts
+    from graspdb.hands import load_hand
+    from graspdb.objects.registry import load_object
 
     obj = load_object("cylinder")
     args.out.parent.mkdir(parents=True, exist_ok=True)

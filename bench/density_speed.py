@@ -25,9 +25,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # runtime/ from a checkout
 
-from builder.density_fit import fit_grasp_density_report  # noqa: E402
-from runtime.features import decode, encode  # noqa: E402
-from runtime.rotations import matrix_to_quat, quat_to_matrix  # noqa: E402
+from graspdb.builder.density_fit import fit_grasp_density_report  # noqa: E402
+from graspdb.runtime.features import decode, encode  # noqa: E402
+from graspdb.runtime.rotations import matrix_to_quat, quat_to_matrix  # noqa: E402
 
 
 def synthetic_grasps(n: int, joints: int, families: int, seed: int = 0):

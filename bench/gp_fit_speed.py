@@ -53,7 +53,7 @@ def fit_row(obj, mode: str, repeat: int, errors: dict) -> dict:
 
     ``errors`` caches the surface error by model, so that a model a second thread count
     reproduces exactly is not projected again (the projection is the slow part)."""
-    from objects.gp_fit import GPFitOptions, fit_gp_surface
+    from graspdb.objects.gp_fit import GPFitOptions, fit_gp_surface
 
     fits = [fit_gp_surface(obj.points, GPFitOptions(**MODES[mode])) for _ in range(repeat)]
     gp = fits[0]
@@ -89,7 +89,7 @@ def main() -> None:
 
     import torch
 
-    from objects.loading import load_object_file
+    from graspdb.objects.loading import load_object_file
 
     default_threads = torch.get_num_threads()
     print(f"torch {torch.__version__}, default threads {default_threads}, "

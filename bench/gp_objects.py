@@ -34,9 +34,9 @@ SCALES = {"misc/duck/duck.obj": 0.05}  # the duck's URDF scales its mesh by 0.05
 def _fit(path_scale):
     import trimesh
 
-    from objects.mesh_truth import MeshTruth
-    from objects.models import gp_from_file
-    from objects.surface_error import surface_error
+    from graspdb.objects.mesh_truth import MeshTruth
+    from graspdb.objects.models import gp_from_file
+    from graspdb.objects.surface_error import surface_error
 
     path, scale = path_scale
     gp, obj = gp_from_file(path, scale=scale)
@@ -51,11 +51,11 @@ def _job(job):
     import torch
 
     torch.set_num_threads(1)  # one process per core: torch's own threads only oversubscribe
-    from builder.program import ProgramOptions, TrialParams
-    from builder.starts import paper_starts
-    from builder.synth import run_trial
-    from hands import load_hand
-    from objects.mesh_truth import MeshTruth
+    from graspdb.builder.program import ProgramOptions, TrialParams
+    from graspdb.builder.starts import paper_starts
+    from graspdb.builder.synth import run_trial
+    from graspdb.hands import load_hand
+    from graspdb.objects.mesh_truth import MeshTruth
 
     rel, path, scale, hand_name, n_starts = job
     obj, gp, err = _fit((path, scale))

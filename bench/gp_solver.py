@@ -35,12 +35,12 @@ def _job(job):
     import torch
 
     torch.set_num_threads(1)  # one process per core
-    from builder.program import ProgramOptions, TrialParams
-    from builder.starts import paper_starts
-    from builder.synth import program_for, run_trial
-    from hands import load_hand
-    from objects.mesh_truth import MeshTruth
-    from objects.models import gp_from_file
+    from graspdb.builder.program import ProgramOptions, TrialParams
+    from graspdb.builder.starts import paper_starts
+    from graspdb.builder.synth import program_for, run_trial
+    from graspdb.hands import load_hand
+    from graspdb.objects.mesh_truth import MeshTruth
+    from graspdb.objects.models import gp_from_file
 
     name, path, hand_name, n_starts = job
     gp, loaded = gp_from_file(path, scale=SCALES.get(name, 1.0))

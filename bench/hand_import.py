@@ -32,11 +32,11 @@ def _job(job):
     import torch
 
     torch.set_num_threads(1)
-    from builder.program import GraspProgram, ProgramOptions, TrialParams
-    from builder.starts import paper_starts
-    from builder.synth import program_for, run_trial
-    from hands.assemble import import_hand
-    from objects.registry import load_object
+    from graspdb.builder.program import GraspProgram, ProgramOptions, TrialParams
+    from graspdb.builder.starts import paper_starts
+    from graspdb.builder.synth import program_for, run_trial
+    from graspdb.hands.assemble import import_hand
+    from graspdb.objects.registry import load_object
 
     name, data, obj_name, n_starts = job
     t0 = time.perf_counter()
@@ -59,8 +59,8 @@ def _job(job):
             grasps = [run_trial(hand, obj, TrialParams(0.5, hand.weight_for_ratio(0.22)), s,
                                 options) for s in starts]
     else:
-        from objects.mesh_truth import MeshTruth
-        from objects.models import gp_from_file
+        from graspdb.objects.mesh_truth import MeshTruth
+        from graspdb.objects.models import gp_from_file
 
         obj, loaded = gp_from_file(data / MUSTARD)
         truth = MeshTruth(loaded.mesh, loaded.source)

@@ -30,9 +30,9 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from builder.build import build  # noqa: E402
-from builder.spec import parse_spec  # noqa: E402
-from hands.real_geometry import shared_data_root  # noqa: E402
+from graspdb.builder.build import build  # noqa: E402
+from graspdb.builder.spec import parse_spec  # noqa: E402
+from graspdb.hands.real_geometry import shared_data_root  # noqa: E402
 
 MESHES = ("003_cracker_box", "005_tomato_soup_can", "006_mustard_bottle", "011_banana",
           "022_windex_bottle", "025_mug", "035_power_drill", "duck")

@@ -33,22 +33,22 @@ import yaml
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from builder.margins import Margins  # noqa: E402
-from builder.physics.hold import GraspState, gripped, hold_test  # noqa: E402
-from builder.physics.object_mesh import object_geometry  # noqa: E402
-from builder.physics.scene import build_scene  # noqa: E402
-from builder.physics.sources import hand_source  # noqa: E402
-from builder.program import ProgramOptions, TrialParams  # noqa: E402
-from builder.starts import paper_starts  # noqa: E402
-from builder.synth import sweep_cells  # noqa: E402
-from hands import load_hand  # noqa: E402
-from hands.model import CollisionSphere, Contact  # noqa: E402
-from hands.real_geometry import hand_geometry, shared_data_root  # noqa: E402
-from hands.registry import load_hand_files  # noqa: E402
-from hands.transforms import rot_z  # noqa: E402
-from objects.models import gp_from_file  # noqa: E402
-from objects.mesh_truth import MeshTruth  # noqa: E402
-from objects.registry import load_object  # noqa: E402
+from graspdb.builder.margins import Margins  # noqa: E402
+from graspdb.builder.physics.hold import GraspState, gripped, hold_test  # noqa: E402
+from graspdb.builder.physics.object_mesh import object_geometry  # noqa: E402
+from graspdb.builder.physics.scene import build_scene  # noqa: E402
+from graspdb.builder.physics.sources import hand_source  # noqa: E402
+from graspdb.builder.program import ProgramOptions, TrialParams  # noqa: E402
+from graspdb.builder.starts import paper_starts  # noqa: E402
+from graspdb.builder.synth import sweep_cells  # noqa: E402
+from graspdb.hands import load_hand  # noqa: E402
+from graspdb.hands.model import CollisionSphere, Contact  # noqa: E402
+from graspdb.hands.real_geometry import hand_geometry, shared_data_root  # noqa: E402
+from graspdb.hands.registry import load_hand_files  # noqa: E402
+from graspdb.hands.transforms import rot_z  # noqa: E402
+from graspdb.objects.models import gp_from_file  # noqa: E402
+from graspdb.objects.mesh_truth import MeshTruth  # noqa: E402
+from graspdb.objects.registry import load_object  # noqa: E402
 
 BEFORE = Margins(0.0, 0.0, 0.0, False)
 AFTER = Margins(all_loads=False)

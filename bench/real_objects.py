@@ -28,17 +28,17 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from builder.program import ProgramOptions, TrialParams  # noqa: E402
-from builder.starts import paper_starts  # noqa: E402
-from builder.synth import program_of, run_trial  # noqa: E402
-from hands import load_hand  # noqa: E402
-from hands.real_geometry import hand_geometry, shared_data_root  # noqa: E402
-from hands.registry import load_hand_files  # noqa: E402
-from objects.loading import load_object_file  # noqa: E402
-from objects.mesh_truth import MeshTruth  # noqa: E402
-from objects.models import gp_from_file  # noqa: E402
-from objects.registry import load_object  # noqa: E402
-from objects.sdf_fit import grid_from_mesh  # noqa: E402
+from graspdb.builder.program import ProgramOptions, TrialParams  # noqa: E402
+from graspdb.builder.starts import paper_starts  # noqa: E402
+from graspdb.builder.synth import program_of, run_trial  # noqa: E402
+from graspdb.hands import load_hand  # noqa: E402
+from graspdb.hands.real_geometry import hand_geometry, shared_data_root  # noqa: E402
+from graspdb.hands.registry import load_hand_files  # noqa: E402
+from graspdb.objects.loading import load_object_file  # noqa: E402
+from graspdb.objects.mesh_truth import MeshTruth  # noqa: E402
+from graspdb.objects.models import gp_from_file  # noqa: E402
+from graspdb.objects.registry import load_object  # noqa: E402
+from graspdb.objects.sdf_fit import grid_from_mesh  # noqa: E402
 
 OBJECTS = ("003_cracker_box", "005_tomato_soup_can", "006_mustard_bottle", "011_banana",
            "022_windex_bottle", "025_mug", "035_power_drill", "duck")
@@ -122,10 +122,9 @@ def main() -> None:
             t0 = time.perf_counter()
             grid = grid_from_mesh(loaded.mesh, name)
             e = grid.error
-            models["grid"] = (grid, time.perf_counter() - t0,
-                              f"grid {grid.n}³, spacing {np.round(grid.spacing * 1e3, 1).tolist()}"
-                              f" mm; error max {e['max_m'] * 1e3:.2f} mm, p99 "
-                              f"{e['p99_m'] * 1e3:.2f} mm")
+            about = (f"grid {grid.n}³, spacing {np.round(grid.spacing * 1e3, 1).tolist()}"
+                     f" mm; error max {e['max_m'] * 1e3:.2f} mm, p99 {e['p99_m'] * 1e3:.2f} mm")
+            models["grid"] = (grid, time.perf_counter() - t0, about)
         for hname, hand, geo in hand_list:
             radius = max(s.bounding_radius for s, _, _ in models.values())
             starts = paper_starts(radius, palm_normal=hand.palm_normal, n=a.starts)

@@ -51,23 +51,23 @@ def rss_mib() -> float:
 
 
 def build_library(path: Path, starts: int) -> None:
-    from builder.density_fit import fit_grasp_density
-    from builder.program import TrialParams
-    from builder.starts import paper_starts
-    from builder.synth import run_trial
-    from databases import GraspLibrary
-    from hands import load_hand
-    from objects.registry import load_object
-    from runtime.density import JSON_KEY
-    from runtime.features import encode
-    from runtime.library_index import DENSITY_SCHEMA
+    from graspdb.builder.density_fit import fit_grasp_density
+    from graspdb.builder.program import TrialParams
+    from graspdb.builder.starts import paper_starts
+    from graspdb.builder.synth import run_trial
+    from graspdb.databases import GraspLibrary
+    from graspdb.hands import load_hand
+    from graspdb.objects.registry import load_object
+    from graspdb.runtime.density import JSON_KEY
+    from graspdb.runtime.features import encode
+    from graspdb.runtime.library_index import DENSITY_SCHEMA
 
     hand, obj = load_hand("barrett"), load_object("cylinder")
     lib = GraspLibrary.create(path, hand, obj, {"bench": "service_latency"}, {}, fsync=False)
     for ratio in (0.22, 0.44):
         trial = TrialParams(0.5, hand.weight_for_ratio(ratio))
         for s in paper_starts(obj.bounding_radius, palm_normal=hand.palm_normal, n=starts):
-            lib.append_trial(run_trial(hand, obj, trial, s), f"r={ratio}|start={s.index}")
+            lib.append_trial(run_trial(hand, obj, trial, s).to_record(), f"r={ratio}|start={s.index}")
     G = lib.grasps()
     labels = np.arange(len(G)) % 4  # stand-in clusters: the bench needs labels, not meaning
     lib.write_clusters(labels, np.arange(4), {"size": np.bincount(labels)})
@@ -95,11 +95,11 @@ def make_copies(src: Path, folder: Path, n: int) -> list[str]:
 def serve(folder: str, ep: str) -> None:
     """Server process: GraspService + an empty queryable on one session, until SIGTERM."""
     before = rss_mib()
-    import databases  # noqa: F401 (imported by load_folder; counted apart from the data)
-    import hands.kinematics  # noqa: F401
-    from runtime.library_index import load_folder
-    from runtime.service import GraspService
-    from runtime.session import open_session
+    import graspdb.databases  # noqa: F401 (imported by load_folder; counted apart from the data)
+    import graspdb.hands.kinematics  # noqa: F401
+    from graspdb.runtime.library_index import load_folder
+    from graspdb.runtime.service import GraspService
+    from graspdb.runtime.session import open_session
 
     imported = rss_mib()
     index = load_folder(folder)
@@ -131,7 +131,7 @@ def serve(folder: str, ep: str) -> None:
 
 def client(ep: str, count: int, names: list[str], start_at: float, out: str) -> None:
     """Client process: `count` queries per mode, interleaved in blocks of 100."""
-    from runtime.client import GraspClient
+    from graspdb.runtime.client import GraspClient
 
     c = GraspClient(connect=[ep])
     raw = json.dumps({"schema": "graspdb.query/1", "object_pose": {
@@ -165,8 +165,8 @@ def in_process(folder: Path, names: list[str], count: int) -> dict:
 
     On a loaded machine the CPU time is the service's own cost; wall minus CPU is time the
     process was not running."""
-    from runtime.client import query_document
-    from runtime.service import GraspService
+    from graspdb.runtime.client import query_document
+    from graspdb.runtime.service import GraspService
 
     service = GraspService(folder, summary_interval_s=0)
     payloads = {"plain": json.dumps(query_document(POSE)),

@@ -15,10 +15,10 @@ import time
 
 import numpy as np
 
-from builder.program import GraspProgram, ProgramOptions, TrialParams
-from builder.starts import paper_starts
-from hands import load_hand
-from objects.registry import load_object
+from graspdb.builder.program import GraspProgram, ProgramOptions, TrialParams
+from graspdb.builder.starts import paper_starts
+from graspdb.hands import load_hand
+from graspdb.objects.registry import load_object
 
 PARTS = ("nlp_f", "nlp_g", "nlp_grad_f", "nlp_jac_g", "nlp_hess_l")
 

@@ -38,11 +38,11 @@ from scipy.spatial.transform import Rotation
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # runtime/ from a checkout
 
-from runtime.tracking.calibration import check_calibration  # noqa: E402
-from runtime.tracking.estimator import Estimator, EstimatorConfig  # noqa: E402
-from runtime.tracking.marker_map import parse_marker_map  # noqa: E402
-from runtime.tracking.smoothing import lag_frames  # noqa: E402
-from runtime.tracking.synthetic import (cube_object, look_at, marker_placements,  # noqa: E402
+from graspdb.runtime.tracking.calibration import check_calibration  # noqa: E402
+from graspdb.runtime.tracking.estimator import Estimator, EstimatorConfig  # noqa: E402
+from graspdb.runtime.tracking.marker_map import parse_marker_map  # noqa: E402
+from graspdb.runtime.tracking.smoothing import lag_frames  # noqa: E402
+from graspdb.runtime.tracking.synthetic import (cube_object, look_at, marker_placements,  # noqa: E402
                                         render_markers)
 
 DICT = "DICT_4X4_50"
@@ -167,10 +167,10 @@ def smoothing() -> dict:
 
 def end_to_end(libraries: str, hand: str, obj: str, n: int) -> dict:
     """Frame handed to the tracker → a client's reply carrying that frame's pose."""
-    from runtime.client import GraspClient, ServiceError
-    from runtime.service import GraspService
-    from runtime.session import open_session
-    from runtime.tracking.tracker import Tracker
+    from graspdb.runtime.client import GraspClient, ServiceError
+    from graspdb.runtime.service import GraspService
+    from graspdb.runtime.session import open_session
+    from graspdb.runtime.tracking.tracker import Tracker
 
     mm = parse_marker_map({"dictionary": DICT, "objects": [cube_object(obj, 0.08, 0.05)]})
     cal = camera(640, 480)

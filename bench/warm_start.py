@@ -14,12 +14,12 @@ import argparse
 
 import numpy as np
 
-from builder.program import ProgramOptions, TrialParams
-from builder.starts import paper_starts
-from builder.synth import program_for
-from builder.verify import verify_grasp
-from hands import load_hand
-from objects.registry import load_object
+from graspdb.builder.program import ProgramOptions, TrialParams
+from graspdb.builder.starts import paper_starts
+from graspdb.builder.synth import program_for
+from graspdb.builder.verify import verify_grasp
+from graspdb.hands import load_hand
+from graspdb.objects.registry import load_object
 
 MUS = (0.9, 0.7, 0.5, 0.3, 0.1)
 RATIOS = (0.22, 0.44, 0.66)

@@ -29,15 +29,15 @@ from pathlib import Path
 
 import numpy as np
 
-from builder.jobs import (LibraryJob, ResolvedObject, expand, input_hashes, library_spec,
+from graspdb.builder.jobs import (LibraryJob, ResolvedObject, expand, input_hashes, library_spec,
                           make_task, resolve_hand, resolve_object, starts_for, work_units)
-from builder.build_report import BuildReport, LibraryOutcome
-from builder.spec import BuildSpec
+from graspdb.builder.build_report import BuildReport, LibraryOutcome
+from graspdb.builder.spec import BuildSpec
 
 
 def _peek(path: Path):
     """(state, input hashes) of a library file; None if absent; "unreadable" if broken."""
-    from databases import GraspLibrary, LibraryError
+    from graspdb.databases import GraspLibrary, LibraryError
 
     if not path.exists():
         return None
@@ -51,7 +51,7 @@ def _peek(path: Path):
 
 def _discard(path: Path) -> None:
     """Remove a leftover library (and its journal) unless another process writes it."""
-    from databases import GraspLibrary, LibraryError
+    from graspdb.databases import GraspLibrary, LibraryError
 
     if path.exists():
         try:
@@ -116,7 +116,7 @@ class _Build:
         return got
 
     def prepare(self, job: LibraryJob) -> LibraryOutcome | _Active:
-        from databases import GraspLibrary
+        from graspdb.databases import GraspLibrary
 
         t0 = time.perf_counter()
         target = job.path(self.output)
@@ -149,7 +149,7 @@ class _Build:
                                       file_to_object=obj.file_to_object)
         try:
             if o.status == "resumed":
-                from objects.loading import load_object_file
+                from graspdb.objects.loading import load_object_file
 
                 truth = None  # the stored surface, not a refit; the mesh from its file
                 if job.obj.kind == "file":
@@ -205,7 +205,7 @@ class _Build:
             try:
                 new = [(k, g) for k, g in result.grasps if k not in a.done]
                 for k, g in new:
-                    a.lib.append_trial(g, k)
+                    a.lib.append_trial(g.to_record(), k)
                     a.done.add(k)
                 if self.bar is not None:
                     self.bar.update(len(new))
@@ -215,8 +215,8 @@ class _Build:
             self.finish(a)
 
     def finish(self, a: _Active) -> None:
-        from builder.clustering import cluster_library
-        from builder.density_store import fit_and_store
+        from graspdb.builder.clustering import cluster_library
+        from graspdb.builder.density_store import fit_and_store
 
         del self.active[a.job.name]
         o = a.outcome
@@ -288,7 +288,7 @@ def _validate(path: Path, o: LibraryOutcome) -> None:
     """The spec's ``validate``: the library's grasps held in MuJoCo (written to /physics).
     A hand that cannot be simulated, or a simulation that cannot be set up, is noted; the
     library, verified statically, stays built."""
-    from builder.physics.validate import validate_library
+    from graspdb.builder.physics.validate import validate_library
 
     try:
         r = validate_library(path)
@@ -308,7 +308,7 @@ def build(spec: BuildSpec, output=None, workers: int | None = None,
           scheduler: str | None = None, force: bool = False, quiet: bool = False,
           executor_factory=None) -> BuildReport:
     """Build every library of ``spec``; the report also goes to <output>/build-summary.json."""
-    from builder.executor import check_options, make_executor
+    from graspdb.builder.executor import check_options, make_executor
 
     if executor_factory is None:
         check_options(workers, scheduler)  # before anything is written

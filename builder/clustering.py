@@ -80,7 +80,7 @@ def choose_k(Z: np.ndarray, random_state: int = RANDOM_STATE) -> tuple[int, dict
 def cluster_features(features, torque_objective, epsilon, max_torque: float,
                      random_state: int = RANDOM_STATE) -> Clustering:
     """Clusters of N grasps' (N, D) raw features (see the module's criterion)."""
-    from runtime.features import FeatureScaling
+    from graspdb.runtime.features import FeatureScaling
 
     X = np.asarray(features, float)
     tau, eps = np.asarray(torque_objective, float), np.asarray(epsilon, float)
@@ -127,7 +127,7 @@ def cluster_features(features, torque_objective, epsilon, max_torque: float,
 
 def cluster_library(lib, hand) -> Clustering:
     """Cluster the verified grasps of an "a"-mode library and write /clusters."""
-    from runtime.features import encode
+    from graspdb.runtime.features import encode
 
     g = lib.grasps()
     J = len(g.joint_names)

@@ -28,8 +28,8 @@ from sklearn.mixture import GaussianMixture
 from threadpoolctl import threadpool_limits
 
 from graspdb.errors import InvalidValueError
-from runtime.density import GraspDensity
-from runtime.features import POSE_FEATURES, FeatureScaling
+from graspdb.runtime.density import GraspDensity
+from graspdb.runtime.features import POSE_FEATURES, FeatureScaling
 
 CRITERIA = ("bic", "aic")
 

@@ -27,9 +27,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-SCHEMA = "graspdb.density/1"
+from graspdb.runtime.density import DENSITY_GROUP as GROUP, DENSITY_SCHEMA as SCHEMA
+
 CRITERION = "bic"
-GROUP = "density"
 
 
 @dataclass(frozen=True)
@@ -42,7 +42,7 @@ class DensityOutcome:
 
 def grasp_features(table) -> np.ndarray:
     """(N, 9 + J) features of a GraspTable."""
-    from runtime.features import encode
+    from graspdb.runtime.features import encode
 
     J = len(table.joint_names)
     return encode(table.palm_position.reshape(-1, 3),
@@ -52,8 +52,8 @@ def grasp_features(table) -> np.ndarray:
 
 def fit_and_store(lib, hand) -> DensityOutcome:
     """Fit the density of an "a"-mode library's verified grasps and write ``/density``."""
-    from builder.density_fit import fit_grasp_density_report
-    from runtime.density import JSON_KEY
+    from graspdb.builder.density_fit import fit_grasp_density_report
+    from graspdb.runtime.density import JSON_KEY
 
     table = lib.grasps()
     N = len(table)
@@ -77,8 +77,3 @@ def fit_and_store(lib, hand) -> DensityOutcome:
     return DensityOutcome(True, N, k, f"density: {k} component(s) by {CRITERION.upper()}")
 
 
-def load_density(lib):
-    """The GraspDensity stored in a library (any mode)."""
-    from runtime.density import GraspDensity
-
-    return GraspDensity.from_arrays(lib.read_group(GROUP)[0])

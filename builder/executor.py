@@ -28,7 +28,7 @@ import traceback
 from collections import OrderedDict
 from dataclasses import dataclass
 
-from builder.jobs import WorkUnit
+from graspdb.builder.jobs import WorkUnit
 from graspdb.errors import GraspdbError
 
 THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
@@ -42,7 +42,7 @@ class ExecutorError(GraspdbError):
 class UnitResult:
     library: str
     start_index: int
-    grasps: tuple = ()  # ((key, builder.synth.Grasp), ...) in the order of unit.keys
+    grasps: tuple = ()  # ((key, builder.synth.TrialResult), ...) in the order of unit.keys
     error: str | None = None  # the traceback, when the unit failed
     seconds: float = 0.0  # wall time in the worker
     worker: str = ""
@@ -72,16 +72,17 @@ def _init_process() -> None:
 def _context(task):
     ctx = _CACHE.get(task.ident)
     if ctx is None:
-        from databases.models import hand_from_dict, surface_from_dict
+        from graspdb.hands.model import HandModel
+        from graspdb.objects.documents import surface_from_dict
 
         truth = None
         if task.truth is not None:
             import trimesh
 
-            from objects.mesh_truth import MeshTruth
+            from graspdb.objects.mesh_truth import MeshTruth
 
             truth = MeshTruth(trimesh.Trimesh(*task.truth, process=False), task.library)
-        ctx = (hand_from_dict(task.hand), surface_from_dict(task.surface), truth)
+        ctx = (HandModel.from_dict(task.hand), surface_from_dict(task.surface), truth)
         _CACHE[task.ident] = ctx
         while len(_CACHE) > _CACHE_SIZE:
             _CACHE.popitem(last=False)
@@ -97,7 +98,7 @@ def solve_unit(unit: WorkUnit) -> UnitResult:
     try:
         with _LOCK:
             _init_process()
-            from builder.synth import sweep_cells
+            from graspdb.builder.synth import sweep_cells
 
             hand, surface, truth = _context(task)
             grasps = sweep_cells(hand, surface, list(task.trials), unit.start,

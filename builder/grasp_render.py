@@ -14,10 +14,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hands.kinematics import hand_points, quat_to_matrix, to_object_frame
-from hands.model import HandModel
-from objects.base import ImplicitSurface
-from objects.superquadric import Superquadric
+from graspdb.hands.kinematics import hand_points, quat_to_matrix, to_object_frame
+from graspdb.hands.model import HandModel
+from graspdb.objects.base import ImplicitSurface
+from graspdb.objects.superquadric import Superquadric
 
 OBJECT_COLOUR = (0.55, 0.62, 0.75, 0.30)
 SPHERE_COLOUR = (0.95, 0.60, 0.20, 0.22)

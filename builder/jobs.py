@@ -24,11 +24,11 @@ from pathlib import Path
 
 import numpy as np
 
-from builder.program import ProgramOptions, TrialParams
-from builder.spec import SCHEMA, BuildSpec, HandEntry, ObjectEntry
-from builder.starts import Start, paper_starts
-from hands.model import HandModel
-from objects.base import ImplicitSurface
+from graspdb.builder.program import ProgramOptions, TrialParams
+from graspdb.builder.spec import SCHEMA, BuildSpec, HandEntry, ObjectEntry
+from graspdb.builder.starts import Start, paper_starts
+from graspdb.hands.model import HandModel
+from graspdb.objects.base import ImplicitSurface
 
 GRAVITY = (0.0, 0.0, -1.0)  # object frame, as in the paper
 
@@ -65,11 +65,9 @@ def expand(spec: BuildSpec) -> list[LibraryJob]:
 
 
 def resolve_hand(entry: HandEntry) -> HandModel:
-    from hands.registry import load_hand, load_hand_files
+    from graspdb.hands.registry import resolve_hand as resolve
 
-    if entry.builtin is not None:
-        return load_hand(entry.builtin)
-    return load_hand_files(entry.file, entry.sidecar).model
+    return resolve(entry.builtin, entry.file, entry.sidecar)
 
 
 @dataclass(frozen=True, eq=False)
@@ -81,22 +79,14 @@ class ResolvedObject:
 
 def resolve_object(entry: ObjectEntry) -> ResolvedObject:
     """The object's surface (a GP is fitted here, for file objects) and its mesh truth."""
-    if entry.kind == "builtin":
-        from objects.registry import load_object
+    from graspdb.objects.models import resolve_surface
 
-        return ResolvedObject(load_object(entry.builtin))
-    if entry.kind == "superquadric":
-        from objects.superquadric import Superquadric
-
-        return ResolvedObject(Superquadric(*entry.superquadric, name=entry.label))
-    if entry.kind == "model":
-        from objects.models import load_model
-
-        return ResolvedObject(load_model(entry.model))
-    from objects.models import surface_from_file
-
-    surface, loaded = surface_from_file(entry.file, entry.scale, entry.viewpoint, entry.surface,
-                                        entry.label)
+    surface, loaded = resolve_surface(
+        builtin=entry.builtin, superquadric=entry.superquadric, model=entry.model,
+        file=entry.file, scale=entry.scale, viewpoint=entry.viewpoint, surface=entry.surface,
+        name=entry.label if entry.kind in ("file", "superquadric") else None)
+    if loaded is None:
+        return ResolvedObject(surface)
     return ResolvedObject(surface, loaded.mesh, loaded.file_to_object)
 
 
@@ -130,10 +120,11 @@ def library_spec(job: LibraryJob, hand: HandModel) -> dict:
             "weights_N": list(weights_N(s, hand)), "gravity": list(GRAVITY),
             "starts": {"scheme": s.starts.scheme, "count": s.starts.count,
                        "standoff_m": s.starts.standoff},
-            "solver": {"max_iter": s.solver.max_iter, "continuation": s.solver.continuation,
+            "solver": {"max_iter": s.solver.program.max_iter,
+                       "continuation": s.solver.continuation,
                        "retry_cold": s.solver.retry_cold,
                        "compile": "auto" if s.solver.compile is None else s.solver.compile,
-                       "hessian": s.solver.hessian or "auto"},
+                       "hessian": s.solver.program.hessian or "auto"},
             "margins": margins_for(job).to_dict(),
             "trial_key": "mu=<mu>|w=<weight N>|start=<paper start index>"}
 
@@ -184,7 +175,7 @@ def margins_for(job: LibraryJob):
 def hand_geometry_for(entry: HandEntry, hand: HandModel):
     """The real geometry the verifier checks a library's grasps with (None for a built-in
     without a description file, the iCub)."""
-    from hands.real_geometry import SharedDataError, hand_geometry
+    from graspdb.hands.real_geometry import SharedDataError, hand_geometry
 
     if entry.builtin is None:
         return hand_geometry(hand, entry.file)
@@ -217,11 +208,12 @@ def make_task(job: LibraryJob, hand: HandModel, obj: ResolvedObject,
     if obj.truth_mesh is not None:
         truth = (np.asarray(obj.truth_mesh.vertices, float),
                  np.asarray(obj.truth_mesh.faces, np.int64))
-    return LibraryTask(job.name, f"{job.name}:{_sha_json(hashes)[:16]}", hand.to_dict(),
-                       obj.surface.to_dict(), truth,
-                       ProgramOptions(max_iter=s.max_iter, compile=compiled,
-                                      hessian=s.hessian, margins=margins_for(job)), trials,
-                       s.continuation, s.retry_cold, hand_geometry_for(job.hand, hand))
+    return LibraryTask(
+        library=job.name, ident=f"{job.name}:{_sha_json(hashes)[:16]}", hand=hand.to_dict(),
+        surface=obj.surface.to_dict(), truth=truth,
+        options=dataclasses.replace(s.program, compile=compiled, margins=margins_for(job)),
+        trials=trials, continuation=s.continuation, retry_cold=s.retry_cold,
+        geometry=hand_geometry_for(job.hand, hand))
 
 
 def starts_for(job: LibraryJob, hand: HandModel, surface: ImplicitSurface) -> list[Start]:

@@ -35,13 +35,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from builder.compiled import compiled_nlp_library, compiler
-from builder.margins import AXIS_LOADS, Margins
+from graspdb.builder.compiled import compiled_nlp_library, compiler
+from graspdb.builder.margins import Margins
+from graspdb.builder.program_terms import (Rows, Symbols, add_axis_loads, add_closure_balance_torques,
+                                          add_collisions, add_contacts)
 from graspdb.errors import InvalidValueError, SolverError
-from hands.kinematics import (casadi_ops, hand_points, hand_points_in_object, quat_to_matrix,
+from graspdb.hands.kinematics import (casadi_ops, hand_points, hand_points_in_object, quat_to_matrix,
                               to_object_frame)
-from hands.model import HandModel
-from objects.base import ImplicitSurface
+from graspdb.hands.model import HandModel
+from graspdb.objects.base import ImplicitSurface
 
 
 HESSIANS = ("exact", "limited-memory")
@@ -127,8 +129,8 @@ class GraspProgram:
         program then serves that object only (builder/program_surface.py)."""
         import casadi as ca
 
-        from builder.program_surface import SurfaceCalls
-        from builder.sdf_external import SOURCE as SDF_SOURCE, program_loader
+        from graspdb.builder.program_surface import SurfaceCalls
+        from graspdb.builder.sdf_external import SOURCE as SDF_SOURCE, program_loader
 
         self.hand, self.surface_type, self.options = hand, surface_type, options
         self.library = None  # path of the compiled program, when there is one
@@ -158,106 +160,20 @@ class GraspProgram:
         calls = SurfaceCalls(surface_type, n_shape_params, surface, for_codegen=cc is not None)
         surf, clearance = calls.value_and_gradient, calls.clearance
 
-        g, names, lbg, ubg = [], [], [], []
-
-        def add(expr, name, lo, hi):
-            for k in range(expr.shape[0]):
-                g.append(expr[k])
-                names.append(name if expr.shape[0] == 1 else f"{name}[{k}]")
-                lbg.append(lo)
-                ubg.append(hi)
-
-        add(ca.dot(quat, quat) - 1.0, "quat_norm", 0.0, 0.0)
-        fc_wrench, gb_wrench = ca.DM.zeros(6, 1), ca.DM.zeros(6, 1)
-        tau = ca.DM.zeros(len(hand.joint_names), 1)
-        # the cones the forces must keep inside: μ less the friction margin
-        mu_in = mu * (1.0 - options.margins.friction)
+        mu_in = mu * (1.0 - options.margins.friction)  # the cones the forces keep inside
+        sym = Symbols(ca=ca, hand=hand, m=m, pts=pts, phi=phi, alpha=alpha, mu_in=mu_in, L=L,
+                      hp=hp, ops=ops)
+        rows = Rows()
+        rows.add(ca.dot(quat, quat) - 1.0, "quat_norm", 0.0, 0.0)
         # Σ_i ᾱ_ij l_ij · n_in = Σ_i ᾱ_ij / √(1+μ²): the least normal force as a linear bound
         alpha_min = options.margins.min_normal_force_ratio * ca.sqrt(1 + mu_in ** 2)
-        self._force_expr, edge_expr = [], []
-        wrenches, edges_j, jacs = [], [], []  # per finger: (m) w_ij, (m) l_ij, J_j
-        for j, contact in enumerate(hand.contacts):
-            p = pts[:, j]
-            g_p, grad = surf(p, shape)
-            add(g_p, f"contact_surface[{contact.finger}]", 0.0, 0.0)
-            n_out = grad / ca.norm_2(grad)
-            R_l, o_l = hp.link_frames[contact.link]
-            pad = contact.pad
-            # rolling contact: the pad touches where its outward normal is −n_out
-            touch = pad.casadi_support(-ca.mtimes(R_l.T, n_out), ca)  # link frame
-            add(p - (o_l + ca.mtimes(R_l, touch)), f"contact_on_pad[{contact.finger}]", 0.0, 0.0)
-            if pad.extent is not None:  # ... and on the real face
-                local = ca.mtimes(ca.DM(pad.rotation).T, touch - ca.DM(pad.centre))
-                y0, y1, z0, z1 = pad.extent
-                add(local[1], f"pad_extent_y[{contact.finger}]", y0, y1)
-                add(local[2], f"pad_extent_z[{contact.finger}]", z0, z1)
-            add(ca.dot(hp.pad_normals[j], n_out), f"pad_patch[{contact.finger}]",
-                -ca.inf, -contact.pad.cos_half_angle)
-            if pad.side_half_angle_deg < 90.0:  # not tilted across the pad beyond its side
-                side = ca.dot(ca.mtimes(R_l, ca.DM(pad.rotation[:, 2])), n_out)
-                add(side ** 2, f"pad_side[{contact.finger}]", -ca.inf, pad.sin_side_angle ** 2)
-            n_in = -n_out
-            hint = hp.tangent_hints[j]
-            t1 = hint - ca.dot(hint, n_in) * n_in
-            # smooth even where an infeasible iterate turns the hint onto the normal; at
-            # feasible points the hint is ≥ 30° off the normal, so 1e-3 changes nothing
-            t1 = t1 / ca.sqrt(ca.sumsqr(t1) + 1e-6)
-            t2 = ca.cross(n_in, t1)
-            f_j = ca.DM.zeros(3, 1)
-            wrenches.append([])
-            edges_j.append([])
-            for i in range(m):
-                ang = 2 * np.pi * i / m
-                # cos on one tangent, sin on the other: an actual cone, not a fan
-                l_ij = ((n_in + mu_in * (np.cos(ang) * t1 + np.sin(ang) * t2))
-                        / ca.sqrt(1 + mu_in ** 2))
-                edge_expr.append(l_ij.T)
-                w_ij = ca.vertcat(l_ij, ca.cross(p, l_ij) / L)
-                wrenches[j].append(w_ij)
-                edges_j[j].append(l_ij)
-                fc_wrench = fc_wrench + phi[i, j] * w_ij
-                gb_wrench = gb_wrench + alpha[i, j] * w_ij
-                f_j = f_j + alpha[i, j] * l_ij
-            add(ca.dot(f_j, f_j), f"finger_force[{contact.finger}]", -ca.inf, 1.0)
-            add(ca.sum1(alpha[:, j]) - alpha_min, f"normal_force_min[{contact.finger}]",
-                0.0, ca.inf)
-            force = hand.max_contact_force * f_j
-            self._force_expr.append(force)
-            J = hp.point_jacobian(hand, contact.link, p, ops)  # at the rolling contact
-            jacs.append(J)
-            tau = tau + ca.mtimes(J.T, force)
-        add(fc_wrench, "force_closure", 0.0, 0.0)
-        add(ca.sum1(ca.vec(phi)), "force_closure_sum", 1.0, 1.0)
-        gb_target = -(weight / hand.max_contact_force) * ca.vertcat(grav, ca.DM.zeros(3, 1))
-        add(gb_wrench - gb_target, "gravity_balance", 0.0, 0.0)
-        loaded = sorted({k for ct in hand.contacts for k in hand.finger_joints(ct.link)})
-        tau_scaled = ca.vertcat(*[tau[k] / hand.tau_max[k] for k in loaded])
-        for row, k in enumerate(loaded):
-            add(tau_scaled[row], f"joint_torque[{hand.joint_names[k]}]", -1.0, 1.0)
-        axis_forces = []
-        if options.margins.all_loads:
-            # the weight along ±x, ±y, ±z too, each with forces of its own within the same
-            # cones and limits (the grasp then can hold a load from any axis direction)
-            beta = ca.reshape(x[self.sl["beta"]], m, 6 * F)
-            for k, axis in enumerate(AXIS_LOADS):
-                wrench, tau_k = ca.DM.zeros(6, 1), ca.DM.zeros(len(hand.joint_names), 1)
-                for j, contact in enumerate(hand.contacts):
-                    b = beta[:, k * F + j]
-                    f_kj = sum((b[i] * edges_j[j][i] for i in range(m)), ca.DM.zeros(3, 1))
-                    wrench = wrench + sum((b[i] * wrenches[j][i] for i in range(m)),
-                                          ca.DM.zeros(6, 1))
-                    add(ca.dot(f_kj, f_kj), f"axis_force[{k}:{contact.finger}]", -ca.inf, 1.0)
-                    axis_forces.append(hand.max_contact_force * f_kj)
-                    tau_k = tau_k + ca.mtimes(jacs[j].T, hand.max_contact_force * f_kj)
-                target = -(weight / hand.max_contact_force) * ca.vertcat(ca.DM(axis),
-                                                                         ca.DM.zeros(3, 1))
-                add(wrench - target, f"axis_balance[{k}]", 0.0, 0.0)
-                for kk in loaded:
-                    add(tau_k[kk] / hand.tau_max[kk],
-                        f"axis_torque[{k}:{hand.joint_names[kk]}]", -1.0, 1.0)
-        for k, (sphere, center) in enumerate(zip(hand.spheres, hp.sphere_centers)):
-            add(clearance(center, shape) - radius_scale * sphere.radius,
-                f"collision[{k}:{sphere.link}]", 0.0, ca.inf)
+        fingers = add_contacts(rows, sym, surf, shape, alpha_min)
+        tau_scaled, loaded = add_closure_balance_torques(rows, sym, fingers, weight, grav)
+        axis_forces = (add_axis_loads(rows, sym, fingers, ca.reshape(x[self.sl["beta"]], m, 6 * F),
+                                      weight, loaded) if options.margins.all_loads else [])
+        add_collisions(rows, sym, clearance, shape, radius_scale)
+        g, names, lbg, ubg = rows.g, rows.names, rows.lbg, rows.ubg
+        self._force_expr, edge_expr = fingers.forces, fingers.edge_rows
 
         self.constraint_names = tuple(names)
         self._lbg, self._ubg = np.array(lbg), np.array(ubg)

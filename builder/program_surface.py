@@ -26,7 +26,7 @@ class SurfaceCalls:
         if self.embedded:
             if surface is None:
                 raise ValueError(f"a {surface_type.kind} program embeds its surface: pass it")
-            from builder.sdf_external import surface_functions
+            from graspdb.builder.sdf_external import surface_functions
 
             g, g_grad, self.slot, self.prepare = surface_functions(surface, for_codegen)
             self.surface = surface

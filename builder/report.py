@@ -22,11 +22,11 @@ import h5py
 import numpy as np
 
 import graspdb
-from builder import report_figures as figs
-from builder.report_html import esc, html_page, html_table, kv_table
-from builder.report_physics import physics_section, read_physics
-from builder.grasp_render import surface_mesh
-from databases import GraspLibrary
+from graspdb.builder import report_figures as figs
+from graspdb.builder.report_html import esc, html_page, html_table, kv_table
+from graspdb.builder.report_physics import physics_section, read_physics
+from graspdb.builder.grasp_render import surface_mesh
+from graspdb.databases import GraspLibrary
 from graspdb.errors import GraspdbError
 
 MAX_PANELS = 40  # gallery panels at most (one per cluster)

@@ -8,8 +8,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from builder.grasp_render import LEGEND, draw_grasp
-from hands.model import HandModel
+from graspdb.builder.grasp_render import LEGEND, draw_grasp
+from graspdb.hands.model import HandModel
 
 
 def _plt():

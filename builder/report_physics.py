@@ -14,9 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
-from builder import report_figures as figs
-from builder.report_html import esc, html_table, kv_table
-from databases import GraspLibrary
+from graspdb.builder import report_figures as figs
+from graspdb.builder.report_html import esc, html_table, kv_table
+from graspdb.databases import GraspLibrary
 from graspdb.errors import GraspdbError
 
 GROUP = "physics"

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from builder.compiled import compiled_c_library, compiler
+from graspdb.builder.compiled import compiled_c_library, compiler
 from graspdb.errors import SolverError
 
 SOURCE = Path(__file__).with_name("sdf_tricubic.c")

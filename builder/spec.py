@@ -35,14 +35,14 @@ from pathlib import Path
 
 import yaml
 
-from builder.margins import Margins
-from builder.program import HESSIANS
-from builder.spec_reader import SpecError, FieldReader
+from graspdb.builder.margins import Margins
+from graspdb.builder.program import HESSIANS, ProgramOptions
+from graspdb.builder.spec_reader import SpecError, FieldReader
 from graspdb.errors import InvalidValueError
-from hands.registry import BUILTIN_HANDS
-from objects.registry import BUILTIN_OBJECTS
-from objects.sdf_fit import FILE_SURFACES as SURFACES
-from objects.superquadric import Superquadric
+from graspdb.hands.registry import BUILTIN_HANDS
+from graspdb.objects.registry import BUILTIN_OBJECTS
+from graspdb.objects.sdf_fit import FILE_SURFACES as SURFACES
+from graspdb.objects.superquadric import Superquadric
 
 SCHEMA = "graspdb.build-spec/1"
 PAPER_MU = (0.1, 0.3, 0.5, 0.7, 0.9)  # §8.1, bench/cylinder_experiment.py
@@ -88,13 +88,14 @@ class StartSpec:
 
 @dataclass(frozen=True)
 class SolverSpec:
-    max_iter: int = 600
+    """The spec's ``solver:``: the program's own options (IPOPT's iteration cap, the Hessian:
+    None = the surface kind's choice, exact for superquadrics, limited-memory for GPs and
+    grids) and how a build runs the trials of one start."""
+
+    program: ProgramOptions = ProgramOptions()
     continuation: bool = True  # each start through its cells easiest first (README: best)
     retry_cold: bool = True  # a failed warm solve is retried from the start pose
-    compile: bool | None = None  # None ("auto"): compiled C for superquadrics, VM for GPs
-    # None ("auto"): the surface kind's choice, exact for superquadrics, limited-memory for
-    # GPs (bench/gp_solver.py); or one of builder.program.HESSIANS
-    hessian: str | None = None
+    compile: bool | None = None  # None ("auto"): compiled C for superquadrics and grids
 
 
 @dataclass(frozen=True)
@@ -184,7 +185,7 @@ def _object(src: str, i: int, doc, base: Path) -> ObjectEntry:
     surface = doc.get("surface", "auto")
     if surface not in SURFACES:
         r.fail("surface", repr(surface), " or ".join(map(repr, SURFACES)))
-    from objects.loading import object_name
+    from graspdb.objects.loading import object_name
 
     return ObjectEntry(r.label("name", name or object_name(p)), kind, file=p, scale=scale,
                        viewpoint=vp, surface=surface)
@@ -245,10 +246,13 @@ def parse_spec(doc, base: Path, source: str = "<spec>", output_base: Path | None
     hess = v.doc.get("hessian", "auto")
     if hess != "auto" and hess not in HESSIANS:
         v.fail("hessian", f"{hess!r}", ", ".join(("auto",) + HESSIANS))
-    solver = SolverSpec(v.integer("max_iter", v.doc.get("max_iter", 600), 1, 100000),
-                        v.boolean("continuation", v.doc.get("continuation", True)),
-                        v.boolean("retry_cold", v.doc.get("retry_cold", True)),
-                        None if comp == "auto" else comp, None if hess == "auto" else hess)
+    program = ProgramOptions(
+        max_iter=v.integer("max_iter", v.doc.get("max_iter", ProgramOptions.max_iter), 1, 100000),
+        hessian=None if hess == "auto" else hess)
+    solver = SolverSpec(program=program,
+                        continuation=v.boolean("continuation", v.doc.get("continuation", True)),
+                        retry_cold=v.boolean("retry_cold", v.doc.get("retry_cold", True)),
+                        compile=None if comp == "auto" else comp)
     g = FieldReader(source, "margins", doc.get("margins", {}),
                     ("friction", "epsilon_min", "min_normal_force_ratio", "all_loads"))
     d = Margins()

@@ -3,21 +3,25 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
 
-from builder.program import GraspProgram, ProgramOptions, RawSolution, TrialParams
-from builder.starts import Start
-from builder.verify import Tolerances, Verdict, check_grasp
-from hands.model import HandModel
-from objects.base import ImplicitSurface
+from graspdb.builder.program import GraspProgram, ProgramOptions, RawSolution, TrialParams
+from graspdb.builder.starts import Start
+from graspdb.builder.verify import Tolerances, Verdict, check_grasp
+from graspdb.databases.records import TrialRecord
+from graspdb.databases.rows import grasp_dict
+from graspdb.hands.model import HandModel
+from graspdb.objects.base import ImplicitSurface
 
 
 @dataclass(frozen=True, eq=False)
-class Grasp:
-    """One trial: its start, the solver's answer and the independent verdict."""
+class TrialResult:
+    """One trial, failures included: its start, the solver's answer and the independent
+    verdict (``verified``: the verdict passed, and only then is it a grasp)."""
 
     hand: str
     start: Start
@@ -42,32 +46,52 @@ class Grasp:
         """Σ|τ| (N·m), the paper's quality (eq. 12), for the forces the solver chose."""
         return float(np.sum(np.abs(self.joint_torques)))
 
+    def to_record(self) -> TrialRecord:
+        """This trial as the grasp library stores it (its /grasps values if verified)."""
+        return TrialRecord(self.hand, tuple(self.joint_names), tuple(self.fingers),
+                           self._trial_values(), self._grasp_values() if self.verified else None)
+
     def to_dict(self) -> dict:
+        """The trial's JSON document (the one a library gives back for a stored grasp)."""
+        return grasp_dict({"key": "", **self._trial_values()}, self._grasp_values(),
+                          self.joint_names, self.fingers)
+
+    def _trial_values(self) -> dict:
+        s, v = self.solution, self.verdict
+        return {
+            "start_index": int(self.start.index), "start_label": str(self.start.label),
+            "initial_palm_position": _floats(self.start.position),
+            "initial_palm_quaternion_xyzw": _floats(self.start.quaternion),
+            "mu": float(self.trial.mu), "weight": float(self.trial.weight),
+            "gravity": _floats(self.trial.gravity),
+            "torque_length": float(self.trial.torque_length),
+            "status": str(s.status), "success": bool(s.success), "iterations": int(s.iterations),
+            "solve_time_s": float(s.solve_time), "attempts_time_s": float(self.attempts_time),
+            "attempts_iterations": int(self.attempts_iterations),
+            "constraint_violation": float(s.constraint_violation),
+            "normalised_objective": float(s.objective),
+            "palm_position": _floats(s.position), "palm_quaternion_xyzw": _floats(s.quaternion),
+            "joint_positions": _floats(self.joint_positions),
+            "verified": bool(self.verified), "failed_checks": ",".join(v.failed),
+            "epsilon": float(v.epsilon), "verdict_json": json.dumps(v.to_dict()),
+        }
+
+    def _grasp_values(self) -> dict:
         s = self.solution
         return {
-            "start": {"index": self.start.index, "label": self.start.label,
-                      "position_m": list(self.start.position),
-                      "quaternion_xyzw": list(self.start.quaternion)},
-            "trial": {"mu": self.trial.mu, "weight_N": self.trial.weight,
-                      "gravity_object_frame": list(self.trial.gravity)},
-            "frame": "object",
-            "palm_position_m": s.position.tolist(),
-            "palm_quaternion_xyzw": s.quaternion.tolist(),
-            "joint_positions_rad": dict(zip(self.joint_names, self.joint_positions.tolist())),
-            "contacts": [{"finger": f, "point_m": p.tolist(), "normal": n.tolist(),
-                          "force_N": fo.tolist()}
-                         for f, p, n, fo in zip(self.fingers, self.contact_points,
-                                                self.contact_normals, s.forces)],
-            "joint_torques_Nm": dict(zip(self.joint_names, self.joint_torques.tolist())),
-            "torque_objective_Nm": self.torque_objective,
-            "normalised_objective": s.objective,
-            "epsilon": self.verdict.epsilon,
-            "verified": self.verified,
-            "verdict": self.verdict.to_dict(),
-            "solver": {"status": s.status, "success": s.success, "iterations": s.iterations,
-                       "solve_time_s": s.solve_time,
-                       "constraint_violation": s.constraint_violation},
+            "palm_position": _floats(s.position), "palm_quaternion_xyzw": _floats(s.quaternion),
+            "joint_positions": _floats(self.joint_positions),
+            "contact_points": _floats(self.contact_points),
+            "contact_normals": _floats(self.contact_normals),
+            "contact_forces": _floats(s.forces), "joint_torques": _floats(self.joint_torques),
+            "torque_objective": self.torque_objective, "normalised_objective": float(s.objective),
+            "epsilon": float(self.verdict.epsilon), "mu": float(self.trial.mu),
+            "weight": float(self.trial.weight),
         }
+
+
+def _floats(a) -> list:
+    return np.asarray(a, dtype=float).tolist()
 
 
 @lru_cache(maxsize=16)
@@ -89,7 +113,7 @@ def program_of(hand: HandModel, surface: ImplicitSurface,
 def run_trial(hand: HandModel, surface: ImplicitSurface, trial: TrialParams, start: Start,
               options: ProgramOptions = ProgramOptions(),
               tol: Tolerances | None = None, x0: np.ndarray | None = None,
-              truth=None, geometry=None) -> Grasp:
+              truth=None, geometry=None) -> TrialResult:
     """Solve from ``start`` (or from the primal guess ``x0``), then verify (against the
     true surface ``truth`` too, when the model is an approximation of it, and with the
     hand's real geometry ``geometry`` when given). ``tol`` defaults to the program's
@@ -99,20 +123,28 @@ def run_trial(hand: HandModel, surface: ImplicitSurface, trial: TrialParams, sta
         tol = Tolerances(margins=options.margins)
     if x0 is None:
         x0 = prog.initial_guess(start.position, start.quaternion)
-    sol = prog.solve(x0, trial, surface)
-    verdict, rec = check_grasp(hand, surface, sol.position, sol.quaternion, sol.q, sol.forces,
-                               trial.mu, trial.weight, trial.gravity, trial.torque_length,
-                               options.cone_sides, tol, truth, sol.contact_points, geometry,
-                               sol.axis_forces)
-    return Grasp(hand.name, start, trial, sol, verdict, hand.joint_names, hand.theta(sol.q),
-                 rec.contact_points, rec.contact_normals, rec.joint_torques,
-                 tuple(c.finger for c in hand.contacts))
+    return _verified(hand, surface, trial, start, options, tol, prog.solve(x0, trial, surface),
+                     truth, geometry)
+
+
+def _verified(hand, surface, trial, start, options, tol, sol, truth, geometry) -> TrialResult:
+    """The trial of solution ``sol``, with the verifier's verdict on it."""
+    verdict, rec = check_grasp(
+        hand, surface, sol.position, sol.quaternion, sol.q, sol.forces, trial.mu, trial.weight,
+        gravity=trial.gravity, torque_length=trial.torque_length,
+        cone_sides=options.cone_sides, tol=tol, truth=truth,
+        contact_points=sol.contact_points, geometry=geometry, axis_forces=sol.axis_forces)
+    return TrialResult(
+        hand=hand.name, start=start, trial=trial, solution=sol, verdict=verdict,
+        joint_names=hand.joint_names, joint_positions=hand.theta(sol.q),
+        contact_points=rec.contact_points, contact_normals=rec.contact_normals,
+        joint_torques=rec.joint_torques, fingers=tuple(c.finger for c in hand.contacts))
 
 
 def synthesize(hand: HandModel, surface: ImplicitSurface, trial: TrialParams,
                starts: list[Start], options: ProgramOptions = ProgramOptions(),
-               tol: Tolerances | None = None, truth=None, geometry=None) -> list[Grasp]:
-    """Run every start; every returned Grasp carries its verdict (verified or not)."""
+               tol: Tolerances | None = None, truth=None, geometry=None) -> list[TrialResult]:
+    """Run every start; every returned TrialResult carries its verdict (verified or not)."""
     return [run_trial(hand, surface, trial, s, options, tol, truth=truth, geometry=geometry)
             for s in starts]
 
@@ -120,7 +152,7 @@ def synthesize(hand: HandModel, surface: ImplicitSurface, trial: TrialParams,
 def sweep_cells(hand: HandModel, surface: ImplicitSurface, trials: list[TrialParams],
                 start: Start, continuation: bool = True, retry_cold: bool = False,
                 options: ProgramOptions = ProgramOptions(),
-                tol: Tolerances | None = None, truth=None, geometry=None) -> list[Grasp]:
+                tol: Tolerances | None = None, truth=None, geometry=None) -> list[TrialResult]:
     """One start through many (μ, weight) cells, easiest first (μ down, weight up).
 
     With ``continuation`` each solve starts from the last verified grasp of this start
@@ -128,7 +160,7 @@ def sweep_cells(hand: HandModel, surface: ImplicitSurface, trials: list[TrialPar
     from 154 to 41 iterations and raised the verified share (bench/warm_start.py). Without
     it every cell is an independent trial from the start pose, as in the paper; with
     ``retry_cold`` a warm-started solve that fails is repeated from the start pose (the
-    Grasp then reports that second solve). Grasps come back in the order of ``trials``.
+    TrialResult then reports that second solve). Results come back in the order of ``trials``.
     """
     order = sorted(range(len(trials)), key=lambda i: (trials[i].weight, -trials[i].mu))
     prog = program_of(hand, surface, options)

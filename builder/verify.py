@@ -17,14 +17,14 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from builder.quality import (Squeeze, ferrari_canny_epsilon, friction_cone_edges,
+from graspdb.builder.quality import (Squeeze, ferrari_canny_epsilon, friction_cone_edges,
                              gravity_balance, positively_spans, primitive_wrenches,
                              squeeze_for_all_loads)
-from builder.margins import AXIS_LOADS, Margins
-from hands.kinematics import hand_points_in_object
-from hands.model import HandModel
-from hands.real_geometry import HandGeometry
-from objects.base import ImplicitSurface
+from graspdb.builder.margins import AXIS_LOADS, Margins
+from graspdb.hands.kinematics import hand_points_in_object
+from graspdb.hands.model import HandModel
+from graspdb.hands.real_geometry import HandGeometry
+from graspdb.objects.base import ImplicitSurface
 
 
 @dataclass(frozen=True)
@@ -88,6 +88,11 @@ class Verdict:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> Verdict:
+        """The Verdict that ``to_dict()`` described (JSON's lists back into tuples)."""
+        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
 
 
 @dataclass(frozen=True, eq=False)

@@ -15,7 +15,7 @@ from datetime import datetime, timezone
 import h5py
 import numpy as np
 
-from databases.schema import RESERVED_GROUPS, STR, LibraryError
+from graspdb.databases.schema import RESERVED_GROUPS, STR, LibraryError
 
 _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*")
 

@@ -15,7 +15,7 @@ import json
 import os
 from pathlib import Path
 
-from databases.schema import JOURNAL_SCHEMA, LibraryError
+from graspdb.databases.schema import JOURNAL_SCHEMA, LibraryError
 
 
 class Journal:

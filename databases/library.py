@@ -22,15 +22,15 @@ from pathlib import Path
 import h5py
 
 import graspdb
-from builder.synth import Grasp
-from databases import groups, models
-from databases.journal import Journal
-from databases.reader import LibraryReader, open_checked
-from databases.rows import append_records, grasp_record, read_column, trial_record
-from databases.schema import (FRAME, GRASP_COLUMNS, SCHEMA, TRIAL_COLUMNS, UNITS_NOTE,
+from graspdb.databases import groups, models
+from graspdb.databases.journal import Journal
+from graspdb.databases.reader import LibraryReader, open_checked
+from graspdb.databases.records import TrialRecord, check_record
+from graspdb.databases.rows import append_records, read_column
+from graspdb.databases.schema import (FRAME, GRASP_COLUMNS, SCHEMA, TRIAL_COLUMNS, UNITS_NOTE,
                               LibraryError, create_table)
-from hands.model import HandModel
-from objects.base import ImplicitSurface
+from graspdb.hands.model import HandModel
+from graspdb.objects.base import ImplicitSurface
 
 
 def _now() -> str:
@@ -214,24 +214,31 @@ class GraspLibrary(LibraryReader):
         if self.mode != "a":
             raise LibraryError(f"{self.path} is open read-only; open it with mode='a' to write")
 
-    def append_trial(self, grasp: Grasp, key: str) -> int:
+    def append_trial(self, record: TrialRecord, key: str) -> int:
         """Record one trial (its grasp too, if verified) under a unique ``key``; returns its
-        row in /trials. When this returns, the trial survives a kill of the process."""
+        row in /trials. The record is checked against the column schema first (a bad one
+        is refused and nothing is written). When this returns, the trial survives a kill
+        of the process."""
         self._writable()
+        if not isinstance(record, TrialRecord):
+            raise LibraryError(f"append_trial takes a databases.records.TrialRecord, not "
+                               f"{type(record).__name__} (the builder's trials give one by "
+                               "to_record())")
         if not isinstance(key, str) or not key:
             raise LibraryError(f"trial key {key!r}; valid: a non-empty str")
         if key in self._key_set:
             raise LibraryError(f"trial key {key!r} is already in {self.path} (row "
                                f"{self._keys.index(key)}); skip completed_keys() on resume")
-        if (grasp.hand, tuple(grasp.joint_names), tuple(grasp.fingers)) != \
+        if (record.hand, tuple(record.joint_names), tuple(record.finger_names)) != \
                 (self.hand_name, self.joint_names, self.finger_names):
-            raise LibraryError(f"grasp of hand {grasp.hand!r} (joints {grasp.joint_names}, "
-                               f"fingers {grasp.fingers}); this library is for "
+            raise LibraryError(f"grasp of hand {record.hand!r} (joints {record.joint_names}, "
+                               f"fingers {record.finger_names}); this library is for "
                                f"{self.hand_name!r} ({self.joint_names}, {self.finger_names})")
+        trial, grasp = check_record(record, len(self.joint_names), len(self.finger_names))
         row = self._n_trials + len(self._pending)
-        grasp_row = self.n_grasps if grasp.verified else -1
-        record = {"row": row, "trial": trial_record(grasp, key, grasp_row),
-                  "grasp": grasp_record(grasp, row) if grasp.verified else None}
+        grasp_row = self.n_grasps if grasp is not None else -1
+        record = {"row": row, "trial": {"key": key, **trial, "grasp": grasp_row},
+                  "grasp": None if grasp is None else {"trial": row, **grasp, "cluster": -1}}
         self._journal.append(record)  # the commit point: from here on the trial is safe
         self._pending.append(record)
         self._keys.append(key)

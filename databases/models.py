@@ -12,15 +12,11 @@ import json
 import h5py
 import numpy as np
 
-from databases.schema import FRAME, STR, LibraryError
+from graspdb.databases.schema import FRAME, STR, LibraryError
 from graspdb.errors import GraspdbError
-from hands.model import CollisionSphere, Contact, HandModel, Joint, Mimic
-from hands.pads import FingertipPad
-from objects.base import ImplicitSurface
-from objects.gp import GPSurface
-from objects.superquadric import Superquadric
-
-SURFACE_KINDS = ("gp", "sdf_grid", "superquadric")
+from graspdb.hands.model import HandModel
+from graspdb.objects.base import ImplicitSurface
+from graspdb.objects.documents import surface_from_dict
 #: entries of a surface's to_dict that are per-point arrays: datasets, not attributes
 ARRAY_KEYS = {"gp": {"points": "m", "alpha": "1", "labels": "1", "noise": "1"},
               "sdf_grid": {"coefficients": "m"}}
@@ -50,25 +46,9 @@ def write_hand(group: h5py.Group, hand: HandModel) -> None:
         group.create_dataset(name, data=np.asarray(values, float)).attrs["units"] = units
 
 
-def hand_from_dict(d: dict, description: str = "") -> HandModel:
-    """The HandModel that HandModel.to_dict() described."""
-    joints = tuple(Joint(
-        j["name"], j["parent"], j["child"], np.asarray(j["origin"], float),
-        None if j["axis"] is None else np.asarray(j["axis"], float), j["lower"], j["upper"],
-        np.inf if j["effort"] is None else j["effort"],
-        None if j["mimic"] is None else Mimic(**j["mimic"]), j["held_at"]) for j in d["joints"])
-    # libraries written before pads carry none: theirs was the point pad
-    contacts = tuple(Contact(c["finger"], c["link"], c["point"], c["normal"],
-                             FingertipPad.from_dict(c["pad"]) if c.get("pad") else None)
-                     for c in d["contacts"])
-    spheres = tuple(CollisionSphere(s["link"], s["center"], s["radius"]) for s in d["spheres"])
-    return HandModel(d["name"], d["palm_link"], joints, contacts, spheres,
-                     d["max_contact_force_N"], description, tuple(d["palm_normal"]))
-
-
 def read_hand(group: h5py.Group, path) -> HandModel:
     try:
-        return hand_from_dict(json.loads(group.attrs["model_json"]),
+        return HandModel.from_dict(json.loads(group.attrs["model_json"]),
                               str(group.attrs.get("description", "")))
     except (KeyError, TypeError, ValueError, GraspdbError) as exc:
         raise LibraryError(f"{path}: /hand model_json is not a valid hand model ({exc})") from exc
@@ -117,21 +97,6 @@ def write_surface(group: h5py.Group, surface: ImplicitSurface, mass_kg: float | 
                 sub.attrs[k] = v
             except TypeError:  # not an HDF5 type (mixed lists, ...): model_json has it anyway
                 sub.attrs[f"{k}_json"] = json.dumps(v)
-
-
-def surface_from_dict(d: dict) -> ImplicitSurface:
-    """The surface that ``to_dict()`` described (the pattern of objects.models.load_model)."""
-    kind = d.get("kind")
-    if kind == "gp":
-        return GPSurface.from_dict(d)
-    if kind == "superquadric":
-        return Superquadric(*(float(d[k]) for k in Superquadric.PARAM_NAMES),
-                            name=d.get("name", "superquadric"))
-    if kind == "sdf_grid":
-        from objects.sdf_grid import GridSDF
-
-        return GridSDF.from_dict(d)
-    raise LibraryError(f"unknown surface kind {kind!r}; valid: {', '.join(SURFACE_KINDS)}")
 
 
 def read_surface(group: h5py.Group, path) -> ImplicitSurface:

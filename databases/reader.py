@@ -10,14 +10,12 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from builder.verify import Verdict
-from databases import groups, models
-from databases.rows import (GraspTable, TrialTable, grasp_dict, read_table, row_of,
-                            verdict_from_json)
-from databases.schema import (GRASP_COLUMNS, RESERVED_GROUPS, SCHEMA, TRIAL_COLUMNS,
+from graspdb.databases import groups, models
+from graspdb.databases.rows import (GraspTable, TrialTable, grasp_dict, read_table, row_of)
+from graspdb.databases.schema import (GRASP_COLUMNS, RESERVED_GROUPS, SCHEMA, TRIAL_COLUMNS,
                               LibraryError, check_library)
-from hands.model import HandModel
-from objects.base import ImplicitSurface
+from graspdb.hands.model import HandModel
+from graspdb.objects.base import ImplicitSurface
 
 
 def open_checked(path: Path) -> h5py.File:
@@ -92,15 +90,16 @@ class LibraryReader:
             return row_of(f["trials"], TRIAL_COLUMNS, self._check_row(i, len(self), "trial"))
 
     def grasp(self, i: int) -> dict:
-        """Verified grasp ``i`` as the document Grasp.to_dict() gives."""
+        """Verified grasp ``i`` as its JSON document (databases.rows.grasp_dict)."""
         with self._file() as f:
             g = row_of(f["grasps"], GRASP_COLUMNS, self._check_row(i, self.n_grasps, "grasp"))
             t = row_of(f["trials"], TRIAL_COLUMNS, g["trial"])
         return grasp_dict(t, g, self.joint_names, self.finger_names)
 
-    def verdict(self, i: int) -> Verdict:
-        """The verifier's Verdict on trial ``i``."""
-        return verdict_from_json(self.trial(i)["verdict_json"])
+    def verdict(self, i: int) -> dict:
+        """The verifier's verdict on trial ``i``: the document its ``to_dict()`` gave
+        (builder.verify.Verdict.from_dict rebuilds it)."""
+        return json.loads(self.trial(i)["verdict_json"])
 
     def hand_model(self) -> HandModel:
         """The hand, rebuilt from /hand model_json (same kinematics, limits, couplings)."""

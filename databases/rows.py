@@ -1,4 +1,4 @@
-"""Rows of the library: a Grasp as JSON-able row records, records into HDF5, tables out.
+"""Rows of the library: records (databases/records.py) into HDF5, tables and documents out.
 
 A record is a dict column name → plain Python value (float, int, bool, str, nested lists).
 The same record goes into the journal (JSON; Python floats round-trip exactly through their
@@ -8,53 +8,13 @@ repr) and into the HDF5 datasets, so a replayed journal writes bit-identical row
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import h5py
 import numpy as np
 
-from builder.synth import Grasp
-from builder.verify import Verdict
-from databases.schema import Column
-
-
-def _floats(a) -> list:
-    return np.asarray(a, dtype=float).tolist()
-
-
-def trial_record(g: Grasp, key: str, grasp_row: int) -> dict:
-    s, v = g.solution, g.verdict
-    return {
-        "key": key, "start_index": int(g.start.index), "start_label": str(g.start.label),
-        "initial_palm_position": _floats(g.start.position),
-        "initial_palm_quaternion_xyzw": _floats(g.start.quaternion),
-        "mu": float(g.trial.mu), "weight": float(g.trial.weight),
-        "gravity": _floats(g.trial.gravity), "torque_length": float(g.trial.torque_length),
-        "status": str(s.status), "success": bool(s.success), "iterations": int(s.iterations),
-        "solve_time_s": float(s.solve_time), "attempts_time_s": float(g.attempts_time),
-        "attempts_iterations": int(g.attempts_iterations),
-        "constraint_violation": float(s.constraint_violation),
-        "normalised_objective": float(s.objective),
-        "palm_position": _floats(s.position), "palm_quaternion_xyzw": _floats(s.quaternion),
-        "joint_positions": _floats(g.joint_positions),
-        "verified": bool(g.verified), "failed_checks": ",".join(v.failed),
-        "epsilon": float(v.epsilon), "verdict_json": json.dumps(v.to_dict()),
-        "grasp": int(grasp_row),
-    }
-
-
-def grasp_record(g: Grasp, trial_row: int) -> dict:
-    s = g.solution
-    return {
-        "trial": int(trial_row), "palm_position": _floats(s.position),
-        "palm_quaternion_xyzw": _floats(s.quaternion),
-        "joint_positions": _floats(g.joint_positions),
-        "contact_points": _floats(g.contact_points), "contact_normals": _floats(g.contact_normals),
-        "contact_forces": _floats(s.forces), "joint_torques": _floats(g.joint_torques),
-        "torque_objective": g.torque_objective, "normalised_objective": float(s.objective),
-        "epsilon": float(g.verdict.epsilon), "mu": float(g.trial.mu),
-        "weight": float(g.trial.weight), "cluster": -1,
-    }
+from graspdb.databases.schema import Column
 
 
 def append_records(group: h5py.Group, columns: tuple[Column, ...], records: list[dict]) -> None:
@@ -139,14 +99,9 @@ def read_table(group: h5py.Group, columns: tuple[Column, ...], **extra) -> dict:
     return {**extra, **{c.name: read_column(group[c.name]) for c in columns}}
 
 
-def verdict_from_json(text: str) -> Verdict:
-    d = json.loads(text)
-    # JSON turned the verdict's tuples into lists
-    return Verdict(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
-
-
-def grasp_dict(trial: dict, grasp: dict, joint_names, finger_names) -> dict:
-    """The document Grasp.to_dict() gives, from one /trials row and one /grasps row."""
+def grasp_dict(trial: Mapping, grasp: Mapping, joint_names, finger_names) -> dict:
+    """One grasp's JSON document (what `graspdb synth --json` prints and the builder's
+    trials give by to_dict()), from its /trials and /grasps values."""
     verdict = json.loads(trial["verdict_json"])
     return {
         "start": {"index": trial["start_index"], "label": trial["start_label"],

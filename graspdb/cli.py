@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from graspdb.errors import GraspdbError
+from graspdb.extras import missing_module_message
 
 
 def _add_viewpoint(parser) -> None:
@@ -20,7 +21,7 @@ def _add_viewpoint(parser) -> None:
 
 
 def _synth_parser(sub) -> None:
-    from objects.sdf_fit import FILE_SURFACES  # numpy only: the parser stays quick
+    from graspdb.objects.sdf_fit import FILE_SURFACES  # numpy only: the parser stays quick
 
     p = sub.add_parser("synth", help="synthesise and verify grasps from several starts")
     p.add_argument("--hand", default="icub", help="built-in hand: barrett, icub")
@@ -58,31 +59,23 @@ def _synth_parser(sub) -> None:
 
 
 def _cmd_synth(args) -> int:
-    from builder.program import ProgramOptions, TrialParams
-    from builder.starts import paper_starts
-    from builder.synth import sweep_cells, synthesize
-    from hands.registry import resolve_hand
-    from objects.registry import load_object
-    from objects.superquadric import Superquadric
+    from graspdb.builder.program import ProgramOptions, TrialParams
+    from graspdb.builder.starts import paper_starts
+    from graspdb.builder.synth import sweep_cells, synthesize
+    from graspdb.hands.registry import resolve_hand
+    from graspdb.objects.models import resolve_surface
 
     hand = resolve_hand(args.hand, args.hand_file, args.sidecar)
     truth, file_to_object = None, None
-    if args.object_file:
-        from objects.mesh_truth import MeshTruth
-        from objects.models import surface_from_file
+    obj, loaded = resolve_surface(builtin=args.object, superquadric=args.superquadric,
+                                  model=args.object_model, file=args.object_file,
+                                  scale=args.scale, viewpoint=args.viewpoint,
+                                  surface=args.surface)
+    if loaded is not None:
+        from graspdb.objects.mesh_truth import MeshTruth
 
-        obj, loaded = surface_from_file(args.object_file, args.scale, args.viewpoint,
-                                        args.surface)
         truth = MeshTruth(loaded.mesh, loaded.source) if loaded.mesh is not None else None
         file_to_object = loaded.file_to_object
-    elif args.object_model:
-        from objects.models import load_model
-
-        obj = load_model(args.object_model)
-    elif args.superquadric:
-        obj = Superquadric(*args.superquadric)
-    else:
-        obj = load_object(args.object)
     if args.weight is not None:
         weight = args.weight
     else:
@@ -90,13 +83,13 @@ def _cmd_synth(args) -> int:
     trial = TrialParams(mu=args.mu, weight=weight)
     starts = paper_starts(obj.bounding_radius, palm_normal=hand.palm_normal, n=args.starts)
     # large GP expressions compile slowly; CasADi's VM evaluates them well enough
-    from builder.margins import Margins
+    from graspdb.builder.margins import Margins
 
     options = ProgramOptions(max_iter=args.max_iter,
                              compile=obj.kind in ("superquadric", "sdf_grid"),
                              margins=Margins(all_loads=args.all_loads))
-    from hands.real_geometry import hand_geometry
-    from hands.registry import description_file
+    from graspdb.hands.real_geometry import hand_geometry
+    from graspdb.hands.registry import description_file
 
     # the verifier checks the real hand (its description file) as a build does
     geometry = hand_geometry(hand, description_file(args.hand_file, args.sidecar))
@@ -170,7 +163,7 @@ def _object_parser(sub) -> None:
 
 
 def _cmd_object_fit(args) -> int:
-    from objects.models import gp_from_file, save_model
+    from graspdb.objects.models import gp_from_file, save_model
 
     gp, loaded = gp_from_file(args.path, args.scale, args.viewpoint)
     save_model(gp, args.out, loaded.file_to_object, loaded.source)
@@ -184,8 +177,8 @@ def _cmd_object_fit(args) -> int:
 
 
 def _cmd_object_show(args) -> int:
-    from objects.models import gp_from_file, load_model
-    from objects.render import render_gp
+    from graspdb.objects.models import gp_from_file, load_model
+    from graspdb.objects.render import render_gp
 
     gp = load_model(args.path) if args.path.endswith(".json") else gp_from_file(
         args.path, args.scale, args.viewpoint)[0]
@@ -237,6 +230,12 @@ def main(argv: list[str] | None = None) -> int:
         return args.func(args)
     except GraspdbError as exc:
         print(f"graspdb: error: {exc}", file=sys.stderr)
+        return 2
+    except ModuleNotFoundError as exc:  # an optional extra that is not installed
+        message = missing_module_message(args.command, exc)
+        if message is None:
+            raise
+        print(f"graspdb: error: {message}", file=sys.stderr)
         return 2
 
 

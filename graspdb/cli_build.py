@@ -33,8 +33,8 @@ def add_build_parser(sub) -> None:
 
 
 def _cmd_build(args: argparse.Namespace) -> int:
-    from builder.build import build
-    from builder.spec import default_spec, load_spec
+    from graspdb.builder.build import build
+    from graspdb.builder.spec import default_spec, load_spec
 
     spec = load_spec(args.spec) if args.spec else default_spec()
     report = build(spec, args.output, args.workers, args.scheduler, args.force, args.quiet)

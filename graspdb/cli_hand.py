@@ -28,8 +28,8 @@ def add_hand_parser(sub) -> None:
 
 
 def _cmd_check(args) -> int:
-    from hands.assemble import check_hand, load_description
-    from hands.sidecar import load_sidecar
+    from graspdb.hands.assemble import check_hand, load_description
+    from graspdb.hands.sidecar import load_sidecar
 
     sc = load_sidecar(args.sidecar)
     desc = load_description(args.file)
@@ -64,8 +64,8 @@ def _cmd_check(args) -> int:
 
 
 def _cmd_show(args) -> int:
-    from hands.draw import draw_hand
-    from hands.registry import load_hand_files
+    from graspdb.hands.draw import draw_hand
+    from graspdb.hands.registry import load_hand_files
 
     hand = load_hand_files(args.file, args.sidecar)
     m = hand.model
@@ -85,7 +85,7 @@ def _cmd_show(args) -> int:
 
 def _cmd_geometry(args) -> int:
     from graspdb.errors import UnknownNameError
-    from hands.assemble import load_description
+    from graspdb.hands.assemble import load_description
 
     desc = load_description(args.file)
     links = sorted(desc.links)

@@ -14,7 +14,7 @@ def add_report_parser(sub) -> None:
 
 
 def _cmd_report(args) -> int:
-    from builder.report import write_report, write_reports
+    from graspdb.builder.report import write_report, write_reports
 
     if len(args.libraries) == 1:
         r = write_report(args.libraries[0], args.out)

@@ -67,8 +67,8 @@ def add_serve_parser(sub) -> None:
 
 
 def _cmd_serve(args) -> int:
-    from runtime.library_index import load_folder
-    from runtime.service import GraspService
+    from graspdb.runtime.library_index import load_folder
+    from graspdb.runtime.service import GraspService
 
     logging.basicConfig(level=getattr(logging, args.log_level), stream=sys.stderr,
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")
@@ -107,7 +107,7 @@ def _pose_arg(position, quaternion, name: str):
 
 
 def _cmd_query(args) -> int:
-    from runtime.client import GraspClient
+    from graspdb.runtime.client import GraspClient
 
     obj_pose = _pose_arg(args.position, args.quaternion, "")
     if args.palm_position is not None and args.palm_quaternion is None:

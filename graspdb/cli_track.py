@@ -77,12 +77,12 @@ def add_track_parser(sub) -> None:
 
 
 def _cmd_track(args) -> int:
-    from runtime.session import open_session
-    from runtime.tracking.calibration import load_calibration, load_extrinsic
-    from runtime.tracking.estimator import Estimator, EstimatorConfig
-    from runtime.tracking.marker_map import load_marker_map
-    from runtime.tracking.sources import open_source
-    from runtime.tracking.tracker import Tracker
+    from graspdb.runtime.session import open_session
+    from graspdb.runtime.tracking.calibration import load_calibration, load_extrinsic
+    from graspdb.runtime.tracking.estimator import Estimator, EstimatorConfig
+    from graspdb.runtime.tracking.marker_map import load_marker_map
+    from graspdb.runtime.tracking.sources import open_source
+    from graspdb.runtime.tracking.tracker import Tracker
 
     missing = [f"--{n}" for n in ("camera", "markers", "source") if getattr(args, n) is None]
     if missing:
@@ -127,9 +127,9 @@ def _cmd_calibrate(args) -> int:
     import cv2
 
     from graspdb.errors import InvalidValueError
-    from runtime.tracking.calibration import save_calibration
-    from runtime.tracking.charuco import BoardSpec, calibrate_charuco_views
-    from runtime.tracking.sources import ImageFolder
+    from graspdb.runtime.tracking.calibration import save_calibration
+    from graspdb.runtime.tracking.charuco import BoardSpec, calibrate_charuco_views
+    from graspdb.runtime.tracking.sources import ImageFolder
 
     try:
         cols, rows = (int(v) for v in args.board.lower().split("x"))
@@ -179,9 +179,9 @@ def _script_poses(path) -> list[tuple[list[float], list[float]]]:
 
 def _cmd_pose_publish(args) -> int:
     from graspdb.errors import InvalidValueError
-    from runtime.pose_message import make_pose
-    from runtime.session import open_session, pose_key
-    from runtime.tracking.tracker import wait_for_subscriber
+    from graspdb.runtime.pose_message import make_pose
+    from graspdb.runtime.session import open_session, pose_key
+    from graspdb.runtime.tracking.tracker import wait_for_subscriber
 
     if args.script:
         poses = _script_poses(args.script)

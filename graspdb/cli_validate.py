@@ -27,9 +27,9 @@ def _pct(x: float) -> str:
 
 
 def _cmd_validate(args) -> int:
-    from builder.physics.control import ControlSettings
-    from builder.physics.hold import HoldSettings
-    from builder.physics.validate import DEEP, validate_library
+    from graspdb.builder.physics.control import ControlSettings
+    from graspdb.builder.physics.hold import HoldSettings
+    from graspdb.builder.physics.validate import DEEP, validate_library
 
     settings = HoldSettings(control=ControlSettings(mode=args.control),
                             track_during_hold=args.track)

@@ -5,6 +5,16 @@ from __future__ import annotations
 from collections.abc import Iterable
 
 
+def shown(value: object, limit: int = 120) -> str:
+    """``repr(value)``, cut to ``limit`` characters: a message never carries a whole
+    hostile payload (a 5 MiB string, a 400-digit number) back to whoever sent it."""
+    try:
+        text = repr(value)
+    except ValueError:  # an int too long for repr (Python's digit limit)
+        return f"<{type(value).__name__} too long to show>"
+    return text if len(text) <= limit else f"{text[:limit - 20]}… ({len(text)} characters)"
+
+
 class GraspdbError(Exception):
     """Root of every error graspdb raises on purpose."""
 
@@ -25,7 +35,7 @@ class InvalidValueError(GraspdbError, ValueError):
 
     def __init__(self, field: str, value: object, valid: str):
         self.field, self.value, self.valid = field, value, valid
-        super().__init__(f"invalid {field}: {value!r}; valid: {valid}")
+        super().__init__(f"invalid {field}: {shown(value)}; valid: {valid}")
 
 
 class HandModelError(GraspdbError):

@@ -17,13 +17,13 @@ import numpy as np
 import trimesh
 
 from graspdb.errors import GraspdbError
-from hands.collision_points import behind_pad, link_spheres, off_pad, outer_points
-from hands.description import HandDescription
-from hands.model import CollisionSphere, Contact, HandModel, Joint, Mimic
-from hands.pad_defaults import chain_to, closing_directions, default_pad
-from hands.pad_fit import MIN_ROUND_SEMI_AXIS, fit_pad
-from hands.pads import point_pad
-from hands.sidecar import PadSpec, Sidecar, SidecarError, load_sidecar
+from graspdb.hands.collision_points import behind_pad, link_spheres, off_pad, outer_points
+from graspdb.hands.description import HandDescription
+from graspdb.hands.model import CollisionSphere, Contact, HandModel, Joint, Mimic
+from graspdb.hands.pad_defaults import chain_to, closing_directions, default_pad
+from graspdb.hands.pad_fit import MIN_ROUND_SEMI_AXIS, fit_pad
+from graspdb.hands.pads import point_pad
+from graspdb.hands.sidecar import PadSpec, Sidecar, SidecarError, load_sidecar
 
 MAX_PAD_DISTANCE = 0.010  # m: a contact point farther than this from its link's geometry
 NOTE_PAD_DISTANCE = 0.002  # m: farther than this is worth a note (a pad not in the mesh?)
@@ -44,8 +44,8 @@ class ImportedHand:
 
 
 def load_description(path) -> HandDescription:
-    from hands.mjcf_loader import load_mjcf
-    from hands.urdf_loader import HandFileError, load_urdf
+    from graspdb.hands.mjcf_loader import load_mjcf
+    from graspdb.hands.urdf_loader import HandFileError, load_urdf
 
     suffix = Path(path).suffix.lower()
     if suffix == ".urdf":
@@ -108,7 +108,34 @@ def check_hand(desc: HandDescription, sc: Sidecar) -> tuple[list[str], ImportedH
                 f"{', '.join(sorted(links))}"], None
     joints, to_palm = _reroot(desc, sc.palm_link)
     sub = {sc.palm_link} | {j.child for j in joints}
-    names = {j.name for j in joints}
+    problems += _name_problems(sc, joints, sub)
+    fixed = [_joint(j, sc, problems) if j.revolute else j for j in joints]
+    problems += [f"coupling loop {loop}" for loop in _coupling_loops(fixed)]
+    link_meshes = _link_meshes(desc, sc.palm_link, to_palm, sub)
+    by_child = {j.child: j for j in fixed}
+    contacts = []
+    for f in sc.fingers:
+        if f.link not in sub:
+            problems.append(f"finger {f.name!r}: link {f.link!r} is not under the palm "
+                            f"{sc.palm_link!r}; links: {', '.join(sorted(sub))}")
+            continue
+        contact = _contact(f, desc, chain_to(by_child, f.link, sc.palm_link), problems, notes)
+        if contact is not None:
+            contacts.append(contact)
+    spheres = _spheres(desc, sc, sub, to_palm, {c.link: c for c in contacts})
+    spheres += _extra_spheres(sc, sub, problems)
+    if problems:
+        return problems, None
+    try:
+        model = _model(desc, sc, fixed, contacts, spheres, notes)
+    except GraspdbError as exc:
+        return [str(exc)], None
+    return [], ImportedHand(model, desc, sc, link_meshes, tuple(notes))
+
+
+def _name_problems(sc: Sidecar, joints, sub: set) -> list[str]:
+    """Sidecar entries that name joints or links the hand (under its palm) does not have."""
+    problems = []
     revolute = sorted(j.name for j in joints if j.revolute)
     for what, table in (("held", sc.held), ("couplings", sc.couplings),
                         ("joint_limits", sc.joint_limits),
@@ -124,83 +151,85 @@ def check_hand(desc: HandDescription, sc: Sidecar) -> tuple[list[str], ImportedH
     for name in sc.exclude_links:
         if name not in sub:
             problems.append(f"collision.exclude_links: {name!r} is not a link under the palm")
-    fixed = []
-    for j in joints:
-        if j.revolute:
-            lo, hi = sc.joint_limits.get(j.name, (j.lower, j.upper))
-            effort = sc.torque_joints.get(j.name, sc.torque_all if sc.torque_all is not None
-                                          else j.effort)
-            if not np.isfinite(effort):
-                effort = sc.torque_default if sc.torque_default is not None else effort
-            if not np.isfinite(effort) and j.name not in sc.held:
-                problems.append(f"joint {j.name!r}: the file gives no torque limit; set "
-                                f"torque_limits.default or torque_limits.joints.{j.name} (N·m)")
-                effort = 1.0
-            elif effort > MAX_EFFORT and j.name not in sc.held:
-                problems.append(f"joint {j.name!r}: effort {effort:g} N·m is a placeholder, "
-                                f"not a finger's torque limit (> {MAX_EFFORT:g}); set "
-                                f"torque_limits.all or torque_limits.joints.{j.name}")
-            mimic = j.mimic
-            if j.name in sc.couplings:
-                c = sc.couplings[j.name]
-                mimic = Mimic(c.follows, c.multiplier, c.offset)
-            held = sc.held.get(j.name, j.held_at)
-            if held is not None and not lo - 1e-9 <= held <= hi + 1e-9:
-                problems.append(f"held.{j.name}: {held} rad is outside its limits [{lo}, {hi}]")
-            j = dataclasses.replace(j, lower=lo, upper=hi, effort=max(effort, 1e-9), mimic=mimic,
-                                    held_at=held)
-        fixed.append(j)
-    problems += [f"coupling loop {loop}" for loop in _coupling_loops(fixed)]
-    # geometry in model link frames (merged links carried into the palm)
+    return problems
+
+
+def _joint(j, sc: Sidecar, problems: list[str]):
+    """A revolute joint with the sidecar's limits, torque limit, coupling and held angle."""
+    lo, hi = sc.joint_limits.get(j.name, (j.lower, j.upper))
+    effort = sc.torque_joints.get(j.name, sc.torque_all if sc.torque_all is not None
+                                  else j.effort)
+    if not np.isfinite(effort):
+        effort = sc.torque_default if sc.torque_default is not None else effort
+    if not np.isfinite(effort) and j.name not in sc.held:
+        problems.append(f"joint {j.name!r}: the file gives no torque limit; set "
+                        f"torque_limits.default or torque_limits.joints.{j.name} (N·m)")
+        effort = 1.0
+    elif effort > MAX_EFFORT and j.name not in sc.held:
+        problems.append(f"joint {j.name!r}: effort {effort:g} N·m is a placeholder, "
+                        f"not a finger's torque limit (> {MAX_EFFORT:g}); set "
+                        f"torque_limits.all or torque_limits.joints.{j.name}")
+    mimic = j.mimic
+    if j.name in sc.couplings:
+        c = sc.couplings[j.name]
+        mimic = Mimic(c.follows, c.multiplier, c.offset)
+    held = sc.held.get(j.name, j.held_at)
+    if held is not None and not lo - 1e-9 <= held <= hi + 1e-9:
+        problems.append(f"held.{j.name}: {held} rad is outside its limits [{lo}, {hi}]")
+    return dataclasses.replace(j, lower=lo, upper=hi, effort=max(effort, 1e-9), mimic=mimic,
+                               held_at=held)
+
+
+def _link_meshes(desc: HandDescription, palm_link: str, to_palm: dict, sub: set) -> dict:
+    """Each model link's geometry in its own frame (links merged into the palm carried
+    there)."""
     merged = {}
     for g in desc.geometry:
         if g.link in to_palm:
-            merged.setdefault(sc.palm_link, []).append(g.mesh.copy().apply_transform(
+            merged.setdefault(palm_link, []).append(g.mesh.copy().apply_transform(
                 to_palm[g.link]))
         elif g.link in sub:
             merged.setdefault(g.link, []).append(g.mesh)
-    link_meshes = {k: trimesh.util.concatenate(v) for k, v in merged.items()}
-    by_child = {j.child: j for j in fixed}
-    contacts = []
-    for f in sc.fingers:
-        if f.link not in sub:
-            problems.append(f"finger {f.name!r}: link {f.link!r} is not under the palm "
-                            f"{sc.palm_link!r}; links: {', '.join(sorted(sub))}")
-            continue
-        chain = chain_to(by_child, f.link, sc.palm_link)
-        mesh = _tip_geometry(desc, chain)
-        point, normal = f.point, f.normal
-        spec = f.pad or (PadSpec("point") if point is not None else PadSpec())
-        if spec.kind == "fit":
-            contact = _fitted_contact(f, spec, chain, mesh, problems, notes)
-            if contact is not None:
-                contacts.append(contact)
-            continue
-        if point is None or normal is None:
-            guess = default_pad(chain, mesh)
-            if guess is None:
-                problems.append(f"finger {f.name!r}: link {f.link!r} has no geometry (nor has "
-                                f"its parent) to place the contact; give point and normal")
-                continue
-            if point is None:
-                point = guess[0]
-                notes.append(f"finger {f.name}: contact point from geometry "
-                             f"{np.round(np.asarray(point) * 1e3, 1).tolist()} mm")
-            if normal is None:
-                normal = guess[1]
-                notes.append(f"finger {f.name}: pad normal from the closing direction "
-                             f"{np.round(normal, 3).tolist()}")
-        if mesh is not None:
-            dist = float(abs(trimesh.proximity.signed_distance(mesh, [point])[0]))
-            if dist > MAX_PAD_DISTANCE:
-                problems.append(f"finger {f.name!r}: contact point {list(point)} is "
-                                f"{dist * 1e3:.1f} mm from the geometry of {f.link!r} (more "
-                                f"than {MAX_PAD_DISTANCE * 1e3:.0f} mm): wrong link or units?")
-            elif dist > NOTE_PAD_DISTANCE:
-                notes.append(f"finger {f.name}: contact point {dist * 1e3:.1f} mm off the "
-                             f"geometry of {f.link} (a pad or skin the mesh lacks?)")
-        contacts.append(Contact(f.name, f.link, point, normal))
-    spheres = _spheres(desc, sc, sub, to_palm, {c.link: c for c in contacts})
+    return {k: trimesh.util.concatenate(v) for k, v in merged.items()}
+
+
+def _contact(f, desc: HandDescription, chain, problems: list[str],
+             notes: list[str]) -> Contact | None:
+    """Finger ``f``'s contact: a fitted pad, or a point and normal (given, or from the
+    tip's geometry), checked against that geometry."""
+    mesh = _tip_geometry(desc, chain)
+    point, normal = f.point, f.normal
+    spec = f.pad or (PadSpec("point") if point is not None else PadSpec())
+    if spec.kind == "fit":
+        return _fitted_contact(f, spec, chain, mesh, problems, notes)
+    if point is None or normal is None:
+        guess = default_pad(chain, mesh)
+        if guess is None:
+            problems.append(f"finger {f.name!r}: link {f.link!r} has no geometry (nor has "
+                            f"its parent) to place the contact; give point and normal")
+            return None
+        if point is None:
+            point = guess[0]
+            notes.append(f"finger {f.name}: contact point from geometry "
+                         f"{np.round(np.asarray(point) * 1e3, 1).tolist()} mm")
+        if normal is None:
+            normal = guess[1]
+            notes.append(f"finger {f.name}: pad normal from the closing direction "
+                         f"{np.round(normal, 3).tolist()}")
+    if mesh is not None:
+        dist = float(abs(trimesh.proximity.signed_distance(mesh, [point])[0]))
+        if dist > MAX_PAD_DISTANCE:
+            problems.append(f"finger {f.name!r}: contact point {list(point)} is "
+                            f"{dist * 1e3:.1f} mm from the geometry of {f.link!r} (more "
+                            f"than {MAX_PAD_DISTANCE * 1e3:.0f} mm): wrong link or units?")
+        elif dist > NOTE_PAD_DISTANCE:
+            notes.append(f"finger {f.name}: contact point {dist * 1e3:.1f} mm off the "
+                         f"geometry of {f.link} (a pad or skin the mesh lacks?)")
+    return Contact(f.name, f.link, point, normal)
+
+
+def _extra_spheres(sc: Sidecar, sub: set, problems: list[str]) -> list[CollisionSphere]:
+    out = []
     for s in sc.extra_spheres:
         if s.link not in sub:
             problems.append(f"collision.extra_spheres: link {s.link!r} is not under the palm")
@@ -208,24 +237,27 @@ def check_hand(desc: HandDescription, sc: Sidecar) -> tuple[list[str], ImportedH
             problems.append(f"collision.extra_spheres on {s.link!r}: radius {s.radius} m is "
                             f"absurd for a hand (valid: 0 < r < {MAX_RADIUS} m)")
         else:
-            spheres.append(CollisionSphere(s.link, s.center, s.radius))
-    if problems:
-        return problems, None
+            out.append(CollisionSphere(s.link, s.center, s.radius))
+    return out
+
+
+def _model(desc: HandDescription, sc: Sidecar, joints, contacts, spheres,
+           notes: list[str]) -> HandModel:
+    """The HandModel, with its default palm normal (noted) when the sidecar gives none."""
     palm_normal = sc.palm_normal
-    try:
-        model = HandModel(sc.name, sc.palm_link, tuple(fixed), tuple(contacts), tuple(spheres),
-                          sc.max_contact_force, f"{desc.format.upper()} {desc.source} + "
-                          f"sidecar {sc.source}", palm_normal or (0.0, 0.0, 1.0))
-        if palm_normal is None:
-            model = dataclasses.replace(model, palm_normal=_default_palm_normal(model))
-            notes.append(f"palm normal (the side the hand grasps on) from the palm origin "
-                         f"towards the mean fingertip contact at mid-range: "
-                         f"{np.round(model.palm_normal, 3).tolist()}; where the palm face "
-                         f"looks elsewhere, set palm_normal in the sidecar")
-        notes += _narrowed_ranges(model)
-    except GraspdbError as exc:
-        return [str(exc)], None
-    return [], ImportedHand(model, desc, sc, link_meshes, tuple(notes))
+    model = HandModel(
+        name=sc.name, palm_link=sc.palm_link, joints=tuple(joints), contacts=tuple(contacts),
+        spheres=tuple(spheres), max_contact_force=sc.max_contact_force,
+        description=f"{desc.format.upper()} {desc.source} + sidecar {sc.source}",
+        palm_normal=palm_normal or (0.0, 0.0, 1.0))
+    if palm_normal is None:
+        model = dataclasses.replace(model, palm_normal=_default_palm_normal(model))
+        notes.append(f"palm normal (the side the hand grasps on) from the palm origin "
+                     f"towards the mean fingertip contact at mid-range: "
+                     f"{np.round(model.palm_normal, 3).tolist()}; where the palm face "
+                     f"looks elsewhere, set palm_normal in the sidecar")
+    notes += _narrowed_ranges(model)
+    return model
 
 
 def _fitted_contact(f, spec, chain, mesh, problems, notes) -> Contact | None:
@@ -313,7 +345,7 @@ def _narrowed_ranges(model: HandModel) -> list[str]:
 
 
 def _default_palm_normal(model: HandModel) -> tuple[float, float, float]:
-    from hands.kinematics import hand_points
+    from graspdb.hands.kinematics import hand_points
 
     pts = hand_points(model, model.theta(model.mid_q())).contact_points
     v = np.mean(pts, axis=0)

@@ -13,9 +13,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from hands.model import CollisionSphere, Contact, HandModel, Joint, Mimic
-from hands.pads import FingertipPad, pad_frame
-from hands.transforms import rot_z, xyz_rpy
+from graspdb.hands.model import CollisionSphere, Contact, HandModel, Joint, Mimic
+from graspdb.hands.pads import FingertipPad, pad_frame
+from graspdb.hands.transforms import rot_z, xyz_rpy
 
 DISTAL_RATIO = 0.84 / 2.44  # 0.3443
 TAU_MAX = 1.92  # N·m

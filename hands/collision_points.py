@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hands.description import LinkGeometry
+from graspdb.hands.description import LinkGeometry
 
 MIN_RADIUS = 0.002  # m: thinner geometry is a marker or a dummy, not a body
 

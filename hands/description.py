@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import trimesh
 
-from hands.model import Joint
+from graspdb.hands.model import Joint
 
 
 @dataclass(frozen=True, eq=False)

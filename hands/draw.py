@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from hands.kinematics import hand_points
-from hands.model import HandModel
+from graspdb.hands.kinematics import hand_points
+from graspdb.hands.model import HandModel
 
 _MAX_FACES = 1500  # per link: enough to recognise a phalanx, few enough to draw quickly
 
@@ -24,7 +24,7 @@ def _decimated(mesh):
 
 def _pad_points(hand: HandModel, hp) -> np.ndarray:
     """Points (N, 3), palm frame, of every pad's touching part (where contacts may lie)."""
-    from hands.pad_fit import cap_directions
+    from graspdb.hands.pad_fit import cap_directions
 
     out = []
     for c in hand.contacts:

@@ -16,9 +16,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from hands.model import CollisionSphere, Contact, HandModel, Joint, Mimic
-from hands.pads import sphere_pad
-from hands.transforms import dh_tail, rot_z
+from graspdb.hands.model import CollisionSphere, Contact, HandModel, Joint, Mimic
+from graspdb.hands.pads import sphere_pad
+from graspdb.hands.transforms import dh_tail, rot_z
 
 TAU_MAX = 0.0215  # N·m
 F_MAX = 0.3  # N

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from hands.model import HandModel
+from graspdb.hands.model import HandModel
 
 
 def _skew(a: np.ndarray) -> np.ndarray:

@@ -22,9 +22,9 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from hands.description import HandDescription, LinkGeometry, pose_matrix
-from hands.model import Joint, Mimic
-from hands.urdf_loader import HandFileError
+from graspdb.hands.description import HandDescription, LinkGeometry, pose_matrix
+from graspdb.hands.model import Joint, Mimic
+from graspdb.hands.urdf_loader import HandFileError
 
 
 def _name(mj, m, kind, i: int, fallback: str) -> str:

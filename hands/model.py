@@ -16,7 +16,7 @@ from functools import cached_property
 import numpy as np
 
 from graspdb.errors import HandModelError, UnknownNameError
-from hands.pads import FingertipPad, point_pad
+from graspdb.hands.pads import FingertipPad, point_pad
 
 
 def _as_vec(x, n: int, what: str) -> np.ndarray:
@@ -315,3 +315,21 @@ class HandModel:
             "spheres": [{"link": s.link, "center": s.center.tolist(), "radius": s.radius}
                         for s in self.spheres],
         }
+
+    @classmethod
+    def from_dict(cls, d: dict, description: str = "") -> HandModel:
+        """The HandModel that ``to_dict()`` described."""
+        joints = tuple(Joint(
+            j["name"], j["parent"], j["child"], np.asarray(j["origin"], float),
+            None if j["axis"] is None else np.asarray(j["axis"], float), j["lower"],
+            j["upper"], np.inf if j["effort"] is None else j["effort"],
+            None if j["mimic"] is None else Mimic(**j["mimic"]), j["held_at"])
+            for j in d["joints"])
+        # documents written before pads carry none: theirs was the point pad
+        contacts = tuple(Contact(c["finger"], c["link"], c["point"], c["normal"],
+                                 FingertipPad.from_dict(c["pad"]) if c.get("pad") else None)
+                         for c in d["contacts"])
+        spheres = tuple(CollisionSphere(s["link"], s["center"], s["radius"])
+                        for s in d["spheres"])
+        return cls(d["name"], d["palm_link"], joints, contacts, spheres,
+                   d["max_contact_force_N"], description, tuple(d["palm_normal"]))

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
-from hands.model import Joint
+from graspdb.hands.model import Joint
 
 
 def chain_to(joints: dict[str, Joint], link: str, root: str) -> list[Joint]:

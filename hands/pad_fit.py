@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hands.pads import FingertipPad, pad_frame
+from graspdb.hands.pads import FingertipPad, pad_frame
 
 EDGE_RADIUS = 0.001  # m: ρ, the rim's rounding; the ellipsoid takes the rest of the shape
 FACE_INSET = 0.001  # m: a contact stays this far inside the finger's outline

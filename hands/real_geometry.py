@@ -129,7 +129,7 @@ def sample_links(meshes: dict, source: str, spacing: float = 0.003,
 
 @lru_cache(maxsize=8)
 def _from_file(path: str, links: tuple[str, ...], tips: tuple[str, ...]) -> HandGeometry:
-    from hands.assemble import load_description
+    from graspdb.hands.assemble import load_description
 
     desc = load_description(path)
     return sample_links({k: desc.link_mesh(k) for k in links}, path, keep=tips)

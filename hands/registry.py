@@ -6,9 +6,9 @@ from collections.abc import Callable
 from functools import lru_cache
 
 from graspdb.errors import UnknownNameError
-from hands.barrett import barrett_bh280
-from hands.icub import icub_right_hand
-from hands.model import HandModel
+from graspdb.hands.barrett import barrett_bh280
+from graspdb.hands.icub import icub_right_hand
+from graspdb.hands.model import HandModel
 
 BUILTIN_HANDS: dict[str, Callable[[], HandModel]] = {
     "barrett": barrett_bh280,
@@ -26,7 +26,7 @@ def load_hand(name: str) -> HandModel:
 
 @lru_cache(maxsize=None)
 def _imported(description: str, sidecar: str, stamp: tuple):
-    from hands.assemble import import_hand
+    from graspdb.hands.assemble import import_hand
 
     return import_hand(description, sidecar)
 
@@ -36,7 +36,7 @@ def load_hand_files(description, sidecar):
     unchanged, so a program built for it is reused)."""
     from pathlib import Path
 
-    from hands.sidecar import SidecarError
+    from graspdb.hands.sidecar import SidecarError
 
     paths = [Path(description).resolve(), Path(sidecar).resolve()]
     for p in paths:
@@ -52,12 +52,12 @@ def resolve_hand(name: str | None = None, hand_file=None, sidecar=None) -> HandM
     if sidecar is None and hand_file is None:
         return load_hand(name)
     if sidecar is None:
-        from hands.sidecar import SidecarError
+        from graspdb.hands.sidecar import SidecarError
 
         raise SidecarError(f"{hand_file}: a description file needs its grasp sidecar "
                            f"(--sidecar); see docs/adding-a-hand.md")
     if hand_file is None:
-        from hands.sidecar import SidecarError
+        from graspdb.hands.sidecar import SidecarError
 
         hand_file = description_file(None, sidecar)
         if hand_file is None:
@@ -71,6 +71,6 @@ def description_file(hand_file=None, sidecar=None):
     sidecar names; None for a built-in (neither given) or a sidecar that names none."""
     if hand_file is not None or sidecar is None:
         return hand_file
-    from hands.sidecar import load_sidecar
+    from graspdb.hands.sidecar import load_sidecar
 
     return load_sidecar(sidecar).description

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 
 def xyz_rpy(xyz=(0.0, 0.0, 0.0), rpy=(0.0, 0.0, 0.0)) -> np.ndarray:
     """4x4 transform of a URDF ``<origin>``: translation xyz (m), fixed-axis roll-pitch-yaw (rad)."""
+    from scipy.spatial.transform import Rotation  # here: the service reads hands without scipy
+
     T = np.eye(4)
     T[:3, :3] = Rotation.from_euler("xyz", rpy).as_matrix()  # extrinsic x-y-z = Rz·Ry·Rx
     T[:3, 3] = xyz

@@ -14,8 +14,8 @@ import numpy as np
 import trimesh
 
 from graspdb.errors import HandModelError
-from hands.description import HandDescription, LinkGeometry
-from hands.model import Joint, Mimic
+from graspdb.hands.description import HandDescription, LinkGeometry
+from graspdb.hands.model import Joint, Mimic
 
 
 class HandFileError(HandModelError):

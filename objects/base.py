@@ -12,18 +12,6 @@ from typing import Any
 
 import numpy as np
 
-from graspdb.errors import InvalidValueError
-
-
-def as_points(p, what: str = "points") -> np.ndarray:
-    """(N, 3) float array of finite points, or a clear error."""
-    a = np.asarray(p, dtype=float)
-    a = a.reshape(1, 3) if a.shape == (3,) else a
-    if a.ndim != 2 or a.shape[1] != 3:
-        raise InvalidValueError(what, f"array of shape {np.shape(p)}", "shape (3,) or (N, 3)")
-    if not np.all(np.isfinite(a)):
-        raise InvalidValueError(what, "non-finite values", "finite coordinates in metres")
-    return a
 
 
 class ImplicitSurface(ABC):

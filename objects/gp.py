@@ -26,7 +26,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from graspdb.errors import InvalidValueError
-from objects.base import ImplicitSurface, as_points
+from graspdb.objects.base import ImplicitSurface
+from graspdb.validation import as_points
 
 N_OUTSIDE = 20  # the paper's 20 points on an enclosing sphere
 _EPS_MEAN = 1e-6  # keeps ‖p − c‖ differentiable at the centre

@@ -29,10 +29,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from graspdb.errors import InvalidValueError
-from objects.gp import N_OUTSIDE, GPSurface, box_prior, ellipsoid_mean, fibonacci_sphere
-from objects.gp_likelihood import optimise_hyperparameters
-from objects.gp_posterior import IncrementalPosterior
-from objects.sampling import farthest_points
+from graspdb.objects.gp import N_OUTSIDE, GPSurface, box_prior, ellipsoid_mean, fibonacci_sphere
+from graspdb.objects.gp_likelihood import optimise_hyperparameters
+from graspdb.objects.gp_posterior import IncrementalPosterior
+from graspdb.objects.sampling import farthest_points
 
 SCHEDULES = ("growth", "every_round")
 _LOG_LAM_RANGE = (-6.0, 6.0)  # λ within a sane range: see _log_bounds

@@ -20,7 +20,7 @@ import trimesh
 from scipy.spatial import cKDTree
 
 from graspdb.errors import GraspdbError, InvalidValueError
-from objects.single_view import SingleView, complete_single_view
+from graspdb.objects.single_view import SingleView, complete_single_view
 
 POINT_SUFFIXES = (".txt", ".xyz", ".xyzrgb", ".ply", ".pcd")
 MESH_SUFFIXES = (".ply", ".obj", ".stl")

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 import trimesh
 
-from objects.base import as_points
+from graspdb.validation import as_points
 
 
 @dataclass(frozen=True, eq=False)

@@ -8,10 +8,10 @@ from pathlib import Path
 
 import numpy as np
 
-from graspdb.errors import GraspdbError
-from objects.base import ImplicitSurface
-from objects.gp import GPSurface, box_prior
-from objects.superquadric import Superquadric
+from graspdb.errors import GraspdbError, UnknownNameError
+from graspdb.objects.base import ImplicitSurface
+from graspdb.objects.documents import surface_from_dict
+from graspdb.objects.gp import GPSurface, box_prior
 
 SCHEMA = "graspdb.object-model/1"
 
@@ -27,14 +27,14 @@ def gp_from_file(path, scale: float = 1.0, viewpoint=None):
     says which side is inside: its GP gets labelled points along the normals and in the
     empty parts of the prior's ellipsoid (objects/off_surface.py), and the centre is
     labelled inside only if the mesh contains it."""
-    from objects.loading import load_object_file, object_name
+    from graspdb.objects.loading import load_object_file, object_name
 
     loaded = load_object_file(path, scale=scale, viewpoint=viewpoint)
     return _fit_gp(loaded, object_name(path)), loaded
 
 
 def _fit_gp(loaded, name: str) -> GPSurface:
-    from objects.gp_fit import fit_gp_surface
+    from graspdb.objects.gp_fit import fit_gp_surface
 
     sv = loaded.single_view
     if sv is not None:
@@ -55,8 +55,8 @@ def surface_from_file(path, scale: float = 1.0, viewpoint=None, surface: str = "
     for a cloud, of its GP (objects/sdf_fit.py); "gp", the fitted GP; "auto", the grid for a
     mesh and the GP for a cloud. ``name`` names a grid (default objects.loading.object_name,
     which also names a GP, as gp_from_file does)."""
-    from objects.loading import load_object_file, object_name
-    from objects.sdf_fit import FILE_SURFACES, grid_from_mesh, grid_from_surface
+    from graspdb.objects.loading import load_object_file, object_name
+    from graspdb.objects.sdf_fit import FILE_SURFACES, grid_from_mesh, grid_from_surface
 
     if surface not in FILE_SURFACES:
         raise ObjectModelError(f"surface {surface!r}; valid: {', '.join(FILE_SURFACES)}")
@@ -73,7 +73,7 @@ def mesh_labels(mesh, points: np.ndarray) -> dict:
     """fit_gp_surface arguments that a watertight mesh provides: the prior ellipsoid of the
     training points' box, labelled off-surface and carving points, and whether the centre
     is inside."""
-    from objects.off_surface import mesh_carving_points, mesh_off_surface_points
+    from graspdb.objects.off_surface import mesh_carving_points, mesh_off_surface_points
 
     centre, axes = box_prior(points)
     near = mesh_off_surface_points(mesh, centre, axes)
@@ -90,6 +90,26 @@ def save_model(surface: ImplicitSurface, path, file_to_object=None, source: str 
     Path(path).write_text(json.dumps(doc))
 
 
+def resolve_surface(*, builtin: str | None = None, superquadric=None, model=None, file=None,
+                    scale: float = 1.0, viewpoint=None, surface: str = "auto",
+                    name: str | None = None):
+    """(program surface, LoadedObject or None) of an object given one way: a built-in name,
+    superquadric parameters (a b c in m, ε1 ε2), a saved model file or a cloud/mesh
+    ``file`` (see surface_from_file); the one place the CLI and the build spec resolve
+    objects."""
+    if file is not None:
+        return surface_from_file(file, scale, viewpoint, surface, name)
+    if model is not None:
+        return load_model(model), None
+    if superquadric is not None:
+        from graspdb.objects.superquadric import Superquadric
+
+        return Superquadric(*superquadric, **({"name": name} if name else {})), None
+    from graspdb.objects.registry import load_object
+
+    return load_object(builtin), None
+
+
 def load_model(path) -> ImplicitSurface:
     path = Path(path)
     try:
@@ -99,14 +119,11 @@ def load_model(path) -> ImplicitSurface:
     if not isinstance(doc, dict) or doc.get("schema") != SCHEMA:
         raise ObjectModelError(f"{path}: schema {doc.get('schema') if isinstance(doc, dict) else None!r}; "
                                f"valid: {SCHEMA!r} (written by `graspdb object fit`)")
-    s = doc["surface"]
-    kind = s.get("kind")
+    s = doc.get("surface")
     try:
-        if kind == "gp":
-            return GPSurface.from_dict(s)
-        if kind == "superquadric":
-            return Superquadric(*(float(s[k]) for k in Superquadric.PARAM_NAMES),
-                                name=s.get("name", "superquadric"))
+        return surface_from_dict(s if isinstance(s, dict) else {})
+    except UnknownNameError as exc:
+        raise ObjectModelError(f"{path}: {exc}") from exc
     except (KeyError, TypeError, ValueError) as exc:
+        kind = s.get("kind") if isinstance(s, dict) else None
         raise ObjectModelError(f"{path}: malformed {kind} model ({exc})") from exc
-    raise ObjectModelError(f"{path}: unknown surface kind {kind!r}; valid: gp, superquadric")

@@ -16,9 +16,9 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
-from objects.gp import ellipsoid_mean, ellipsoid_mean_gradient
-from objects.mesh_truth import MeshTruth, approximate_signed_distance
-from objects.sampling import farthest_points  # the same spreading as the GP fit
+from graspdb.objects.gp import ellipsoid_mean, ellipsoid_mean_gradient
+from graspdb.objects.mesh_truth import MeshTruth, approximate_signed_distance
+from graspdb.objects.sampling import farthest_points  # the same spreading as the GP fit
 
 
 def mesh_off_surface_points(mesh: trimesh.Trimesh, centre: np.ndarray, axes: np.ndarray,

@@ -5,8 +5,8 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from graspdb.errors import UnknownNameError
-from objects.base import ImplicitSurface
-from objects.superquadric import Superquadric, cylinder
+from graspdb.objects.base import ImplicitSurface
+from graspdb.objects.superquadric import Superquadric, cylinder
 
 BUILTIN_OBJECTS: dict[str, Callable[[], ImplicitSurface]] = {
     "cylinder": cylinder,  # the paper's: radius 3 cm, height 12 cm

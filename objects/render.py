@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from objects.gp import GPSurface, fibonacci_sphere
+from graspdb.objects.gp import GPSurface, fibonacci_sphere
 
 
 def level_set_points(gp: GPSurface, n: int = 6000, iterations: int = 40) -> np.ndarray:

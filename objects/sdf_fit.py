@@ -16,7 +16,7 @@ import time
 import numpy as np
 
 from graspdb.errors import InvalidValueError
-from objects.sdf_grid import MARGIN_NODES, GridSDF
+from graspdb.objects.sdf_grid import MARGIN_NODES, GridSDF
 
 #: what a file object's program surface may be (build spec objects[].surface, synth
 #: --surface; objects.models.surface_from_file): the grid, the GP, or auto (grid for a mesh)
@@ -56,7 +56,7 @@ def grid_from_mesh(mesh, name: str, n: int = N, cap: float = CAP,
     import trimesh
     from scipy.spatial import cKDTree
 
-    from objects.mesh_truth import MeshTruth, inside_mesh
+    from graspdb.objects.mesh_truth import MeshTruth, inside_mesh
 
     t0 = time.perf_counter()
     origin, spacing = _axes(mesh.bounds[0], mesh.bounds[1], n, cap)

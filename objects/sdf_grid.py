@@ -25,7 +25,8 @@ from functools import cached_property
 import numpy as np
 
 from graspdb.errors import InvalidValueError
-from objects.base import ImplicitSurface, as_points
+from graspdb.objects.base import ImplicitSurface
+from graspdb.validation import as_points
 
 MARGIN_NODES = 2  # nodes beyond the band on each side, so the band lies in the spline's domain
 EPS_OUT = 1e-4  # m: √(|p − q|² + ε²) − ε, the distance beyond the box, smooth where it starts

@@ -15,8 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from objects.gp import box_prior, fibonacci_sphere
-from objects.sampling import farthest_points  # the same spreading as the GP fit
+from graspdb.objects.gp import box_prior, fibonacci_sphere
+from graspdb.objects.sampling import farthest_points  # the same spreading as the GP fit
 
 SINGLE_VIEW_COVERAGE = 0.8  # below this fraction of covered directions a cloud is a shell
 _CONE_DEG = 20.0  # a direction is covered when a point lies within this angle of it

@@ -18,7 +18,8 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from graspdb.errors import InvalidValueError
-from objects.base import ImplicitSurface, as_points
+from graspdb.objects.base import ImplicitSurface
+from graspdb.validation import as_points
 
 EPS_RANGE = (0.1, 1.9)
 #: keeps (x²)^s differentiable twice at x = 0; moves the surface by nanometres (most for

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from objects.base import ImplicitSurface
+from graspdb.objects.base import ImplicitSurface
 
 
 @dataclass(frozen=True)

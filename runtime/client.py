@@ -1,6 +1,6 @@
 """GraspClient: ask a running ``graspdb serve`` for grasps, from a motion controller.
 
-    from runtime.client import GraspClient
+    from graspdb.runtime.client import GraspClient
 
     with GraspClient(connect=["tcp/127.0.0.1:7447"]) as client:
         reply = client.request("barrett", "cylinder",
@@ -20,10 +20,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from runtime.query import (DEFAULT_ROTATION_WEIGHT, ApproachCone, PalmTarget, Pose, Query,
+from graspdb.runtime.query import (DEFAULT_ROTATION_WEIGHT, ApproachCone, PalmTarget, Pose, Query,
                            QueryError, SupportPlane, parse_query)
-from runtime.reply import Reply, ServiceError, parse_reply
-from runtime.session import grasp_key, open_session
+from graspdb.runtime.reply import Reply, ServiceError, parse_reply
+from graspdb.runtime.session import grasp_key, open_session
 
 __all__ = ["GraspClient", "Reply", "ServiceError", "make_query", "query_document"]
 

@@ -18,7 +18,7 @@ from types import MappingProxyType
 import numpy as np
 
 from graspdb.errors import InvalidValueError
-from runtime.features import POSE_FEATURES, decode, encode
+from graspdb.runtime.features import POSE_FEATURES, decode, encode
 
 FORMAT = "graspdb.density/1"
 JSON_KEY = "attributes_json"  # to_arrays(): a 0-d bytes array, meant as the group's attribute
@@ -189,22 +189,29 @@ class GraspDensity:
         """(N,) log density of N grasps given as (N, 3) m, (N, 4) xyzw, (N, J) rad."""
         return self.score_samples(encode(position, quaternion_xyzw, joints))
 
-    def sample(self, n: int = 1, random_state=None) -> np.ndarray:
-        """(n, D) raw features drawn from the mixture; random_state: None, int or Generator."""
+    def score(self, X) -> float:
+        """Mean log density of (N, D) raw features (scikit-learn's ``score``)."""
+        return float(np.mean(self.score_samples(X)))
+
+    def sample(self, n_samples: int = 1, random_state=None) -> tuple[np.ndarray, np.ndarray]:
+        """(X (n, D) raw features, labels (n,) their components) drawn from the mixture, as
+        scikit-learn's GaussianMixture.sample; random_state: None, int or Generator."""
+        n = n_samples
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
-            raise InvalidValueError("n", n, "an integer ≥ 1")
+            raise InvalidValueError("n_samples", n, "an integer ≥ 1")
         rng = _rng(random_state)
         K, D = self.means.shape
         if n == 1:  # the service's case: no masks, one mat-vec
             k = 0 if K == 1 else int(np.searchsorted(self._cum_weights, rng.random(), "right"))
-            return (self._raw_chol[k] @ rng.standard_normal(D) + self._raw_means[k])[None]
+            return ((self._raw_chol[k] @ rng.standard_normal(D) + self._raw_means[k])[None],
+                    np.array([k]))
         comp = np.searchsorted(self._cum_weights, rng.random(n), "right")
         eps = rng.standard_normal((n, D))
         out = np.empty((n, D))
         for k in range(K):  # per component, not a (n, D, D) gather: memory stays O(n·D)
             rows = comp == k
             out[rows] = eps[rows] @ self._raw_chol[k].T + self._raw_means[k]
-        return out
+        return out, comp
 
     def sample_grasps(self, n: int = 1, random_state=None):
         """(position (n, 3) m, quaternion (n, 4) xyzw w ≥ 0, joints (n, J) rad) drawn.
@@ -214,7 +221,7 @@ class GraspDensity:
         if self.n_features < POSE_FEATURES:
             raise InvalidValueError("n_features", self.n_features,
                                     f"≥ {POSE_FEATURES} for grasps")
-        position, quat, joints = decode(self.sample(n, random_state))
+        position, quat, joints = decode(self.sample(n, random_state)[0])
         if self.joint_lower is not None:
             np.clip(joints, self.joint_lower, self.joint_upper, out=joints)
         return position, quat, joints
@@ -246,3 +253,20 @@ class GraspDensity:
         limits = {k: np.asarray(arrays[k]) if k in arrays else None for k in LIMIT_KEYS}
         return cls(*(np.asarray(arrays[k]) for k in ARRAY_KEYS),
                    joint_names=tuple(attrs["joint_names"]), metadata=attrs["metadata"], **limits)
+
+
+#: where a grasp library keeps its density (builder/density_store.py writes it)
+DENSITY_GROUP = "density"
+DENSITY_SCHEMA = FORMAT
+
+
+def read_density(lib) -> GraspDensity:
+    """The density a grasp library (databases.GraspLibrary, any mode) stores in /density:
+    the library's LibraryError when it has none, InvalidValueError when it is not one."""
+    arrays, attrs = lib.read_group(DENSITY_GROUP)
+    if attrs.get("schema") != DENSITY_SCHEMA:
+        raise InvalidValueError("/density schema", attrs.get("schema"), DENSITY_SCHEMA)
+    # the builder stores the JSON part as a group attribute (write_group takes no bytes)
+    if JSON_KEY not in arrays and JSON_KEY in attrs:
+        arrays = {**arrays, JSON_KEY: attrs[JSON_KEY]}
+    return GraspDensity.from_arrays(arrays)

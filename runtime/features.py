@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from graspdb.errors import InvalidValueError
-from runtime.rotations import quat_to_sixd, sixd_to_quat
+from graspdb.runtime.rotations import quat_to_sixd, sixd_to_quat
 
 POSITION = slice(0, 3)
 ROTATION = slice(3, 9)

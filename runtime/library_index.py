@@ -23,12 +23,11 @@ from types import MappingProxyType
 import numpy as np
 
 from graspdb.errors import GraspdbError, InvalidValueError
-from runtime.density import JSON_KEY, GraspDensity
-from runtime.features import POSE_FEATURES
-from runtime.rotations import quat_to_matrix
-from runtime.session import check_name
+from graspdb.runtime.density import GraspDensity, read_density
+from graspdb.runtime.features import POSE_FEATURES
+from graspdb.runtime.rotations import quat_to_matrix
+from graspdb.runtime.session import check_name
 
-DENSITY_SCHEMA = "graspdb.density/1"
 ORIGIN = "stored-verified"  # every grasp the service returns is a verified grasp of a library
 log = logging.getLogger("graspdb.service")
 
@@ -105,19 +104,16 @@ class LoadedLibrary:
 
 
 def _density(lib, joint_names: tuple[str, ...], notes: list[str]) -> GraspDensity | None:
-    from databases import LibraryError
+    from graspdb.databases import LibraryError
 
     try:
-        arrays, attrs = lib.read_group("density")
+        density = read_density(lib)
     except LibraryError:
         return None  # no /density group: serve without likelihoods
+    except (GraspdbError, KeyError, TypeError, ValueError) as exc:
+        notes.append(f"density ignored ({exc})")
+        return None
     try:
-        if attrs.get("schema") != DENSITY_SCHEMA:
-            raise InvalidValueError("/density schema", attrs.get("schema"), DENSITY_SCHEMA)
-        # the builder stores the JSON part as a group attribute (write_group takes no bytes)
-        if JSON_KEY not in arrays and JSON_KEY in attrs:
-            arrays = {**arrays, JSON_KEY: attrs[JSON_KEY]}
-        density = GraspDensity.from_arrays(arrays)
         if density.n_features != POSE_FEATURES + len(joint_names) or (
                 density.joint_names and density.joint_names != joint_names):
             raise InvalidValueError("/density features", density.joint_names or
@@ -130,7 +126,7 @@ def _density(lib, joint_names: tuple[str, ...], notes: list[str]) -> GraspDensit
 
 def _sim_held(lib, n: int, notes: list[str]) -> np.ndarray | None:
     """Row i: grasp i held in every direction of the physics test, from /physics."""
-    from databases import LibraryError
+    from graspdb.databases import LibraryError
 
     try:
         arrays, attrs = lib.read_group("physics")
@@ -161,8 +157,8 @@ def _static_json(i: int, G, loglik: np.ndarray | None) -> str:
 
 def load_library(path) -> LoadedLibrary:
     """The library at ``path`` in memory (file closed on return); LibraryError if unservable."""
-    from databases import GraspLibrary, LibraryError
-    from hands.kinematics import hand_points
+    from graspdb.databases import GraspLibrary, LibraryError
+    from graspdb.hands.kinematics import hand_points
 
     path = Path(path)
     with GraspLibrary.open(path, "r") as lib:

@@ -20,17 +20,16 @@ NaN or infinite numbers and unknown schema versions.
 from __future__ import annotations
 
 import json
-import math
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from graspdb.errors import InvalidValueError
-from runtime.session import check_name
+from graspdb.runtime.session import check_name
+from graspdb.validation import finite_number, finite_vector, unit_quaternion
 
 POSE_SCHEMA = "graspdb.pose/1"
-UNIT_TOLERANCE = 1e-3
 _REQUIRED = ("schema", "object", "frame", "position", "quaternion_xyzw", "stamp")
 
 
@@ -51,7 +50,7 @@ class PoseMessage:
 
     def matrix(self) -> np.ndarray:
         """4x4 transform object frame → ``frame``."""
-        from runtime.rotations import quat_to_matrix
+        from graspdb.runtime.rotations import quat_to_matrix
 
         T = np.eye(4)
         T[:3, :3] = quat_to_matrix(np.asarray(self.quaternion_xyzw)[None])[0]
@@ -72,29 +71,6 @@ class PoseMessage:
         return json.dumps(self.to_dict())
 
 
-def _finite(value, field_name: str, n: int | None = None):
-    if n is None:
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or \
-                not math.isfinite(value):
-            raise InvalidValueError(field_name, value, "a finite number")
-        return float(value)
-    if not isinstance(value, (list, tuple)) or len(value) != n:
-        raise InvalidValueError(field_name, value, f"a list of {n} finite numbers")
-    return tuple(_finite(v, field_name) for v in value)
-
-
-def unit_quaternion(q, field_name: str = "quaternion_xyzw") -> tuple[float, ...]:
-    """Four finite numbers of length 1 ± 1e-3, normalised; else InvalidValueError."""
-    q = _finite(q, field_name, 4)
-    norm = math.sqrt(sum(v * v for v in q))
-    if abs(norm - 1.0) > UNIT_TOLERANCE:
-        raise InvalidValueError(field_name, list(q), f"a unit quaternion x y z w (its length "
-                                f"is {norm:.6g}; allowed 1 ± {UNIT_TOLERANCE})")
-    if abs(norm - 1.0) < 1e-12:  # already unit: keep the bits, so parse(to_json(p)) == p
-        return q
-    return tuple(v / norm for v in q)
-
-
 def make_pose(obj: str, position, quaternion_xyzw, frame: str = "world",
               stamp: float | None = None, source: str = "", reprojection_error_px=None,
               markers=()) -> PoseMessage:
@@ -102,11 +78,11 @@ def make_pose(obj: str, position, quaternion_xyzw, frame: str = "world",
     check_name("object", obj)
     if not isinstance(frame, str) or not frame:
         raise InvalidValueError("frame", frame, "a non-empty frame name")
-    err = None if reprojection_error_px is None else _finite(reprojection_error_px,
-                                                              "reprojection_error_px")
-    return PoseMessage(obj, frame, _finite(list(position), "position", 3),
+    err = None if reprojection_error_px is None else finite_number(reprojection_error_px,
+                                                                   "reprojection_error_px")
+    return PoseMessage(obj, frame, finite_vector(list(position), "position", 3),
                        unit_quaternion(list(quaternion_xyzw)),
-                       time.time() if stamp is None else _finite(stamp, "stamp"),
+                       time.time() if stamp is None else finite_number(stamp, "stamp"),
                        str(source), err, tuple(int(m) for m in markers))
 
 

@@ -15,7 +15,7 @@ import math
 from dataclasses import dataclass
 
 from graspdb.errors import GraspdbError, InvalidValueError
-from runtime.pose_message import UNIT_TOLERANCE
+from graspdb.validation import finite_number, finite_vector, unit_quaternion
 
 QUERY_SCHEMA = "graspdb.query/1"
 REPLY_SCHEMA = "graspdb.reply/1"
@@ -47,42 +47,12 @@ def _invalid(exc: InvalidValueError) -> QueryError:
     return QueryError("invalid_value", str(exc), field=exc.field)
 
 
-def _real(v) -> bool:
-    """An int or float (numpy's too), not a bool (an int subclass) and not a str."""
-    return isinstance(v, (int, float)) and not isinstance(v, bool)
-
-
-def _number(value, name: str) -> float:
-    if not _real(value) or not math.isfinite(value):
-        raise InvalidValueError(name, value, "a finite number")
-    return float(value)
-
-
-def _vector(value, name: str, n: int = 3) -> tuple[float, ...]:
-    if not isinstance(value, (list, tuple)) or len(value) != n or not all(map(_real, value)):
-        raise InvalidValueError(name, value, f"a list of {n} finite numbers")
-    v = tuple(map(float, value))
-    if not all(map(math.isfinite, v)):
-        raise InvalidValueError(name, list(v), f"a list of {n} finite numbers")
-    return v
-
-
 def _direction(value, name: str) -> tuple[float, float, float]:
-    v = _vector(value, name)
+    v = finite_vector(value, name)
     norm = math.sqrt(sum(x * x for x in v))
     if norm < 1e-9:
         raise InvalidValueError(name, list(v), "a non-zero direction (it is normalised)")
     return tuple(x / norm for x in v)
-
-
-def unit_quaternion(value, name: str) -> tuple[float, float, float, float]:
-    """runtime.pose_message.unit_quaternion's rule (length 1 ± 1e-3, normalised), faster."""
-    q = _vector(value, name, 4)
-    norm = math.sqrt(sum(x * x for x in q))
-    if abs(norm - 1.0) > UNIT_TOLERANCE:
-        raise InvalidValueError(name, list(q), f"a unit quaternion x y z w (its length is "
-                                f"{norm:.6g}; allowed 1 ± {UNIT_TOLERANCE})")
-    return tuple(x / norm for x in q)
 
 
 def _fields(doc, name: str, allowed: tuple[str, ...], required: tuple[str, ...]) -> dict:
@@ -112,8 +82,8 @@ class Pose:
     def parse(cls, doc, name: str) -> Pose:
         d = _fields(doc, name, ("position_m", "quaternion_xyzw", "stamp"),
                     ("position_m", "quaternion_xyzw"))
-        stamp = None if d.get("stamp") is None else _number(d["stamp"], f"{name}.stamp")
-        return cls(_vector(d["position_m"], f"{name}.position_m"),
+        stamp = None if d.get("stamp") is None else finite_number(d["stamp"], f"{name}.stamp")
+        return cls(finite_vector(d["position_m"], f"{name}.position_m"),
                    unit_quaternion(d["quaternion_xyzw"], f"{name}.quaternion_xyzw"), stamp)
 
     def to_dict(self) -> dict:
@@ -135,11 +105,11 @@ class PalmTarget:
         d = _fields(doc, "palm_pose", ("position_m", "quaternion_xyzw",
                                        "rotation_weight_m_per_rad"),
                     ("position_m", "quaternion_xyzw"))
-        w = _number(d.get("rotation_weight_m_per_rad", DEFAULT_ROTATION_WEIGHT),
+        w = finite_number(d.get("rotation_weight_m_per_rad", DEFAULT_ROTATION_WEIGHT),
                     "palm_pose.rotation_weight_m_per_rad")
         if w < 0:
             raise InvalidValueError("palm_pose.rotation_weight_m_per_rad", w, ">= 0 m/rad")
-        return cls(_vector(d["position_m"], "palm_pose.position_m"),
+        return cls(finite_vector(d["position_m"], "palm_pose.position_m"),
                    unit_quaternion(d["quaternion_xyzw"], "palm_pose.quaternion_xyzw"), w)
 
     def to_dict(self) -> dict:
@@ -160,9 +130,9 @@ class SupportPlane:
     def parse(cls, doc) -> SupportPlane:
         d = _fields(doc, "support_plane", ("point_m", "normal", "clearance_m"),
                     ("point_m", "normal"))
-        return cls(_vector(d["point_m"], "support_plane.point_m"),
+        return cls(finite_vector(d["point_m"], "support_plane.point_m"),
                    _direction(d["normal"], "support_plane.normal"),
-                   _number(d.get("clearance_m", 0.0), "support_plane.clearance_m"))
+                   finite_number(d.get("clearance_m", 0.0), "support_plane.clearance_m"))
 
     def to_dict(self) -> dict:
         return {"point_m": list(self.point), "normal": list(self.normal),
@@ -180,7 +150,7 @@ class ApproachCone:
     @classmethod
     def parse(cls, doc) -> ApproachCone:
         d = _fields(doc, "approach_cone", ("axis", "half_angle_rad"), ("axis", "half_angle_rad"))
-        half = _number(d["half_angle_rad"], "approach_cone.half_angle_rad")
+        half = finite_number(d["half_angle_rad"], "approach_cone.half_angle_rad")
         if not 0 < half <= math.pi:
             raise InvalidValueError("approach_cone.half_angle_rad", half, "0 < angle <= pi rad")
         return cls(_direction(d["axis"], "approach_cone.axis"), half)
@@ -265,7 +235,7 @@ def parse_query(payload) -> Query:
         kw = {k: (parse(doc[k], k) if k == "object_pose" else parse(doc[k]))
               for k, parse in parts.items() if doc.get(k) is not None}
         if doc.get("max_pose_age_s") is not None:
-            kw["max_pose_age_s"] = _number(doc["max_pose_age_s"], "max_pose_age_s")
+            kw["max_pose_age_s"] = finite_number(doc["max_pose_age_s"], "max_pose_age_s")
         return Query(n=doc.get("n", 1), seed=doc.get("seed"), frame=doc.get("frame", "world"),
                      require_sim=doc.get("require_sim", False), **kw)
     except InvalidValueError as exc:

@@ -15,7 +15,7 @@ from types import MappingProxyType
 import numpy as np
 
 from graspdb.errors import GraspdbError
-from runtime.query import REPLY_SCHEMA
+from graspdb.runtime.query import REPLY_SCHEMA
 
 
 class ServiceError(GraspdbError):
@@ -83,7 +83,7 @@ class WorldGrasp:
 
     def palm_matrix(self) -> np.ndarray:
         """(4, 4) palm frame → reply frame."""
-        from runtime.rotations import quat_to_matrix
+        from graspdb.runtime.rotations import quat_to_matrix
 
         T = np.eye(4)
         T[:3, :3] = quat_to_matrix(self.palm_quaternion_xyzw[None])[0]

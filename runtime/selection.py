@@ -16,8 +16,8 @@ from functools import lru_cache
 
 import numpy as np
 
-from runtime.library_index import ORIGIN, LoadedLibrary
-from runtime.query import Query, QueryError
+from graspdb.runtime.library_index import ORIGIN, LoadedLibrary
+from graspdb.runtime.query import Query, QueryError
 
 __all__ = ["ORIGIN", "RigidPose", "Selection", "grasp_json", "pose_matrix", "rigid_pose",
            "select"]

@@ -22,11 +22,11 @@ from pathlib import Path
 import numpy as np
 
 from graspdb.errors import GraspdbError, InvalidValueError
-from runtime.library_index import LibraryIndex, load_folder
-from runtime.pose_message import PoseMessage, parse_pose
-from runtime.query import REPLY_SCHEMA, Query, QueryError, parse_query
-from runtime.selection import RigidPose, grasp_json, rigid_pose, select
-from runtime.session import GRASP_PREFIX, POSE_PREFIX, open_session, pose_key
+from graspdb.runtime.library_index import LibraryIndex, load_folder
+from graspdb.runtime.pose_message import PoseMessage, parse_pose
+from graspdb.runtime.query import REPLY_SCHEMA, Query, QueryError, parse_query
+from graspdb.runtime.selection import RigidPose, grasp_json, rigid_pose, select
+from graspdb.runtime.session import GRASP_PREFIX, POSE_PREFIX, open_session, pose_key
 
 log = logging.getLogger("graspdb.service")
 DEFAULT_MAX_POSE_AGE_S = 0.5

@@ -6,9 +6,9 @@ finger controller (paper eq. 17, or a squeeze), ``hold`` the hold test of one gr
 ``validate`` a whole library (results in its /physics group). ``sources`` finds the files.
 """
 
-from builder.physics.hold import DIRECTIONS, GraspState, HoldResult, HoldSettings, hold_test
-from builder.physics.sources import NotSimulableError, PhysicsError
-from builder.physics.validate import LibraryValidation, read_validation, validate_library
+from graspdb.builder.physics.hold import DIRECTIONS, GraspState, HoldResult, HoldSettings, hold_test
+from graspdb.builder.physics.sources import NotSimulableError, PhysicsError
+from graspdb.builder.physics.validate import LibraryValidation, read_validation, validate_library
 
 __all__ = ["DIRECTIONS", "GraspState", "HoldResult", "HoldSettings", "LibraryValidation",
            "NotSimulableError", "PhysicsError", "hold_test", "read_validation",

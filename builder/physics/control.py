@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import mujoco as mj
 import numpy as np
 
-from builder.physics.scene import Scene
+from graspdb.builder.physics.scene import Scene
 from graspdb.errors import InvalidValueError
 
 MODES = ("compliance", "squeeze")

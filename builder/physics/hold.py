@@ -34,8 +34,8 @@ from dataclasses import dataclass, field
 import mujoco as mj
 import numpy as np
 
-from builder.physics.control import ControlSettings, FingerController
-from builder.physics.scene import Scene
+from graspdb.builder.physics.control import ControlSettings, FingerController
+from graspdb.builder.physics.scene import Scene
 
 G = 9.81  # m/s²
 DIRECTIONS = ("designed", "+x", "-x", "+y", "-y", "+z", "-z")

@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from builder.physics.sources import PhysicsError
-from objects.base import ImplicitSurface
+from graspdb.builder.physics.sources import PhysicsError
+from graspdb.objects.base import ImplicitSurface
 
 VHACD = {"maxConvexHulls": 24, "resolution": 200_000, "maxNumVerticesPerCH": 48,
          "minimumVolumePercentErrorAllowed": 1.0}
@@ -90,7 +90,7 @@ def library_object_mesh(spec: dict, surface: ImplicitSurface) -> tuple[trimesh.T
     """(mesh in the object frame, where it came from) for a library's object."""
     doc = spec.get("object", {}) if isinstance(spec, dict) else {}
     if doc.get("kind") == "file" and doc.get("file"):
-        from objects.loading import load_object_file
+        from graspdb.objects.loading import load_object_file
 
         path = Path(doc["file"])
         if not path.is_file():

@@ -30,9 +30,9 @@ from dataclasses import dataclass, field
 import mujoco as mj
 import numpy as np
 
-from builder.physics.object_mesh import ObjectGeometry
-from builder.physics.sources import HandSource, PhysicsError
-from hands.model import HandModel
+from graspdb.builder.physics.object_mesh import ObjectGeometry
+from graspdb.builder.physics.sources import HandSource, PhysicsError
+from graspdb.hands.model import HandModel
 
 PREFIX = "hand/"
 HAND_BITS, OBJECT_BITS = 2, 1  # contype of the hand / object geoms; conaffinity: the other

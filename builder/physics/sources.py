@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from graspdb.errors import GraspdbError
-from hands.real_geometry import (BUILTIN_DESCRIPTIONS, NOT_DESCRIBED, SharedDataError,
+from graspdb.hands.real_geometry import (BUILTIN_DESCRIPTIONS, NOT_DESCRIBED, SharedDataError,
                                  builtin_description)
 
 

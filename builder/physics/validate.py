@@ -22,12 +22,12 @@ from pathlib import Path
 
 import numpy as np
 
-from builder.physics.hold import DIRECTIONS, HoldSettings, GraspState, hold_test
-from builder.physics.object_mesh import object_geometry
-from builder.physics.scene import SceneSettings, build_scene
-from builder.physics.sources import NotSimulableError, PhysicsError, hand_source
-from databases import GraspLibrary
-from databases.rows import verdict_from_json
+from graspdb.builder.physics.hold import DIRECTIONS, HoldSettings, GraspState, hold_test
+from graspdb.builder.physics.object_mesh import object_geometry
+from graspdb.builder.physics.scene import SceneSettings, build_scene
+from graspdb.builder.physics.sources import NotSimulableError, PhysicsError, hand_source
+from graspdb.databases import GraspLibrary
+from graspdb.builder.verify import Verdict
 
 GROUP = "physics"
 DEEP = 0.002  # m: initial penetrations deeper than this are counted in the summary
@@ -100,7 +100,7 @@ def validate_library(path, settings: HoldSettings = HoldSettings(),
     pen, wall = np.zeros(n), np.zeros(n)
     backed, settled, planned = np.zeros((n, F)), np.zeros((n, F)), np.zeros((n, F))
     # each grasp's grip for every load, if it was planned for them (its trial's verdict)
-    grips = [verdict_from_json(trials.verdict_json[int(t)]).all_loads_squeeze
+    grips = [Verdict.from_dict(json.loads(trials.verdict_json[int(t)])).all_loads_squeeze
              for t in grasps.trial]
     for i in range(n):
         r = hold_test(scene, GraspState.from_table(grasps, i, trials.gravity[grasps.trial[i]],

@@ -21,9 +21,9 @@ import numpy as np
 import yaml
 
 from graspdb.errors import GraspdbError
-from runtime.pose_message import unit_quaternion
-from runtime.rotations import quat_to_matrix
-from runtime.tracking import TrackingFileError
+from graspdb.validation import unit_quaternion
+from graspdb.runtime.rotations import quat_to_matrix
+from graspdb.runtime.tracking import TrackingFileError
 
 K_KEYS = ("camera_matrix", "K", "cameraMatrix")
 D_KEYS = ("distortion_coefficients", "dist_coeffs", "distCoeffs", "D")

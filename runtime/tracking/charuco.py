@@ -17,8 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from graspdb.errors import InvalidValueError
-from runtime.tracking.calibration import Calibration
-from runtime.tracking.marker_map import get_dictionary
+from graspdb.runtime.tracking.calibration import Calibration
+from graspdb.runtime.tracking.marker_map import get_dictionary
 
 
 @dataclass(frozen=True)

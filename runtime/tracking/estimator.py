@@ -22,11 +22,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from graspdb.errors import InvalidValueError, UnknownNameError
-from runtime.rotations import matrix_to_quat, quat_to_matrix
-from runtime.tracking.calibration import Calibration, rigid
-from runtime.tracking.corners import refine_corners
-from runtime.tracking.marker_map import MarkerMap, get_dictionary
-from runtime.tracking.smoothing import PoseSmoother
+from graspdb.runtime.rotations import matrix_to_quat, quat_to_matrix
+from graspdb.runtime.tracking.calibration import Calibration, rigid
+from graspdb.runtime.tracking.corners import refine_corners
+from graspdb.runtime.tracking.marker_map import MarkerMap, get_dictionary
+from graspdb.runtime.tracking.smoothing import PoseSmoother
 
 # corner refinement: OpenCV's methods, and "edges": SUBPIX then a line fit to each edge
 # (runtime/tracking/corners.py says why: OpenCV's corners sit inside the true ones)

@@ -25,10 +25,10 @@ import numpy as np
 import yaml
 
 from graspdb.errors import GraspdbError
-from runtime.pose_message import unit_quaternion
-from runtime.rotations import quat_to_matrix
-from runtime.session import check_name
-from runtime.tracking import TrackingFileError
+from graspdb.validation import unit_quaternion
+from graspdb.runtime.rotations import quat_to_matrix
+from graspdb.runtime.session import check_name
+from graspdb.runtime.tracking import TrackingFileError
 
 SCHEMA = "graspdb.markers/1"
 _TOP = {"schema", "dictionary", "objects"}

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from runtime.tracking import SourceError
+from graspdb.runtime.tracking import SourceError
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".ppm", ".webp")
 _CAMERA_RETRIES = 30  # consecutive failed reads before a camera counts as gone

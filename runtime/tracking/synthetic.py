@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from runtime.tracking.calibration import Calibration
-from runtime.tracking.marker_map import MarkerMap, get_dictionary
+from graspdb.runtime.tracking.calibration import Calibration
+from graspdb.runtime.tracking.marker_map import MarkerMap, get_dictionary
 
 _CELL_PX = 24  # pixels per marker bit in the source image: sharp after any downscaling
 _undistort_maps: dict = {}  # calibration bytes → (map_x, map_y)
@@ -186,7 +186,7 @@ def cube_object(name: str, edge: float, side: float, first_id: int = 0,
                 faces=("+x", "-x", "+y", "-y", "+z")) -> dict:
     """A marker-map object entry: one marker of ``side`` (m) centred on each listed face of a
     cube of ``edge`` (m) around the object origin, ids from ``first_id``."""
-    from runtime.rotations import matrix_to_quat
+    from graspdb.runtime.rotations import matrix_to_quat
 
     markers = []
     for k, f in enumerate(faces):

@@ -17,9 +17,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from runtime.pose_message import make_pose
-from runtime.session import pose_key
-from runtime.tracking.estimator import Estimator, FrameEstimate
+from graspdb.runtime.pose_message import make_pose
+from graspdb.runtime.session import pose_key
+from graspdb.runtime.tracking.estimator import Estimator, FrameEstimate
 
 
 def _ms_stats(values) -> dict:

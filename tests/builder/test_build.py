@@ -19,18 +19,19 @@ import pytest
 import yaml
 from threadpoolctl import threadpool_limits
 
-from builder.build import build
-from builder.density_store import fit_and_store, grasp_features, load_density
-from builder.executor import Executor, solve_unit
-from builder.program import ProgramOptions, TrialParams
-from builder.spec import load_spec
-from builder.starts import paper_starts
-from builder.synth import run_trial, sweep_cells
-from databases import GraspLibrary, LibraryError
+from graspdb.builder.build import build
+from graspdb.builder.density_store import fit_and_store, grasp_features
+from graspdb.builder.executor import Executor, solve_unit
+from graspdb.builder.program import ProgramOptions, TrialParams
+from graspdb.builder.spec import load_spec
+from graspdb.builder.starts import paper_starts
+from graspdb.builder.synth import run_trial, sweep_cells
+from graspdb.databases import GraspLibrary, LibraryError
 from graspdb.cli import main
-from hands import load_hand
-from hands.real_geometry import hand_geometry
-from objects.registry import load_object
+from graspdb.hands import load_hand
+from graspdb.hands.real_geometry import hand_geometry
+from graspdb.objects.registry import load_object
+from graspdb.runtime.density import read_density
 
 TINY = {"name": "tiny", "hands": ["barrett"], "objects": ["cylinder"], "mu": [0.5, 0.9],
         "weight_ratios": [0.22], "starts": {"count": 5}, "output": "libs"}
@@ -221,7 +222,7 @@ def test_kill_9_and_resume_loses_and_duplicates_nothing(tmp_path):
 def test_density_store_round_trip(pool_build, tmp_path):
     _, _, path = pool_build
     with GraspLibrary.open(path) as lib:
-        density = load_density(lib)
+        density = read_density(lib)
         arrays, attrs = lib.read_group("density")
         feats = grasp_features(lib.grasps())
     assert attrs["schema"] == "graspdb.density/1" and attrs["n_grasps"] == len(feats)
@@ -235,7 +236,7 @@ def test_density_store_round_trip(pool_build, tmp_path):
               if (g := run_trial(hand, cyl, TrialParams(0.9, 9.9), s)).verified), None)
     assert g is not None, "none of 8 starts verified μ 0.9, 9.9 N on the cylinder"
     with GraspLibrary.create(tmp_path / "one.h5", hand, cyl, {}, {}) as lib:
-        lib.append_trial(g, "only")
+        lib.append_trial(g.to_record(), "only")
         outcome = fit_and_store(lib, hand)
         assert not outcome.stored and "at least 2" in outcome.note
         with pytest.raises(LibraryError, match="no group /density"):
@@ -243,8 +244,8 @@ def test_density_store_round_trip(pool_build, tmp_path):
 
 
 def test_a_worker_makes_the_program_once_per_process(tmp_path):
-    from builder import executor, synth
-    from builder.jobs import (expand, input_hashes, make_task, resolve_hand, resolve_object,
+    from graspdb.builder import executor, synth
+    from graspdb.builder.jobs import (expand, input_hashes, make_task, resolve_hand, resolve_object,
                               starts_for, work_units)
 
     job = expand(load_spec(write_spec(tmp_path, mu=[0.9], starts={"count": 3})))[0]
@@ -282,7 +283,7 @@ def test_validate_in_the_spec_holds_every_grasp_in_physics(tmp_path, shared_data
     """``validate: true``: each library's grasps go through the MuJoCo hold test as it is
     finished; the rates reach the report and the summary, /physics the library; a hand that
     cannot be simulated (the iCub built-in) is noted, its library still built."""
-    from builder.physics.validate import read_validation
+    from graspdb.builder.physics.validate import read_validation
 
     spec = load_spec(write_spec(tmp_path, hands=["barrett", "icub"], mu=[0.9],
                                 starts={"count": 3}, validate=True))

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from sklearn.metrics import adjusted_rand_score
 
-from builder.clustering import UNITS, cluster_features, hand_max_torque
-from hands import load_hand
+from graspdb.builder.clustering import UNITS, cluster_features, hand_max_torque
+from graspdb.hands import load_hand
 
 
 def blobs(sizes, D=17, spread=0.05, seed=0):

@@ -4,7 +4,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from builder.compiled import compiled_nlp_library, compiler
+from graspdb.builder.compiled import compiled_nlp_library, compiler
 
 
 @pytest.mark.skipif(compiler() is None, reason="no C compiler")

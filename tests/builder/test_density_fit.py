@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from builder.density_fit import fit_grasp_density, fit_grasp_density_report
+from graspdb.builder.density_fit import fit_grasp_density, fit_grasp_density_report
 from graspdb.errors import InvalidValueError
-from runtime.density import GraspDensity
-from runtime.features import encode
+from graspdb.runtime.density import GraspDensity
+from graspdb.runtime.features import encode
 
 TRUE_MEANS = {2: np.array([[0.0, 0.0, 0.0], [4.0, 1.0, -2.0]]),
               3: np.array([[0.0, 0.0, 0.0], [4.0, 1.0, -2.0], [-3.0, 4.0, 1.0]])}
@@ -83,7 +83,7 @@ def test_component_cap_and_few_grasps_fallback():
     assert d.n_components == 1 and d.metadata["covariance_type"] == "diag"
     assert np.count_nonzero(d.covariances[0] - np.diag(np.diag(d.covariances[0]))) == 0
     np.testing.assert_allclose(np.diag(d.covariances[0]), 1.0 + 1e-4)  # standardised variance
-    assert np.all(np.isfinite(d.score_samples(d.sample(5, 0))))
+    assert np.all(np.isfinite(d.score_samples(d.sample(5, 0)[0])))
 
 
 @pytest.mark.parametrize("bad, match", [

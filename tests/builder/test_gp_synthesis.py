@@ -3,13 +3,13 @@ against the mesh itself."""
 
 import numpy as np
 
-from builder.program import ProgramOptions, TrialParams
-from builder.starts import paper_starts
-from builder.synth import run_trial
-from hands import load_hand
-from objects.gp_fit import fit_gp_surface
-from objects.loading import load_object_file
-from objects.mesh_truth import MeshTruth
+from graspdb.builder.program import ProgramOptions, TrialParams
+from graspdb.builder.starts import paper_starts
+from graspdb.builder.synth import run_trial
+from graspdb.hands import load_hand
+from graspdb.objects.gp_fit import fit_gp_surface
+from graspdb.objects.loading import load_object_file
+from graspdb.objects.mesh_truth import MeshTruth
 
 
 def test_barrett_grasps_the_gp_mustard_bottle_verified_against_its_mesh(shared_data):

@@ -9,21 +9,21 @@ import mujoco as mj
 import numpy as np
 import pytest
 
-from builder.physics import (DIRECTIONS, GraspState, HoldSettings, NotSimulableError,
+from graspdb.builder.physics import (DIRECTIONS, GraspState, HoldSettings, NotSimulableError,
                              PhysicsError, hold_test, read_validation, validate_library)
-from builder.physics.control import ControlSettings, FingerController
-from builder.physics.object_mesh import object_geometry, superquadric_mesh
-from builder.physics.scene import build_scene
-from builder.physics.sources import hand_source
-from builder.program import TrialParams
-from builder.starts import paper_starts
-from builder.synth import run_trial
-from databases import GraspLibrary
+from graspdb.builder.physics.control import ControlSettings, FingerController
+from graspdb.builder.physics.object_mesh import object_geometry, superquadric_mesh
+from graspdb.builder.physics.scene import build_scene
+from graspdb.builder.physics.sources import hand_source
+from graspdb.builder.program import TrialParams
+from graspdb.builder.starts import paper_starts
+from graspdb.builder.synth import run_trial
+from graspdb.databases import GraspLibrary
 from graspdb.cli import main
-from hands.barrett import DISTAL_RATIO
-from hands.real_geometry import hand_geometry
-from hands.registry import load_hand
-from objects.registry import load_object
+from graspdb.hands.barrett import DISTAL_RATIO
+from graspdb.hands.real_geometry import hand_geometry
+from graspdb.hands.registry import load_hand
+from graspdb.objects.registry import load_object
 
 SPEC = {"hand": {"name": "barrett", "builtin": "barrett"},
         "object": {"name": "cylinder", "kind": "builtin", "builtin": "cylinder"}}
@@ -172,7 +172,7 @@ def test_validate_library_writes_physics(tmp_path, shared_data, barrett, capsys)
     path = tmp_path / "barrett_cylinder.h5"
     with GraspLibrary.create(path, hand, obj, SPEC, {}) as lib:
         for i, g in enumerate(grasps[:3]):
-            lib.append_trial(g, f"k{i}")
+            lib.append_trial(g.to_record(), f"k{i}")
     r = validate_library(path)
     n = min(3, len(grasps))
     assert r.held.shape == (n, 7) and r.displacement.shape == (n, 7)
@@ -185,7 +185,7 @@ def test_validate_library_writes_physics(tmp_path, shared_data, barrett, capsys)
         assert f["physics/held"].shape == (n, 7)
     with GraspLibrary.open(path, "a") as lib:
         assert lib.n_grasps == n
-        lib.append_trial(grasps[0], "again")
+        lib.append_trial(grasps[0].to_record(), "again")
     with pytest.raises(PhysicsError, match="written for"):
         read_validation(path)
     assert main(["validate", str(path), "--no-write"]) == 0

@@ -3,13 +3,13 @@
 import numpy as np
 import pytest
 
-from builder.program import ProgramOptions, TrialParams
-from builder.starts import paper_starts
-from builder.synth import program_for, run_trial, sweep_cells
+from graspdb.builder.program import ProgramOptions, TrialParams
+from graspdb.builder.starts import paper_starts
+from graspdb.builder.synth import program_for, run_trial, sweep_cells
 from graspdb.errors import InvalidValueError, SolverError
-from hands import load_hand
-from hands.kinematics import hand_points_in_object
-from objects.superquadric import Superquadric, cylinder
+from graspdb.hands import load_hand
+from graspdb.hands.kinematics import hand_points_in_object
+from graspdb.objects.superquadric import Superquadric, cylinder
 
 
 def verifying_start(hand, obj, trial, n=8):
@@ -149,8 +149,8 @@ def test_a_failed_warm_solve_is_retried_from_the_start_pose_and_its_time_counted
 
 def test_hessian_defaults_to_the_surface_kinds_choice_and_rejects_unknown_names(
         barrett_program):
-    from builder.program import GraspProgram
-    from objects.gp import GPSurface
+    from graspdb.builder.program import GraspProgram
+    from graspdb.objects.gp import GPSurface
 
     assert barrett_program.describe()["hessian"] == "exact"
     hand, m = load_hand("barrett"), 5
@@ -167,7 +167,7 @@ def test_all_loads_adds_forces_for_the_weight_along_each_axis_and_they_verify():
     """With margins.all_loads the program carries forces for the weight along ±x, ±y, ±z
     (β, 6 × F × m) with their balance and torque limits; a verified grasp's forces for each
     axis balance that load (the verifier's certificate)."""
-    from builder.margins import Margins
+    from graspdb.builder.margins import Margins
 
     hand, obj = load_hand("barrett"), cylinder()
     opts = ProgramOptions(margins=Margins(all_loads=True))

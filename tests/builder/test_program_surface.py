@@ -4,14 +4,14 @@ solves, and two grids' programs in one process each keep their own grid."""
 import numpy as np
 import pytest
 
-from builder.physics.object_mesh import superquadric_mesh
-from builder.program import ProgramOptions, TrialParams
-from builder.starts import paper_starts
-from builder.synth import program_of, run_trial
-from hands import load_hand
-from hands.kinematics import hand_points_in_object
-from objects.registry import load_object
-from objects.sdf_fit import grid_from_mesh
+from graspdb.builder.physics.object_mesh import superquadric_mesh
+from graspdb.builder.program import ProgramOptions, TrialParams
+from graspdb.builder.starts import paper_starts
+from graspdb.builder.synth import program_of, run_trial
+from graspdb.hands import load_hand
+from graspdb.hands.kinematics import hand_points_in_object
+from graspdb.objects.registry import load_object
+from graspdb.objects.sdf_fit import grid_from_mesh
 
 OPTS = ProgramOptions(compile=False)
 
@@ -82,7 +82,7 @@ def test_two_grids_in_one_process_keep_their_own_values(setup):
 
 
 def test_compiled_grid_programs_of_two_objects_share_code_and_keep_their_grids(setup):
-    from builder.compiled import compiler
+    from graspdb.builder.compiled import compiler
 
     if compiler() is None:
         pytest.skip("no C compiler")

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from builder.quality import (
+from graspdb.builder.quality import (
     GravityBalance,
     ferrari_canny_epsilon,
     friction_cone_edges,
@@ -162,7 +162,7 @@ def test_the_least_grip_for_every_axis_load_of_three_equator_contacts():
     straight up: its steepest edge's vertical over normal component); the sideways loads
     need more of the fingers they push against; too weak a finger (f_max 0.5 N) makes it
     infeasible."""
-    from builder.quality import squeeze_for_all_loads
+    from graspdb.builder.quality import squeeze_for_all_loads
 
     points, edges = _sphere_grasp(_equator_dirs(), 0.5, 32)
     jac, tau = np.zeros((3, 3, 3)), np.ones(3)

@@ -9,17 +9,17 @@ import numpy as np
 import pytest
 from matplotlib.image import imread
 
-from builder.grasp_render import hand_geometry, radial_mesh, superquadric_mesh
-from builder.program import ProgramOptions, TrialParams
-from builder.report import ReportError, write_report, write_reports
-from builder.starts import paper_starts
-from builder.synth import run_trial
-from databases import GraspLibrary
+from graspdb.builder.grasp_render import hand_geometry, radial_mesh, superquadric_mesh
+from graspdb.builder.program import ProgramOptions, TrialParams
+from graspdb.builder.report import ReportError, write_report, write_reports
+from graspdb.builder.starts import paper_starts
+from graspdb.builder.synth import run_trial
+from graspdb.databases import GraspLibrary
 from graspdb.cli import main
-from hands import load_hand
-from objects.gp import fibonacci_sphere
-from objects.gp_fit import GPFitOptions, fit_gp_surface
-from objects.registry import load_object
+from graspdb.hands import load_hand
+from graspdb.objects.gp import fibonacci_sphere
+from graspdb.objects.gp_fit import GPFitOptions, fit_gp_surface
+from graspdb.objects.registry import load_object
 
 SPEC = {"hand": "barrett", "object": "cylinder", "mu": [0.3, 0.7], "note": "<b>&amp</b>"}
 IMAGES = {"gallery.png", "yield_vs_mu.png", "quality.png", "solve_times.png"}
@@ -94,7 +94,7 @@ def make_library(path: Path, barrett_trials, clusters: bool) -> Path:
     hand, obj, grasps = barrett_trials
     with GraspLibrary.create(path, hand, obj, SPEC, {"hand": "a" * 64}, fsync=False) as lib:
         for i, g in enumerate(grasps):
-            lib.append_trial(g, f"mu={g.trial.mu}|start={g.start.index}|{i}")
+            lib.append_trial(g.to_record(), f"mu={g.trial.mu}|start={g.start.index}|{i}")
         if clusters:
             G = lib.grasps()
             labels = np.arange(len(G)) % 3  # three clusters, representatives 0, 1, 2
@@ -188,7 +188,7 @@ def test_gp_object_library_renders(tmp_path):
         # gallery has a grasp to draw and the failed trials are in the library too
         for s in starts:
             g = run_trial(hand, gp, trial, s, ProgramOptions(compile=False))
-            lib.append_trial(g, f"start={s.index}")
+            lib.append_trial(g.to_record(), f"start={s.index}")
             n += 1
             if g.verified:
                 break
@@ -287,7 +287,7 @@ def test_report_shows_hold_rates_and_the_grasps_that_let_go(tmp_path, barrett_tr
     check_png(tmp_path / "after" / "physics_failures.png")
     # grasps appended since: /physics is stale, and the page says so instead of showing it
     with GraspLibrary.open(path, "a") as lib:
-        lib.append_trial(next(g for g in barrett_trials[2] if g.verified), "again")
+        lib.append_trial(next(g for g in barrett_trials[2] if g.verified).to_record(), "again")
     write_report(path, tmp_path / "after")
     page = Page((tmp_path / "after" / "index.html").read_text("utf-8"))
     assert "stale" in " ".join(page.text) and "physics_failures.png" not in page.images

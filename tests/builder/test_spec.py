@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from builder.spec import (PAPER_MU, PAPER_RATIOS, SpecError, default_spec, load_spec,
+from graspdb.builder.spec import (PAPER_MU, PAPER_RATIOS, SpecError, default_spec, load_spec,
                           parse_spec)
 from graspdb.errors import GraspdbError
 
@@ -51,7 +51,7 @@ def test_yaml_and_toml_give_the_same_spec(tmp_path):
     assert y.objects[2].model == tmp_path / "m.json"  # relative to the spec file
     assert y.output == tmp_path / "libs"
     assert y.mu == (0.5, 0.9) and y.weight_ratios == (0.22,) and y.weights is None
-    assert y.starts.count == 12 and y.solver.max_iter == 300 and y.solver.compile is True
+    assert y.starts.count == 12 and y.solver.program.max_iter == 300 and y.solver.compile is True
     assert not y.solver.continuation and not y.solver.retry_cold
 
 
@@ -165,11 +165,11 @@ def test_invalid_yaml_and_suffix(tmp_path):
 
 
 def test_solver_hessian_auto_or_a_named_one_reaches_the_program_options():
-    from builder.jobs import expand, make_task, resolve_hand, resolve_object
+    from graspdb.builder.jobs import expand, make_task, resolve_hand, resolve_object
 
-    assert parse(BASE).solver.hessian is None  # auto: the surface kind's choice
+    assert parse(BASE).solver.program.hessian is None  # auto: the surface kind's choice
     s = parse({**BASE, "solver": {"hessian": "limited-memory"}})
-    assert s.solver.hessian == "limited-memory"
+    assert s.solver.program.hessian == "limited-memory"
     job = expand(s)[0]
     task = make_task(job, resolve_hand(job.hand), resolve_object(job.obj), {})
     assert task.options.hessian == "limited-memory"
@@ -179,8 +179,8 @@ def test_solver_hessian_auto_or_a_named_one_reaches_the_program_options():
 
 
 def test_margins_and_a_hands_own_all_loads_reach_the_program_options():
-    from builder.jobs import expand, library_spec, make_task, resolve_hand, resolve_object
-    from builder.margins import Margins
+    from graspdb.builder.jobs import expand, library_spec, make_task, resolve_hand, resolve_object
+    from graspdb.builder.margins import Margins
 
     assert parse(BASE).margins == Margins()
     s = parse({**BASE, "hands": ["barrett", {"builtin": "icub", "all_loads": False}],
@@ -204,8 +204,8 @@ def test_margins_and_a_hands_own_all_loads_reach_the_program_options():
 
 def test_a_builtin_hand_without_the_shared_data_is_verified_without_real_geometry_and_says_so(
         monkeypatch):
-    import hands.real_geometry as rg
-    from builder.jobs import expand, hand_geometry_for, resolve_hand
+    import graspdb.hands.real_geometry as rg
+    from graspdb.builder.jobs import expand, hand_geometry_for, resolve_hand
 
     def missing():
         raise rg.SharedDataError("shared data folder not found; looked at /nowhere")
@@ -219,7 +219,7 @@ def test_a_builtin_hand_without_the_shared_data_is_verified_without_real_geometr
 
 
 def test_a_file_object_can_ask_for_the_grid_surface(shared_data, tmp_path):
-    from builder.jobs import resolve_object
+    from graspdb.builder.jobs import resolve_object
 
     can = shared_data / "objects/ycb/005_tomato_soup_can/decimated_3k.ply"
     spec = parse({**BASE, "objects": [{"file": str(can), "surface": "grid", "name": "can"}]})

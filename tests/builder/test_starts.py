@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from builder.starts import orientation_towards, palm_directions, paper_starts
+from graspdb.builder.starts import orientation_towards, palm_directions, paper_starts
 from graspdb.errors import InvalidValueError
 
 

@@ -3,13 +3,13 @@
 import numpy as np
 import pytest
 
-from builder.margins import Margins
-from builder.verify import Tolerances, verify_grasp
-from hands.model import CollisionSphere, Contact, HandModel, Joint
-from hands.pads import sphere_pad
-from hands.real_geometry import HandGeometry
-from hands.transforms import xyz_rpy
-from objects.superquadric import Superquadric
+from graspdb.builder.margins import Margins
+from graspdb.builder.verify import Tolerances, verify_grasp
+from graspdb.hands.model import CollisionSphere, Contact, HandModel, Joint
+from graspdb.hands.pads import sphere_pad
+from graspdb.hands.real_geometry import HandGeometry
+from graspdb.hands.transforms import xyz_rpy
+from graspdb.objects.superquadric import Superquadric
 
 R = 0.05  # sphere radius, m
 SPHERE = Superquadric(R, R, R, 1.0, 1.0, name="sphere")
@@ -200,7 +200,7 @@ def test_closure_is_also_checked_with_the_true_surfaces_normals():
     across a thin wall can make them) by the angle (flipping every normal keeps closure)."""
     import trimesh
 
-    from objects.mesh_truth import MeshTruth
+    from graspdb.objects.mesh_truth import MeshTruth
 
     angles = (0, 120, 240)
     hand, q, f = probe_hand(angles), np.zeros(3), equator_forces(angles, 1.0, 0.5)

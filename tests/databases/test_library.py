@@ -18,18 +18,18 @@ import numpy as np
 import pytest
 
 import graspdb
-from builder.program import TrialParams
-from builder.starts import paper_starts
-from builder.synth import run_trial
-from builder.verify import Verdict
-from databases import GraspLibrary, GraspTable, LibraryError, TrialTable
-from databases.schema import GRASP_COLUMNS, TRIAL_COLUMNS
-from hands import load_hand
-from hands.kinematics import hand_points
-from objects.gp import GPSurface, fibonacci_sphere
-from objects.gp_fit import GPFitOptions, fit_gp_surface
-from objects.registry import load_object
-from objects.superquadric import Superquadric
+from graspdb.builder.program import TrialParams
+from graspdb.builder.starts import paper_starts
+from graspdb.builder.synth import run_trial
+from graspdb.builder.verify import Verdict
+from graspdb.databases import GraspLibrary, GraspTable, LibraryError, TrialTable
+from graspdb.databases.schema import GRASP_COLUMNS, TRIAL_COLUMNS
+from graspdb.hands import load_hand
+from graspdb.hands.kinematics import hand_points
+from graspdb.objects.gp import GPSurface, fibonacci_sphere
+from graspdb.objects.gp_fit import GPFitOptions, fit_gp_surface
+from graspdb.objects.registry import load_object
+from graspdb.objects.superquadric import Superquadric
 
 REPO = Path(__file__).resolve().parents[2]
 SPEC = {"hand": "barrett", "object": "cylinder", "mu": [0.5], "weight_ratio": [0.44],
@@ -92,7 +92,7 @@ def library(tmp_path, barrett_trials) -> Path:
     hand, obj, grasps = barrett_trials
     path = tmp_path / "barrett_cylinder.h5"
     with GraspLibrary.create(path, hand, obj, SPEC, HASHES, mass_kg=0.3) as lib:
-        assert [lib.append_trial(g, key(g)) for g in grasps] == list(range(len(grasps)))
+        assert [lib.append_trial(g.to_record(), key(g)) for g in grasps] == list(range(len(grasps)))
     return path
 
 
@@ -125,7 +125,7 @@ def test_every_trial_and_grasp_reads_back_exactly(library, barrett_trials):
             assert t.verified[i] == g.verified
             assert t.failed_checks[i] == ",".join(g.verdict.failed)
             assert t.epsilon[i] == g.verdict.epsilon or np.isnan(g.verdict.epsilon)
-            v = lib.verdict(i)
+            v = Verdict.from_dict(lib.verdict(i))
             assert isinstance(v, Verdict) and same_json(v.to_dict(), g.verdict.to_dict())
             assert lib.trial(i)["key"] == key(g)
             assert t.grasp[i] == (row if g.verified else -1)
@@ -279,11 +279,11 @@ def test_reopened_library_resumes_and_refuses_duplicate_keys(library, barrett_tr
     with GraspLibrary.open(library, "a") as lib:
         assert lib.completed_keys() == {key(g) for g in grasps}
         with pytest.raises(LibraryError, match=r"already in .* \(row 2\)"):
-            lib.append_trial(grasps[2], key(grasps[2]))
+            lib.append_trial(grasps[2].to_record(), key(grasps[2]))
         with pytest.raises(LibraryError, match="open for writing by another process"):
             GraspLibrary.open(library, "a")
         reader = GraspLibrary.open(library)  # readers are welcome meanwhile
-        assert lib.append_trial(grasps[3], "again") == 6
+        assert lib.append_trial(grasps[3].to_record(), "again") == 6
         assert len(reader) == 6 and len(reader.trials()) == 6  # its snapshot
         assert len(lib.trials()) == 7  # reading through the writer checkpoints first
         assert len(reader.trials()) == 6
@@ -291,35 +291,35 @@ def test_reopened_library_resumes_and_refuses_duplicate_keys(library, barrett_tr
         with pytest.raises(LibraryError, match="the library is closed"):
             reader.trials()
         with pytest.raises(LibraryError, match="grasp of hand 'icub'"):
-            lib.append_trial(dataclasses.replace(grasps[0], hand="icub"), "other-hand")
+            lib.append_trial(dataclasses.replace(grasps[0], hand="icub").to_record(), "other-hand")
         with pytest.raises(LibraryError, match="valid: a non-empty str"):
-            lib.append_trial(grasps[0], "")
+            lib.append_trial(grasps[0].to_record(), "")
     with GraspLibrary.open(library) as lib:
         t, G = lib.trials(), lib.grasps()
         assert len(t) == 7 and t.key[6] == "again" and len(set(t.key)) == 7
         assert t.grasp[6] == len(G) - 1 and G.trial[-1] == 6  # grasps[3] verified
         with pytest.raises(LibraryError, match="open read-only; open it with mode='a'"):
-            lib.append_trial(grasps[0], "x")
+            lib.append_trial(grasps[0].to_record(), "x")
     assert not Path(f"{library}.journal").exists()
 
 
 CHILD = '''\
 import os, pickle, sys
-from databases import GraspLibrary
-from databases.journal import Journal
+from graspdb.databases import GraspLibrary
+from graspdb.databases.journal import Journal
 
 path, grasps_file, n, rows, stop = sys.argv[1:6]
 grasps = pickle.loads(open(grasps_file, "rb").read())
 if stop == "before-rename":  # die inside a checkpoint, its copy written, not renamed
-    import databases.library
-    databases.library.os.replace = lambda *a: os._exit(3)
+    import graspdb.databases.library
+    graspdb.databases.library.os.replace = lambda *a: os._exit(3)
 if stop == "after-rename":  # die after the rename, before the journal is emptied
     Journal.reset = lambda self: os._exit(3)
 lib = GraspLibrary.open(path, "a", checkpoint_rows=int(rows))
 done = lib.completed_keys()
 for i in range(int(n)):
     if f"trial-{i}" not in done:
-        lib.append_trial(grasps[i % len(grasps)], f"trial-{i}")
+        lib.append_trial(grasps[i % len(grasps)].to_record(), f"trial-{i}")
         print(f"trial-{i}", flush=True)
 if stop == "exit":
     os._exit(0)  # no close: the rows since the last checkpoint are only in the journal
@@ -514,7 +514,7 @@ def test_bad_files_and_paths_are_refused_with_the_reason(tmp_path, library, barr
 
 
 def test_journal_drops_a_torn_line_and_appends_after_the_last_whole_one(tmp_path):
-    from databases.journal import Journal
+    from graspdb.databases.journal import Journal
 
     path = tmp_path / "lib.h5.journal"
     j = Journal(path)

@@ -6,9 +6,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hands.kinematics import hand_points
-from hands.pad_fit import cap_directions
-from hands.registry import load_hand, load_hand_files
+from graspdb.hands.kinematics import hand_points
+from graspdb.hands.pad_fit import cap_directions
+from graspdb.hands.registry import load_hand, load_hand_files
 
 SIDECARS = Path(__file__).resolve().parents[2] / "hands" / "sidecars"
 FILES = {"barrett_bh280": "hands/barrett_bh280_urdf/bh280.urdf",

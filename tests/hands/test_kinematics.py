@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from hands.kinematics import NUMPY, casadi_ops, hand_points, quat_to_matrix
-from hands.model import Contact, HandModel, Joint, Mimic
-from hands.registry import load_hand
+from graspdb.hands.kinematics import NUMPY, casadi_ops, hand_points, quat_to_matrix
+from graspdb.hands.model import Contact, HandModel, Joint, Mimic
+from graspdb.hands.registry import load_hand
 
 HANDS = ("barrett", "icub")
 

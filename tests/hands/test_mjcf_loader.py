@@ -6,11 +6,11 @@ import re
 import numpy as np
 import pytest
 
-from hands.assemble import check_hand
-from hands.kinematics import hand_points
-from hands.mjcf_loader import load_mjcf
-from hands.sidecar import parse_sidecar
-from hands.urdf_loader import HandFileError, load_urdf
+from graspdb.hands.assemble import check_hand
+from graspdb.hands.kinematics import hand_points
+from graspdb.hands.mjcf_loader import load_mjcf
+from graspdb.hands.sidecar import parse_sidecar
+from graspdb.hands.urdf_loader import HandFileError, load_urdf
 
 mujoco = pytest.importorskip("mujoco")
 ALLEGRO = "hands/wonik_allegro_mjcf/right_hand.xml"
@@ -196,7 +196,7 @@ def test_the_default_pad_faces_where_the_whole_finger_closes(shared_data, tmp_pa
     """The pad side comes from the finger's flexion range over all its parallel joints, not
     from the last joint's range alone (which put it on the back of a fingertip whose distal
     range was mostly negative)."""
-    from hands.assemble import import_hand
+    from graspdb.hands.assemble import import_hand
 
     sidecar = "hands/sidecars/allegro_right.yaml"
     ref = import_hand(shared_data / ALLEGRO, sidecar).model

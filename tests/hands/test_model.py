@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from graspdb.errors import GraspdbError, HandModelError, UnknownNameError
-from hands.model import CollisionSphere, Contact, HandModel, Joint, Mimic
-from hands.registry import BUILTIN_HANDS, load_hand
+from graspdb.hands.model import CollisionSphere, Contact, HandModel, Joint, Mimic
+from graspdb.hands.registry import BUILTIN_HANDS, load_hand
 
 E = np.eye(4)
 Z = (0.0, 0.0, 1.0)

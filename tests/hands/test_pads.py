@@ -9,10 +9,10 @@ import pytest
 import trimesh
 
 from graspdb.errors import HandModelError
-from hands import load_hand
-from hands.barrett import PAD as BARRETT_PAD, _PAD_ALONG, _PAD_AXIS
-from hands.pad_fit import cap_directions, fit_pad, support_error
-from hands.pads import FingertipPad, pad_frame, point_pad, sphere_pad
+from graspdb.hands import load_hand
+from graspdb.hands.barrett import PAD as BARRETT_PAD, _PAD_ALONG, _PAD_AXIS
+from graspdb.hands.pad_fit import cap_directions, fit_pad, support_error
+from graspdb.hands.pads import FingertipPad, pad_frame, point_pad, sphere_pad
 
 RNG = np.random.default_rng(3)
 REPO = Path(__file__).resolve().parents[2]
@@ -126,8 +126,8 @@ def test_the_barrett_pad_is_the_fit_to_its_real_fingertip(shared_data):
 def test_hand_show_draws_the_pads_large_enough_to_judge(shared_data, tmp_path):
     from matplotlib.image import imread
 
-    from hands.draw import draw_hand
-    from hands.registry import load_hand_files
+    from graspdb.hands.draw import draw_hand
+    from graspdb.hands.registry import load_hand_files
 
     imported = load_hand_files(shared_data / "hands/wonik_allegro_mjcf/right_hand.xml",
                                REPO / "hands/sidecars/allegro_right.yaml")

@@ -21,8 +21,8 @@ from scipy.spatial.transform import Rotation
 
 yourdfpy = pytest.importorskip("yourdfpy")
 
-from hands.kinematics import hand_points  # noqa: E402
-from hands.registry import load_hand  # noqa: E402
+from graspdb.hands.kinematics import hand_points  # noqa: E402
+from graspdb.hands.registry import load_hand  # noqa: E402
 
 URDF = "hands/barrett_bh280_urdf/bh280.urdf"
 PALM = "bh_base_link"

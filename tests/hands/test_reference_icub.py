@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 import yaml
 
-from hands.icub import HELD_CURL
-from hands.kinematics import hand_points
-from hands.registry import load_hand
+from graspdb.hands.icub import HELD_CURL
+from graspdb.hands.kinematics import hand_points
+from graspdb.hands.registry import load_hand
 
 FINGERS = ("thumb", "index", "middle", "ring", "little")
 DH_YAML = "hands/icub_right_hand_urdf/ikin_icub_right_fingers.yaml"

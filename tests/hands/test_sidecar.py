@@ -4,8 +4,8 @@ and ``check_hand`` lists all problems at once."""
 import pytest
 import yaml
 
-from hands.assemble import check_hand, import_hand, load_description
-from hands.sidecar import SidecarError, load_sidecar, parse_sidecar
+from graspdb.hands.assemble import check_hand, import_hand, load_description
+from graspdb.hands.sidecar import SidecarError, load_sidecar, parse_sidecar
 
 ALLEGRO = "hands/wonik_allegro_mjcf/right_hand.xml"
 BASE = {"name": "a", "palm_link": "palm", "torque_limits": {"default": 0.7},
@@ -122,7 +122,7 @@ def test_outer_points_cover_the_box_corners_the_inscribed_spheres_leave(allegro)
     import numpy as np
     import trimesh
 
-    from hands.collision_points import inscribed_cover, outer_points
+    from graspdb.hands.collision_points import inscribed_cover, outer_points
 
     plain = check_hand(allegro, parse_sidecar(BASE))[1].model
     doc = {**BASE, "collision": {"outer_points_per_link": 8}}
@@ -147,7 +147,7 @@ def test_outer_points_cover_the_box_corners_the_inscribed_spheres_leave(allegro)
     # on a box: the points lie on its surface, outside every inscribed sphere, and the
     # corners (which no inscribed sphere reaches) get a point each
     box = trimesh.creation.box(extents=(0.02, 0.028, 0.016))
-    from hands.description import LinkGeometry
+    from graspdb.hands.description import LinkGeometry
 
     spheres = inscribed_cover(box, 4)
     pts = np.array([c for c, _ in outer_points([LinkGeometry("l", "box", box, True)],

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from hands.urdf_loader import HandFileError, load_urdf
+from graspdb.hands.urdf_loader import HandFileError, load_urdf
 
 BARRETT = "hands/barrett_bh280_urdf/bh280.urdf"
 ICUB = "hands/icub_right_hand_urdf/icub_right_hand.urdf"

@@ -9,11 +9,11 @@ import pytest
 import torch
 
 from graspdb.errors import InvalidValueError
-from objects.gp import GPSurface, fibonacci_sphere
-from objects.gp_fit import GPFitOptions, _spread_top, fit_gp_surface
-from objects.gp_likelihood import negative_log_marginal_likelihood, nll_with_gradient
-from objects.gp_posterior import IncrementalPosterior
-from objects.superquadric import Superquadric
+from graspdb.objects.gp import GPSurface, fibonacci_sphere
+from graspdb.objects.gp_fit import GPFitOptions, _spread_top, fit_gp_surface
+from graspdb.objects.gp_likelihood import negative_log_marginal_likelihood, nll_with_gradient
+from graspdb.objects.gp_posterior import IncrementalPosterior
+from graspdb.objects.superquadric import Superquadric
 
 R = 0.04
 
@@ -99,7 +99,7 @@ def test_casadi_expression_equals_numpy(box_gp):
 
 
 def test_real_single_view_clouds_fit_and_close_behind(shared_data):
-    from objects.loading import load_object_file
+    from graspdb.objects.loading import load_object_file
 
     for f in ("find-superquadric/cylinder", "find-superquadric/box",
               "superquadric-lib/example-bottle"):
@@ -114,7 +114,7 @@ def test_real_single_view_clouds_fit_and_close_behind(shared_data):
 
 
 def test_object_show_renders_the_level_set(box_gp, tmp_path):
-    from objects.render import level_set_points, render_gp
+    from graspdb.objects.render import level_set_points, render_gp
 
     box, gp = box_gp
     pts = level_set_points(gp, n=800)

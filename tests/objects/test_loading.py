@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from objects.loading import ObjectFileError, load_object_file, principal_frame
+from graspdb.objects.loading import ObjectFileError, load_object_file, principal_frame
 
 
 def test_principal_frame_centres_and_aligns():
@@ -112,7 +112,7 @@ def test_a_pcd_without_xyz_is_refused(tmp_path):
 
 
 def test_an_object_is_named_after_its_folder_when_its_file_name_says_only_how_it_was_made():
-    from objects.loading import object_name
+    from graspdb.objects.loading import object_name
 
     assert object_name("ycb/005_tomato_soup_can/decimated_3k.ply") == "005_tomato_soup_can"
     assert object_name("ycb/006_mustard_bottle/google_16k_nontextured.ply") == \

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from graspdb.cli import main
-from objects.models import ObjectModelError, load_model, save_model
-from objects.superquadric import cylinder
+from graspdb.objects.models import ObjectModelError, load_model, save_model
+from graspdb.objects.superquadric import cylinder
 
 
 def test_object_fit_cli_writes_a_model_that_rebuilds_g(shared_data, tmp_path, capsys):
@@ -54,9 +54,9 @@ def test_a_banana_mesh_gives_a_gp_without_a_phantom_solid(shared_data):
     inside point) it grew a phantom solid, a fifth of the level set > 3 mm off the mesh."""
     import trimesh
 
-    from objects.mesh_truth import MeshTruth
-    from objects.models import gp_from_file
-    from objects.surface_error import surface_error
+    from graspdb.objects.mesh_truth import MeshTruth
+    from graspdb.objects.models import gp_from_file
+    from graspdb.objects.surface_error import surface_error
 
     gp, loaded = gp_from_file(shared_data / "objects/ycb/011_banana/decimated_3k.ply")
     assert not loaded.mesh.contains(gp.centre[None])[0]  # (by 1 mm: under the hollow side)

@@ -5,12 +5,12 @@ import numpy as np
 import pytest
 import trimesh
 
-from objects.gp import ellipsoid_mean, ellipsoid_mean_gradient
-from objects.gp_fit import fit_gp_surface
-from objects.mesh_truth import MeshTruth
-from objects.models import mesh_labels
-from objects.off_surface import mesh_carving_points, mesh_off_surface_points
-from objects.surface_error import surface_error
+from graspdb.objects.gp import ellipsoid_mean, ellipsoid_mean_gradient
+from graspdb.objects.gp_fit import fit_gp_surface
+from graspdb.objects.mesh_truth import MeshTruth
+from graspdb.objects.models import mesh_labels
+from graspdb.objects.off_surface import mesh_carving_points, mesh_off_surface_points
+from graspdb.objects.surface_error import surface_error
 
 
 @pytest.fixture(scope="module")

@@ -7,8 +7,8 @@ import trimesh
 from scipy import ndimage
 
 from graspdb.errors import InvalidValueError
-from objects.sdf_fit import grid_from_mesh
-from objects.sdf_grid import GridSDF
+from graspdb.objects.sdf_fit import grid_from_mesh
+from graspdb.objects.sdf_grid import GridSDF
 
 R = 0.03
 
@@ -59,7 +59,7 @@ def test_gradient_and_hessian_are_the_derivatives(sphere_grid):
 
 def test_compiled_tricubic_matches_numpy_to_the_third_derivative(sphere_grid):
     casadi = pytest.importorskip("casadi")
-    from builder.sdf_external import surface_functions
+    from graspdb.builder.sdf_external import surface_functions
 
     g, g_grad, _, prepare = surface_functions(sphere_grid)
     prepare()
@@ -100,8 +100,8 @@ def test_round_trip_and_bad_grids(sphere_grid):
 def test_a_library_stores_the_grid_as_a_dataset_and_reads_it_back(sphere_grid, tmp_path):
     import h5py
 
-    from databases import GraspLibrary
-    from hands import load_hand
+    from graspdb.databases import GraspLibrary
+    from graspdb.hands import load_hand
 
     path = tmp_path / "grid.h5"
     GraspLibrary.create(path, load_hand("barrett"), sphere_grid, {"object": {}}, {}).close()
@@ -117,9 +117,9 @@ def test_a_library_stores_the_grid_as_a_dataset_and_reads_it_back(sphere_grid, t
 def test_a_library_of_a_file_object_says_how_to_get_back_to_the_file(tmp_path, shared_data):
     import h5py
 
-    from databases import GraspLibrary
-    from hands import load_hand
-    from objects.loading import load_object_file
+    from graspdb.databases import GraspLibrary
+    from graspdb.hands import load_hand
+    from graspdb.objects.loading import load_object_file
 
     can = shared_data / "objects/ycb/005_tomato_soup_can/decimated_3k.ply"
     loaded = load_object_file(can)

@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from objects.gp import fibonacci_sphere
-from objects.gp_fit import fit_gp_surface
-from objects.loading import load_object_file
-from objects.single_view import (SINGLE_VIEW_COVERAGE, complete_single_view,
+from graspdb.objects.gp import fibonacci_sphere
+from graspdb.objects.gp_fit import fit_gp_surface
+from graspdb.objects.loading import load_object_file
+from graspdb.objects.single_view import (SINGLE_VIEW_COVERAGE, complete_single_view,
                                  direction_coverage, estimate_view_direction)
 
 R = 0.035  # cylinder radius, m

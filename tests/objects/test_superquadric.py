@@ -10,7 +10,7 @@ import pytest
 from scipy.spatial import cKDTree
 
 from graspdb.errors import InvalidValueError
-from objects.superquadric import Superquadric, cylinder
+from graspdb.objects.superquadric import Superquadric, cylinder
 
 R = 0.05
 SPHERE = Superquadric(R, R, R, 1.0, 1.0)

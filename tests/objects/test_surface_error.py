@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from objects.gp import fibonacci_sphere
-from objects.gp_fit import fit_gp_surface
-from objects.surface_error import level_set_samples, surface_error
+from graspdb.objects.gp import fibonacci_sphere
+from graspdb.objects.gp_fit import fit_gp_surface
+from graspdb.objects.surface_error import level_set_samples, surface_error
 
 R = 0.04
 

@@ -12,11 +12,11 @@ from service_fixtures import copy_as, write_library
 @pytest.fixture(scope="session")
 def barrett_grasps():
     """24 real Barrett trials on the cylinder (μ 0.5, ratio 0.22); most verify."""
-    from builder.program import TrialParams
-    from builder.starts import paper_starts
-    from builder.synth import run_trial
-    from hands import load_hand
-    from objects.registry import load_object
+    from graspdb.builder.program import TrialParams
+    from graspdb.builder.starts import paper_starts
+    from graspdb.builder.synth import run_trial
+    from graspdb.hands import load_hand
+    from graspdb.objects.registry import load_object
 
     hand, obj = load_hand("barrett"), load_object("cylinder")
     trial = TrialParams(0.5, hand.weight_for_ratio(0.22))
@@ -42,6 +42,6 @@ def library_dir(tmp_path_factory, barrett_grasps) -> Path:
 
 @pytest.fixture(scope="session")
 def index(library_dir):
-    from runtime.library_index import load_folder
+    from graspdb.runtime.library_index import load_folder
 
     return load_folder(library_dir)

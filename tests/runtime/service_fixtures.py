@@ -29,15 +29,15 @@ def endpoint() -> str:
 
 def write_library(path: Path, hand, obj, grasps, density: bool = True) -> None:
     """A final library of real trials, 3 clusters by start index, and a fitted density."""
-    from builder.density_fit import fit_grasp_density
-    from databases import GraspLibrary
-    from runtime.density import JSON_KEY
-    from runtime.features import encode
-    from runtime.library_index import DENSITY_SCHEMA
+    from graspdb.builder.density_fit import fit_grasp_density
+    from graspdb.databases import GraspLibrary
+    from graspdb.runtime.density import JSON_KEY
+    from graspdb.runtime.features import encode
+    from graspdb.runtime.density import DENSITY_SCHEMA
 
     lib = GraspLibrary.create(path, hand, obj, SPEC, HASHES, fsync=False)
     for g in grasps:
-        lib.append_trial(g, f"mu={g.trial.mu}|w={g.trial.weight:.4f}|start={g.start.index}")
+        lib.append_trial(g.to_record(), f"mu={g.trial.mu}|w={g.trial.weight:.4f}|start={g.start.index}")
     G = lib.grasps()
     labels = np.arange(len(G)) % 3
     lib.write_clusters(labels, np.arange(3), {"size": np.bincount(labels)},

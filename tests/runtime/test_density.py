@@ -12,8 +12,8 @@ from scipy.special import logsumexp
 from scipy.stats import multivariate_normal
 
 from graspdb.errors import InvalidValueError
-from runtime.density import JSON_KEY, GraspDensity
-from runtime.features import encode
+from graspdb.runtime.density import JSON_KEY, GraspDensity
+from graspdb.runtime.features import encode
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -43,7 +43,7 @@ def _raw_mixture(d: GraspDensity):
 def test_score_samples_matches_a_direct_scipy_mixture(K):
     d = _model(K=K, D=5, seed=K)
     w, mu, cov = _raw_mixture(d)
-    X = d.sample(64, random_state=1) + np.random.default_rng(2).normal(0, 0.5, (64, 5))
+    X = d.sample(64, random_state=1)[0] + np.random.default_rng(2).normal(0, 0.5, (64, 5))
     expected = logsumexp([np.log(w[k]) + multivariate_normal(mu[k], cov[k]).logpdf(X)
                           for k in range(K)], axis=0)
     np.testing.assert_allclose(d.score_samples(X), expected, rtol=0, atol=1e-9)
@@ -69,7 +69,7 @@ def test_sample_moments_match_the_model(K):
     second = np.einsum("k,kij->ij", w, cov + np.einsum("ki,kj->kij", mu, mu))
     C = second - np.outer(mean, mean)
     n = 200_000
-    X = d.sample(n, random_state=3)
+    X = d.sample(n, random_state=3)[0]
     assert X.shape == (n, 4)
     se = np.sqrt(np.diag(C) / n)
     assert np.all(np.abs(X.mean(axis=0) - mean) < 4 * se)
@@ -77,7 +77,7 @@ def test_sample_moments_match_the_model(K):
     assert rel.max() < 0.03
     # the one-sample fast path draws from the same distribution
     rng = np.random.default_rng(4)
-    ones = np.concatenate([d.sample(1, rng) for _ in range(20_000)])
+    ones = np.concatenate([d.sample(1, rng)[0] for _ in range(20_000)])
     assert np.all(np.abs(ones.mean(axis=0) - mean) < 4 * np.sqrt(np.diag(C) / 20_000))
     rel1 = np.abs(np.cov(ones.T) - C) / np.sqrt(np.outer(np.diag(C), np.diag(C)))
     assert rel1.max() < 0.1
@@ -88,19 +88,26 @@ def test_component_frequencies_match_the_weights():
     w = np.array([0.6, 0.3, 0.1])
     d = GraspDensity(w, np.array([[-20.0], [0.0], [20.0]]), np.ones((3, 1, 1)) * 1e-2,
                      np.zeros(1), np.ones(1))
-    x = d.sample(100_000, random_state=0)[:, 0]
+    X, labels = d.sample(100_000, random_state=0)
+    x = X[:, 0]
     freq = np.array([np.mean(x < -10), np.mean(np.abs(x) < 10), np.mean(x > 10)])
     assert np.all(np.abs(freq - w) < 4 * np.sqrt(w * (1 - w) / 100_000))
+    # the labels (scikit-learn's sample contract) name each sample's component
+    np.testing.assert_array_equal(labels, np.argmin(np.abs(x[:, None] - [-20, 0, 20]), axis=1))
+    x1, k1 = d.sample(1, random_state=5)
+    assert k1.shape == (1,) and abs(x1[0, 0] - [-20, 0, 20][k1[0]]) < 1
+    # score: the mean of score_samples
+    assert d.score(X[:50]) == pytest.approx(float(np.mean(d.score_samples(X[:50]))))
 
 
 def test_sample_is_reproducible_with_a_seed():
     d = _model()
-    np.testing.assert_array_equal(d.sample(5, 7), d.sample(5, 7))
-    np.testing.assert_array_equal(d.sample(1, np.random.default_rng(9)),
-                                  d.sample(1, np.random.default_rng(9)))
-    assert not np.array_equal(d.sample(5, 7), d.sample(5, 8))
+    np.testing.assert_array_equal(d.sample(5, 7)[0], d.sample(5, 7)[0])
+    np.testing.assert_array_equal(d.sample(1, np.random.default_rng(9))[0],
+                                  d.sample(1, np.random.default_rng(9))[0])
+    assert not np.array_equal(d.sample(5, 7)[0], d.sample(5, 8)[0])
     rng = np.random.default_rng(0)
-    assert not np.array_equal(d.sample(1, rng), d.sample(1, rng))  # a Generator advances
+    assert not np.array_equal(d.sample(1, rng)[0], d.sample(1, rng)[0])  # a Generator advances
 
 
 def _grasp_model() -> GraspDensity:
@@ -118,7 +125,7 @@ def test_sample_grasps_are_valid_and_clipped_to_the_limits():
     assert np.all(q[:, 3] >= 0)
     assert np.all(j >= d.joint_lower) and np.all(j <= d.joint_upper)
     assert j[:, 0].min() == -0.1 and j[:, 0].max() == 0.1  # the narrow limit really clips
-    raw = d.sample(2000, random_state=0)
+    raw = d.sample(2000, random_state=0)[0]
     np.testing.assert_array_equal(p, raw[:, :3])  # positions are not touched
     np.testing.assert_allclose(d.score_grasps(p, q, j), d.score_samples(encode(p, q, j)))
 
@@ -135,9 +142,9 @@ def test_to_arrays_from_arrays_is_exact():
         np.testing.assert_array_equal(getattr(e, name), getattr(d, name))
     assert e.joint_names == d.joint_names and dict(e.metadata) == dict(d.metadata)
     assert e.metadata["scores"][1] == 0.1 + 0.2  # floats survive JSON bit for bit
-    X = d.sample(64, 1)
+    X = d.sample(64, 1)[0]
     np.testing.assert_array_equal(e.score_samples(X), d.score_samples(X))
-    np.testing.assert_array_equal(e.sample(8, 3), d.sample(8, 3))
+    np.testing.assert_array_equal(e.sample(8, 3)[0], d.sample(8, 3)[0])
     # the JSON attribute may come back as a str or bytes (as HDF5 readers return it)
     text = {**arrays, JSON_KEY: arrays[JSON_KEY].item().decode()}
     np.testing.assert_array_equal(GraspDensity.from_arrays(text).means, d.means)
@@ -156,7 +163,7 @@ def test_model_is_frozen():
 
 def test_bad_queries_raise_clear_errors():
     d = _model(D=4)
-    X = d.sample(3, 0)
+    X = d.sample(3, 0)[0]
     X[1, 2] = np.nan
     with pytest.raises(InvalidValueError, match="non-finite"):
         d.score_samples(X)
@@ -164,9 +171,9 @@ def test_bad_queries_raise_clear_errors():
         d.score_samples(np.zeros((3, 5)))
     for n in (0, -1, 1.5, True):
         with pytest.raises(InvalidValueError, match="invalid n"):
-            d.sample(n)
+            d.sample(n)[0]
     with pytest.raises(InvalidValueError, match="random_state"):
-        d.sample(1, random_state="seed")
+        d.sample(1, random_state="seed")[0]
     with pytest.raises(InvalidValueError, match="n_features"):
         d.sample_grasps(1)  # D = 4 features are not grasps
 

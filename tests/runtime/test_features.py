@@ -7,8 +7,8 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from graspdb.errors import InvalidValueError
-from runtime.features import FeatureScaling, decode, encode
-from runtime.rotations import matrix_to_quat, quat_to_matrix, sixd_to_matrix
+from graspdb.runtime.features import FeatureScaling, decode, encode
+from graspdb.runtime.rotations import matrix_to_quat, quat_to_matrix, sixd_to_matrix
 
 
 def _random_grasps(n: int, joints: int, seed: int = 0):

@@ -9,10 +9,10 @@ import h5py
 import numpy as np
 import pytest
 
-from databases import GraspLibrary
+from graspdb.databases import GraspLibrary
 from graspdb.errors import InvalidValueError
-from hands.kinematics import hand_points
-from runtime.library_index import load_folder, load_library
+from graspdb.hands.kinematics import hand_points
+from graspdb.runtime.library_index import load_folder, load_library
 
 from service_fixtures import HASHES, SPEC, copy_as
 
@@ -68,7 +68,7 @@ def test_bad_files_are_skipped_with_their_reasons(tmp_path, library_dir, barrett
     hand, obj, grasps = barrett_grasps
     with GraspLibrary.create(tmp_path / "e_building.h5", hand, obj, SPEC, HASHES,
                              fsync=False) as lib:
-        lib.append_trial(grasps[0], "k0")  # closed without finalise(): still "building"
+        lib.append_trial(grasps[0].to_record(), "k0")  # closed without finalise(): still "building"
     shutil.copyfile(good, tmp_path / "f_duplicate.h5")
     with h5py.File(copy_as(good, tmp_path / "g_density.h5", "dens"), "r+") as f:
         f["density"].attrs["schema"] = "graspdb.density/9"
@@ -102,7 +102,7 @@ def test_a_missing_folder_is_an_error(tmp_path):
 
 def test_the_density_json_may_be_a_dataset_as_the_batch_builder_writes_it(tmp_path,
                                                                           library_dir):
-    from runtime.density import JSON_KEY
+    from graspdb.runtime.density import JSON_KEY
 
     path = shutil.copyfile(library_dir / "barrett_cylinder.h5", tmp_path / "lib.h5")
     with GraspLibrary.open(path, "a") as lib:

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from graspdb.errors import InvalidValueError
-from runtime.pose_message import POSE_SCHEMA, make_pose, parse_pose
-from runtime.session import grasp_key, make_config, open_session, pose_key
+from graspdb.runtime.pose_message import POSE_SCHEMA, make_pose, parse_pose
+from graspdb.runtime.session import grasp_key, make_config, open_session, pose_key
 
 
 def _free_port() -> int:

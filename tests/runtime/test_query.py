@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from runtime.client import make_query, query_document
-from runtime.query import MAX_N, Query, QueryError, parse_query
+from graspdb.runtime.client import make_query, query_document
+from graspdb.runtime.query import MAX_N, Query, QueryError, parse_query
 
 
 def test_an_empty_payload_is_the_default_query():

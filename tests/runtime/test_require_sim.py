@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 from service_fixtures import copy_as
 
-from databases import GraspLibrary
-from runtime.library_index import load_library
-from runtime.service import GraspService
+from graspdb.databases import GraspLibrary
+from graspdb.runtime.library_index import load_library
+from graspdb.runtime.service import GraspService
 
 POSE = {"position_m": [0.4, 0.0, 0.8], "quaternion_xyzw": [0, 0, 0, 1]}
 
@@ -25,7 +25,7 @@ def with_physics(src, dst, held) -> None:
 
 
 def ask(lib_path, service_requires=False, **fields) -> tuple[bool, dict]:
-    from runtime.library_index import LibraryIndex
+    from graspdb.runtime.library_index import LibraryIndex
 
     lib = load_library(lib_path)
     service = GraspService(LibraryIndex({(lib.hand, lib.object): lib}), summary_interval_s=0,
@@ -73,7 +73,7 @@ def test_an_unvalidated_or_stale_library_says_what_to_run(library_dir, tmp_path)
 
 @pytest.mark.parametrize("value", [True, False])
 def test_the_client_sends_require_sim(value):
-    from runtime.client import query_document
+    from graspdb.runtime.client import query_document
 
     doc = query_document(([0, 0, 1], [0, 0, 0, 1]), require_sim=value)
     assert doc.get("require_sim", False) is value

@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from hands.kinematics import hand_points, quat_to_matrix, to_object_frame
-from runtime.query import parse_query
-from runtime.selection import pose_matrix, rigid_pose, select
-from runtime.service import GraspService
+from graspdb.hands.kinematics import hand_points, quat_to_matrix, to_object_frame
+from graspdb.runtime.query import parse_query
+from graspdb.runtime.selection import pose_matrix, rigid_pose, select
+from graspdb.runtime.service import GraspService
 
 KEY = "graspdb/grasp/barrett/cylinder"
 
@@ -34,7 +34,7 @@ def lib(index):
 def world_points(lib, barrett_grasps):
     """Per stored grasp: (N, P, 3) object-frame hand points and (P,) radii, recomputed."""
     hand = barrett_grasps[0]
-    from databases import GraspLibrary
+    from graspdb.databases import GraspLibrary
 
     with GraspLibrary.open(lib.path) as f:
         G = f.grasps()

@@ -14,11 +14,11 @@ import pytest
 from scipy.spatial.transform import Rotation
 from service_fixtures import endpoint
 
-from runtime.client import GraspClient, ServiceError
-from runtime.pose_message import make_pose
-from runtime.query import QueryError
-from runtime.service import GraspService
-from runtime.session import open_session, pose_key
+from graspdb.runtime.client import GraspClient, ServiceError
+from graspdb.runtime.pose_message import make_pose
+from graspdb.runtime.query import QueryError
+from graspdb.runtime.service import GraspService
+from graspdb.runtime.session import open_session, pose_key
 
 POSE = ([0.4, -0.1, 0.82], [0.0, 0.0, 0.3826834, 0.9238795])
 GOOD = json.dumps({"schema": "graspdb.query/1", "object_pose": {
@@ -254,7 +254,7 @@ def test_concurrent_queries_and_pose_updates(index):
 
 
 def test_a_bug_is_an_internal_error_reply_not_a_dead_service(index, monkeypatch, caplog):
-    import runtime.service as service_module
+    import graspdb.runtime.service as service_module
 
     service = GraspService(index, summary_interval_s=0)
     real = service_module.select

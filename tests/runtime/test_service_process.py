@@ -18,14 +18,14 @@ import pytest
 from service_fixtures import endpoint
 
 from graspdb.cli import main
-from runtime.client import GraspClient, ServiceError, query_document
-from runtime.library_index import load_folder
-from runtime.pose_message import make_pose
-from runtime.service import GraspService
-from runtime.session import pose_key
+from graspdb.runtime.client import GraspClient, ServiceError, query_document
+from graspdb.runtime.library_index import load_folder
+from graspdb.runtime.pose_message import make_pose
+from graspdb.runtime.service import GraspService
+from graspdb.runtime.session import pose_key
 
 REPO = Path(__file__).resolve().parents[2]
-HEAVY = ("casadi", "torch", "sklearn")
+HEAVY = ("casadi", "torch", "sklearn", "scipy", "trimesh", "graspdb.builder")
 
 
 def _lines(stream, out: queue.Queue) -> None:
@@ -153,9 +153,9 @@ def test_serve_help_imports_nothing_heavy():
 
 
 def test_the_service_and_client_import_nothing_heavy(library_dir):
-    code = ("import json, sys\nimport runtime.service, runtime.client\n"
-            "from runtime.library_index import load_folder\n"
-            f"svc = runtime.service.GraspService(load_folder({str(library_dir)!r}), "
+    code = ("import json, sys\nimport graspdb.runtime.service, graspdb.runtime.client\n"
+            "from graspdb.runtime.library_index import load_folder\n"
+            f"svc = graspdb.runtime.service.GraspService(load_folder({str(library_dir)!r}), "
             "summary_interval_s=0)\n"
             "ok, text = svc.handle('graspdb/grasp/barrett/cylinder', json.dumps({'schema': "
             "'graspdb.query/1', 'object_pose': {'position_m': [0, 0, 0], 'quaternion_xyzw': "

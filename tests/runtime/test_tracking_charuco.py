@@ -9,9 +9,9 @@ from scipy.spatial.transform import Rotation
 
 from graspdb.cli import main
 from graspdb.errors import InvalidValueError
-from runtime.tracking.calibration import check_calibration, load_calibration
-from runtime.tracking.charuco import BoardSpec, calibrate_charuco, calibrate_charuco_views
-from runtime.tracking.synthetic import render_board
+from graspdb.runtime.tracking.calibration import check_calibration, load_calibration
+from graspdb.runtime.tracking.charuco import BoardSpec, calibrate_charuco, calibrate_charuco_views
+from graspdb.runtime.tracking.synthetic import render_board
 
 TRUE = check_calibration([[612.0, 0, 324.0], [0, 608.0, 236.0], [0, 0, 1]],
                          [-0.12, 0.04, 0.0, 0.0, 0.0], (640, 480))

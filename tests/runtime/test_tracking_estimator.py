@@ -15,10 +15,10 @@ import pytest
 from tracking_scenes import CAL, CAL_DISTORTED, MAP, MAP_DOC, camera_at, errors, pose, render
 
 from graspdb.errors import InvalidValueError, UnknownNameError
-from runtime.tracking.estimator import Estimator, EstimatorConfig
-from runtime.tracking.marker_map import parse_marker_map
-from runtime.tracking.smoothing import PoseSmoother, lag_frames, slerp
-from runtime.tracking.synthetic import project
+from graspdb.runtime.tracking.estimator import Estimator, EstimatorConfig
+from graspdb.runtime.tracking.marker_map import parse_marker_map
+from graspdb.runtime.tracking.smoothing import PoseSmoother, lag_frames, slerp
+from graspdb.runtime.tracking.synthetic import project
 
 CUBE = pose([0.03, -0.02, 0.01], (5, -3, 40))  # object → world
 MM, DEG = 1.0, 0.5

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 import yaml
 
-from runtime.tracking import TrackingFileError
-from runtime.tracking.calibration import (Calibration, load_calibration, load_extrinsic,
+from graspdb.runtime.tracking import TrackingFileError
+from graspdb.runtime.tracking.calibration import (Calibration, load_calibration, load_extrinsic,
                                           save_calibration)
-from runtime.tracking.marker_map import load_marker_map, parse_marker_map, save_marker_map
+from graspdb.runtime.tracking.marker_map import load_marker_map, parse_marker_map, save_marker_map
 
 K = np.array([[600.0, 0, 320], [0, 601.0, 240], [0, 0, 1]])
 D = np.array([0.1, -0.2, 0.001, 0.002, 0.05])

@@ -11,13 +11,13 @@ import pytest
 from service_fixtures import endpoint
 from tracking_scenes import CAL, DICT, camera_at, errors, pose, render
 
-from runtime.client import GraspClient, ServiceError
-from runtime.service import GraspService
-from runtime.session import open_session
-from runtime.tracking.estimator import Estimator
-from runtime.tracking.marker_map import parse_marker_map
-from runtime.tracking.synthetic import cube_object
-from runtime.tracking.tracker import Tracker
+from graspdb.runtime.client import GraspClient, ServiceError
+from graspdb.runtime.service import GraspService
+from graspdb.runtime.session import open_session
+from graspdb.runtime.tracking.estimator import Estimator
+from graspdb.runtime.tracking.marker_map import parse_marker_map
+from graspdb.runtime.tracking.synthetic import cube_object
+from graspdb.runtime.tracking.tracker import Tracker
 
 # the library's object is "cylinder": its markers sit on an 8 cm cube mount around its origin
 MAP = parse_marker_map({"dictionary": DICT, "objects": [cube_object("cylinder", 0.08, 0.05)]})

@@ -6,8 +6,8 @@ import cv2
 import numpy as np
 import pytest
 
-from runtime.tracking import SourceError
-from runtime.tracking.sources import open_source
+from graspdb.runtime.tracking import SourceError
+from graspdb.runtime.tracking.sources import open_source
 
 
 def _frame(value: int, shape=(48, 64)) -> np.ndarray:

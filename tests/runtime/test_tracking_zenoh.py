@@ -15,12 +15,12 @@ from service_fixtures import endpoint
 from tracking_scenes import CAL, MAP, camera_at, errors, pose, render
 
 from graspdb.cli import main
-from runtime.pose_message import parse_pose
-from runtime.session import open_session, pose_key
-from runtime.tracking.calibration import save_calibration
-from runtime.tracking.estimator import Estimator
-from runtime.tracking.marker_map import save_marker_map
-from runtime.tracking.tracker import Tracker
+from graspdb.runtime.pose_message import parse_pose
+from graspdb.runtime.session import open_session, pose_key
+from graspdb.runtime.tracking.calibration import save_calibration
+from graspdb.runtime.tracking.estimator import Estimator
+from graspdb.runtime.tracking.marker_map import save_marker_map
+from graspdb.runtime.tracking.tracker import Tracker
 
 CUBE = pose([0.03, -0.02, 0.01], (5, -3, 40))
 T_WC = camera_at(0.5, 40, 85, target=CUBE[:3, 3])
@@ -153,8 +153,8 @@ def test_pose_publish_refuses_bad_poses_before_sending(tmp_path, capsys):
 
 
 def test_tracking_imports_no_casadi_or_torch():
-    code = ("import sys; import runtime.tracking.tracker, runtime.tracking.estimator, "
-            "runtime.tracking.charuco, runtime.tracking.sources, runtime.tracking.synthetic, "
+    code = ("import sys; import graspdb.runtime.tracking.tracker, graspdb.runtime.tracking.estimator, "
+            "graspdb.runtime.tracking.charuco, graspdb.runtime.tracking.sources, graspdb.runtime.tracking.synthetic, "
             "graspdb.cli_track; "
             "bad = [m for m in ('casadi', 'torch', 'sklearn') if m in sys.modules]; "
             "print(bad); sys.exit(1 if bad else 0)")

@@ -8,9 +8,9 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from runtime.tracking.calibration import check_calibration
-from runtime.tracking.marker_map import parse_marker_map
-from runtime.tracking.synthetic import cube_object, look_at, marker_placements, render_markers
+from graspdb.runtime.tracking.calibration import check_calibration
+from graspdb.runtime.tracking.marker_map import parse_marker_map
+from graspdb.runtime.tracking.synthetic import cube_object, look_at, marker_placements, render_markers
 
 DICT = "DICT_4X4_50"
 # 640x480, 60° horizontal field of view, principal point at the image centre

@@ -1,0 +1,131 @@
+"""The optional extras cover what each part imports: the core (numpy, h5py, pyyaml) and the
+service's extra carry the library readers and the runtime, `track` the tracker, `build`
+(with `physics` and `report`) the builder, the hands and the objects."""
+
+from __future__ import annotations
+
+import ast
+import re
+import sys
+import tomllib
+from importlib.metadata import packages_distributions
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+PROJECT = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]
+
+
+def _name(req: str) -> str:
+    return re.sub(r"[-_.]+", "-", re.match(r"[A-Za-z0-9_.-]+", req).group(0)).lower()
+
+
+def distributions(*extras: str) -> set[str]:
+    """The distributions the core and ``extras`` install (graspdb[...] references expanded)."""
+    out, todo, seen = {_name(r) for r in PROJECT["dependencies"]}, list(extras), set()
+    while todo:
+        extra = todo.pop()
+        if extra in seen:
+            continue
+        seen.add(extra)
+        for req in PROJECT["optional-dependencies"][extra]:
+            m = re.fullmatch(r"graspdb\[([a-z,]+)\]", req.replace(" ", ""))
+            if m:
+                todo += m.group(1).split(",")
+            else:
+                out.add(_name(req))
+    return out
+
+
+def third_party(paths) -> dict[str, str]:
+    """Import name → the first file importing it, over ``paths`` (module level and lazy)."""
+    found = {}
+    for path in paths:
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                names = [node.module]
+            elif isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            else:
+                continue
+            for n in names:
+                root = n.split(".")[0]
+                if root not in sys.stdlib_module_names and root != "graspdb":
+                    found.setdefault(root, str(path.relative_to(REPO)))
+    return found
+
+
+def _files(*globs: str, exclude: tuple[str, ...] = ()) -> list[Path]:
+    files = {p for g in globs for p in REPO.glob(g)}
+    return sorted(p for p in files if not any(p.match(x) for x in exclude))
+
+
+PARTS = {  # part of the product → (its files, the extras a user installs for it)
+    "libraries": (_files("databases/*.py"), ()),
+    "service": (_files("runtime/*.py", "graspdb/cli_serve.py"), ("serve",)),
+    "tracker": (_files("runtime/tracking/*.py", "graspdb/cli_track.py"), ("track",)),
+    "builder": (_files("hands/*.py", "objects/*.py", "builder/*.py", "graspdb/*.py",
+                       exclude=("cli_serve.py", "cli_track.py", "cli_validate.py")),
+                ("build", "report")),
+    "physics": (_files("builder/physics/*.py", "graspdb/cli_validate.py"), ("physics",)),
+}
+
+
+@pytest.mark.parametrize("part", sorted(PARTS))
+def test_each_part_s_imports_are_in_its_extras(part):
+    files, extras = PARTS[part]
+    assert files, part
+    dists = packages_distributions()
+    have = distributions(*extras)
+    missing = {}
+    for module, where in third_party(files).items():
+        names = {_name(d) for d in dists.get(module, [module])}
+        if not names & have:
+            missing[module] = (where, sorted(names))
+    assert not missing, f"{part} (core + {extras}) lacks {missing}"
+
+
+def test_the_core_is_small_and_all_holds_every_extra():
+    assert distributions() == {"numpy", "h5py", "pyyaml"}
+    extras = set(PROJECT["optional-dependencies"]) - {"all", "test"}
+    assert distributions("all") == distributions(*extras)
+    assert "pytest" in distributions("test") and distributions("all") <= distributions("test")
+    # the service's install carries neither the solver nor torch nor OpenCV
+    assert not distributions("serve") & {"casadi", "torch", "opencv-python-headless",
+                                         "scipy", "trimesh", "scikit-learn", "mujoco"}
+
+
+BLOCK = """
+import importlib.abc, sys
+BLOCKED = {blocked!r}
+class Absent(importlib.abc.MetaPathFinder):  # as if these distributions were not installed
+    def find_spec(self, name, path=None, target=None):
+        if name.split('.')[0] in BLOCKED:
+            raise ModuleNotFoundError(f"No module named {{name!r}}", name=name)
+sys.meta_path.insert(0, Absent())
+"""
+
+
+def _run_without(blocked, argv):
+    import subprocess
+
+    code = BLOCK.format(blocked=tuple(blocked)) + (
+        "from graspdb.cli import main\n"
+        f"sys.exit(main({list(argv)!r}))\n")
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          cwd=REPO, timeout=120)
+
+
+def test_without_the_build_extra_build_says_what_to_install_and_serve_still_parses():
+    heavy = ("casadi", "scipy", "trimesh", "torch", "sklearn", "mujoco", "yourdfpy",
+             "matplotlib", "cv2", "dask", "distributed", "tqdm")
+    res = _run_without(heavy, ["synth", "--hand", "barrett", "--object", "cylinder"])
+    assert res.returncode == 2, res.stderr[-2000:]
+    assert "install the 'build' extra: pip install 'graspdb[build]'" in res.stderr
+    assert "Traceback" not in res.stderr
+    res = _run_without(heavy, ["serve", "--help"])
+    assert res.returncode == 0 and "--libraries" in res.stdout, res.stderr[-2000:]
+    res = _run_without(heavy + ("zenoh",), ["query", "barrett", "cylinder", "--connect",
+                                           "tcp/127.0.0.1:1"])
+    assert res.returncode == 2 and "'graspdb[serve]'" in res.stderr, res.stderr[-2000:]
