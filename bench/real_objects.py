@@ -71,14 +71,16 @@ def hands(data: Path, names):
 def run(label, hand, surface, truth, geometry, starts, trial, prep_s, extra):
     # as the build does: the GP program stays in the VM (its C would be ≈ 100 MB), the grid
     # program and the superquadric's are compiled (the grid's with the tricubic C linked in)
-    opts = ProgramOptions(compile=surface.kind != "gp")
+    opts = ProgramOptions(compile=surface.kind != "gp",
+                          presolve_sigma=0.0 if label.endswith("grid-direct") else 1.0)
     t0 = time.perf_counter()
     program_of(hand, surface, opts)
     build = time.perf_counter() - t0
     grasps = [run_trial(hand, surface, trial, s, opts, truth=truth, geometry=geometry)
               for s in starts]
-    t = np.array([g.solution.solve_time for g in grasps])
-    it = np.array([g.solution.iterations for g in grasps])
+    # a trial's whole time: its reported solve and earlier attempts (a grid's first stage)
+    t = np.array([g.solution.solve_time + g.attempts_time for g in grasps])
+    it = np.array([g.solution.iterations + g.attempts_iterations for g in grasps])
     v = sum(g.verified for g in grasps)
     print(f"| {label} | {prep_s:.1f} | {build:.1f} | {np.median(t):.2f} | "
           f"{np.quantile(t, 0.9):.2f} | {np.median(it):.0f} | "
@@ -94,7 +96,9 @@ def main() -> None:
     ap.add_argument("--hands", nargs="+", default=["barrett", "icub", "allegro"])
     ap.add_argument("--mu", type=float, default=0.5)
     ap.add_argument("--ratio", type=float, default=0.22)
-    ap.add_argument("--models", nargs="+", default=["gp", "grid"], choices=["gp", "grid"])
+    ap.add_argument("--models", nargs="+", default=["gp", "grid"],
+                    choices=["gp", "grid", "grid-direct"],
+                    help="grid: two stages (builder/presolve.py); grid-direct: the raw grid only")
     a = ap.parse_args()
     data = shared_data_root()
     print("| object, hand, model | prepare s | program build s | median solve s | p90 solve s |"
@@ -118,13 +122,14 @@ def main() -> None:
             gp, _ = gp_from_file(path, scale)
             models["gp"] = (gp, time.perf_counter() - t0,
                             f"GP m = {len(gp.points)}, {len(loaded.mesh.vertices)} vertices")
-        if "grid" in a.models:
+        if {"grid", "grid-direct"} & set(a.models):
             t0 = time.perf_counter()
             grid = grid_from_mesh(loaded.mesh, name)
             e = grid.error
             about = (f"grid {grid.n}³, spacing {np.round(grid.spacing * 1e3, 1).tolist()}"
                      f" mm; error max {e['max_m'] * 1e3:.2f} mm, p99 {e['p99_m'] * 1e3:.2f} mm")
-            models["grid"] = (grid, time.perf_counter() - t0, about)
+            for m in {"grid", "grid-direct"} & set(a.models):
+                models[m] = (grid, time.perf_counter() - t0, about)
         for hname, hand, geo in hand_list:
             radius = max(s.bounding_radius for s, _, _ in models.values())
             starts = paper_starts(radius, palm_normal=hand.palm_normal, n=a.starts)

@@ -124,7 +124,8 @@ def library_spec(job: LibraryJob, hand: HandModel) -> dict:
                        "continuation": s.solver.continuation,
                        "retry_cold": s.solver.retry_cold,
                        "compile": "auto" if s.solver.compile is None else s.solver.compile,
-                       "hessian": s.solver.program.hessian or "auto"},
+                       "hessian": s.solver.program.hessian or "auto",
+                       "presolve_smoothing": s.solver.program.presolve_sigma},
             "margins": margins_for(job).to_dict(),
             "trial_key": "mu=<mu>|w=<weight N>|start=<paper start index>"}
 

@@ -66,6 +66,9 @@ class ProgramOptions:
     # an m-term kernel sum at every point, about 70 % of an iteration (bench/gp_solver.py)
     hessian: str | None = None
     ipopt_extra: tuple[tuple[str, object], ...] = ()  # further IPOPT options, (name, value)
+    # on a grid: a first solve on the grid smoothed by this many nodes (0 = none), see
+    # builder/presolve.py; other surfaces ignore it
+    presolve_sigma: float = 1.0
 
 
 @dataclass(frozen=True)

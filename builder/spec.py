@@ -16,7 +16,8 @@
     mu: [0.1, 0.3, 0.5, 0.7, 0.9]        # default: the paper's
     weight_ratios: [0.22, 0.44, 0.66]    # or weights: [9.9, 19.8] (N); default: the paper's
     starts: {scheme: paper, count: 126, standoff: 0.06}
-    solver: {max_iter: 600, continuation: true, retry_cold: true, compile: auto, hessian: auto}
+    solver: {max_iter: 600, continuation: true, retry_cold: true, compile: auto, hessian: auto,
+             presolve_smoothing: 1.0}     # grids: a first solve on the grid smoothed (nodes)
     margins: {friction: 0.1, epsilon_min: 0.002, min_normal_force_ratio: 0.05, all_loads: false}
     validate: false                      # true: every library's grasps held in MuJoCo too
 
@@ -239,7 +240,8 @@ def parse_spec(doc, base: Path, source: str = "<spec>", output_base: Path | None
                        s.number("standoff", s.doc.get("standoff", 0.06), "0 < standoff <= "
                                 "0.5 m", lambda x: 0 < x <= 0.5))
     v = FieldReader(source, "solver", doc.get("solver", {}),
-                ("max_iter", "continuation", "retry_cold", "compile", "hessian"))
+                ("max_iter", "continuation", "retry_cold", "compile", "hessian",
+                 "presolve_smoothing"))
     comp = v.doc.get("compile", "auto")
     if comp != "auto":
         comp = v.boolean("compile", comp)
@@ -248,7 +250,10 @@ def parse_spec(doc, base: Path, source: str = "<spec>", output_base: Path | None
         v.fail("hessian", f"{hess!r}", ", ".join(("auto",) + HESSIANS))
     program = ProgramOptions(
         max_iter=v.integer("max_iter", v.doc.get("max_iter", ProgramOptions.max_iter), 1, 100000),
-        hessian=None if hess == "auto" else hess)
+        hessian=None if hess == "auto" else hess,
+        presolve_sigma=v.number("presolve_smoothing", v.doc.get(
+            "presolve_smoothing", ProgramOptions.presolve_sigma), "0 ≤ nodes ≤ 4 (0: none)",
+            lambda s: 0 <= s <= 4))
     solver = SolverSpec(program=program,
                         continuation=v.boolean("continuation", v.doc.get("continuation", True)),
                         retry_cold=v.boolean("retry_cold", v.doc.get("retry_cold", True)),

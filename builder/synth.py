@@ -9,6 +9,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from graspdb.builder.presolve import first_stage
 from graspdb.builder.program import GraspProgram, ProgramOptions, RawSolution, TrialParams
 from graspdb.builder.starts import Start
 from graspdb.builder.verify import Tolerances, Verdict, check_grasp
@@ -123,6 +124,14 @@ def run_trial(hand: HandModel, surface: ImplicitSurface, trial: TrialParams, sta
         tol = Tolerances(margins=options.margins)
     if x0 is None:
         x0 = prog.initial_guess(start.position, start.quaternion)
+    first = first_stage(hand, surface, options.presolve_sigma)
+    if first is not None:  # on a grid: the smoothed object first (builder/presolve.py)
+        hand1, surface1 = first
+        sol1 = program_of(hand1, surface1, options).solve(x0, trial, surface1)
+        sol = prog.solve(sol1.x, trial, surface)  # the real program reports the grasp
+        return dataclasses.replace(
+            _verified(hand, surface, trial, start, options, tol, sol, truth, geometry),
+            attempts_time=sol1.solve_time, attempts_iterations=sol1.iterations)
     return _verified(hand, surface, trial, start, options, tol, prog.solve(x0, trial, surface),
                      truth, geometry)
 
@@ -170,11 +179,13 @@ def sweep_cells(hand: HandModel, surface: ImplicitSurface, trials: list[TrialPar
         g = run_trial(hand, surface, trials[i], start, options, tol, x0=x0, truth=truth,
                       geometry=geometry)
         if retry_cold and not g.verified and x0 is not x_start:
-            first = g.solution
+            first = g
             g = run_trial(hand, surface, trials[i], start, options, tol, x0=x_start,
                           truth=truth, geometry=geometry)
-            g = dataclasses.replace(g, attempts_time=first.solve_time,
-                                    attempts_iterations=first.iterations)
+            g = dataclasses.replace(
+                g, attempts_time=first.attempts_time + first.solution.solve_time + g.attempts_time,
+                attempts_iterations=(first.attempts_iterations + first.solution.iterations
+                                     + g.attempts_iterations))
         out[i] = g
         if continuation and g.verified:
             x0 = g.solution.x

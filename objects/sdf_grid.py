@@ -19,6 +19,7 @@ against the source's own signed distance near the surface, measured at build tim
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -141,6 +142,16 @@ class GridSDF(ImplicitSurface):
     @property
     def bounding_radius(self) -> float:
         return float(self.radius)
+
+    def smoothed(self, sigma: float) -> GridSDF:
+        """This grid with its coefficients smoothed by a Gaussian of ``sigma`` nodes (a
+        rounder object for a first solve, builder/presolve.py; no longer a distance to the
+        source, so its ``error`` is left empty)."""
+        from scipy.ndimage import gaussian_filter
+
+        c = gaussian_filter(self.coefficients, float(sigma), mode="nearest")
+        return dataclasses.replace(self, coefficients=c, error={},
+                                   source={**self.source, "smoothed_nodes": float(sigma)})
 
     # --- the grasp program ---------------------------------------------------------------
     @property

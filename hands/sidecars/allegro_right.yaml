@@ -14,3 +14,7 @@ fingers:                         # four contact fingers; contact points and pad 
   - {name: thumb, link: th_tip}
 collision:
   max_spheres_per_link: 4
+  # zero-radius points on the box links' corners, which inscribed spheres leave bare (up
+  # to 18.6 mm on the proximal phalanges): soup can 2 -> 6, mustard 2 -> 4 of 12 starts
+  # verified against the real geometry, with the grid's first solve (builder/presolve.py)
+  outer_points_per_link: 8

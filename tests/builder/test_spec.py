@@ -245,3 +245,17 @@ def test_a_file_object_is_named_after_its_folder_when_the_file_name_is_generic(s
     can = shared_data / "objects/ycb/005_tomato_soup_can/decimated_3k.ply"
     assert parse({**BASE, "objects": [{"file": str(can)}]}).objects[0].label == \
         "005_tomato_soup_can"
+
+
+def test_solver_presolve_smoothing_reaches_the_program_options_and_the_library_spec():
+    from graspdb.builder.jobs import expand, library_spec, make_task, resolve_hand, resolve_object
+
+    assert parse(BASE).solver.program.presolve_sigma == 1.0  # grids: the first stage on
+    s = parse({**BASE, "solver": {"presolve_smoothing": 0}})
+    job = expand(s)[0]
+    hand = resolve_hand(job.hand)
+    task = make_task(job, hand, resolve_object(job.obj), {})
+    assert task.options.presolve_sigma == 0.0
+    assert library_spec(job, hand)["solver"]["presolve_smoothing"] == 0.0
+    msg = error({**BASE, "solver": {"presolve_smoothing": -1}})
+    assert "solver.presolve_smoothing" in msg and "0 ≤ nodes ≤ 4" in msg

@@ -66,7 +66,10 @@ def test_shared_sidecars_give_valid_models(shared_data, name, fingers):
     hand = imported(shared_data, name)
     m = hand.model
     assert len(m.contacts) == fingers
-    assert len(m.spheres) > 10 and all(0.002 <= s.radius < 0.1 for s in m.spheres)
+    # spheres, and the zero-radius outer points a sidecar may ask for (the Allegro's)
+    assert len(m.spheres) > 10 and all(0.002 <= s.radius < 0.1 or s.radius == 0.0
+                                       for s in m.spheres)
+    assert sum(s.radius > 0 for s in m.spheres) > 10
     # no collision sphere of a contact link covers its own contact point
     hp = hand_points(m, m.theta(m.mid_q()))
     for c, p in zip(m.contacts, hp.contact_points):
