@@ -133,7 +133,6 @@ class GraspProgram:
         import casadi as ca
 
         from graspdb.builder.program_surface import SurfaceCalls
-        from graspdb.builder.sdf_external import SOURCE as SDF_SOURCE, program_loader
 
         self.hand, self.surface_type, self.options = hand, surface_type, options
         self.library = None  # path of the compiled program, when there is one
@@ -188,10 +187,20 @@ class GraspProgram:
         self._edges_fun = ca.Function("cone_edges", [x, P], [ca.vertcat(*edge_expr)])
         self.embedded, self._prepare = calls.embedded, calls.prepare
         self._surface_key = surface.program_key() if calls.embedded else None
-        nlp = {"x": x, "p": P, "f": objective, "g": ca.vertcat(*g)}
         self.hessian = options.hessian or surface_type.program_hessian
         if self.hessian not in HESSIANS:
             raise InvalidValueError("Hessian", self.hessian, " or ".join(map(repr, HESSIANS)))
+        self._make_solver({"x": x, "p": P, "f": objective, "g": ca.vertcat(*g)}, calls, cc)
+        self._lbx, self._ubx = self._bounds()
+        self.build_time = time.perf_counter() - t0
+
+    def _make_solver(self, nlp: dict, calls, cc) -> None:
+        """IPOPT on ``nlp``: in CasADi's VM, or compiled to C (``cc``, cached on disk)."""
+        import casadi as ca
+
+        from graspdb.builder.sdf_external import SOURCE as SDF_SOURCE, program_loader
+
+        options = self.options
         opts = {
             # expand would inline the surface calls, which have no SX form
             "expand": not calls.embedded, "print_time": False, "error_on_fail": False,
@@ -218,8 +227,6 @@ class GraspProgram:
                 self.library = library
         except RuntimeError as exc:  # e.g. an unavailable linear solver
             raise SolverError(f"could not build IPOPT program: {exc}") from exc
-        self._lbx, self._ubx = self._bounds()
-        self.build_time = time.perf_counter() - t0
 
     def _bounds(self):
         lbx, ubx = np.full(self.nx, -np.inf), np.full(self.nx, np.inf)
