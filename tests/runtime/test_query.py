@@ -70,3 +70,22 @@ def test_the_client_checks_before_sending():
     doc = query_document(support_plane=(np.zeros(3), np.array([0, 0, 1.0])))
     assert doc["support_plane"] == {"point_m": [0, 0, 0], "normal": [0, 0, 1],
                                     "clearance_m": 0.0}
+
+
+HUGE = "9" * 400  # an integer beyond float's range: JSON allows it, float() overflows
+
+
+@pytest.mark.parametrize("fields, field", [
+    (f'"max_pose_age_s": {HUGE}', "max_pose_age_s"),
+    (f'"object_pose": {{"position_m": [{HUGE}, 0, 0], "quaternion_xyzw": [0, 0, 0, 1]}}',
+     "object_pose.position_m"),
+    (f'"support_plane": {{"point_m": [0, 0, 0], "normal": [0, 0, 1], "clearance_m": {HUGE}}}',
+     "support_plane.clearance_m"),
+    (f'"object_pose": {{"position_m": [0, 0, 0], "quaternion_xyzw": [0, 0, 0, {HUGE}]}}',
+     "object_pose.quaternion_xyzw"),
+])
+def test_a_400_digit_number_is_an_invalid_value_with_a_short_message(fields, field):
+    with pytest.raises(QueryError) as err:
+        parse_query('{"schema": "graspdb.query/1", ' + fields + "}")
+    assert err.value.code == "invalid_value" and err.value.details["field"] == field
+    assert HUGE not in err.value.message and len(err.value.message) < 400  # cut, not echoed
