@@ -137,3 +137,47 @@ def check_library(f: h5py.File, path) -> None:
                 raise LibraryError(f"{path}: /{table}/{c.name} has {ds.shape[0]} rows but the "
                                    f"file records n_{table} = {n}; the file was edited "
                                    "outside GraspLibrary")
+    check_storage(f, path)
+    check_finite_grasps(f, path)
+
+
+def check_finite_grasps(f: h5py.File, path) -> None:
+    """Every numeric /grasps column finite: a stored grasp with NaN contact points would go
+    out in replies as non-JSON (the writer checks every record; this catches a file edited
+    outside GraspLibrary)."""
+    for c in GRASP_COLUMNS:
+        if c.kind != "f8":
+            continue
+        a = f["grasps"][c.name][...]
+        bad = ~np.isfinite(a.reshape(len(a), -1)).all(axis=1) if len(a) else np.zeros(0, bool)
+        if bad.any():
+            raise LibraryError(f"{path}: /grasps/{c.name} holds NaN or infinity in "
+                               f"{int(bad.sum())} row(s), the first {int(np.argmax(bad))}; "
+                               "valid: finite numbers (the file was edited outside "
+                               "GraspLibrary)")
+
+
+def check_storage(f: h5py.File, path) -> None:
+    """Refuse a file any of whose datasets keeps its bytes elsewhere: external storage or a
+    virtual dataset would read whatever file it names (and hand its bytes to readers, the
+    service's replies among them). Links to other files are refused too."""
+    found = []
+
+    def visit(name, link) -> None:
+        if isinstance(link, h5py.ExternalLink):
+            found.append(f"/{name} links to another file ({link.filename!r})")
+            return
+        if not isinstance(link, h5py.HardLink):
+            return
+        obj = f.get(name)
+        if isinstance(obj, h5py.Dataset):
+            if obj.external:
+                found.append(f"/{name} uses external storage ({obj.external[0][0]!r})")
+            elif obj.is_virtual:
+                found.append(f"/{name} is a virtual dataset")
+
+    f.visititems_links(visit)
+    if found:
+        raise LibraryError(f"{path}: {found[0]}" + (f" (and {len(found) - 1} more)"
+                                                     if len(found) > 1 else "")
+                           + "; valid: every dataset stored inside the library file")

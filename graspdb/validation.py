@@ -4,6 +4,7 @@ and what is valid (graspdb.errors.InvalidValueError)."""
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -66,3 +67,47 @@ def as_points(p, what: str = "points") -> np.ndarray:
     if not np.all(np.isfinite(a)):
         raise InvalidValueError(what, "non-finite values", "finite coordinates in metres")
     return a
+
+
+#: the longest name a payload may give (a frame, a pose's source): names, not documents
+MAX_NAME_CHARS = 256
+
+
+class PayloadError(InvalidValueError):
+    """A network payload refused before its fields are read: ``reason`` is ``too_large``,
+    ``not_utf8`` or ``not_json``."""
+
+    def __init__(self, what: str, reason: str, shown: str, valid: str):
+        self.reason = reason
+        super().__init__(what, shown, valid)
+
+
+def decode_json(payload, what: str, max_bytes: int):
+    """The JSON value of ``payload`` (bytes or str) of at most ``max_bytes`` bytes of strict
+    UTF-8, or a PayloadError: too large, not UTF-8 (no silent replacement), not JSON or
+    nested too deeply (Python's recursion limit)."""
+    raw = payload.encode("utf-8") if isinstance(payload, str) else bytes(payload)
+    if len(raw) > max_bytes:
+        raise PayloadError(what, "too_large", f"{len(raw)} bytes", f"at most {max_bytes} bytes")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise PayloadError(what, "not_utf8", f"invalid UTF-8 at byte {exc.start}",
+                           "UTF-8 text") from None
+    try:
+        # NaN and Infinity tokens (not JSON, but Python writes them) parse to floats, so
+        # that the field checks name the field that holds them
+        return json.loads(text)
+    except RecursionError:
+        raise PayloadError(what, "not_json", "nested too deeply",
+                           "a JSON object of ordinary depth") from None
+    except ValueError as exc:
+        raise PayloadError(what, "not_json", text[:80], f"JSON ({exc})") from None
+
+
+def short_name(value, field: str) -> str:
+    """A non-empty string of at most MAX_NAME_CHARS characters."""
+    if not isinstance(value, str) or not value or len(value) > MAX_NAME_CHARS:
+        raise InvalidValueError(field, value, f"a non-empty name of at most {MAX_NAME_CHARS} "
+                                "characters")
+    return value

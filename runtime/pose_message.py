@@ -27,9 +27,11 @@ import numpy as np
 
 from graspdb.errors import InvalidValueError
 from graspdb.runtime.session import check_name
-from graspdb.validation import finite_number, finite_vector, unit_quaternion
+from graspdb.validation import (MAX_NAME_CHARS, decode_json, finite_number, finite_vector,
+                                short_name, unit_quaternion)
 
 POSE_SCHEMA = "graspdb.pose/1"
+MAX_POSE_BYTES = 16 * 1024  # a pose message is a few hundred bytes
 _REQUIRED = ("schema", "object", "frame", "position", "quaternion_xyzw", "stamp")
 
 
@@ -76,8 +78,10 @@ def make_pose(obj: str, position, quaternion_xyzw, frame: str = "world",
               markers=()) -> PoseMessage:
     """A validated PoseMessage (stamp defaults to now)."""
     check_name("object", obj)
-    if not isinstance(frame, str) or not frame:
-        raise InvalidValueError("frame", frame, "a non-empty frame name")
+    short_name(frame, "frame")
+    if not isinstance(source, str) or len(source) > MAX_NAME_CHARS:
+        raise InvalidValueError("source", source, f"a string of at most {MAX_NAME_CHARS} "
+                                "characters")
     err = None if reprojection_error_px is None else finite_number(reprojection_error_px,
                                                                    "reprojection_error_px")
     return PoseMessage(obj, frame, finite_vector(list(position), "position", 3),
@@ -88,12 +92,9 @@ def make_pose(obj: str, position, quaternion_xyzw, frame: str = "world",
 
 def parse_pose(payload) -> PoseMessage:
     """A PoseMessage from a JSON payload (str or bytes); InvalidValueError says what's wrong."""
-    if isinstance(payload, (bytes, bytearray)):
-        payload = bytes(payload).decode("utf-8", errors="replace")
-    try:
-        doc = json.loads(payload)
-    except (TypeError, ValueError) as exc:
-        raise InvalidValueError("pose message", str(payload)[:80], f"JSON ({exc})") from exc
+    if not isinstance(payload, (str, bytes, bytearray)):
+        raise InvalidValueError("pose message", type(payload).__name__, "JSON text")
+    doc = decode_json(payload, "pose message", MAX_POSE_BYTES)
     if not isinstance(doc, dict):
         raise InvalidValueError("pose message", str(payload)[:80], "a JSON object")
     missing = [k for k in _REQUIRED if k not in doc]

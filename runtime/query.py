@@ -15,13 +15,15 @@ import math
 from dataclasses import dataclass
 
 from graspdb.errors import GraspdbError, InvalidValueError
-from graspdb.validation import finite_number, finite_vector, unit_quaternion
+from graspdb.validation import (PayloadError, decode_json, finite_number, finite_vector,
+                                short_name, unit_quaternion)
 
 QUERY_SCHEMA = "graspdb.query/1"
 REPLY_SCHEMA = "graspdb.reply/1"
 #: palm-pose distance = ‖Δp‖ + w·angle: 1 rad of palm rotation weighs like 0.1 m of travel
 DEFAULT_ROTATION_WEIGHT = 0.1  # m / rad
 MAX_N = 64
+MAX_QUERY_BYTES = 64 * 1024  # a query is well under 1 KiB; more is a mistake or an attack
 _FIELDS = ("schema", "frame", "object_pose", "palm_pose", "support_plane", "approach_cone",
            "n", "seed", "max_pose_age_s", "require_sim")
 
@@ -29,7 +31,7 @@ _FIELDS = ("schema", "frame", "object_pose", "palm_pose", "support_plane", "appr
 class QueryError(GraspdbError):
     """A query the service refuses; becomes an error reply ``{"error": {code, message, …}}``.
 
-    code: malformed_json, schema, invalid_value, unknown_library, no_pose, stale_pose,
+    code: malformed_json, too_large, schema, invalid_value, unknown_library, no_pose, stale_pose,
     not_validated, no_feasible_grasp, internal.
     """
 
@@ -179,8 +181,7 @@ class Query:
         if self.seed is not None and (type(self.seed) is not int or
                                       not 0 <= self.seed < 2 ** 63):
             raise InvalidValueError("seed", self.seed, "null or an integer 0..2^63-1")
-        if not isinstance(self.frame, str) or not self.frame:
-            raise InvalidValueError("frame", self.frame, "a non-empty frame name")
+        short_name(self.frame, "frame")
         if self.max_pose_age_s is not None and not self.max_pose_age_s > 0:
             raise InvalidValueError("max_pose_age_s", self.max_pose_age_s, "> 0 s or null")
         if not isinstance(self.require_sim, bool):
@@ -210,18 +211,14 @@ def parse_query(payload) -> Query:
     if isinstance(payload, dict):
         doc = payload
     else:
-        if isinstance(payload, (bytes, bytearray)):
-            payload = bytes(payload).decode("utf-8", errors="replace")
         if not payload.strip():
             return Query()
         try:
-            # NaN and Infinity tokens (not JSON, but Python writes them) parse to floats, so
-            # that the field check below names the field that holds them
-            doc = json.loads(payload)
-        except ValueError as exc:
-            raise QueryError("malformed_json", f"the query is not valid JSON ({exc}); "
-                             f"expected a JSON object with \"schema\": \"{QUERY_SCHEMA}\""
-                             ) from None
+            doc = decode_json(payload, "query", MAX_QUERY_BYTES)
+        except PayloadError as exc:
+            code = "too_large" if exc.reason == "too_large" else "malformed_json"
+            raise QueryError(code, f"the query is not valid JSON ({exc}); expected a JSON "
+                             f"object with \"schema\": \"{QUERY_SCHEMA}\"") from None
     if not isinstance(doc, dict):
         raise QueryError("malformed_json", f"the query is a JSON {type(doc).__name__}; "
                          f"expected a JSON object with \"schema\": \"{QUERY_SCHEMA}\"")

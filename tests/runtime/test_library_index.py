@@ -114,3 +114,43 @@ def test_the_density_json_may_be_a_dataset_as_the_batch_builder_writes_it(tmp_pa
         assert JSON_KEY in arrays and JSON_KEY not in attrs
     reference = load_library(library_dir / "barrett_cylinder.h5")
     np.testing.assert_array_equal(load_library(path).log_likelihood, reference.log_likelihood)
+
+
+def test_files_that_read_elsewhere_or_hold_non_finite_grasps_are_refused(tmp_path,
+                                                                          library_dir):
+    """An external or virtual dataset would hand another file's bytes to the service's
+    replies; a NaN grasp would go out as non-JSON. Each library is skipped, naming the file
+    and the column (issue 16)."""
+    good = library_dir / "barrett_cylinder.h5"
+    secret = tmp_path / "secret.bin"
+    secret.write_bytes(np.arange(4096, dtype=float).tobytes())
+    folder = tmp_path / "libs"
+    folder.mkdir()
+    with h5py.File(copy_as(good, folder / "a_external.h5", "ext"), "r+") as f:
+        n = f["grasps/epsilon"].shape[0]
+        del f["grasps/epsilon"]
+        f.create_dataset("grasps/epsilon", shape=(n,), dtype="f8",
+                         external=[(str(secret), 0, 8 * n)])
+    src = tmp_path / "source.h5"
+    with h5py.File(src, "w") as s:
+        s["eps"] = np.ones(4096)
+    with h5py.File(copy_as(good, folder / "b_virtual.h5", "virt"), "r+") as f:
+        n = f["grasps/epsilon"].shape[0]
+        layout = h5py.VirtualLayout(shape=(n,), dtype="f8")
+        layout[:] = h5py.VirtualSource(str(src), "eps", shape=(4096,))[:n]
+        del f["grasps/epsilon"]
+        f.create_virtual_dataset("grasps/epsilon", layout)
+    with h5py.File(copy_as(good, folder / "c_nan.h5", "nan"), "r+") as f:
+        f["grasps/contact_points"][1, 0, 0] = np.nan
+    with h5py.File(copy_as(good, folder / "d_link.h5", "link"), "r+") as f:
+        f["extra"] = h5py.ExternalLink(str(src), "eps")
+    shutil.copyfile(good, folder / "e_good.h5")
+    index = load_folder(folder)
+    assert index.known() == ["barrett/cylinder"]
+    reasons = dict(index.skipped)
+    assert "/grasps/epsilon uses external storage" in reasons[str(folder / "a_external.h5")]
+    assert "/grasps/epsilon is a virtual dataset" in reasons[str(folder / "b_virtual.h5")]
+    assert "/grasps/contact_points holds NaN or infinity in 1 row(s), the first 1" in \
+        reasons[str(folder / "c_nan.h5")]
+    assert "/extra links to another file" in reasons[str(folder / "d_link.h5")]
+    assert all(why.startswith(name) for name, why in reasons.items()), reasons  # the file

@@ -52,7 +52,23 @@ def test_missing_fields_and_non_json():
     with pytest.raises(InvalidValueError, match="missing"):
         parse_pose('{"schema": "graspdb.pose/1"}')
     with pytest.raises(InvalidValueError, match="JSON"):
+        parse_pose(b"not json")
+    with pytest.raises(InvalidValueError, match="valid: UTF-8 text"):  # not replaced silently
         parse_pose(b"\xff not json")
+
+
+def test_hostile_payloads_are_refused_before_their_fields_are_read():
+    good = make_pose("cyl", [0, 0, 0], [0, 0, 0, 1], stamp=1.0).to_dict()
+    with pytest.raises(InvalidValueError, match="nested too deeply"):
+        parse_pose("[" * 5000 + "]" * 5000)  # under the size bound, over the recursion limit
+    with pytest.raises(InvalidValueError, match="at most 16384 bytes"):
+        parse_pose(json.dumps({**good, "source": "x" * 20_000}))
+    with pytest.raises(InvalidValueError, match="source") as err:
+        parse_pose(json.dumps({**good, "source": "x" * 300}))
+    assert len(str(err.value)) < 400  # the value is cut, not echoed
+    with pytest.raises(InvalidValueError, match="position"):
+        parse_pose(json.dumps(good).replace('"position": [0.0', '"position": [' + "9" * 400))
+    assert parse_pose(json.dumps({**good, "source": "tracker"})).source == "tracker"
 
 
 def test_keys_and_endpoint_validation():

@@ -89,3 +89,19 @@ def test_a_400_digit_number_is_an_invalid_value_with_a_short_message(fields, fie
         parse_query('{"schema": "graspdb.query/1", ' + fields + "}")
     assert err.value.code == "invalid_value" and err.value.details["field"] == field
     assert HUGE not in err.value.message and len(err.value.message) < 400  # cut, not echoed
+
+
+@pytest.mark.parametrize("payload, code, needle", [
+    (b'{"schema": "graspdb.query/1", "frame": "' + b"w" * 70_000 + b'"}', "too_large",
+     "at most 65536 bytes"),
+    ("[" * 5000 + "]" * 5000, "malformed_json", "nested too deeply"),
+    (b'{"schema": "graspdb.query/1", "frame": "\xff"}', "malformed_json", "UTF-8"),
+    ('{"schema": "graspdb.query/1", "frame": "' + "w" * 300 + '"}', "invalid_value",
+     "at most 256 characters"),
+])
+def test_hostile_payloads_get_a_clean_error_code(payload, code, needle):
+    """Each was an internal error, a silent replacement or an echo of the whole payload."""
+    with pytest.raises(QueryError) as err:
+        parse_query(payload)
+    assert err.value.code == code and needle in err.value.message, err.value.message
+    assert len(err.value.message) < 1000
