@@ -5,6 +5,11 @@ same derivatives as generated C (gcc -O1) run about 1.8× faster per iteration (
 bench/solver_speed.py). The library is keyed by a hash of the generated code, so a changed
 hand, object kind or option gets its own file, and concurrent workers never see a half-
 written one (write to a temporary name, then rename).
+
+A shared library is code this process runs, so the cache is not trusted by name: each
+library's sha256 is recorded next to it when it is compiled (``<name>.so.sha256``) and
+checked before every load (a mismatch or a missing record: compiled again), and a cache
+folder that another user owns or that group or others may write is refused.
 """
 
 from __future__ import annotations
@@ -56,7 +61,7 @@ def compiled_nlp_library(sx_solver, cc: str, extra_sources: tuple[bytes, ...] = 
 def compiled_c_library(source: bytes, stem: str, cc: str, libs: tuple[str, ...] = ()) -> Path:
     """Shared library of the C ``source``, compiled on first use and cached by its hash."""
     target = cache_dir() / f"{stem}_{hashlib.sha256(source).hexdigest()[:20]}.so"
-    if target.exists():
+    if _trusted(target):
         return target
     with tempfile.TemporaryDirectory() as tmp:
         src = Path(tmp, f"{stem}.c")
@@ -64,17 +69,48 @@ def compiled_c_library(source: bytes, stem: str, cc: str, libs: tuple[str, ...] 
         return _compile(target, [src], cc, ("-O2", *libs), stem)
 
 
+def _digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _stamp(target: Path) -> Path:
+    return target.with_name(target.name + ".sha256")
+
+
+def _check_folder(folder: Path) -> None:
+    """Refuse a cache folder another user owns or that group or others may write: what it
+    holds is loaded as code."""
+    folder.mkdir(mode=0o700, parents=True, exist_ok=True)
+    st = folder.stat()
+    if st.st_uid != os.getuid() or st.st_mode & 0o022:
+        raise SolverError(f"program cache {folder} is owned by another user or writable by "
+                          f"group or others (mode {st.st_mode & 0o777:o}); valid: a folder "
+                          "of yours that only you may write (chmod 700), or set GRASPDB_CACHE")
+
+
+def _trusted(target: Path) -> bool:
+    """``target`` exists and is the very library compiled here (its recorded sha256)."""
+    _check_folder(target.parent)
+    try:
+        return _stamp(target).read_text().strip() == _digest(target)
+    except OSError:
+        return False
+
+
 def _compile(target: Path, sources: list[Path], cc: str, flags: tuple[str, ...],
              what: str) -> Path:
-    """``target`` (named by its sources' hash) compiled from ``sources`` unless it exists:
-    written under a temporary name, then renamed, so concurrent workers never see half."""
-    if target.exists():
+    """``target`` (named by its sources' hash) compiled from ``sources`` unless a verified
+    copy exists: written under a temporary name, then renamed, so concurrent workers never
+    see half; its sha256 recorded beside it."""
+    if _trusted(target):
         return target
-    target.parent.mkdir(parents=True, exist_ok=True)
     partial = target.with_suffix(f".{os.getpid()}.tmp")
     proc = subprocess.run([cc, "-fPIC", "-shared", *map(str, sources), "-o", str(partial),
                            *flags], capture_output=True, text=True)
     if proc.returncode != 0:
         raise SolverError(f"compiling {what} failed: {proc.stderr[-2000:]}")
+    stamp_tmp = _stamp(partial)
+    stamp_tmp.write_text(_digest(partial) + "\n")
     os.replace(partial, target)
+    os.replace(stamp_tmp, _stamp(target))
     return target

@@ -1,5 +1,7 @@
 """The compiled-program cache: generated C built once, keyed by the code, then reused."""
 
+import hashlib
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -22,3 +24,35 @@ def test_a_program_is_compiled_once_and_gives_the_same_optimum(tmp_path, monkeyp
     for solver in (sx, comp):
         r = solver(x0=[0, 0], p=1.0, lbg=-np.inf, ubg=2.0)
         assert np.allclose(np.asarray(r["x"]).ravel(), [0.5, 1.5], atol=1e-6)
+
+
+@pytest.mark.skipif(compiler() is None, reason="no C compiler")
+def test_a_tampered_or_unrecorded_library_is_compiled_again_not_loaded(tmp_path, monkeypatch):
+    from graspdb.builder.compiled import compiled_c_library
+
+    monkeypatch.setenv("GRASPDB_CACHE", str(tmp_path))
+    source = b"double twice(double x) { return 2 * x; }\n"
+    lib = compiled_c_library(source, "twice", compiler())
+    stamp = lib.with_name(lib.name + ".sha256")
+    good = lib.read_bytes()
+    assert stamp.read_text().strip() == hashlib.sha256(good).hexdigest()
+    lib.write_bytes(good[:-16] + b"\0" * 16)  # swapped under its name
+    assert compiled_c_library(source, "twice", compiler()) == lib
+    assert hashlib.sha256(lib.read_bytes()).hexdigest() == stamp.read_text().strip()
+    assert lib.read_bytes() != good[:-16] + b"\0" * 16
+    stamp.unlink()  # a library nobody recorded (dropped into the cache)
+    mtime = lib.stat().st_mtime_ns
+    compiled_c_library(source, "twice", compiler())
+    assert stamp.exists() and lib.stat().st_mtime_ns != mtime  # rebuilt, then recorded
+
+
+def test_a_cache_others_may_write_is_refused(tmp_path, monkeypatch):
+    from graspdb.builder.compiled import compiled_c_library
+    from graspdb.errors import SolverError
+
+    folder = tmp_path / "shared"
+    (folder / "nlp").mkdir(parents=True)
+    (folder / "nlp").chmod(0o777)
+    monkeypatch.setenv("GRASPDB_CACHE", str(folder))
+    with pytest.raises(SolverError, match="writable by group or others .mode 777.*chmod 700"):
+        compiled_c_library(b"int one(void) { return 1; }\n", "one", compiler() or "cc")
