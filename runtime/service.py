@@ -30,6 +30,7 @@ from graspdb.runtime.session import GRASP_PREFIX, POSE_PREFIX, open_session, pos
 
 log = logging.getLogger("graspdb.service")
 DEFAULT_MAX_POSE_AGE_S = 0.5
+MAX_WARNED_KEYS = 1024  # pose keys warned about per summary interval; beyond: debug lines
 
 
 class _Stats:
@@ -82,7 +83,8 @@ class GraspService:
         self._zenoh_args = (tuple(listen), tuple(connect), config_file, mode, multicast)
         self._session, self._owns_session = session, session is None
         self._declared: list = []
-        self._poses: dict[str, PoseMessage] = {}
+        self._poses: dict[str, PoseMessage] = {}  # only served objects (_on_pose)
+        self._served = frozenset(obj for _, obj in self.index.libraries)
         self._warned: set[str] = set()  # pose keys warned about in this summary interval
         self._lock = threading.Lock()
         self.stats = _Stats()
@@ -156,12 +158,17 @@ class GraspService:
             if key != pose_key(msg.object):
                 raise InvalidValueError("pose message object", msg.object,
                                         f"the object named by its key {key}")
+            if msg.object not in self._served:  # keeps the table as small as the index
+                raise InvalidValueError("pose message object", msg.object, "an object this "
+                                        f"service serves ({len(self._served)}; see the "
+                                        "wildcard query)")
         except GraspdbError as exc:
             with self.stats.lock:
                 self.stats.bad_poses += 1
-            with self._lock:
-                first = key not in self._warned
-                self._warned.add(key)
+            with self._lock:  # bounded too: a flood of names must not grow it
+                first = key not in self._warned and len(self._warned) < MAX_WARNED_KEYS
+                if first:
+                    self._warned.add(key)
             # a broken tracker may publish at 100 Hz: warn once per key and summary interval
             log.log(logging.WARNING if first else logging.DEBUG,
                     "ignored pose message on %s: %s", key, exc)

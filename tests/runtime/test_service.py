@@ -277,3 +277,40 @@ def test_endpoints_from_a_zenoh_config_file(index, tmp_path):
         with GraspClient(connect=[ep]) as client:
             reply = wait_until(lambda: client.request("barrett", "cylinder", POSE, timeout=0.5))
     assert reply.grasps
+
+
+class _Sample:
+    """What zenoh hands a subscriber: a key expression and a payload."""
+
+    def __init__(self, key: str, payload: str):
+        self.key_expr, self._payload = key, payload.encode()
+
+    @property
+    def payload(self):
+        return self
+
+    def to_bytes(self) -> bytes:
+        return self._payload
+
+
+def test_poses_of_objects_not_served_are_ignored_and_the_table_stays_bounded(index):
+    svc = GraspService(index, summary_interval_s=0)
+    try:
+        for i in range(3000):  # a flood of names (issue 16: 20,000 names grew it by 21 MB)
+            name = f"spoof{i}"
+            svc._on_pose(_Sample(pose_key(name), make_pose(name, [0, 0, 0], [0, 0, 0, 1],
+                                                           source="flood").to_json()))
+        assert svc._poses == {} and svc.stats.summary()["bad_pose_messages"] == 3000
+        assert len(svc._warned) <= 1024
+        svc._on_pose(_Sample(pose_key("cylinder"), make_pose(
+            "cylinder", [1, 0, 0], [0, 0, 0, 1], source="tracker").to_json()))
+        assert list(svc._poses) == ["cylinder"]
+        # deep nesting and 400-digit numbers are counted and ignored, not raised
+        svc._on_pose(_Sample(pose_key("cylinder"), "[" * 5000 + "]" * 5000))
+        svc._on_pose(_Sample(pose_key("cylinder"), make_pose(
+            "cylinder", [1, 0, 0], [0, 0, 0, 1]).to_json().replace("1.0, 0.0, 0.0", "9" * 400
+                                                                 + ", 0.0, 0.0")))
+        assert svc.stats.summary()["bad_pose_messages"] == 3002
+        assert svc._poses["cylinder"].position == (1.0, 0.0, 0.0)
+    finally:
+        svc.stop()
