@@ -16,6 +16,7 @@ timeout raises ServiceError with the server's message. One client may be shared 
 from __future__ import annotations
 
 import json
+import time
 from collections.abc import Sequence
 
 import numpy as np
@@ -24,6 +25,9 @@ from graspdb.runtime.query import (DEFAULT_ROTATION_WEIGHT, ApproachCone, PalmTa
                            QueryError, SupportPlane, parse_query)
 from graspdb.runtime.reply import Reply, ServiceError, parse_reply
 from graspdb.runtime.session import grasp_key, open_session
+
+#: how long a controller should wait before asking again when no service answers (s)
+RETRY_AFTER_S = 1.0
 
 __all__ = ["GraspClient", "Reply", "ServiceError", "make_query", "query_document"]
 
@@ -123,14 +127,24 @@ class GraspClient:
     def request_text(self, hand: str, obj: str, payload: str, timeout: float = 1.0) -> str:
         """The reply JSON for a raw query payload; ServiceError on an error reply or timeout."""
         key = grasp_key(hand, obj)
+        t0 = time.monotonic()
         for reply in self.session.get(key, payload=payload, timeout=timeout):
             if reply.ok is not None:
                 return reply.ok.payload.to_string()
             parse_reply(reply.err.payload.to_string())  # raises the server's ServiceError
             raise ServiceError("bad_reply", f"an error reply on {key} without an error "
                                "document: " + reply.err.payload.to_string()[:120])
+        waited = time.monotonic() - t0
+        if waited < 0.5 * timeout:
+            # zenoh ended the get at once: no queryable matched, nothing is serving the key
+            raise ServiceError("no_service", f"no grasp service answers on {key} (zenoh found "
+                               f"no queryable in {waited * 1e3:.0f} ms; connect "
+                               f"{list(self.connect)}): is `graspdb serve` running with this "
+                               f"library? Retry in {RETRY_AFTER_S:g} s",
+                               {"retry_after_s": RETRY_AFTER_S})
         raise ServiceError("timeout", f"no reply on {key} within {timeout:g} s: is `graspdb "
-                           f"serve` running and reachable (connect {list(self.connect)})?")
+                           f"serve` running and reachable (connect {list(self.connect)})? "
+                           f"Retry in {RETRY_AFTER_S:g} s", {"retry_after_s": RETRY_AFTER_S})
 
     def request(self, hand: str, obj: str, object_pose=None, palm_pose=None,
                 support_plane=None, approach_cone=None, n: int = 1, seed: int | None = None,

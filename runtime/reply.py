@@ -21,7 +21,9 @@ from graspdb.runtime.query import REPLY_SCHEMA
 class ServiceError(GraspdbError):
     """The service refused a query (an error reply), or no reply came in time.
 
-    code: the server's error code (runtime.query.QueryError), or "timeout" / "bad_reply";
+    code: the server's error code (runtime.query.QueryError), or "no_service" (nothing
+    serves the key: zenoh ended the query at once), "timeout" (no reply in time) or
+    "bad_reply"; the first two carry ``details["retry_after_s"]``;
     details: the rest of the server's error object (e.g. ``known``, ``removed``).
     """
 

@@ -34,7 +34,7 @@ def wait_until(predicate, timeout: float = 10.0):
             if value:
                 return value
         except ServiceError as exc:
-            if exc.code != "timeout" or time.monotonic() > end:
+            if exc.code not in ("timeout", "no_service") or time.monotonic() > end:
                 raise
         if time.monotonic() > end:
             raise AssertionError("condition not met in time")
@@ -113,7 +113,7 @@ def _tracked(client):
     try:
         return client.request("barrett", "cylinder", timeout=0.5)
     except ServiceError as exc:
-        if exc.code in ("no_pose", "timeout"):
+        if exc.code in ("no_pose", "timeout", "no_service"):
             return None
         raise
 
@@ -122,7 +122,7 @@ def _error(client, hand, obj):
     try:
         client.request(hand, obj, timeout=0.5)
     except ServiceError as exc:
-        return exc if exc.code != "timeout" else None
+        return exc if exc.code not in ("timeout", "no_service") else None
     return None
 
 
@@ -186,11 +186,17 @@ def test_the_client_refuses_what_the_service_would_before_sending(running):
         client.request("barrett", "cylinder", ([0, math.nan, 0], [0, 0, 0, 1]))
 
 
-def test_no_service_is_a_timeout_error():
+def test_no_service_says_so_and_when_to_retry():
+    """Nothing serves the key: zenoh ends the get at once. The client says that (not a
+    timeout it never waited for) and gives a retry interval, so a controller does not spin."""
     with GraspClient(connect=[endpoint()]) as client:
-        with pytest.raises(ServiceError, match="no reply on graspdb/grasp/barrett/cylinder") as e:
-            client.request("barrett", "cylinder", POSE, timeout=0.2)
-    assert e.value.code == "timeout"
+        t0 = time.monotonic()
+        with pytest.raises(ServiceError, match="no grasp service answers on graspdb/grasp/"
+                                               "barrett/cylinder") as e:
+            client.request("barrett", "cylinder", POSE, timeout=2.0)
+        assert time.monotonic() - t0 < 1.0
+    assert e.value.code == "no_service" and e.value.details["retry_after_s"] == 1.0
+    assert "Retry in 1 s" in e.value.message
 
 
 def test_statistics_and_summary_log(index, caplog):

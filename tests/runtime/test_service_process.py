@@ -62,7 +62,7 @@ def _request(client, *args, **kw):
         try:
             return client.request(*args, **kw)
         except ServiceError as exc:
-            if exc.code not in ("timeout", "no_pose") or time.monotonic() > end:
+            if exc.code not in ("timeout", "no_service", "no_pose") or time.monotonic() > end:
                 raise
             time.sleep(0.05)
 

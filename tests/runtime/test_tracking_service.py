@@ -34,7 +34,7 @@ def _tracked_reply(client, stamp: float, timeout: float = 10.0):
             if reply.object_pose.source == "tracked" and reply.object_pose.stamp == stamp:
                 return reply
         except ServiceError as exc:
-            if exc.code not in ("no_pose", "timeout"):
+            if exc.code not in ("no_pose", "timeout", "no_service"):
                 raise
         time.sleep(0.002)
     raise AssertionError("no reply with the tracked pose in time")
