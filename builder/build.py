@@ -298,6 +298,9 @@ def _validate(path: Path, o: LibraryOutcome) -> None:
     if r.not_simulable:
         o.validation = f"not validated: {r.not_simulable}"
         return
+    if r.n_grasps == 0:  # no rate of nothing (and NaN is not JSON for the summary)
+        o.validation = "validated: no verified grasp to hold"
+        return
     s = r.summary()
     o.hold_designed, o.hold_all_axes = s["hold_rate_designed"], s["hold_rate_all6"]
     o.validation = (f"MuJoCo: {100 * o.hold_designed:.0f} % of {r.n_grasps} grasps hold the "
@@ -320,5 +323,6 @@ def build(spec: BuildSpec, output=None, workers: int | None = None,
     outcomes = b.run()
     backend = b.executor.description if b.executor is not None else "none (nothing to run)"
     report = BuildReport(spec.name, str(out), backend, time.perf_counter() - t0, outcomes)
-    (out / "build-summary.json").write_text(json.dumps(report.to_dict(), indent=1))
+    (out / "build-summary.json").write_text(json.dumps(report.to_dict(), indent=1,
+                                                        allow_nan=False))
     return report

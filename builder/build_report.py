@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import asdict, dataclass, field
 
 STATUSES = ("up-to-date", "built", "resumed", "failed")
@@ -44,9 +46,15 @@ class BuildReport:
         return all(o.status != "failed" for o in self.libraries)
 
     def to_dict(self) -> dict:
+        """JSON-able, and strict JSON: a figure that does not exist is null, never NaN."""
+        def plain(v):
+            return None if isinstance(v, float) and not math.isfinite(v) else v
+
         return {"spec": self.spec, "output": self.output, "backend": self.backend,
                 "wall_s": self.wall_s, "ok": self.ok,
-                "libraries": [{**asdict(o), "yield_pct": o.yield_pct} for o in self.libraries]}
+                "libraries": [{k: plain(v) for k, v in {**asdict(o),
+                                                        "yield_pct": o.yield_pct}.items()}
+                              for o in self.libraries]}
 
     def table(self) -> str:
         held = any(o.validation for o in self.libraries)

@@ -300,3 +300,17 @@ def test_validate_in_the_spec_holds_every_grasp_in_physics(tmp_path, shared_data
     assert "held -z" in report.table() and "icub_cylinder: not validated" in report.table()
     summary = json.loads((spec.output / "build-summary.json").read_text())
     assert summary["libraries"][0]["hold_designed"] == b.hold_designed
+
+
+def test_the_summary_is_strict_json_when_a_figure_does_not_exist():
+    """A library with no verified grasp has no median and no hold rate: null, not NaN
+    (json.loads in other languages refuses NaN)."""
+    from graspdb.builder.build_report import BuildReport, LibraryOutcome
+
+    o = LibraryOutcome("allegro_box", "", "built", trials=42, verified=0,
+                       median_solve_s=float("nan"), hold_designed=float("nan"),
+                       validation="validated: no verified grasp to hold")
+    doc = json.dumps(BuildReport("s", "out", "pool", 1.0, [o]).to_dict(), allow_nan=False)
+    lib = json.loads(doc)["libraries"][0]
+    assert lib["median_solve_s"] is None and lib["hold_designed"] is None
+    assert lib["yield_pct"] == 0.0
