@@ -14,11 +14,12 @@ SDF evaluation each per iteration. So a trial on a grid is solved in two stages:
    geometry), so every stored grasp solves the real program; the first stage's time and
    iterations are the trial's ``attempts``.
 
-Measured (Allegro, 12 paper starts, μ 0.5, ratio 0.22, 8 outer points per link; verified
-against the mesh and the real geometry; an experiment script, 2026-12-17): soup can 2 of 12
-verified on the raw grid from the start, 6 of 12 in two stages (median 5.5 s a trial for
-both stages); mustard bottle 2 and 4 (7.9 s). bench/real_objects.py compares the two
-(``--models grid grid-direct``).
+Measured with bench/real_objects.py (``--models grid grid-direct``; 12 paper starts on each
+of the soup can, mustard bottle, cracker box and banana meshes, μ 0.5, ratio 0.22, verified
+against the mesh and the real geometry; README "Two stages on a grid"): verified of 48, two
+stages against the raw grid alone, Allegro (8 outer points per link) 15 against 9, Barrett
+15 against 9, iCub 8 against 2; the iCub's trials take about twice as long, the others'
+about as long.
 """
 
 from __future__ import annotations

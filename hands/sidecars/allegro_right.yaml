@@ -15,6 +15,7 @@ fingers:                         # four contact fingers; contact points and pad 
 collision:
   max_spheres_per_link: 4
   # zero-radius points on the box links' corners, which inscribed spheres leave bare (up
-  # to 18.6 mm on the proximal phalanges): soup can 2 -> 6, mustard 2 -> 4 of 12 starts
-  # verified against the real geometry, with the grid's first solve (builder/presolve.py)
+  # to 18.6 mm on the proximal phalanges): with the grid's first solve (builder/presolve.py)
+  # the soup can went from 2 to 6 of 12 starts verified against the real geometry, and the
+  # paper's cylinder from 0 of 21 to 7 of 12
   outer_points_per_link: 8
