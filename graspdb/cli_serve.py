@@ -78,7 +78,13 @@ def _cmd_serve(args) -> int:
         print(f"graspdb: error: no servable library in {args.libraries}{reasons}",
               file=sys.stderr)
         return 2
-    listen = args.listen or ([] if args.config else [DEFAULT_ENDPOINT])
+    from graspdb.runtime.session import listen_endpoints, make_config
+
+    # the flags, else the config file's endpoints, else loopback: never zenoh's every-interface
+    # default
+    listen = listen_endpoints(make_config(args.listen or (), args.connect or (), args.config,
+                                          multicast=args.multicast,
+                                          default_listen=[DEFAULT_ENDPOINT]))
     service = GraspService(index, listen=listen, connect=args.connect,
                            config_file=args.config, multicast=args.multicast,
                            max_pose_age_s=args.max_pose_age,
@@ -90,7 +96,7 @@ def _cmd_serve(args) -> int:
     with service:
         skipped = f", {len(index.skipped)} skipped" if index.skipped else ""
         print(f"graspdb serve: ready: {len(index)} libraries ({', '.join(index.known())})"
-              f"{skipped}; listening on {', '.join(listen) or 'the config file endpoints'}",
+              f"{skipped}; listening on {', '.join(listen) or 'nothing (connect only)'}",
               flush=True)
         while not done.wait(0.5):  # wake up now and then: signals reach the main thread
             pass

@@ -48,8 +48,13 @@ def _endpoints(field: str, values: Sequence[str]) -> list[str]:
 
 
 def make_config(listen: Sequence[str] = (), connect: Sequence[str] = (),
-                config_file=None, mode: str = "peer", multicast: bool = False):
-    """A zenoh.Config. A config file is the base; explicit arguments override it."""
+                config_file=None, mode: str = "peer", multicast: bool = False,
+                default_listen: Sequence[str] = ()):
+    """A zenoh.Config. A config file is the base; explicit arguments override it.
+
+    A session listens only where it was told: ``listen``, else the config file's own
+    ``listen/endpoints``, else ``default_listen`` (none for clients and publishers;
+    zenoh's own peer default would open ``tcp/[::]:0`` on every interface)."""
     import zenoh
 
     if mode not in ("peer", "client"):
@@ -69,6 +74,9 @@ def make_config(listen: Sequence[str] = (), connect: Sequence[str] = (),
     config.insert_json5("scouting/multicast/enabled", json.dumps(bool(multicast)))
     if listen:
         config.insert_json5("listen/endpoints", json.dumps(_endpoints("listen endpoint", listen)))
+    elif config.get_json("listen/endpoints") == zenoh.Config().get_json("listen/endpoints"):
+        config.insert_json5("listen/endpoints",
+                            json.dumps(_endpoints("listen endpoint", default_listen)))
     if connect:
         config.insert_json5("connect/endpoints",
                             json.dumps(_endpoints("connect endpoint", connect)))
@@ -76,8 +84,17 @@ def make_config(listen: Sequence[str] = (), connect: Sequence[str] = (),
 
 
 def open_session(listen: Sequence[str] = (), connect: Sequence[str] = (), config_file=None,
-                 mode: str = "peer", multicast: bool = False):
-    """An open zenoh.Session (close it, or use it as a context manager)."""
+                 mode: str = "peer", multicast: bool = False,
+                 default_listen: Sequence[str] = ()):
+    """An open zenoh.Session (close it, or use it as a context manager); it listens as
+    make_config says: nowhere unless told."""
     import zenoh
 
-    return zenoh.open(make_config(listen, connect, config_file, mode, multicast))
+    return zenoh.open(make_config(listen, connect, config_file, mode, multicast,
+                                  default_listen))
+
+
+def listen_endpoints(config) -> list[str]:
+    """The endpoints a zenoh.Config listens on (what a log line should name)."""
+    value = json.loads(config.get_json("listen/endpoints"))
+    return list(value.get("peer", []) if isinstance(value, dict) else value)

@@ -100,3 +100,42 @@ def test_a_pose_travels_between_two_sessions_on_localhost():
                 break
         sub.undeclare()
     assert got and got[0] == sent
+
+
+def _listening() -> set[str]:
+    import os
+
+    import psutil
+
+    return {f"{c.laddr.ip}:{c.laddr.port}" for c in psutil.Process(os.getpid()).net_connections("tcp")
+            if c.status == psutil.CONN_LISTEN}
+
+
+def test_sessions_listen_only_where_they_were_told(tmp_path):
+    """zenoh's peer default opens tcp/[::]:0 on every interface; a client, a publisher or a
+    config file without endpoints must not (issue 16)."""
+    from graspdb.runtime.client import GraspClient
+    from graspdb.runtime.session import listen_endpoints
+
+    before = _listening()
+    with open_session(connect=["tcp/127.0.0.1:1"]) as s:  # a publisher's session
+        s.declare_publisher(pose_key("cyl")).put(make_pose("cyl", [0, 0, 0],
+                                                           [0, 0, 0, 1]).to_json())
+        with GraspClient(connect=["tcp/127.0.0.1:1"]):
+            assert _listening() == before
+    empty = tmp_path / "empty.json5"
+    empty.write_text("{}")
+    assert listen_endpoints(make_config(config_file=empty)) == []
+    assert listen_endpoints(make_config(config_file=empty,
+                                        default_listen=["tcp/127.0.0.1:7447"])) == [
+        "tcp/127.0.0.1:7447"]
+    own = tmp_path / "own.json5"
+    own.write_text('{listen: {endpoints: ["tcp/127.0.0.1:7450"]}}')
+    assert listen_endpoints(make_config(config_file=own, default_listen=["tcp/x:1"])) == [
+        "tcp/127.0.0.1:7450"]
+    port = socket.socket()
+    port.bind(("127.0.0.1", 0))
+    ep = f"tcp/127.0.0.1:{port.getsockname()[1]}"
+    port.close()
+    with open_session(listen=[ep]):
+        assert _listening() - before == {ep.removeprefix("tcp/")}
