@@ -3,8 +3,28 @@
 
 from __future__ import annotations
 
+import argparse
+import math
 import sys
 import time
+
+
+def _number(lo: float, strict: bool, kind=float):
+    """An argparse type: a finite number > lo (``strict``) or ≥ lo, else a clear error."""
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            what = "an integer" if kind is int else "a number"
+            raise argparse.ArgumentTypeError(f"{text!r} is not {what}") from None
+        if not math.isfinite(value) or (value <= lo if strict else value < lo):
+            raise argparse.ArgumentTypeError(f"{text} is out of range; valid: "
+                                             f"{'>' if strict else '≥'} {lo:g}")
+        return value
+    return parse
+
+
+_RATE, _FRAMES, _SECONDS = _number(0, True), _number(1, False, int), _number(0, False)
 
 
 def _zenoh_args(p) -> None:
@@ -27,18 +47,18 @@ def add_track_parser(sub) -> None:
                         "quaternion_xyzw); without it poses are in the camera frame")
     t.add_argument("--frame", help="frame name in the messages (default: world with "
                                    "--extrinsic, camera without)")
-    t.add_argument("--max-reprojection-error", type=float, default=2.0, metavar="PX",
+    t.add_argument("--max-reprojection-error", type=_RATE, default=2.0, metavar="PX",
                    help="reject a pose whose RMS reprojection error exceeds this (px)")
     t.add_argument("--smoothing", type=float, metavar="ALPHA",
                    help="exponential smoothing weight of a new measurement, 0 < α ≤ 1; adds "
                         "(1 − α)/α frames of lag (default: off)")
     t.add_argument("--corner-refinement", default="edges",
                    help="edges (default), subpix, contour, apriltag, none")
-    t.add_argument("--max-frames", type=int, help="stop after this many frames")
-    t.add_argument("--rate", type=float, metavar="HZ", help="pace a video or folder at HZ")
+    t.add_argument("--max-frames", type=_FRAMES, help="stop after this many frames (≥ 1)")
+    t.add_argument("--rate", type=_RATE, metavar="HZ", help="pace a video or folder at HZ (> 0)")
     t.add_argument("--print", action="store_true", dest="print_poses",
                    help="print every published pose")
-    t.add_argument("--wait", type=float, default=0.0, metavar="S",
+    t.add_argument("--wait", type=_SECONDS, default=0.0, metavar="S",
                    help="wait up to S s for subscribers before the first frame (replays)")
     _zenoh_args(t)
     t.set_defaults(func=_cmd_track, parser=t)
@@ -67,8 +87,9 @@ def add_track_parser(sub) -> None:
     pub.add_argument("--script", metavar="FILE",
                      help="poses to play in turn instead: one 'x y z qx qy qz qw' per line")
     pub.add_argument("--frame", default="world")
-    pub.add_argument("--rate", type=float, default=10.0, metavar="HZ")
-    pub.add_argument("--count", type=int, default=1, help="messages to send (0: until Ctrl-C)")
+    pub.add_argument("--rate", type=_RATE, default=10.0, metavar="HZ")
+    pub.add_argument("--count", type=_number(0, False, int), default=1,
+                     help="messages to send (0: until Ctrl-C)")
     pub.add_argument("--wait", type=float, default=2.0, metavar="S",
                      help="wait up to S s for a subscriber before the first message")
     pub.add_argument("--source", default="graspdb pose publish", help="the message's source")

@@ -161,3 +161,19 @@ def test_tracking_imports_no_casadi_or_torch():
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          timeout=120)
     assert res.returncode == 0, res.stdout + res.stderr
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["track", "--rate", "0"], "argument --rate: 0 is out of range; valid: > 0"),
+    (["track", "--rate", "-5"], "argument --rate: -5 is out of range"),
+    (["track", "--rate", "nan"], "argument --rate: nan is out of range"),
+    (["track", "--max-frames", "-1"], "argument --max-frames: -1 is out of range; valid: ≥ 1"),
+    (["track", "--max-frames", "2.5"], "argument --max-frames: '2.5' is not an integer"),
+    (["pose", "publish", "mug", "--rate", "0"], "argument --rate: 0 is out of range"),
+    (["pose", "publish", "mug", "--count", "-3"], "argument --count: -3 is out of range"),
+])
+def test_nonsense_rates_and_counts_are_refused(argv, needle, capsys):
+    """Accepted silently before (--max-frames -1 printed 'nan ms'; issue 16)."""
+    with pytest.raises(SystemExit) as e:
+        main(argv)
+    assert e.value.code == 2 and needle in capsys.readouterr().err
