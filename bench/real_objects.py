@@ -19,6 +19,7 @@ hand's cylinder median in this run (issue 14's target: ≤ 3×).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -68,11 +69,13 @@ def hands(data: Path, names):
             yield name, h, hand_geometry(h)
 
 
-def run(label, hand, surface, truth, geometry, starts, trial, prep_s, extra):
+def run(label, hand, surface, truth, geometry, starts, trial, prep_s, extra, presolve=True):
     # as the build does: the GP program stays in the VM (its C would be ≈ 100 MB), the grid
-    # program and the superquadric's are compiled (the grid's with the tricubic C linked in)
-    opts = ProgramOptions(compile=surface.kind != "gp",
-                          presolve_sigma=0.0 if label.endswith("grid-direct") else 1.0)
+    # program and the superquadric's are compiled (the grid's with the tricubic C linked in);
+    # a grid's first stage as the build's default unless ``presolve`` is off
+    opts = ProgramOptions(compile=surface.kind != "gp")
+    if not presolve:
+        opts = dataclasses.replace(opts, presolve_sigma=0.0)
     t0 = time.perf_counter()
     program_of(hand, surface, opts)
     build = time.perf_counter() - t0
@@ -136,7 +139,7 @@ def main() -> None:
             trial = TrialParams(a.mu, hand.weight_for_ratio(a.ratio))
             for m, (surface, prep, extra) in models.items():
                 t, _ = run(f"{name}, {hname}, {m}", hand, surface, truth, geo, starts, trial,
-                           prep, extra)
+                           prep, extra, presolve=m != "grid-direct")
                 medians[hname, name, m] = float(np.median(t))
     print("\n| object, model | " + " | ".join(f"{h} median / cylinder" for h, _, _ in hand_list)
           + " |")
