@@ -4,7 +4,6 @@ service's extra carry the library readers and the runtime, `track` the tracker, 
 
 from __future__ import annotations
 
-import ast
 import re
 import sys
 import tomllib
@@ -12,6 +11,7 @@ from importlib.metadata import packages_distributions
 from pathlib import Path
 
 import pytest
+from source_imports import imports
 
 REPO = Path(__file__).resolve().parents[1]
 PROJECT = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]
@@ -42,17 +42,10 @@ def third_party(paths) -> dict[str, str]:
     """Import name → the first file importing it, over ``paths`` (module level and lazy)."""
     found = {}
     for path in paths:
-        for node in ast.walk(ast.parse(path.read_text())):
-            if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-                names = [node.module]
-            elif isinstance(node, ast.Import):
-                names = [a.name for a in node.names]
-            else:
-                continue
-            for n in names:
-                root = n.split(".")[0]
-                if root not in sys.stdlib_module_names and root != "graspdb":
-                    found.setdefault(root, str(path.relative_to(REPO)))
+        for _, n in imports(path):
+            root = n.split(".")[0]
+            if root not in sys.stdlib_module_names and root != "graspdb":
+                found.setdefault(root, str(path.relative_to(REPO)))
     return found
 
 

@@ -6,13 +6,13 @@ that runs the wrong way fails here as well as one at the top of a module.
 
 from __future__ import annotations
 
-import ast
 import json
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+from source_imports import imports
 
 REPO = Path(__file__).resolve().parents[1]
 #: subpackage → the graspdb subpackages (and bottom modules) it may import
@@ -27,18 +27,8 @@ ALLOWED = {
 BOTTOM = {"errors": set(), "validation": {"errors"}}  # what the bottom modules may import
 
 
-def _imports(path: Path) -> list[tuple[int, str]]:
-    out = []
-    for node in ast.walk(ast.parse(path.read_text(), str(path))):
-        if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-            out.append((node.lineno, node.module))
-        elif isinstance(node, ast.Import):
-            out += [(node.lineno, a.name) for a in node.names]
-    return sorted(out)
-
-
 def _targets(path: Path):
-    for line, name in _imports(path):
+    for line, name in imports(path):
         parts = name.split(".")
         if parts[0] in ALLOWED:  # the pre-namespace spelling: a second copy of every module
             yield line, name, "a top-level import; valid: graspdb." + name
