@@ -17,7 +17,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from graspdb.builder.quality import (Squeeze, ferrari_canny_epsilon, friction_cone_edges,
+from graspdb.quality import (Squeeze, ferrari_canny_epsilon, friction_cone_edges,
                              gravity_balance, positively_spans, primitive_wrenches,
                              squeeze_for_all_loads)
 from graspdb.builder.margins import AXIS_LOADS, Margins
@@ -81,7 +81,7 @@ class Verdict:
     real_geometry: str = ""  # the description file the real geometry came from
     real_contact_distance: tuple[float, ...] = ()  # m, each contact to its real fingertip
     # the least grip (N per finger) that holds the weight along the designed direction and
-    # ±x, ±y, ±z within the limits (builder.quality.squeeze_for_all_loads); () if none does
+    # ±x, ±y, ±z within the limits (graspdb.quality.squeeze_for_all_loads); () if none does
     all_loads_squeeze: tuple[float, ...] = ()
     truth_normal_angle_deg: tuple[float, ...] = ()  # model normal vs the true surface's
     truth_epsilon: float = float("nan")  # ε with the true surface's normals (a mesh)

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from graspdb.builder.quality import (
+from graspdb.quality import (
     GravityBalance,
     ferrari_canny_epsilon,
     friction_cone_edges,
@@ -109,14 +109,32 @@ def test_epsilon_increases_with_friction():
     assert 0 < eps[0] < eps[1]
 
 
-def _balance_case(f_max=10.0, tau_max=10.0, wrench_ext=None, torque_length=RADIUS):
+def _balance_case(f_max=10.0, tau_max=10.0, wrench_ext=None, torque_length=RADIUS,
+                  min_normal_force=0.0):
     points, edges = _sphere_grasp(_equator_dirs(), 0.5)
     jac = np.zeros((3, 3, 9))
     for j in range(3):
         jac[j, :, 3 * j:3 * j + 3] = np.eye(3)  # each finger owns 3 joints, tau = f
     w = np.array([0, 0, -1.0, 0, 0, 0]) if wrench_ext is None else wrench_ext
-    res = gravity_balance(points, edges, jac, np.full(9, tau_max), f_max, w, torque_length)
+    res = gravity_balance(points, edges, jac, np.full(9, tau_max), f_max, w, torque_length,
+                          min_normal_force)
     return points, edges, w, res
+
+
+def test_gravity_balance_with_a_least_normal_force_squeezes_every_finger():
+    """Minimal torques hold a 1 N weight by friction alone, pushing little; with a least
+    normal force of 2 N every finger pushes at least that (still balanced, in its cone),
+    and more than f_max allows is infeasible."""
+    points, _, w, free = _balance_case()
+    points, _, _, res = _balance_case(min_normal_force=2.0)
+    assert free.feasible and res.feasible
+    normal_in = -points / RADIUS
+    fn_free = np.sum(free.forces * normal_in, axis=1)
+    fn = np.sum(res.forces * normal_in, axis=1)
+    assert fn_free.min() < 2.0 - 1e-6 and fn.min() >= 2.0 - 1e-6
+    np.testing.assert_allclose(res.forces.sum(axis=0) + w[:3], 0.0, atol=1e-6)
+    assert res.torque_sum > free.torque_sum
+    assert not _balance_case(min_normal_force=11.0)[3].feasible
 
 
 def test_gravity_balance_holds_1N_weight():
@@ -162,7 +180,7 @@ def test_the_least_grip_for_every_axis_load_of_three_equator_contacts():
     straight up: its steepest edge's vertical over normal component); the sideways loads
     need more of the fingers they push against; too weak a finger (f_max 0.5 N) makes it
     infeasible."""
-    from graspdb.builder.quality import squeeze_for_all_loads
+    from graspdb.quality import squeeze_for_all_loads
 
     points, edges = _sphere_grasp(_equator_dirs(), 0.5, 32)
     jac, tau = np.zeros((3, 3, 3)), np.ones(3)

@@ -1,7 +1,9 @@
 """Independent numerical checks of a multi-fingered grasp (numpy/scipy only).
 
 These functions deliberately avoid the optimisation stack used to *synthesise*
-grasps, so they can serve as an external check of its results.
+grasps, so they can serve as an external check of its results. They sit below every
+layer: the offline verifier (builder/verify.py) and the service's check of the grasps it
+samples (runtime/sample_check.py) use the same ones.
 Units are SI throughout: metres, newtons, newton-metres.
 """
 
@@ -173,6 +175,7 @@ def gravity_balance(
     f_max: float,
     wrench_ext: np.ndarray,
     torque_length: float,
+    min_normal_force: float = 0.0,
 ) -> GravityBalance:
     """Minimal-joint-torque contact forces balancing an external wrench (LP).
 
@@ -186,6 +189,8 @@ def gravity_balance(
     f_j = sum_i a_ij l_ij, sum_i a_ij <= f_max (a conservative inner bound of
     |f_j| <= f_max since the edges are unit), tau = sum_j J_j^T f_j with
     |tau_k| <= tau_max_k; minimises sum_k |tau_k| (paper eq. 12) via slacks.
+    min_normal_force [N]: each finger pushes at least this hard along its cone's axis (the
+    mean of its edges), so that no contact of the grasp pushes on nothing.
     """
     p, e = np.asarray(points, float), np.asarray(edges, float)
     jac, tau_max = np.asarray(jacobians, float), np.asarray(tau_max, float)
@@ -205,6 +210,13 @@ def gravity_balance(
     a_ub = np.vstack([np.hstack([t_map, -eye_n]), np.hstack([-t_map, -eye_n]),
                       np.hstack([finger_sum, np.zeros((f, n_joints))])])
     b_ub = np.concatenate([np.zeros(2 * n_joints), np.full(f, float(f_max))])
+    if min_normal_force > 0:  # −Σ_i a_ij (l_ij · axis_j) ≤ −f_min
+        axis = e.mean(axis=1)
+        axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+        normal_part = np.einsum("fik,fk->fi", e, axis)  # (F, m)
+        rows = -np.einsum("fi,fg->gfi", normal_part, np.eye(f)).reshape(f, n_a)
+        a_ub = np.vstack([a_ub, np.hstack([rows, np.zeros((f, n_joints))])])
+        b_ub = np.concatenate([b_ub, np.full(f, -float(min_normal_force))])
     a_eq = np.hstack([g, np.zeros((_WRENCH_DIM, n_joints))])
     bounds = [(0.0, None)] * n_a + [(0.0, float(t)) for t in tau_max]
     res = linprog(cost, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=rhs, bounds=bounds,
