@@ -59,6 +59,16 @@ class ImplicitSurface(ABC):
     def to_dict(self) -> dict:
         """Kind and parameters, JSON-able."""
 
+    def distance_estimate(self, p) -> np.ndarray:
+        """First-order signed distance g/‖∇g‖ (m), (N,): exact on a distance field, close
+        to it near any surface; cheap, for iterations (runtime/repair.py)."""
+        return self.g(p) / np.linalg.norm(self.grad(p), axis=1)
+
+    def signed_distance_near(self, p) -> np.ndarray:
+        """signed_distance for points within a few centimetres of the surface, where a kind
+        may compute it with less work at the same accuracy."""
+        return self.signed_distance(p)
+
     def normal(self, p) -> np.ndarray:
         """Outward unit normals at p, (N, 3)."""
         gr = self.grad(p)

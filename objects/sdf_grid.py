@@ -139,6 +139,9 @@ class GridSDF(ImplicitSurface):
         """The surrogate is a distance: g itself (its error against the source: ``error``)."""
         return self.g(p)
 
+    def distance_estimate(self, p) -> np.ndarray:
+        return self.g(p)  # a distance field already
+
     @property
     def bounding_radius(self) -> float:
         return float(self.radius)

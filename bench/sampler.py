@@ -1,0 +1,114 @@
+"""The service's sampler (runtime/sampler.py) against stored grasps only, on real libraries.
+
+For random palm poses near the object (a stored grasp's palm pose moved by a Gaussian of
+``--spread`` m and turned by up to ``--turn`` rad), it asks for one grasp within a budget and
+reports, side by side in one run: the palm distance (‖Δp‖ + 0.1 m/rad · Δθ, the service's
+ranking) from the requested pose to the nearest stored grasp and to the sampled grasp (when
+one was accepted), the acceptance rate, the sampler's latency, and what the offline verifier
+(builder/verify.py: the library's own surface, the hand's real geometry where the hand has a
+description, the library's margins) says of every accepted sample.
+
+    python bench/sampler.py graspdb-build/barrett_cylinder.h5 --queries 200
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from collections import Counter
+
+import numpy as np
+
+from graspdb.runtime.library_index import load_library
+from graspdb.runtime.sampler import LibrarySampler
+
+
+def _palm_distance(p, q, P, Q, w=0.1):
+    ang = 2 * np.arccos(np.clip(np.abs(Q @ q), 0, 1))
+    return np.linalg.norm(P - p, axis=1) + w * ang
+
+
+def _random_turn(q, angle, rng):
+    from graspdb.runtime.repair import _quat_mul, _rotvec_to_quat
+    axis = rng.normal(size=3)
+    axis /= np.linalg.norm(axis)
+    out = _quat_mul(_rotvec_to_quat(axis * angle * rng.uniform()), q)
+    return out / np.linalg.norm(out)
+
+
+def _offline(sampler, lib, g):
+    from graspdb.builder.margins import Margins
+    from graspdb.builder.verify import Tolerances, check_grasp
+    from graspdb.hands.real_geometry import hand_geometry
+
+    s = sampler.settings
+    m = Margins(friction=s.friction_margin, epsilon_min=s.epsilon_min,
+                min_normal_force_ratio=s.min_normal_force_ratio, all_loads=s.all_loads)
+    C, c0 = sampler.hand.coupling
+    q = np.linalg.lstsq(C, g.theta - c0, rcond=None)[0]
+    verdict, _ = check_grasp(sampler.hand, sampler.surface, g.position, g.quaternion_xyzw, q,
+                             g.check.forces, s.mu, s.weight, s.gravity,
+                             tol=Tolerances(margins=m), contact_points=g.check.contact_points,
+                             geometry=hand_geometry(sampler.hand))
+    return verdict
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("libraries", nargs="+")
+    ap.add_argument("--queries", type=int, default=100)
+    ap.add_argument("--budget-ms", type=float, default=50.0)
+    ap.add_argument("--spread", type=float, default=0.03, help="m")
+    ap.add_argument("--turn", type=float, default=0.3, help="rad")
+    ap.add_argument("--seed", type=int, default=0)
+    a = ap.parse_args()
+    for path in a.libraries:
+        lib = load_library(path)
+        if lib.density is None:
+            print(f"{path}: no density, nothing to sample")
+            continue
+        t = time.perf_counter()
+        sampler = LibrarySampler.load(path, lib.density)
+        load_ms = (time.perf_counter() - t) * 1e3
+        rng = np.random.default_rng(a.seed)
+        stored, sampled, paired, lat, offline, why = [], [], [], [], Counter(), Counter()
+        drawn = 0
+        for _ in range(a.queries):
+            k = rng.integers(lib.n_grasps)
+            p = lib.palm_position[k] + rng.normal(size=3) * a.spread
+            q = _random_turn(lib.palm_quaternion[k], a.turn, rng)
+            d_stored = float(_palm_distance(p, q, lib.palm_position, lib.palm_quaternion).min())
+            stored.append(d_stored)
+            t = time.perf_counter()
+            out, st = sampler.sample(p, q, 1, a.budget_ms / 1e3, rng)
+            lat.append(time.perf_counter() - t)
+            drawn += st.drawn
+            why.update(st.rejected_by or {})
+            if out:
+                g = out[0]
+                d = float(_palm_distance(p, q, g.position[None], g.quaternion_xyzw[None])[0])
+                sampled.append(d)
+                paired.append((d_stored, d))
+                v = _offline(sampler, lib, g)
+                offline.update(["accepted"] if v.ok else v.failed)
+        lat_ms = np.array(lat) * 1e3
+        n_acc = len(sampled)
+        print(f"\n{path}: {lib.n_grasps} stored grasps, density K={lib.density.n_components}, "
+              f"sampler built in {load_ms:.0f} ms; {a.queries} queries, budget {a.budget_ms:g} ms")
+        print(f"  queries answered by a sample: {n_acc}/{a.queries}; samples drawn {drawn}, "
+              f"acceptance {n_acc / max(drawn, 1):.1%}; rejected by {dict(why.most_common())}")
+        print(f"  latency per query: p50 {np.median(lat_ms):.1f} ms, p90 "
+              f"{np.percentile(lat_ms, 90):.1f} ms, p99 {np.percentile(lat_ms, 99):.1f} ms")
+        print(f"  palm distance to the nearest stored grasp: median {np.median(stored) * 1e3:.1f}"
+              f" mm, p90 {np.percentile(stored, 90) * 1e3:.1f} mm (all queries)")
+        if paired:
+            ps, pd = np.array(paired).T
+            print(f"  on the {n_acc} answered: stored median {np.median(ps) * 1e3:.1f} mm, "
+                  f"sampled median {np.median(pd) * 1e3:.1f} mm (p90 {np.percentile(pd, 90) * 1e3:.1f}"
+                  f"), ratio of medians {np.median(ps) / np.median(pd):.2f}; sampled closer in "
+                  f"{np.mean(pd < ps):.0%}")
+            print(f"  offline verifier on the accepted samples: {dict(offline.most_common())}")
+
+
+if __name__ == "__main__":
+    main()

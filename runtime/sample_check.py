@@ -1,0 +1,138 @@
+"""The service's own check of a sampled, repaired grasp, before it is returned.
+
+The offline verifier (builder/verify.py) is the reference; this check applies its rules
+with the same functions (graspdb/quality.py) to what the service has in memory — the
+library's hand model and object surface (its stored surrogate for a mesh), not the mesh
+or the hand's real geometry, which only the builder has — and is stricter where it can be,
+so that what passes here passes there (tests/runtime/test_sample_check.py compares the two):
+
+- each contact on the surface (|d| ≤ 0.5 mm, the verifier allows 1) and on its pad's
+  touching side (the pad's support for the surface's normal there within 0.25 mm, its
+  normal within 0.01° of the pad's angles and on its face; the verifier allows 0.5 mm,
+  1° and 0.5 mm);
+- every collision sphere outside the surface (the verifier allows 0.5 mm of overlap);
+- joints within limits;
+- force closure with ε ≥ the library's ε_min (the verifier's fine pyramid, 4× the sides);
+- forces that balance the weight in the designed direction, inside cones of μ(1 − m_μ),
+  within the torque and force limits, each finger pushing at least the least normal force
+  (the minimal-Σ|τ| LP); with the library's ``all_loads`` margin, a grip that holds the
+  weight along ±x, ±y, ±z too.
+
+Object frame, SI units. scipy (HiGHS, qhull) is imported on the first check only: a
+service that never samples stays as light as before.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from graspdb.hands.kinematics import hand_points_in_object
+from graspdb.hands.model import HandModel
+
+CONTACT_TOL = 5e-4  # m
+PAD_TOL = 2.5e-4  # m
+CLEARANCE_TOL = 1e-6  # m: no overlap beyond the solver's rounding (stored grasps touch at −1e-8)
+JOINT_TOL = 1e-6  # rad, as the verifier (IPOPT keeps bounds to about that)
+TILT_TOL = 0.01  # deg beyond the pad's touching part (the verifier allows 1°)
+FACE_TOL = 1e-5  # m beyond the pad's face (the verifier allows 0.5 mm)
+
+
+@dataclass(frozen=True)
+class CheckSettings:
+    """What a library's grasps were built for (its spec), which a sample must meet too."""
+
+    mu: float
+    weight: float  # N
+    gravity: tuple[float, float, float] = (0.0, 0.0, -1.0)  # object frame, unit
+    friction_margin: float = 0.1
+    epsilon_min: float = 0.002
+    min_normal_force_ratio: float = 0.05
+    all_loads: bool = False
+    torque_length: float = 0.05  # m
+    cone_sides: int = 8
+
+
+@dataclass(frozen=True, eq=False)
+class SampleCheck:
+    """The check's verdict and figures; forces (F, 3) N on the object when it passed."""
+
+    ok: bool
+    failed: tuple[str, ...]
+    contact_points: np.ndarray  # (F, 3) m
+    contact_normals: np.ndarray  # (F, 3) outward
+    contact_distance_m: float  # max |d| over contacts
+    min_clearance_m: float
+    epsilon: float
+    forces: np.ndarray | None = None
+    joint_torques: np.ndarray | None = None
+    torque_objective: float = float("nan")
+    figures: dict = field(default_factory=dict)
+
+
+def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, contact_points,
+                 settings: CheckSettings, stop_early: bool = True) -> SampleCheck:
+    """Check a grasp: palm pose (3,) m, (4,) xyzw and angles θ (nθ,) rad, object frame,
+    touching at ``contact_points`` (F, 3) m (runtime.repair.Repaired's)."""
+    from graspdb.quality import (ferrari_canny_epsilon, friction_cone_edges, gravity_balance,
+                                 positively_spans, primitive_wrenches, squeeze_for_all_loads)
+
+    failed: list[str] = []
+    theta = np.asarray(theta, float)
+    C, c0 = hand.coupling
+    q = np.linalg.lstsq(C, theta - c0, rcond=None)[0]
+    hp = hand_points_in_object(hand, position, quaternion_xyzw, q)
+    pts = np.asarray(contact_points, float).reshape(len(hand.contacts), 3)
+    d = surface.signed_distance_near(pts)
+    n = surface.normal(pts)
+    if np.max(np.abs(d)) > CONTACT_TOL:
+        failed.append("contact_distance")
+    for j, c in enumerate(hand.contacts):
+        R, o = (np.asarray(v, float) for v in hp.link_frames[c.link])
+        nu = -(n[j] @ R)
+        touch = R @ c.pad.support(nu)[0] + np.ravel(o)
+        if np.linalg.norm(touch - pts[j]) > PAD_TOL or c.pad.tilt_excess_deg(nu)[0] > TILT_TOL \
+                or not c.pad.on_face(c.pad.support(nu), FACE_TOL)[0]:
+            failed.append("pad_contact")
+            break
+    centres = np.array(hp.sphere_centers, float).reshape(-1, 3)
+    radii = np.array([s.radius for s in hand.spheres])
+    near = surface.distance_estimate(centres) - radii < 0.01 if len(centres) else []
+    clear = float("inf")
+    if np.any(near):  # far spheres cannot touch; the exact distance only for the near ones
+        clear = float(np.min(surface.signed_distance_near(centres[near]) - radii[near]))
+    if clear < -CLEARANCE_TOL:
+        failed.append("penetration")
+    lo = np.array([j.lower for j in hand.revolute_joints])
+    hi = np.array([j.upper for j in hand.revolute_joints])
+    free = np.array([j.held_at is None for j in hand.revolute_joints])
+    if np.any(free & ((theta < lo - JOINT_TOL) | (theta > hi + JOINT_TOL))):
+        failed.append("joint_limit")
+    s = settings
+    edges = np.stack([friction_cone_edges(-v, s.mu, 4 * s.cone_sides) for v in n])
+    w = primitive_wrenches(pts, edges, s.torque_length)
+    eps = ferrari_canny_epsilon(w) if not (failed and stop_early) else float("nan")
+    if not failed and not (eps >= s.epsilon_min and positively_spans(w)):
+        failed.append("force_closure")
+    base = SampleCheck(not failed, tuple(failed), pts, n, float(np.max(np.abs(d))), clear, eps)
+    if failed and stop_early:
+        return base
+    cones = np.stack([friction_cone_edges(-v, s.mu * (1 - s.friction_margin), s.cone_sides)
+                      for v in n])
+    jac = np.array([hp.point_jacobian(hand, c.link, p) for c, p in zip(hand.contacts, pts)])
+    w_ext = np.concatenate([s.weight * np.asarray(s.gravity, float), np.zeros(3)])
+    f_min = s.min_normal_force_ratio * hand.max_contact_force
+    lp = gravity_balance(pts, cones, jac, hand.tau_max, hand.max_contact_force, w_ext,
+                         s.torque_length, min_normal_force=f_min)
+    if not lp.feasible:
+        failed.append("balance")
+    elif s.all_loads and s.weight > 0:
+        loads = np.hstack([s.weight * np.vstack([s.gravity, np.eye(3), -np.eye(3)]),
+                           np.zeros((7, 3))])
+        if not squeeze_for_all_loads(pts, cones, jac, hand.tau_max, hand.max_contact_force,
+                                     loads, s.torque_length).feasible:
+            failed.append("all_loads")
+    return SampleCheck(not failed, tuple(failed), pts, n, base.contact_distance_m, clear, eps,
+                       lp.forces, lp.joint_torques, lp.torque_sum,
+                       {"mu": s.mu, "weight_N": s.weight})

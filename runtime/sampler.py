@@ -1,0 +1,142 @@
+"""New grasps near the hand's palm pose, drawn, repaired and checked within a time budget.
+
+For a query with a palm pose, the service draws candidates from the library's density near
+that pose (runtime/conditional.py), brings each onto the object (runtime/repair.py), applies
+the query's support plane and approach cone, and keeps those that pass its check
+(runtime/sample_check.py); they are returned with ``"origin": "sampled-verified"``. Until
+the budget runs out or enough are accepted. Object frame throughout; the service moves the
+query into it and the answers out of it.
+
+A library's sampler is built on its first sampled query (LibrarySampler.load: the hand model,
+the object's surface and the spec's cell), not at service start: a service that never
+samples imports no scipy.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from graspdb.hands.kinematics import hand_points_in_object
+from graspdb.hands.model import HandModel
+from graspdb.runtime.conditional import PalmConditioner
+from graspdb.runtime.density import GraspDensity
+from graspdb.runtime.repair import repair
+from graspdb.runtime.sample_check import CheckSettings, SampleCheck, check_sample
+
+ORIGIN = "sampled-verified"
+BATCH = 4  # candidates drawn per round: one draw's fixed costs shared, few wasted at the end
+
+
+@dataclass(frozen=True, eq=False)
+class SampledGrasp:
+    """One accepted sample, object frame: palm pose, every joint angle θ, the check's
+    contacts, normals and forces."""
+
+    position: np.ndarray  # (3,) m
+    quaternion_xyzw: np.ndarray  # (4,) w ≥ 0
+    theta: np.ndarray  # (nθ,) rad
+    check: SampleCheck
+    repair_iterations: int
+    hand_points: np.ndarray  # (P, 3) m: palm origin, contacts, sphere centres
+    hand_radii: np.ndarray  # (P,) m
+
+
+@dataclass
+class SampleStats:
+    drawn: int = 0
+    repaired: int = 0
+    rejected_by: dict | None = None
+    accepted: int = 0
+    elapsed_s: float = 0.0
+
+    def reject(self, why: str) -> None:
+        self.rejected_by = self.rejected_by or {}
+        self.rejected_by[why] = self.rejected_by.get(why, 0) + 1
+
+    def to_dict(self) -> dict:
+        return {"drawn": self.drawn, "repaired": self.repaired, "accepted": self.accepted,
+                "rejected": dict(self.rejected_by or {}),
+                "elapsed_ms": round(self.elapsed_s * 1e3, 3)}
+
+
+def settings_from_spec(spec: dict, mu: np.ndarray, weight: np.ndarray) -> CheckSettings:
+    """The strictest cell a library was built for: its least μ and its largest weight (of
+    the stored grasps' own), with the spec's gravity and margins."""
+    m = spec.get("margins") or {}
+    g = np.asarray(spec.get("gravity") or (0.0, 0.0, -1.0), float)
+    return CheckSettings(mu=float(np.min(mu)), weight=float(np.max(weight)),
+                         gravity=tuple(g / np.linalg.norm(g)),
+                         friction_margin=float(m.get("friction", 0.1)),
+                         epsilon_min=float(m.get("epsilon_min", 0.002)),
+                         min_normal_force_ratio=float(m.get("min_normal_force_ratio", 0.05)),
+                         all_loads=bool(m.get("all_loads", False)))
+
+
+@dataclass(frozen=True, eq=False)
+class LibrarySampler:
+    """What sampling one library needs: its hand, surface, density and check settings."""
+
+    hand: HandModel
+    surface: object  # objects.base.ImplicitSurface, the library's stored model
+    conditioner: PalmConditioner
+    settings: CheckSettings
+
+    @classmethod
+    def load(cls, path, density: GraspDensity) -> LibrarySampler:
+        from graspdb.databases import GraspLibrary
+
+        with GraspLibrary.open(path, "r") as lib:
+            G = lib.grasps()
+            return cls(lib.hand_model(), lib.surface(), PalmConditioner(density),
+                       settings_from_spec(lib.spec(), G.mu, G.weight))
+
+    def _points(self, position, quat, theta, contacts) -> tuple[np.ndarray, np.ndarray]:
+        C, c0 = self.hand.coupling
+        q = np.linalg.lstsq(C, theta - c0, rcond=None)[0]
+        hp = hand_points_in_object(self.hand, position, quat, q)
+        centres = np.array(hp.sphere_centers, float).reshape(-1, 3)
+        pts = np.vstack([np.asarray(position, float)[None], contacts, centres])
+        radii = np.r_[np.zeros(1 + len(contacts)), [s.radius for s in self.hand.spheres]]
+        return pts, radii
+
+    def sample(self, position, quaternion_xyzw, n: int, budget_s: float,
+               rng: np.random.Generator, admissible=None) -> tuple[list[SampledGrasp],
+                                                                    SampleStats]:
+        """Up to ``n`` accepted grasps near the palm pose (object frame) within ``budget_s``.
+        ``admissible(points (P, 3), radii (P,), palm quaternion (4,)) -> reason or None``
+        applies the query's plane and cone to a repaired candidate."""
+        t0 = time.perf_counter()
+        stats, out = SampleStats(), []
+        first = True
+        while len(out) < n and time.perf_counter() - t0 < budget_s:
+            P, Q, TH = self.conditioner.sample(position, quaternion_xyzw, BATCH, rng,
+                                               include_mode=first)
+            first = False
+            for p, qu, th in zip(P, Q, TH):
+                if len(out) >= n or time.perf_counter() - t0 >= budget_s:
+                    break
+                stats.drawn += 1
+                r = repair(self.hand, self.surface, p, qu, th)
+                if not r.converged:
+                    stats.reject("repair")
+                    continue
+                stats.repaired += 1
+                pts, radii = self._points(r.position, r.quaternion_xyzw, r.theta,
+                                          r.contact_points)
+                why = admissible(pts, radii, r.quaternion_xyzw) if admissible else None
+                if why:
+                    stats.reject(why)
+                    continue
+                chk = check_sample(self.hand, self.surface, r.position, r.quaternion_xyzw,
+                                   r.theta, r.contact_points, self.settings)
+                if not chk.ok:
+                    stats.reject(chk.failed[0])
+                    continue
+                out.append(SampledGrasp(r.position, r.quaternion_xyzw, r.theta, chk,
+                                        r.iterations, pts, radii))
+        stats.accepted = len(out)
+        stats.elapsed_s = time.perf_counter() - t0
+        return out, stats

@@ -1,0 +1,90 @@
+"""runtime/sample_check.py and runtime/repair.py on real Barrett grasps of the cylinder."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+
+@pytest.fixture(scope="module")
+def sampler(library_dir):
+    from graspdb.runtime.library_index import load_library
+    from graspdb.runtime.sampler import LibrarySampler
+
+    path = library_dir / "barrett_cylinder.h5"
+    lib = load_library(path)
+    return lib, LibrarySampler.load(path, lib.density)
+
+
+def _check(s, position, quat, theta, points):
+    from graspdb.runtime.sample_check import check_sample
+
+    return check_sample(s.hand, s.surface, position, quat, theta, points, s.settings)
+
+
+def test_every_stored_grasp_passes_the_service_check(sampler):
+    """The offline verifier accepted them at the library's cell; the service's stricter
+    check, at the library's strictest cell (one cell here), accepts them too, and its own
+    forces balance the weight."""
+    lib, s = sampler
+    for i in range(lib.n_grasps):
+        chk = _check(s, lib.palm_position[i], lib.palm_quaternion[i], lib.joint_positions[i],
+                     lib.contact_points[i])
+        assert chk.ok, (i, chk.failed)
+        w = s.settings.weight * np.asarray(s.settings.gravity)
+        np.testing.assert_allclose(chk.forces.sum(axis=0) + w, 0.0, atol=1e-6)
+        assert chk.epsilon >= s.settings.epsilon_min
+
+
+def test_a_palm_pushed_into_the_object_fails_it(sampler):
+    lib, s = sampler
+    i = 0
+    inward = -lib.contact_normals[i].mean(axis=0)
+    chk = _check(s, lib.palm_position[i] - 0.004 * inward / np.linalg.norm(inward),
+                 lib.palm_quaternion[i], lib.joint_positions[i], lib.contact_points[i])
+    assert not chk.ok and chk.failed[0] in ("contact_distance", "pad_contact")
+
+
+def test_repair_rows_match_finite_differences(sampler):
+    """nᵀ ∂p/∂(δt, δω, δq) of a point on a finger link, against central differences of the
+    forward kinematics."""
+    from graspdb.hands.kinematics import quat_to_matrix
+    from graspdb.runtime.repair import _chain, _quat_mul, _rotvec_to_quat
+
+    lib, s = sampler
+    hand, ch = s.hand, _chain(s.hand)
+    C, c0 = hand.coupling
+    q = np.linalg.lstsq(C, lib.joint_positions[0] - c0, rcond=None)[0]
+    t, quat = lib.palm_position[0], lib.palm_quaternion[0]
+    k = int(ch.contact_link[0])
+    local = np.array([0.01, 0.005, -0.002])
+
+    def point(x):
+        qq = _quat_mul(_rotvec_to_quat(x[3:6]), quat)
+        R, o, _, _ = ch.frames(quat_to_matrix(qq), t + x[:3], hand.theta(q + x[6:]))
+        return R[k] @ local + o[k]
+
+    R, o, Z, O = ch.frames(quat_to_matrix(quat), t, hand.theta(q))
+    n = np.array([0.3, -0.5, 0.81]) / np.linalg.norm([0.3, -0.5, 0.81])
+    row = ch.rows(np.array([k]), (R[k] @ local + o[k])[None], n[None], t, Z, O, C)[0]
+    h = 1e-6
+    fd = [n @ (point(h * e) - point(-h * e)) / (2 * h) for e in np.eye(6 + C.shape[1])]
+    np.testing.assert_allclose(row, fd, atol=1e-7)
+
+
+def test_repair_brings_a_lifted_grasp_back_onto_the_surface(sampler):
+    """A stored grasp whose palm is lifted 2 mm off the object: the repair's contacts end on
+    the surface (|d| ≤ its tolerance) with no sphere inside, or it says it did not
+    converge; whichever grasps it reports converged, their contacts are on the surface by
+    the exact distance too."""
+    from graspdb.runtime.repair import repair
+
+    lib, s = sampler
+    for i in range(min(lib.n_grasps, 6)):
+        out = -lib.contact_normals[i].mean(axis=0)
+        p = lib.palm_position[i] - 0.002 * out / np.linalg.norm(out)
+        r = repair(s.hand, s.surface, p, lib.palm_quaternion[i], lib.joint_positions[i])
+        if r.converged:
+            assert np.max(np.abs(s.surface.signed_distance(r.contact_points))) < 3e-4
+            assert r.min_clearance >= 0.0
+        assert np.all(np.isfinite(r.position)) and abs(np.linalg.norm(r.quaternion_xyzw) - 1) < 1e-9
