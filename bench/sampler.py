@@ -29,10 +29,10 @@ def _palm_distance(p, q, P, Q, w=0.1):
 
 
 def _random_turn(q, angle, rng):
-    from graspdb.runtime.repair import _quat_mul, _rotvec_to_quat
+    from graspdb.runtime.hand_chain import quat_mul, rotvec_to_quat
     axis = rng.normal(size=3)
     axis /= np.linalg.norm(axis)
-    out = _quat_mul(_rotvec_to_quat(axis * angle * rng.uniform()), q)
+    out = quat_mul(rotvec_to_quat(axis * angle * rng.uniform()), q)
     return out / np.linalg.norm(out)
 
 
@@ -41,7 +41,7 @@ def _offline(sampler, lib, g):
     from graspdb.builder.verify import Tolerances, check_grasp
     from graspdb.hands.real_geometry import hand_geometry
 
-    s = sampler.settings
+    s = sampler.cells[sampler.cell[g.anchor_row]]
     m = Margins(friction=s.friction_margin, epsilon_min=s.epsilon_min,
                 min_normal_force_ratio=s.min_normal_force_ratio, all_loads=s.all_loads)
     C, c0 = sampler.hand.coupling
@@ -49,7 +49,8 @@ def _offline(sampler, lib, g):
     verdict, _ = check_grasp(sampler.hand, sampler.surface, g.position, g.quaternion_xyzw, q,
                              g.check.forces, s.mu, s.weight, s.gravity,
                              tol=Tolerances(margins=m), contact_points=g.check.contact_points,
-                             geometry=hand_geometry(sampler.hand))
+                             geometry=hand_geometry(sampler.hand),
+                             axis_forces=g.check.axis_forces)
     return verdict
 
 
@@ -72,7 +73,7 @@ def main() -> None:
         load_ms = (time.perf_counter() - t) * 1e3
         rng = np.random.default_rng(a.seed)
         stored, sampled, paired, lat, offline, why = [], [], [], [], Counter(), Counter()
-        drawn = 0
+        drawn, kinds = 0, Counter()
         for _ in range(a.queries):
             k = rng.integers(lib.n_grasps)
             p = lib.palm_position[k] + rng.normal(size=3) * a.spread
@@ -91,6 +92,7 @@ def main() -> None:
                 paired.append((d_stored, d))
                 v = _offline(sampler, lib, g)
                 offline.update(["accepted"] if v.ok else v.failed)
+                kinds[g.kind] += 1
         lat_ms = np.array(lat) * 1e3
         n_acc = len(sampled)
         print(f"\n{path}: {lib.n_grasps} stored grasps, density K={lib.density.n_components}, "
@@ -107,7 +109,8 @@ def main() -> None:
                   f"sampled median {np.median(pd) * 1e3:.1f} mm (p90 {np.percentile(pd, 90) * 1e3:.1f}"
                   f"), ratio of medians {np.median(ps) / np.median(pd):.2f}; sampled closer in "
                   f"{np.mean(pd < ps):.0%}")
-            print(f"  offline verifier on the accepted samples: {dict(offline.most_common())}")
+            print(f"  accepted by kind: {dict(kinds)}; offline verifier on the accepted "
+                  f"samples: {dict(offline.most_common())}")
 
 
 if __name__ == "__main__":

@@ -17,6 +17,19 @@ from graspdb.errors import InvalidValueError
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
 
 
+def _budget(text: str) -> float:
+    """argparse type: a sampling budget in ms, 0..1000."""
+    import argparse
+
+    try:
+        v = float(text)
+    except ValueError:
+        v = float("nan")
+    if not 0 <= v <= 1000:
+        raise argparse.ArgumentTypeError(f"{text!r}: valid: a number of ms 0..1000")
+    return v
+
+
 def add_serve_parser(sub) -> None:
     p = sub.add_parser("serve", help="serve verified grasps from grasp libraries over zenoh")
     p.add_argument("--libraries", required=True, help="folder of *.h5 grasp libraries")
@@ -32,6 +45,10 @@ def add_serve_parser(sub) -> None:
     p.add_argument("--require-sim", action="store_true",
                    help="serve only grasps that held in the physics test in every direction "
                         "(graspdb validate); unvalidated libraries answer not_validated")
+    p.add_argument("--sample-budget-ms", type=_budget, default=0.0, metavar="MS",
+                   help="time per query with a palm pose to sample new grasps near it "
+                        "(runtime/sampler.py; a query's sample_budget_ms overrides it; "
+                        "default 0: stored grasps only)")
     p.add_argument("--summary-interval", type=float, default=60.0, metavar="S",
                    help="seconds between INFO summaries (count, errors, p50/p99); 0: none")
     p.add_argument("--log-level", default="INFO",
@@ -58,6 +75,9 @@ def add_serve_parser(sub) -> None:
                    help="approach cone: axis of the allowed palm normal and half-angle, deg")
     q.add_argument("-n", type=int, default=1, help="number of grasps (diverse clusters)")
     q.add_argument("--seed", type=int, help="draw among the feasible grasps reproducibly")
+    q.add_argument("--sample-budget-ms", type=_budget, metavar="MS",
+                   help="let the service sample new grasps near --palm-position for up to "
+                        "this long (default: the service's --sample-budget-ms)")
     q.add_argument("--connect", action="append", metavar="ENDPOINT",
                    help=f"service endpoint (repeatable; default {DEFAULT_ENDPOINT})")
     q.add_argument("--config", help="zenoh config file (JSON5)")
@@ -89,7 +109,8 @@ def _cmd_serve(args) -> int:
                            config_file=args.config, multicast=args.multicast,
                            max_pose_age_s=args.max_pose_age,
                            summary_interval_s=args.summary_interval,
-                           require_sim=args.require_sim)
+                           require_sim=args.require_sim,
+                           sample_budget_ms=args.sample_budget_ms)
     done = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: done.set())
@@ -124,7 +145,8 @@ def _cmd_query(args) -> int:
     with GraspClient(connect=args.connect or [DEFAULT_ENDPOINT],
                      config_file=args.config) as client:
         reply = client.request(args.hand, args.object, obj_pose, palm, plane, cone, args.n,
-                               args.seed, timeout=args.timeout)
+                               args.seed, timeout=args.timeout,
+                               sample_budget_ms=args.sample_budget_ms)
     if args.json:
         print(json.dumps(dict(reply.document), indent=1))
         return 0
@@ -136,13 +158,20 @@ def _cmd_query(args) -> int:
           f"{reply.ranking}; object pose from the {p.source}{age}; server "
           f"{reply.server_time_us:.0f} µs; frame {reply.frame}")
     f = lambda v: "[" + ", ".join(f"{x:+.4f}" for x in v) + "]"  # noqa: E731
+    if reply.sampling is not None:
+        s = reply.sampling
+        print(f"sampling: {s['accepted']} accepted of {s['drawn']} drawn in "
+              f"{s['elapsed_ms']:.1f} ms (budget {s['budget_ms']:g} ms); rejected "
+              f"{dict(s['rejected']) or 'none'}")
     for g in reply.grasps:
         extra = "".join(f", {k} {v:.4g}" for k, v in (
             ("log-likelihood", g.log_likelihood), ("palm distance m", g.palm_distance),
             ("plane clearance m", g.plane_clearance),
             ("approach angle deg", None if g.approach_angle is None
              else math.degrees(g.approach_angle))) if v is not None)
-        print(f"\n# grasp {g.row} ({g.origin}), cluster {g.cluster}: Σ|τ| "
+        name = f"grasp {g.row}" if g.row is not None else \
+            f"new grasp (checked at μ {g.check['mu']:g}, {g.check['weight_N']:g} N)"
+        print(f"\n# {name} ({g.origin}), cluster {g.cluster}: Σ|τ| "
               f"{g.torque_objective:.4f} N·m, epsilon {g.epsilon:.4f}{extra}")
         print(f"  palm position m {f(g.palm_position)}  quaternion xyzw "
               f"{f(g.palm_quaternion_xyzw)}")

@@ -167,6 +167,32 @@ def _validate_balance_inputs(p, e, jac, tau_max, f_max, w_ext) -> None:
         raise ValueError(f"f_max must be finite and > 0 N, got {f_max}")
 
 
+def _balance_block(p, e, jac, tau_max, f_max, w_ext, torque_length, min_normal_force):
+    """One load's LP rows over x = [a (F*m), u (n)]: (A_ub, b_ub, A_eq, b_eq, tau map)."""
+    f, m, _ = e.shape
+    n_joints = tau_max.shape[0]
+    g = primitive_wrenches(p, e, torque_length).T  # (6, F*m), torque rows / L
+    rhs = -w_ext.copy()
+    rhs[3:] /= torque_length  # same scaling on both sides keeps physical meaning
+    t_map = np.einsum("fkn,fik->nfi", jac, e).reshape(n_joints, f * m)  # tau = T a
+    n_a = f * m
+    # u_k >= |tau_k| (and u_k <= tau_max_k by the bounds)
+    eye_n = np.eye(n_joints)
+    finger_sum = np.kron(np.eye(f), np.ones((1, m)))
+    a_ub = np.vstack([np.hstack([t_map, -eye_n]), np.hstack([-t_map, -eye_n]),
+                      np.hstack([finger_sum, np.zeros((f, n_joints))])])
+    b_ub = np.concatenate([np.zeros(2 * n_joints), np.full(f, float(f_max))])
+    if min_normal_force > 0:  # −Σ_i a_ij (l_ij · axis_j) ≤ −f_min
+        axis = e.mean(axis=1)
+        axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+        normal_part = np.einsum("fik,fk->fi", e, axis)  # (F, m)
+        rows = -np.einsum("fi,fg->gfi", normal_part, np.eye(f)).reshape(f, n_a)
+        a_ub = np.vstack([a_ub, np.hstack([rows, np.zeros((f, n_joints))])])
+        b_ub = np.concatenate([b_ub, np.full(f, -float(min_normal_force))])
+    a_eq = np.hstack([g, np.zeros((_WRENCH_DIM, n_joints))])
+    return a_ub, b_ub, a_eq, rhs, t_map
+
+
 def gravity_balance(
     points: np.ndarray,
     edges: np.ndarray,
@@ -192,40 +218,52 @@ def gravity_balance(
     min_normal_force [N]: each finger pushes at least this hard along its cone's axis (the
     mean of its edges), so that no contact of the grasp pushes on nothing.
     """
+    out = gravity_balance_loads(points, edges, jacobians, tau_max, f_max,
+                                np.asarray(wrench_ext, float)[None], torque_length,
+                                min_normal_force)
+    return out[0]
+
+
+def gravity_balance_loads(points, edges, jacobians, tau_max, f_max, wrenches,
+                          torque_length: float, min_normal_force: float = 0.0,
+                          min_normal_first_only: bool = True) -> list[GravityBalance]:
+    """``gravity_balance`` for each of L external wrenches (L, 6) in one LP (one solver
+    call: HiGHS' setup, not the problem, is most of a small LP's time). The blocks share
+    no variable, so minimising the sum of every load's Σ|τ| gives each load its own
+    minimal-torque forces, as L calls would. ``min_normal_force`` applies to the first
+    load only unless
+    ``min_normal_first_only`` is False. Infeasible for one load: all are reported
+    infeasible (the caller asks whether the grasp holds them all)."""
+    from scipy.sparse import block_diag, csr_matrix
+
     p, e = np.asarray(points, float), np.asarray(edges, float)
     jac, tau_max = np.asarray(jacobians, float), np.asarray(tau_max, float)
-    w_ext = np.asarray(wrench_ext, float)
-    _validate_balance_inputs(p, e, jac, tau_max, f_max, w_ext)
+    W = np.atleast_2d(np.asarray(wrenches, float))
+    for w in W:
+        _validate_balance_inputs(p, e, jac, tau_max, f_max, w)
     f, m, _ = e.shape
-    n_joints = tau_max.shape[0]
-    g = primitive_wrenches(p, e, torque_length).T  # (6, F*m), torque rows / L
-    rhs = -w_ext.copy()
-    rhs[3:] /= torque_length  # same scaling on both sides keeps physical meaning
-    t_map = np.einsum("fkn,fik->nfi", jac, e).reshape(n_joints, f * m)  # tau = T a
-    n_a = f * m
-    # Variables x = [a (F*m), u (n)]; u_k >= |tau_k| and u_k <= tau_max_k.
-    cost = np.concatenate([np.zeros(n_a), np.ones(n_joints)])
-    eye_n = np.eye(n_joints)
-    finger_sum = np.kron(np.eye(f), np.ones((1, m)))
-    a_ub = np.vstack([np.hstack([t_map, -eye_n]), np.hstack([-t_map, -eye_n]),
-                      np.hstack([finger_sum, np.zeros((f, n_joints))])])
-    b_ub = np.concatenate([np.zeros(2 * n_joints), np.full(f, float(f_max))])
-    if min_normal_force > 0:  # −Σ_i a_ij (l_ij · axis_j) ≤ −f_min
-        axis = e.mean(axis=1)
-        axis /= np.linalg.norm(axis, axis=1, keepdims=True)
-        normal_part = np.einsum("fik,fk->fi", e, axis)  # (F, m)
-        rows = -np.einsum("fi,fg->gfi", normal_part, np.eye(f)).reshape(f, n_a)
-        a_ub = np.vstack([a_ub, np.hstack([rows, np.zeros((f, n_joints))])])
-        b_ub = np.concatenate([b_ub, np.full(f, -float(min_normal_force))])
-    a_eq = np.hstack([g, np.zeros((_WRENCH_DIM, n_joints))])
-    bounds = [(0.0, None)] * n_a + [(0.0, float(t)) for t in tau_max]
-    res = linprog(cost, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=rhs, bounds=bounds,
+    n_a, n_joints = f * m, tau_max.shape[0]
+    blocks = [_balance_block(p, e, jac, tau_max, f_max, w, torque_length,
+                             min_normal_force if (i == 0 or not min_normal_first_only) else 0.0)
+              for i, w in enumerate(W)]
+    width = n_a + n_joints
+    cost = np.tile(np.r_[np.zeros(n_a), np.ones(n_joints)], len(W))  # every load's Σ|τ|
+    res = linprog(cost, A_ub=csr_matrix(block_diag([b[0] for b in blocks])),
+                  b_ub=np.concatenate([b[1] for b in blocks]),
+                  A_eq=csr_matrix(block_diag([b[2] for b in blocks])),
+                  b_eq=np.concatenate([b[3] for b in blocks]),
+                  bounds=([(0.0, None)] * n_a + [(0.0, float(t)) for t in tau_max]) * len(W),
                   method="highs", options=_HIGHS_OPTIONS)
     if res.status != 0:
-        return GravityBalance(False, None, None, float("nan"), str(res.message))
-    a = res.x[:n_a].reshape(f, m)
-    forces = np.einsum("fi,fik->fk", a, e)
-    return GravityBalance(True, forces, t_map @ res.x[:n_a], float(res.fun), str(res.message))
+        return [GravityBalance(False, None, None, float("nan"), str(res.message))] * len(W)
+    out = []
+    for i, b in enumerate(blocks):
+        x = res.x[i * width:(i + 1) * width]
+        a = x[:n_a].reshape(f, m)
+        tau = b[4] @ x[:n_a]
+        out.append(GravityBalance(True, np.einsum("fi,fik->fk", a, e), tau,
+                                  float(x[n_a:].sum()), str(res.message)))
+    return out
 
 
 @dataclass(frozen=True)

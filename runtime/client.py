@@ -42,7 +42,8 @@ def _items(value, name: str, what: str, n: int, optional: int = 0) -> list:
 
 def query_document(object_pose=None, palm_pose=None, support_plane=None, approach_cone=None,
                    n: int = 1, seed: int | None = None, frame: str = "world",
-                   max_pose_age_s: float | None = None, require_sim: bool = False) -> dict:
+                   max_pose_age_s: float | None = None, require_sim: bool = False,
+                   sample_budget_ms: float | None = None) -> dict:
     """A validated query document (a JSON-able dict) from plain values; each also accepts
     its runtime.query dataclass.
 
@@ -50,7 +51,8 @@ def query_document(object_pose=None, palm_pose=None, support_plane=None, approac
     the current palm (optionally a third item, the rotation weight m/rad); support_plane:
     (point (3,) m, normal (3,)) or with a third item, the clearance m; approach_cone:
     (axis (3,), half_angle rad); require_sim: only grasps that held in the physics test
-    (`graspdb validate`) in every direction. Raises runtime.query.QueryError (a
+    (`graspdb validate`) in every direction; sample_budget_ms: time the service may spend
+    sampling new grasps near palm_pose (None: its default). Raises runtime.query.QueryError (a
     GraspdbError) for what the service would refuse.
     """
     def plain(v):
@@ -93,6 +95,8 @@ def query_document(object_pose=None, palm_pose=None, support_plane=None, approac
         doc["max_pose_age_s"] = max_pose_age_s
     if require_sim:
         doc["require_sim"] = require_sim
+    if sample_budget_ms is not None:
+        doc["sample_budget_ms"] = sample_budget_ms
     # the service's own parser: what it would refuse raises its QueryError here, unsent
     parse_query(doc)
     return doc
@@ -149,9 +153,10 @@ class GraspClient:
     def request(self, hand: str, obj: str, object_pose=None, palm_pose=None,
                 support_plane=None, approach_cone=None, n: int = 1, seed: int | None = None,
                 timeout: float = 1.0, frame: str = "world",
-                max_pose_age_s: float | None = None, require_sim: bool = False) -> Reply:
-        """Grasps of ``hand`` for ``obj`` in ``frame`` (see make_query for the arguments);
-        without object_pose the service uses the object's latest tracked pose."""
+                max_pose_age_s: float | None = None, require_sim: bool = False,
+                sample_budget_ms: float | None = None) -> Reply:
+        """Grasps of ``hand`` for ``obj`` in ``frame`` (see query_document for the
+        arguments); without object_pose the service uses the object's latest tracked pose."""
         doc = query_document(object_pose, palm_pose, support_plane, approach_cone, n, seed,
-                             frame, max_pose_age_s, require_sim)
+                             frame, max_pose_age_s, require_sim, sample_budget_ms)
         return parse_reply(self.request_text(hand, obj, json.dumps(doc), timeout))

@@ -111,3 +111,41 @@ class PalmConditioner:
         if d.joint_lower is not None:
             np.clip(joints, d.joint_lower, d.joint_upper, out=joints)
         return position, quat, joints
+
+
+def slerp(q0, q1, alpha: float) -> np.ndarray:
+    """The rotation ``alpha`` of the way from unit quaternion q0 to q1 (x y z w, (4,))."""
+    q0, q1 = np.asarray(q0, float), np.asarray(q1, float)
+    dot = float(q0 @ q1)
+    if dot < 0:  # the short way round
+        q1, dot = -q1, -dot
+    if dot > 0.9995:
+        out = q0 + alpha * (q1 - q0)
+    else:
+        th = np.arccos(dot)
+        out = (np.sin((1 - alpha) * th) * q0 + np.sin(alpha * th) * q1) / np.sin(th)
+    return out / np.linalg.norm(out)
+
+
+def toward(cond: PalmConditioner, position, quaternion_xyzw, theta, target_position,
+           target_quaternion, alpha: float):
+    """A stored grasp (palm pose (3,), (4,), joints (J,), object frame) moved ``alpha`` of
+    the way towards a target palm pose, its joints changed as the density's regression
+    says they change with the palm (the gain of the component that explains the grasp
+    best): (position (3,), quaternion (4,), joints (J,)), joints clipped to the limits."""
+    p0 = np.asarray(position, float)
+    q0 = np.asarray(quaternion_xyzw, float)
+    p1 = p0 + alpha * (np.asarray(target_position, float) - p0)
+    q1 = slerp(q0, target_quaternion, alpha)
+    a0 = np.r_[p0, quat_to_sixd(q0[None])[0]]
+    a1 = np.r_[p1, quat_to_sixd(q1[None])[0]]
+    d = cond.density
+    x = np.r_[a0, np.asarray(theta, float)]
+    z = (x - d.feature_mean) / d.feature_scale
+    # the responsibilities in standardised space: whitened distances to each component
+    y = np.einsum("kij,kj->ki", d.precision_cholesky.transpose(0, 2, 1), z[None] - d.means)
+    k = int(np.argmax(d.log_normalisers - 0.5 * np.sum(y * y, axis=1)))
+    joints = np.asarray(theta, float) + cond.gain[k] @ (a1 - a0)
+    if d.joint_lower is not None:
+        joints = np.clip(joints, d.joint_lower, d.joint_upper)
+    return p1, q1 if q1[3] >= 0 else -q1, joints

@@ -25,7 +25,8 @@ DEFAULT_ROTATION_WEIGHT = 0.1  # m / rad
 MAX_N = 64
 MAX_QUERY_BYTES = 64 * 1024  # a query is well under 1 KiB; more is a mistake or an attack
 _FIELDS = ("schema", "frame", "object_pose", "palm_pose", "support_plane", "approach_cone",
-           "n", "seed", "max_pose_age_s", "require_sim")
+           "n", "seed", "max_pose_age_s", "require_sim", "sample_budget_ms")
+MAX_SAMPLE_BUDGET_MS = 1000.0  # a controller that waits longer wants the builder, not this
 
 
 class QueryError(GraspdbError):
@@ -174,6 +175,9 @@ class Query:
     frame: str = "world"
     max_pose_age_s: float | None = None  # None: the service's --max-pose-age
     require_sim: bool = False  # only grasps that held in the physics test in every direction
+    # ms the service may spend sampling new grasps near palm_pose (runtime/sampler.py);
+    # None: the service's --sample-budget-ms; 0: stored grasps only
+    sample_budget_ms: float | None = None
 
     def __post_init__(self) -> None:
         if type(self.n) is not int or not 1 <= self.n <= MAX_N:
@@ -186,6 +190,11 @@ class Query:
             raise InvalidValueError("max_pose_age_s", self.max_pose_age_s, "> 0 s or null")
         if not isinstance(self.require_sim, bool):
             raise InvalidValueError("require_sim", self.require_sim, "true or false")
+        b = self.sample_budget_ms
+        if b is not None and not (isinstance(b, (int, float)) and not isinstance(b, bool)
+                                  and 0 <= b <= MAX_SAMPLE_BUDGET_MS):
+            raise InvalidValueError("sample_budget_ms", b,
+                                    f"null or a number of ms 0..{MAX_SAMPLE_BUDGET_MS:g}")
 
     def to_dict(self) -> dict:
         d: dict = {"schema": QUERY_SCHEMA, "frame": self.frame, "n": self.n}
@@ -199,6 +208,8 @@ class Query:
             d["require_sim"] = True
         if self.max_pose_age_s is not None:
             d["max_pose_age_s"] = self.max_pose_age_s
+        if self.sample_budget_ms is not None:
+            d["sample_budget_ms"] = self.sample_budget_ms
         return d
 
     def to_json(self) -> str:
@@ -231,8 +242,9 @@ def parse_query(payload) -> Query:
                  "support_plane": SupportPlane.parse, "approach_cone": ApproachCone.parse}
         kw = {k: (parse(doc[k], k) if k == "object_pose" else parse(doc[k]))
               for k, parse in parts.items() if doc.get(k) is not None}
-        if doc.get("max_pose_age_s") is not None:
-            kw["max_pose_age_s"] = finite_number(doc["max_pose_age_s"], "max_pose_age_s")
+        for name in ("max_pose_age_s", "sample_budget_ms"):
+            if doc.get(name) is not None:
+                kw[name] = finite_number(doc[name], name)
         return Query(n=doc.get("n", 1), seed=doc.get("seed"), frame=doc.get("frame", "world"),
                      require_sim=doc.get("require_sim", False), **kw)
     except InvalidValueError as exc:

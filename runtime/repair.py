@@ -14,19 +14,23 @@ their limits after each step. Object frame, SI units; numpy only.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
 
-from graspdb.hands.kinematics import ordered_joints, quat_to_matrix
+from graspdb.hands.kinematics import quat_to_matrix
 from graspdb.hands.model import HandModel
+from graspdb.runtime.hand_chain import chain, quat_mul, rotvec_to_quat
+from graspdb.runtime.pad_contact import PAD_SLACK, pad_rows, touch_points
 
 ROTATION_WEIGHT = 0.05  # m/rad: a palm turn of 1 rad costs as much as 5 cm
 JOINT_WEIGHT = 0.03  # m/rad: about a phalanx's length
-BAND = 1e-3  # m: spheres this close to the surface take part in a step
+BAND = 0.0  # m: spheres this close to the surface take part in a step
+SLIDE = 0.005  # m of pull towards a target palm position per step
+SLIDE_TURN = 0.05  # rad of pull towards a target palm orientation per step
 MAX_STEP = 0.01  # m of palm travel per step
-MAX_TURN = 0.1  # rad of palm turn or of any joint per step
+MAX_TURN = 0.3  # rad of palm turn or of any joint per step
 DAMPING = 1e-4  # Levenberg–Marquardt's λ (m² per unit of W): small steps where J is flat
 
 
@@ -44,135 +48,29 @@ class Repaired:
     converged: bool
 
 
-def _rotvec_to_quat(w: np.ndarray) -> np.ndarray:
-    a = float(np.linalg.norm(w))
-    if a < 1e-12:
-        return np.array([0.5 * w[0], 0.5 * w[1], 0.5 * w[2], 1.0])
-    s = np.sin(0.5 * a) / a
-    return np.array([s * w[0], s * w[1], s * w[2], np.cos(0.5 * a)])
-
-
-def _quat_mul(a, b) -> np.ndarray:
-    ax, ay, az, aw = a
-    bx, by, bz, bw = b
-    return np.array([aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
-                     aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz])
-
-
-class _Chain:
-    """A hand's kinematics as arrays, for many points at once (built once per hand)."""
-
-    def __init__(self, hand: HandModel):
-        self.hand = hand
-        self.links = list(hand.links)
-        index = {k: i for i, k in enumerate(self.links)}
-        self.order = [(index[j.parent], index[j.child], j.origin, j.axis,
-                       hand.joint_names.index(j.name) if j.revolute else -1)
-                      for j in ordered_joints(hand)]
-        self.moves = np.zeros((len(self.links), len(hand.joint_names)))  # link × θ: moves it
-        for k, link in enumerate(self.links):
-            self.moves[k, hand.finger_joints(link)] = 1.0
-        self.sphere_link = np.array([index[s.link] for s in hand.spheres], int)
-        self.sphere_local = np.array([s.center for s in hand.spheres], float).reshape(-1, 3)
-        self.radii = np.array([s.radius for s in hand.spheres], float)
-        self.contact_link = np.array([index[c.link] for c in hand.contacts], int)
-        # each pad's points for normals spread over its touching part (link frame): the
-        # touch point starts at the one nearest the object, as a long flat pad's touch
-        # point slides far for a small turn and a fixed-point start there need not converge
-        samples = [_pad_samples(c.pad) for c in hand.contacts]
-        self.pad_normals = [nu for nu, _ in samples]
-        self.pad_points = [pts for _, pts in samples]
-
-    def frames(self, R0: np.ndarray, t0: np.ndarray, theta: np.ndarray):
-        """Link rotations (L, 3, 3), origins (L, 3), joint axes (nθ, 3) and points on them
-        (nθ, 3), all in the object frame for the palm pose (R0, t0)."""
-        L = len(self.links)
-        R, o = np.empty((L, 3, 3)), np.empty((L, 3))
-        R[0], o[0] = R0, t0
-        Z, O = np.zeros((len(theta), 3)), np.zeros((len(theta), 3))
-        for parent, child, T, axis, k in self.order:
-            Rc = R[parent] @ T[:3, :3]
-            o[child] = o[parent] + R[parent] @ T[:3, 3]
-            if k >= 0:
-                Z[k], O[k] = Rc @ axis, o[child]
-                K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]],
-                              [-axis[1], axis[0], 0]])
-                Rc = Rc @ (np.eye(3) + np.sin(theta[k]) * K + (1 - np.cos(theta[k])) * K @ K)
-            R[child] = Rc
-        return R, o, Z, O
-
-    def rows(self, link_idx, points, normals, t, Z, O, C) -> np.ndarray:
-        """(k, 6 + nq): nᵀ ∂p/∂(δt, δω, δq) for points fixed on links ``link_idx``."""
-        # revolute joint k moves p by δθ z_k × (p − o_k): nᵀ(z × r) = z · (r × n)
-        rn = np.cross(points[:, None, :] - O[None], normals[:, None, :])  # (k, nθ, 3)
-        dtheta = np.einsum("kjc,jc->kj", rn, Z) * self.moves[link_idx]
-        return np.hstack([normals, np.cross(points - t, normals), dtheta @ C])
-
-
-def _pad_samples(pad, n: int = 96) -> tuple[np.ndarray, np.ndarray]:
-    """(normals (≤ n, 3), points (≤ n, 3)), link frame, over ``pad``'s touching part."""
-    k = np.arange(n) + 0.5
-    z = 1 - k / n * (1 - np.cos(np.radians(pad.half_angle_deg)))  # a cap about the axis
-    phi = k * np.pi * (3 - np.sqrt(5))  # golden angle: evenly spread
-    local = np.stack([z, np.sqrt(1 - z * z) * np.cos(phi), np.sqrt(1 - z * z) * np.sin(phi)], 1)
-    nu = local @ pad.rotation.T  # pad frame (axis = x) to link frame
-    nu = nu[pad.allows(nu)]
-    pts = pad.support(nu)
-    keep = pad.on_face(pts)
-    return (nu[keep], pts[keep]) if np.any(keep) else (pad.axis[None], pad.middle[None])
-
-
-@lru_cache(maxsize=32)
-def _chain(hand: HandModel) -> _Chain:
-    return _Chain(hand)
-
-
-def _touch_points(chain: _Chain, R, o, surface, newton: int = 6, h: float = 5e-4):
-    """(F, 3) where each pad is nearest the object (deepest, when it dips in): the pad
-    point S(ν) minimising the distance d(S(ν)) over the pad's normals ν, where the two
-    surfaces' normals oppose. The pad's sample nearest the object, then Newton steps on ν
-    in its tangent plane with a finite-difference gradient and Hessian (step h rad). A
-    fixed-point iteration (the surface's normal, then the pad's point for it) diverges on
-    a pad flatter than the object, as the Barrett's is."""
-    F = len(chain.contact_link)
-    out = np.empty((F, 3))
-    stencil = h * np.array([[0, 0], [1, 0], [-1, 0], [0, 1], [0, -1], [1, 1], [-1, -1]], float)
-    for j, (c, k) in enumerate(zip(chain.hand.contacts, chain.contact_link)):
-        cand = chain.pad_points[j] @ R[k].T + o[k]
-        d = surface.distance_estimate(cand)
-        i = int(np.argmin(d))
-        nu = c.pad.support  # link-frame normal → link-frame point
-        n0 = chain.pad_normals[j][i]
-        for _ in range(newton):
-            e1 = np.cross(n0, np.eye(3)[int(np.argmin(np.abs(n0)))])
-            e1 /= np.linalg.norm(e1)
-            e2 = np.cross(n0, e1)
-            dirs = n0 + stencil[:, :1] * e1 + stencil[:, 1:] * e2
-            dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
-            v = surface.distance_estimate(nu(dirs) @ R[k].T + o[k])
-            g = np.array([v[1] - v[2], v[3] - v[4]]) / (2 * h)
-            huu, hvv = (v[1] - 2 * v[0] + v[2]) / h ** 2, (v[3] - 2 * v[0] + v[4]) / h ** 2
-            huv = (v[5] - v[1] - v[3] + 2 * v[0] - v[2] - v[4] + v[6]) / (2 * h ** 2)
-            H = np.array([[huu, huv], [huv, hvv]])
-            try:
-                step = -np.linalg.solve(H, g) if np.all(np.linalg.eigvalsh(H) > 0) else -g
-            except np.linalg.LinAlgError:
-                step = -g
-            step *= min(1.0, 0.2 / max(np.linalg.norm(step), 1e-12))  # ≤ 0.2 rad a step
-            n1 = n0 + step[0] * e1 + step[1] * e2
-            n0 = n1 / np.linalg.norm(n1)
-            if np.linalg.norm(step) < 1e-7:
-                break
-        out[j] = R[k] @ nu(n0[None])[0] + o[k]
-    return out
+def _solve(J, r, W, pull=None) -> np.ndarray:
+    """Damped least squares in the metric W: (JᵀJ + λW) δx = Jᵀr + λWΔ, well posed however
+    many rows (every lifted sphere is one) and whichever columns are zero; Δ (the pull
+    towards a target, 0 without) is followed where the constraints leave room."""
+    rhs = J.T @ r if pull is None else J.T @ r + DAMPING * W * pull
+    return np.linalg.solve(J.T @ J + DAMPING * np.diag(W), rhs)
 
 
 def repair(hand: HandModel, surface, position, quaternion_xyzw, theta, iterations: int = 10,
-           tol: float = 2e-4, clearance: float = 2e-4) -> Repaired:
+           tol: float = 2e-4, clearance: float = 2e-4, trace: list | None = None,
+           target=None, slide: int = 0, deadline: float | None = None) -> Repaired:
     """Gauss–Newton from the palm pose (3,) m, (4,) xyzw and angles θ (nθ,) rad, object
     frame, until every contact is within ``tol`` m of the surface and no sphere inside it,
-    or ``iterations`` steps are spent. A sphere that dips in is lifted to ``clearance``."""
-    ch = _chain(hand)
+    or ``iterations`` steps are spent. A sphere that dips in is lifted to ``clearance``.
+    ``trace``, a list, gets (max |d|, min sphere clearance, max pad excess) m per step.
+
+    With a ``target`` palm pose ((3,) m, (4,) xyzw), the first ``slide`` steps also pull
+    the palm towards it (at most SLIDE m and SLIDE_TURN rad a step) along the grasps the
+    constraints allow: each step minimises ‖δx − Δ‖²_W + ρ‖J δx − r‖² (Δ the pull), so
+    the palm follows the target as far as the contacts can follow it, which a draw
+    repaired in place does not. ``deadline`` (time.perf_counter() s): give up there, not
+    converged."""
+    ch = chain(hand)
     C, c0 = hand.coupling
     lo, hi = hand.q_bounds
     q = np.clip(np.linalg.lstsq(C, np.asarray(theta, float) - c0, rcond=None)[0], lo, hi)
@@ -182,7 +80,8 @@ def repair(hand: HandModel, surface, position, quaternion_xyzw, theta, iteration
     R, o, Z, O = ch.frames(quat_to_matrix(quat), t, hand.theta(q))
     done = False
     for it in range(iterations + 1):
-        pts = _touch_points(ch, R, o, surface)
+        pulling = target is not None and it < slide
+        pts, nus = touch_points(ch, R, o, surface)
         d = surface.distance_estimate(pts)
         centres = np.einsum("sij,sj->si", R[ch.sphere_link], ch.sphere_local) + o[ch.sphere_link]
         ds = surface.distance_estimate(centres) - ch.radii if len(centres) else np.zeros(0)
@@ -192,29 +91,55 @@ def repair(hand: HandModel, surface, position, quaternion_xyzw, theta, iteration
         canon = np.array([R[k] @ c.pad.support(-(n_t[j] @ R[k]))[0] + o[k]
                           for j, (c, k) in enumerate(zip(hand.contacts, ch.contact_link))])
         d_canon = surface.distance_estimate(canon)
+        pad_J, pad_r = pad_rows(ch, R, o, surface, nus, t, Z, O, C)
+        # done within the service check's own tolerances (runtime/sample_check.py)
         done = bool(max(np.max(np.abs(d)), np.max(np.abs(d_canon))) <= tol
-                    and np.all(ds >= 0.0))
-        if done or it == iterations:
+                    and np.all(ds >= -1e-6) and np.all(pad_r >= -PAD_SLACK - 1e-6))
+        if trace is not None:
+            trace.append((float(max(np.max(np.abs(d)), np.max(np.abs(d_canon)))),
+                          float(np.min(ds, initial=np.inf)),
+                          float(np.max(-PAD_SLACK - pad_r, initial=-np.inf))))
+        late = deadline is not None and time.perf_counter() > deadline
+        if (done and not pulling) or it == iterations or late:
+            done = done and not pulling
             pts, d = canon, d_canon
             break
         J = ch.rows(ch.contact_link, pts, surface.normal(pts), t, Z, O, C)
         r = -d
-        k = np.flatnonzero(ds < BAND)
+        k = np.flatnonzero(ds < BAND) if np.any(ds < -1e-6) else np.zeros(0, int)
         if len(k):  # spheres that dip in are lifted to ``clearance``; those in the band
             # just above are held where they are (target: no change), so that the step
             # cannot push them in and the active set does not flip from step to step
             J = np.vstack([J, ch.rows(ch.sphere_link[k], centres[k],
                                       surface.normal(centres[k]), t, Z, O, C)])
             r = np.r_[r, np.maximum(clearance - ds[k], 0.0)]
-        # damped least squares in the metric W: (JᵀJ + λW) δx = Jᵀr, well posed however
-        # many rows (every lifted sphere is one)
-        step = np.linalg.solve(J.T @ J + DAMPING * np.diag(W), J.T @ r)
+        if len(pad_r):
+            J, r = np.vstack([J, pad_J]), np.r_[r, pad_r]
+        pull = np.zeros(len(W))
+        if pulling:
+            pull[:3] = np.asarray(target[0], float) - t
+            qt = np.asarray(target[1], float)
+            rel = quat_mul(qt, quat * np.array([-1, -1, -1, 1.0]))  # q_t ⊗ q⁻¹
+            rel = rel if rel[3] >= 0 else -rel
+            pull[3:6] = 2 * rel[:3] * np.arcsin(min(np.linalg.norm(rel[:3]), 1.0)) / max(
+                np.linalg.norm(rel[:3]), 1e-12)
+            pull[:3] *= min(1.0, SLIDE / max(np.linalg.norm(pull[:3]), 1e-12))
+            pull[3:6] *= min(1.0, SLIDE_TURN / max(np.linalg.norm(pull[3:6]), 1e-12))
+        step = _solve(J, r, W, pull)
+        # a joint at its limit that the step pushes further is frozen and the step solved
+        # again: clipping it afterwards would leave the others waiting for it for ever
+        stuck = np.flatnonzero(((q <= lo + 1e-12) & (step[6:] < 0))
+                               | ((q >= hi - 1e-12) & (step[6:] > 0)))
+        if len(stuck):
+            J[:, 6 + stuck] = 0.0
+            step = _solve(J, r, W, pull)
+            step[6 + stuck] = 0.0
         # a trust region: the linearisation holds for centimetres and tenths of radians
         step *= min(1.0, MAX_STEP / max(np.linalg.norm(step[:3]), 1e-12),
                     MAX_TURN / max(np.linalg.norm(step[3:6]), np.abs(step[6:]).max(initial=0),
                                    1e-12))
         t = t + step[:3]
-        quat = _quat_mul(_rotvec_to_quat(step[3:6]), quat)
+        quat = quat_mul(rotvec_to_quat(step[3:6]), quat)
         quat /= np.linalg.norm(quat)
         q = np.clip(q + step[6:], lo, hi)
         R, o, Z, O = ch.frames(quat_to_matrix(quat), t, hand.theta(q))

@@ -52,13 +52,16 @@ class Contact:
 
 @dataclass(frozen=True, eq=False)
 class WorldGrasp:
-    """A stored, verified grasp in the reply's frame (palm frame → that frame).
+    """A verified grasp in the reply's frame (palm frame → that frame): a stored one, or
+    one the service sampled and checked (``origin`` "sampled-verified", ``row`` None,
+    ``check`` its figures: the cell μ and weight it was checked in, contact distance,
+    clearance, ε, where it started).
 
     The ``*_distance``, ``plane_clearance`` (m) and ``approach_angle`` (rad) fields are set
     only when the query gave a palm pose, a support plane or an approach cone."""
 
-    row: int  # row of the library's /grasps
-    origin: str  # "stored-verified"
+    row: int | None  # row of the library's /grasps; None for a sampled grasp
+    origin: str  # "stored-verified" or "sampled-verified"
     cluster: int
     palm_position: np.ndarray  # (3,) m
     palm_quaternion_xyzw: np.ndarray  # (4,) unit, w ≥ 0
@@ -72,6 +75,7 @@ class WorldGrasp:
     palm_angle_distance: float | None = None
     plane_clearance: float | None = None
     approach_angle: float | None = None
+    check: Mapping | None = None  # a sampled grasp's check figures
 
     @property
     def fingertip_positions(self) -> np.ndarray:
@@ -122,6 +126,7 @@ class Reply:
     grasps: tuple[WorldGrasp, ...]
     server_time_us: float
     document: Mapping
+    sampling: Mapping | None = None  # what the service drew, repaired, rejected, accepted
 
 
 def _grasp(d: Mapping) -> WorldGrasp:
@@ -130,12 +135,13 @@ def _grasp(d: Mapping) -> WorldGrasp:
     a = _array([[c["point_m"], c["normal"], c["force_N"]] for c in cs], (len(cs), 3, 3))
     contacts = tuple(Contact(c["finger"], a[k, 0], a[k, 1], a[k, 2]) for k, c in enumerate(cs))
     return WorldGrasp(
-        int(d["row"]), d["origin"], int(d["cluster"]), _array(d["palm_position_m"], 3),
+        None if d["row"] is None else int(d["row"]), d["origin"], int(d["cluster"]), _array(d["palm_position_m"], 3),
         _array(d["palm_quaternion_xyzw"], 4), MappingProxyType(dict(d["joint_positions_rad"])),
         contacts, d["torque_objective_Nm"], d["epsilon"], d["log_likelihood"],
         d.get("palm_distance_m"), d.get("palm_position_distance_m"),
         d.get("palm_angle_distance_rad"), d.get("plane_clearance_m"),
-        d.get("approach_angle_rad"))
+        d.get("approach_angle_rad"),
+        None if d.get("check") is None else MappingProxyType(dict(d["check"])))
 
 
 def parse_reply(text) -> Reply:
@@ -157,6 +163,7 @@ def parse_reply(text) -> Reply:
         return Reply(doc["hand"], doc["object"], doc["frame"], pose, int(doc["n_stored"]),
                      int(doc["n_feasible"]), MappingProxyType(dict(doc["removed"])),
                      doc["ranking"], tuple(_grasp(g) for g in doc["grasps"]),
-                     float(doc["server_time_us"]), MappingProxyType(doc))
+                     float(doc["server_time_us"]), MappingProxyType(doc),
+                     None if doc.get("sampling") is None else MappingProxyType(doc["sampling"]))
     except (KeyError, TypeError, ValueError) as exc:
         raise ServiceError("bad_reply", f"the reply lacks or garbles {exc}") from None

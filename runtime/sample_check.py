@@ -12,11 +12,12 @@ so that what passes here passes there (tests/runtime/test_sample_check.py compar
   1° and 0.5 mm);
 - every collision sphere outside the surface (the verifier allows 0.5 mm of overlap);
 - joints within limits;
-- force closure with ε ≥ the library's ε_min (the verifier's fine pyramid, 4× the sides);
+- force closure with ε ≥ the library's ε_min, on the program's 8-sided pyramids (inside
+  the verifier's 32-sided ones, so a smaller ε);
 - forces that balance the weight in the designed direction, inside cones of μ(1 − m_μ),
   within the torque and force limits, each finger pushing at least the least normal force
-  (the minimal-Σ|τ| LP); with the library's ``all_loads`` margin, a grip that holds the
-  weight along ±x, ±y, ±z too.
+  (the minimal-Σ|τ| LP); with the library's ``all_loads`` margin, forces that hold the
+  weight along each of ±x, ±y, ±z too (an LP each: the certificate the verifier checks).
 
 Object frame, SI units. scipy (HiGHS, qhull) is imported on the first check only: a
 service that never samples stays as light as before.
@@ -69,14 +70,15 @@ class SampleCheck:
     joint_torques: np.ndarray | None = None
     torque_objective: float = float("nan")
     figures: dict = field(default_factory=dict)
+    axis_forces: np.ndarray | None = None  # (6, F, 3) N for the weight along ±x, ±y, ±z
 
 
 def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, contact_points,
                  settings: CheckSettings, stop_early: bool = True) -> SampleCheck:
     """Check a grasp: palm pose (3,) m, (4,) xyzw and angles θ (nθ,) rad, object frame,
     touching at ``contact_points`` (F, 3) m (runtime.repair.Repaired's)."""
-    from graspdb.quality import (ferrari_canny_epsilon, friction_cone_edges, gravity_balance,
-                                 positively_spans, primitive_wrenches, squeeze_for_all_loads)
+    from graspdb.quality import (ferrari_canny_epsilon, friction_cone_edges,
+                                 gravity_balance_loads, positively_spans, primitive_wrenches)
 
     failed: list[str] = []
     theta = np.asarray(theta, float)
@@ -110,29 +112,54 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     if np.any(free & ((theta < lo - JOINT_TOL) | (theta > hi + JOINT_TOL))):
         failed.append("joint_limit")
     s = settings
-    edges = np.stack([friction_cone_edges(-v, s.mu, 4 * s.cone_sides) for v in n])
+    # ε on the program's 8-sided pyramids, inside the verifier's 32-sided ones: its hull is
+    # inside theirs, so ε ≥ ε_min here means ε ≥ ε_min there, at a tenth of qhull's time
+    edges = np.stack([friction_cone_edges(-v, s.mu, s.cone_sides) for v in n])
     w = primitive_wrenches(pts, edges, s.torque_length)
     eps = ferrari_canny_epsilon(w) if not (failed and stop_early) else float("nan")
-    if not failed and not (eps >= s.epsilon_min and positively_spans(w)):
+    # ε > 0 is the origin's distance inside the hull of the wrenches, so they span it
+    # positively: the verifier's second test (an LP) adds nothing once ε ≥ ε_min > 0
+    if not failed and not (eps >= s.epsilon_min > 0 or (eps > 0 and positively_spans(w)
+                                                        and eps >= s.epsilon_min)):
         failed.append("force_closure")
     base = SampleCheck(not failed, tuple(failed), pts, n, float(np.max(np.abs(d))), clear, eps)
     if failed and stop_early:
         return base
-    cones = np.stack([friction_cone_edges(-v, s.mu * (1 - s.friction_margin), s.cone_sides)
-                      for v in n])
+    # a 32-sided pyramid inside the cone of μ(1 − m_μ): within 0.5 % of the cone, where the
+    # program's 8 sides, turned differently, would refuse forces the verifier accepts
+    cones = np.stack([friction_cone_edges(-v, s.mu * (1 - s.friction_margin),
+                                          4 * s.cone_sides) for v in n])
     jac = np.array([hp.point_jacobian(hand, c.link, p) for c, p in zip(hand.contacts, pts)])
     w_ext = np.concatenate([s.weight * np.asarray(s.gravity, float), np.zeros(3)])
     f_min = s.min_normal_force_ratio * hand.max_contact_force
-    lp = gravity_balance(pts, cones, jac, hand.tau_max, hand.max_contact_force, w_ext,
-                         s.torque_length, min_normal_force=f_min)
-    if not lp.feasible:
-        failed.append("balance")
-    elif s.all_loads and s.weight > 0:
-        loads = np.hstack([s.weight * np.vstack([s.gravity, np.eye(3), -np.eye(3)]),
-                           np.zeros((7, 3))])
-        if not squeeze_for_all_loads(pts, cones, jac, hand.tau_max, hand.max_contact_force,
-                                     loads, s.torque_length).feasible:
+    f_max = hand.max_contact_force
+    # The LP bounds Σ of a finger's edge coefficients, which is ‖f‖ only for a force along
+    # one edge; bounding it by f_max / cos(cone half angle) lets every force with ‖f‖ ≤
+    # f_max in, and ‖f‖ ≤ f_max is then checked exactly, as the verifier does
+    f_lp = f_max * np.sqrt(1 + (s.mu * (1 - s.friction_margin)) ** 2)
+
+    def within(forces) -> bool:
+        return bool(np.max(np.linalg.norm(forces, axis=-1)) <= f_max * (1 + 1e-3))
+
+    # the designed load and, with the all_loads margin, the weight along each of ±x, ±y,
+    # ±z: one LP (blocks per load), the axis forces being the certificate the verifier
+    # checks (builder/verify.py _axis_certificate)
+    loads = [w_ext]
+    if s.all_loads and s.weight > 0:
+        loads += [np.r_[s.weight * a, np.zeros(3)] for a in np.vstack([np.eye(3), -np.eye(3)])]
+    res = gravity_balance_loads(pts, cones, jac, hand.tau_max, f_lp, np.array(loads),
+                                s.torque_length, min_normal_force=f_min)
+    lp, axis = res[0], res[1:]
+    axis_forces = None
+    if not lp.feasible or not within(lp.forces):
+        # with the axis loads in the same LP, infeasible means "not all of them"
+        failed.append("all_loads" if axis and not lp.feasible else "balance")
+    elif axis:
+        if not all(within(a.forces) for a in axis):
             failed.append("all_loads")
+        else:
+            axis_forces = np.array([a.forces for a in axis])
     return SampleCheck(not failed, tuple(failed), pts, n, base.contact_distance_m, clear, eps,
                        lp.forces, lp.joint_torques, lp.torque_sum,
-                       {"mu": s.mu, "weight_N": s.weight})
+                       {"mu": s.mu, "weight_N": s.weight},
+                       None if axis_forces is None else np.array(axis_forces))

@@ -28,6 +28,9 @@ from graspdb.runtime.sample_check import CheckSettings, SampleCheck, check_sampl
 
 ORIGIN = "sampled-verified"
 BATCH = 4  # candidates drawn per round: one draw's fixed costs shared, few wasted at the end
+ANCHORS = 3  # stored grasps slid towards the palm pose before any draw
+SLIDE = 3  # repair steps that pull towards the palm pose (5 mm, 0.05 rad each at most)
+SETTLE = 6  # then steps without the pull, to converge
 
 
 @dataclass(frozen=True, eq=False)
@@ -42,6 +45,8 @@ class SampledGrasp:
     repair_iterations: int
     hand_points: np.ndarray  # (P, 3) m: palm origin, contacts, sphere centres
     hand_radii: np.ndarray  # (P,) m
+    kind: str = "draw"  # "anchor": a stored grasp slid towards the palm pose; "draw"
+    anchor_row: int = -1  # the stored grasp it started from (or is nearest to)
 
 
 @dataclass
@@ -62,12 +67,12 @@ class SampleStats:
                 "elapsed_ms": round(self.elapsed_s * 1e3, 3)}
 
 
-def settings_from_spec(spec: dict, mu: np.ndarray, weight: np.ndarray) -> CheckSettings:
-    """The strictest cell a library was built for: its least μ and its largest weight (of
-    the stored grasps' own), with the spec's gravity and margins."""
+def settings_from_spec(spec: dict, mu: float, weight: float) -> CheckSettings:
+    """The check of one cell (μ, weight N) of a library, with its spec's gravity and
+    margins."""
     m = spec.get("margins") or {}
     g = np.asarray(spec.get("gravity") or (0.0, 0.0, -1.0), float)
-    return CheckSettings(mu=float(np.min(mu)), weight=float(np.max(weight)),
+    return CheckSettings(mu=float(mu), weight=float(weight),
                          gravity=tuple(g / np.linalg.norm(g)),
                          friction_margin=float(m.get("friction", 0.1)),
                          epsilon_min=float(m.get("epsilon_min", 0.002)),
@@ -77,12 +82,21 @@ def settings_from_spec(spec: dict, mu: np.ndarray, weight: np.ndarray) -> CheckS
 
 @dataclass(frozen=True, eq=False)
 class LibrarySampler:
-    """What sampling one library needs: its hand, surface, density and check settings."""
+    """What sampling one library needs: its hand, surface, density, stored grasps (the
+    anchors) and the check of each of its cells.
+
+    A sample is checked in the cell (μ, weight) of the stored grasp it was drawn from, or
+    nearest to: a library holds grasps for several, and a grasp found for a light object
+    on a rough one is no grasp for a heavy one on a slippery one."""
 
     hand: HandModel
     surface: object  # objects.base.ImplicitSurface, the library's stored model
     conditioner: PalmConditioner
-    settings: CheckSettings
+    palm_position: np.ndarray  # (N, 3) m, the stored grasps'
+    palm_quaternion: np.ndarray  # (N, 4)
+    joints: np.ndarray  # (N, nθ) rad
+    cell: np.ndarray  # (N,) int: each stored grasp's index into ``cells``
+    cells: tuple[CheckSettings, ...]
 
     @classmethod
     def load(cls, path, density: GraspDensity) -> LibrarySampler:
@@ -90,8 +104,21 @@ class LibrarySampler:
 
         with GraspLibrary.open(path, "r") as lib:
             G = lib.grasps()
+            spec = lib.spec()
+            pairs = np.stack([G.mu, G.weight], axis=1)
+            keys, cell = np.unique(pairs, axis=0, return_inverse=True)
+            q = G.palm_quaternion_xyzw / np.linalg.norm(G.palm_quaternion_xyzw, axis=1,
+                                                        keepdims=True)
             return cls(lib.hand_model(), lib.surface(), PalmConditioner(density),
-                       settings_from_spec(lib.spec(), G.mu, G.weight))
+                       np.array(G.palm_position, float), q, np.array(G.joint_positions, float),
+                       cell.ravel(), tuple(settings_from_spec(spec, m, w) for m, w in keys))
+
+    def nearest(self, position, quaternion_xyzw, k: int = 1, rotation_weight: float = 0.1):
+        """Indices (k,) of the stored grasps nearest a palm pose (the service's distance)."""
+        ang = 2 * np.arccos(np.clip(np.abs(self.palm_quaternion @ np.asarray(quaternion_xyzw)),
+                                    0, 1))
+        d = np.linalg.norm(self.palm_position - position, axis=1) + rotation_weight * ang
+        return np.argsort(d, kind="stable")[:k]
 
     def _points(self, position, quat, theta, contacts) -> tuple[np.ndarray, np.ndarray]:
         C, c0 = self.hand.coupling
@@ -102,41 +129,57 @@ class LibrarySampler:
         radii = np.r_[np.zeros(1 + len(contacts)), [s.radius for s in self.hand.spheres]]
         return pts, radii
 
-    def sample(self, position, quaternion_xyzw, n: int, budget_s: float,
-               rng: np.random.Generator, admissible=None) -> tuple[list[SampledGrasp],
-                                                                    SampleStats]:
-        """Up to ``n`` accepted grasps near the palm pose (object frame) within ``budget_s``.
-        ``admissible(points (P, 3), radii (P,), palm quaternion (4,)) -> reason or None``
-        applies the query's plane and cone to a repaired candidate."""
-        t0 = time.perf_counter()
-        stats, out = SampleStats(), []
+    def candidates(self, position, quaternion_xyzw, rng: np.random.Generator,
+                   anchors: int = ANCHORS):
+        """Starts for the repair, best first, as (kind, stored row, palm (3,), (4,), θ):
+        the ``anchors`` stored grasps nearest the palm pose (which the repair slides
+        towards it), then draws from the density near it (runtime/conditional.py), the
+        first its likeliest component's mean, each with the nearest stored grasp's row
+        (whose cell, μ and weight, it is checked in)."""
+        for row in self.nearest(position, quaternion_xyzw, anchors):
+            yield "anchor", int(row), self.palm_position[row], self.palm_quaternion[row], \
+                self.joints[row]
         first = True
-        while len(out) < n and time.perf_counter() - t0 < budget_s:
+        while True:
             P, Q, TH = self.conditioner.sample(position, quaternion_xyzw, BATCH, rng,
                                                include_mode=first)
             first = False
-            for p, qu, th in zip(P, Q, TH):
-                if len(out) >= n or time.perf_counter() - t0 >= budget_s:
-                    break
-                stats.drawn += 1
-                r = repair(self.hand, self.surface, p, qu, th)
-                if not r.converged:
-                    stats.reject("repair")
-                    continue
-                stats.repaired += 1
-                pts, radii = self._points(r.position, r.quaternion_xyzw, r.theta,
-                                          r.contact_points)
-                why = admissible(pts, radii, r.quaternion_xyzw) if admissible else None
-                if why:
-                    stats.reject(why)
-                    continue
-                chk = check_sample(self.hand, self.surface, r.position, r.quaternion_xyzw,
-                                   r.theta, r.contact_points, self.settings)
-                if not chk.ok:
-                    stats.reject(chk.failed[0])
-                    continue
-                out.append(SampledGrasp(r.position, r.quaternion_xyzw, r.theta, chk,
-                                        r.iterations, pts, radii))
+            for p, q, th in zip(P, Q, TH):
+                yield "draw", int(self.nearest(p, q, 1)[0]), p, q, th
+
+    def sample(self, position, quaternion_xyzw, n: int, budget_s: float,
+               rng: np.random.Generator, admissible=None) -> tuple[list[SampledGrasp],
+                                                                    SampleStats]:
+        """Up to ``n`` accepted grasps near the palm pose (object frame) within ``budget_s``
+        (a repair under way is cut off at the deadline). ``admissible(points (P, 3), radii
+        (P,), palm quaternion (4,)) -> reason or None`` applies the query's plane and cone
+        to a repaired candidate."""
+        t0 = time.perf_counter()
+        deadline = t0 + budget_s
+        stats, out = SampleStats(), []
+        target = (np.asarray(position, float), np.asarray(quaternion_xyzw, float))
+        for kind, row, p, qu, th in self.candidates(position, quaternion_xyzw, rng):
+            if len(out) >= n or time.perf_counter() >= deadline:
+                break
+            stats.drawn += 1
+            r = repair(self.hand, self.surface, p, qu, th, iterations=SLIDE + SETTLE,
+                       target=target, slide=SLIDE, deadline=deadline)
+            if not r.converged:
+                stats.reject("repair")
+                continue
+            stats.repaired += 1
+            pts, radii = self._points(r.position, r.quaternion_xyzw, r.theta, r.contact_points)
+            why = admissible(pts, radii, r.quaternion_xyzw) if admissible else None
+            if why:
+                stats.reject(why)
+                continue
+            chk = check_sample(self.hand, self.surface, r.position, r.quaternion_xyzw,
+                               r.theta, r.contact_points, self.cells[self.cell[row]])
+            if not chk.ok:
+                stats.reject(chk.failed[0])
+                continue
+            out.append(SampledGrasp(r.position, r.quaternion_xyzw, r.theta, chk,
+                                    r.iterations, pts, radii, kind, row))
         stats.accepted = len(out)
         stats.elapsed_s = time.perf_counter() - t0
         return out, stats

@@ -24,7 +24,9 @@ import numpy as np
 from graspdb.errors import GraspdbError, InvalidValueError
 from graspdb.runtime.library_index import LibraryIndex, load_folder
 from graspdb.runtime.pose_message import PoseMessage, parse_pose
-from graspdb.runtime.query import REPLY_SCHEMA, Query, QueryError, parse_query
+from graspdb.runtime.query import (MAX_SAMPLE_BUDGET_MS, REPLY_SCHEMA, Query, QueryError,
+                                   parse_query)
+from graspdb.runtime.sampled_reply import Samplers, merge, sample_for_query
 from graspdb.runtime.selection import RigidPose, grasp_json, rigid_pose, select
 from graspdb.runtime.session import GRASP_PREFIX, POSE_PREFIX, open_session, pose_key
 
@@ -71,9 +73,16 @@ class GraspService:
 
     def __init__(self, libraries, *, listen=(), connect=(), config_file=None, mode="peer",
                  multicast=False, session=None, max_pose_age_s: float = DEFAULT_MAX_POSE_AGE_S,
-                 summary_interval_s: float = 60.0, require_sim: bool = False):
+                 summary_interval_s: float = 60.0, require_sim: bool = False,
+                 sample_budget_ms: float = 0.0):
         if not max_pose_age_s > 0:
             raise InvalidValueError("max pose age", max_pose_age_s, "> 0 s")
+        if not 0 <= sample_budget_ms <= MAX_SAMPLE_BUDGET_MS:
+            raise InvalidValueError("sample budget", sample_budget_ms,
+                                    f"0..{MAX_SAMPLE_BUDGET_MS:g} ms")
+        # ms per query to sample new grasps near a query's palm pose (0: stored only)
+        self.sample_budget_ms = float(sample_budget_ms)
+        self._samplers = Samplers()
         # every query as if it said "require_sim": true (only grasps held in physics)
         self.require_sim = bool(require_sim)
         self.index = libraries if isinstance(libraries, LibraryIndex) else load_folder(
@@ -232,7 +241,9 @@ class GraspService:
                 query = dataclasses.replace(query, require_sim=True)
             pose, source = self._object_pose(lib.object, query)
             sel = select(lib, pose, query)
-            if sel.n_feasible == 0:
+            sampled, sampling = sample_for_query(self._samplers, lib, pose, query,
+                                                 self.sample_budget_ms)
+            if sel.n_feasible == 0 and not sampled:
                 parts = ", ".join(f"{k} removes {v} of {sel.n_stored}"
                                   for k, v in sel.removed.items())
                 raise QueryError("no_feasible_grasp", f"no stored grasp of {lib.hand}/"
@@ -241,8 +252,13 @@ class GraspService:
             head = json.dumps({"schema": REPLY_SCHEMA, "hand": lib.hand, "object": lib.object,
                                "frame": source["frame"], "object_pose": source,
                                "n_stored": sel.n_stored, "n_feasible": sel.n_feasible,
-                               "removed": sel.removed, "ranking": sel.ranking})
-            grasps = ", ".join(grasp_json(lib, sel, pose))
+                               "removed": sel.removed, "ranking": sel.ranking,
+                               **({} if sampling is None else {"sampling": sampling})})
+            stored = grasp_json(lib, sel, pose)
+            if sampling is not None:  # one ranking by palm distance over both kinds
+                stored = merge([(float(sel.distance[i]), g) for i, g in zip(sel.rows, stored)],
+                               sampled, query.n)
+            grasps = ", ".join(stored)
         except QueryError as exc:
             err = exc
         except Exception as exc:  # noqa: BLE001 (a bug must not stop the service)

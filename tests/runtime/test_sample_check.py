@@ -16,10 +16,11 @@ def sampler(library_dir):
     return lib, LibrarySampler.load(path, lib.density)
 
 
-def _check(s, position, quat, theta, points):
+def _check(s, row, position, quat, theta, points):
+    """The service check in the cell (μ, weight) of stored grasp ``row``."""
     from graspdb.runtime.sample_check import check_sample
 
-    return check_sample(s.hand, s.surface, position, quat, theta, points, s.settings)
+    return check_sample(s.hand, s.surface, position, quat, theta, points, s.cells[s.cell[row]])
 
 
 def test_every_stored_grasp_passes_the_service_check(sampler):
@@ -28,19 +29,20 @@ def test_every_stored_grasp_passes_the_service_check(sampler):
     forces balance the weight."""
     lib, s = sampler
     for i in range(lib.n_grasps):
-        chk = _check(s, lib.palm_position[i], lib.palm_quaternion[i], lib.joint_positions[i],
-                     lib.contact_points[i])
+        chk = _check(s, i, lib.palm_position[i], lib.palm_quaternion[i],
+                     lib.joint_positions[i], lib.contact_points[i])
         assert chk.ok, (i, chk.failed)
-        w = s.settings.weight * np.asarray(s.settings.gravity)
+        cell = s.cells[s.cell[i]]
+        w = cell.weight * np.asarray(cell.gravity)
         np.testing.assert_allclose(chk.forces.sum(axis=0) + w, 0.0, atol=1e-6)
-        assert chk.epsilon >= s.settings.epsilon_min
+        assert chk.epsilon >= cell.epsilon_min
 
 
 def test_a_palm_pushed_into_the_object_fails_it(sampler):
     lib, s = sampler
     i = 0
     inward = -lib.contact_normals[i].mean(axis=0)
-    chk = _check(s, lib.palm_position[i] - 0.004 * inward / np.linalg.norm(inward),
+    chk = _check(s, i, lib.palm_position[i] - 0.004 * inward / np.linalg.norm(inward),
                  lib.palm_quaternion[i], lib.joint_positions[i], lib.contact_points[i])
     assert not chk.ok and chk.failed[0] in ("contact_distance", "pad_contact")
 
@@ -49,10 +51,10 @@ def test_repair_rows_match_finite_differences(sampler):
     """nᵀ ∂p/∂(δt, δω, δq) of a point on a finger link, against central differences of the
     forward kinematics."""
     from graspdb.hands.kinematics import quat_to_matrix
-    from graspdb.runtime.repair import _chain, _quat_mul, _rotvec_to_quat
+    from graspdb.runtime.hand_chain import chain, quat_mul, rotvec_to_quat
 
     lib, s = sampler
-    hand, ch = s.hand, _chain(s.hand)
+    hand, ch = s.hand, chain(s.hand)
     C, c0 = hand.coupling
     q = np.linalg.lstsq(C, lib.joint_positions[0] - c0, rcond=None)[0]
     t, quat = lib.palm_position[0], lib.palm_quaternion[0]
@@ -60,7 +62,7 @@ def test_repair_rows_match_finite_differences(sampler):
     local = np.array([0.01, 0.005, -0.002])
 
     def point(x):
-        qq = _quat_mul(_rotvec_to_quat(x[3:6]), quat)
+        qq = quat_mul(rotvec_to_quat(x[3:6]), quat)
         R, o, _, _ = ch.frames(quat_to_matrix(qq), t + x[:3], hand.theta(q + x[6:]))
         return R[k] @ local + o[k]
 

@@ -1,0 +1,118 @@
+"""A hand's kinematics as arrays, for the service's repair of sampled grasps; numpy only.
+
+hands.kinematics evaluates one point at a time (it is written once for numpy and CasADi);
+the repair (runtime/repair.py) needs every link frame, joint axis and collision-sphere
+centre of a configuration, and the Jacobian rows of many points, a few hundred times a
+second. HandChain computes them as stacked arrays, built once per hand (``chain``).
+Object frame, SI units; quaternions x y z w.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+
+from graspdb.hands.kinematics import ordered_joints
+from graspdb.hands.model import HandModel
+
+
+def rotvec_to_quat(w: np.ndarray) -> np.ndarray:
+    a = float(np.linalg.norm(w))
+    if a < 1e-12:
+        return np.array([0.5 * w[0], 0.5 * w[1], 0.5 * w[2], 1.0])
+    s = np.sin(0.5 * a) / a
+    return np.array([s * w[0], s * w[1], s * w[2], np.cos(0.5 * a)])
+
+
+def quat_mul(a, b) -> np.ndarray:
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return np.array([aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz])
+
+
+def skew(a) -> np.ndarray:
+    return np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+
+
+def rotvec_matrix(w) -> np.ndarray:
+    """Rotation matrix (3, 3) of a rotation vector w (3,) rad."""
+    a = float(np.linalg.norm(w))
+    K = skew(w / a) if a > 0 else np.zeros((3, 3))
+    return np.eye(3) + np.sin(a) * K + (1 - np.cos(a)) * K @ K
+
+
+class HandChain:
+    """A hand's kinematics as arrays, for many points at once (built once per hand)."""
+
+    def __init__(self, hand: HandModel):
+        self.hand = hand
+        self.links = list(hand.links)
+        index = {k: i for i, k in enumerate(self.links)}
+        self.order = [(index[j.parent], index[j.child], j.origin, j.axis,
+                       hand.joint_names.index(j.name) if j.revolute else -1)
+                      for j in ordered_joints(hand)]
+        self.moves = np.zeros((len(self.links), len(hand.joint_names)))  # link × θ: moves it
+        for k, link in enumerate(self.links):
+            self.moves[k, hand.finger_joints(link)] = 1.0
+        self.sphere_link = np.array([index[s.link] for s in hand.spheres], int)
+        self.sphere_local = np.array([s.center for s in hand.spheres], float).reshape(-1, 3)
+        self.radii = np.array([s.radius for s in hand.spheres], float)
+        self.contact_link = np.array([index[c.link] for c in hand.contacts], int)
+        # each pad's points for normals spread over its touching part (link frame): the
+        # touch point starts at the one nearest the object, as a long flat pad's touch
+        # point slides far for a small turn and a fixed-point start there need not converge
+        self.pads = [c.pad for c in hand.contacts]
+        samples = [pad_samples(c.pad) for c in hand.contacts]
+        m = max(len(nu) for nu, _ in samples)
+        # padded to one (F, m, 3) block so that every finger's samples are one evaluation
+        self.pad_valid = np.array([[i < len(nu) for i in range(m)] for nu, _ in samples])
+        self.pad_normal_grid = np.array([np.vstack([nu, np.repeat(nu[:1], m - len(nu), 0)])
+                                         for nu, _ in samples])
+        self.pad_grid = np.array([np.vstack([p, np.repeat(p[:1], m - len(p), 0)])
+                                  for _, p in samples])
+
+    def frames(self, R0: np.ndarray, t0: np.ndarray, theta: np.ndarray):
+        """Link rotations (L, 3, 3), origins (L, 3), joint axes (nθ, 3) and points on them
+        (nθ, 3), all in the object frame for the palm pose (R0, t0)."""
+        L = len(self.links)
+        R, o = np.empty((L, 3, 3)), np.empty((L, 3))
+        R[0], o[0] = R0, t0
+        Z, O = np.zeros((len(theta), 3)), np.zeros((len(theta), 3))
+        for parent, child, T, axis, k in self.order:
+            Rc = R[parent] @ T[:3, :3]
+            o[child] = o[parent] + R[parent] @ T[:3, 3]
+            if k >= 0:
+                Z[k], O[k] = Rc @ axis, o[child]
+                K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]],
+                              [-axis[1], axis[0], 0]])
+                Rc = Rc @ (np.eye(3) + np.sin(theta[k]) * K + (1 - np.cos(theta[k])) * K @ K)
+            R[child] = Rc
+        return R, o, Z, O
+
+    def rows(self, link_idx, points, normals, t, Z, O, C) -> np.ndarray:
+        """(k, 6 + nq): nᵀ ∂p/∂(δt, δω, δq) for points fixed on links ``link_idx``."""
+        # revolute joint k moves p by δθ z_k × (p − o_k): nᵀ(z × r) = z · (r × n)
+        rn = np.cross(points[:, None, :] - O[None], normals[:, None, :])  # (k, nθ, 3)
+        dtheta = np.einsum("kjc,jc->kj", rn, Z) * self.moves[link_idx]
+        return np.hstack([normals, np.cross(points - t, normals), dtheta @ C])
+
+
+def pad_samples(pad, n: int = 96) -> tuple[np.ndarray, np.ndarray]:
+    """(normals (≤ n, 3), points (≤ n, 3)), link frame, over ``pad``'s touching part."""
+    k = np.arange(n) + 0.5
+    z = 1 - k / n * (1 - np.cos(np.radians(pad.half_angle_deg)))  # a cap about the axis
+    phi = k * np.pi * (3 - np.sqrt(5))  # golden angle: evenly spread
+    local = np.stack([z, np.sqrt(1 - z * z) * np.cos(phi), np.sqrt(1 - z * z) * np.sin(phi)], 1)
+    nu = local @ pad.rotation.T  # pad frame (axis = x) to link frame
+    nu = nu[pad.allows(nu)]
+    pts = pad.support(nu)
+    keep = pad.on_face(pts)
+    return (nu[keep], pts[keep]) if np.any(keep) else (pad.axis[None], pad.middle[None])
+
+
+@lru_cache(maxsize=32)
+def chain(hand: HandModel) -> HandChain:
+    """The HandChain of ``hand``, built once."""
+    return HandChain(hand)

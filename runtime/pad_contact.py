@@ -1,0 +1,140 @@
+"""Where a fingertip pad touches the object, and how far inside its touching part, for the
+service's repair of sampled grasps (runtime/repair.py); numpy only.
+
+A pad (hands.pads.FingertipPad) touches where it is nearest the object: the point S(ν) of
+the pad minimising the object's distance d(S(ν)) over the pad's normals ν, where the
+normals of the two surfaces oppose. A fixed-point iteration (the surface's normal, then
+the pad's point for it) diverges on a pad flatter than the object, as the Barrett's is, so
+it is found by Newton steps on ν. Object frame, SI units.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from graspdb.runtime.hand_chain import HandChain, rotvec_matrix, skew
+
+PAD_LEVER = 0.02  # m/rad: a pad angle's weight against the distances (a fingertip's size)
+PAD_SLACK = 2e-4  # m (≈ 0.6° at PAD_LEVER): contacts are brought this far inside their pads
+
+
+_STENCIL = np.array([[0, 0], [1, 0], [-1, 0], [0, 1], [0, -1], [1, 1], [-1, -1]], float)
+
+
+def unit_rows(a: np.ndarray) -> np.ndarray:
+    return a / np.sqrt(np.einsum("...i,...i->...", a, a))[..., None]
+
+
+def touch(pads, which: np.ndarray, Rk: np.ndarray, ok: np.ndarray, surface, n0: np.ndarray,
+           newton: int = 6, h: float = 5e-4):
+    """(points (B, 3) object frame, pad normals ν (B, 3) link frame) where each of B pads
+    (``pads[which[b]]`` on a link at (Rk[b], ok[b])) is nearest the object: Newton steps on
+    ν from ``n0`` (B, 3) in its tangent plane with a finite-difference gradient and Hessian
+    of d(S(ν)) (step h rad), all B problems in one surface evaluation per step."""
+    B = len(which)
+    nu = unit_rows(np.array(n0, float))
+    groups = [(i, np.flatnonzero(which == i)) for i in np.unique(which)]
+
+    def points(dirs):  # dirs (B, m, 3) link frame → (B, m, 3) object frame
+        local = np.empty_like(dirs)
+        for i, rows in groups:
+            m = dirs.shape[1]
+            local[rows] = pads[i].support(dirs[rows].reshape(-1, 3)).reshape(len(rows), m, 3)
+        return np.einsum("bij,bmj->bmi", Rk, local) + ok[:, None, :]
+
+    active = np.ones(B, bool)
+    for _ in range(newton):
+        # a tangent basis at each ν: e1 ⟂ ν from the axis ν is least along, e2 = ν × e1
+        e = np.eye(3)[np.argmin(np.abs(nu), axis=1)]
+        e1 = unit_rows(np.cross(nu, e))
+        e2 = np.cross(nu, e1)
+        dirs = unit_rows(nu[:, None, :] + h * (_STENCIL[None, :, :1] * e1[:, None, :]
+                                                + _STENCIL[None, :, 1:] * e2[:, None, :]))
+        v = surface.distance_estimate(points(dirs).reshape(-1, 3)).reshape(B, 7)
+        g = np.stack([v[:, 1] - v[:, 2], v[:, 3] - v[:, 4]], axis=1) / (2 * h)
+        huu = (v[:, 1] - 2 * v[:, 0] + v[:, 2]) / h ** 2
+        hvv = (v[:, 3] - 2 * v[:, 0] + v[:, 4]) / h ** 2
+        huv = (v[:, 5] - v[:, 1] - v[:, 3] + 2 * v[:, 0] - v[:, 2] - v[:, 4] + v[:, 6]) / (2 * h * h)
+        det = huu * hvv - huv * huv
+        convex = (det > 1e-12) & (huu + hvv > 0)
+        safe = np.where(convex, det, 1.0)
+        step = np.where(convex[:, None],
+                        -np.stack([hvv * g[:, 0] - huv * g[:, 1],
+                                   huu * g[:, 1] - huv * g[:, 0]], axis=1) / safe[:, None], -g)
+        size = np.sqrt(np.sum(step * step, axis=1))
+        step *= np.minimum(1.0, 0.2 / np.maximum(size, 1e-12))[:, None]  # ≤ 0.2 rad a step
+        step[~active] = 0.0
+        nu = unit_rows(nu + step[:, :1] * e1 + step[:, 1:] * e2)
+        active &= size >= 1e-7
+        if not active.any():
+            break
+    return points(nu[:, None, :])[:, 0], nu
+
+
+def touch_points(chain: HandChain, R, o, surface):
+    """(points (F, 3), pad normals (F, 3) link frame) where each pad is nearest the object
+    (deepest, when it dips in): the pad point S(ν) minimising the distance d(S(ν)) over its
+    normals ν, where the two surfaces' normals oppose — from the pad's sample nearest the
+    object, by ``touch``. A fixed-point iteration (the surface's normal, then the pad's
+    point for it) diverges on a pad flatter than the object, as the Barrett's is."""
+    k = chain.contact_link
+    cand = np.einsum("fij,fmj->fmi", R[k], chain.pad_grid) + o[k][:, None, :]
+    d = surface.distance_estimate(cand.reshape(-1, 3)).reshape(cand.shape[:2])
+    d = np.where(chain.pad_valid, d, np.inf)
+    n0 = chain.pad_normal_grid[np.arange(len(k)), np.argmin(d, axis=1)]
+    return touch(chain.pads, np.arange(len(k)), R[k], o[k], surface, n0)
+
+
+def pad_excess(pad, nu: np.ndarray) -> np.ndarray:
+    """(N,) m by which pad normals ν (N, 3), link frame, fall outside the pad's touching
+    part: the angle beyond its half and side angles (× PAD_LEVER m/rad) or its touch point
+    beyond the face's extent, whichever is more; ≤ 0 inside."""
+    out = np.radians(pad.tilt_excess_deg(nu)) * PAD_LEVER
+    if pad.extent is not None:
+        y0, y1, z0, z1 = pad.extent
+        local = (pad.support(nu) - pad.centre) @ pad.rotation
+        face = np.max(np.stack([y0 - local[:, 1], local[:, 1] - y1, z0 - local[:, 2],
+                                local[:, 2] - z1]), axis=0)
+        out = np.maximum(out, face)
+    return out
+
+
+def pad_rows(ch: HandChain, R, o, surface, nus, t, Z, O, C):
+    """(rows (k, 6 + nq), residuals (k,)) that bring each finger whose contact is within
+    PAD_SLACK of its pad's edge (``pad_excess``) back inside by PAD_SLACK. The excess
+    depends on the configuration only through its link's rigid motion (turn ω, velocity v
+    of its origin, object frame), and through it on where the pad rolls to on the object:
+    ∂e/∂(v, ω) by differences of the touch point over the link's 6 motions, warm-started
+    at its pad normal, then chained to ∂(v, ω)/∂(δt, δω, δq)."""
+    n_x = 6 + C.shape[1]
+    e0 = np.array([float(pad_excess(c.pad, nus[j][None])[0])
+                   for j, c in enumerate(ch.hand.contacts)])
+    near = np.flatnonzero(e0 >= -PAD_SLACK)
+    if not len(near):
+        return np.zeros((0, n_x)), np.zeros(0)
+    h = 1e-5
+    links = ch.contact_link[near]
+    turns = np.stack([rotvec_matrix(h * e) for e in np.eye(3)])  # (3, 3, 3)
+    Rk = np.concatenate([np.repeat(R[links], 3, axis=0),
+                         np.einsum("mij,fjk->fmik", turns, R[links]).reshape(-1, 3, 3)])
+    ok = np.concatenate([(o[links][:, None, :] + h * np.eye(3)[None]).reshape(-1, 3),
+                         np.repeat(o[links], 3, axis=0)])
+    which = np.tile(np.repeat(near, 3), 2)
+    _, nu = touch(ch.pads, which, Rk, ok, surface, np.tile(np.repeat(nus[near], 3, axis=0),
+                                                            (2, 1)), newton=2)
+    e = np.empty(len(which))
+    for i in np.unique(which):
+        rows = which == i
+        e[rows] = pad_excess(ch.pads[i], nu[rows])
+    de = np.concatenate([e[:3 * len(near)].reshape(-1, 3), e[3 * len(near):].reshape(-1, 3)],
+                        axis=1) - e0[near][:, None]
+    de /= h  # (k, 6): ∂e/∂v, ∂e/∂ω
+    rows = []
+    for i, (j, k) in enumerate(zip(near, links)):
+        # link origin velocity and turn per unit of (δt, δω, δθ): v = δt + δω × (o − t) +
+        # Σ z × (o − O) δθ, ω = δω + Σ z δθ (the joints that move the link)
+        mv = ch.moves[k]
+        Jv = np.hstack([np.eye(3), -skew(o[k] - t), (np.cross(Z, o[k] - O) * mv[:, None]).T @ C])
+        Jw = np.hstack([np.zeros((3, 3)), np.eye(3), (Z * mv[:, None]).T @ C])
+        rows.append(de[i, :3] @ Jv + de[i, 3:] @ Jw)
+    return np.array(rows).reshape(-1, n_x), -PAD_SLACK - e0[near]
