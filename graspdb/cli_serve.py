@@ -92,6 +92,18 @@ def _cmd_serve(args) -> int:
 
     logging.basicConfig(level=getattr(logging, args.log_level), stream=sys.stderr,
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    if args.sample_budget_ms > 0:
+        import importlib.util
+
+        try:  # the sampler's checks need scipy: say so now, not on the first query
+            found = importlib.util.find_spec("scipy.optimize") is not None
+        except ModuleNotFoundError:
+            found = False
+        if not found:
+            print("graspdb: error: --sample-budget-ms needs scipy, which this installation "
+                  "lacks; install the 'sample' extra: pip install 'graspdb[sample]'",
+                  file=sys.stderr)
+            return 2
     index = load_folder(args.libraries)
     if not len(index):
         reasons = "".join(f"\n  {r}" for _, r in index.skipped) or " (no *.h5 files)"

@@ -29,6 +29,9 @@ class Samplers:
         self._built: dict[str, LibrarySampler] = {}
 
     def get(self, lib) -> LibrarySampler:
+        """The sampler of ``lib`` (ModuleNotFoundError without the sample extra's scipy)."""
+        import scipy.optimize  # noqa: F401 (the check's LPs: fail here, not mid-query)
+
         with self._lock:
             s = self._built.get(lib.path)
             if s is None:
@@ -115,7 +118,11 @@ def sample_for_query(samplers: Samplers, lib, pose: RigidPose, query: Query,
     budget = default_budget_ms if query.sample_budget_ms is None else query.sample_budget_ms
     if query.palm_pose is None or budget <= 0 or lib.density is None or query.require_sim:
         return [], None
-    sampler = samplers.get(lib)
+    try:
+        sampler = samplers.get(lib)
+    except ModuleNotFoundError as exc:  # an installation without the sample extra
+        return [], {"budget_ms": budget, "unavailable": f"sampling needs {exc.name}, which "
+                    "this installation lacks: pip install 'graspdb[sample]'"}
     palm = query.palm_pose
     p_o = pose.R.T @ (np.asarray(palm.position) - pose.t)
     q_o = pose.L.T @ np.asarray(palm.quaternion_xyzw)  # q_object⁻¹ ⊗ q_palm

@@ -56,8 +56,15 @@ def _files(*globs: str, exclude: tuple[str, ...] = ()) -> list[Path]:
 
 PARTS = {  # part of the product → (its files, the extras a user installs for it)
     "libraries": (_files("databases/*.py"), ()),
-    "service": (_files("runtime/*.py", "graspdb/cli_serve.py"), ("serve",)),
+    # sampling new grasps is the sample extra's (runtime/sampled_reply.py imports scipy
+    # lazily, on a query that samples)
+    "service": (_files("runtime/*.py", "graspdb/cli_serve.py", exclude=("sampled_reply.py",)),
+                ("serve",)),
     "tracker": (_files("runtime/tracking/*.py", "graspdb/cli_track.py"), ("track",)),
+    # the sampler's own modules and what it loads: the checks, a mesh library's surface
+    # (a superquadric's module imports scipy too, and casadi only for the builder's program)
+    "sampler": (_files("runtime/*.py", "graspdb/quality.py", "objects/base.py",
+                       "objects/sdf_grid.py", "objects/documents.py"), ("sample",)),
     "builder": (_files("hands/*.py", "objects/*.py", "builder/*.py", "graspdb/*.py",
                        exclude=("cli_serve.py", "cli_track.py", "cli_validate.py")),
                 ("build", "report")),
@@ -122,3 +129,10 @@ def test_without_the_build_extra_build_says_what_to_install_and_serve_still_pars
     res = _run_without(heavy + ("zenoh",), ["query", "barrett", "cylinder", "--connect",
                                            "tcp/127.0.0.1:1"])
     assert res.returncode == 2 and "'graspdb[serve]'" in res.stderr, res.stderr[-2000:]
+
+
+def test_sampling_without_scipy_says_what_to_install(tmp_path):
+    res = _run_without(("scipy",), ["serve", "--libraries", str(tmp_path),
+                                    "--sample-budget-ms", "5"])
+    assert res.returncode == 2 and "pip install 'graspdb[sample]'" in res.stderr, res.stderr
+    assert "Traceback" not in res.stderr
