@@ -1,12 +1,16 @@
 """The service's sampler (runtime/sampler.py) against stored grasps only, on real libraries.
 
-For random palm poses near the object (a stored grasp's palm pose moved by a Gaussian of
-``--spread`` m and turned by up to ``--turn`` rad), it asks for one grasp within a budget and
-reports, side by side in one run: the palm distance (‖Δp‖ + 0.1 m/rad · Δθ, the service's
+For palm poses near the object it asks for one grasp within a budget. Two kinds of request
+(``--requests``): ``near`` — a stored grasp's palm pose moved by a Gaussian of ``--spread``
+m and turned by up to ``--turn`` rad (most such poses admit no grasp at all); ``held-out``
+— a stored grasp's own palm pose with that grasp removed from the library the sampler
+starts from (a pose where a grasp exists, in a gap of the rest; the density was still
+fitted with it). It reports, side by side in one run: the palm distance (‖Δp‖ + 0.1 m/rad · Δθ, the service's
 ranking) from the requested pose to the nearest stored grasp and to the sampled grasp (when
 one was accepted), the acceptance rate, the sampler's latency, and what the offline verifier
-(builder/verify.py: the library's own surface, the hand's real geometry where the hand has a
-description, the library's margins) says of every accepted sample.
+(builder/verify.py: the library's own surface, the object's mesh when it was built from one,
+the hand's real collision geometry from its URDF/MJCF, the library's margins) says of every
+accepted sample.
 
     python bench/sampler.py graspdb-build/barrett_cylinder.h5 --queries 200
 """
@@ -36,10 +40,29 @@ def _random_turn(q, angle, rng):
     return out / np.linalg.norm(out)
 
 
-def _offline(sampler, lib, g):
+def _truth_and_geometry(path, hand):
+    """The object's true surface (its mesh, when the library was built from one) and the
+    hand's real collision geometry (its URDF/MJCF), as the builder verified with."""
+    from graspdb.databases import GraspLibrary
+    from graspdb.hands.real_geometry import hand_geometry
+
+    with GraspLibrary.open(path, "r") as f:
+        spec = f.spec()
+    truth, description = None, (spec.get("hand") or {}).get("file")
+    obj = spec.get("object") or {}
+    if obj.get("kind") == "file" and obj.get("file"):
+        from graspdb.objects.loading import load_object_file
+        from graspdb.objects.mesh_truth import MeshTruth
+
+        lo = load_object_file(obj["file"], scale=float(obj.get("scale", 1.0)))
+        if lo.mesh is not None:
+            truth = MeshTruth(lo.mesh, obj["file"])
+    return truth, hand_geometry(hand, description)
+
+
+def _offline(sampler, lib, g, truth, geometry):
     from graspdb.builder.margins import Margins
     from graspdb.builder.verify import Tolerances, check_grasp
-    from graspdb.hands.real_geometry import hand_geometry
 
     s = sampler.cells[sampler.cell[g.anchor_row]]
     m = Margins(friction=s.friction_margin, epsilon_min=s.epsilon_min,
@@ -49,9 +72,18 @@ def _offline(sampler, lib, g):
     verdict, _ = check_grasp(sampler.hand, sampler.surface, g.position, g.quaternion_xyzw, q,
                              g.check.forces, s.mu, s.weight, s.gravity,
                              tol=Tolerances(margins=m), contact_points=g.check.contact_points,
-                             geometry=hand_geometry(sampler.hand),
-                             axis_forces=g.check.axis_forces)
+                             truth=truth, geometry=geometry, axis_forces=g.check.axis_forces)
     return verdict
+
+
+def _without(sampler, row):
+    """The sampler with stored grasp ``row`` removed from its anchors."""
+    import dataclasses
+
+    keep = np.arange(len(sampler.palm_position)) != row
+    return dataclasses.replace(sampler, palm_position=sampler.palm_position[keep],
+                               palm_quaternion=sampler.palm_quaternion[keep],
+                               joints=sampler.joints[keep], cell=sampler.cell[keep])
 
 
 def main() -> None:
@@ -62,6 +94,7 @@ def main() -> None:
     ap.add_argument("--spread", type=float, default=0.03, help="m")
     ap.add_argument("--turn", type=float, default=0.3, help="rad")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--requests", choices=("near", "held-out"), default="near")
     a = ap.parse_args()
     for path in a.libraries:
         lib = load_library(path)
@@ -71,38 +104,53 @@ def main() -> None:
         t = time.perf_counter()
         sampler = LibrarySampler.load(path, lib.density)
         load_ms = (time.perf_counter() - t) * 1e3
+        truth, geometry = _truth_and_geometry(path, sampler.hand)
         rng = np.random.default_rng(a.seed)
         stored, sampled, paired, lat, offline, why = [], [], [], [], Counter(), Counter()
+        replied = []
         drawn, kinds = 0, Counter()
         for _ in range(a.queries):
             k = rng.integers(lib.n_grasps)
-            p = lib.palm_position[k] + rng.normal(size=3) * a.spread
-            q = _random_turn(lib.palm_quaternion[k], a.turn, rng)
-            d_stored = float(_palm_distance(p, q, lib.palm_position, lib.palm_quaternion).min())
+            if a.requests == "near":
+                p = lib.palm_position[k] + rng.normal(size=3) * a.spread
+                q = _random_turn(lib.palm_quaternion[k], a.turn, rng)
+                s, others = sampler, np.ones(lib.n_grasps, bool)
+            else:
+                p, q = lib.palm_position[k], lib.palm_quaternion[k]
+                s, others = _without(sampler, k), np.arange(lib.n_grasps) != k
+            d_stored = float(_palm_distance(p, q, lib.palm_position[others],
+                                            lib.palm_quaternion[others]).min())
             stored.append(d_stored)
             t = time.perf_counter()
-            out, st = sampler.sample(p, q, 1, a.budget_ms / 1e3, rng)
+            out, st = s.sample(p, q, 1, a.budget_ms / 1e3, rng)
             lat.append(time.perf_counter() - t)
             drawn += st.drawn
             why.update(st.rejected_by or {})
+            replied.append(d_stored)
             if out:
                 g = out[0]
                 d = float(_palm_distance(p, q, g.position[None], g.quaternion_xyzw[None])[0])
+                replied[-1] = min(d, d_stored)  # the service returns the nearer of the two
                 sampled.append(d)
                 paired.append((d_stored, d))
-                v = _offline(sampler, lib, g)
+                v = _offline(s, lib, g, truth, geometry)
                 offline.update(["accepted"] if v.ok else v.failed)
                 kinds[g.kind] += 1
         lat_ms = np.array(lat) * 1e3
         n_acc = len(sampled)
         print(f"\n{path}: {lib.n_grasps} stored grasps, density K={lib.density.n_components}, "
-              f"sampler built in {load_ms:.0f} ms; {a.queries} queries, budget {a.budget_ms:g} ms")
+              f"sampler built in {load_ms:.0f} ms; {a.queries} {a.requests} queries, budget "
+              f"{a.budget_ms:g} ms")
         print(f"  queries answered by a sample: {n_acc}/{a.queries}; samples drawn {drawn}, "
               f"acceptance {n_acc / max(drawn, 1):.1%}; rejected by {dict(why.most_common())}")
         print(f"  latency per query: p50 {np.median(lat_ms):.1f} ms, p90 "
               f"{np.percentile(lat_ms, 90):.1f} ms, p99 {np.percentile(lat_ms, 99):.1f} ms")
         print(f"  palm distance to the nearest stored grasp: median {np.median(stored) * 1e3:.1f}"
               f" mm, p90 {np.percentile(stored, 90) * 1e3:.1f} mm (all queries)")
+        print(f"  palm distance to the grasp a sampling reply returns first: median "
+              f"{np.median(replied) * 1e3:.1f} mm, p90 {np.percentile(replied, 90) * 1e3:.1f} mm "
+              f"(stored only: the line above); ratio of medians "
+              f"{np.median(stored) / max(np.median(replied), 1e-12):.2f}")
         if paired:
             ps, pd = np.array(paired).T
             print(f"  on the {n_acc} answered: stored median {np.median(ps) * 1e3:.1f} mm, "
