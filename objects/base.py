@@ -22,6 +22,9 @@ class ImplicitSurface(ABC):
     # small; a kind whose second derivatives dominate an iteration may choose limited-memory
     program_hessian: str = "exact"
     frame: str = "object"
+    # a fit to a true surface (a mesh, a cloud) rather than the object itself: its normals
+    # near sharp features are not the truth's (runtime/sample_check.py stays off them)
+    approximates_truth: bool = False
 
     @property
     @abstractmethod

@@ -77,6 +77,7 @@ class GPSurface(ImplicitSurface):
     stats: dict = field(default_factory=dict)  # fit figures: time, max variance, iterations
 
     kind = "gp"
+    approximates_truth = True  # a fit to a cloud or mesh
     # exact: 12–26 ms per iteration, 70 % of it in the Hessian; limited-memory: 4.6–9.5 ms,
     # 1.6–4.4× less solve time in all, verified yield mixed (Barrett 25 exact vs 22 of 48
     # starts over three objects; bench/gp_solver.py)

@@ -58,6 +58,7 @@ class GridSDF(ImplicitSurface):
     error: dict = field(default_factory=dict)  # max_m, p99_m, band_m against the source
 
     kind = "sdf_grid"
+    approximates_truth = True  # a fit to a mesh (or a GP)
     embedded = True  # the program embeds this object's spline (builder/program_surface.py)
     # limited-memory: with the exact Hessian, IPOPT took about twice the iterations and
     # mostly ended in restoration failures or the iteration cap (Barrett on the soup can's

@@ -6,7 +6,9 @@ library's hand model and object surface (its stored surrogate for a mesh), not t
 or the hand's real geometry, which only the builder has — and is stricter where it can be,
 so that what passes here passes there (tests/runtime/test_sample_check.py compares the two):
 
-- each contact on the surface (|d| ≤ 0.5 mm, the verifier allows 1) and on its pad's
+- each contact on the surface (|d| ≤ 0.5 mm, the verifier allows 1), on a surface fitted
+  to a mesh or cloud away from sharp features (the normal turns ≤ 10° within 3 mm: there
+  the fit's normal is not the mesh's, which the verifier checks), and on its pad's
   touching side (the pad's support for the surface's normal there within 0.25 mm, its
   normal within 0.01° of the pad's angles and on its face; the verifier allows 0.5 mm,
   1° and 0.5 mm);
@@ -37,6 +39,8 @@ PAD_TOL = 2.5e-4  # m
 CLEARANCE_TOL = 1e-6  # m: no overlap beyond the solver's rounding (stored grasps touch at −1e-8)
 JOINT_TOL = 1e-6  # rad, as the verifier (IPOPT keeps bounds to about that)
 TILT_TOL = 0.01  # deg beyond the pad's touching part (the verifier allows 1°)
+NORMAL_SPREAD_DEG = 10.0  # the surface's normal may turn this much within SPREAD_RADIUS
+SPREAD_RADIUS = 3e-3  # m around a contact
 FACE_TOL = 1e-5  # m beyond the pad's face (the verifier allows 0.5 mm)
 
 
@@ -73,6 +77,19 @@ class SampleCheck:
     axis_forces: np.ndarray | None = None  # (6, F, 3) N for the weight along ±x, ±y, ±z
 
 
+def _normal_spread_deg(surface, pts: np.ndarray, n: np.ndarray) -> float:
+    """The largest angle (deg) between a contact's normal and the surface's normals at four
+    points SPREAD_RADIUS away on its tangent plane (projected onto the surface)."""
+    e = np.eye(3)[np.argmin(np.abs(n), axis=1)]
+    t1 = np.cross(n, e)
+    t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
+    t2 = np.cross(n, t1)
+    around = np.concatenate([pts + SPREAD_RADIUS * s * t for t in (t1, t2) for s in (1, -1)])
+    around = around - surface.distance_estimate(around)[:, None] * surface.normal(around)
+    cos = np.sum(surface.normal(around) * np.tile(n, (4, 1)), axis=1)
+    return float(np.degrees(np.arccos(np.clip(cos.min(), -1.0, 1.0))))
+
+
 def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, contact_points,
                  settings: CheckSettings, stop_early: bool = True) -> SampleCheck:
     """Check a grasp: palm pose (3,) m, (4,) xyzw and angles θ (nθ,) rad, object frame,
@@ -90,6 +107,12 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     n = surface.normal(pts)
     if np.max(np.abs(d)) > CONTACT_TOL:
         failed.append("contact_distance")
+    elif getattr(surface, "approximates_truth", False) and \
+            _normal_spread_deg(surface, pts, n) > NORMAL_SPREAD_DEG:
+        # a contact on a sharp feature (a can's rim): the surrogate's normal there is not
+        # the mesh's, which the verifier checks (measured: 6 of 78 Allegro samples on the
+        # YCB soup can and mustard bottle failed truth_normal or truth_force_closure)
+        failed.append("sharp_contact")
     for j, c in enumerate(hand.contacts):
         R, o = (np.asarray(v, float) for v in hp.link_frames[c.link])
         nu = -(n[j] @ R)
