@@ -12,6 +12,7 @@ import signal
 import sys
 import threading
 
+from graspdb.cli_tls import add_tls_args, tls_from_args
 from graspdb.errors import InvalidValueError
 
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
@@ -49,6 +50,7 @@ def add_serve_parser(sub) -> None:
                    help="time per query with a palm pose to sample new grasps near it "
                         "(runtime/sampler.py; a query's sample_budget_ms overrides it; "
                         "default 0: stored grasps only)")
+    add_tls_args(p, serving=True)
     p.add_argument("--summary-interval", type=float, default=60.0, metavar="S",
                    help="seconds between INFO summaries (count, errors, p50/p99); 0: none")
     p.add_argument("--log-level", default="INFO",
@@ -81,6 +83,7 @@ def add_serve_parser(sub) -> None:
     q.add_argument("--connect", action="append", metavar="ENDPOINT",
                    help=f"service endpoint (repeatable; default {DEFAULT_ENDPOINT})")
     q.add_argument("--config", help="zenoh config file (JSON5)")
+    add_tls_args(q)
     q.add_argument("--timeout", type=float, default=2.0, help="seconds to wait for the reply")
     q.add_argument("--json", action="store_true", help="print the reply document")
     q.set_defaults(func=_cmd_query)
@@ -114,15 +117,16 @@ def _cmd_serve(args) -> int:
 
     # the flags, else the config file's endpoints, else loopback: never zenoh's every-interface
     # default
+    tls, access = tls_from_args(args)
     listen = listen_endpoints(make_config(args.listen or (), args.connect or (), args.config,
                                           multicast=args.multicast,
-                                          default_listen=[DEFAULT_ENDPOINT]))
+                                          default_listen=[DEFAULT_ENDPOINT], tls=tls))
     service = GraspService(index, listen=listen, connect=args.connect,
                            config_file=args.config, multicast=args.multicast,
                            max_pose_age_s=args.max_pose_age,
                            summary_interval_s=args.summary_interval,
                            require_sim=args.require_sim,
-                           sample_budget_ms=args.sample_budget_ms)
+                           sample_budget_ms=args.sample_budget_ms, tls=tls, access=access)
     done = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: done.set())
@@ -154,8 +158,8 @@ def _cmd_query(args) -> int:
     palm = _pose_arg(args.palm_position, args.palm_quaternion, "palm-")
     plane = None if args.plane is None else (args.plane[:3], args.plane[3:], args.clearance)
     cone = None if args.cone is None else (args.cone[:3], math.radians(args.cone[3]))
-    with GraspClient(connect=args.connect or [DEFAULT_ENDPOINT],
-                     config_file=args.config) as client:
+    with GraspClient(connect=args.connect or [DEFAULT_ENDPOINT], config_file=args.config,
+                     tls=tls_from_args(args)[0]) as client:
         reply = client.request(args.hand, args.object, obj_pose, palm, plane, cone, args.n,
                                args.seed, timeout=args.timeout,
                                sample_budget_ms=args.sample_budget_ms)

@@ -8,6 +8,8 @@ import math
 import sys
 import time
 
+from graspdb.cli_tls import add_tls_args, tls_from_args
+
 
 def _number(lo: float, strict: bool, kind=float):
     """An argparse type: a finite number > lo (``strict``) or ≥ lo, else a clear error."""
@@ -33,6 +35,7 @@ def _zenoh_args(p) -> None:
     p.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
                    help="zenoh endpoint to listen on (repeatable)")
     p.add_argument("--zenoh-config", metavar="FILE", help="a zenoh JSON5 config file (base)")
+    add_tls_args(p)
 
 
 def add_track_parser(sub) -> None:
@@ -127,7 +130,8 @@ def _cmd_track(args) -> int:
 
     print(f"graspdb track: {source.description}; objects "
           f"{', '.join(o.name for o in mm.objects)}; poses in frame {frame!r}", flush=True)
-    with open_session(args.listen, args.connect, args.zenoh_config) as session:
+    with open_session(args.listen, args.connect, args.zenoh_config,
+                      tls=tls_from_args(args)[0]) as session:
         tracker = Tracker(est, session, frame=frame)
         if args.wait > 0 and not tracker.wait_for_subscribers(args.wait):
             print(f"graspdb track: not every object has a subscriber after {args.wait:g} s; "
@@ -214,7 +218,8 @@ def _cmd_pose_publish(args) -> int:
         make_pose(args.object, pos, q, args.frame, 0.0, args.source)
     if not (args.rate > 0) or args.count < 0:
         raise InvalidValueError("--rate/--count", (args.rate, args.count), "rate > 0, count ≥ 0")
-    with open_session(args.listen, args.connect, args.zenoh_config) as session:
+    with open_session(args.listen, args.connect, args.zenoh_config,
+                      tls=tls_from_args(args)[0]) as session:
         pub = session.declare_publisher(pose_key(args.object))
         if not wait_for_subscriber(pub, args.wait):
             print(f"graspdb pose publish: no subscriber on {pose_key(args.object)} after "

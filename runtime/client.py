@@ -111,11 +111,14 @@ class GraspClient:
     """A zenoh session (peer mode, multicast scouting off unless asked) to a grasp service."""
 
     def __init__(self, connect: Sequence[str] = ("tcp/127.0.0.1:7447",), listen=(),
-                 config_file=None, mode: str = "peer", multicast: bool = False, session=None):
+                 config_file=None, mode: str = "peer", multicast: bool = False, session=None,
+                 tls=None):
+        """``tls``: a runtime.session.Tls for tls/ endpoints (its cert and key: this client's
+        certificate, for a service that requires mutual TLS)."""
         self._owns = session is None
         self.connect = tuple(connect)
         self.session = session if session is not None else open_session(
-            listen, connect, config_file, mode, multicast)
+            listen, connect, config_file, mode, multicast, (), tls)
 
     def close(self) -> None:
         if self._owns and self.session is not None:

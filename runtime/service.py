@@ -67,14 +67,16 @@ class GraspService:
     """Serve ``libraries`` (a LibraryIndex, or a folder of ``*.h5`` to load) over zenoh.
 
     Session: ``session`` if given (not closed by stop), else one opened from listen/connect/
-    config_file (runtime.session). max_pose_age_s: oldest tracked pose accepted (a query may
-    set its own limit). summary_interval_s: INFO summary period (0: none).
+    config_file (runtime.session), with ``tls`` (runtime.session.Tls) and ``access``
+    (runtime.session.Access: who may query, who may publish poses). max_pose_age_s: oldest
+    tracked pose accepted (a query may set its own limit). summary_interval_s: INFO summary
+    period (0: none).
     """
 
     def __init__(self, libraries, *, listen=(), connect=(), config_file=None, mode="peer",
                  multicast=False, session=None, max_pose_age_s: float = DEFAULT_MAX_POSE_AGE_S,
                  summary_interval_s: float = 60.0, require_sim: bool = False,
-                 sample_budget_ms: float = 0.0):
+                 sample_budget_ms: float = 0.0, tls=None, access=None):
         if not max_pose_age_s > 0:
             raise InvalidValueError("max pose age", max_pose_age_s, "> 0 s")
         if not 0 <= sample_budget_ms <= MAX_SAMPLE_BUDGET_MS:
@@ -89,7 +91,8 @@ class GraspService:
             Path(libraries))
         self.max_pose_age_s = float(max_pose_age_s)
         self.summary_interval_s = float(summary_interval_s)
-        self._zenoh_args = (tuple(listen), tuple(connect), config_file, mode, multicast)
+        self._zenoh_args = (tuple(listen), tuple(connect), config_file, mode, multicast, (),
+                            tls, access)
         self._session, self._owns_session = session, session is None
         self._declared: list = []
         self._poses: dict[str, PoseMessage] = {}  # only served objects (_on_pose)

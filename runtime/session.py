@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import re
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 from graspdb.errors import InvalidValueError
@@ -47,14 +48,85 @@ def _endpoints(field: str, values: Sequence[str]) -> list[str]:
     return out
 
 
+def _pem(field: str, path) -> str:
+    p = Path(path)
+    if not p.is_file():
+        raise InvalidValueError(field, str(p), "an existing PEM file")
+    return str(p.resolve())
+
+
+@dataclass(frozen=True)
+class Tls:
+    """TLS for ``tls/…`` endpoints: ``ca`` (PEM) authenticates the other side; ``cert`` and
+    ``key`` (PEM) are this side's certificate — the listener's, and for mutual TLS also
+    each connecting client's. ``mutual``: a listener accepts only clients whose
+    certificate ``ca`` signed (their certificate's common name is then their identity
+    for access control)."""
+
+    ca: str
+    cert: str | None = None
+    key: str | None = None
+    mutual: bool = True
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "ca", _pem("TLS CA certificate", self.ca))
+        if (self.cert is None) != (self.key is None):
+            raise InvalidValueError("TLS certificate and key", (self.cert, self.key),
+                                    "both (this side's certificate and its private key) or "
+                                    "neither")
+        if self.cert is not None:
+            object.__setattr__(self, "cert", _pem("TLS certificate", self.cert))
+            object.__setattr__(self, "key", _pem("TLS private key", self.key))
+
+    def zenoh_json(self, listening: bool) -> dict:
+        out: dict = {"root_ca_certificate": self.ca, "enable_mtls": bool(self.mutual)}
+        if self.cert is not None:
+            out["connect_certificate"], out["connect_private_key"] = self.cert, self.key
+            if listening:
+                out["listen_certificate"], out["listen_private_key"] = self.cert, self.key
+        elif listening:
+            raise InvalidValueError("TLS certificate", None, "a certificate and key to listen "
+                                    "on a tls/ endpoint")
+        return out
+
+
+@dataclass(frozen=True)
+class Access:
+    """Who may do what with the service's keys, by the common name of their TLS client
+    certificate (needs mutual TLS): ``query``: may query ``graspdb/grasp/**``; ``publish``:
+    may publish poses on ``graspdb/pose/**``. Everything else is denied (zenoh access
+    control, applied by the session that has it: the service's)."""
+
+    query: tuple[str, ...] = ()
+    publish: tuple[str, ...] = ()
+
+    def zenoh_json(self) -> dict:
+        rules = [{"id": "query", "messages": ["query", "declare_queryable", "reply"],
+                  "flows": ["egress", "ingress"], "permission": "allow",
+                  "key_exprs": [f"{GRASP_PREFIX}/**"]},
+                 {"id": "publish", "messages": ["put", "declare_subscriber"],
+                  "flows": ["egress", "ingress"], "permission": "allow",
+                  "key_exprs": [f"{POSE_PREFIX}/**"]}]
+        subjects, policies = [], []
+        for rule, names in (("query", self.query), ("publish", self.publish)):
+            if names:
+                subjects.append({"id": f"{rule}-peers", "cert_common_names": list(names)})
+                policies.append({"rules": [rule], "subjects": [f"{rule}-peers"]})
+        return {"enabled": True, "default_permission": "deny", "rules": rules,
+                "subjects": subjects, "policies": policies}
+
+
 def make_config(listen: Sequence[str] = (), connect: Sequence[str] = (),
                 config_file=None, mode: str = "peer", multicast: bool = False,
-                default_listen: Sequence[str] = ()):
+                default_listen: Sequence[str] = (), tls: Tls | None = None,
+                access: Access | None = None):
     """A zenoh.Config. A config file is the base; explicit arguments override it.
 
     A session listens only where it was told: ``listen``, else the config file's own
     ``listen/endpoints``, else ``default_listen`` (none for clients and publishers;
-    zenoh's own peer default would open ``tcp/[::]:0`` on every interface)."""
+    zenoh's own peer default would open ``tcp/[::]:0`` on every interface). ``tls``
+    configures ``tls/…`` endpoints; ``access`` (with mutual TLS) turns zenoh's access
+    control on, denying every peer what it does not grant."""
     import zenoh
 
     if mode not in ("peer", "client"):
@@ -80,18 +152,27 @@ def make_config(listen: Sequence[str] = (), connect: Sequence[str] = (),
     if connect:
         config.insert_json5("connect/endpoints",
                             json.dumps(_endpoints("connect endpoint", connect)))
+    if tls is not None:
+        config.insert_json5("transport/link/tls",
+                            json.dumps(tls.zenoh_json(bool(listen_endpoints(config)))))
+    if access is not None:
+        if tls is None or not tls.mutual:
+            raise InvalidValueError("access control", access, "mutual TLS (the peers' "
+                                    "certificates name them)")
+        config.insert_json5("access_control", json.dumps(access.zenoh_json()))
     return config
 
 
 def open_session(listen: Sequence[str] = (), connect: Sequence[str] = (), config_file=None,
                  mode: str = "peer", multicast: bool = False,
-                 default_listen: Sequence[str] = ()):
+                 default_listen: Sequence[str] = (), tls: Tls | None = None,
+                 access: Access | None = None):
     """An open zenoh.Session (close it, or use it as a context manager); it listens as
     make_config says: nowhere unless told."""
     import zenoh
 
     return zenoh.open(make_config(listen, connect, config_file, mode, multicast,
-                                  default_listen))
+                                  default_listen, tls, access))
 
 
 def listen_endpoints(config) -> list[str]:
