@@ -309,7 +309,7 @@ def _validate(path: Path, o: LibraryOutcome) -> None:
 
 def build(spec: BuildSpec, output=None, workers: int | None = None,
           scheduler: str | None = None, force: bool = False, quiet: bool = False,
-          executor_factory=None) -> BuildReport:
+          executor_factory=None, dask_security=None) -> BuildReport:
     """Build every library of ``spec``; the report also goes to <output>/build-summary.json."""
     from graspdb.builder.executor import check_options, make_executor
 
@@ -317,7 +317,7 @@ def build(spec: BuildSpec, output=None, workers: int | None = None,
         check_options(workers, scheduler)  # before anything is written
     out = Path(output).resolve() if output is not None else spec.output
     out.mkdir(parents=True, exist_ok=True)
-    factory = executor_factory or (lambda: make_executor(workers, scheduler))
+    factory = executor_factory or (lambda: make_executor(workers, scheduler, dask_security))
     t0 = time.perf_counter()
     b = _Build(spec, out, force, quiet, factory)
     outcomes = b.run()

@@ -27,6 +27,7 @@ import time
 import traceback
 from collections import OrderedDict
 from dataclasses import dataclass
+from pathlib import Path
 
 from graspdb.builder.jobs import WorkUnit
 from graspdb.errors import GraspdbError
@@ -190,34 +191,73 @@ class LocalPool(Executor):
                 os.environ[k] = v
 
 
-class DaskExecutor(Executor):
-    """A ``distributed.Client`` on ``scheduler`` (``tcp://host:port``), or on a
-    ``LocalCluster`` of ``workers`` single-threaded processes for ``"local-dask"``."""
+@dataclass(frozen=True)
+class DaskTls:
+    """TLS to a Dask scheduler (``tls://host:port``): the CA that signed the cluster's
+    certificates, and this client's certificate and key (PEM files)."""
 
-    def __init__(self, scheduler: str, workers: int):
+    ca: str
+    cert: str
+    key: str
+
+    def __post_init__(self) -> None:
+        from graspdb.errors import InvalidValueError
+
+        for name in ("ca", "cert", "key"):
+            if not Path(getattr(self, name)).is_file():
+                raise InvalidValueError(f"--dask-{name}", getattr(self, name),
+                                        "an existing PEM file")
+
+    def security(self):
+        """The ``distributed.Security`` of these files (encryption required)."""
+        from distributed.security import Security
+
+        return Security(tls_ca_file=self.ca, tls_client_cert=self.cert,
+                        tls_client_key=self.key, require_encryption=True)
+
+
+class DaskExecutor(Executor):
+    """A ``distributed.Client`` on ``scheduler`` (``tcp://`` or ``tls://host:port``), or on
+    a ``LocalCluster`` of ``workers`` single-threaded processes for ``"local-dask"``.
+
+    ``security``: a ``distributed.Security`` (or DaskTls) for the scheduler connection;
+    None: Dask's own configuration (``distributed.comm.tls`` in a Dask config file). The
+    LocalCluster always speaks TLS with certificates made for it (Security.temporary()):
+    its scheduler listens on loopback only, and only its own workers hold the keys."""
+
+    def __init__(self, scheduler: str, workers: int, security=None):
         import logging
 
         from distributed import Client, LocalCluster
 
         super().__init__()
         self._cluster = None
+        if isinstance(security, DaskTls):
+            security = security.security()
         try:
             if scheduler == "local-dask":
+                from distributed.security import Security
+
                 self._cluster = LocalCluster(n_workers=workers, threads_per_worker=1,
                                              processes=True, dashboard_address=None,
+                                             host="127.0.0.1", security=Security.temporary(),
                                              silence_logs=logging.ERROR)
                 self._client = Client(self._cluster)
-                self.description = f"Dask LocalCluster, {workers} worker process(es)"
+                self.description = (f"Dask LocalCluster, {workers} worker process(es), TLS "
+                                    "on 127.0.0.1")
             else:
-                self._client = Client(scheduler, timeout="30s")
+                self._client = Client(scheduler, timeout="30s", security=security)
                 n = len(self._client.scheduler_info().get("workers", {}))
                 self.description = f"Dask scheduler {scheduler} ({n} worker(s) now)"
-        except (OSError, TimeoutError) as exc:
+        except (OSError, TimeoutError, TypeError, ValueError) as exc:
             if self._cluster is not None:
                 self._cluster.close()
-            raise ExecutorError(f"cannot start or reach Dask ({scheduler}): {exc}; valid: "
-                                "the address of a running scheduler (tcp://host:port) or "
-                                "local-dask") from exc
+            hint = (" (a tls:// scheduler needs --dask-ca, --dask-cert and --dask-key, or "
+                    "distributed.comm.tls in a Dask config)" if scheduler.startswith("tls://")
+                    else "")
+            raise ExecutorError(f"cannot start or reach Dask ({scheduler}): {exc}{hint}; "
+                                "valid: the address of a running scheduler (tcp:// or "
+                                "tls://host:port) or local-dask") from exc
 
     def _submit(self, unit):
         return self._client.submit(solve_unit, unit, pure=False)
@@ -240,13 +280,15 @@ def check_options(workers: int | None, scheduler: str | None) -> int:
         raise InvalidValueError("--workers", workers, "an integer >= 1")
     if scheduler is not None and scheduler != "local-dask" and "://" not in scheduler:
         raise InvalidValueError("--scheduler", scheduler,
-                                "tcp://host:port of a Dask scheduler, or local-dask")
+                                "tcp:// or tls://host:port of a Dask scheduler, or local-dask")
     return workers
 
 
-def make_executor(workers: int | None = None, scheduler: str | None = None) -> Executor:
-    """The local pool (default), or Dask for ``scheduler`` ("local-dask" or an address)."""
+def make_executor(workers: int | None = None, scheduler: str | None = None,
+                  dask_security=None) -> Executor:
+    """The local pool (default), or Dask for ``scheduler`` ("local-dask" or an address),
+    with ``dask_security`` (DaskTls or distributed.Security) for a remote scheduler."""
     workers = check_options(workers, scheduler)
     if scheduler is None:
         return LocalPool(workers)
-    return DaskExecutor(scheduler, workers)
+    return DaskExecutor(scheduler, workers, dask_security)

@@ -24,6 +24,11 @@ def add_build_parser(sub) -> None:
     p.add_argument("--scheduler", metavar="ADDR|local-dask",
                    help="run on Dask: a scheduler address (tcp://host:port) or local-dask "
                         "(a LocalCluster); default: a local process pool")
+    p.add_argument("--dask-ca", metavar="PEM", help="with a tls:// --scheduler: the CA of the "
+                   "cluster's certificates (with --dask-cert and --dask-key; default: Dask's "
+                   "own config, distributed.comm.tls)")
+    p.add_argument("--dask-cert", metavar="PEM", help="this client's certificate for Dask")
+    p.add_argument("--dask-key", metavar="PEM", help="the private key of --dask-cert")
     p.add_argument("--output", type=Path, help="output folder (default: the spec's `output`)")
     p.add_argument("--force", action="store_true",
                    help="rebuild every library, even those up to date")
@@ -37,7 +42,18 @@ def _cmd_build(args: argparse.Namespace) -> int:
     from graspdb.builder.spec import default_spec, load_spec
 
     spec = load_spec(args.spec) if args.spec else default_spec()
-    report = build(spec, args.output, args.workers, args.scheduler, args.force, args.quiet)
+    tls_files = (args.dask_ca, args.dask_cert, args.dask_key)
+    security = None
+    if any(tls_files):
+        from graspdb.builder.executor import DaskTls
+        from graspdb.errors import InvalidValueError
+
+        if not all(tls_files) or args.scheduler in (None, "local-dask"):
+            raise InvalidValueError("--dask-ca/--dask-cert/--dask-key", tls_files, "all three, "
+                                    "with --scheduler tls://host:port")
+        security = DaskTls(*tls_files)
+    report = build(spec, args.output, args.workers, args.scheduler, args.force, args.quiet,
+                   dask_security=security)
     n = len(report.libraries)
     print(f"graspdb build {spec.name}: {n} librar{'y' if n == 1 else 'ies'} in {report.output}, "
           f"{report.wall_s:.1f} s ({report.backend})")

@@ -267,7 +267,7 @@ def test_dask_scheduler_address_and_bad_options(tmp_path):
     from graspdb.errors import InvalidValueError
 
     spec = load_spec(write_spec(tmp_path, mu=[0.9], starts={"count": 2}))
-    with pytest.raises(InvalidValueError, match="tcp://host:port"):
+    with pytest.raises(InvalidValueError, match="tls://host:port"):
         build(spec, scheduler="somewhere:8786", quiet=True)
     with pytest.raises(InvalidValueError, match="--workers"):
         build(spec, workers=0, quiet=True)
@@ -277,6 +277,37 @@ def test_dask_scheduler_address_and_bad_options(tmp_path):
         report = build(spec, scheduler=cluster.scheduler_address, quiet=True)
     assert report.ok and cluster.scheduler_address in report.backend
     assert len(trials_by_key(spec.output / "barrett_cylinder.h5")) == 2
+
+
+def test_a_tls_scheduler_takes_the_build_with_its_certificates_only(tmp_path):
+    """A scheduler that speaks TLS only (its own CA): the build reaches it with the CA, a
+    client certificate and key (DaskTls, the CLI's --dask-*), and without them is refused
+    with what to give; the LocalCluster of local-dask speaks TLS on loopback by itself."""
+    from distributed import LocalCluster
+    from distributed.security import Security
+
+    from graspdb.builder.executor import DaskExecutor, DaskTls, ExecutorError
+
+    sec = Security.temporary()
+    files = {}
+    for name, text in (("ca", sec.tls_ca_file), ("cert", sec.tls_client_cert),
+                       ("key", sec.tls_client_key)):
+        files[name] = tmp_path / f"{name}.pem"
+        files[name].write_text(text)
+    spec = load_spec(write_spec(tmp_path, mu=[0.9], starts={"count": 2}))
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
+                      dashboard_address=None, security=sec) as cluster:
+        assert cluster.scheduler_address.startswith("tls://")
+        with pytest.raises(ExecutorError, match="--dask-ca"):
+            DaskExecutor(cluster.scheduler_address, 1)
+        report = build(spec, scheduler=cluster.scheduler_address, quiet=True,
+                       dask_security=DaskTls(*(str(files[k]) for k in ("ca", "cert", "key"))))
+    assert report.ok and len(trials_by_key(spec.output / "barrett_cylinder.h5")) == 2
+    local = DaskExecutor("local-dask", 1)
+    try:
+        assert local._cluster.scheduler_address.startswith("tls://127.0.0.1:")
+    finally:
+        local.close()
 
 
 def test_validate_in_the_spec_holds_every_grasp_in_physics(tmp_path, shared_data):
