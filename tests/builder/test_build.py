@@ -219,6 +219,57 @@ def test_kill_9_and_resume_loses_and_duplicates_nothing(tmp_path):
     assert not journal.exists()
 
 
+def _children(pid: int) -> list[int]:
+    """Processes whose parent is ``pid`` (from /proc)."""
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            out.append(int(stat.parent.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state not in ("Z", "X")  # a zombie has ended; only its exit status is left
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc (Linux)")
+def test_workers_end_with_a_killed_build(tmp_path):
+    """kill -9 of the build alone (not its process group): its pool workers and the
+    multiprocessing resource tracker end within seconds instead of computing on."""
+    spec_path = write_spec(tmp_path, starts={"count": 126}, weight_ratios=[0.22, 0.44])
+    journal = tmp_path / "libs" / "barrett_cylinder.h5.journal"
+    proc = subprocess.Popen([sys.executable, "-m", "graspdb.cli", "build", str(spec_path),
+                             "--workers", "2", "--quiet"], start_new_session=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 240
+        while time.monotonic() < deadline and proc.poll() is None:
+            if journal.exists() and journal.read_bytes().count(b"\n") >= 3:
+                break
+            time.sleep(0.05)
+        kids = _children(proc.pid)
+        assert proc.poll() is None and len(kids) >= 2, (proc.poll(), kids)
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+        deadline = time.monotonic() + 15
+        while time.monotonic() < deadline and any(map(_alive, kids)):
+            time.sleep(0.1)
+        assert not [k for k in kids if _alive(k)]
+    finally:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+
+
 def test_density_store_round_trip(pool_build, tmp_path):
     _, _, path = pool_build
     with GraspLibrary.open(path) as lib:
