@@ -33,6 +33,7 @@ from graspdb.builder.jobs import (LibraryJob, ResolvedObject, expand, input_hash
                           make_task, resolve_hand, resolve_object, starts_for, work_units)
 from graspdb.builder.build_report import BuildReport, LibraryOutcome
 from graspdb.builder.spec import BuildSpec
+from graspdb.errors import GraspdbError
 
 
 def _peek(path: Path):
@@ -237,7 +238,10 @@ class _Build:
         except Exception as exc:  # noqa: BLE001
             o.error = f"finishing: {exc!r}"
         finally:
-            a.lib.close()
+            try:  # closing commits the last journaled rows: a full disk fails it here
+                a.lib.close()
+            except OSError as exc:  # the rows stay in the journal for the next run
+                o.error = o.error or f"closing: {exc.strerror or exc}"
         if o.error is not None:
             o.status = "failed"
             self.say(f"{a.job.name}: FAILED ({o.error}); its recorded trials are kept, the "
@@ -315,14 +319,45 @@ def build(spec: BuildSpec, output=None, workers: int | None = None,
 
     if executor_factory is None:
         check_options(workers, scheduler)  # before anything is written
-    out = Path(output).resolve() if output is not None else spec.output
-    out.mkdir(parents=True, exist_ok=True)
+    out = _output_folder(Path(output).resolve() if output is not None else spec.output)
     factory = executor_factory or (lambda: make_executor(workers, scheduler, dask_security))
     t0 = time.perf_counter()
     b = _Build(spec, out, force, quiet, factory)
     outcomes = b.run()
     backend = b.executor.description if b.executor is not None else "none (nothing to run)"
     report = BuildReport(spec.name, str(out), backend, time.perf_counter() - t0, outcomes)
-    (out / "build-summary.json").write_text(json.dumps(report.to_dict(), indent=1,
-                                                        allow_nan=False))
+    _write_summary(out / "build-summary.json", report)
     return report
+
+
+class BuildError(GraspdbError):
+    """The build cannot write where it was told (its output folder, its summary)."""
+
+
+def _output_folder(out: Path) -> Path:
+    """``out``, created and shown writable (a probe file made and removed), or BuildError
+    naming the folder and the system's reason: a file in the way, a read-only or full
+    file system, a missing permission."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / f".graspdb-write-probe-{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise BuildError(f"output folder {out}: {exc.strerror or exc}; valid: a folder this "
+                         "user can create and write (spec `output`, or --output)") from None
+    return out
+
+
+def _write_summary(path: Path, report) -> None:
+    """The summary, written whole or not at all (a temporary file renamed over it)."""
+    tmp = path.with_name(f"{path.name}.tmp-{os.getpid()}")
+    try:
+        tmp.write_text(json.dumps(report.to_dict(), indent=1, allow_nan=False))
+        os.replace(tmp, path)
+    except OSError as exc:
+        why = exc.strerror or str(exc)
+        raise BuildError(f"{path}: the build summary could not be written ({why}); the "
+                         "libraries themselves are as the table says") from None
+    finally:
+        tmp.unlink(missing_ok=True)

@@ -6,7 +6,7 @@ import math
 import re
 from pathlib import Path
 
-from graspdb.errors import GraspdbError
+from graspdb.errors import GraspdbError, shown
 
 _LABEL = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")
 
@@ -39,10 +39,14 @@ class FieldReader:
         raise SpecError(self.source, self.field(key) or "(top level)", problem, valid)
 
     def number(self, key, value, valid: str, ok=lambda x: True) -> float:
-        if isinstance(value, bool) or not isinstance(value, int | float) \
-                or not math.isfinite(value) or not ok(value):
-            self.fail(key, f"{value!r}", valid)
-        return float(value)
+        try:  # an integer beyond float's range (400 digits) is refused, not an OverflowError
+            x = float(value) if isinstance(value, int | float) and \
+                not isinstance(value, bool) else math.nan
+        except OverflowError:
+            x = math.nan
+        if not math.isfinite(x) or not ok(x):
+            self.fail(key, shown(value), valid)
+        return x
 
     def integer(self, key, value, lo: int, hi: int) -> int:
         if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:

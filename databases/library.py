@@ -258,8 +258,8 @@ class GraspLibrary(LibraryReader):
         trials = [r["trial"] for r in self._pending]
         new_grasps = [r["grasp"] for r in self._pending if r["grasp"] is not None]
         tmp = self.path.with_name(f"{self.path.name}.tmp-{os.getpid()}")
-        shutil.copyfile(self.path, tmp)
-        try:
+        try:  # the copy too: a disk that fills during it must not leave a partial copy
+            shutil.copyfile(self.path, tmp)
             with h5py.File(tmp, "r+") as f:
                 append_records(f["trials"], TRIAL_COLUMNS, trials)
                 append_records(f["grasps"], GRASP_COLUMNS, new_grasps)
