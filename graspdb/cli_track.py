@@ -101,7 +101,7 @@ def add_track_parser(sub) -> None:
 
 
 def _cmd_track(args) -> int:
-    from graspdb.runtime.session import open_session
+    from graspdb.runtime.session import open_session, pose_key
     from graspdb.runtime.tracking.calibration import load_calibration, load_extrinsic
     from graspdb.runtime.tracking.estimator import Estimator, EstimatorConfig
     from graspdb.runtime.tracking.marker_map import load_marker_map
@@ -144,7 +144,14 @@ def _cmd_track(args) -> int:
         finally:
             source.close()
             tracker.close()
-        print(tracker.stats().summary())
+        stats = tracker.stats()
+        print(stats.summary())
+    if stats.unheard:
+        print(f"graspdb track: warning: nobody subscribed to "
+              f"{', '.join(pose_key(o) for o in stats.unheard)} while its poses were "
+              "published (no graspdb serve reached: check --connect / --listen)",
+              file=sys.stderr)
+        return 0 if args.print_poses else 1
     return 0
 
 

@@ -11,7 +11,9 @@ from OptiTrack or Vicon. One JSON object, UTF-8:
      "stamp": 1765700000.123,               # s since the Unix epoch (UTC), when it was seen
      "source": "aruco",                     # who measured it (free text)
      "reprojection_error_px": 0.41,         # optional: RMS over the markers used
-     "markers": [3, 7]}                     # optional: marker ids used
+     "markers": [3, 7],                     # optional: marker ids used
+     "frame_index": 41,                     # optional: which frame of its source (0, 1, …)
+     "image": "frame_0041.png"}             # optional: that frame's file (or "camera 0")
 
 A quaternion within 1e-3 of unit length is normalised; anything else is refused, as are
 NaN or infinite numbers and unknown schema versions.
@@ -45,6 +47,8 @@ class PoseMessage:
     source: str = ""
     reprojection_error_px: float | None = None
     markers: tuple[int, ...] = field(default_factory=tuple)
+    frame_index: int | None = None  # the frame of its source the pose was measured in
+    image: str = ""  # that frame's file name (or "camera 0")
 
     def age(self, now: float | None = None) -> float:
         """Seconds since the pose was measured."""
@@ -67,6 +71,10 @@ class PoseMessage:
             d["reprojection_error_px"] = self.reprojection_error_px
         if self.markers:
             d["markers"] = list(self.markers)
+        if self.frame_index is not None:
+            d["frame_index"] = self.frame_index
+        if self.image:
+            d["image"] = self.image
         return d
 
     def to_json(self) -> str:
@@ -75,19 +83,24 @@ class PoseMessage:
 
 def make_pose(obj: str, position, quaternion_xyzw, frame: str = "world",
               stamp: float | None = None, source: str = "", reprojection_error_px=None,
-              markers=()) -> PoseMessage:
+              markers=(), frame_index: int | None = None, image: str = "") -> PoseMessage:
     """A validated PoseMessage (stamp defaults to now)."""
     check_name("object", obj)
     short_name(frame, "frame")
-    if not isinstance(source, str) or len(source) > MAX_NAME_CHARS:
-        raise InvalidValueError("source", source, f"a string of at most {MAX_NAME_CHARS} "
-                                "characters")
+    for name, text in (("source", source), ("image", image)):
+        if not isinstance(text, str) or len(text) > MAX_NAME_CHARS:
+            raise InvalidValueError(name, text, f"a string of at most {MAX_NAME_CHARS} "
+                                    "characters")
+    if frame_index is not None and (isinstance(frame_index, bool) or not isinstance(
+            frame_index, int) or not 0 <= frame_index < 2 ** 63):
+        raise InvalidValueError("frame_index", frame_index, "an integer 0..2^63-1")
     err = None if reprojection_error_px is None else finite_number(reprojection_error_px,
                                                                    "reprojection_error_px")
     return PoseMessage(obj, frame, finite_vector(list(position), "position", 3),
                        unit_quaternion(list(quaternion_xyzw)),
                        time.time() if stamp is None else finite_number(stamp, "stamp"),
-                       str(source), err, tuple(int(m) for m in markers))
+                       str(source), err, tuple(int(m) for m in markers), frame_index,
+                       str(image))
 
 
 def parse_pose(payload) -> PoseMessage:
@@ -109,4 +122,4 @@ def parse_pose(payload) -> PoseMessage:
         raise InvalidValueError("markers", markers, "a list of integer marker ids")
     return make_pose(doc["object"], doc["position"], doc["quaternion_xyzw"], doc["frame"],
                      doc["stamp"], doc.get("source", ""), doc.get("reprojection_error_px"),
-                     markers)
+                     markers, doc.get("frame_index"), doc.get("image", ""))

@@ -42,6 +42,7 @@ class TrackerStats:
     publish_ms: dict
     frame_ms: dict  # the whole step, detection to publication
     elapsed_s: float
+    unheard: tuple[str, ...] = ()  # objects published while no subscriber matched their key
 
     def summary(self) -> str:
         pub = ", ".join(f"{k} {v}" for k, v in sorted(self.published.items())) or "none"
@@ -82,6 +83,7 @@ class Tracker:
         for o in estimator.map.objects:  # declared up front: subscribers match before frame 1
             self._publisher(o.name)
         self._counts = _Counts()
+        self._heard: set[str] = set()  # objects whose key had a subscriber when published
         self._started = time.perf_counter()
 
     def wait_for_subscribers(self, timeout_s: float) -> bool:
@@ -95,8 +97,10 @@ class Tracker:
             self._publishers[obj] = self.session.declare_publisher(pose_key(obj))
         return self._publishers[obj]
 
-    def process(self, image, stamp: float | None = None) -> FrameEstimate:
-        """Estimate the poses in one frame and publish them; returns the estimate."""
+    def process(self, image, stamp: float | None = None, frame_index: int | None = None,
+                image_name: str = "") -> FrameEstimate:
+        """Estimate the poses in one frame and publish them (each message naming the frame:
+        its index in the source and its file); returns the estimate."""
         t0 = time.perf_counter()
         est = self.estimator.estimate(image, stamp)
         t1 = time.perf_counter()
@@ -104,9 +108,12 @@ class Tracker:
             msg = make_pose(pose.object, pose.position, pose.quaternion_xyzw, frame=self.frame,
                             stamp=est.stamp, source=self.source,
                             reprojection_error_px=pose.reprojection_error_px,
-                            markers=pose.markers)
-            self._publisher(pose.object).put(msg.to_json())
+                            markers=pose.markers, frame_index=frame_index, image=image_name)
+            pub = self._publisher(pose.object)
+            pub.put(msg.to_json())
             self._counts.published[pose.object] += 1
+            if pose.object not in self._heard and pub.matching_status.matching:
+                self._heard.add(pose.object)  # some subscriber was there to receive it
         t2 = time.perf_counter()
         c = self._counts
         c.frames += 1
@@ -137,7 +144,7 @@ class Tracker:
                 frame_stamp = time.time()  # paced replay: stamped when it is shown
             else:
                 frame_stamp = frame.stamp
-            est = self.process(frame.image, frame_stamp)
+            est = self.process(frame.image, frame_stamp, frame.index, frame.name)
             if on_estimate is not None:
                 on_estimate(frame, est)
         return self.stats()
@@ -147,7 +154,8 @@ class Tracker:
         return TrackerStats(c.frames, c.with_markers, dict(c.published), dict(c.rejected),
                             dict(c.unknown), _ms_stats(c.detect), _ms_stats(c.pose),
                             _ms_stats(c.publish), _ms_stats(c.total),
-                            time.perf_counter() - self._started)
+                            time.perf_counter() - self._started,
+                            tuple(sorted(set(c.published) - self._heard)))
 
     def close(self) -> None:
         for pub in self._publishers.values():

@@ -139,3 +139,19 @@ def test_sessions_listen_only_where_they_were_told(tmp_path):
     port.close()
     with open_session(listen=[ep]):
         assert _listening() - before == {ep.removeprefix("tcp/")}
+
+
+def test_the_frame_a_pose_was_measured_in_round_trips_and_is_checked():
+    from graspdb.errors import InvalidValueError
+    from graspdb.runtime.pose_message import make_pose, parse_pose
+
+    msg = make_pose("cube", [0, 0, 0.1], [0, 0, 0, 1], stamp=5.0, frame_index=41,
+                    image="frame_0041.png")
+    back = parse_pose(msg.to_json())
+    assert back == msg and back.frame_index == 41 and back.image == "frame_0041.png"
+    assert "frame_index" not in make_pose("cube", [0, 0, 0], [0, 0, 0, 1]).to_dict()
+    for bad in (-1, True, 1.5, 2 ** 64, "3"):
+        with pytest.raises(InvalidValueError, match="frame_index"):
+            make_pose("cube", [0, 0, 0], [0, 0, 0, 1], frame_index=bad)
+    with pytest.raises(InvalidValueError, match="image"):
+        make_pose("cube", [0, 0, 0], [0, 0, 0, 1], image="x" * 5000)

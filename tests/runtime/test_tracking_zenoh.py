@@ -117,9 +117,27 @@ def test_graspdb_track_on_an_image_folder(tmp_path, inbox, capsys):
     out = capsys.readouterr().out
     assert len(got) == 3 and "4 frames" in out and "published: cube 3" in out
     assert all(errors(m.position, m.quaternion_xyzw, CUBE)[0] < 1.0 for m in got)
+    # each message names the frame it was measured in: its index and its file
+    assert [(m.frame_index, m.image) for m in got] == [(k, f"{k}.png") for k in range(3)]
     with pytest.raises(SystemExit):
         main(["track", "--camera", str(tmp_path / "cam.yaml"), "--source", "0"])
     assert "--markers" in capsys.readouterr().err
+
+
+def test_graspdb_track_says_so_when_nobody_subscribes(tmp_path, capsys):
+    """Connected to a port where nobody listens, the poses go nowhere: a warning naming the
+    keys, and exit status 1 (0 with --print, where printing them is the point)."""
+    frames = tmp_path / "frames"
+    frames.mkdir()
+    cv2.imwrite(str(frames / "0.png"), render({"cube": CUBE}, T_WC))
+    save_calibration(CAL, tmp_path / "cam.yaml")
+    save_marker_map(MAP, tmp_path / "markers.yaml")
+    argv = ["track", "--camera", str(tmp_path / "cam.yaml"), "--markers",
+            str(tmp_path / "markers.yaml"), "--source", str(frames), "--connect", endpoint()]
+    assert main(argv) == 1
+    err = capsys.readouterr().err
+    assert "nobody subscribed to graspdb/pose/cube" in err
+    assert main(argv + ["--print"]) == 0
 
 
 def test_graspdb_pose_publish_static_and_scripted(tmp_path, inbox, capsys):
