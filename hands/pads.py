@@ -27,6 +27,7 @@ from graspdb.errors import HandModelError
 
 #: keeps ‖Aν‖ differentiable when A = 0 (m²); 1e-8 of the smallest fitted semi-axis (0.1 mm)²
 _SMOOTH = 1e-16
+SUPPORT_SMOOTHING = _SMOOTH  # m²: keeps the support smooth at a degenerate (flat) pad
 
 
 def _unit(v, what: str) -> np.ndarray:

@@ -104,6 +104,19 @@ class Superquadric(ImplicitSurface):
             step = np.where(better, np.minimum(step * 1.5, 1.0), step * 0.5)
         return np.where(self.g(p) < 0, -dist, dist)
 
+    def distance_estimate(self, p) -> np.ndarray:
+        """g/‖∇g‖ from one evaluation of the shared terms (the repair calls it thousands of
+        times a query)."""
+        p, x2, y2, z2, s, F = self._parts(p)
+        e1, e2 = self.eps1, self.eps2
+        h = F ** (e1 / 2)
+        dh_dF = (e1 / 2) * F ** (e1 / 2 - 1)
+        dF_ds = (e2 / e1) * s ** (e2 / e1 - 1)
+        gx = dF_ds * (1 / e2) * x2 ** (1 / e2 - 1) * 2 * p[:, 0] / self.a ** 2
+        gy = dF_ds * (1 / e2) * y2 ** (1 / e2 - 1) * 2 * p[:, 1] / self.b ** 2
+        gz = (1 / e1) * z2 ** (1 / e1 - 1) * 2 * p[:, 2] / self.c ** 2
+        return (h - 1.0) / (dh_dF * np.sqrt(gx * gx + gy * gy + gz * gz))
+
     def signed_distance_near(self, p) -> np.ndarray:
         """signed_distance in 16 descent steps: from the surface sample's nearest point, 16
         steps leave < 0.3 µm of error within 10 cm of a 3 cm cylinder (measured against

@@ -32,6 +32,17 @@ def quat_mul(a, b) -> np.ndarray:
                      aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz])
 
 
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a × b over the last axis (…, 3), broadcast: np.cross without its axis handling,
+    which costs more than the products for the small arrays of a repair step."""
+    a, b = np.broadcast_arrays(a, b)
+    out = np.empty(a.shape)
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
+
+
 def skew(a) -> np.ndarray:
     return np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
 
@@ -94,9 +105,9 @@ class HandChain:
     def rows(self, link_idx, points, normals, t, Z, O, C) -> np.ndarray:
         """(k, 6 + nq): nᵀ ∂p/∂(δt, δω, δq) for points fixed on links ``link_idx``."""
         # revolute joint k moves p by δθ z_k × (p − o_k): nᵀ(z × r) = z · (r × n)
-        rn = np.cross(points[:, None, :] - O[None], normals[:, None, :])  # (k, nθ, 3)
+        rn = cross(points[:, None, :] - O[None], normals[:, None, :])  # (k, nθ, 3)
         dtheta = np.einsum("kjc,jc->kj", rn, Z) * self.moves[link_idx]
-        return np.hstack([normals, np.cross(points - t, normals), dtheta @ C])
+        return np.hstack([normals, cross(points - t, normals), dtheta @ C])
 
 
 def pad_samples(pad, n: int = 96) -> tuple[np.ndarray, np.ndarray]:

@@ -12,7 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from graspdb.runtime.hand_chain import HandChain, rotvec_matrix, skew
+from graspdb.hands.pads import SUPPORT_SMOOTHING as _SMOOTH
+from graspdb.runtime.hand_chain import HandChain, cross, rotvec_matrix, skew
 
 PAD_LEVER = 0.02  # m/rad: a pad angle's weight against the distances (a fingertip's size)
 PAD_SLACK = 2e-4  # m (≈ 0.6° at PAD_LEVER): contacts are brought this far inside their pads
@@ -33,21 +34,27 @@ def touch(pads, which: np.ndarray, Rk: np.ndarray, ok: np.ndarray, surface, n0: 
     of d(S(ν)) (step h rad), all B problems in one surface evaluation per step."""
     B = len(which)
     nu = unit_rows(np.array(n0, float))
-    groups = [(i, np.flatnonzero(which == i)) for i in np.unique(which)]
+    # every pad's support S(ν) (hands.pads.FingertipPad.support) for all B rows at once:
+    # the pads' frames, semi-axes, centres and radii stacked, and the link frames folded in
+    Rp = np.array([pads[i].rotation for i in which])  # (B, 3, 3) pad → link
+    A = np.array([pads[i].semi_axes for i in which])[:, None, :]  # (B, 1, 3)
+    c = np.array([pads[i].centre for i in which])
+    rho = np.array([pads[i].radius for i in which])[:, None, None]
+    to_obj = np.einsum("bij,bjk->bik", Rk, Rp)  # pad frame → object frame
+    origin = np.einsum("bij,bj->bi", Rk, c) + ok
 
     def points(dirs):  # dirs (B, m, 3) link frame → (B, m, 3) object frame
-        local = np.empty_like(dirs)
-        for i, rows in groups:
-            m = dirs.shape[1]
-            local[rows] = pads[i].support(dirs[rows].reshape(-1, 3)).reshape(len(rows), m, 3)
-        return np.einsum("bij,bmj->bmi", Rk, local) + ok[:, None, :]
+        local = np.einsum("bmj,bjk->bmk", dirs, Rp)  # pad frame
+        an = local * A
+        ell = an * A / np.sqrt(np.einsum("bmk,bmk->bm", an, an) + _SMOOTH)[..., None]
+        return np.einsum("bik,bmk->bmi", to_obj, ell + rho * local) + origin[:, None, :]
 
     active = np.ones(B, bool)
     for _ in range(newton):
         # a tangent basis at each ν: e1 ⟂ ν from the axis ν is least along, e2 = ν × e1
         e = np.eye(3)[np.argmin(np.abs(nu), axis=1)]
-        e1 = unit_rows(np.cross(nu, e))
-        e2 = np.cross(nu, e1)
+        e1 = unit_rows(cross(nu, e))
+        e2 = cross(nu, e1)
         dirs = unit_rows(nu[:, None, :] + h * (_STENCIL[None, :, :1] * e1[:, None, :]
                                                 + _STENCIL[None, :, 1:] * e2[:, None, :]))
         v = surface.distance_estimate(points(dirs).reshape(-1, 3)).reshape(B, 7)
@@ -134,7 +141,7 @@ def pad_rows(ch: HandChain, R, o, surface, nus, t, Z, O, C):
         # link origin velocity and turn per unit of (δt, δω, δθ): v = δt + δω × (o − t) +
         # Σ z × (o − O) δθ, ω = δω + Σ z δθ (the joints that move the link)
         mv = ch.moves[k]
-        Jv = np.hstack([np.eye(3), -skew(o[k] - t), (np.cross(Z, o[k] - O) * mv[:, None]).T @ C])
+        Jv = np.hstack([np.eye(3), -skew(o[k] - t), (cross(Z, o[k] - O) * mv[:, None]).T @ C])
         Jw = np.hstack([np.zeros((3, 3)), np.eye(3), (Z * mv[:, None]).T @ C])
         rows.append(de[i, :3] @ Jv + de[i, 3:] @ Jw)
     return np.array(rows).reshape(-1, n_x), -PAD_SLACK - e0[near]
