@@ -30,6 +30,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from graspdb.builder.jobs import WorkUnit
+from graspdb.processes import die_with_parent
 from graspdb.errors import GraspdbError
 
 THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
@@ -57,38 +58,11 @@ _LOCK = threading.Lock()
 _LIMITS = []
 
 
-def _die_with_parent(parent: int) -> None:
-    """End this worker when ``parent`` (the build) ends, even by kill -9: Linux's parent-death
-    signal, and elsewhere (or should it be missed) a thread that watches the parent id. A
-    killed build otherwise leaves its workers computing for minutes, and the resource
-    tracker that waits for them."""
-    import signal
-    import sys
-
-    if sys.platform.startswith("linux"):
-        try:
-            import ctypes
-
-            libc = ctypes.CDLL(None, use_errno=True)
-            libc.prctl(1, signal.SIGKILL, 0, 0, 0)  # PR_SET_PDEATHSIG
-        except (OSError, AttributeError):
-            pass
-
-    def watch() -> None:
-        while os.getppid() == parent:
-            time.sleep(1.0)
-        os._exit(1)
-
-    if os.getppid() != parent:  # the parent died before the signal was set
-        os._exit(1)
-    threading.Thread(target=watch, name="graspdb-parent-watch", daemon=True).start()
-
-
 def _init_process(parent: int | None = None) -> None:
     """One BLAS/OpenMP/torch thread in this worker process (idempotent); with ``parent``,
     the worker ends with that process."""
     if parent is not None:
-        _die_with_parent(parent)
+        die_with_parent(parent)
     if _LIMITS:
         return
     import sys

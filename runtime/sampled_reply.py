@@ -131,13 +131,3 @@ def sample_for_query(samplers: Samplers, lib, pose: RigidPose, query: Query,
                                   admissible(query, pose, sampler.hand.palm_normal))
     return [sampled_json(lib, g, pose, query) for g in found], \
         {"budget_ms": budget, **stats.to_dict()}
-
-
-def merge(stored: list[tuple[float, str]], sampled: list[tuple[float, str]],
-          n: int) -> list[str]:
-    """The ``n`` nearest of stored and sampled grasps ((distance, JSON) each), nearest
-    first; on a tie the stored grasp first."""
-    both = [(d, 0, i, text) for i, (d, text) in enumerate(stored)] + \
-           [(d, 1, i, text) for i, (d, text) in enumerate(sampled)]
-    both.sort(key=lambda x: (x[0], x[1], x[2]))
-    return [text for *_, text in both[:n]]

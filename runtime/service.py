@@ -6,61 +6,33 @@ error reply naming the ones it does (per-library queryables would leave it to ti
 A subscriber on ``graspdb/pose/*`` keeps each object's latest pose message. ``handle`` is
 the whole computation without zenoh (tests and benches call it directly); zenoh callbacks
 may run on several threads, so shared state (poses, statistics) sits behind one lock and
-the loaded libraries are read-only.
+the loaded libraries are read-only. A query that samples new grasps is handed to worker
+processes (runtime/sampling_pool.py) and answered when they return, so that it holds up no
+other query; ``handle`` samples in the calling thread.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import json
 import logging
 import threading
 import time
-from collections import Counter, deque
 from pathlib import Path
-
-import numpy as np
 
 from graspdb.errors import GraspdbError, InvalidValueError
 from graspdb.runtime.library_index import LibraryIndex, load_folder
 from graspdb.runtime.pose_message import PoseMessage, parse_pose
-from graspdb.runtime.query import (MAX_SAMPLE_BUDGET_MS, REPLY_SCHEMA, Query, QueryError,
-                                   parse_query)
-from graspdb.runtime.sampled_reply import Samplers, merge, sample_for_query
-from graspdb.runtime.selection import RigidPose, grasp_json, rigid_pose, select
+from graspdb.runtime.query import MAX_SAMPLE_BUDGET_MS, Query, QueryError, parse_query
+from graspdb.runtime.reply_body import reply_body
+from graspdb.runtime.sampled_reply import Samplers, sample_for_query
+from graspdb.runtime.sampling_pool import SamplingPool
+from graspdb.runtime.selection import RigidPose, rigid_pose, select
+from graspdb.runtime.service_stats import ServiceStats
 from graspdb.runtime.session import GRASP_PREFIX, POSE_PREFIX, open_session, pose_key
 
 log = logging.getLogger("graspdb.service")
 DEFAULT_MAX_POSE_AGE_S = 0.5
 MAX_WARNED_KEYS = 1024  # pose keys warned about per summary interval; beyond: debug lines
-
-
-class _Stats:
-    """Counts and server times (µs) since the last summary; thread-safe."""
-
-    def __init__(self):
-        self.lock = threading.Lock()
-        self.total = self.total_errors = 0
-        self.reset()
-
-    def reset(self) -> None:
-        self.times_us: deque[float] = deque(maxlen=100_000)  # bounded without summaries
-        self.errors: Counter = Counter()
-        self.poses = self.bad_poses = 0
-        self.since = time.monotonic()
-
-    def summary(self, reset: bool = False) -> dict:
-        with self.lock:
-            t = np.asarray(self.times_us) if self.times_us else None
-            out = {"queries": len(self.times_us), "errors": dict(self.errors),
-                   "pose_messages": self.poses, "bad_pose_messages": self.bad_poses,
-                   "interval_s": time.monotonic() - self.since,
-                   "p50_us": None if t is None else float(np.percentile(t, 50)),
-                   "p99_us": None if t is None else float(np.percentile(t, 99)),
-                   "total_queries": self.total, "total_errors": self.total_errors}
-            if reset:
-                self.reset()
-        return out
 
 
 class GraspService:
@@ -84,7 +56,8 @@ class GraspService:
                                     f"0..{MAX_SAMPLE_BUDGET_MS:g} ms")
         # ms per query to sample new grasps near a query's palm pose (0: stored only)
         self.sample_budget_ms = float(sample_budget_ms)
-        self._samplers = Samplers()
+        self._samplers = Samplers()  # handle()'s, in this process
+        self._pool = SamplingPool()  # the zenoh handler's, in worker processes
         # every query as if it said "require_sim": true (only grasps held in physics)
         self.require_sim = bool(require_sim)
         self.index = libraries if isinstance(libraries, LibraryIndex) else load_folder(
@@ -99,7 +72,7 @@ class GraspService:
         self._served = frozenset(obj for _, obj in self.index.libraries)
         self._warned: set[str] = set()  # pose keys warned about in this summary interval
         self._lock = threading.Lock()
-        self.stats = _Stats()
+        self.stats = ServiceStats()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
 
@@ -134,6 +107,7 @@ class GraspService:
         if self._owns_session and self._session is not None:
             self._session.close()
             self._session = None
+        self._pool.close()
 
     def __enter__(self) -> GraspService:
         return self.start()
@@ -231,42 +205,32 @@ class GraspService:
                          f"{', '.join(known) or 'nothing'} (query {GRASP_PREFIX}/<hand>/"
                          "<object>)", known=known)
 
-    def handle(self, key: str, payload, t0: float | None = None) -> tuple[bool, str]:
-        """(ok, reply JSON) for a query on ``key`` with ``payload``; never raises.
+    def _select(self, key: str, payload):
+        """(library, query, pose, pose source, selection) of a query; QueryError if refused."""
+        lib = self._library(key)
+        query = parse_query(payload)
+        if self.require_sim and not query.require_sim:
+            query = dataclasses.replace(query, require_sim=True)
+        pose, source = self._object_pose(lib.object, query)
+        return lib, query, pose, source, select(lib, pose, query)
 
-        t0: perf_counter() when the query arrived (server_time_us counts from there)."""
-        t0 = time.perf_counter() if t0 is None else t0
-        err: QueryError | None = None
-        try:
-            lib = self._library(key)
-            query = parse_query(payload)
-            if self.require_sim and not query.require_sim:
-                query = dataclasses.replace(query, require_sim=True)
-            pose, source = self._object_pose(lib.object, query)
-            sel = select(lib, pose, query)
-            sampled, sampling = sample_for_query(self._samplers, lib, pose, query,
-                                                 self.sample_budget_ms)
-            if sel.n_feasible == 0 and not sampled:
-                parts = ", ".join(f"{k} removes {v} of {sel.n_stored}"
-                                  for k, v in sel.removed.items())
-                raise QueryError("no_feasible_grasp", f"no stored grasp of {lib.hand}/"
-                                 f"{lib.object} satisfies the constraints: {parts}; together "
-                                 "they leave none", removed=sel.removed, n_stored=sel.n_stored)
-            head = json.dumps({"schema": REPLY_SCHEMA, "hand": lib.hand, "object": lib.object,
-                               "frame": source["frame"], "object_pose": source,
-                               "n_stored": sel.n_stored, "n_feasible": sel.n_feasible,
-                               "removed": sel.removed, "ranking": sel.ranking,
-                               **({} if sampling is None else {"sampling": sampling})})
-            stored = grasp_json(lib, sel, pose)
-            if sampling is not None:  # one ranking by palm distance over both kinds
-                stored = merge([(float(sel.distance[i]), g) for i, g in zip(sel.rows, stored)],
-                               sampled, query.n)
-            grasps = ", ".join(stored)
-        except QueryError as exc:
-            err = exc
-        except Exception as exc:  # noqa: BLE001 (a bug must not stop the service)
-            log.exception("query on %s failed", key)
-            err = QueryError("internal", f"internal error ({type(exc).__name__}: {exc})")
+    def _samples(self, ctx) -> bool:
+        lib, query = ctx[0], ctx[1]
+        budget = self.sample_budget_ms if query.sample_budget_ms is None \
+            else query.sample_budget_ms
+        return (query.palm_pose is not None and budget > 0 and lib.density is not None
+                and not query.require_sim)
+
+    def _reply(self, key: str, ctx, sampled, sampling, err, t0: float) -> tuple[bool, str]:
+        """The reply text of a selection (and its samples), or of ``err``; counted."""
+        if err is None:
+            try:
+                head, grasps = reply_body(*ctx, sampled, sampling)
+            except QueryError as exc:
+                err = exc
+            except Exception as exc:  # noqa: BLE001 (a bug must not stop the service)
+                log.exception("query on %s failed", key)
+                err = QueryError("internal", f"internal error ({type(exc).__name__}: {exc})")
         us = (time.perf_counter() - t0) * 1e6
         if err is None:  # the grasps' JSON is spliced in: it is encoded per grasp already
             text = f'{head[:-1]}, "grasps": [{grasps}], "server_time_us": {us!r}}}'
@@ -284,11 +248,58 @@ class GraspService:
                       f"error {err.code}: {err.message}", us)
         return err is None, text
 
+    def _prepare(self, key: str, payload):
+        """(context or None, QueryError or None) of a query; never raises."""
+        try:
+            return self._select(key, payload), None
+        except QueryError as exc:
+            return None, exc
+        except Exception as exc:  # noqa: BLE001 (a bug must not stop the service)
+            log.exception("query on %s failed", key)
+            return None, QueryError("internal", f"internal error ({type(exc).__name__}: "
+                                                f"{exc})")
+
+    def handle(self, key: str, payload, t0: float | None = None) -> tuple[bool, str]:
+        """(ok, reply JSON) for a query on ``key`` with ``payload``, sampling (if the query
+        asks) in this thread; never raises.
+
+        t0: perf_counter() when the query arrived (server_time_us counts from there)."""
+        t0 = time.perf_counter() if t0 is None else t0
+        ctx, err = self._prepare(key, payload)
+        sampled, sampling = [], None
+        if err is None and self._samples(ctx):
+            try:
+                lib, query, pose = ctx[:3]
+                sampled, sampling = sample_for_query(self._samplers, lib, pose, query,
+                                                     self.sample_budget_ms)
+            except Exception as exc:  # noqa: BLE001
+                log.exception("sampling for %s failed", key)
+                sampling = {"error": f"{type(exc).__name__}: {exc}"}
+        return self._reply(key, ctx, sampled, sampling, err, t0)
+
     def _on_query(self, query) -> None:
         t0 = time.perf_counter()
         payload = query.payload
-        ok, text = self.handle(str(query.key_expr),
-                               "" if payload is None else payload.to_bytes(), t0)
+        key = str(query.key_expr)
+        ctx, err = self._prepare(key, "" if payload is None else payload.to_bytes())
+        if err is None and self._samples(ctx):
+            # the samples are made in a worker process; this handler returns at once, so
+            # the queries behind this one are not held up (runtime/sampling_pool.py)
+            lib, q, pose = ctx[:3]
+            future = self._pool.submit(lib, pose, q, self.sample_budget_ms)
+            future.add_done_callback(lambda f: self._sampled(query, key, ctx, f, t0))
+            return
+        self._send(query, *self._reply(key, ctx, [], None, err, t0))
+
+    def _sampled(self, query, key, ctx, future, t0: float) -> None:
+        try:
+            sampled, sampling = future.result()
+        except Exception as exc:  # noqa: BLE001 (a worker that died: stored grasps only)
+            log.warning("sampling for %s failed: %r", key, exc)
+            sampled, sampling = [], {"error": f"{type(exc).__name__}: {exc}"}
+        self._send(query, *self._reply(key, ctx, sampled, sampling, None, t0))
+
+    def _send(self, query, ok: bool, text: str) -> None:
         try:
             if ok:
                 query.reply(query.key_expr, text)

@@ -1,0 +1,88 @@
+"""Sampling queries over real zenoh run in worker processes (runtime/sampling_pool.py): a
+stored-only query sent while one samples is answered first, the sampling reply still comes
+with its samples, and the workers end with the service."""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+
+from service_fixtures import endpoint
+
+from graspdb.runtime.client import GraspClient
+from graspdb.runtime.service import GraspService
+
+OBJECT = ([0.4, -0.1, 0.82], [0.0, 0.0, 0.0, 1.0])
+
+
+def _palm(lib, row):
+    """A stored grasp's own palm pose in the world (the object at OBJECT, unrotated)."""
+    import numpy as np
+
+    return (list(np.asarray(OBJECT[0]) + lib.palm_position[row]),
+            list(lib.palm_quaternion[row]))
+
+
+def _request(client, palm, budget, out, name):
+    t0 = time.perf_counter()
+    reply = client.request("barrett", "cylinder", OBJECT, palm_pose=palm, n=64, timeout=10.0,
+                           sample_budget_ms=budget)
+    out[name] = (time.perf_counter(), time.perf_counter() - t0, reply)
+
+
+def _workers(pid: int) -> list[int]:
+    from pathlib import Path
+
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            if int(stat.read_text().rsplit(")", 1)[1].split()[1]) == pid:
+                out.append(int(stat.parent.name))
+        except (OSError, ValueError, IndexError):
+            continue
+    return out
+
+
+def test_a_sampling_query_does_not_hold_up_the_next(index):
+    import os
+
+    lib = index.libraries[("barrett", "cylinder")]
+    ep = endpoint()
+    svc = GraspService(index, listen=[ep], summary_interval_s=0).start()
+    try:
+        with GraspClient(connect=[ep]) as a, GraspClient(connect=[ep]) as b:
+            out: dict = {}
+            # warm up: the route, and a worker with the library's sampler built
+            _request(a, _palm(lib, 0), 50, out, "warm")
+            assert out["warm"][2].sampling is not None
+            slow = threading.Thread(target=_request, args=(a, _palm(lib, 1), 600, out, "slow"))
+            slow.start()
+            time.sleep(0.1)
+            _request(b, _palm(lib, 2), 0, out, "fast")
+            slow.join(30)
+        fast_done, fast_s, fast = out["fast"]
+        slow_done, slow_s, sampled = out["slow"]
+        assert fast.sampling is None and fast_done < slow_done and fast_s < 0.3
+        assert sampled.sampling["budget_ms"] == 600 and sampled.sampling["drawn"] >= 1
+        assert all(g.origin in ("stored-verified", "sampled-verified") for g in sampled.grasps)
+        workers = set(svc._pool._pool._processes)  # the pool's own worker processes
+        assert workers and workers <= set(_workers(os.getpid()))
+    finally:
+        svc.stop()
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline and workers & set(_workers(os.getpid())):
+        time.sleep(0.1)
+    assert not workers & set(_workers(os.getpid())), "sampling workers outlived stop()"
+
+
+def test_handle_still_samples_in_process(index):
+    """GraspService.handle (no zenoh) samples in its own thread, as benches and tests use it."""
+    lib = index.libraries[("barrett", "cylinder")]
+    svc = GraspService(index, summary_interval_s=0)
+    p, q = _palm(lib, 0)
+    ok, text = svc.handle("graspdb/grasp/barrett/cylinder", json.dumps(
+        {"schema": "graspdb.query/1", "object_pose": {"position_m": OBJECT[0],
+                                                      "quaternion_xyzw": OBJECT[1]},
+         "palm_pose": {"position_m": p, "quaternion_xyzw": q}, "sample_budget_ms": 100}))
+    assert ok and json.loads(text)["sampling"]["drawn"] >= 1
