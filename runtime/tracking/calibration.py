@@ -20,12 +20,14 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from graspdb.errors import GraspdbError
+from graspdb.errors import GraspdbError, shown
 from graspdb.validation import unit_quaternion
 from graspdb.runtime.rotations import quat_to_matrix
 from graspdb.runtime.tracking import TrackingFileError
 
 K_KEYS = ("camera_matrix", "K", "cameraMatrix")
+MAX_PIXELS = 1e6  # px: focal length and principal point of any real sensor are below this
+MAX_DISTORTION = 1e3  # a rational model's coefficients reach tens on fisheye-like lenses
 D_KEYS = ("distortion_coefficients", "dist_coeffs", "distCoeffs", "D")
 W_KEYS, H_KEYS = ("image_width",), ("image_height",)
 _DIST_LENGTHS = (4, 5, 8, 12, 14)  # what cv2.solvePnP / projectPoints accept
@@ -59,6 +61,12 @@ def check_calibration(K, D, image_size=None, source: str = "<calibration>") -> C
     if K[0, 0] <= 0 or K[1, 1] <= 0 or np.any(K[1:, 0] != 0) or K[2, 1] != 0 or K[2, 2] != 1:
         raise TrackingFileError(f"{source}: camera matrix {K.tolist()} is not a pinhole matrix; "
                                 "valid: [[fx, s, cx], [0, fy, cy], [0, 0, 1]] with fx, fy > 0")
+    # a real camera's focal length and principal point are pixels: a value like 1.8e308
+    # (what a stray letter parses to) is a broken file, not a lens
+    if K[0, 0] > MAX_PIXELS or K[1, 1] > MAX_PIXELS or np.any(np.abs(K[:2, 1:]) > MAX_PIXELS):
+        raise TrackingFileError(f"{source}: camera matrix {K.tolist()} has values beyond "
+                                f"{MAX_PIXELS:g} px; valid: fx, fy in (0, {MAX_PIXELS:g}], "
+                                f"|s|, |cx|, |cy| <= {MAX_PIXELS:g}")
     D = np.asarray(D, dtype=float).ravel()
     if D.size not in _DIST_LENGTHS:
         raise TrackingFileError(f"{source}: {D.size} distortion coefficients; valid: "
@@ -66,6 +74,10 @@ def check_calibration(K, D, image_size=None, source: str = "<calibration>") -> C
     if not np.all(np.isfinite(D)):
         raise TrackingFileError(f"{source}: distortion coefficients hold NaN or infinite "
                                 f"values: {D.tolist()}")
+    if np.any(np.abs(D) > MAX_DISTORTION):
+        raise TrackingFileError(f"{source}: distortion coefficients {D.tolist()} beyond "
+                                f"±{MAX_DISTORTION:g}; valid: OpenCV's model, whose "
+                                "coefficients are of order 1 for real lenses")
     if image_size is not None:
         w, h = image_size
         if not (float(w).is_integer() and float(h).is_integer() and w > 0 and h > 0):
@@ -95,7 +107,11 @@ def _node_array(node, where: str) -> np.ndarray:
     if node.isSeq():
         rows = [node.at(i) for i in range(node.size())]
         if rows and all(r.isSeq() for r in rows):
-            return np.array([[r.at(j).real() for j in range(r.size())] for r in rows])
+            values = [[r.at(j).real() for j in range(r.size())] for r in rows]
+            if len({len(v) for v in values}) != 1:
+                raise TrackingFileError(f"{where}: rows of different lengths "
+                                        f"{[len(v) for v in values]}; valid: a matrix")
+            return np.array(values)
         if all(r.isReal() or r.isInt() for r in rows):
             return np.array([r.real() for r in rows])
     if node.isReal() or node.isInt():
@@ -105,16 +121,18 @@ def _node_array(node, where: str) -> np.ndarray:
 
 def _plain_array(value, where: str) -> np.ndarray:
     """A parsed-YAML value as an array: a ROS {rows, cols, data} map, nested lists, a number."""
-    if isinstance(value, dict) and "data" in value:
-        a = np.asarray(value["data"], dtype=float)
-        if {"rows", "cols"} <= value.keys() and value["rows"] * value["cols"] == a.size:
-            a = a.reshape(value["rows"], value["cols"])
-        return a
     try:
+        if isinstance(value, dict) and "data" in value:
+            a = np.asarray(value["data"], dtype=float)
+            shape = (value.get("rows"), value.get("cols"))
+            if all(isinstance(n, int) and not isinstance(n, bool) for n in shape) \
+                    and shape[0] * shape[1] == a.size:
+                a = a.reshape(shape)
+            return a
         return np.atleast_1d(np.asarray(value, dtype=float))
-    except (TypeError, ValueError) as exc:
-        raise TrackingFileError(f"{where}: expected a matrix or a list of numbers, got "
-                                f"{value!r}") from exc
+    except (TypeError, ValueError, OverflowError) as exc:  # ragged, text, a 400-digit number
+        raise TrackingFileError(f"{where}: expected a matrix or a list of finite numbers, "
+                                f"got {shown(value)} ({exc})") from None
 
 
 def _fields(path: Path) -> dict:

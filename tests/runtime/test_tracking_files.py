@@ -73,6 +73,29 @@ def test_bad_calibration_files(tmp_path, nodes, needle):
     assert needle in str(info.value)
 
 
+@pytest.mark.parametrize("text, needle", [
+    # a stray letter that a YAML reader turns into a huge number, or keeps as text
+    ("camera_matrix: [[a, 0, 321.7], [0, 600, 240], [0, 0, 1]]\nD: [0, 0, 0, 0, 0]\n",
+     "camera_matrix"),
+    ("camera_matrix: [[600, 0, 320], [0, 600, 240], [0, 0, 1]]\nD: [1e300, 0, 0, 0, 0]\n",
+     "distortion"),
+    ("camera_matrix: [[600, 0, 320], [0, 600], [0, 0, 1]]\nD: [0, 0, 0, 0, 0]\n",
+     "camera_matrix"),
+    ("camera_matrix: [[" + "9" * 400 + ", 0, 320], [0, 600, 240], [0, 0, 1]]\n"
+     "D: [0, 0, 0, 0, 0]\n", "camera_matrix"),
+    ("camera_matrix: [[1e300, 0, 320], [0, 1e300, 240], [0, 0, 1]]\nD: [0, 0, 0, 0, 0]\n",
+     "beyond 1e+06 px"),
+])
+def test_nonsense_numbers_in_a_calibration_are_refused(tmp_path, text, needle):
+    """Whatever reader takes the file, a value no camera has is a TrackingFileError that
+    names the file and the field, never a traceback or an fx of 1.8e308."""
+    path = tmp_path / "cal.yaml"
+    path.write_text(text)
+    with pytest.raises(TrackingFileError, match="cal.yaml") as info:
+        load_calibration(path)
+    assert needle in str(info.value)
+
+
 def test_missing_and_unreadable_calibration_files(tmp_path):
     with pytest.raises(TrackingFileError, match="no such calibration file"):
         load_calibration(tmp_path / "nope.yaml")
