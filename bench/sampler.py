@@ -105,7 +105,9 @@ def main() -> None:
         sampler = LibrarySampler.load(path, lib.density)
         load_ms = (time.perf_counter() - t) * 1e3
         truth, geometry = _truth_and_geometry(path, sampler.hand)
-        rng = np.random.default_rng(a.seed)
+        # the requests' draws apart from the sampler's, so that every variant of the sampler
+        # answers the same requests
+        rng, srng = np.random.default_rng(a.seed), np.random.default_rng(a.seed + 10_000)
         stored, sampled, paired, lat, offline, why = [], [], [], [], Counter(), Counter()
         replied = []
         drawn, kinds = 0, Counter()
@@ -122,7 +124,7 @@ def main() -> None:
                                             lib.palm_quaternion[others]).min())
             stored.append(d_stored)
             t = time.perf_counter()
-            out, st = s.sample(p, q, 1, a.budget_ms / 1e3, rng)
+            out, st = s.sample(p, q, 1, a.budget_ms / 1e3, srng)
             lat.append(time.perf_counter() - t)
             drawn += st.drawn
             why.update(st.rejected_by or {})
