@@ -58,14 +58,15 @@ def _solve(J, r, W, pull=None) -> np.ndarray:
 
 def repair(hand: HandModel, surface, position, quaternion_xyzw, theta, iterations: int = 10,
            tol: float = 2e-4, clearance: float = 2e-4, trace: list | None = None,
-           target=None, slide: int = 0, deadline: float | None = None) -> Repaired:
+           target=None, slide: int = 0, deadline: float | None = None,
+           pull_step: tuple[float, float] = (SLIDE, SLIDE_TURN)) -> Repaired:
     """Gauss–Newton from the palm pose (3,) m, (4,) xyzw and angles θ (nθ,) rad, object
     frame, until every contact is within ``tol`` m of the surface and no sphere inside it,
     or ``iterations`` steps are spent. A sphere that dips in is lifted to ``clearance``.
     ``trace``, a list, gets (max |d|, min sphere clearance, max pad excess) m per step.
 
     With a ``target`` palm pose ((3,) m, (4,) xyzw), the first ``slide`` steps also pull
-    the palm towards it (at most SLIDE m and SLIDE_TURN rad a step) along the grasps the
+    the palm towards it (at most ``pull_step`` = (m, rad) a step) along the grasps the
     constraints allow: each step minimises ‖δx − Δ‖²_W + ρ‖J δx − r‖² (Δ the pull), so
     the palm follows the target as far as the contacts can follow it, which a draw
     repaired in place does not. ``deadline`` (time.perf_counter() s): give up there, not
@@ -123,8 +124,8 @@ def repair(hand: HandModel, surface, position, quaternion_xyzw, theta, iteration
             rel = rel if rel[3] >= 0 else -rel
             pull[3:6] = 2 * rel[:3] * np.arcsin(min(np.linalg.norm(rel[:3]), 1.0)) / max(
                 np.linalg.norm(rel[:3]), 1e-12)
-            pull[:3] *= min(1.0, SLIDE / max(np.linalg.norm(pull[:3]), 1e-12))
-            pull[3:6] *= min(1.0, SLIDE_TURN / max(np.linalg.norm(pull[3:6]), 1e-12))
+            pull[:3] *= min(1.0, pull_step[0] / max(np.linalg.norm(pull[:3]), 1e-12))
+            pull[3:6] *= min(1.0, pull_step[1] / max(np.linalg.norm(pull[3:6]), 1e-12))
         step = _solve(J, r, W, pull)
         # a joint at its limit that the step pushes further is frozen and the step solved
         # again: clipping it afterwards would leave the others waiting for it for ever

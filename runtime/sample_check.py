@@ -12,7 +12,9 @@ so that what passes here passes there (tests/runtime/test_sample_check.py compar
   touching side (the pad's support for the surface's normal there within 0.25 mm, its
   normal within 0.01° of the pad's angles and on its face; the verifier allows 0.5 mm,
   1° and 0.5 mm);
-- every collision sphere outside the surface (the verifier allows 0.5 mm of overlap);
+- every collision sphere outside the surface (the verifier allows 0.5 mm of overlap), and
+  where the hand's real collision geometry can be loaded (its URDF/MJCF and the build
+  extra's loaders) its samples within 0.9 mm of it (the verifier allows 1 mm);
 - joints within limits;
 - force closure with ε ≥ the library's ε_min, on the program's 8-sided pyramids (inside
   the verifier's 32-sided ones, so a smaller ε);
@@ -41,6 +43,8 @@ JOINT_TOL = 1e-6  # rad, as the verifier (IPOPT keeps bounds to about that)
 TILT_TOL = 0.01  # deg beyond the pad's touching part (the verifier allows 1°)
 NORMAL_SPREAD_DEG = 10.0  # the surface's normal may turn this much within SPREAD_RADIUS
 SPREAD_RADIUS = 3e-3  # m around a contact
+REAL_TOL = 9e-4  # m of the real hand geometry inside: the verifier allows 1 mm; 0.1 mm is
+# left for the distance estimate (measured within 0.016 mm of the verifier's on 20 Barrett grasps)
 FACE_TOL = 1e-5  # m beyond the pad's face (the verifier allows 0.5 mm)
 
 
@@ -91,9 +95,12 @@ def _normal_spread_deg(surface, pts: np.ndarray, n: np.ndarray) -> float:
 
 
 def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, contact_points,
-                 settings: CheckSettings, stop_early: bool = True) -> SampleCheck:
+                 settings: CheckSettings, stop_early: bool = True,
+                 geometry=None) -> SampleCheck:
     """Check a grasp: palm pose (3,) m, (4,) xyzw and angles θ (nθ,) rad, object frame,
-    touching at ``contact_points`` (F, 3) m (runtime.repair.Repaired's)."""
+    touching at ``contact_points`` (F, 3) m (runtime.repair.Repaired's). ``geometry``: the
+    hand's real collision geometry (hands.real_geometry.HandGeometry), whose samples must
+    stay within REAL_TOL of the surface's outside."""
     from graspdb.quality import (ferrari_canny_epsilon, friction_cone_edges,
                                  gravity_balance_loads, positively_spans, primitive_wrenches)
 
@@ -129,6 +136,14 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
         clear = float(np.min(surface.signed_distance_near(centres[near]) - radii[near]))
     if clear < -CLEARANCE_TOL:
         failed.append("penetration")
+    real = float("nan")
+    if geometry is not None and not (failed and stop_early):
+        # the real links, not the program's spheres: measured, 1 of 26 Allegro samples on
+        # the soup can passed everything else and failed the verifier's real penetration
+        P = geometry.points(hp.link_frames)
+        real = float(max(0.0, -np.min(surface.distance_estimate(P), initial=np.inf)))
+        if real > REAL_TOL:
+            failed.append("real_penetration")
     lo = np.array([j.lower for j in hand.revolute_joints])
     hi = np.array([j.upper for j in hand.revolute_joints])
     free = np.array([j.held_at is None for j in hand.revolute_joints])
@@ -184,5 +199,6 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
             axis_forces = np.array([a.forces for a in axis])
     return SampleCheck(not failed, tuple(failed), pts, n, base.contact_distance_m, clear, eps,
                        lp.forces, lp.joint_torques, lp.torque_sum,
-                       {"mu": s.mu, "weight_N": s.weight},
+                       {"mu": s.mu, "weight_N": s.weight,
+                        "real_penetration_m": None if np.isnan(real) else real},
                        None if axis_forces is None else np.array(axis_forces))

@@ -104,6 +104,7 @@ def sampled_json(lib, g: SampledGrasp, pose: RigidPose, query: Query) -> tuple[f
            "check": {"mu": chk.figures.get("mu"), "weight_N": chk.figures.get("weight_N"),
                      "contact_distance_m": _finite(chk.contact_distance_m),
                      "min_clearance_m": _finite(chk.min_clearance_m),
+                     "real_penetration_m": chk.figures.get("real_penetration_m"),
                      "epsilon": _finite(chk.epsilon), "start": g.kind,
                      "start_row": int(g.anchor_row),
                      "repair_iterations": int(g.repair_iterations)}}
@@ -130,4 +131,5 @@ def sample_for_query(samplers: Samplers, lib, pose: RigidPose, query: Query,
                                   np.random.default_rng(query.seed),
                                   admissible(query, pose, sampler.hand.palm_normal))
     return [sampled_json(lib, g, pose, query) for g in found], \
-        {"budget_ms": budget, **stats.to_dict()}
+        {"budget_ms": budget, **stats.to_dict(),
+         "real_geometry": sampler.geometry_note or "checked"}

@@ -29,7 +29,12 @@ from graspdb.runtime.sample_check import CheckSettings, SampleCheck, check_sampl
 ORIGIN = "sampled-verified"
 BATCH = 4  # candidates drawn per round: one draw's fixed costs shared, few wasted at the end
 ANCHORS = 3  # stored grasps slid towards the palm pose before any draw
-SLIDE = 3  # repair steps that pull towards the palm pose (5 mm, 0.05 rad each at most)
+# each stored grasp is tried twice: slid far (5 steps of ≤ 8 mm, 0.08 rad), then near (3 of
+# ≤ 5 mm, 0.05 rad). Measured (bench/sampler.py, 60 requests each, the same requests): the
+# far slide brings a reply 6.9× (Barrett) and 8.6× (iCub) closer than the nearest stored
+# grasp at held-out poses, against 2.1× and 2.1× for the near slide alone, but answers half
+# as many requests off the grasps (Barrett: 11 instead of 24 of 60)
+SLIDES = ((5, (0.008, 0.08)), (3, (0.005, 0.05)))  # (steps, pull per step (m, rad))
 SETTLE = 6  # then steps without the pull, to converge
 
 
@@ -80,6 +85,20 @@ def settings_from_spec(spec: dict, mu: float, weight: float) -> CheckSettings:
                          all_loads=bool(m.get("all_loads", False)))
 
 
+def _real_geometry(hand, spec: dict):
+    """(the hand's real collision geometry or None, why not): from the library spec's hand
+    file (an imported hand) or the built-in's description in ../shared/data; it needs the
+    build extra's mesh loaders, which a service machine may lack."""
+    try:
+        from graspdb.hands.real_geometry import hand_geometry
+
+        entry = spec.get("hand")
+        geometry = hand_geometry(hand, entry.get("file") if isinstance(entry, dict) else None)
+    except Exception as exc:  # noqa: BLE001 (ModuleNotFoundError, a missing file, …)
+        return None, f"real geometry not checked ({type(exc).__name__}: {exc})"
+    return geometry, "" if geometry is not None else "real geometry not checked (none known)"
+
+
 @dataclass(frozen=True, eq=False)
 class LibrarySampler:
     """What sampling one library needs: its hand, surface, density, stored grasps (the
@@ -97,6 +116,10 @@ class LibrarySampler:
     joints: np.ndarray  # (N, nθ) rad
     cell: np.ndarray  # (N,) int: each stored grasp's index into ``cells``
     cells: tuple[CheckSettings, ...]
+    # the hand's real collision geometry (hands.real_geometry), when its description file
+    # and the build extra's loaders are at hand; else None and ``geometry_note`` says why
+    geometry: object | None = None
+    geometry_note: str = ""
 
     @classmethod
     def load(cls, path, density: GraspDensity) -> LibrarySampler:
@@ -109,9 +132,12 @@ class LibrarySampler:
             keys, cell = np.unique(pairs, axis=0, return_inverse=True)
             q = G.palm_quaternion_xyzw / np.linalg.norm(G.palm_quaternion_xyzw, axis=1,
                                                         keepdims=True)
-            return cls(lib.hand_model(), lib.surface(), PalmConditioner(density),
+            hand = lib.hand_model()
+            geometry, note = _real_geometry(hand, spec)
+            return cls(hand, lib.surface(), PalmConditioner(density),
                        np.array(G.palm_position, float), q, np.array(G.joint_positions, float),
-                       cell.ravel(), tuple(settings_from_spec(spec, m, w) for m, w in keys))
+                       cell.ravel(), tuple(settings_from_spec(spec, m, w) for m, w in keys),
+                       geometry, note)
 
     def nearest(self, position, quaternion_xyzw, k: int = 1, rotation_weight: float = 0.1):
         """Indices (k,) of the stored grasps nearest a palm pose (the service's distance)."""
@@ -131,21 +157,22 @@ class LibrarySampler:
 
     def candidates(self, position, quaternion_xyzw, rng: np.random.Generator,
                    anchors: int = ANCHORS):
-        """Starts for the repair, best first, as (kind, stored row, palm (3,), (4,), θ):
-        the ``anchors`` stored grasps nearest the palm pose (which the repair slides
-        towards it), then draws from the density near it (runtime/conditional.py), the
-        first its likeliest component's mean, each with the nearest stored grasp's row
-        (whose cell, μ and weight, it is checked in)."""
+        """Starts for the repair, best first, as (kind, stored row, palm (3,), (4,), θ,
+        (slide steps, pull per step)): the ``anchors`` stored grasps nearest the palm pose,
+        each slid far and then near towards it (SLIDES), then draws from the density near
+        it (runtime/conditional.py), the first its likeliest component's mean, each with
+        the nearest stored grasp's row (whose cell, μ and weight, it is checked in)."""
         for row in self.nearest(position, quaternion_xyzw, anchors):
-            yield "anchor", int(row), self.palm_position[row], self.palm_quaternion[row], \
-                self.joints[row]
+            for slide in SLIDES:
+                yield "anchor", int(row), self.palm_position[row], \
+                    self.palm_quaternion[row], self.joints[row], slide
         first = True
         while True:
             P, Q, TH = self.conditioner.sample(position, quaternion_xyzw, BATCH, rng,
                                                include_mode=first)
             first = False
             for p, q, th in zip(P, Q, TH):
-                yield "draw", int(self.nearest(p, q, 1)[0]), p, q, th
+                yield "draw", int(self.nearest(p, q, 1)[0]), p, q, th, SLIDES[-1]
 
     def sample(self, position, quaternion_xyzw, n: int, budget_s: float,
                rng: np.random.Generator, admissible=None) -> tuple[list[SampledGrasp],
@@ -158,12 +185,13 @@ class LibrarySampler:
         deadline = t0 + budget_s
         stats, out = SampleStats(), []
         target = (np.asarray(position, float), np.asarray(quaternion_xyzw, float))
-        for kind, row, p, qu, th in self.candidates(position, quaternion_xyzw, rng):
+        for kind, row, p, qu, th, (steps, pull) in self.candidates(position, quaternion_xyzw,
+                                                                   rng):
             if len(out) >= n or time.perf_counter() >= deadline:
                 break
             stats.drawn += 1
-            r = repair(self.hand, self.surface, p, qu, th, iterations=SLIDE + SETTLE,
-                       target=target, slide=SLIDE, deadline=deadline)
+            r = repair(self.hand, self.surface, p, qu, th, iterations=steps + SETTLE,
+                       target=target, slide=steps, deadline=deadline, pull_step=pull)
             if not r.converged:
                 stats.reject("repair")
                 continue
@@ -174,7 +202,8 @@ class LibrarySampler:
                 stats.reject(why)
                 continue
             chk = check_sample(self.hand, self.surface, r.position, r.quaternion_xyzw,
-                               r.theta, r.contact_points, self.cells[self.cell[row]])
+                               r.theta, r.contact_points, self.cells[self.cell[row]],
+                               geometry=self.geometry)
             if not chk.ok:
                 stats.reject(chk.failed[0])
                 continue

@@ -90,3 +90,23 @@ def test_repair_brings_a_lifted_grasp_back_onto_the_surface(sampler):
             assert np.max(np.abs(s.surface.signed_distance(r.contact_points))) < 3e-4
             assert r.min_clearance >= 0.0
         assert np.all(np.isfinite(r.position)) and abs(np.linalg.norm(r.quaternion_xyzw) - 1) < 1e-9
+
+
+def test_the_real_hand_geometry_is_checked_when_it_can_be_loaded(sampler, shared_data):
+    """The Barrett's URDF meshes (../shared/data) are the sampler's real geometry: a stored
+    grasp passes with them, and with the palm pushed 4 mm into the object the real links
+    are found inside too (the check continuing past the first failure)."""
+    from graspdb.runtime.sample_check import REAL_TOL, check_sample
+
+    lib, s = sampler
+    assert s.geometry is not None and s.geometry_note == ""
+    i = 0
+    cell = s.cells[s.cell[i]]
+    ok = check_sample(s.hand, s.surface, lib.palm_position[i], lib.palm_quaternion[i],
+                      lib.joint_positions[i], lib.contact_points[i], cell, geometry=s.geometry)
+    assert ok.ok and ok.figures["real_penetration_m"] <= REAL_TOL
+    inward = -lib.contact_normals[i].mean(axis=0)
+    bad = check_sample(s.hand, s.surface, lib.palm_position[i] + 0.004 * inward /
+                       np.linalg.norm(inward), lib.palm_quaternion[i], lib.joint_positions[i],
+                       lib.contact_points[i], cell, stop_early=False, geometry=s.geometry)
+    assert "real_penetration" in bad.failed
