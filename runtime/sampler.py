@@ -30,10 +30,10 @@ ORIGIN = "sampled-verified"
 BATCH = 4  # candidates drawn per round: one draw's fixed costs shared, few wasted at the end
 ANCHORS = 3  # stored grasps slid towards the palm pose before any draw
 # each stored grasp is tried twice: slid far (5 steps of ≤ 8 mm, 0.08 rad), then near (3 of
-# ≤ 5 mm, 0.05 rad). Measured (bench/sampler.py, 60 requests each, the same requests): the
-# far slide brings a reply 6.9× (Barrett) and 8.6× (iCub) closer than the nearest stored
-# grasp at held-out poses, against 2.1× and 2.1× for the near slide alone, but answers half
-# as many requests off the grasps (Barrett: 11 instead of 24 of 60)
+# ≤ 5 mm, 0.05 rad). Measured (bench/sampler.py --seed 3, 60 requests, the same in both):
+# at held-out poses the reply is 6.7× (Barrett) and 8.3× (iCub) closer than the nearest
+# stored grasp, against 2.1× and 2.1× with the near slide alone; off the grasps ("near"
+# requests) about as many are answered (Barrett 21 against 24 of 60, iCub 31 against 33)
 SLIDES = ((5, (0.008, 0.08)), (3, (0.005, 0.05)))  # (steps, pull per step (m, rad))
 SETTLE = 6  # then steps without the pull, to converge
 
