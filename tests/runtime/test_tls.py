@@ -145,3 +145,24 @@ def test_bad_tls_options_are_refused_clearly(pki, tmp_path):
                      access=Access(query=("controller",)))
     with pytest.raises(InvalidValueError, match="certificate and key to listen"):
         open_session(listen=[f"tls/127.0.0.1:{free_port()}"], tls=Tls(pki["ca"]))
+
+
+def test_the_commands_take_the_same_certificates(secured, pki, capsys):
+    """`graspdb pose publish` with the tracker's certificate reaches the service (its pose
+    recorded), `graspdb query` with the controller's gets grasps, over the same mTLS link."""
+    from graspdb.cli import main
+
+    svc, endpoint = secured
+    ca = ["--tls-ca", pki["ca"]]
+    tracker = ca + ["--tls-cert", pki["tracker"][0], "--tls-key", pki["tracker"][1]]
+    rc = main(["pose", "publish", "cylinder", "--position", "0.31", "0.02", "0.8", "--count",
+               "20", "--rate", "20", "--wait", "8", "--connect", endpoint, *tracker])
+    assert rc == 0
+    with svc._lock:
+        got = svc._poses.get("cylinder")
+    assert got is not None and got.position == pytest.approx((0.31, 0.02, 0.8))
+    controller = ca + ["--tls-cert", pki["controller"][0], "--tls-key", pki["controller"][1]]
+    capsys.readouterr()
+    assert main(["query", "barrett", "cylinder", "--position", "0.4", "-0.1", "0.82",
+                 "--connect", endpoint, "--timeout", "5", *controller]) == 0
+    assert "barrett/cylinder:" in capsys.readouterr().out
