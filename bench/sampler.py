@@ -67,9 +67,8 @@ def _offline(sampler, lib, g, truth, geometry):
     s = sampler.cells[sampler.cell[g.anchor_row]]
     m = Margins(friction=s.friction_margin, epsilon_min=s.epsilon_min,
                 min_normal_force_ratio=s.min_normal_force_ratio, all_loads=s.all_loads)
-    C, c0 = sampler.hand.coupling
-    q = np.linalg.lstsq(C, g.theta - c0, rcond=None)[0]
-    verdict, _ = check_grasp(sampler.hand, sampler.surface, g.position, g.quaternion_xyzw, q,
+    verdict, _ = check_grasp(sampler.hand, sampler.surface, g.position, g.quaternion_xyzw,
+                             sampler.hand.q_of(g.theta),
                              g.check.forces, s.mu, s.weight, s.gravity,
                              tol=Tolerances(margins=m), contact_points=g.check.contact_points,
                              truth=truth, geometry=geometry, axis_forces=g.check.axis_forces)

@@ -243,6 +243,12 @@ class HandModel:
         C, c = self.coupling
         return C @ np.asarray(q, dtype=float) + c
 
+    def q_of(self, theta) -> np.ndarray:
+        """Independent coordinates q (nq,) of joint angles θ (nθ,), rad: theta's inverse
+        (least squares: exact for angles that satisfy the couplings, as stored ones do)."""
+        C, c = self.coupling
+        return np.linalg.lstsq(C, np.asarray(theta, dtype=float) - c, rcond=None)[0]
+
     @cached_property
     def q_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Bounds on q such that every joint coupled to it stays within its own limits."""

@@ -72,9 +72,9 @@ def repair(hand: HandModel, surface, position, quaternion_xyzw, theta, iteration
     repaired in place does not. ``deadline`` (time.perf_counter() s): give up there, not
     converged."""
     ch = chain(hand)
-    C, c0 = hand.coupling
+    C = hand.coupling[0]
     lo, hi = hand.q_bounds
-    q = np.clip(np.linalg.lstsq(C, np.asarray(theta, float) - c0, rcond=None)[0], lo, hi)
+    q = np.clip(hand.q_of(theta), lo, hi)
     t = np.asarray(position, float).copy()
     quat = np.asarray(quaternion_xyzw, float) / np.linalg.norm(quaternion_xyzw)
     W = np.r_[np.ones(3), np.full(3, ROTATION_WEIGHT ** 2), np.full(C.shape[1], JOINT_WEIGHT ** 2)]

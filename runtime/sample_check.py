@@ -106,9 +106,7 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
 
     failed: list[str] = []
     theta = np.asarray(theta, float)
-    C, c0 = hand.coupling
-    q = np.linalg.lstsq(C, theta - c0, rcond=None)[0]
-    hp = hand_points_in_object(hand, position, quaternion_xyzw, q)
+    hp = hand_points_in_object(hand, position, quaternion_xyzw, hand.q_of(theta))
     pts = np.asarray(contact_points, float).reshape(len(hand.contacts), 3)
     d = surface.signed_distance_near(pts)
     n = surface.normal(pts)

@@ -111,13 +111,22 @@ def sampled_json(lib, g: SampledGrasp, pose: RigidPose, query: Query) -> tuple[f
     return distance, json.dumps(doc)
 
 
+def sampling_budget_ms(lib, query: Query, default_budget_ms: float) -> float:
+    """The ms a query may spend sampling on ``lib``; 0 where it does not sample (no palm
+    pose, no budget, a library without a density, or require_sim: a sample was not
+    simulated)."""
+    budget = default_budget_ms if query.sample_budget_ms is None else query.sample_budget_ms
+    if query.palm_pose is None or lib.density is None or query.require_sim:
+        return 0.0
+    return max(float(budget), 0.0)
+
+
 def sample_for_query(samplers: Samplers, lib, pose: RigidPose, query: Query,
                      default_budget_ms: float):
     """([(palm distance, grasp JSON)], statistics) of new grasps near the query's palm
-    pose, or ([], None) where the query does not sample (no palm pose, no budget, a
-    library without a density, or require_sim: a sample was not simulated)."""
-    budget = default_budget_ms if query.sample_budget_ms is None else query.sample_budget_ms
-    if query.palm_pose is None or budget <= 0 or lib.density is None or query.require_sim:
+    pose, or ([], None) where the query does not sample (``sampling_budget_ms``)."""
+    budget = sampling_budget_ms(lib, query, default_budget_ms)
+    if budget <= 0:
         return [], None
     try:
         sampler = samplers.get(lib)

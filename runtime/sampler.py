@@ -48,8 +48,6 @@ class SampledGrasp:
     theta: np.ndarray  # (nθ,) rad
     check: SampleCheck
     repair_iterations: int
-    hand_points: np.ndarray  # (P, 3) m: palm origin, contacts, sphere centres
-    hand_radii: np.ndarray  # (P,) m
     kind: str = "draw"  # "anchor": a stored grasp slid towards the palm pose; "draw"
     anchor_row: int = -1  # the stored grasp it started from (or is nearest to)
 
@@ -147,9 +145,7 @@ class LibrarySampler:
         return np.argsort(d, kind="stable")[:k]
 
     def _points(self, position, quat, theta, contacts) -> tuple[np.ndarray, np.ndarray]:
-        C, c0 = self.hand.coupling
-        q = np.linalg.lstsq(C, theta - c0, rcond=None)[0]
-        hp = hand_points_in_object(self.hand, position, quat, q)
+        hp = hand_points_in_object(self.hand, position, quat, self.hand.q_of(theta))
         centres = np.array(hp.sphere_centers, float).reshape(-1, 3)
         pts = np.vstack([np.asarray(position, float)[None], contacts, centres])
         radii = np.r_[np.zeros(1 + len(contacts)), [s.radius for s in self.hand.spheres]]
@@ -196,8 +192,9 @@ class LibrarySampler:
                 stats.reject("repair")
                 continue
             stats.repaired += 1
-            pts, radii = self._points(r.position, r.quaternion_xyzw, r.theta, r.contact_points)
-            why = admissible(pts, radii, r.quaternion_xyzw) if admissible else None
+            why = admissible(*self._points(r.position, r.quaternion_xyzw, r.theta,
+                                           r.contact_points), r.quaternion_xyzw) \
+                if admissible else None
             if why:
                 stats.reject(why)
                 continue
@@ -208,7 +205,7 @@ class LibrarySampler:
                 stats.reject(chk.failed[0])
                 continue
             out.append(SampledGrasp(r.position, r.quaternion_xyzw, r.theta, chk,
-                                    r.iterations, pts, radii, kind, row))
+                                    r.iterations, kind, row))
         stats.accepted = len(out)
         stats.elapsed_s = time.perf_counter() - t0
         return out, stats

@@ -24,7 +24,7 @@ from graspdb.runtime.library_index import LibraryIndex, load_folder
 from graspdb.runtime.pose_message import PoseMessage, parse_pose
 from graspdb.runtime.query import MAX_SAMPLE_BUDGET_MS, Query, QueryError, parse_query
 from graspdb.runtime.reply_body import reply_body
-from graspdb.runtime.sampled_reply import Samplers, sample_for_query
+from graspdb.runtime.sampled_reply import Samplers, sample_for_query, sampling_budget_ms
 from graspdb.runtime.sampling_pool import SamplingPool
 from graspdb.runtime.selection import RigidPose, rigid_pose, select
 from graspdb.runtime.service_stats import ServiceStats
@@ -215,11 +215,7 @@ class GraspService:
         return lib, query, pose, source, select(lib, pose, query)
 
     def _samples(self, ctx) -> bool:
-        lib, query = ctx[0], ctx[1]
-        budget = self.sample_budget_ms if query.sample_budget_ms is None \
-            else query.sample_budget_ms
-        return (query.palm_pose is not None and budget > 0 and lib.density is not None
-                and not query.require_sim)
+        return sampling_budget_ms(ctx[0], ctx[1], self.sample_budget_ms) > 0
 
     def _reply(self, key: str, ctx, sampled, sampling, err, t0: float) -> tuple[bool, str]:
         """The reply text of a selection (and its samples), or of ``err``; counted."""

@@ -176,6 +176,15 @@ def test_theta_respects_mimic_multipliers(name):
 
 
 @pytest.mark.parametrize("name", HANDS + ("chain",))
+def test_q_of_inverts_theta(name):
+    """q_of(theta(q)) = q: the coordinates of coupled angles, exactly."""
+    hand = _chain_hand() if name == "chain" else load_hand(name)
+    rng = np.random.default_rng(7)
+    for q in [rng.uniform(-1, 1, len(hand.dof_names)) for _ in range(5)]:
+        np.testing.assert_allclose(hand.q_of(hand.theta(q)), q, atol=1e-12)
+
+
+@pytest.mark.parametrize("name", HANDS + ("chain",))
 def test_q_bounds_keep_every_coupled_joint_in_its_limits(name):
     hand = _chain_hand() if name == "chain" else load_hand(name)
     lo, hi = hand.q_bounds

@@ -55,8 +55,8 @@ def test_repair_rows_match_finite_differences(sampler):
 
     lib, s = sampler
     hand, ch = s.hand, chain(s.hand)
-    C, c0 = hand.coupling
-    q = np.linalg.lstsq(C, lib.joint_positions[0] - c0, rcond=None)[0]
+    C = hand.coupling[0]
+    q = hand.q_of(lib.joint_positions[0])
     t, quat = lib.palm_position[0], lib.palm_quaternion[0]
     k = int(ch.contact_link[0])
     local = np.array([0.01, 0.005, -0.002])

@@ -47,8 +47,7 @@ def _offline_verdict(lib, g: dict):
     position = R.T @ (np.asarray(g["palm_position_m"]) - t)
     quat = pose.L.T @ np.asarray(g["palm_quaternion_xyzw"])
     theta = np.array([g["joint_positions_rad"][n] for n in hand.joint_names])
-    C, c0 = hand.coupling
-    q = np.linalg.lstsq(C, theta - c0, rcond=None)[0]
+    q = hand.q_of(theta)
     pts = np.array([R.T @ (np.asarray(c["point_m"]) - t) for c in g["contacts"]])
     forces = np.array([R.T @ np.asarray(c["force_N"]) for c in g["contacts"]])
     return verify_grasp(hand, surface, position, quat, q, forces, g["check"]["mu"],
