@@ -43,6 +43,15 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
+def tangent_basis(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(e1, e2), each (N, 3): unit tangents with (n, e1, e2) right-handed for unit normals n
+    (N, 3); e1 ⟂ n from the axis n is least along (hands.kinematics.tangent_hint, rowwise)."""
+    e = np.eye(3)[np.argmin(np.abs(n), axis=1)]
+    e1 = cross(n, e)
+    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    return e1, cross(n, e1)
+
+
 def skew(a) -> np.ndarray:
     return np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
 

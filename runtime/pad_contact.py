@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from graspdb.hands.pads import SUPPORT_SMOOTHING as _SMOOTH
-from graspdb.runtime.hand_chain import HandChain, cross, rotvec_matrix, skew
+from graspdb.runtime.hand_chain import HandChain, cross, rotvec_matrix, skew, tangent_basis
 
 PAD_LEVER = 0.02  # m/rad: a pad angle's weight against the distances (a fingertip's size)
 PAD_SLACK = 2e-4  # m (≈ 0.6° at PAD_LEVER): contacts are brought this far inside their pads
@@ -51,10 +51,7 @@ def touch(pads, which: np.ndarray, Rk: np.ndarray, ok: np.ndarray, surface, n0: 
 
     active = np.ones(B, bool)
     for _ in range(newton):
-        # a tangent basis at each ν: e1 ⟂ ν from the axis ν is least along, e2 = ν × e1
-        e = np.eye(3)[np.argmin(np.abs(nu), axis=1)]
-        e1 = unit_rows(cross(nu, e))
-        e2 = cross(nu, e1)
+        e1, e2 = tangent_basis(nu)
         dirs = unit_rows(nu[:, None, :] + h * (_STENCIL[None, :, :1] * e1[:, None, :]
                                                 + _STENCIL[None, :, 1:] * e2[:, None, :]))
         v = surface.distance_estimate(points(dirs).reshape(-1, 3)).reshape(B, 7)

@@ -35,6 +35,7 @@ import numpy as np
 
 from graspdb.hands.kinematics import hand_points_in_object
 from graspdb.hands.model import HandModel
+from graspdb.runtime.hand_chain import tangent_basis
 
 CONTACT_TOL = 5e-4  # m
 PAD_TOL = 2.5e-4  # m
@@ -84,10 +85,7 @@ class SampleCheck:
 def _normal_spread_deg(surface, pts: np.ndarray, n: np.ndarray) -> float:
     """The largest angle (deg) between a contact's normal and the surface's normals at four
     points SPREAD_RADIUS away on its tangent plane (projected onto the surface)."""
-    e = np.eye(3)[np.argmin(np.abs(n), axis=1)]
-    t1 = np.cross(n, e)
-    t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
-    t2 = np.cross(n, t1)
+    t1, t2 = tangent_basis(n)
     around = np.concatenate([pts + SPREAD_RADIUS * s * t for t in (t1, t2) for s in (1, -1)])
     around = around - surface.distance_estimate(around)[:, None] * surface.normal(around)
     cos = np.sum(surface.normal(around) * np.tile(n, (4, 1)), axis=1)
