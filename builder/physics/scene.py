@@ -36,6 +36,9 @@ from graspdb.hands.model import HandModel
 
 PREFIX = "hand/"
 HAND_BITS, OBJECT_BITS = 2, 1  # contype of the hand / object geoms; conaffinity: the other
+# weld data: anchor (3, object frame), relative pose (position 3, quaternion w x y z), torque
+# scale, and MuJoCo's unused last slot
+PIN_DATA = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0]
 
 
 @dataclass(frozen=True)
@@ -125,9 +128,14 @@ def _add_object(w: mj.MjSpec, geo: ObjectGeometry, st: SceneSettings):
                       meshname=f"object_part{i}", contype=OBJECT_BITS, conaffinity=HAND_BITS,
                       condim=st.condim, priority=1, solref=list(st.solref),
                       solimp=list(st.solimp), rgba=[0.8, 0.5, 0.2, 1])
-    # holds the object at its start pose while the fingers close (active only then)
+    # holds the object at its start pose while the fingers close (active only then). The
+    # weld's data are given in full: MjSpec's default puts the anchor 1 m off the body
+    # (0, 1, 0), which turned the weld into a lever that let the object creep by
+    # millimetres under the fingers' push. Anchor at the object's origin, relative pose
+    # identity (the object starts at the world origin), torque scale 1.
     w.add_equality(type=mj.mjtEq.mjEQ_WELD, objtype=mj.mjtObj.mjOBJ_BODY, name="pin",
-                   name1="object", name2="world", solref=[2 * st.timestep, 1.0])
+                   name1="object", name2="world", solref=[2 * st.timestep, 1.0],
+                   data=PIN_DATA)
     I = geo.inertia_per_kg
     body.explicitinertial = True
     body.mass, body.ipos = 1.0, geo.com.tolist()

@@ -81,6 +81,24 @@ def test_free_fall_without_a_hand(cylinder_geometry):
     assert not r.held.any()
 
 
+def test_the_pin_holds_the_object_still(cylinder_geometry):
+    """While the fingers settle the object is welded at its start pose: a 20 N push and a
+    0.5 N·m twist on a 0.2 kg object move it by less than 0.05 mm and 0.3° over 0.3 s (an
+    anchor off the body, MjSpec's default, let it creep by millimetres)."""
+    sc = build_scene(None, None, cylinder_geometry)
+    m, d = sc.model, mj.MjData(sc.model)
+    sc.reset(d, np.zeros(3), np.array([0, 0, 0, 1.0]), np.zeros(0), 0.5, 0.2)
+    d.eq_active[sc.pin] = 1
+    d.xfrc_applied[sc.object_body] = [0.0, 12.0, 16.0, 0.3, 0.0, 0.4]
+    start = d.xipos[sc.object_body].copy()
+    moved = turned = 0.0
+    for _ in range(300):
+        mj.mj_step(m, d)
+        moved = max(moved, float(np.linalg.norm(d.xipos[sc.object_body] - start)))
+        turned = max(turned, 2 * float(np.arccos(min(1.0, abs(d.xquat[sc.object_body][0])))))
+    assert moved < 5e-5 and turned < np.radians(0.3), (moved, turned)
+
+
 def test_hand_geometry_and_couplings_from_the_urdf(scene, barrett):
     """MuJoCo's URDF import keeps the <mimic> couplings as joint equalities; the fingertip
     pads land on the stored contact points; a closing servo keeps distal = 0.3443 proximal."""
