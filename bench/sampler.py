@@ -12,7 +12,12 @@ one was accepted), the acceptance rate, the sampler's latency, and what the offl
 the hand's real collision geometry from its URDF/MJCF, the library's margins) says of every
 accepted sample.
 
-    python bench/sampler.py graspdb-build/barrett_cylinder.h5 --queries 200
+With ``--physics`` every accepted sample is also held in MuJoCo exactly as `graspdb validate`
+holds the stored grasps (builder/physics: the hand from its URDF/MJCF, eq. 17 closing to the
+sample's planned forces, the weight along the designed direction and ±x, ±y, ±z), and its
+hold rates are printed beside the library's stored ones (its /physics group).
+
+    python bench/sampler.py graspdb-build/barrett_cylinder.h5 --queries 200 [--physics]
 """
 
 from __future__ import annotations
@@ -75,6 +80,48 @@ def _offline(sampler, lib, g, truth, geometry):
     return verdict
 
 
+class _Physics:
+    """The MuJoCo hold test (builder/physics) of a library's scene, for sampled grasps: the
+    same scene, controller and loads as `graspdb validate` gives the stored ones."""
+
+    def __init__(self, path, hand):
+        from graspdb.builder.physics.object_mesh import object_geometry
+        from graspdb.builder.physics.scene import build_scene
+        from graspdb.builder.physics.sources import hand_source
+        from graspdb.builder.physics.validate import read_validation
+        from graspdb.databases import GraspLibrary
+
+        with GraspLibrary.open(path, "r") as f:
+            spec, surface = f.spec(), f.surface()
+        self.scene = build_scene(hand, hand_source(hand.name, spec),
+                                 object_geometry(spec, surface))
+        try:
+            arrays, _ = read_validation(path)
+            self.stored = arrays["held"]
+        except Exception as exc:  # noqa: BLE001 (no /physics yet: say so in the table)
+            self.stored, self.why = None, str(exc)
+        self.held = []
+
+    def hold(self, sampler, g, verdict) -> None:
+        from graspdb.builder.physics.hold import GraspState, gripped, hold_test
+
+        s = sampler.cells[sampler.cell[g.anchor_row]]
+        n = g.check.contact_normals
+        state = GraspState(g.position, g.quaternion_xyzw, g.theta, n,
+                           gripped(g.check.forces, n, verdict.all_loads_squeeze), s.mu,
+                           s.weight, np.asarray(s.gravity, float))
+        self.held.append(hold_test(self.scene, state).held)
+
+    def report(self) -> str:
+        def rates(h):
+            h = np.asarray(h, bool)
+            return (f"designed {h[:, 0].mean():.0%}, all six {h[:, 1:].all(1).mean():.0%} "
+                    f"(of {len(h)})") if len(h) else "none"
+        stored = rates(self.stored) if self.stored is not None else f"not validated ({self.why})"
+        return (f"  MuJoCo hold test of the accepted samples: {rates(self.held)}; the stored "
+                f"grasps (/physics): {stored}")
+
+
 def _without(sampler, row):
     """The sampler with stored grasp ``row`` removed from its anchors."""
     import dataclasses
@@ -94,6 +141,8 @@ def main() -> None:
     ap.add_argument("--turn", type=float, default=0.3, help="rad")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--requests", choices=("near", "held-out"), default="near")
+    ap.add_argument("--physics", action="store_true",
+                    help="also hold every accepted sample in MuJoCo (as `graspdb validate`)")
     a = ap.parse_args()
     for path in a.libraries:
         lib = load_library(path)
@@ -104,6 +153,7 @@ def main() -> None:
         sampler = LibrarySampler.load(path, lib.density)
         load_ms = (time.perf_counter() - t) * 1e3
         truth, geometry = _truth_and_geometry(path, sampler.hand)
+        physics = _Physics(path, sampler.hand) if a.physics else None
         # the requests' draws apart from the sampler's, so that every variant of the sampler
         # answers the same requests
         rng, srng = np.random.default_rng(a.seed), np.random.default_rng(a.seed + 10_000)
@@ -136,6 +186,8 @@ def main() -> None:
                 paired.append((d_stored, d))
                 v = _offline(s, lib, g, truth, geometry)
                 offline.update(["accepted"] if v.ok else v.failed)
+                if physics is not None:
+                    physics.hold(s, g, v)
                 kinds[g.kind] += 1
         lat_ms = np.array(lat) * 1e3
         n_acc = len(sampled)
@@ -160,6 +212,8 @@ def main() -> None:
                   f"{np.mean(pd < ps):.0%}")
             print(f"  accepted by kind: {dict(kinds)}; offline verifier on the accepted "
                   f"samples: {dict(offline.most_common())}")
+        if physics is not None:
+            print(physics.report())
 
 
 if __name__ == "__main__":
