@@ -50,5 +50,9 @@ def _cmd_validate(args) -> int:
               f"> {1e3 * DEEP:.0f} mm {_pct(s['share_penetration_over_2mm'])}; "
               f"{s['median_wall_s_per_grasp']:.2f} s per grasp"
               + ("" if args.no_write else " (written to /physics)"))
+        ex = s["object_pieces_excess_m"]
+        if ex is not None:
+            print(f"  object: {s['object_pieces']} convex piece(s), their surface up to "
+                  f"{1e3 * ex['max']:.1f} mm outside the mesh (p99 {1e3 * ex['p99']:.1f} mm)")
         sys.stdout.flush()
     return 0

@@ -22,8 +22,14 @@ import trimesh
 from graspdb.builder.physics.sources import PhysicsError
 from graspdb.objects.base import ImplicitSurface
 
-VHACD = {"maxConvexHulls": 24, "resolution": 200_000, "maxNumVerticesPerCH": 48,
-         "minimumVolumePercentErrorAllowed": 1.0}
+# 128 pieces at 0.1 % volume error: measured on the YCB soup can, 24 pieces at 1 % (the
+# earlier setting) bridged its recessed lid by up to 5.5 mm (p99 of the pieces' surface
+# outside the mesh 4.7 mm), so fingertips on the lid started 5 mm "inside" the object in
+# MuJoCo; 128 pieces: 2.8 mm, p99 1.5 mm (more pieces or finer voxels gained little, CoACD
+# at threshold 0.05 gave 2.6 / 1.7 mm in 60 s). V-HACD takes ~7 s per mesh, once (cached).
+VHACD = {"maxConvexHulls": 128, "resolution": 200_000, "maxNumVerticesPerCH": 48,
+         "minimumVolumePercentErrorAllowed": 0.1}
+EXCESS_SAMPLES = 20_000  # points on the pieces' surfaces to measure how far they bulge out
 MC_CELLS = 72  # marching-cubes cells along the longest side of a GP's box
 SQ_GRID = (48, 64)  # superquadric samples (η from pole to pole, ω around z)
 
@@ -38,6 +44,9 @@ class ObjectGeometry:
     parts: tuple[tuple[np.ndarray, np.ndarray], ...]  # convex pieces: (V, 3) m, (T, 3)
     com: np.ndarray  # (3,) m, centre of mass at uniform density
     inertia_per_kg: np.ndarray  # (3, 3) m², inertia about the com per kg of mass
+    # how far the pieces' surfaces lie outside the mesh (m): max and 99th percentile over
+    # EXCESS_SAMPLES points (0 for a convex mesh, its own single piece)
+    excess_m: tuple[float, float] = (0.0, 0.0)
 
     @property
     def extent(self) -> float:
@@ -118,16 +127,33 @@ def _mesh_key(mesh: trimesh.Trimesh) -> str:
     return h.hexdigest()[:24]
 
 
+def pieces_excess(mesh: trimesh.Trimesh, parts, samples: int = EXCESS_SAMPLES,
+                  seed: int = 0) -> tuple[float, float]:
+    """(max, 99th percentile) m of how far the convex pieces' surfaces lie outside ``mesh``:
+    where a piece bridges a concavity, MuJoCo's object is fatter than the true one by that
+    much. Points are spread over the pieces by area."""
+    pieces = [trimesh.Trimesh(v, f, process=False) for v, f in parts]
+    areas = np.array([p.area for p in pieces])
+    counts = np.maximum(1, np.round(samples * areas / max(areas.sum(), 1e-300))).astype(int)
+    pts = np.vstack([trimesh.sample.sample_surface(p, int(k), seed=seed + i)[0]
+                     for i, (p, k) in enumerate(zip(pieces, counts))])
+    outside = -trimesh.proximity.ProximityQuery(mesh).signed_distance(pts)  # > 0: outside
+    outside = np.maximum(outside, 0.0)
+    return float(outside.max()), float(np.percentile(outside, 99))
+
+
 def convex_parts(mesh: trimesh.Trimesh, cache: Path | None = None, convex: bool = False):
-    """Convex pieces of ``mesh``: the mesh itself if it is (known to be) convex, else
-    V-HACD's (cached)."""
+    """(convex pieces of ``mesh``, their excess (max, p99) m: ``pieces_excess``): the mesh
+    itself if it is (known to be) convex, else V-HACD's (cached with their excess)."""
     if convex or mesh.is_convex:
-        return ((np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int64)),)
+        return ((np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int64)),), (0.0, 0.0)
     cache = cache_dir() if cache is None else cache
     path = cache / f"vhacd-{_mesh_key(mesh)}.npz"
     if path.is_file():
         z = np.load(path)
-        return tuple((z[f"v{i}"], z[f"f{i}"]) for i in range(int(z["n"])))
+        if "excess" in z:  # caches from before the excess was measured are made again
+            return (tuple((z[f"v{i}"], z[f"f{i}"]) for i in range(int(z["n"]))),
+                    tuple(float(x) for x in z["excess"]))
     from vhacdx import compute_vhacd
 
     faces = np.column_stack([np.full(len(mesh.faces), 3), mesh.faces]).ravel().astype(np.uint32)
@@ -135,12 +161,14 @@ def convex_parts(mesh: trimesh.Trimesh, cache: Path | None = None, convex: bool 
                   for v, f in compute_vhacd(np.asarray(mesh.vertices, float), faces, **VHACD))
     if not parts:
         raise PhysicsError("V-HACD returned no convex pieces for the object mesh")
+    excess = pieces_excess(mesh, parts)
     cache.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f"{path.stem}.tmp-{os.getpid()}.npz")
-    np.savez(tmp, n=len(parts), **{f"v{i}": v for i, (v, _) in enumerate(parts)},
+    np.savez(tmp, n=len(parts), excess=np.array(excess),
+             **{f"v{i}": v for i, (v, _) in enumerate(parts)},
              **{f"f{i}": f for i, (_, f) in enumerate(parts)})
     os.replace(tmp, path)
-    return parts
+    return parts, excess
 
 
 def object_geometry(spec: dict, surface: ImplicitSurface, cache: Path | None = None
@@ -154,5 +182,6 @@ def object_geometry(spec: dict, surface: ImplicitSurface, cache: Path | None = N
     com = np.asarray(solid.center_mass, float)
     inertia = np.asarray(solid.moment_inertia, float) / float(solid.mass)
     convex = surface.kind == "superquadric" and source.startswith("superquadric")
+    parts, excess = convex_parts(mesh, cache, convex)
     return ObjectGeometry(str(surface.to_dict().get("name", surface.kind)), source, mesh,
-                          convex_parts(mesh, cache, convex), com, inertia)
+                          parts, com, inertia, excess)

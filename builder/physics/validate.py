@@ -66,7 +66,11 @@ class LibraryValidation:
                 "median_initial_penetration_m": float(np.median(self.initial_penetration))
                 if n else float("nan"),
                 "share_penetration_over_2mm": rate(self.initial_penetration > DEEP),
-                "median_wall_s_per_grasp": float(np.median(self.wall_s)) if n else float("nan")}
+                "median_wall_s_per_grasp": float(np.median(self.wall_s)) if n else float("nan"),
+                # how much fatter MuJoCo's object is than the true one where pieces bridge
+                # a concavity (object_mesh.pieces_excess)
+                "object_pieces": self.setup.get("object_pieces"),
+                "object_pieces_excess_m": self.setup.get("object_pieces_excess_m")}
 
 
 def validate_library(path, settings: HoldSettings = HoldSettings(),
@@ -113,6 +117,7 @@ def validate_library(path, settings: HoldSettings = HoldSettings(),
             progress(i + 1, n)
     setup = {"hand_file": str(source.file), "hand_file_reason": source.reason,
              "object_mesh": geo.source, "object_pieces": len(geo.parts),
+             "object_pieces_excess_m": {"max": geo.excess_m[0], "p99": geo.excess_m[1]},
              "hold": _jsonable(dataclasses.asdict(settings)),
              "scene": _jsonable(dataclasses.asdict(scene_settings))}
     result = LibraryValidation(path, hand_name, obj_name, DIRECTIONS, held,

@@ -8,11 +8,13 @@ import h5py
 import mujoco as mj
 import numpy as np
 import pytest
+import trimesh
 
 from graspdb.builder.physics import (DIRECTIONS, GraspState, HoldSettings, NotSimulableError,
                              PhysicsError, hold_test, read_validation, validate_library)
 from graspdb.builder.physics.control import ControlSettings, FingerController
-from graspdb.builder.physics.object_mesh import object_geometry, superquadric_mesh
+from graspdb.builder.physics.object_mesh import (convex_parts, object_geometry, pieces_excess,
+                                                 superquadric_mesh)
 from graspdb.builder.physics.scene import build_scene
 from graspdb.builder.physics.sources import hand_source
 from graspdb.builder.program import TrialParams
@@ -69,6 +71,26 @@ def test_superquadric_mesh_is_the_surface():
     assert np.abs(sq.g(v)).max() < 1e-9  # vertices on the surface
 
 
+def test_convex_pieces_are_measured_against_the_mesh(tmp_path):
+    """An L-shaped prism (two 1 cm cubes beside a third): its convex hull bridges the notch,
+    at most 5 mm outside the L (the bridge's midpoint, half a cube from both arms); V-HACD's
+    pieces follow the L to within 1 mm, and come back from the cache with their excess; a
+    convex mesh is its own single piece, excess 0."""
+    v2 = np.array([(0, 0), (2, 0), (2, 1), (1, 1), (1, 2), (0, 2)], float) * 0.01
+    L = trimesh.creation.extrude_triangulation(v2, np.array([(0, 1, 2), (0, 2, 3), (0, 3, 4),
+                                                            (0, 4, 5)]), 0.01)
+    assert L.is_watertight and not L.is_convex
+    hull = L.convex_hull
+    worst, p99 = pieces_excess(L, [(hull.vertices, hull.faces)])
+    assert worst == pytest.approx(0.005, rel=0.02) and 0 < p99 < worst
+    parts, excess = convex_parts(L, tmp_path)
+    assert len(parts) >= 2 and excess[0] < 1e-3
+    again, excess_again = convex_parts(L, tmp_path)  # from the cache
+    assert excess_again == pytest.approx(excess) and len(again) == len(parts)
+    box = trimesh.creation.box([0.02, 0.03, 0.04])
+    assert convex_parts(box, tmp_path)[1] == (0.0, 0.0) and len(convex_parts(box)[0]) == 1
+
+
 def test_free_fall_without_a_hand(cylinder_geometry):
     """No hand: the object falls g t²/2 in each direction (within 2 %) and nothing holds."""
     sc = build_scene(None, None, cylinder_geometry)
@@ -120,6 +142,7 @@ def test_hand_geometry_and_couplings_from_the_urdf(scene, barrett):
         # (tests/hands/test_reference_barrett.py), the solver's tolerance adds < 1e-6 m
         R = d.xmat[b].reshape(3, 3)
         np.testing.assert_allclose(d.xpos[b] + R @ c.pad.support(-(n @ R))[0], p, atol=2e-6)
+    d.eq_active[scene.pin] = 0  # the settling weld would pull the object back
     d.qpos[scene.object_qpos:scene.object_qpos + 3] = 1.0  # object out of the way
     d.ctrl[scene.actuators] = hand.theta([0.3, 1.0, 1.0, 1.0])
     mj.mj_step(m, d, nstep=1500)  # 1.5 s: from wherever the fixture's grasp left the fingers
