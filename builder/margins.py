@@ -29,8 +29,9 @@ class Margins:
     min_normal_force_ratio: float = 0.05  # each finger pushes ≥ this × f_max (N / N)
     # plan and check forces for the weight along ±x, ±y, ±z too (the program's β, the
     # verifier's certificate): a grasp that can hold its weight from any axis direction, and
-    # the grip that does so. Barrett, cylinder, μ 0.5, ratio 0.22 (bench/physics.py): 38 of
-    # 42 starts verify instead of 25; in MuJoCo 100 % hold the designed load, 64 % all six.
+    # the grip that does so. Barrett, cylinder, μ 0.5, ratio 0.22 (bench/physics.py,
+    # 2026-12-18): 36 of 42 starts verify instead of 23; in MuJoCo 92 % hold the designed
+    # load, 67 % all six (78 % / 4 % without).
     # Off by default: heavy objects and low μ cannot be held along every axis (the paper's
     # cylinder experiment: 456 instead of 1138 of 1890 Barrett trials verify); the default
     # build spec turns it on for the Barrett
