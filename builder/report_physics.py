@@ -111,7 +111,8 @@ def physics_section(lib_path: Path, p: PhysicsSummary, G, hand, tris, radius: fl
         + [(f"initial penetration > {t * 1e3:.0f} mm", f"{100 * np.mean(pen > t):.0f} %")
            for t in DEEP]
         + [("hand file", (p.setup or {}).get("hand_file", "–")),
-           ("object mesh", (p.setup or {}).get("object_mesh", "–"))]))
+           ("object mesh", (p.setup or {}).get("object_mesh", "–")),
+           ("object pieces", _pieces((p.setup or {})))]))
     parts.append("<h3>Hold rate per (μ, weight) cell</h3>" + html_table(
         ["μ", "weight (N)", "grasps", "held, designed", "held, all six"], cell_rows(p, G)))
     bad = failures(p)
@@ -135,3 +136,12 @@ def physics_section(lib_path: Path, p: PhysicsSummary, G, hand, tris, radius: fl
           p.displacement[i].max() * 1e3, np.degrees(p.rotation[i].max()), pen[i] * 1e3)
          for i in shown]))
     return "\n".join(parts), png
+
+
+def _pieces(setup: dict) -> str:
+    """The object's convex pieces in MuJoCo and how far they bulge out of its mesh."""
+    ex = setup.get("object_pieces_excess_m")
+    if not isinstance(ex, dict):  # a /physics written before the excess was measured
+        return str(setup.get("object_pieces", "–"))
+    return (f"{setup.get('object_pieces', '?')} convex, their surface up to "
+            f"{1e3 * float(ex['max']):.1f} mm outside the mesh (p99 {1e3 * float(ex['p99']):.1f} mm)")

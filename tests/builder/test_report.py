@@ -1,5 +1,6 @@
 """`graspdb report`: real libraries (solver results) into real images and a parsable page."""
 
+import json
 import time
 from collections import Counter
 from html.parser import HTMLParser
@@ -262,12 +263,16 @@ def test_report_shows_hold_rates_and_the_grasps_that_let_go(tmp_path, barrett_tr
         n = lib.n_grasps
         G = lib.grasps()
         directions = ["designed", "+x", "-x", "+y", "-y", "+z", "-z"]
-        lib.write_group("physics", physics_group(n), {"directions": directions, "n_grasps": n})
+        setup = {"object_pieces": 128, "object_pieces_excess_m": {"max": 0.0028, "p99": 0.0012}}
+        lib.write_group("physics", physics_group(n), {"directions": directions, "n_grasps": n,
+                                                      "setup_json": json.dumps(setup)})
     r = write_report(path, tmp_path / "after")
     page = Page((tmp_path / "after" / "index.html").read_text("utf-8"))
     held = physics_group(n)["held"]
     assert r.hold_rate_designed == pytest.approx(held[:, 0].mean())
     assert page.kv["grasps simulated"] == str(n)
+    assert page.kv["object pieces"] == ("128 convex, their surface up to 2.8 mm outside the "
+                                        "mesh (p99 1.2 mm)")
     assert page.kv["held, designed direction"] == f"{100 * held[:, 0].mean():.0f} %"
     assert page.kv["held, all six axis directions"] == f"{100 * held[:, 1:].all(1).mean():.0f} %"
     assert page.kv["initial penetration > 2 mm"] == \
