@@ -84,7 +84,7 @@ class _Physics:
     """The MuJoCo hold test (builder/physics) of a library's scene, for sampled grasps: the
     same scene, controller and loads as `graspdb validate` gives the stored ones."""
 
-    def __init__(self, path, hand):
+    def __init__(self, path, sampler):
         from graspdb.builder.physics.object_mesh import object_geometry
         from graspdb.builder.physics.scene import build_scene
         from graspdb.builder.physics.sources import hand_source
@@ -92,9 +92,10 @@ class _Physics:
         from graspdb.databases import GraspLibrary
 
         with GraspLibrary.open(path, "r") as f:
-            spec, surface = f.spec(), f.surface()
+            spec = f.spec()
+        hand = sampler.hand
         self.scene = build_scene(hand, hand_source(hand.name, spec),
-                                 object_geometry(spec, surface))
+                                 object_geometry(spec, sampler.surface))
         try:
             arrays, _ = read_validation(path)
             self.stored = arrays["held"]
@@ -153,7 +154,7 @@ def main() -> None:
         sampler = LibrarySampler.load(path, lib.density)
         load_ms = (time.perf_counter() - t) * 1e3
         truth, geometry = _truth_and_geometry(path, sampler.hand)
-        physics = _Physics(path, sampler.hand) if a.physics else None
+        physics = _Physics(path, sampler) if a.physics else None
         # the requests' draws apart from the sampler's, so that every variant of the sampler
         # answers the same requests
         rng, srng = np.random.default_rng(a.seed), np.random.default_rng(a.seed + 10_000)

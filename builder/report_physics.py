@@ -112,7 +112,7 @@ def physics_section(lib_path: Path, p: PhysicsSummary, G, hand, tris, radius: fl
            for t in DEEP]
         + [("hand file", (p.setup or {}).get("hand_file", "–")),
            ("object mesh", (p.setup or {}).get("object_mesh", "–")),
-           ("object pieces", _pieces((p.setup or {})))]))
+           ("object pieces", pieces_text(p.setup or {}))]))
     parts.append("<h3>Hold rate per (μ, weight) cell</h3>" + html_table(
         ["μ", "weight (N)", "grasps", "held, designed", "held, all six"], cell_rows(p, G)))
     bad = failures(p)
@@ -138,8 +138,9 @@ def physics_section(lib_path: Path, p: PhysicsSummary, G, hand, tris, radius: fl
     return "\n".join(parts), png
 
 
-def _pieces(setup: dict) -> str:
-    """The object's convex pieces in MuJoCo and how far they bulge out of its mesh."""
+def pieces_text(setup: dict) -> str:
+    """The object's convex pieces in MuJoCo and how far they bulge out of its mesh, from a
+    /physics setup (or a validation summary: the same two keys)."""
     ex = setup.get("object_pieces_excess_m")
     if not isinstance(ex, dict):  # a /physics written before the excess was measured
         return str(setup.get("object_pieces", "–"))

@@ -30,6 +30,7 @@ def _cmd_validate(args) -> int:
     from graspdb.builder.physics.control import ControlSettings
     from graspdb.builder.physics.hold import HoldSettings
     from graspdb.builder.physics.validate import DEEP, validate_library
+    from graspdb.builder.report_physics import pieces_text
 
     settings = HoldSettings(control=ControlSettings(mode=args.control),
                             track_during_hold=args.track)
@@ -50,9 +51,7 @@ def _cmd_validate(args) -> int:
               f"> {1e3 * DEEP:.0f} mm {_pct(s['share_penetration_over_2mm'])}; "
               f"{s['median_wall_s_per_grasp']:.2f} s per grasp"
               + ("" if args.no_write else " (written to /physics)"))
-        ex = s["object_pieces_excess_m"]
-        if ex is not None:
-            print(f"  object: {s['object_pieces']} convex piece(s), their surface up to "
-                  f"{1e3 * ex['max']:.1f} mm outside the mesh (p99 {1e3 * ex['p99']:.1f} mm)")
+        if s["object_pieces_excess_m"] is not None:
+            print(f"  object pieces: {pieces_text(s)}")
         sys.stdout.flush()
     return 0

@@ -142,6 +142,18 @@ def pieces_excess(mesh: trimesh.Trimesh, parts, samples: int = EXCESS_SAMPLES,
     return float(outside.max()), float(np.percentile(outside, 99))
 
 
+def _vhacd(mesh: trimesh.Trimesh) -> tuple:
+    """V-HACD's convex pieces of ``mesh`` (VHACD settings): ((V, 3) m, (T, 3)) each."""
+    from vhacdx import compute_vhacd
+
+    faces = np.column_stack([np.full(len(mesh.faces), 3), mesh.faces]).ravel().astype(np.uint32)
+    parts = tuple((np.asarray(v, float), np.asarray(f, np.int64).reshape(-1, 3))
+                  for v, f in compute_vhacd(np.asarray(mesh.vertices, float), faces, **VHACD))
+    if not parts:
+        raise PhysicsError("V-HACD returned no convex pieces for the object mesh")
+    return parts
+
+
 def convex_parts(mesh: trimesh.Trimesh, cache: Path | None = None, convex: bool = False):
     """(convex pieces of ``mesh``, their excess (max, p99) m: ``pieces_excess``): the mesh
     itself if it is (known to be) convex, else V-HACD's (cached with their excess)."""
@@ -151,16 +163,12 @@ def convex_parts(mesh: trimesh.Trimesh, cache: Path | None = None, convex: bool 
     path = cache / f"vhacd-{_mesh_key(mesh)}.npz"
     if path.is_file():
         z = np.load(path)
-        if "excess" in z:  # caches from before the excess was measured are made again
-            return (tuple((z[f"v{i}"], z[f"f{i}"]) for i in range(int(z["n"]))),
-                    tuple(float(x) for x in z["excess"]))
-    from vhacdx import compute_vhacd
-
-    faces = np.column_stack([np.full(len(mesh.faces), 3), mesh.faces]).ravel().astype(np.uint32)
-    parts = tuple((np.asarray(v, float), np.asarray(f, np.int64).reshape(-1, 3))
-                  for v, f in compute_vhacd(np.asarray(mesh.vertices, float), faces, **VHACD))
-    if not parts:
-        raise PhysicsError("V-HACD returned no convex pieces for the object mesh")
+        parts = tuple((z[f"v{i}"], z[f"f{i}"]) for i in range(int(z["n"])))
+        if "excess" in z:
+            return parts, tuple(float(x) for x in z["excess"])
+        # a cache from before the excess was measured: its pieces kept, the excess added
+    else:
+        parts = _vhacd(mesh)
     excess = pieces_excess(mesh, parts)
     cache.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f"{path.stem}.tmp-{os.getpid()}.npz")

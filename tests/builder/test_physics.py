@@ -87,6 +87,14 @@ def test_convex_pieces_are_measured_against_the_mesh(tmp_path):
     assert len(parts) >= 2 and excess[0] < 1e-3
     again, excess_again = convex_parts(L, tmp_path)  # from the cache
     assert excess_again == pytest.approx(excess) and len(again) == len(parts)
+    # a cache written before the excess was measured keeps its pieces and gains the excess
+    (cached,) = tmp_path.glob("vhacd-*.npz")
+    z = dict(np.load(cached))
+    z.pop("excess")
+    np.savez(cached, **z)
+    kept, refilled = convex_parts(L, tmp_path)
+    assert refilled == pytest.approx(excess, abs=1e-4) and "excess" in np.load(cached)
+    assert all(np.array_equal(a[0], b[0]) for a, b in zip(kept, parts))
     box = trimesh.creation.box([0.02, 0.03, 0.04])
     assert convex_parts(box, tmp_path)[1] == (0.0, 0.0) and len(convex_parts(box)[0]) == 1
 
