@@ -26,7 +26,12 @@ AXIS_LOADS = np.vstack([np.eye(3), -np.eye(3)])
 class Margins:
     friction: float = 0.1  # m_μ: forces within μ(1 − m_μ); 0 = the Coulomb limit itself
     epsilon_min: float = 0.002  # least Ferrari–Canny ε (torque length 0.05 m, L1 wrenches)
-    min_normal_force_ratio: float = 0.05  # each finger pushes ≥ this × f_max (N / N)
+    # each finger pushes ≥ this × f_max (N / N). A finger at a token force lets go first
+    # in MuJoCo (the Allegro's tray-like grasps: three tips under the object, the thumb at
+    # 0.5 N on its side). 126 paper starts per object, Allegro on the YCB soup can and
+    # mustard bottle, μ 0.5, ratio 0.22 (2026-12-18): at 0.05, 70 of 252 verify and 61 % of
+    # those hold the designed load; at 0.3, 68 and 79 %
+    min_normal_force_ratio: float = 0.3
     # plan and check forces for the weight along ±x, ±y, ±z too (the program's β, the
     # verifier's certificate): a grasp that can hold its weight from any axis direction, and
     # the grip that does so. Barrett, cylinder, μ 0.5, ratio 0.22 (bench/physics.py,

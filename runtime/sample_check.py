@@ -58,7 +58,7 @@ class CheckSettings:
     gravity: tuple[float, float, float] = (0.0, 0.0, -1.0)  # object frame, unit
     friction_margin: float = 0.1
     epsilon_min: float = 0.002
-    min_normal_force_ratio: float = 0.05
+    min_normal_force_ratio: float = 0.3  # the builder's default (builder/margins.py)
     all_loads: bool = False
     torque_length: float = 0.05  # m
     cone_sides: int = 8

@@ -14,6 +14,9 @@ from graspdb.objects.superquadric import Superquadric
 R = 0.05  # sphere radius, m
 SPHERE = Superquadric(R, R, R, 1.0, 1.0, name="sphere")
 IDENTITY_POSE = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0))
+# the probe hands' fingertip force limit, N: small enough that the default least normal force
+# (0.3 f_max = 0.6 N) sits below the 0.83 N squeeze of equator_forces for a 1 N object
+F_MAX = 2.0
 
 
 def probe_hand(angles_deg, spheres=(), lever=0.04) -> HandModel:
@@ -25,7 +28,7 @@ def probe_hand(angles_deg, spheres=(), lever=0.04) -> HandModel:
         joints.append(Joint(f"j{k}", "palm", f"f{k}", xyz_rpy(out * (R + lever)),
                             tangent, -1.0, 1.0, 10.0))
         contacts.append(Contact(f"finger{k}", f"f{k}", -out * lever, -out))
-    return HandModel("probe", "palm", tuple(joints), tuple(contacts), tuple(spheres), 10.0)
+    return HandModel("probe", "palm", tuple(joints), tuple(contacts), tuple(spheres), F_MAX)
 
 
 def equator_forces(angles_deg, weight, mu, tangential_scale=1.0):
@@ -94,7 +97,7 @@ def test_unbalanced_forces_and_torque_limits_are_caught():
     weak = probe_hand(angles)
     weak = HandModel("weak", "palm", tuple(
         Joint(j.name, j.parent, j.child, j.origin, j.axis, j.lower, j.upper, 1e-4)
-        for j in weak.joints), weak.contacts, (), 10.0)
+        for j in weak.joints), weak.contacts, (), F_MAX)
     v = check(weak, equator_forces(angles, 1.0, 0.5))
     assert not v.ok and v.max_torque_ratio > 1
 
@@ -117,7 +120,7 @@ def test_margins_reject_forces_at_the_cone_edge_a_finger_that_barely_pushes_and_
     assert v.failed == ("friction",) and v.max_friction_ratio == pytest.approx(0.95, rel=1e-6)
     assert verify_grasp(hand, SPHERE, *IDENTITY_POSE, q, f, 0.5, 1.0, torque_length=R,
                         tol=none).ok
-    # a 0.1 N object: each finger squeezes 0.083 N, under the least 0.05 × 10 N
+    # a 0.1 N object: each finger squeezes 0.083 N, under the least 0.3 × 2 N
     light = equator_forces(angles, 0.1, 0.5)
     v = verify_grasp(hand, SPHERE, *IDENTITY_POSE, q, light, 0.5, 0.1, torque_length=R)
     assert v.failed == ("normal_force",)
@@ -134,7 +137,7 @@ def rolling_probe(angles_deg, r=0.01, lever=0.04) -> HandModel:
     for c, a in zip(base.contacts, np.radians(angles_deg)):
         out = np.array([np.cos(a), np.sin(a), 0.0])
         contacts.append(Contact.on_pad(c.finger, c.link, sphere_pad(-out * (lever - r), r, -out)))
-    return HandModel("rolling", "palm", base.joints, tuple(contacts), (), 10.0)
+    return HandModel("rolling", "palm", base.joints, tuple(contacts), (), F_MAX)
 
 
 def test_a_contact_must_be_where_its_round_pad_touches():

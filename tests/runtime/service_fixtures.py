@@ -12,7 +12,10 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-SPEC = {"hand": "barrett", "object": "cylinder", "mu": [0.5], "weight_ratio": [0.22]}
+# the margins the trials were planned and verified with (builder.margins.Margins())
+SPEC = {"hand": "barrett", "object": "cylinder", "mu": [0.5], "weight_ratio": [0.22],
+        "margins": {"friction": 0.1, "epsilon_min": 0.002, "min_normal_force_ratio": 0.3,
+                    "all_loads": False}}
 HASHES = {"hand": "a" * 64, "object": "b" * 64}
 
 

@@ -92,15 +92,27 @@ def test_repair_brings_a_lifted_grasp_back_onto_the_surface(sampler):
         assert np.all(np.isfinite(r.position)) and abs(np.linalg.norm(r.quaternion_xyzw) - 1) < 1e-9
 
 
-def test_the_real_hand_geometry_is_checked_when_it_can_be_loaded(sampler, shared_data):
-    """The Barrett's URDF meshes (../shared/data) are the sampler's real geometry: a stored
-    grasp passes with them, and with the palm pushed 4 mm into the object the real links
-    are found inside too (the check continuing past the first failure)."""
+def test_the_real_hand_geometry_is_checked_when_it_can_be_loaded(sampler, barrett_grasps,
+                                                                 shared_data):
+    """The Barrett's URDF meshes (../shared/data) are the sampler's real geometry: its depth
+    of every stored grasp agrees with the offline verifier's, the least deep stored grasp
+    passes, and with the palm pushed 4 mm into the object the real links are found inside too
+    (the check continuing past the first failure)."""
     from graspdb.runtime.sample_check import REAL_TOL, check_sample
 
     lib, s = sampler
     assert s.geometry is not None and s.geometry_note == ""
-    i = 0
+    verified = [g for g in barrett_grasps[2] if g.verified]  # the library's rows, in order
+    assert len(verified) == lib.n_grasps
+    depth = []
+    for i in range(lib.n_grasps):
+        chk = check_sample(s.hand, s.surface, lib.palm_position[i], lib.palm_quaternion[i],
+                           lib.joint_positions[i], lib.contact_points[i], s.cells[s.cell[i]],
+                           stop_early=False, geometry=s.geometry)
+        depth.append(chk.figures.get("real_penetration_m") or 0.0)
+        # measured within 0.016 mm on 20 grasps: the same samples against another distance
+        assert depth[-1] == pytest.approx(verified[i].verdict.real_penetration, abs=5e-5), i
+    i = int(np.argmin(depth))
     cell = s.cells[s.cell[i]]
     ok = check_sample(s.hand, s.surface, lib.palm_position[i], lib.palm_quaternion[i],
                       lib.joint_positions[i], lib.contact_points[i], cell, geometry=s.geometry)
