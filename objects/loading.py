@@ -20,6 +20,7 @@ import trimesh
 from scipy.spatial import cKDTree
 
 from graspdb.errors import GraspdbError, InvalidValueError
+from graspdb.objects.cloud_reduce import reduce_cloud
 from graspdb.objects.single_view import SingleView, complete_single_view
 
 POINT_SUFFIXES = (".txt", ".xyz", ".xyzrgb", ".ply", ".pcd")
@@ -118,8 +119,12 @@ def load_points_pcd(path: Path) -> tuple[np.ndarray, np.ndarray | None]:
 
 def load_object_file(path, frame: np.ndarray | None = None, scale: float = 1.0,
                      mesh_samples: int = 4000, seed: int = 0,
-                     viewpoint=None) -> LoadedObject:
+                     viewpoint=None, cloud_points: int = 4000) -> LoadedObject:
     """A cloud or mesh file as points in the object frame.
+
+    A mesh is sampled at ``mesh_samples`` points; a cloud of more than ``cloud_points``
+    points is reduced to at most that many voxel means (objects/cloud_reduce.py), after its
+    stray clusters are dropped on the full cloud, and ``repairs`` says so.
 
     ``scale`` multiplies the file's coordinates into metres; ``frame`` (4x4, scaled file
     frame → object frame) replaces the principal-axes frame; ``viewpoint`` (3,) is the
@@ -143,7 +148,7 @@ def load_object_file(path, frame: np.ndarray | None = None, scale: float = 1.0,
             raise InvalidValueError("viewpoint", viewpoint, "3 finite numbers (x y z)")
     if suffix in (".txt", ".xyz", ".xyzrgb"):
         pts = _check_points(load_points_text(path), str(path), scale)
-        pts, repairs = _largest_cluster(pts, str(path))
+        pts, repairs = _cloud(pts, str(path), cloud_points)
         kind = "cloud"
     elif suffix == ".pcd":
         raw, vp = load_points_pcd(path)
@@ -151,7 +156,7 @@ def load_object_file(path, frame: np.ndarray | None = None, scale: float = 1.0,
         if missing.any():
             repairs.append(f"dropped {int(missing.sum())} NaN points (no sensor return)")
         pts = _check_points(raw[~missing], str(path), scale)
-        pts, more = _largest_cluster(pts, str(path))
+        pts, more = _cloud(pts, str(path), cloud_points)
         repairs += more
         kind = "cloud"
         viewpoint = vp if viewpoint is None else viewpoint
@@ -164,7 +169,7 @@ def load_object_file(path, frame: np.ndarray | None = None, scale: float = 1.0,
             geom = geom.to_geometry() if hasattr(geom, "to_geometry") else geom.dump(concatenate=True)
         if isinstance(geom, trimesh.PointCloud):
             pts = _check_points(np.asarray(geom.vertices, float), str(path), scale)
-            pts, repairs = _largest_cluster(pts, str(path))
+            pts, repairs = _cloud(pts, str(path), cloud_points)
             kind = "cloud"
         elif isinstance(geom, trimesh.Trimesh) and len(geom.faces):
             _check_points(np.asarray(geom.vertices, float), str(path), scale)
@@ -188,17 +193,52 @@ def load_object_file(path, frame: np.ndarray | None = None, scale: float = 1.0,
     return LoadedObject(obj_pts, T, str(path), kind, mesh, tuple(repairs), single)
 
 
+def _cloud(pts: np.ndarray, source: str, target: int) -> tuple[np.ndarray, list[str]]:
+    """A cloud's stray clusters dropped (on every point: a reduced cloud's spacing would
+    merge a stray cluster a few millimetres off), then reduced to ≤ ``target`` points."""
+    if not (isinstance(target, int) and target >= MIN_POINTS):
+        raise InvalidValueError("cloud_points", target, f"an integer >= {MIN_POINTS}")
+    pts, repairs = _largest_cluster(pts, source)
+    pts, reduction = reduce_cloud(pts, target)
+    if reduction.points_out < reduction.points_in:
+        repairs.append(reduction.describe())
+    return pts, repairs
+
+
 def _largest_cluster(pts: np.ndarray, source: str) -> tuple[np.ndarray, list[str]]:
-    """Keep the largest cluster of a cloud (neighbours closer than 4× the median spacing):
-    real segmented clouds carry stray points that would inflate the object."""
+    """Keep the largest cluster of a cloud: real segmented clouds carry stray points that
+    would inflate the object.
+
+    Points are binned into cubes of 4 median spacings; occupied cubes that touch (26
+    neighbours) are one cluster, so points closer than 4 spacings are always joined and none
+    farther than 14 are (a camera's stray returns lie centimetres off). Linear in the cloud: the pairwise search within 4 spacings
+    that this replaces took 1.6 s of a 200,000-point cloud's 3.5 s load and fit."""
+    from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
-    tree = cKDTree(pts)
-    spacing = float(np.median(tree.query(pts, k=2)[0][:, 1]))
-    graph = tree.sparse_distance_matrix(tree, 4 * spacing, output_type="coo_matrix")
-    n, label = connected_components(graph, directed=False)
+    probe = pts if len(pts) <= 20_000 else \
+        pts[np.random.default_rng(0).choice(len(pts), 20_000, replace=False)]
+    spacing = float(np.median(cKDTree(pts).query(probe, k=2)[0][:, 1]))
+    h = 4.0 * max(spacing, 1e-9)
+    cell = np.floor((pts - pts.min(axis=0)) / h).astype(np.int64) + 1  # a free layer around
+    dims = cell.max(axis=0) + 2
+    key = (cell[:, 0] * dims[1] + cell[:, 1]) * dims[2] + cell[:, 2]
+    occupied, inverse = np.unique(key, return_inverse=True)
+    rows, cols = [], []
+    for off in np.array(np.meshgrid([-1, 0, 1], [-1, 0, 1], [-1, 0, 1])).reshape(3, -1).T:
+        if tuple(off) <= (0, 0, 0):  # each touching pair once, from its lower cube
+            continue
+        want = occupied + (off[0] * dims[1] + off[1]) * dims[2] + off[2]
+        at = np.minimum(np.searchsorted(occupied, want), len(occupied) - 1)
+        hit = occupied[at] == want
+        rows.append(np.flatnonzero(hit))
+        cols.append(at[hit])
+    r, c = np.concatenate(rows), np.concatenate(cols)
+    graph = coo_matrix((np.ones(len(r)), (r, c)), shape=(len(occupied),) * 2)
+    n, cube_label = connected_components(graph, directed=False)
     if n == 1:
         return pts, []
+    label = cube_label[inverse]
     keep = label == np.argmax(np.bincount(label))
     kept = _check_points(pts[keep], source)
     return kept, [f"dropped {int((~keep).sum())} outlying points ({n - 1} clusters apart from "

@@ -20,8 +20,11 @@ class ObjectModelError(GraspdbError):
     """A model file that is missing, malformed or of an unknown kind."""
 
 
-def gp_from_file(path, scale: float = 1.0, viewpoint=None):
+def gp_from_file(path, scale: float = 1.0, viewpoint=None, cloud_points: int = 4000):
     """Load a cloud or mesh file and fit its GP: (GPSurface, LoadedObject).
+
+    A cloud of more than ``cloud_points`` points is fitted on that many voxel means of it
+    (objects/cloud_reduce.py; the loader's ``repairs`` say so).
 
     A single-view cloud's GP uses the completion prior that the loader found. A mesh also
     says which side is inside: its GP gets labelled points along the normals and in the
@@ -29,7 +32,7 @@ def gp_from_file(path, scale: float = 1.0, viewpoint=None):
     labelled inside only if the mesh contains it."""
     from graspdb.objects.loading import load_object_file, object_name
 
-    loaded = load_object_file(path, scale=scale, viewpoint=viewpoint)
+    loaded = load_object_file(path, scale=scale, viewpoint=viewpoint, cloud_points=cloud_points)
     return _fit_gp(loaded, object_name(path)), loaded
 
 
