@@ -43,6 +43,12 @@ class Tolerances:
     real_penetration: float = 1e-3  # m, the real hand geometry inside the object
     real_contact_distance: float = 2e-3  # m, a contact off its real fingertip's surface
     truth_normal_angle_deg: float = 20.0  # model normal vs the true surface's (a mesh)
+    # sides of the pyramid inscribed in each true cone for force closure and ε: its edges are
+    # every second edge of the 32-sided one used before 2026-12-21, so its hull lies inside
+    # that one's and ε is never larger (Barrett, 200 stored grasps: median 0.977×, least
+    # 0.85×; none fell below ε_min); qhull's time in 6-D grows steeply with the points: 3
+    # fingers × 16 edges 31 ms, × 32 edges 210 ms, half of a Barrett trial's whole time
+    closure_sides: int = 16
     margins: Margins = Margins()  # friction margin, ε_min, least normal force
 
 
@@ -195,16 +201,16 @@ def _clearances(hand, hp, surface, truth, geometry, local, tol, fail) -> dict:
     return out
 
 
-def _closure(pts, n_out, mu, torque_length, cone_sides):
-    """(cone edges (F, 4m, 3), ε, positively spans) for contacts with outward normals n_out:
-    force closure under the real Coulomb cones, by a fine inscribed pyramid (4× the program's
-    sides, its own tangent basis) inside the true cone, so passing here is conservative."""
-    edges = np.stack([friction_cone_edges(-n, mu, 4 * cone_sides) for n in n_out])
+def _closure(pts, n_out, mu, torque_length, sides):
+    """(cone edges (F, sides, 3), ε, positively spans) for contacts with outward normals
+    n_out: force closure under the real Coulomb cones, by a pyramid of ``sides`` edges (its
+    own tangent basis) inscribed in each true cone, so passing here is conservative."""
+    edges = np.stack([friction_cone_edges(-n, mu, sides) for n in n_out])
     wrenches = primitive_wrenches(pts, edges, torque_length)
     return edges, ferrari_canny_epsilon(wrenches), positively_spans(wrenches)
 
 
-def _true_normals(truth, pts, n_model, mu, torque_length, cone_sides, tol, fail):
+def _true_normals(truth, pts, n_model, mu, torque_length, tol, fail):
     """The model's normals against the true surface's, and closure with the true ones: a
     model normal far from the truth (a GP across a thin wall) misplaces the friction cone."""
     n_true = truth.normal(pts)
@@ -212,7 +218,7 @@ def _true_normals(truth, pts, n_model, mu, torque_length, cone_sides, tol, fail)
     if np.max(angle) > tol.truth_normal_angle_deg:
         fail("truth_normal", f"a contact's model normal is {np.max(angle):.0f}° from the true "
                              f"surface's (more than {tol.truth_normal_angle_deg:g}°)")
-    _, eps, spans = _closure(pts, n_true, mu, torque_length, cone_sides)
+    _, eps, spans = _closure(pts, n_true, mu, torque_length, tol.closure_sides)
     if not (eps > 0 and spans):
         fail("truth_force_closure", f"not force closure with the true surface's normals "
                                     f"(epsilon {eps:.3g})")
@@ -272,7 +278,7 @@ def _statics(hand, hp, pts, n_out, forces, mu, weight, gravity, torque_length, c
              tol, fail, axis_forces=None) -> dict:
     """Closure with its margin, balance, and the forces within cones and limits."""
     m = tol.margins
-    edges, eps, spans = _closure(pts, n_out, mu, torque_length, cone_sides)
+    edges, eps, spans = _closure(pts, n_out, mu, torque_length, tol.closure_sides)
     if not (eps > 0 and spans):
         fail("force_closure", f"not force closure (epsilon {eps:.3g})")
     elif eps < m.epsilon_min:
@@ -371,7 +377,7 @@ def check_grasp(hand: HandModel, surface: ImplicitSurface, position, quaternion_
                  f"contact {np.max(np.abs(td)) * 1e3:.2f} mm off the true surface")
         if hasattr(truth, "normal"):
             truth_angle, truth_eps = _true_normals(truth, pts, ct["n_out"], mu, torque_length,
-                                                   cone_sides, tol, fail)
+                                                   tol, fail)
 
     verdict = Verdict(
         ok=not fail.codes, reasons=tuple(fail.reasons), failed=tuple(fail.codes),

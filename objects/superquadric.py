@@ -86,22 +86,29 @@ class Superquadric(ImplicitSurface):
         A dense sample of the surface (rays through a grid on each cube face, projected
         radially) gives a start on the right face; tangential steps towards p, re-projected
         along their ray, are accepted only when they bring the point closer (else the step
-        halves), so the iteration cannot cycle or climb onto another face.
+        halves), so the iteration cannot cycle or climb onto another face. It stops early
+        once no point has a tangential move of more than 10 nm left to try (the verifier
+        calls this for every collision sphere and real-geometry sample of every trial).
         """
         p = as_points(p)
         q = self._surface_sample[self._sample_tree.query(p)[1]]
         dist = np.linalg.norm(p - q, axis=1)
         step = np.full(len(p), 0.5)
+        live = np.arange(len(p))  # points with a tangential move of > 10 nm left to try
         for _ in range(iterations):
-            n = self.normal(q)
-            v = p - q
+            pl, ql = p[live], q[live]
+            n = self.normal(ql)
+            v = pl - ql
             vt = v - np.sum(v * n, axis=1, keepdims=True) * n
-            cand = self._radial_projection(q + step[:, None] * vt)
-            cand_dist = np.linalg.norm(p - cand, axis=1)
-            better = cand_dist < dist
-            q = np.where(better[:, None], cand, q)
-            dist = np.where(better, cand_dist, dist)
-            step = np.where(better, np.minimum(step * 1.5, 1.0), step * 0.5)
+            cand = self._radial_projection(ql + step[live, None] * vt)
+            cand_dist = np.linalg.norm(pl - cand, axis=1)
+            better = cand_dist < dist[live]
+            q[live] = np.where(better[:, None], cand, ql)
+            dist[live] = np.where(better, cand_dist, dist[live])
+            step[live] = np.where(better, np.minimum(step[live] * 1.5, 1.0), step[live] * 0.5)
+            live = live[step[live] * np.linalg.norm(vt, axis=1) >= 1e-8]
+            if not len(live):
+                break
         return np.where(self.g(p) < 0, -dist, dist)
 
     def distance_estimate(self, p) -> np.ndarray:

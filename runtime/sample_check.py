@@ -17,7 +17,7 @@ so that what passes here passes there (tests/runtime/test_sample_check.py compar
   extra's loaders) its samples within 0.9 mm of it (the verifier allows 1 mm);
 - joints within limits;
 - force closure with ε ≥ the library's ε_min, on the program's 8-sided pyramids (inside
-  the verifier's 32-sided ones, so a smaller ε);
+  the verifier's 16-sided ones, whose every second edge they are, so a smaller ε);
 - forces that balance the weight in the designed direction, inside cones of μ(1 − m_μ),
   within the torque and force limits, each finger pushing at least the least normal force
   (the minimal-Σ|τ| LP); with the library's ``all_loads`` margin, forces that hold the
@@ -146,8 +146,9 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     if np.any(free & ((theta < lo - JOINT_TOL) | (theta > hi + JOINT_TOL))):
         failed.append("joint_limit")
     s = settings
-    # ε on the program's 8-sided pyramids, inside the verifier's 32-sided ones: its hull is
+    # ε on the program's 8-sided pyramids, inside the verifier's 16-sided ones: its hull is
     # inside theirs, so ε ≥ ε_min here means ε ≥ ε_min there, at a tenth of qhull's time
+    # (Barrett: 2.6 against 31 ms)
     edges = np.stack([friction_cone_edges(-v, s.mu, s.cone_sides) for v in n])
     w = primitive_wrenches(pts, edges, s.torque_length)
     eps = ferrari_canny_epsilon(w) if not (failed and stop_early) else float("nan")
