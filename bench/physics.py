@@ -51,7 +51,8 @@ from graspdb.objects.models import gp_from_file  # noqa: E402
 from graspdb.objects.mesh_truth import MeshTruth  # noqa: E402
 from graspdb.objects.registry import load_object  # noqa: E402
 
-BEFORE = Margins(0.0, 0.0, 0.0, False)
+BEFORE = Margins(friction=0.0, epsilon_min=0.0, min_normal_force_ratio=0.0, link_clearance=0.0,
+                 all_loads=False)
 AFTER = Margins(all_loads=False)
 ALL_LOADS = Margins(all_loads=True)
 YCB = ("005_tomato_soup_can", "006_mustard_bottle")

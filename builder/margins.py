@@ -32,6 +32,11 @@ class Margins:
     # mustard bottle, μ 0.5, ratio 0.22 (2026-12-18): at 0.05, 70 of 252 verify and 61 % of
     # those hold the designed load; at 0.3, 68 and 79 %
     min_normal_force_ratio: float = 0.3
+    # m: the collision points of links that carry no contact stay this far outside the
+    # object, so that the real link between them stays out too (the verifier rejects any of
+    # it inside). In MuJoCo such a link, touching, took 8–48 N of the load in 10 of the 14
+    # Allegro grasps that let go (YCB soup can and mustard bottle, 126 starts, 2026-12-21)
+    link_clearance: float = 0.001
     # plan and check forces for the weight along ±x, ±y, ±z too (the program's β, the
     # verifier's certificate): a grasp that can hold its weight from any axis direction, and
     # the grip that does so. Barrett, cylinder, μ 0.5, ratio 0.22 (bench/physics.py,
@@ -46,11 +51,12 @@ class Margins:
         for name, value, lo, hi in (("friction", self.friction, 0.0, 0.9),
                                     ("epsilon_min", self.epsilon_min, 0.0, 0.5),
                                     ("min_normal_force_ratio", self.min_normal_force_ratio,
-                                     0.0, 0.5)):
+                                     0.0, 0.5),
+                                    ("link_clearance", self.link_clearance, 0.0, 0.02)):
             if not (np.isfinite(value) and lo <= value <= hi):
                 raise InvalidValueError(f"margin {name}", value, f"{lo} <= {name} <= {hi}")
 
     def to_dict(self) -> dict:
         return {"friction": self.friction, "epsilon_min": self.epsilon_min,
                 "min_normal_force_ratio": self.min_normal_force_ratio,
-                "all_loads": self.all_loads}
+                "link_clearance": self.link_clearance, "all_loads": self.all_loads}

@@ -173,7 +173,8 @@ class GraspProgram:
         tau_scaled, loaded = add_closure_balance_torques(rows, sym, fingers, weight, grav)
         axis_forces = (add_axis_loads(rows, sym, fingers, ca.reshape(x[self.sl["beta"]], m, 6 * F),
                                       weight, loaded) if options.margins.all_loads else [])
-        add_collisions(rows, sym, clearance, shape, radius_scale)
+        add_collisions(rows, sym, clearance, shape, radius_scale,
+                       options.margins.link_clearance)
         g, names, lbg, ubg = rows.g, rows.names, rows.lbg, rows.ubg
         self._force_expr, edge_expr = fingers.forces, fingers.edge_rows
 

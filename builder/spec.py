@@ -18,7 +18,8 @@
     starts: {scheme: paper, count: 126, standoff: 0.06}
     solver: {max_iter: 600, continuation: true, retry_cold: true, compile: auto, hessian: auto,
              presolve_smoothing: 1.0}     # grids: a first solve on the grid smoothed (nodes)
-    margins: {friction: 0.1, epsilon_min: 0.002, min_normal_force_ratio: 0.3, all_loads: false}
+    margins: {friction: 0.1, epsilon_min: 0.002, min_normal_force_ratio: 0.3,
+              link_clearance: 0.001, all_loads: false}
     validate: false                      # true: every library's grasps held in MuJoCo too
 
 Every path in a spec is relative to the spec file's folder (a nightly job's working
@@ -259,10 +260,11 @@ def parse_spec(doc, base: Path, source: str = "<spec>", output_base: Path | None
                         retry_cold=v.boolean("retry_cold", v.doc.get("retry_cold", True)),
                         compile=None if comp == "auto" else comp)
     g = FieldReader(source, "margins", doc.get("margins", {}),
-                    ("friction", "epsilon_min", "min_normal_force_ratio", "all_loads"))
+                    ("friction", "epsilon_min", "min_normal_force_ratio", "link_clearance",
+                     "all_loads"))
     d = Margins()
     values = {k: g.number(k, g.doc.get(k, getattr(d, k)), "a finite number")
-              for k in ("friction", "epsilon_min", "min_normal_force_ratio")}
+              for k in ("friction", "epsilon_min", "min_normal_force_ratio", "link_clearance")}
     try:  # the ranges are Margins' own
         margins = Margins(**values, all_loads=g.boolean("all_loads",
                                                         g.doc.get("all_loads", d.all_loads)))

@@ -41,6 +41,10 @@ class Tolerances:
     truth_contact_distance: float = 3e-3  # m, contact to the true surface (mesh), if known
     truth_penetration: float = 1e-3  # m, sphere overlap with the true surface, if known
     real_penetration: float = 1e-3  # m, the real hand geometry inside the object
+    # m, the real geometry of a link that carries no contact inside the object: none. A
+    # touching link takes load the plan gave a fingertip (MuJoCo: 8–48 N in 10 of 14 Allegro
+    # grasps that let go); the program keeps its points Margins.link_clearance out
+    real_penetration_free_link: float = 0.0
     real_contact_distance: float = 2e-3  # m, a contact off its real fingertip's surface
     truth_normal_angle_deg: float = 20.0  # model normal vs the true surface's (a mesh)
     # sides of the pyramid inscribed in each true cone for force closure and ε: its edges are
@@ -181,14 +185,15 @@ def _clearances(hand, hp, surface, truth, geometry, local, tol, fail) -> dict:
         fail("penetration", f"hand penetrates the object by {-out['clearance'] * 1e3:.2f} mm")
     if geometry is not None:
         body = truth if truth is not None else surface
-        links = [k for k in geometry.samples if k in hp.link_frames]
         # one truth query over every link's samples (in geometry.points' order), then the
         # deepest point's link
         depth = _depths_inside(body, geometry.points(hp.link_frames))
-        owner = np.repeat(np.arange(len(links)), [len(geometry.samples[k]) for k in links])
+        owner = geometry.point_links(hp.link_frames)
         k = int(np.argmax(depth)) if len(depth) else -1
-        deepest = links[owner[k]] if k >= 0 and depth[k] > 0 else (links[0] if links else "")
+        deepest = owner[k] if k >= 0 and depth[k] > 0 else (owner[0] if len(owner) else "")
         out["real"], out["source"] = (float(depth[k]) if k >= 0 else 0.0), geometry.source
+        free = ~np.isin(owner, [c.link for c in hand.contacts])
+        out["real_free"] = float(np.max(depth[free], initial=0.0))
         # the pad model is a fit: each contact must also lie on its real fingertip
         off = [geometry.distance_to_link(c.link, p) for c, p in zip(hand.contacts, local)]
         out["finger_off"] = tuple(off)
@@ -198,6 +203,11 @@ def _clearances(hand, hp, surface, truth, geometry, local, tol, fail) -> dict:
         if out["real"] > tol.real_penetration:
             fail("real_penetration", f"the real hand geometry is {out['real'] * 1e3:.2f} mm "
                                      f"inside the object (deepest: link {deepest})")
+        elif out["real_free"] > tol.real_penetration_free_link:
+            j = int(np.argmax(np.where(free, depth, -1.0)))
+            fail("real_penetration", f"link {owner[j]}, which carries no contact, is "
+                                     f"{out['real_free'] * 1e3:.2f} mm inside the object "
+                                     f"(allowed: {tol.real_penetration_free_link * 1e3:g} mm)")
     return out
 
 

@@ -107,6 +107,11 @@ class HandGeometry:
                for k, v in self.samples.items() if k in link_frames]
         return np.vstack(out) if out else np.zeros((0, 3))
 
+    def point_links(self, link_frames: dict) -> np.ndarray:
+        """The link (N,) of each of ``points(link_frames)``, in the same order."""
+        kept = [k for k in self.samples if k in link_frames]
+        return np.repeat(np.array(kept, dtype=object), [len(self.samples[k]) for k in kept])
+
 
 def sample_links(meshes: dict, source: str, spacing: float = 0.003,
                  max_per_link: int = 800, keep: tuple[str, ...] = ()) -> HandGeometry:

@@ -47,6 +47,7 @@ SPREAD_RADIUS = 3e-3  # m around a contact
 REAL_TOL = 9e-4  # m of the real hand geometry inside: the verifier allows 1 mm; 0.1 mm is
 # left for the distance estimate (measured within 0.016 mm of the verifier's on 20 Barrett grasps)
 FACE_TOL = 1e-5  # m beyond the pad's face (the verifier allows 0.5 mm)
+FREE_LINK_CLEARANCE = 1e-4  # m the real links without a contact keep outside (the verifier: 0)
 
 
 @dataclass(frozen=True)
@@ -137,8 +138,11 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
         # the real links, not the program's spheres: measured, 1 of 26 Allegro samples on
         # the soup can passed everything else and failed the verifier's real penetration
         P = geometry.points(hp.link_frames)
-        real = float(max(0.0, -np.min(surface.distance_estimate(P), initial=np.inf)))
-        if real > REAL_TOL:
+        sd = surface.distance_estimate(P)
+        real = float(max(0.0, -np.min(sd, initial=np.inf)))
+        # links without a contact: the verifier allows none of them inside
+        free = ~np.isin(geometry.point_links(hp.link_frames), [c.link for c in hand.contacts])
+        if real > REAL_TOL or np.min(sd[free], initial=np.inf) < FREE_LINK_CLEARANCE:
             failed.append("real_penetration")
     lo = np.array([j.lower for j in hand.revolute_joints])
     hi = np.array([j.upper for j in hand.revolute_joints])

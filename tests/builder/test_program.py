@@ -52,6 +52,21 @@ def test_program_is_inspectable_without_solving(barrett_program):
     assert d["n_parameters"] == 7 + 5
 
 
+def test_collision_points_of_links_without_a_contact_keep_the_link_clearance():
+    """margins.link_clearance: at a verified Barrett grasp every collision sphere of a link
+    that carries no contact is at least 1 mm (the default) beyond the cylinder, by the
+    surface's own numpy distance; fingertip spheres only outside it."""
+    hand, obj = load_hand("barrett"), cylinder()
+    _, g = verifying_start(hand, obj, TrialParams(mu=0.5, weight=0.22 * 3 * 15.0))
+    s = g.solution
+    hp = hand_points_in_object(hand, s.position, s.quaternion, s.q)
+    gap = obj.signed_distance(np.array(hp.sphere_centers)) - [c.radius for c in hand.spheres]
+    tips = np.array([c.link in {k.link for k in hand.contacts} for c in hand.spheres])
+    assert ProgramOptions().margins.link_clearance == 1e-3
+    assert np.min(gap[~tips]) >= 1e-3 - 1e-6
+    assert np.min(gap[tips]) >= -1e-6
+
+
 def test_end_to_end_solve_gives_a_verified_grasp():
     hand, obj = load_hand("barrett"), cylinder()
     _, g = verifying_start(hand, obj, TrialParams(mu=0.5, weight=0.22 * 3 * 15.0))

@@ -185,15 +185,17 @@ def test_margins_and_a_hands_own_all_loads_reach_the_program_options():
     assert parse(BASE).margins == Margins()
     s = parse({**BASE, "hands": ["barrett", {"builtin": "icub", "all_loads": False}],
                "margins": {"friction": 0.2, "epsilon_min": 0.01, "min_normal_force_ratio": 0.1,
-                           "all_loads": True}})
+                           "link_clearance": 0.002, "all_loads": True}})
     jobs = {j.hand.label: j for j in expand(s)}
     for name, all_loads in (("barrett", True), ("icub", False)):
         job = jobs[name]
         hand = resolve_hand(job.hand)
         task = make_task(job, hand, resolve_object(job.obj), {})
-        assert task.options.margins == Margins(0.2, 0.01, 0.1, all_loads)
+        assert task.options.margins == Margins(0.2, 0.01, 0.1, link_clearance=0.002,
+                                               all_loads=all_loads)
         assert library_spec(job, hand)["margins"]["all_loads"] is all_loads
     assert "margins.friction" in error({**BASE, "margins": {"friction": 1.5}})
+    assert "margins.link_clearance" in error({**BASE, "margins": {"link_clearance": 0.5}})
     assert "margins.all_loads" in error({**BASE, "margins": {"all_loads": "yes"}})
     msg = error({**BASE, "margins": {"epsilon": 0.1}})
     assert "epsilon_min" in msg and "all_loads" in msg  # the valid keys

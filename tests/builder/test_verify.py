@@ -176,6 +176,27 @@ def test_the_real_hand_geometry_inside_the_object_is_rejected():
     assert "3.00 mm inside the object (deepest: link f0)" in v.reasons[0]
 
 
+def test_a_link_without_a_contact_may_not_enter_the_object_at_all():
+    """0.5 mm of real geometry inside passes on a fingertip link (up to 1 mm, its pad is in
+    contact there) and fails on the palm, which carries no contact."""
+    angles = (0, 120, 240)
+    hand, q, f = probe_hand(angles), np.zeros(3), equator_forces(angles, 1.0, 0.5)
+    tip = HandGeometry("probe", {"f0": np.array([[-0.0405, 0.0, 0.0]]),  # x = 49.5 mm
+                                 "palm": np.array([[0.0, 0.0, 0.0505]])})
+    palm = HandGeometry("probe", {"f0": np.array([[-0.03, 0.0, 0.0]]),
+                                  "palm": np.array([[0.0, 0.0, 0.0495]])})
+    v = verify_grasp(hand, SPHERE, *IDENTITY_POSE, q, f, 0.5, 1.0, torque_length=R,
+                     geometry=tip)
+    assert v.ok and v.real_penetration == pytest.approx(5e-4, abs=1e-9)
+    v = verify_grasp(hand, SPHERE, *IDENTITY_POSE, q, f, 0.5, 1.0, torque_length=R,
+                     geometry=palm)
+    assert v.failed == ("real_penetration",)
+    assert "link palm, which carries no contact, is 0.50 mm inside" in v.reasons[0]
+    relaxed = Tolerances(real_penetration_free_link=1e-3)
+    assert verify_grasp(hand, SPHERE, *IDENTITY_POSE, q, f, 0.5, 1.0, torque_length=R,
+                        geometry=palm, tol=relaxed).ok
+
+
 def test_a_contact_off_its_real_fingertip_is_rejected():
     """The pad is a model of the fingertip: with the link's real mesh at hand, each contact
     must lie on it (within 2 mm); a fingertip mesh 5 mm short of the contact fails."""

@@ -122,3 +122,31 @@ def test_the_real_hand_geometry_is_checked_when_it_can_be_loaded(sampler, barret
                        np.linalg.norm(inward), lib.palm_quaternion[i], lib.joint_positions[i],
                        lib.contact_points[i], cell, stop_early=False, geometry=s.geometry)
     assert "real_penetration" in bad.failed
+
+
+def test_a_link_without_a_contact_just_inside_fails_the_service_check(sampler):
+    """One real-geometry sample 0.05 mm inside the cylinder, next to a stored grasp's first
+    contact: on that finger's tip link it passes (tips may touch up to 0.9 mm), on the palm
+    (no contact) it fails, as the verifier would."""
+    import dataclasses
+
+    from graspdb.hands.kinematics import hand_points_in_object
+    from graspdb.runtime.sample_check import check_sample
+
+    lib, s = sampler
+    i, hand = 0, s.hand
+    hp = hand_points_in_object(hand, lib.palm_position[i], lib.palm_quaternion[i],
+                               hand.q_of(lib.joint_positions[i]))
+    inside = lib.contact_points[i][0] - 5e-5 * lib.contact_normals[i][0]
+    verdicts = {}
+    for link in (hand.contacts[0].link, hand.palm_link):
+        R, o = (np.asarray(v, float) for v in hp.link_frames[link])
+        local = (inside - o.ravel()) @ R
+        samples = dict(s.geometry.samples)
+        samples[link] = np.vstack([samples.get(link, np.zeros((0, 3))), local])
+        geo = dataclasses.replace(s.geometry, samples=samples)
+        verdicts[link] = check_sample(hand, s.surface, lib.palm_position[i],
+                                      lib.palm_quaternion[i], lib.joint_positions[i],
+                                      lib.contact_points[i], s.cells[s.cell[i]], geometry=geo)
+    assert verdicts[hand.contacts[0].link].ok
+    assert verdicts[hand.palm_link].failed == ("real_penetration",)
