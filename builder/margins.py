@@ -34,9 +34,13 @@ class Margins:
     min_normal_force_ratio: float = 0.3
     # m: the collision points of links that carry no contact stay this far outside the
     # object, so that the real link between them stays out too (the verifier rejects any of
-    # it inside). In MuJoCo such a link, touching, took 8–48 N of the load in 10 of the 14
-    # Allegro grasps that let go (YCB soup can and mustard bottle, 126 starts, 2026-12-21)
-    link_clearance: float = 0.001
+    # it inside: in MuJoCo such a link, touching, took 8–48 N of the load in 10 of the 14
+    # Allegro grasps that let go). Off by default: at 1 mm (2026-12-21) the Allegro on the YCB
+    # soup can and mustard bottle (126 starts each) verified 60 instead of 68 grasps that the
+    # verifier's rule alone leaves 46 of, holding 83 % against 79 %; the Barrett 107 of 168
+    # either way (100 % / 74 % hold instead of 97 % / 71 %); the iCub, whose spheres are its
+    # whole model, 28 instead of 71
+    link_clearance: float = 0.0
     # plan and check forces for the weight along ±x, ±y, ±z too (the program's β, the
     # verifier's certificate): a grasp that can hold its weight from any axis direction, and
     # the grip that does so. Barrett, cylinder, μ 0.5, ratio 0.22 (bench/physics.py,

@@ -54,15 +54,23 @@ def test_program_is_inspectable_without_solving(barrett_program):
 
 def test_collision_points_of_links_without_a_contact_keep_the_link_clearance():
     """margins.link_clearance: at a verified Barrett grasp every collision sphere of a link
-    that carries no contact is at least 1 mm (the default) beyond the cylinder, by the
-    surface's own numpy distance; fingertip spheres only outside it."""
+    that carries no contact is at least 1 mm beyond the cylinder, by the surface's own numpy
+    distance; fingertip spheres only outside it. The bound is the program's lbg, an argument
+    of each solve, so the compiled program is the same."""
+    from graspdb.builder.margins import Margins
+
     hand, obj = load_hand("barrett"), cylinder()
-    _, g = verifying_start(hand, obj, TrialParams(mu=0.5, weight=0.22 * 3 * 15.0))
+    options = ProgramOptions(margins=Margins(link_clearance=1e-3))
+    trial = TrialParams(mu=0.5, weight=0.22 * 3 * 15.0)
+    g = next((g for g in (run_trial(hand, obj, trial, st, options) for st in
+                          paper_starts(obj.bounding_radius, palm_normal=hand.palm_normal)[:8])
+              if g.verified), None)
+    assert g is not None, "none of 8 starts verified with a 1 mm link clearance"
     s = g.solution
     hp = hand_points_in_object(hand, s.position, s.quaternion, s.q)
     gap = obj.signed_distance(np.array(hp.sphere_centers)) - [c.radius for c in hand.spheres]
     tips = np.array([c.link in {k.link for k in hand.contacts} for c in hand.spheres])
-    assert ProgramOptions().margins.link_clearance == 1e-3
+    assert ProgramOptions().margins.link_clearance == 0.0  # off by default (builder/margins)
     assert np.min(gap[~tips]) >= 1e-3 - 1e-6
     assert np.min(gap[tips]) >= -1e-6
 
