@@ -168,8 +168,13 @@ class LibraryTask:
 
 
 def margins_for(job: LibraryJob):
-    """The spec's margins with the hand's own ``all_loads`` where it gives one."""
-    m = job.spec.margins
+    """The spec's margins with the hand's own ``all_loads`` where it gives one, and without
+    the link clearance for a built-in that has no description file (Margins.for_hand; from
+    the hand's name, so the stored spec does not depend on this machine's shared data)."""
+    from graspdb.hands.real_geometry import NOT_DESCRIBED
+
+    described = job.hand.builtin is None or job.hand.builtin not in NOT_DESCRIBED
+    m = job.spec.margins.for_hand(described)
     return m if job.hand.all_loads is None else dataclasses.replace(m, all_loads=job.hand.all_loads)
 
 

@@ -11,7 +11,7 @@ It also works out the least grip that holds the weight along every axis (the ver
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -33,14 +33,15 @@ class Margins:
     # those hold the designed load; at 0.3, 68 and 79 %
     min_normal_force_ratio: float = 0.3
     # m: the collision points of links that carry no contact stay this far outside the
-    # object, so that the real link between them stays out too (the verifier rejects any of
-    # it inside: in MuJoCo such a link, touching, took 8–48 N of the load in 10 of the 14
-    # Allegro grasps that let go). Off by default: at 1 mm (2026-12-21) the Allegro on the YCB
-    # soup can and mustard bottle (126 starts each) verified 60 instead of 68 grasps that the
-    # verifier's rule alone leaves 46 of, holding 83 % against 79 %; the Barrett 107 of 168
-    # either way (100 % / 74 % hold instead of 97 % / 71 %); the iCub, whose spheres are its
-    # whole model, 28 instead of 71
-    link_clearance: float = 0.0
+    # object, so that the real link between them stays out too: the verifier rejects any of
+    # it inside, since in MuJoCo such a link, touching, took 8–48 N of the load in 10 of the
+    # 14 Allegro grasps that let go. Allegro, YCB soup can and mustard bottle, 126 starts
+    # each (2026-12-21): neither rule 68 verified, 79 % hold the designed load; the
+    # verifier's rule alone 39, 87 %; with this 1 mm margin too 60, 83 %. Barrett, default
+    # build: 107 of 168 either way. A hand without real geometry (the iCub built-in) plans
+    # without it (``for_hand``): nothing lies between its spheres, and at 1 mm the iCub
+    # verified 28 instead of 71 of the default build's 168 trials
+    link_clearance: float = 0.001
     # plan and check forces for the weight along ±x, ±y, ±z too (the program's β, the
     # verifier's certificate): a grasp that can hold its weight from any axis direction, and
     # the grip that does so. Barrett, cylinder, μ 0.5, ratio 0.22 (bench/physics.py,
@@ -59,6 +60,11 @@ class Margins:
                                     ("link_clearance", self.link_clearance, 0.0, 0.02)):
             if not (np.isfinite(value) and lo <= value <= hi):
                 raise InvalidValueError(f"margin {name}", value, f"{lo} <= {name} <= {hi}")
+
+    def for_hand(self, real_geometry: bool) -> Margins:
+        """These margins for a hand whose real geometry the verifier checks (or not: then
+        without ``link_clearance``, which exists to keep that geometry out)."""
+        return self if real_geometry else replace(self, link_clearance=0.0)
 
     def to_dict(self) -> dict:
         return {"friction": self.friction, "epsilon_min": self.epsilon_min,

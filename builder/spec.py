@@ -19,7 +19,7 @@
     solver: {max_iter: 600, continuation: true, retry_cold: true, compile: auto, hessian: auto,
              presolve_smoothing: 1.0}     # grids: a first solve on the grid smoothed (nodes)
     margins: {friction: 0.1, epsilon_min: 0.002, min_normal_force_ratio: 0.3,
-              link_clearance: 0.0, all_loads: false}
+              link_clearance: 0.001, all_loads: false}   # no link clearance for the iCub
     validate: false                      # true: every library's grasps held in MuJoCo too
 
 Every path in a spec is relative to the spec file's folder (a nightly job's working

@@ -85,14 +85,15 @@ def _cmd_synth(args) -> int:
     # large GP expressions compile slowly; CasADi's VM evaluates them well enough
     from graspdb.builder.margins import Margins
 
-    options = ProgramOptions(max_iter=args.max_iter,
-                             compile=obj.kind in ("superquadric", "sdf_grid"),
-                             margins=Margins(all_loads=args.all_loads))
     from graspdb.hands.real_geometry import hand_geometry
     from graspdb.hands.registry import description_file
 
     # the verifier checks the real hand (its description file) as a build does
     geometry = hand_geometry(hand, description_file(args.hand_file, args.sidecar))
+    options = ProgramOptions(max_iter=args.max_iter,
+                             compile=obj.kind in ("superquadric", "sdf_grid"),
+                             margins=Margins(all_loads=args.all_loads).for_hand(
+                                 geometry is not None))
     if args.continuation:
         easy = TrialParams(mu=max(trial.mu, 0.9),
                            weight=min(trial.weight, hand.weight_for_ratio(0.22)))

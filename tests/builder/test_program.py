@@ -70,7 +70,7 @@ def test_collision_points_of_links_without_a_contact_keep_the_link_clearance():
     hp = hand_points_in_object(hand, s.position, s.quaternion, s.q)
     gap = obj.signed_distance(np.array(hp.sphere_centers)) - [c.radius for c in hand.spheres]
     tips = np.array([c.link in {k.link for k in hand.contacts} for c in hand.spheres])
-    assert ProgramOptions().margins.link_clearance == 0.0  # off by default (builder/margins)
+    assert ProgramOptions().margins.link_clearance == 1e-3  # the default (builder/margins)
     assert np.min(gap[~tips]) >= 1e-3 - 1e-6
     assert np.min(gap[tips]) >= -1e-6
 

@@ -191,8 +191,9 @@ def test_margins_and_a_hands_own_all_loads_reach_the_program_options():
         job = jobs[name]
         hand = resolve_hand(job.hand)
         task = make_task(job, hand, resolve_object(job.obj), {})
-        assert task.options.margins == Margins(0.2, 0.01, 0.1, link_clearance=0.002,
-                                               all_loads=all_loads)
+        assert task.options.margins == Margins(  # the iCub has no real geometry to keep out
+            0.2, 0.01, 0.1, link_clearance=0.002 if name == "barrett" else 0.0,
+            all_loads=all_loads)
         assert library_spec(job, hand)["margins"]["all_loads"] is all_loads
     assert "margins.friction" in error({**BASE, "margins": {"friction": 1.5}})
     assert "margins.link_clearance" in error({**BASE, "margins": {"link_clearance": 0.5}})
@@ -261,3 +262,18 @@ def test_solver_presolve_smoothing_reaches_the_program_options_and_the_library_s
     assert library_spec(job, hand)["solver"]["presolve_smoothing"] == 0.0
     msg = error({**BASE, "solver": {"presolve_smoothing": -1}})
     assert "solver.presolve_smoothing" in msg and "0 ≤ nodes ≤ 4" in msg
+
+
+def test_the_link_clearance_is_kept_only_for_hands_with_real_geometry():
+    """margins.link_clearance keeps the real links between the collision points out of the
+    object; the iCub built-in has no description file, so its library is planned (and its
+    spec stored) without it, the Barrett's with it."""
+    from graspdb.builder.jobs import expand, library_spec, make_task, resolve_hand, resolve_object
+
+    s = parse({**BASE, "hands": ["barrett", "icub"], "margins": {"link_clearance": 0.002}})
+    for job in expand(s):
+        hand = resolve_hand(job.hand)
+        want = 0.002 if job.hand.label == "barrett" else 0.0
+        assert library_spec(job, hand)["margins"]["link_clearance"] == want
+        task = make_task(job, hand, resolve_object(job.obj), {})
+        assert task.options.margins.link_clearance == want
