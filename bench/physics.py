@@ -5,8 +5,8 @@ margins, side by side in one run.
 bound (the Barrett's old point 6.8 mm outside its fingertip, its old distal spheres; the
 Allegro's default point on its capsule), no margins, and no check of the real hand geometry.
 *after*: rolling contact on pads fitted to the fingertip meshes, friction margin 0.1, ε ≥
-0.002, the default least normal force (30 % of f_max since 2026-12-21, 5 % before), and
-the verifier's real-geometry checks;
+0.002, the default least normal force (30 % of f_max since 2026-12-21, 5 % before) and
+link clearance (1 mm, since 2026-12-21), and the verifier's real-geometry checks;
 *after + all loads*: the program also balances the weight along ±x, ±y, ±z
 (``margins.all_loads``), and the verifier checks those forces.
 
