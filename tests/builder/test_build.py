@@ -367,13 +367,16 @@ def test_validate_in_the_spec_holds_every_grasp_in_physics(tmp_path, shared_data
     cannot be simulated (the iCub built-in) is noted, its library still built."""
     from graspdb.builder.physics.validate import read_validation
 
-    spec = load_spec(write_spec(tmp_path, hands=["barrett", "icub"], mu=[0.9],
-                                starts={"count": 3}, validate=True))
+    # with the real geometry, the least normal force and the link clearance a Barrett start
+    # verifies in about 40 % of these cells (4–5 of 12 per cell, 2026-12-21; 3 starts at μ 0.9
+    # once gave none): none of 24 trials (a chance near 1e-5) is a regression, not rounding
+    spec = load_spec(write_spec(tmp_path, hands=["barrett", "icub"], mu=[0.5, 0.9],
+                                starts={"count": 12}, validate=True))
     report = build(spec, workers=1, quiet=True)
     assert report.ok
     out = {o.name: o for o in report.libraries}
     b, i = out["barrett_cylinder"], out["icub_cylinder"]
-    assert b.verified > 0, "no verified grasp in 3 easy Barrett trials"
+    assert b.verified > 0, "no verified grasp in 24 Barrett trials"
     arrays, attrs = read_validation(spec.output / "barrett_cylinder.h5")
     assert b.hold_designed == pytest.approx(float(np.mean(arrays["held"][:, 0])))
     assert b.hold_all_axes == pytest.approx(float(np.mean(arrays["held"][:, 1:].all(axis=1))))
