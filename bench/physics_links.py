@@ -69,7 +69,7 @@ def library(path: Path, min_force: float) -> list[tuple[bool, bool]]:
     scene = build_scene(hand, hand_source(hand.name, spec), object_geometry(spec, surface),
                         SceneSettings())
     m, ob, st = scene.model, scene.object_body, HoldSettings()
-    tips = {c.link for c in hand.contacts}
+    tips = hand.contact_links
     rows = []
     print(f"{path}: {len(held)} grasps, {100 * held.mean():.0f} % hold the designed load")
     for i in range(len(held)):

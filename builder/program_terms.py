@@ -176,8 +176,7 @@ def add_collisions(rows: Rows, s: Symbols, clearance, shape, radius_scale,
     """Every collision sphere (or point) outside the object (16); those of links that carry
     no contact ``link_clearance`` m beyond it (the real link between the points must stay
     out too: builder/margins.py)."""
-    touching = {c.link for c in s.hand.contacts}
     for k, (sphere, center) in enumerate(zip(s.hand.spheres, s.hp.sphere_centers)):
         rows.add(clearance(center, shape) - radius_scale * sphere.radius,
                  f"collision[{k}:{sphere.link}]",
-                 0.0 if sphere.link in touching else link_clearance, s.ca.inf)
+                 0.0 if sphere.link in s.hand.contact_links else link_clearance, s.ca.inf)

@@ -192,7 +192,7 @@ def _clearances(hand, hp, surface, truth, geometry, local, tol, fail) -> dict:
         k = int(np.argmax(depth)) if len(depth) else -1
         deepest = owner[k] if k >= 0 and depth[k] > 0 else (owner[0] if len(owner) else "")
         out["real"], out["source"] = (float(depth[k]) if k >= 0 else 0.0), geometry.source
-        free = ~np.isin(owner, [c.link for c in hand.contacts])
+        free = ~np.isin(owner, list(hand.contact_links))
         out["real_free"] = float(np.max(depth[free], initial=0.0))
         # the pad model is a fit: each contact must also lie on its real fingertip
         off = [geometry.distance_to_link(c.link, p) for c, p in zip(hand.contacts, local)]

@@ -197,6 +197,12 @@ class HandModel:
         return (self.palm_link,) + tuple(j.child for j in self.joints)
 
     @cached_property
+    def contact_links(self) -> frozenset[str]:
+        """The links that carry a contact (a fingertip's pad); every other link must stay
+        clear of the object."""
+        return frozenset(c.link for c in self.contacts)
+
+    @cached_property
     def revolute_joints(self) -> tuple[Joint, ...]:
         return tuple(j for j in self.joints if j.revolute)
 

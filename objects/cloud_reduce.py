@@ -29,12 +29,18 @@ class Reduction:
                 f"of each {self.voxel * 1e3:.2f} mm voxel)")
 
 
+def cube_keys(points: np.ndarray, h: float, border: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """(key (N,), grid size (3,)): one integer per cube of edge ``h`` m over the points'
+    box, the cube (i, j, k) as (i·ny + j)·nz + k, with ``border`` empty layers of cubes
+    around the box (so that a neighbour offset never wraps to another row)."""
+    cell = np.floor((points - points.min(axis=0)) / h).astype(np.int64) + border
+    dims = cell.max(axis=0) + 1 + border
+    return (cell[:, 0] * dims[1] + cell[:, 1]) * dims[2] + cell[:, 2], dims
+
+
 def voxel_means(points: np.ndarray, h: float) -> np.ndarray:
     """The mean (M, 3) of the points (N, 3) in each occupied cube of edge ``h`` m."""
-    lo = points.min(axis=0)
-    cell = np.floor((points - lo) / h).astype(np.int64)
-    dims = cell.max(axis=0) + 1
-    key = (cell[:, 0] * dims[1] + cell[:, 1]) * dims[2] + cell[:, 2]
+    key, _ = cube_keys(points, h)
     _, inverse, count = np.unique(key, return_inverse=True, return_counts=True)
     sums = np.stack([np.bincount(inverse, weights=points[:, k]) for k in range(3)], axis=1)
     return sums / count[:, None]

@@ -20,7 +20,7 @@ import trimesh
 from scipy.spatial import cKDTree
 
 from graspdb.errors import GraspdbError, InvalidValueError
-from graspdb.objects.cloud_reduce import reduce_cloud
+from graspdb.objects.cloud_reduce import cube_keys, reduce_cloud
 from graspdb.objects.single_view import SingleView, complete_single_view
 
 POINT_SUFFIXES = (".txt", ".xyz", ".xyzrgb", ".ply", ".pcd")
@@ -211,8 +211,9 @@ def _largest_cluster(pts: np.ndarray, source: str) -> tuple[np.ndarray, list[str
 
     Points are binned into cubes of 4 median spacings; occupied cubes that touch (26
     neighbours) are one cluster, so points closer than 4 spacings are always joined and none
-    farther than 14 are (a camera's stray returns lie centimetres off). Linear in the cloud: the pairwise search within 4 spacings
-    that this replaces took 1.6 s of a 200,000-point cloud's 3.5 s load and fit."""
+    farther than 14 are (a camera's stray returns lie centimetres off). Linear in the cloud:
+    the pairwise search within 4 spacings that this replaces took 1.6 s of a 200,000-point
+    cloud's 3.5 s load and fit."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
@@ -220,9 +221,7 @@ def _largest_cluster(pts: np.ndarray, source: str) -> tuple[np.ndarray, list[str
         pts[np.random.default_rng(0).choice(len(pts), 20_000, replace=False)]
     spacing = float(np.median(cKDTree(pts).query(probe, k=2)[0][:, 1]))
     h = 4.0 * max(spacing, 1e-9)
-    cell = np.floor((pts - pts.min(axis=0)) / h).astype(np.int64) + 1  # a free layer around
-    dims = cell.max(axis=0) + 2
-    key = (cell[:, 0] * dims[1] + cell[:, 1]) * dims[2] + cell[:, 2]
+    key, dims = cube_keys(pts, h, border=1)
     occupied, inverse = np.unique(key, return_inverse=True)
     rows, cols = [], []
     for off in np.array(np.meshgrid([-1, 0, 1], [-1, 0, 1], [-1, 0, 1])).reshape(3, -1).T:
