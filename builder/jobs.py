@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from graspdb.builder.iterate_watch import Stall
 from graspdb.builder.program import ProgramOptions, TrialParams
 from graspdb.builder.spec import SCHEMA, BuildSpec, HandEntry, ObjectEntry
 from graspdb.builder.starts import Start, paper_starts
@@ -125,7 +126,11 @@ def library_spec(job: LibraryJob, hand: HandModel) -> dict:
                        "retry_cold": s.solver.retry_cold,
                        "compile": "auto" if s.solver.compile is None else s.solver.compile,
                        "hessian": s.solver.program.hessian or "auto",
-                       "presolve_smoothing": s.solver.program.presolve_sigma},
+                       "presolve_smoothing": s.solver.program.presolve_sigma,
+                       "presolve_max_iter": s.solver.program.presolve_max_iter,
+                       "stall": s.solver.program.stall if not isinstance(
+                           s.solver.program.stall, Stall) else
+                       dataclasses.asdict(s.solver.program.stall)},
             "margins": margins_for(job).to_dict(),
             "trial_key": "mu=<mu>|w=<weight N>|start=<paper start index>"}
 

@@ -39,6 +39,7 @@ from graspdb.builder.compiled import compiled_nlp_library, compiler
 from graspdb.builder.margins import Margins
 from graspdb.builder.program_terms import (Rows, Symbols, add_axis_loads, add_closure_balance_torques,
                                           add_collisions, add_contacts)
+from graspdb.builder.iterate_watch import STEP as WATCH_STEP, Stall, make_watch
 from graspdb.errors import InvalidValueError, SolverError
 from graspdb.hands.kinematics import (casadi_ops, hand_points, hand_points_in_object, quat_to_matrix,
                               to_object_frame)
@@ -69,6 +70,10 @@ class ProgramOptions:
     # on a grid: a first solve on the grid smoothed by this many nodes (0 = none), see
     # builder/presolve.py; other surfaces ignore it
     presolve_sigma: float = 1.0
+    # a cap on the first stage's iterations (builder/presolve.py; None = max_iter) and a
+    # stop for solves still far from feasible (builder/iterate_watch.py; None = none)
+    presolve_max_iter: int | None = None
+    stall: Stall | str | None = "auto"  # "auto": the surface kind's (``program_stall``)
 
 
 @dataclass(frozen=True)
@@ -110,6 +115,7 @@ class RawSolution:
     solve_time: float  # s, wall clock of the IPOPT call
     constraint_violation: float
     x: np.ndarray  # the full primal vector, for warm starts and ``violations``
+    stopped: str = ""  # why the iterate watch stopped IPOPT (builder/iterate_watch.py)
 
 
 @dataclass
@@ -180,6 +186,7 @@ class GraspProgram:
 
         self.constraint_names = tuple(names)
         self._lbg, self._ubg = np.array(lbg), np.array(ubg)
+        self._watch = make_watch(self.nx, len(lbg), self._lbg, self._ubg)
         objective = ca.sumsqr(tau_scaled)
         self._outputs = ca.Function("outputs", [x, P], [ca.horzcat(*self._force_expr)])
         self._axis_outputs = (ca.Function("axis_forces", [x, P], [ca.horzcat(*axis_forces)])
@@ -189,6 +196,12 @@ class GraspProgram:
         self.embedded, self._prepare = calls.embedded, calls.prepare
         self._surface_key = surface.program_key() if calls.embedded else None
         self.hessian = options.hessian or surface_type.program_hessian
+        self.stall = options.stall
+        if self.stall == "auto":
+            self.stall = None if surface_type.program_stall is None else \
+                Stall(*surface_type.program_stall)
+        elif self.stall is not None and not isinstance(self.stall, Stall):
+            raise InvalidValueError("stall", self.stall, "'auto', None or a Stall")
         if self.hessian not in HESSIANS:
             raise InvalidValueError("Hessian", self.hessian, " or ".join(map(repr, HESSIANS)))
         self._make_solver({"x": x, "p": P, "f": objective, "g": ca.vertcat(*g)}, calls, cc)
@@ -205,6 +218,7 @@ class GraspProgram:
         opts = {
             # expand would inline the surface calls, which have no SX form
             "expand": not calls.embedded, "print_time": False, "error_on_fail": False,
+            "iteration_callback": self._watch, "iteration_callback_step": WATCH_STEP,
             "ipopt": {"print_level": options.print_level, "sb": "yes",
                       "max_iter": options.max_iter, "tol": options.tol,
                       "constr_viol_tol": options.constr_viol_tol,
@@ -290,8 +304,9 @@ class GraspProgram:
 
     # --- solving ----------------------------------------------------------------------
     def solve(self, x0: np.ndarray, trial: TrialParams, surface: ImplicitSurface,
-              radius_scale: float = 1.0) -> RawSolution:
-        """One IPOPT run from x0; ``radius_scale`` < 1 shrinks the collision spheres."""
+              radius_scale: float = 1.0, max_iterations: int | None = None) -> RawSolution:
+        """One IPOPT run from x0; ``radius_scale`` < 1 shrinks the collision spheres;
+        ``max_iterations`` caps this run below the program's ``max_iter``."""
         if not isinstance(surface, self.surface_type):
             raise SolverError(f"program built for {self.surface_type.kind}, got {surface.kind}")
         if self._surface_key is not None and surface.program_key() != self._surface_key:
@@ -299,6 +314,7 @@ class GraspProgram:
                               f"{self._surface_key}, got {surface.program_key()}")
         p = self.parameter_vector(trial, surface, radius_scale)
         self._prepare()
+        self._watch.arm(max_iterations, self.stall, self._lbg)
         t0 = time.perf_counter()
         res = self._solver(x0=x0, p=p, lbx=self._lbx, ubx=self._ubx, lbg=self._lbg,
                            ubg=self._ubg)
@@ -317,4 +333,4 @@ class GraspProgram:
             np.asarray(self._axis_outputs(x, p)).T.reshape(6, self.F, 3).copy(),
             objective=float(res["f"]), status=str(stats.get("return_status", "unknown")),
             success=bool(stats.get("success", False)), iterations=int(stats.get("iter_count", -1)),
-            solve_time=elapsed, constraint_violation=viol, x=x)
+            solve_time=elapsed, constraint_violation=viol, x=x, stopped=self._watch.stopped)

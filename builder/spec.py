@@ -17,7 +17,10 @@
     weight_ratios: [0.22, 0.44, 0.66]    # or weights: [9.9, 19.8] (N); default: the paper's
     starts: {scheme: paper, count: 126, standoff: 0.06}
     solver: {max_iter: 600, continuation: true, retry_cold: true, compile: auto, hessian: auto,
-             presolve_smoothing: 1.0}     # grids: a first solve on the grid smoothed (nodes)
+             presolve_smoothing: 1.0,     # grids: a first solve on the grid smoothed (nodes)
+             presolve_max_iter: null,     # that first solve's own cap (null: max_iter)
+             stall: auto}                 # or {after: 200, violation: 0.01}: stop a solve
+                      # never that close to feasible by then; auto: grids 200, 0.01; null: never
     margins: {friction: 0.1, epsilon_min: 0.002, min_normal_force_ratio: 0.3,
               link_clearance: 0.001, all_loads: false}   # no link clearance for the iCub
     validate: false                      # true: every library's grasps held in MuJoCo too
@@ -38,6 +41,7 @@ from pathlib import Path
 import yaml
 
 from graspdb.builder.margins import Margins
+from graspdb.builder.iterate_watch import Stall
 from graspdb.builder.program import HESSIANS, ProgramOptions
 from graspdb.builder.spec_reader import SpecError, FieldReader
 from graspdb.errors import InvalidValueError
@@ -242,7 +246,7 @@ def parse_spec(doc, base: Path, source: str = "<spec>", output_base: Path | None
                                 "0.5 m", lambda x: 0 < x <= 0.5))
     v = FieldReader(source, "solver", doc.get("solver", {}),
                 ("max_iter", "continuation", "retry_cold", "compile", "hessian",
-                 "presolve_smoothing"))
+                 "presolve_smoothing", "presolve_max_iter", "stall"))
     comp = v.doc.get("compile", "auto")
     if comp != "auto":
         comp = v.boolean("compile", comp)
@@ -254,7 +258,10 @@ def parse_spec(doc, base: Path, source: str = "<spec>", output_base: Path | None
         hessian=None if hess == "auto" else hess,
         presolve_sigma=v.number("presolve_smoothing", v.doc.get(
             "presolve_smoothing", ProgramOptions.presolve_sigma), "0 ≤ nodes ≤ 4 (0: none)",
-            lambda s: 0 <= s <= 4))
+            lambda s: 0 <= s <= 4),
+        presolve_max_iter=_optional_count(v, "presolve_max_iter",
+                                          ProgramOptions.presolve_max_iter),
+        stall=_stall(source, v.doc.get("stall", ProgramOptions.stall)))
     solver = SolverSpec(program=program,
                         continuation=v.boolean("continuation", v.doc.get("continuation", True)),
                         retry_cold=v.boolean("retry_cold", v.doc.get("retry_cold", True)),
@@ -275,6 +282,27 @@ def parse_spec(doc, base: Path, source: str = "<spec>", output_base: Path | None
     return BuildSpec(r.label("name", doc.get("name", default_name)), source, tuple(hands),
                      tuple(objects), mu, weights, ratios, starts, solver, out.resolve(),
                      margins, r.boolean("validate", doc.get("validate", False)))
+
+
+def _optional_count(r: FieldReader, key: str, default: int | None) -> int | None:
+    value = r.doc.get(key, default)
+    return None if value is None else r.integer(key, value, 1, 100000)
+
+
+def _stall(source: str, doc) -> Stall | str | None:
+    """``solver.stall``: "auto" (the surface kind's rule), null/false (never stop a solve
+    early) or {after, violation}."""
+    if doc is None or doc is False or doc == "auto":
+        return None if doc is False else doc
+    if not isinstance(doc, dict):
+        FieldReader(source, "solver", {}, ()).fail(
+            "stall", f"{doc!r}", '"auto", null or {after: iterations ≥ 1, violation: > 0}')
+    r = FieldReader(source, "solver.stall", doc, ("after", "violation"))
+    for key in ("after", "violation"):
+        if key not in doc:
+            r.fail(key, "missing", 'after (iterations ≥ 1) and violation (> 0), or "auto" or null')
+    return Stall(r.integer("after", doc["after"], 1, 100000),
+                 r.number("violation", doc["violation"], "a number > 0", lambda x: x > 0))
 
 
 def load_spec(path) -> BuildSpec:

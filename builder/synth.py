@@ -127,7 +127,8 @@ def run_trial(hand: HandModel, surface: ImplicitSurface, trial: TrialParams, sta
     first = first_stage(hand, surface, options.presolve_sigma)
     if first is not None:  # on a grid: the smoothed object first (builder/presolve.py)
         hand1, surface1 = first
-        sol1 = program_of(hand1, surface1, options).solve(x0, trial, surface1)
+        sol1 = program_of(hand1, surface1, options).solve(
+            x0, trial, surface1, max_iterations=options.presolve_max_iter)
         sol = prog.solve(sol1.x, trial, surface)  # the real program reports the grasp
         return dataclasses.replace(
             _verified(hand, surface, trial, start, options, tol, sol, truth, geometry),

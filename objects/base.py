@@ -21,6 +21,9 @@ class ImplicitSurface(ABC):
     # the grasp program's Hessian (builder.program.HESSIANS): exact where the expression is
     # small; a kind whose second derivatives dominate an iteration may choose limited-memory
     program_hessian: str = "exact"
+    # the program's stop for solves that stay infeasible (builder/iterate_watch.py):
+    # (iteration, violation) or None, where a kind's failing solves are worth cutting short
+    program_stall: tuple[int, float] | None = None
     frame: str = "object"
     # a fit to a true surface (a mesh, a cloud) rather than the object itself: its normals
     # near sharp features are not the truth's (runtime/sample_check.py stays off them)

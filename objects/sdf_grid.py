@@ -65,6 +65,9 @@ class GridSDF(ImplicitSurface):
     # grid, 12 starts: 0 verified and 3 converged exact, 4 and 9 limited-memory; Allegro, 4
     # starts: 0 and 2 converged)
     program_hessian = "limited-memory"
+    # most of a mesh build's time is solves that fail, most never within 0.01 of feasible by
+    # iteration 200 (measured, builder/iterate_watch.py): stop those there
+    program_stall = (200, 0.01)
 
     def __post_init__(self):
         c = np.asarray(self.coefficients, float)

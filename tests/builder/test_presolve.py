@@ -60,14 +60,17 @@ def test_the_real_program_reports_the_trial_from_the_first_stage_s_answer(cube_g
     calls = []
     real_solve = synth.GraspProgram.solve
 
-    def solve(prog, x0, trial_, surface):
-        sol = real_solve(prog, x0, trial_, surface)
-        calls.append((surface, np.array(x0), sol))
+    def solve(prog, x0, trial_, surface, **kw):
+        sol = real_solve(prog, x0, trial_, surface, **kw)
+        calls.append((surface, np.array(x0), sol, kw.get("max_iterations")))
         return sol
 
     monkeypatch.setattr(synth.GraspProgram, "solve", solve)
-    result = synth.run_trial(hand, cube_grid, trial, start, OPTS)
-    (s1, x1, sol1), (s2, x2, sol2) = calls
+    result = synth.run_trial(hand, cube_grid, trial, start,
+                             dataclasses.replace(OPTS, presolve_max_iter=40))
+    (s1, x1, sol1, cap1), (s2, x2, sol2, cap2) = calls
+    # the first stage alone is capped (it only serves as a start)
+    assert (cap1, cap2) == (40, None) and sol1.iterations <= 40
     assert s1 is first_stage(hand, cube_grid, 1.0)[1] and s2 is cube_grid
     np.testing.assert_array_equal(x2, sol1.x)  # the second starts where the first ended
     assert result.solution is sol2

@@ -264,6 +264,40 @@ def test_solver_presolve_smoothing_reaches_the_program_options_and_the_library_s
     assert "solver.presolve_smoothing" in msg and "0 ≤ nodes ≤ 4" in msg
 
 
+def test_the_first_stages_cap_and_the_stall_rule_reach_the_program_and_the_library_spec():
+    from graspdb.builder.iterate_watch import Stall
+    from graspdb.builder.jobs import expand, library_spec, make_task, resolve_hand, resolve_object
+
+    s = parse({**BASE, "solver": {"presolve_max_iter": 150,
+                                  "stall": {"after": 200, "violation": 1e-3}}})
+    job = expand(s)[0]
+    hand = resolve_hand(job.hand)
+    task = make_task(job, hand, resolve_object(job.obj), {})
+    assert task.options.presolve_max_iter == 150
+    assert task.options.stall == Stall(200, 1e-3)
+    recorded = library_spec(job, hand)["solver"]
+    assert recorded["presolve_max_iter"] == 150
+    assert recorded["stall"] == {"after": 200, "violation": 1e-3}
+    off = parse({**BASE, "solver": {"stall": None, "presolve_max_iter": None}}).solver.program
+    assert off.stall is None and off.presolve_max_iter is None
+    assert parse({**BASE, "solver": {"stall": False}}).solver.program.stall is None
+    # by default the surface kind's rule, recorded as such
+    assert parse(BASE).solver.program.stall == "auto"
+    assert library_spec(expand(parse(BASE))[0], hand)["solver"]["stall"] == "auto"
+    for bad, words in [({"stall": {"after": 10}}, ("solver.stall.violation", "missing")),
+                       ({"stall": {"after": 0, "violation": 1}}, ("solver.stall.after",
+                                                                  "1..100000")),
+                       ({"stall": {"after": 10, "violation": -1}}, ("solver.stall.violation",
+                                                                    "> 0")),
+                       ({"stall": {"after": 10, "violation": 1, "when": 3}},
+                        ("solver.stall.when", "after, violation")),
+                       ({"stall": 3}, ("solver.stall", '"auto", null or')),
+                       ({"stall": "fast"}, ("solver.stall", '"auto", null or')),
+                       ({"presolve_max_iter": 0}, ("solver.presolve_max_iter", "1..100000"))]:
+        msg = error({**BASE, "solver": bad})
+        assert all(w in msg for w in words), (bad, msg)
+
+
 def test_the_link_clearance_is_kept_only_for_hands_with_real_geometry():
     """margins.link_clearance keeps the real links between the collision points out of the
     object; the iCub built-in has no description file, so its library is planned (and its

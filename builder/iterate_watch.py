@@ -1,0 +1,108 @@
+"""Watching IPOPT's iterates: a cap per solve and a stop for solves that stall infeasible.
+
+On the mesh grids most of a build's time goes to solves that fail: of the Allegro's main
+solves on the YCB soup can and mustard bottle, the failing ones took 782 of 845 s, about
+half of them running to the 600-iteration cap far from feasible, and the smoothed first
+stage (builder/presolve.py) ran to the cap in about half the trials although it only
+serves as a start. IPOPT has no option for either, so a CasADi iteration callback looks at
+the iterate every ``STEP`` iterations and asks IPOPT to stop (``User_Requested_Stop``):
+
+- at ``max_iterations`` (a per-solve cap, e.g. for the first stage, below the program's
+  own ``max_iter``);
+- at the first look at or after iteration ``Stall.after`` where the smallest constraint
+  violation seen so far (the largest over constraints, unscaled, from g and its bounds:
+  mixed units, m and N) is still above ``Stall.violation``: the solve has never come near
+  feasible. The best so far, not the current one: IPOPT's iterates of solves that end
+  verified jump about (at iteration 200 some were 0.4–1.3 away after having been within
+  0.01), while the failing ones mostly never get within 0.01.
+
+A stopped solve is a failed solve (IPOPT's status says so) and its point is verified like
+any other, so the rule can cost yield but never admit a bad grasp.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+STEP = 10  # iterations between looks: the callback's cost stays ≪ an iteration's
+
+
+@dataclass(frozen=True)
+class Stall:
+    """Stop a solve whose constraint violation has stayed above ``violation`` at every look
+    up to iteration ``after`` or later."""
+
+    after: int
+    violation: float
+
+    def __post_init__(self) -> None:
+        if self.after < 1 or not (self.violation > 0 and np.isfinite(self.violation)):
+            raise ValueError(f"Stall needs after ≥ 1 and a finite violation > 0, got {self}")
+
+
+def make_watch(nx: int, ng: int, lbg: np.ndarray, ubg: np.ndarray):
+    """The callback object for ``nlpsol``'s ``iteration_callback`` (with
+    ``iteration_callback_step`` = STEP). Set ``watch.arm(max_iterations, stall)`` before each
+    solve; ``watch.history`` then holds (iteration, violation) of every look, ``watch.best``
+    the smallest violation seen."""
+    import casadi as ca
+
+    class IterateWatch(ca.Callback):
+        def __init__(self):
+            ca.Callback.__init__(self)
+            self.lbg, self.ubg = np.asarray(lbg, float), np.asarray(ubg, float)
+            self.max_iterations: int | None = None
+            self.stall: Stall | None = None
+            self.history: list[tuple[int, float]] = []
+            self.best = float("inf")
+            self.stopped = ""
+            self.construct("iterate_watch", {})
+
+        def arm(self, max_iterations: int | None, stall: Stall | None,
+                lbg: np.ndarray | None = None) -> None:
+            self.max_iterations, self.stall, self.history, self.stopped = \
+                max_iterations, stall, [], ""
+            self.best = float("inf")
+            if lbg is not None:
+                self.lbg = np.asarray(lbg, float)
+
+        def get_n_in(self):
+            return ca.nlpsol_n_out()
+
+        def get_n_out(self):
+            return 1
+
+        def get_name_in(self, i):
+            return ca.nlpsol_out(i)
+
+        def get_name_out(self, i):
+            return "stop"
+
+        def get_sparsity_in(self, i):
+            name = ca.nlpsol_out(i)
+            if name == "f":
+                return ca.Sparsity.scalar()
+            if name in ("x", "lam_x"):
+                return ca.Sparsity.dense(nx)
+            if name in ("g", "lam_g"):
+                return ca.Sparsity.dense(ng)
+            return ca.Sparsity(0, 0)
+
+        def eval(self, arg):
+            it = STEP * len(self.history)
+            g = np.asarray(arg[2]).ravel()
+            v = float(np.max(np.maximum(self.lbg - g, 0) + np.maximum(g - self.ubg, 0),
+                             initial=0.0))
+            self.history.append((it, v))
+            self.best = min(self.best, v)
+            if self.max_iterations is not None and it >= self.max_iterations:
+                self.stopped = f"cap of {self.max_iterations} iterations"
+            elif self.stall is not None and it >= self.stall.after and \
+                    self.best > self.stall.violation:
+                self.stopped = (f"stalled: violation never below {self.best:.3g} "
+                                f"(> {self.stall.violation:g}) by iteration {it}")
+            return [1 if self.stopped else 0]
+
+    return IterateWatch()
