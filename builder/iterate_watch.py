@@ -16,6 +16,10 @@ the iterate every ``STEP`` iterations and asks IPOPT to stop (``User_Requested_S
   verified jump about (at iteration 200 some were 0.4–1.3 away after having been within
   0.01), while the failing ones mostly never get within 0.01.
 
+The stall rule stops the real program's solves only: the grid's first stage runs its
+course (builder/synth.run_trial), since its end is only the real program's start, and
+stopping it cost verified trials whose first stage ran 460–510 iterations.
+
 A stopped solve is a failed solve (IPOPT's status says so) and its point is verified like
 any other, so the rule can cost yield but never admit a bad grasp.
 """

@@ -127,7 +127,11 @@ def run_trial(hand: HandModel, surface: ImplicitSurface, trial: TrialParams, sta
     first = first_stage(hand, surface, options.presolve_sigma)
     if first is not None:  # on a grid: the smoothed object first (builder/presolve.py)
         hand1, surface1 = first
-        sol1 = program_of(hand1, surface1, options).solve(
+        # the first stage runs its course (or its own cap): stopped by the stall rule it
+        # handed the real program worse starts (measured: 2 of 11 verified Allegro soup-can
+        # trials lost, both after first stages of 460-510 iterations)
+        first_options = dataclasses.replace(options, stall=None)
+        sol1 = program_of(hand1, surface1, first_options).solve(
             x0, trial, surface1, max_iterations=options.presolve_max_iter)
         sol = prog.solve(sol1.x, trial, surface)  # the real program reports the grasp
         return dataclasses.replace(

@@ -10,6 +10,7 @@ import pytest
 import trimesh
 
 from graspdb.builder import synth
+from graspdb.builder.iterate_watch import Stall
 from graspdb.builder.presolve import first_stage, inscribed_only
 from graspdb.builder.program import ProgramOptions, TrialParams
 from graspdb.builder.starts import paper_starts
@@ -57,12 +58,13 @@ def test_the_real_program_reports_the_trial_from_the_first_stage_s_answer(cube_g
     hand = load_hand("barrett")
     trial = TrialParams(0.5, hand.weight_for_ratio(0.22))
     start = paper_starts(0.052, palm_normal=hand.palm_normal, n=12)[0]
-    calls = []
+    calls, stalls = [], []
     real_solve = synth.GraspProgram.solve
 
     def solve(prog, x0, trial_, surface, **kw):
         sol = real_solve(prog, x0, trial_, surface, **kw)
         calls.append((surface, np.array(x0), sol, kw.get("max_iterations")))
+        stalls.append(prog.stall)
         return sol
 
     monkeypatch.setattr(synth.GraspProgram, "solve", solve)
@@ -71,6 +73,8 @@ def test_the_real_program_reports_the_trial_from_the_first_stage_s_answer(cube_g
     (s1, x1, sol1, cap1), (s2, x2, sol2, cap2) = calls
     # the first stage alone is capped (it only serves as a start)
     assert (cap1, cap2) == (40, None) and sol1.iterations <= 40
+    # and only the real program stops solves that stall (the grid's rule)
+    assert stalls == [None, Stall(*cube_grid.program_stall)]
     assert s1 is first_stage(hand, cube_grid, 1.0)[1] and s2 is cube_grid
     np.testing.assert_array_equal(x2, sol1.x)  # the second starts where the first ended
     assert result.solution is sol2
