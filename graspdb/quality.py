@@ -226,14 +226,19 @@ def gravity_balance(
 
 def gravity_balance_loads(points, edges, jacobians, tau_max, f_max, wrenches,
                           torque_length: float, min_normal_force: float = 0.0,
-                          min_normal_first_only: bool = True) -> list[GravityBalance]:
+                          min_normal_first_only: bool = True,
+                          force_cuts=()) -> list[GravityBalance]:
     """``gravity_balance`` for each of L external wrenches (L, 6) in one LP (one solver
     call: HiGHS' setup, not the problem, is most of a small LP's time). The blocks share
     no variable, so minimising the sum of every load's Σ|τ| gives each load its own
     minimal-torque forces, as L calls would. ``min_normal_force`` applies to the first
     load only unless
     ``min_normal_first_only`` is False. Infeasible for one load: all are reported
-    infeasible (the caller asks whether the grasp holds them all)."""
+    infeasible (the caller asks whether the grasp holds them all).
+
+    ``force_cuts``: (load k, finger j, unit direction d (3,), bound N) rows d · f_j ≤ bound
+    in load k's block — tangent planes of ‖f_j‖ ≤ f_max where an answer went beyond it
+    (runtime/sample_check.py cuts until none does)."""
     from scipy.sparse import block_diag, csr_matrix
 
     p, e = np.asarray(points, float), np.asarray(edges, float)
@@ -247,9 +252,15 @@ def gravity_balance_loads(points, edges, jacobians, tau_max, f_max, wrenches,
                              min_normal_force if (i == 0 or not min_normal_first_only) else 0.0)
               for i, w in enumerate(W)]
     width = n_a + n_joints
+    a_cut, b_cut = np.zeros((len(force_cuts), len(W) * width)), np.zeros(len(force_cuts))
+    for r, (k, j, d, bound) in enumerate(force_cuts):  # d · Σ_i a_kji l_ji ≤ bound
+        a_cut[r, k * width + j * m:k * width + (j + 1) * m] = e[j] @ np.asarray(d, float)
+        b_cut[r] = bound
     cost = np.tile(np.r_[np.zeros(n_a), np.ones(n_joints)], len(W))  # every load's Σ|τ|
-    res = linprog(cost, A_ub=csr_matrix(block_diag([b[0] for b in blocks])),
-                  b_ub=np.concatenate([b[1] for b in blocks]),
+    a_ub = block_diag([b[0] for b in blocks])
+    res = linprog(cost, A_ub=csr_matrix(np.vstack([a_ub.toarray(), a_cut]) if len(a_cut)
+                                        else a_ub),
+                  b_ub=np.concatenate([b[1] for b in blocks] + [b_cut]),
                   A_eq=csr_matrix(block_diag([b[2] for b in blocks])),
                   b_eq=np.concatenate([b[3] for b in blocks]),
                   bounds=([(0.0, None)] * n_a + [(0.0, float(t)) for t in tau_max]) * len(W),

@@ -48,6 +48,7 @@ REAL_TOL = 9e-4  # m of the real hand geometry inside: the verifier allows 1 mm;
 # left for the distance estimate (measured within 0.016 mm of the verifier's on 20 Barrett grasps)
 FACE_TOL = 1e-5  # m beyond the pad's face (the verifier allows 0.5 mm)
 FREE_LINK_CLEARANCE = 1e-4  # m the real links without a contact keep outside (the verifier: 0)
+CUT_ROUNDS = 6  # LPs at most per check: forces beyond f_max cut off by tangent planes
 
 
 @dataclass(frozen=True)
@@ -81,6 +82,23 @@ class SampleCheck:
     torque_objective: float = float("nan")
     figures: dict = field(default_factory=dict)
     axis_forces: np.ndarray | None = None  # (6, F, 3) N for the weight along ±x, ±y, ±z
+
+
+def program_cone_edges(normals: np.ndarray, hints, mu: float, sides: int) -> np.ndarray:
+    """Unit edges (F, sides, 3) of pyramids inscribed in the cones of ``mu`` about the
+    inward normals −``normals`` (F, 3), turned as the program turns its own
+    (builder/program_terms._tangents: the first edge towards each contact's tangent hint,
+    object frame), so that with ``sides`` a multiple of the program's its edges are among
+    these."""
+    n_in = -np.asarray(normals, float)
+    h = np.asarray(hints, float).reshape(n_in.shape)
+    t1 = h - np.sum(h * n_in, axis=1, keepdims=True) * n_in
+    t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
+    t2 = np.cross(n_in, t1)
+    a = 2 * np.pi * np.arange(sides) / sides
+    e = n_in[:, None, :] + mu * (np.cos(a)[None, :, None] * t1[:, None, :]
+                                 + np.sin(a)[None, :, None] * t2[:, None, :])
+    return e / np.sqrt(1 + mu * mu)
 
 
 def _normal_spread_deg(surface, pts: np.ndarray, n: np.ndarray) -> float:
@@ -164,10 +182,13 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     base = SampleCheck(not failed, tuple(failed), pts, n, float(np.max(np.abs(d))), clear, eps)
     if failed and stop_early:
         return base
-    # a 32-sided pyramid inside the cone of μ(1 − m_μ): within 0.5 % of the cone, where the
-    # program's 8 sides, turned differently, would refuse forces the verifier accepts
-    cones = np.stack([friction_cone_edges(-v, s.mu * (1 - s.friction_margin),
-                                          4 * s.cone_sides) for v in n])
+    # a 32-sided pyramid inside the cone of μ(1 − m_μ), turned as the program turns its 8
+    # sides, every fourth of its edges being one of them: within 0.5 % of the cone, and a
+    # grasp the program found keeps its forces (turned otherwise, 53 of 107 stored grasps
+    # of the default Barrett library, planned for all six loads at the friction limit,
+    # failed here by that 0.5 %)
+    cones = program_cone_edges(n, hp.tangent_hints, s.mu * (1 - s.friction_margin),
+                               4 * s.cone_sides)
     jac = np.array([hp.point_jacobian(hand, c.link, p) for c, p in zip(hand.contacts, pts)])
     w_ext = np.concatenate([s.weight * np.asarray(s.gravity, float), np.zeros(3)])
     f_min = s.min_normal_force_ratio * hand.max_contact_force
@@ -186,8 +207,22 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     loads = [w_ext]
     if s.all_loads and s.weight > 0:
         loads += [np.r_[s.weight * a, np.zeros(3)] for a in np.vstack([np.eye(3), -np.eye(3)])]
-    res = gravity_balance_loads(pts, cones, jac, hand.tau_max, f_lp, np.array(loads),
-                                s.torque_length, min_normal_force=f_min)
+    cuts: list = []
+    for _ in range(CUT_ROUNDS):
+        res = gravity_balance_loads(pts, cones, jac, hand.tau_max, f_lp, np.array(loads),
+                                    s.torque_length, min_normal_force=f_min, force_cuts=cuts)
+        if not res[0].feasible or all(within(r.forces) for r in res):
+            break
+        # the minimal-torque forces went beyond f_max, where other forces may not: cut each
+        # such force off by the tangent plane of ‖f‖ ≤ f_max in its direction and solve
+        # again. Without the cuts, 54 of 107 stored grasps of the default Barrett library
+        # (planned for all six loads, near f_max) failed here with LP forces up to 25 N
+        # against 15 N; every answer is still checked exactly (``within``)
+        for k, r in enumerate(res):
+            for j, f in enumerate(r.forces):
+                size = float(np.linalg.norm(f))
+                if size > f_max:
+                    cuts.append((k, j, f / size, f_max))
     lp, axis = res[0], res[1:]
     axis_forces = None
     if not lp.feasible or not within(lp.forces):

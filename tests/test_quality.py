@@ -198,3 +198,31 @@ def test_the_least_grip_for_every_axis_load_of_three_equator_contacts():
         fn = np.einsum("fd,fd->f", every.forces[k], -points / RADIUS)
         assert np.all(fn <= every.normal_forces + 1e-9)
     assert not squeeze_for_all_loads(points, edges, jac, tau, 0.5, loads, RADIUS).feasible
+
+
+@pytest.mark.parametrize("tilt_deg", [0.0, 30.0])
+def test_a_force_cut_bounds_the_fingers_force_along_its_direction_in_its_loads_block(tilt_deg):
+    """One finger at the origin pushing up (+z) holds a weight W pushing down: its force
+    must be (0, 0, W), so the cut d · f ≤ b with d at ``tilt_deg`` from +z is feasible
+    exactly when b ≥ W cos(tilt). The same cut in the block of a second load that needs no
+    force (zero wrench) changes nothing."""
+    from graspdb.quality import gravity_balance_loads
+
+    W, t = 2.0, np.radians(tilt_deg)
+    points = np.zeros((1, 3))
+    edges = friction_cone_edges(np.array([0.0, 0.0, 1.0]), 0.5, 8)[None]
+    jac = np.eye(3)[None]  # τ = f: three unit joints
+    loads = np.array([[0, 0, -W, 0, 0, 0], [0, 0, 0, 0, 0, 0]], float)
+    d = np.array([np.sin(t), 0.0, np.cos(t)])
+    need = W * np.cos(t)
+
+    def solve(bound, k=0):
+        return gravity_balance_loads(points, edges, jac, np.full(3, 10.0), 10.0, loads, RADIUS,
+                                     force_cuts=[(k, 0, d, bound)])
+
+    ok = solve(need * 1.001)
+    assert ok[0].feasible and ok[1].feasible
+    np.testing.assert_allclose(ok[0].forces[0], [0, 0, W], atol=1e-7)
+    np.testing.assert_allclose(ok[1].forces[0], 0.0, atol=1e-9)
+    assert not solve(need * 0.999)[0].feasible
+    assert solve(need * 0.5, k=1)[0].feasible  # the second load's block: its force is 0

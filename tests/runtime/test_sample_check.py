@@ -150,3 +150,43 @@ def test_a_link_without_a_contact_just_inside_fails_the_service_check(sampler):
                                       lib.contact_points[i], s.cells[s.cell[i]], geometry=geo)
     assert verdicts[hand.contacts[0].link].ok
     assert verdicts[hand.palm_link].failed == ("real_penetration",)
+
+
+def test_grasps_planned_for_all_six_loads_pass_the_service_check_with_forces_within_f_max():
+    """Barrett grasps planned for the weight along every axis at μ 0.9, ratio 0.44 (forces
+    near f_max, where the LP's minimal-torque forces went beyond f_max and every such grasp
+    failed before the force cuts): each one the offline verifier accepts passes the
+    service's all-loads LP, with every axis force within f_max and balancing its load."""
+    from graspdb.builder.margins import Margins
+    from graspdb.builder.program import ProgramOptions, TrialParams
+    from graspdb.builder.starts import paper_starts
+    from graspdb.builder.synth import run_trial
+    from graspdb.hands import load_hand
+    from graspdb.objects.superquadric import cylinder
+    from graspdb.runtime.sample_check import CheckSettings, check_sample
+
+    hand, obj = load_hand("barrett"), cylinder()
+    margins = Margins(all_loads=True)
+    opts = ProgramOptions(margins=margins)
+    trial = TrialParams(0.9, hand.weight_for_ratio(0.44))
+    settings = CheckSettings(mu=0.9, weight=trial.weight, friction_margin=margins.friction,
+                             epsilon_min=margins.epsilon_min,
+                             min_normal_force_ratio=margins.min_normal_force_ratio,
+                             all_loads=True)
+    checked = 0
+    for start in paper_starts(obj.bounding_radius, palm_normal=hand.palm_normal)[:10]:
+        g = run_trial(hand, obj, trial, start, opts)
+        if not g.verified:
+            continue
+        # every check run (the stricter pad tolerances here may refuse a stored grasp);
+        # the loads are what this test is about
+        chk = check_sample(hand, obj, g.solution.position, g.solution.quaternion,
+                           g.joint_positions, g.solution.contact_points, settings,
+                           stop_early=False)
+        assert not {"balance", "all_loads"} & set(chk.failed), (start.index, chk.failed)
+        f_max = hand.max_contact_force
+        assert np.linalg.norm(chk.axis_forces, axis=-1).max() <= f_max * (1 + 1e-3)
+        axes = np.vstack([np.eye(3), -np.eye(3)])
+        np.testing.assert_allclose(chk.axis_forces.sum(axis=1), -trial.weight * axes, atol=1e-6)
+        checked += 1
+    assert checked >= 3, f"only {checked} of 10 all-loads starts verified"
