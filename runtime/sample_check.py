@@ -183,10 +183,8 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     if failed and stop_early:
         return base
     # a 32-sided pyramid inside the cone of μ(1 − m_μ), turned as the program turns its 8
-    # sides, every fourth of its edges being one of them: within 0.5 % of the cone, and a
-    # grasp the program found keeps its forces (turned otherwise, 53 of 107 stored grasps
-    # of the default Barrett library, planned for all six loads at the friction limit,
-    # failed here by that 0.5 %)
+    # sides, every fourth of its edges being one of them: within 0.5 % of the cone, and the
+    # forces of a grasp the program found stay inside it, wherever they lie on its cones
     cones = program_cone_edges(n, hp.tangent_hints, s.mu * (1 - s.friction_margin),
                                4 * s.cone_sides)
     jac = np.array([hp.point_jacobian(hand, c.link, p) for c, p in zip(hand.contacts, pts)])
