@@ -213,9 +213,9 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
             break
         # the minimal-torque forces went beyond f_max, where other forces may not: cut each
         # such force off by the tangent plane of ‖f‖ ≤ f_max in its direction and solve
-        # again. Without the cuts, 54 of 107 stored grasps of the default Barrett library
-        # (planned for all six loads, near f_max) failed here with LP forces up to 25 N
-        # against 15 N; every answer is still checked exactly (``within``)
+        # again. Without the cuts, 57 of 107 stored grasps of the default Barrett library
+        # (planned for all six loads, near f_max) failed here; with them 0 do. Every
+        # answer is still checked exactly (``within``)
         for k, r in enumerate(res):
             for j, f in enumerate(r.forces):
                 size = float(np.linalg.norm(f))
