@@ -1,20 +1,25 @@
-"""The stall rule (builder/iterate_watch.py) against none, paired on the same trials.
+"""Solver options side by side, paired on the same trials: e.g. the stall rule
+(builder/iterate_watch.py) against none, or a cap on the grid's first stage.
 
-    python bench/stall_rule.py [--hands allegro barrett icub] [--objects 005_tomato_soup_can
-                               006_mustard_bottle] [--starts 42] [--workers 2]
-                               [--after 200 --violation 0.01]
+    python bench/solver_options.py [--hands allegro barrett icub]
+        [--objects 005_tomato_soup_can 006_mustard_bottle] [--starts 42] [--workers 2]
+        [--variant none='{"stall": null}' --variant stall='{}' ...]
 
-Each unit (a paper start through the cell μ 0.5, weight ratio 0.22, on the object's mesh
-grid, verified against the mesh and the hand's real geometry as a build does) is solved
-twice in the same worker process, once without the rule and once with it, the order
-alternating from unit to unit, so both see the same machine load. Printed per library and
-in all: trials verified and the workers' CPU time in trials with each, and the ratio.
+A variant is a name and the solver options it changes (JSON: ``stall`` as null, "auto" or
+{"after": N, "violation": v}; ``presolve_max_iter``; ``max_iter``); the first is the
+reference. Each unit (a paper start through the cell μ 0.5, weight ratio 0.22, on the
+object's mesh grid, verified against the mesh and the hand's real geometry as a build
+does) is solved once per variant in the same worker process, the order turning from unit
+to unit, so all see the same machine load. Printed per library and in all: trials
+verified and the workers' CPU time in trials with each, and the ratio to the first.
+Default: the stall rule against none.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -28,14 +33,22 @@ from graspdb.builder.iterate_watch import Stall  # noqa: E402
 from graspdb.hands.real_geometry import shared_data_root  # noqa: E402
 
 
+def _options(changes: dict) -> dict:
+    out = dict(changes)
+    if isinstance(out.get("stall"), dict):
+        out["stall"] = Stall(**out["stall"])
+    return out
+
+
 def _run(args):
-    """Both variants of one unit: {name: (verified count, CPU s, stopped count)}."""
-    unit, variants, flip = args
+    """Every variant of one unit: {name: (verified count, CPU s, stopped count)}."""
+    unit, variants, turn = args
     from graspdb.builder.executor import solve_unit
 
     out = {}
-    for name, stall in (variants[::-1] if flip else variants):
-        options = dataclasses.replace(unit.task.options, stall=stall)
+    order = variants[turn % len(variants):] + variants[:turn % len(variants)]
+    for name, changes in order:
+        options = dataclasses.replace(unit.task.options, **_options(changes))
         task = dataclasses.replace(unit.task, options=options, ident=f"{unit.task.ident}:{name}")
         r = solve_unit(dataclasses.replace(unit, task=task))
         if r.error:
@@ -55,24 +68,25 @@ def main() -> None:
     ap.add_argument("--objects", nargs="+", default=["005_tomato_soup_can", "006_mustard_bottle"])
     ap.add_argument("--starts", type=int, default=42)
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--after", type=int, default=200)
-    ap.add_argument("--violation", type=float, default=0.01)
+    ap.add_argument("--variant", action="append", default=[],
+                    help='NAME=JSON, e.g. cap=\'{"presolve_max_iter": 300}\'')
     a = ap.parse_args()
+    variants = [(v.split("=", 1)[0], json.loads(v.split("=", 1)[1])) for v in a.variant] or \
+        [("none", {"stall": None}), ("stall", {})]
     data = shared_data_root()
-    doc = {"name": "stall-bench", "hands": hand_entries(data, a.hands),
+    doc = {"name": "solver-options-bench", "hands": hand_entries(data, a.hands),
            "objects": object_entries(data, a.objects), "mu": [0.5], "weight_ratios": [0.22],
            "starts": {"scheme": "paper", "count": a.starts}, "output": "unused"}
-    spec = parse_spec(doc, Path.cwd(), "(bench/stall_rule.py)")
+    spec = parse_spec(doc, Path.cwd(), "(bench/solver_options.py)")
     units = []
     for job in expand(spec):
         hand, obj = resolve_hand(job.hand), resolve_object(job.obj)
         task = make_task(job, hand, obj, input_hashes(job, hand))
         units += work_units(task, starts_for(job, hand, obj.surface), set())
-    variants = (("none", None), ("stall", Stall(a.after, a.violation)))
     t0 = time.perf_counter()
     totals: dict[str, dict[str, list[float]]] = {}
     with ProcessPoolExecutor(a.workers) as pool:
-        jobs = [(u, variants, i % 2 == 1) for i, u in enumerate(units)]
+        jobs = [(u, variants, i) for i, u in enumerate(units)]
         for library, out in pool.map(_run, jobs):
             for lib in (library, "all"):
                 t = totals.setdefault(lib, {n: [0, 0.0, 0] for n, _ in variants})
@@ -80,12 +94,15 @@ def main() -> None:
                     t[n][0] += v
                     t[n][1] += cpu
                     t[n][2] += stopped
-    print(f"{len(units)} trials, each without and with Stall({a.after}, {a.violation:g}); "
-          f"{a.workers} workers, wall {time.perf_counter() - t0:.0f} s")
+    print(f"{len(units)} trials, each with " + ", ".join(f"{n} {json.dumps(c)}"
+                                                       for n, c in variants)
+          + f"; {a.workers} workers, wall {time.perf_counter() - t0:.0f} s")
+    ref = variants[0][0]
     for lib, t in totals.items():
-        (v0, c0, _), (v1, c1, s1) = t["none"], t["stall"]
-        print(f"{lib}: verified {v0:.0f} → {v1:.0f}; CPU in trials {c0:.0f} → {c1:.0f} s "
-              f"(× {c1 / max(c0, 1e-9):.2f}); {s1:.0f} solves stopped by the rule")
+        c0 = t[ref][1]
+        print(f"{lib}: " + "; ".join(
+            f"{n}: verified {v:.0f}, CPU in trials {c:.0f} s (× {c / max(c0, 1e-9):.2f}), "
+            f"{s:.0f} stopped by the watch" for n, (v, c, s) in t.items()))
 
 
 if __name__ == "__main__":
