@@ -31,6 +31,8 @@ from dataclasses import dataclass
 import numpy as np
 
 STEP = 10  # iterations between looks: the callback's cost stays ≪ an iteration's
+# (the watch counts its looks, STEP iterations each; IPOPT may call it a little more often,
+# so a stop "at 200" has come at IPOPT's iteration 190–200 in the Allegro runs)
 
 
 @dataclass(frozen=True)
