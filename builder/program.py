@@ -141,6 +141,12 @@ class GraspProgram:
         from graspdb.builder.program_surface import SurfaceCalls
 
         self.hand, self.surface_type, self.options = hand, surface_type, options
+        self.stall = options.stall  # checked before the build: a bad value costs nothing
+        if self.stall == "auto":
+            self.stall = None if surface_type.program_stall is None else \
+                Stall(*surface_type.program_stall)
+        elif self.stall is not None and not isinstance(self.stall, Stall):
+            raise InvalidValueError("stall", self.stall, "'auto', None or a Stall")
         self.library = None  # path of the compiled program, when there is one
         t0 = time.perf_counter()
         F, m, nq = len(hand.contacts), options.cone_sides, len(hand.dof_names)
@@ -196,12 +202,6 @@ class GraspProgram:
         self.embedded, self._prepare = calls.embedded, calls.prepare
         self._surface_key = surface.program_key() if calls.embedded else None
         self.hessian = options.hessian or surface_type.program_hessian
-        self.stall = options.stall
-        if self.stall == "auto":
-            self.stall = None if surface_type.program_stall is None else \
-                Stall(*surface_type.program_stall)
-        elif self.stall is not None and not isinstance(self.stall, Stall):
-            raise InvalidValueError("stall", self.stall, "'auto', None or a Stall")
         if self.hessian not in HESSIANS:
             raise InvalidValueError("Hessian", self.hessian, " or ".join(map(repr, HESSIANS)))
         self._make_solver({"x": x, "p": P, "f": objective, "g": ca.vertcat(*g)}, calls, cc)

@@ -69,6 +69,13 @@ def test_the_default_stall_rule_is_the_surface_kinds():
     assert program_for(hand, Superquadric, 5, ProgramOptions(stall=own)).stall == own
 
 
+def test_a_stall_that_is_no_rule_is_refused_naming_the_valid_ones():
+    from graspdb.errors import InvalidValueError
+
+    with pytest.raises(InvalidValueError, match="'auto', None or a Stall"):
+        program_for(load_hand("barrett"), Superquadric, 5, ProgramOptions(stall="fast"))
+
+
 @pytest.mark.parametrize("after, violation", [(0, 1e-3), (10, 0.0), (10, float("nan")),
                                               (10, float("inf"))])
 def test_a_stall_rule_refuses_meaningless_values(after, violation):
