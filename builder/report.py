@@ -264,6 +264,12 @@ def _body(path, s, attrs, spec, hashes, T, G, c, qual, notes, written, out,
                  if s["failed_checks"] else "<p>No trial failed a check.</p>")
     status = Counter(T.status.tolist())
     parts.append("<p>IPOPT status:</p>" + html_table(["status", "trials"], status.most_common()))
+    if any(str(k).startswith("User_Requested_Stop") for k in status):
+        # the only user stop of a trial's own solve is the stall rule (the first stage's
+        # cap ends the first stage, whose status is not the trial's)
+        parts.append("<p>User_Requested_Stop: stopped by the stall rule, never within its "
+                     "violation of feasible by its iteration (builder/iterate_watch.py, "
+                     "<code>solver.stall</code>).</p>")
     return "\n".join(parts)
 
 

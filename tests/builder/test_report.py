@@ -174,6 +174,26 @@ def test_library_without_clusters_reports_the_best_grasps_and_says_so(tmp_path, 
         check_png(out / name)
 
 
+def test_a_trial_stopped_by_the_stall_rule_is_explained_under_the_ipopt_status(tmp_path,
+                                                                              barrett_trials):
+    import dataclasses
+
+    hand, obj, grasps = barrett_trials
+    plain = make_library(tmp_path / "plain.h5", barrett_trials, False)
+    stopped = list(grasps)  # one trial's solve as the stall rule leaves it
+    stopped[0] = dataclasses.replace(grasps[0], solution=dataclasses.replace(
+        grasps[0].solution, status="User_Requested_Stop", stopped="stalled: (test)"))
+    path = make_library(tmp_path / "stopped.h5", (hand, obj, stopped), False)
+    texts = {}
+    for name, lib in (("plain", plain), ("stopped", path)):
+        out = tmp_path / name
+        out.mkdir()
+        write_report(lib, out)
+        texts[name] = " ".join(Page((out / "index.html").read_text(encoding="utf-8")).text)
+    assert "stopped by the stall rule" in texts["stopped"]
+    assert "stopped by the stall rule" not in texts["plain"]
+
+
 def test_gp_object_library_renders(tmp_path):
     gp = fit_gp_surface(fibonacci_sphere(600) * 0.04,
                         GPFitOptions(max_surface_points=60, lbfgs_iterations=10))
