@@ -48,17 +48,17 @@ class Stall:
             raise ValueError(f"Stall needs after ≥ 1 and a finite violation > 0, got {self}")
 
 
-def make_watch(nx: int, ng: int, lbg: np.ndarray, ubg: np.ndarray):
+def make_watch(nx: int, ng: int, excess):
     """The callback object for ``nlpsol``'s ``iteration_callback`` (with
-    ``iteration_callback_step`` = STEP). Set ``watch.arm(max_iterations, stall)`` before each
-    solve; ``watch.history`` then holds (iteration, violation) of every look, ``watch.best``
-    the smallest violation seen."""
+    ``iteration_callback_step`` = STEP); ``excess(g (ng,)) -> (ng,)`` is how far each
+    constraint lies outside its bounds (the program's own measure). Set
+    ``watch.arm(max_iterations, stall)`` before each solve; ``watch.history`` then holds
+    (iteration, violation) of every look, ``watch.best`` the smallest violation seen."""
     import casadi as ca
 
     class IterateWatch(ca.Callback):
         def __init__(self):
             ca.Callback.__init__(self)
-            self.lbg, self.ubg = np.asarray(lbg, float), np.asarray(ubg, float)
             self.max_iterations: int | None = None
             self.stall: Stall | None = None
             self.history: list[tuple[int, float]] = []
@@ -66,13 +66,10 @@ def make_watch(nx: int, ng: int, lbg: np.ndarray, ubg: np.ndarray):
             self.stopped = ""
             self.construct("iterate_watch", {})
 
-        def arm(self, max_iterations: int | None, stall: Stall | None,
-                lbg: np.ndarray | None = None) -> None:
+        def arm(self, max_iterations: int | None, stall: Stall | None) -> None:
             self.max_iterations, self.stall, self.history, self.stopped = \
                 max_iterations, stall, [], ""
             self.best = float("inf")
-            if lbg is not None:
-                self.lbg = np.asarray(lbg, float)
 
         def get_n_in(self):
             return ca.nlpsol_n_out()
@@ -98,9 +95,7 @@ def make_watch(nx: int, ng: int, lbg: np.ndarray, ubg: np.ndarray):
 
         def eval(self, arg):
             it = STEP * len(self.history)
-            g = np.asarray(arg[2]).ravel()
-            v = float(np.max(np.maximum(self.lbg - g, 0) + np.maximum(g - self.ubg, 0),
-                             initial=0.0))
+            v = float(np.max(excess(np.asarray(arg[2]).ravel()), initial=0.0))
             self.history.append((it, v))
             self.best = min(self.best, v)
             if self.max_iterations is not None and it >= self.max_iterations:

@@ -192,7 +192,7 @@ class GraspProgram:
 
         self.constraint_names = tuple(names)
         self._lbg, self._ubg = np.array(lbg), np.array(ubg)
-        self._watch = make_watch(self.nx, len(lbg), self._lbg, self._ubg)
+        self._watch = make_watch(self.nx, len(lbg), self._excess)
         objective = ca.sumsqr(tau_scaled)
         self._outputs = ca.Function("outputs", [x, P], [ca.horzcat(*self._force_expr)])
         self._axis_outputs = (ca.Function("axis_forces", [x, P], [ca.horzcat(*axis_forces)])
@@ -314,7 +314,7 @@ class GraspProgram:
                               f"{self._surface_key}, got {surface.program_key()}")
         p = self.parameter_vector(trial, surface, radius_scale)
         self._prepare()
-        self._watch.arm(max_iterations, self.stall, self._lbg)
+        self._watch.arm(max_iterations, self.stall)
         t0 = time.perf_counter()
         res = self._solver(x0=x0, p=p, lbx=self._lbx, ubx=self._ubx, lbg=self._lbg,
                            ubg=self._ubg)
