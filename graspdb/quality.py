@@ -21,12 +21,16 @@ _WRENCH_DIM = 6
 _HIGHS_OPTIONS = {"primal_feasibility_tolerance": 1e-9, "dual_feasibility_tolerance": 1e-9}
 
 
-def friction_cone_edges(normal_in: np.ndarray, mu: float, m: int = 8) -> np.ndarray:
+def friction_cone_edges(normal_in: np.ndarray, mu: float, m: int = 8,
+                        hint: np.ndarray | None = None) -> np.ndarray:
     """Unit edges (m, 3) of the m-sided pyramid linearising a Coulomb cone.
 
     normal_in: (3,) inward contact normal (direction the finger pushes), any
     nonzero length. mu: Coulomb friction coefficient (> 0, finite). Each edge
     makes the angle atan(mu) with the normal; edges are spaced 2*pi/m about it.
+    hint: (3,) a direction off the normal; the first edge leans towards it, as the
+    grasp program turns its pyramids (builder/program_terms._tangents). Without it the
+    turn is the normal's null space's.
     """
     n = np.asarray(normal_in, dtype=float)
     if n.shape != (3,) or not np.all(np.isfinite(n)):
@@ -39,12 +43,17 @@ def friction_cone_edges(normal_in: np.ndarray, mu: float, m: int = 8) -> np.ndar
     if int(m) != m or m < 3:
         raise ValueError(f"m must be an integer >= 3, got {m}")
     n = n / norm
-    # Null space gives an orthonormal tangent basis without a hint vector that
-    # could be (nearly) parallel to the normal.
-    t = null_space(n[None, :])
-    t1, t2 = t[:, 0], t[:, 1]
-    if np.dot(np.cross(t1, t2), n) < 0:  # right-handed (t1, t2, n) for determinism
-        t2 = -t2
+    if hint is not None:
+        t1 = np.asarray(hint, float) - np.dot(hint, n) * n
+        t1 /= np.linalg.norm(t1)
+        t2 = np.cross(n, t1)
+    else:
+        # Null space gives an orthonormal tangent basis without a hint vector that
+        # could be (nearly) parallel to the normal.
+        t = null_space(n[None, :])
+        t1, t2 = t[:, 0], t[:, 1]
+        if np.dot(np.cross(t1, t2), n) < 0:  # right-handed (t1, t2, n) for determinism
+            t2 = -t2
     phi = 2.0 * np.pi * np.arange(int(m)) / int(m)
     edges = n + mu * (np.cos(phi)[:, None] * t1 + np.sin(phi)[:, None] * t2)
     return edges / np.linalg.norm(edges, axis=1, keepdims=True)
@@ -239,7 +248,7 @@ def gravity_balance_loads(points, edges, jacobians, tau_max, f_max, wrenches,
     ``force_cuts``: (load k, finger j, unit direction d (3,), bound N) rows d · f_j ≤ bound
     in load k's block — tangent planes of ‖f_j‖ ≤ f_max where an answer went beyond it
     (runtime/sample_check.py cuts until none does)."""
-    from scipy.sparse import block_diag, csr_matrix
+    from scipy.sparse import block_diag, csr_matrix, vstack as sparse_vstack
 
     p, e = np.asarray(points, float), np.asarray(edges, float)
     jac, tau_max = np.asarray(jacobians, float), np.asarray(tau_max, float)
@@ -257,9 +266,8 @@ def gravity_balance_loads(points, edges, jacobians, tau_max, f_max, wrenches,
         a_cut[r, k * width + j * m:k * width + (j + 1) * m] = e[j] @ np.asarray(d, float)
         b_cut[r] = bound
     cost = np.tile(np.r_[np.zeros(n_a), np.ones(n_joints)], len(W))  # every load's Σ|τ|
-    a_ub = block_diag([b[0] for b in blocks])
-    res = linprog(cost, A_ub=csr_matrix(np.vstack([a_ub.toarray(), a_cut]) if len(a_cut)
-                                        else a_ub),
+    res = linprog(cost, A_ub=csr_matrix(sparse_vstack([block_diag([b[0] for b in blocks]),
+                                                       csr_matrix(a_cut)])),
                   b_ub=np.concatenate([b[1] for b in blocks] + [b_cut]),
                   A_eq=csr_matrix(block_diag([b[2] for b in blocks])),
                   b_eq=np.concatenate([b[3] for b in blocks]),

@@ -84,23 +84,6 @@ class SampleCheck:
     axis_forces: np.ndarray | None = None  # (6, F, 3) N for the weight along ±x, ±y, ±z
 
 
-def program_cone_edges(normals: np.ndarray, hints, mu: float, sides: int) -> np.ndarray:
-    """Unit edges (F, sides, 3) of pyramids inscribed in the cones of ``mu`` about the
-    inward normals −``normals`` (F, 3), turned as the program turns its own
-    (builder/program_terms._tangents: the first edge towards each contact's tangent hint,
-    object frame), so that with ``sides`` a multiple of the program's its edges are among
-    these."""
-    n_in = -np.asarray(normals, float)
-    h = np.asarray(hints, float).reshape(n_in.shape)
-    t1 = h - np.sum(h * n_in, axis=1, keepdims=True) * n_in
-    t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
-    t2 = np.cross(n_in, t1)
-    a = 2 * np.pi * np.arange(sides) / sides
-    e = n_in[:, None, :] + mu * (np.cos(a)[None, :, None] * t1[:, None, :]
-                                 + np.sin(a)[None, :, None] * t2[:, None, :])
-    return e / np.sqrt(1 + mu * mu)
-
-
 def _normal_spread_deg(surface, pts: np.ndarray, n: np.ndarray) -> float:
     """The largest angle (deg) between a contact's normal and the surface's normals at four
     points SPREAD_RADIUS away on its tangent plane (projected onto the surface)."""
@@ -185,8 +168,9 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     # a 32-sided pyramid inside the cone of μ(1 − m_μ), turned as the program turns its 8
     # sides, every fourth of its edges being one of them: within 0.5 % of the cone, and the
     # forces of a grasp the program found stay inside it, wherever they lie on its cones
-    cones = program_cone_edges(n, hp.tangent_hints, s.mu * (1 - s.friction_margin),
-                               4 * s.cone_sides)
+    cones = np.stack([friction_cone_edges(-v, s.mu * (1 - s.friction_margin),
+                                          4 * s.cone_sides, hint=h)
+                      for v, h in zip(n, np.asarray(hp.tangent_hints, float).reshape(-1, 3))])
     jac = np.array([hp.point_jacobian(hand, c.link, p) for c, p in zip(hand.contacts, pts)])
     w_ext = np.concatenate([s.weight * np.asarray(s.gravity, float), np.zeros(3)])
     f_min = s.min_normal_force_ratio * hand.max_contact_force

@@ -226,3 +226,18 @@ def test_a_force_cut_bounds_the_fingers_force_along_its_direction_in_its_loads_b
     np.testing.assert_allclose(ok[1].forces[0], 0.0, atol=1e-9)
     assert not solve(need * 0.999)[0].feasible
     assert solve(need * 0.5, k=1)[0].feasible  # the second load's block: its force is 0
+
+
+def test_cone_edges_turned_by_a_hint_lean_the_first_edge_towards_it_and_nest():
+    """With a hint the first edge lies in the plane of the normal and the hint, on the
+    hint's side (the grasp program's turn), and an 8-sided pyramid's edges are every fourth
+    of the 32-sided one turned by the same hint."""
+    n, hint, mu = np.array([0.2, -0.1, 1.0]), np.array([1.0, 0.3, 0.4]), 0.45
+    e8 = friction_cone_edges(n, mu, 8, hint=hint)
+    e32 = friction_cone_edges(n, mu, 32, hint=hint)
+    u = n / np.linalg.norm(n)
+    t = hint - (hint @ u) * u
+    t /= np.linalg.norm(t)
+    np.testing.assert_allclose(e8[0], (u + mu * t) / np.sqrt(1 + mu * mu), atol=1e-12)
+    np.testing.assert_allclose(e32[::4], e8, atol=1e-12)
+    np.testing.assert_allclose(e8 @ u, 1 / np.sqrt(1 + mu * mu), atol=1e-12)
