@@ -70,9 +70,17 @@ class HandChain:
         self.hand = hand
         self.links = list(hand.links)
         index = {k: i for i, k in enumerate(self.links)}
-        self.order = [(index[j.parent], index[j.child], j.origin, j.axis,
-                       hand.joint_names.index(j.name) if j.revolute else -1)
-                      for j in ordered_joints(hand)]
+        # per joint: parent and child link, the origin's rotation and translation, and for a
+        # revolute joint its axis with the axis' cross-product matrix K and K² (Rodrigues),
+        # computed here once rather than at every frame evaluation
+        self.order = []
+        for j in ordered_joints(hand):
+            T = np.asarray(j.origin, float)
+            k = hand.joint_names.index(j.name) if j.revolute else -1
+            axis = np.asarray(j.axis, float) if k >= 0 else np.zeros(3)
+            K = skew(axis)
+            self.order.append((index[j.parent], index[j.child], T[:3, :3].copy(),
+                               T[:3, 3].copy(), axis, k, K, K @ K))
         self.moves = np.zeros((len(self.links), len(hand.joint_names)))  # link × θ: moves it
         for k, link in enumerate(self.links):
             self.moves[k, hand.finger_joints(link)] = 1.0
@@ -100,14 +108,14 @@ class HandChain:
         R, o = np.empty((L, 3, 3)), np.empty((L, 3))
         R[0], o[0] = R0, t0
         Z, O = np.zeros((len(theta), 3)), np.zeros((len(theta), 3))
-        for parent, child, T, axis, k in self.order:
-            Rc = R[parent] @ T[:3, :3]
-            o[child] = o[parent] + R[parent] @ T[:3, 3]
+        for parent, child, T_rot, T_pos, axis, k, K, K2 in self.order:
+            Rp = R[parent]
+            Rc = Rp @ T_rot
+            o[child] = o[parent] + Rp @ T_pos
             if k >= 0:
                 Z[k], O[k] = Rc @ axis, o[child]
-                K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]],
-                              [-axis[1], axis[0], 0]])
-                Rc = Rc @ (np.eye(3) + np.sin(theta[k]) * K + (1 - np.cos(theta[k])) * K @ K)
+                s, c = np.sin(theta[k]), np.cos(theta[k])
+                Rc = Rc + s * (Rc @ K) + (1.0 - c) * (Rc @ K2)
             R[child] = Rc
         return R, o, Z, O
 
