@@ -26,7 +26,7 @@ import numpy as np
 
 from graspdb.builder.iterate_watch import Stall
 from graspdb.builder.program import ProgramOptions, TrialParams
-from graspdb.builder.spec import SCHEMA, BuildSpec, HandEntry, ObjectEntry
+from graspdb.builder.spec import SCHEMA, STANDARD_GRAVITY, BuildSpec, HandEntry, ObjectEntry
 from graspdb.builder.starts import Start, paper_starts
 from graspdb.hands.model import HandModel
 from graspdb.objects.base import ImplicitSurface
@@ -91,7 +91,12 @@ def resolve_object(entry: ObjectEntry) -> ResolvedObject:
     return ResolvedObject(surface, loaded.mesh, loaded.file_to_object)
 
 
-def weights_N(spec: BuildSpec, hand: HandModel) -> tuple[float, ...]:
+def weights_N(spec: BuildSpec, hand: HandModel, obj: ObjectEntry | None = None
+              ) -> tuple[float, ...]:
+    """The weights (N) of a library's cells: the object's own (its mass × g) where the spec
+    gives it one, else the spec's weights, or its ratios of the hand's fingertip force."""
+    if obj is not None and obj.mass is not None:
+        return (float(obj.mass * STANDARD_GRAVITY),)
     if spec.weights is not None:
         return tuple(float(w) for w in spec.weights)
     return tuple(float(hand.weight_for_ratio(r)) for r in spec.weight_ratios)
@@ -104,6 +109,8 @@ def library_spec(job: LibraryJob, hand: HandModel) -> dict:
     hand_doc = {"name": h.label, **({"builtin": h.builtin} if h.builtin else
                                     {"file": str(h.file), "sidecar": str(h.sidecar)})}
     obj_doc = {"name": o.label, "kind": o.kind}
+    if o.mass is not None:  # only when given: the libraries built without one keep their hashes
+        obj_doc["mass_kg"] = o.mass
     if o.kind == "builtin":
         obj_doc["builtin"] = o.builtin
     elif o.kind == "superquadric":
@@ -118,7 +125,7 @@ def library_spec(job: LibraryJob, hand: HandModel) -> dict:
             "object": obj_doc, "mu": list(s.mu),
             "weights": None if s.weights is None else list(s.weights),
             "weight_ratios": None if s.weight_ratios is None else list(s.weight_ratios),
-            "weights_N": list(weights_N(s, hand)), "gravity": list(GRAVITY),
+            "weights_N": list(weights_N(s, hand, o)), "gravity": list(GRAVITY),
             "starts": {"scheme": s.starts.scheme, "count": s.starts.count,
                        "standoff_m": s.starts.standoff},
             "solver": {"max_iter": s.solver.program.max_iter,
@@ -214,7 +221,7 @@ def make_task(job: LibraryJob, hand: HandModel, obj: ResolvedObject,
     compiled = (obj.surface.kind in ("superquadric", "sdf_grid") if s.compile is None
                 else s.compile)
     trials = tuple(TrialParams(mu=float(m), weight=w, gravity=GRAVITY)
-                   for m in job.spec.mu for w in weights_N(job.spec, hand))
+                   for m in job.spec.mu for w in weights_N(job.spec, hand, job.obj))
     truth = None
     if obj.truth_mesh is not None:
         truth = (np.asarray(obj.truth_mesh.vertices, float),

@@ -13,6 +13,8 @@
       - {file: mug.ply, scale: 1.0, viewpoint: [0, 0, 1]}   # a GP fitted at build time
       - {file: can.ply, surface: gp}     # the GP in the program (default for a mesh: grid)
       - {model: mustard.json}            # a model saved by `graspdb object fit`
+      - {file: can.ply, mass: 0.349}     # its real mass (kg): its one weight, m·g, in place
+                                         # of the spec's weights or weight_ratios
     mu: [0.1, 0.3, 0.5, 0.7, 0.9]        # default: the paper's
     weight_ratios: [0.22, 0.44, 0.66]    # or weights: [9.9, 19.8] (N); default: the paper's
     starts: {scheme: paper, count: 126, standoff: 0.06}
@@ -51,6 +53,7 @@ from graspdb.objects.sdf_fit import FILE_SURFACES as SURFACES
 from graspdb.objects.superquadric import Superquadric
 
 SCHEMA = "graspdb.build-spec/1"
+STANDARD_GRAVITY = 9.80665  # m/s², for an object's mass
 PAPER_MU = (0.1, 0.3, 0.5, 0.7, 0.9)  # §8.1, bench/cylinder_experiment.py
 PAPER_RATIOS = (0.22, 0.44, 0.66)  # weight / (fingers × max fingertip force)
 SCHEMES = ("paper",)
@@ -81,6 +84,11 @@ class ObjectEntry:
     # (grid for a mesh, gp for a cloud: README "The grid surrogate" for the measurements)
     surface: str = "auto"
     model: Path | None = None  # a saved model (JSON)
+    # kg: the object's own mass. Its library then has one weight, mass × STANDARD_GRAVITY,
+    # instead of the spec's weights / weight_ratios: a ratio of the hand's force is the
+    # paper's experiment, but a real object weighs what it weighs (the Allegro at ratio
+    # 0.22 plans for 8.8 N, 2.6 times the YCB soup can's 3.4 N)
+    mass: float | None = None
 
 
 
@@ -156,11 +164,13 @@ def _object(src: str, i: int, doc, base: Path) -> ObjectEntry:
     if isinstance(doc, str):
         doc = {"builtin": doc}
     kinds = ("builtin", "superquadric", "file", "model")
-    r = FieldReader(src, where, doc, (*kinds, "name", "scale", "viewpoint", "surface"))
+    r = FieldReader(src, where, doc, (*kinds, "name", "scale", "viewpoint", "surface", "mass"))
     given = [k for k in kinds if k in doc]
     if len(given) != 1:
         r.fail("", f"{len(given)} of {', '.join(kinds)}", "exactly one of them")
     kind = given[0]
+    mass = None if doc.get("mass") is None else r.number(
+        "mass", doc["mass"], "the object's mass in kg, > 0 and at most 100", lambda x: 0 < x <= 100)
     if kind != "file":
         for k in ("scale", "viewpoint", "surface"):
             if k in doc:
@@ -171,7 +181,7 @@ def _object(src: str, i: int, doc, base: Path) -> ObjectEntry:
         b = doc["builtin"]
         if b not in BUILTIN_OBJECTS:
             r.fail("builtin", f"unknown object {b!r}", ", ".join(sorted(BUILTIN_OBJECTS)))
-        return ObjectEntry(r.label("name", name or b), kind, builtin=b)
+        return ObjectEntry(r.label("name", name or b), kind, builtin=b, mass=mass)
     if kind == "superquadric":
         sq = r.numbers("superquadric", doc["superquadric"], "a b c (m, 0.001..2) and eps1 "
                        "eps2 (0.1..1.9, convex)", lambda x: x > 0, n=5)
@@ -179,10 +189,11 @@ def _object(src: str, i: int, doc, base: Path) -> ObjectEntry:
             Superquadric(*sq)
         except InvalidValueError as exc:
             r.fail("superquadric", f"{list(sq)!r}: {exc.field} {exc.value!r}", exc.valid)
-        return ObjectEntry(r.label("name", name or "superquadric"), kind, superquadric=sq)
+        return ObjectEntry(r.label("name", name or "superquadric"), kind, superquadric=sq,
+                           mass=mass)
     if kind == "model":
         p = r.path("model", doc["model"], base, "object model (JSON from `graspdb object fit`)")
-        return ObjectEntry(r.label("name", name or p.stem), kind, model=p)
+        return ObjectEntry(r.label("name", name or p.stem), kind, model=p, mass=mass)
     p = r.path("file", doc["file"], base, "point cloud or mesh file")
     scale = r.number("scale", doc.get("scale", 1.0), "a factor > 0 from file units to "
                      "metres", lambda x: x > 0)
@@ -194,7 +205,7 @@ def _object(src: str, i: int, doc, base: Path) -> ObjectEntry:
     from graspdb.objects.loading import object_name
 
     return ObjectEntry(r.label("name", name or object_name(p)), kind, file=p, scale=scale,
-                       viewpoint=vp, surface=surface)
+                       viewpoint=vp, surface=surface, mass=mass)
 
 
 def _unique(src: str, what: str, labels: list[str]) -> None:

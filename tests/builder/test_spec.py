@@ -101,6 +101,27 @@ def test_weights_and_ratios():
     assert "weights[0]" in error({**BASE, "weights": [-2.0]})
 
 
+def test_an_objects_own_mass_is_its_librarys_one_weight_and_is_recorded():
+    from graspdb.builder.jobs import expand, input_hashes, library_spec, resolve_hand, weights_N
+    from graspdb.builder.spec import STANDARD_GRAVITY
+
+    s = parse({**BASE, "mu": [0.5, 0.9], "objects": ["cylinder", {"builtin": "cylinder",
+                                                                  "name": "can", "mass": 0.349}]})
+    plain, heavy = expand(s)
+    hand = resolve_hand(plain.hand)
+    assert weights_N(s, hand, plain.obj) == tuple(hand.weight_for_ratio(r) for r in PAPER_RATIOS)
+    assert weights_N(s, hand, heavy.obj) == pytest.approx((0.349 * STANDARD_GRAVITY,))
+    recorded = library_spec(heavy, hand)
+    assert recorded["object"]["mass_kg"] == 0.349
+    assert recorded["weights_N"] == pytest.approx([0.349 * 9.80665])
+    # without a mass nothing new is recorded, so earlier libraries keep their input hashes
+    assert "mass_kg" not in library_spec(plain, hand)["object"]
+    assert input_hashes(plain, hand)["spec"] != input_hashes(heavy, hand)["spec"]
+    for bad in (0, -1.0, 150, "heavy"):
+        msg = error({**BASE, "objects": [{"builtin": "cylinder", "mass": bad}]})
+        assert "objects[0].mass" in msg and "kg" in msg, msg
+
+
 def test_unknown_keys_list_the_valid_ones():
     msg = error({**BASE, "muu": [0.5]})
     assert "muu: unknown key" in msg and "weight_ratios" in msg and "solver" in msg
