@@ -172,12 +172,19 @@ def _clearances(hand, hp, surface, truth, geometry, local, tol, fail) -> dict:
     the contacts (``local``: each in its link's frame) on the real fingertips."""
     out = {"clearance": float("inf"), "truth_clear": float("nan"),
            "real": float("nan"), "source": "", "finger_off": ()}
+    bound = truth_query_bound(surface, truth)
     if hand.spheres:
         centers = np.array(hp.sphere_centers)
         radii = np.array([s.radius for s in hand.spheres])
-        out["clearance"] = float(np.min(surface.signed_distance(centers) - radii))
+        model_clear = surface.signed_distance(centers) - radii
+        out["clearance"] = float(np.min(model_clear))
         if truth is not None:
-            out["truth_clear"] = float(np.min(truth.signed_distance(centers) - radii))
+            # the true distance only of the spheres that can be the nearest: by the grid's
+            # error bound the others are further out than the grid's nearest, and a far
+            # point is the mesh query's slowest (most of the verifier's time on a mesh)
+            ask = np.ones(len(radii), bool) if bound is None else \
+                model_clear <= np.min(model_clear) + bound
+            out["truth_clear"] = float(np.min(truth.signed_distance(centers[ask]) - radii[ask]))
             if out["truth_clear"] < -tol.truth_penetration:
                 fail("truth_penetration",
                      f"hand penetrates the true surface by {-out['truth_clear'] * 1e3:.2f} mm")
@@ -187,7 +194,9 @@ def _clearances(hand, hp, surface, truth, geometry, local, tol, fail) -> dict:
         body = truth if truth is not None else surface
         # one truth query over every link's samples (in geometry.points' order), then the
         # deepest point's link
-        depth = _depths_inside(body, geometry.points(hp.link_frames))
+        depth = _depths_inside(body, geometry.points(hp.link_frames),
+                               surface if truth is not None and bound is not None else None,
+                               bound)
         owner = geometry.point_links(hp.link_frames)
         k = int(np.argmax(depth)) if len(depth) else -1
         deepest = owner[k] if k >= 0 and depth[k] > 0 else (owner[0] if len(owner) else "")
@@ -235,15 +244,33 @@ def _true_normals(truth, pts, n_model, mu, torque_length, tol, fail):
     return tuple(map(float, angle)), float(eps)
 
 
-def _depths_inside(body, P: np.ndarray) -> np.ndarray:
+def truth_query_bound(surface, truth) -> float | None:
+    """m: how far the model surface's distance can be from the true one's, where the model is
+    a grid fitted to the truth's mesh (twice its measured largest error against the mesh,
+    plus two grid spacings for the nodes away from the band where that error was measured:
+    beyond it the nodes' distances are coarser, and within two spacings of the surface they
+    are exact); None where no such bound is known (a GP, a grid of a GP, no truth)."""
+    if truth is None or getattr(surface, "kind", None) != "sdf_grid":
+        return None
+    err = (getattr(surface, "error", None) or {}).get("max_m")
+    if (getattr(surface, "source", None) or {}).get("built_from") != "mesh" or err is None \
+            or not np.isfinite(err):
+        return None
+    return float(2 * err + 2 * np.max(surface.spacing))
+
+
+def _depths_inside(body, P: np.ndarray, model=None, bound: float | None = None) -> np.ndarray:
     """How deep (m, ≥ 0; 0 outside) each of the points P (N, 3) is inside ``body``: a
     distance query only for the points that can be inside (g < 0 is exact for an implicit
-    surface; for a mesh, those in its bounding box)."""
+    surface; for a mesh, those in its bounding box and, with a ``model`` surface whose
+    distance is within ``bound`` m of the mesh's, those it puts less than ``bound`` out)."""
     if hasattr(body, "g"):
         can = body.g(P) < 0
     else:
         lo, hi = body.mesh.bounds
         can = np.all((P >= lo) & (P <= hi), axis=1)
+        if model is not None and np.any(can):
+            can[can] = model.signed_distance(P[can]) < bound
     depth = np.zeros(len(P))
     if np.any(can):
         depth[can] = np.maximum(-body.signed_distance(P[can]), 0.0)

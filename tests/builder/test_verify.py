@@ -246,3 +246,57 @@ def test_closure_is_also_checked_with_the_true_surfaces_normals():
     v = verify_grasp(hand, SPHERE, *IDENTITY_POSE, q, f, 0.5, 1.0, torque_length=R,
                      truth=truth)
     assert "truth_normal" in v.failed and min(v.truth_normal_angle_deg) > 179.0
+
+
+def test_the_true_distance_is_asked_only_where_the_grid_says_it_can_matter(monkeypatch):
+    """On a grid fitted to a mesh the verifier asks the mesh (its slowest query) only for the
+    collision spheres that can be the nearest and the real-geometry samples that can be
+    inside, by the grid's error bound: the verdicts and figures are the same as with every
+    point asked, a sphere 2 mm inside is still caught, and far points are not asked."""
+    import trimesh
+
+    import graspdb.builder.verify as verify
+    from graspdb.objects.mesh_truth import MeshTruth
+    from graspdb.objects.sdf_fit import grid_from_mesh
+
+    ball = trimesh.creation.icosphere(4, R)
+    grid = grid_from_mesh(ball, "ball", n=24)
+    bound = verify.truth_query_bound(grid, MeshTruth(ball))
+    assert 0 < bound < 0.02
+    assert verify.truth_query_bound(SPHERE, MeshTruth(ball)) is None  # no error bound known
+    assert verify.truth_query_bound(grid, None) is None
+
+    class Counting(MeshTruth):
+        asked = 0
+
+        def signed_distance(self, p):
+            Counting.asked += len(np.atleast_2d(p))
+            return super().signed_distance(p)
+
+    angles = (0, 120, 240)
+    f = equator_forces(angles, 1.0, 0.5)
+    far = [CollisionSphere("palm", (0.0, 0.0, z), 0.01) for z in (0.12, 0.16, 0.2, 0.24)]
+    samples = {"palm": np.array([[0.0, 0.0, z] for z in np.linspace(0.09, 0.3, 40)])}
+    results = {}
+    for depth in (-0.004, 0.002):  # the first sphere 4 mm out / 2 mm in
+        near = CollisionSphere("palm", (0.0, 0.0, R + 0.01 - depth), 0.01)
+        hand = probe_hand(angles, spheres=(near, *far))
+        geo = HandGeometry("probe", {"palm": np.vstack([samples["palm"],
+                                                        [[0.0, 0.0, R - depth]]])})
+        for mode in ("bounded", "every point"):
+            if mode == "every point":
+                monkeypatch.setattr(verify, "truth_query_bound", lambda s, t: None)
+            Counting.asked = 0
+            v = verify_grasp(hand, grid, *IDENTITY_POSE, np.zeros(3), f, 0.5, 1.0,
+                             torque_length=R, truth=Counting(ball), geometry=geo)
+            results[depth, mode] = (v.failed, v.truth_min_clearance, v.real_penetration,
+                                    Counting.asked)
+            monkeypatch.undo()
+    for depth in (-0.004, 0.002):
+        a, b = results[depth, "bounded"], results[depth, "every point"]
+        assert a[0] == b[0] and a[1] == pytest.approx(b[1], abs=1e-12) \
+            and a[2] == pytest.approx(b[2], abs=1e-12)
+        assert a[3] < b[3]  # the far spheres and samples were not asked
+    assert "truth_penetration" in results[0.002, "bounded"][0]
+    assert "truth_penetration" not in results[-0.004, "bounded"][0]
+    assert results[0.002, "bounded"][2] == pytest.approx(0.002, abs=2e-4)
