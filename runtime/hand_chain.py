@@ -18,11 +18,17 @@ from graspdb.hands.model import HandModel
 
 
 def rotvec_to_quat(w: np.ndarray) -> np.ndarray:
-    a = float(np.linalg.norm(w))
-    if a < 1e-12:
-        return np.array([0.5 * w[0], 0.5 * w[1], 0.5 * w[2], 1.0])
-    s = np.sin(0.5 * a) / a
-    return np.array([s * w[0], s * w[1], s * w[2], np.cos(0.5 * a)])
+    """Unit quaternion (4,) x y z w of a rotation vector w (3,) rad."""
+    return rotvec_to_quat_many(np.asarray(w, float)[None])[0]
+
+
+def rotvec_to_quat_many(w: np.ndarray) -> np.ndarray:
+    """Quaternions (B, 4) x y z w of rotation vectors w (B, 3) rad (first order below
+    1e-12 rad)."""
+    a = np.linalg.norm(w, axis=1)
+    s = np.where(a < 1e-12, 0.5, np.sin(0.5 * a) / np.maximum(a, 1e-300))
+    return np.concatenate([s[:, None] * w, np.where(a < 1e-12, 1.0, np.cos(0.5 * a))[:, None]],
+                          axis=1)
 
 
 def quat_mul(a, b) -> np.ndarray:
@@ -104,27 +110,43 @@ class HandChain:
     def frames(self, R0: np.ndarray, t0: np.ndarray, theta: np.ndarray):
         """Link rotations (L, 3, 3), origins (L, 3), joint axes (nθ, 3) and points on them
         (nθ, 3), all in the object frame for the palm pose (R0, t0)."""
-        L = len(self.links)
-        R, o = np.empty((L, 3, 3)), np.empty((L, 3))
-        R[0], o[0] = R0, t0
-        Z, O = np.zeros((len(theta), 3)), np.zeros((len(theta), 3))
+        R, o, Z, O = self.frames_many(R0[None], np.asarray(t0, float)[None],
+                                      np.asarray(theta, float)[None])
+        return R[0], o[0], Z[0], O[0]
+
+    def frames_many(self, R0: np.ndarray, t0: np.ndarray, theta: np.ndarray):
+        """``frames`` of B configurations at once: R0 (B, 3, 3), t0 (B, 3), θ (B, nθ) give
+        (B, L, 3, 3), (B, L, 3), (B, nθ, 3), (B, nθ, 3). One pass over the joints serves
+        the whole batch: the per-joint numpy overhead, most of a single evaluation's time,
+        is paid once (iCub: 32 configurations in about twice the time of one)."""
+        B, L = len(R0), len(self.links)
+        R, o = np.empty((B, L, 3, 3)), np.empty((B, L, 3))
+        R[:, 0], o[:, 0] = R0, t0
+        Z, O = np.zeros((B, theta.shape[1], 3)), np.zeros((B, theta.shape[1], 3))
         for parent, child, T_rot, T_pos, axis, k, K, K2 in self.order:
-            Rp = R[parent]
+            Rp = R[:, parent]
             Rc = Rp @ T_rot
-            o[child] = o[parent] + Rp @ T_pos
+            o[:, child] = o[:, parent] + Rp @ T_pos
             if k >= 0:
-                Z[k], O[k] = Rc @ axis, o[child]
-                s, c = np.sin(theta[k]), np.cos(theta[k])
+                Z[:, k], O[:, k] = Rc @ axis, o[:, child]
+                s, c = np.sin(theta[:, k])[:, None, None], np.cos(theta[:, k])[:, None, None]
                 Rc = Rc + s * (Rc @ K) + (1.0 - c) * (Rc @ K2)
-            R[child] = Rc
+            R[:, child] = Rc
         return R, o, Z, O
 
     def rows(self, link_idx, points, normals, t, Z, O, C) -> np.ndarray:
         """(k, 6 + nq): nᵀ ∂p/∂(δt, δω, δq) for points fixed on links ``link_idx``."""
+        return self.rows_many(link_idx, points[None], normals[None], np.asarray(t)[None],
+                              Z[None], O[None], C)[0]
+
+    def rows_many(self, link_idx, points, normals, t, Z, O, C) -> np.ndarray:
+        """``rows`` of B configurations: points, normals (B, k, 3), t (B, 3), Z, O
+        (B, nθ, 3) give (B, k, 6 + nq)."""
         # revolute joint k moves p by δθ z_k × (p − o_k): nᵀ(z × r) = z · (r × n)
-        rn = cross(points[:, None, :] - O[None], normals[:, None, :])  # (k, nθ, 3)
-        dtheta = np.einsum("kjc,jc->kj", rn, Z) * self.moves[link_idx]
-        return np.hstack([normals, cross(points - t, normals), dtheta @ C])
+        rn = cross(points[:, :, None, :] - O[:, None], normals[:, :, None, :])  # (B, k, nθ, 3)
+        dtheta = np.einsum("bkjc,bjc->bkj", rn, Z) * self.moves[link_idx]
+        return np.concatenate([normals, cross(points - t[:, None, :], normals), dtheta @ C],
+                              axis=2)
 
 
 def pad_samples(pad, n: int = 96) -> tuple[np.ndarray, np.ndarray]:

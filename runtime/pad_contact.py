@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from graspdb.hands.pads import SUPPORT_SMOOTHING as _SMOOTH
-from graspdb.runtime.hand_chain import HandChain, cross, rotvec_matrix, skew, tangent_basis
+from graspdb.runtime.hand_chain import HandChain, cross, rotvec_matrix, tangent_basis
 
 PAD_LEVER = 0.02  # m/rad: a pad angle's weight against the distances (a fingertip's size)
 PAD_SLACK = 2e-4  # m (≈ 0.6° at PAD_LEVER): contacts are brought this far inside their pads
@@ -76,17 +76,21 @@ def touch(pads, which: np.ndarray, Rk: np.ndarray, ok: np.ndarray, surface, n0: 
 
 
 def touch_points(chain: HandChain, R, o, surface):
-    """(points (F, 3), pad normals (F, 3) link frame) where each pad is nearest the object
-    (deepest, when it dips in): the pad point S(ν) minimising the distance d(S(ν)) over its
-    normals ν, where the two surfaces' normals oppose — from the pad's sample nearest the
-    object, by ``touch``. A fixed-point iteration (the surface's normal, then the pad's
-    point for it) diverges on a pad flatter than the object, as the Barrett's is."""
+    """(points (B, F, 3), pad normals (B, F, 3) link frame) where each pad of B
+    configurations (link frames R (B, L, 3, 3), o (B, L, 3)) is nearest the object (deepest,
+    when it dips in): the pad point S(ν) minimising the distance d(S(ν)) over its normals
+    ν, where the two surfaces' normals oppose — from the pad's sample nearest the object,
+    by ``touch``, all B × F pads in one. A fixed-point iteration (the surface's normal, then
+    the pad's point for it) diverges on a pad flatter than the object, as the Barrett's is."""
     k = chain.contact_link
-    cand = np.einsum("fij,fmj->fmi", R[k], chain.pad_grid) + o[k][:, None, :]
-    d = surface.distance_estimate(cand.reshape(-1, 3)).reshape(cand.shape[:2])
-    d = np.where(chain.pad_valid, d, np.inf)
-    n0 = chain.pad_normal_grid[np.arange(len(k)), np.argmin(d, axis=1)]
-    return touch(chain.pads, np.arange(len(k)), R[k], o[k], surface, n0)
+    B, F = len(R), len(k)
+    cand = np.einsum("bfij,fmj->bfmi", R[:, k], chain.pad_grid) + o[:, k][:, :, None, :]
+    d = surface.distance_estimate(cand.reshape(-1, 3)).reshape(cand.shape[:3])
+    d = np.where(chain.pad_valid[None], d, np.inf)
+    n0 = chain.pad_normal_grid[np.arange(F)[None, :], np.argmin(d, axis=2)]  # (B, F, 3)
+    pts, nu = touch(chain.pads, np.tile(np.arange(F), B), R[:, k].reshape(-1, 3, 3),
+                    o[:, k].reshape(-1, 3), surface, n0.reshape(-1, 3))
+    return pts.reshape(B, F, 3), nu.reshape(B, F, 3)
 
 
 def pad_excess(pad, nu: np.ndarray) -> np.ndarray:
@@ -104,41 +108,46 @@ def pad_excess(pad, nu: np.ndarray) -> np.ndarray:
 
 
 def pad_rows(ch: HandChain, R, o, surface, nus, t, Z, O, C):
-    """(rows (k, 6 + nq), residuals (k,)) that bring each finger whose contact is within
-    PAD_SLACK of its pad's edge (``pad_excess``) back inside by PAD_SLACK. The excess
-    depends on the configuration only through its link's rigid motion (turn ω, velocity v
-    of its origin, object frame), and through it on where the pad rolls to on the object:
-    ∂e/∂(v, ω) by differences of the touch point over the link's 6 motions, warm-started
-    at its pad normal, then chained to ∂(v, ω)/∂(δt, δω, δq)."""
+    """(owner (P,), rows (P, 6 + nq), residuals (P,)) that bring each finger of B
+    configurations (R (B, L, 3, 3), o (B, L, 3), pad normals nus (B, F, 3), palm t (B, 3),
+    joint axes Z, O (B, nθ, 3)) whose contact is within PAD_SLACK of its pad's edge
+    (``pad_excess``) back inside by PAD_SLACK; ``owner`` says each row's configuration. The
+    excess depends on the configuration only through its link's rigid motion (turn ω,
+    velocity v of its origin, object frame), and through it on where the pad rolls to on
+    the object: ∂e/∂(v, ω) by differences of the touch point over the link's 6 motions,
+    warm-started at its pad normal, then chained to ∂(v, ω)/∂(δt, δω, δq)."""
     n_x = 6 + C.shape[1]
-    e0 = np.array([float(pad_excess(c.pad, nus[j][None])[0])
-                   for j, c in enumerate(ch.hand.contacts)])
-    near = np.flatnonzero(e0 >= -PAD_SLACK)
-    if not len(near):
-        return np.zeros((0, n_x)), np.zeros(0)
+    e0 = np.stack([pad_excess(c.pad, nus[:, j]) for j, c in enumerate(ch.hand.contacts)],
+                  axis=1)  # (B, F)
+    owner, finger = np.nonzero(e0 >= -PAD_SLACK)
+    P = len(owner)
+    if not P:
+        return owner, np.zeros((0, n_x)), np.zeros(0)
     h = 1e-5
-    links = ch.contact_link[near]
+    links = ch.contact_link[finger]
+    Rl, ol = R[owner, links], o[owner, links]  # (P, 3, 3), (P, 3)
     turns = np.stack([rotvec_matrix(h * e) for e in np.eye(3)])  # (3, 3, 3)
-    Rk = np.concatenate([np.repeat(R[links], 3, axis=0),
-                         np.einsum("mij,fjk->fmik", turns, R[links]).reshape(-1, 3, 3)])
-    ok = np.concatenate([(o[links][:, None, :] + h * np.eye(3)[None]).reshape(-1, 3),
-                         np.repeat(o[links], 3, axis=0)])
-    which = np.tile(np.repeat(near, 3), 2)
-    _, nu = touch(ch.pads, which, Rk, ok, surface, np.tile(np.repeat(nus[near], 3, axis=0),
-                                                            (2, 1)), newton=2)
+    Rk = np.concatenate([np.repeat(Rl, 3, axis=0),
+                         np.einsum("mij,pjk->pmik", turns, Rl).reshape(-1, 3, 3)])
+    ok = np.concatenate([(ol[:, None, :] + h * np.eye(3)[None]).reshape(-1, 3),
+                         np.repeat(ol, 3, axis=0)])
+    which = np.tile(np.repeat(finger, 3), 2)
+    _, nu = touch(ch.pads, which, Rk, ok, surface,
+                  np.tile(np.repeat(nus[owner, finger], 3, axis=0), (2, 1)), newton=2)
     e = np.empty(len(which))
     for i in np.unique(which):
         rows = which == i
         e[rows] = pad_excess(ch.pads[i], nu[rows])
-    de = np.concatenate([e[:3 * len(near)].reshape(-1, 3), e[3 * len(near):].reshape(-1, 3)],
-                        axis=1) - e0[near][:, None]
-    de /= h  # (k, 6): ∂e/∂v, ∂e/∂ω
-    rows = []
-    for i, (j, k) in enumerate(zip(near, links)):
-        # link origin velocity and turn per unit of (δt, δω, δθ): v = δt + δω × (o − t) +
-        # Σ z × (o − O) δθ, ω = δω + Σ z δθ (the joints that move the link)
-        mv = ch.moves[k]
-        Jv = np.hstack([np.eye(3), -skew(o[k] - t), (cross(Z, o[k] - O) * mv[:, None]).T @ C])
-        Jw = np.hstack([np.zeros((3, 3)), np.eye(3), (Z * mv[:, None]).T @ C])
-        rows.append(de[i, :3] @ Jv + de[i, 3:] @ Jw)
-    return np.array(rows).reshape(-1, n_x), -PAD_SLACK - e0[near]
+    de = np.concatenate([e[:3 * P].reshape(-1, 3), e[3 * P:].reshape(-1, 3)],
+                        axis=1) - e0[owner, finger][:, None]
+    de /= h  # (P, 6): ∂e/∂v, ∂e/∂ω
+    # link origin velocity and turn per unit of (δt, δω, δθ): v = δt + δω × (o − t) +
+    # Σ z × (o − O) δθ, ω = δω + Σ z δθ (the joints that move the link); the row is
+    # ∂e/∂v · ∂v/∂x + ∂e/∂ω · ∂ω/∂x, with ∂e/∂v · (δω × r) = (r × ∂e/∂v) · δω
+    mv = ch.moves[links]  # (P, nθ)
+    Zp = Z[owner] * mv[:, :, None]  # (P, nθ, 3)
+    lever = cross(Zp, ol[:, None, :] - O[owner])  # z × (o − O), zero for joints not moving it
+    dv, dw = de[:, :3], de[:, 3:]
+    joint = (np.einsum("pc,pjc->pj", dv, lever) + np.einsum("pc,pjc->pj", dw, Zp)) @ C
+    rows = np.hstack([dv, cross(ol - t[owner], dv) + dw, joint])
+    return owner, rows, -PAD_SLACK - e0[owner, finger]

@@ -23,11 +23,11 @@ from graspdb.hands.kinematics import hand_points_in_object
 from graspdb.hands.model import HandModel
 from graspdb.runtime.conditional import PalmConditioner
 from graspdb.runtime.density import GraspDensity
-from graspdb.runtime.repair import repair
+from graspdb.runtime.repair import repair_many
 from graspdb.runtime.sample_check import CheckSettings, SampleCheck, check_sample
 
 ORIGIN = "sampled-verified"
-BATCH = 4  # candidates drawn per round: one draw's fixed costs shared, few wasted at the end
+BATCH = 4  # candidates drawn and repaired together per round (one draw, one batched repair)
 ANCHORS = 3  # stored grasps slid towards the palm pose before any draw
 # each stored grasp is tried twice: slid far (5 steps of ≤ 8 mm, 0.08 rad), then near (3 of
 # ≤ 5 mm, 0.05 rad). Measured (bench/sampler.py --seed 3, 60 requests, the same in both):
@@ -153,22 +153,22 @@ class LibrarySampler:
 
     def candidates(self, position, quaternion_xyzw, rng: np.random.Generator,
                    anchors: int = ANCHORS):
-        """Starts for the repair, best first, as (kind, stored row, palm (3,), (4,), θ,
-        (slide steps, pull per step)): the ``anchors`` stored grasps nearest the palm pose,
-        each slid far and then near towards it (SLIDES), then draws from the density near
-        it (runtime/conditional.py), the first its likeliest component's mean, each with
-        the nearest stored grasp's row (whose cell, μ and weight, it is checked in)."""
-        for row in self.nearest(position, quaternion_xyzw, anchors):
-            for slide in SLIDES:
-                yield "anchor", int(row), self.palm_position[row], \
-                    self.palm_quaternion[row], self.joints[row], slide
+        """Groups of starts for the repair, best first, each a list of (kind, stored row,
+        palm (3,), (4,), θ, (slide steps, pull per step)): first the ``anchors`` stored
+        grasps nearest the palm pose, each slid far and then near towards it (SLIDES), then
+        groups of BATCH draws from the density near it (runtime/conditional.py), the first
+        its likeliest component's mean, each with the nearest stored grasp's row (whose
+        cell, μ and weight, it is checked in). A group is repaired in one batch."""
+        yield [("anchor", int(row), self.palm_position[row], self.palm_quaternion[row],
+                self.joints[row], slide)
+               for row in self.nearest(position, quaternion_xyzw, anchors) for slide in SLIDES]
         first = True
         while True:
             P, Q, TH = self.conditioner.sample(position, quaternion_xyzw, BATCH, rng,
                                                include_mode=first)
             first = False
-            for p, q, th in zip(P, Q, TH):
-                yield "draw", int(self.nearest(p, q, 1)[0]), p, q, th, SLIDES[-1]
+            yield [("draw", int(self.nearest(p, q, 1)[0]), p, q, th, SLIDES[-1])
+                   for p, q, th in zip(P, Q, TH)]
 
     def sample(self, position, quaternion_xyzw, n: int, budget_s: float,
                rng: np.random.Generator, admissible=None) -> tuple[list[SampledGrasp],
@@ -176,36 +176,43 @@ class LibrarySampler:
         """Up to ``n`` accepted grasps near the palm pose (object frame) within ``budget_s``
         (a repair under way is cut off at the deadline). ``admissible(points (P, 3), radii
         (P,), palm quaternion (4,)) -> reason or None`` applies the query's plane and cone
-        to a repaired candidate."""
+        to a repaired candidate. ``drawn`` counts the candidates repaired: a group is
+        repaired together, then checked in order until ``n`` are accepted."""
         t0 = time.perf_counter()
         deadline = t0 + budget_s
         stats, out = SampleStats(), []
         target = (np.asarray(position, float), np.asarray(quaternion_xyzw, float))
-        for kind, row, p, qu, th, (steps, pull) in self.candidates(position, quaternion_xyzw,
-                                                                   rng):
+        for group in self.candidates(position, quaternion_xyzw, rng):
             if len(out) >= n or time.perf_counter() >= deadline:
                 break
-            stats.drawn += 1
-            r = repair(self.hand, self.surface, p, qu, th, iterations=steps + SETTLE,
-                       target=target, slide=steps, deadline=deadline, pull_step=pull)
-            if not r.converged:
-                stats.reject("repair")
-                continue
-            stats.repaired += 1
-            why = admissible(*self._points(r.position, r.quaternion_xyzw, r.theta,
-                                           r.contact_points), r.quaternion_xyzw) \
-                if admissible else None
-            if why:
-                stats.reject(why)
-                continue
-            chk = check_sample(self.hand, self.surface, r.position, r.quaternion_xyzw,
-                               r.theta, r.contact_points, self.cells[self.cell[row]],
-                               geometry=self.geometry)
-            if not chk.ok:
-                stats.reject(chk.failed[0])
-                continue
-            out.append(SampledGrasp(r.position, r.quaternion_xyzw, r.theta, chk,
-                                    r.iterations, kind, row))
+            kinds, rows, P, Q, TH, slides = zip(*group)
+            steps = np.array([sl[0] for sl in slides])
+            repaired = repair_many(self.hand, self.surface, np.array(P), np.array(Q),
+                                   np.array(TH), iterations=steps + SETTLE, target=target,
+                                   slide=steps, deadline=deadline,
+                                   pull_step=np.array([sl[1] for sl in slides]))
+            stats.drawn += len(group)
+            for kind, row, r in zip(kinds, rows, repaired):
+                if len(out) >= n:
+                    break
+                if not r.converged:
+                    stats.reject("repair")
+                    continue
+                stats.repaired += 1
+                why = admissible(*self._points(r.position, r.quaternion_xyzw, r.theta,
+                                               r.contact_points), r.quaternion_xyzw) \
+                    if admissible else None
+                if why:
+                    stats.reject(why)
+                    continue
+                chk = check_sample(self.hand, self.surface, r.position, r.quaternion_xyzw,
+                                   r.theta, r.contact_points, self.cells[self.cell[row]],
+                                   geometry=self.geometry)
+                if not chk.ok:
+                    stats.reject(chk.failed[0])
+                    continue
+                out.append(SampledGrasp(r.position, r.quaternion_xyzw, r.theta, chk,
+                                        r.iterations, kind, row))
         stats.accepted = len(out)
         stats.elapsed_s = time.perf_counter() - t0
         return out, stats

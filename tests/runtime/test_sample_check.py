@@ -92,6 +92,39 @@ def test_repair_brings_a_lifted_grasp_back_onto_the_surface(sampler):
         assert np.all(np.isfinite(r.position)) and abs(np.linalg.norm(r.quaternion_xyzw) - 1) < 1e-9
 
 
+def test_a_batched_repair_gives_each_candidate_what_it_gets_alone(sampler):
+    """repair_many takes candidates in lockstep, each with its own step count and slide
+    towards a target: what each gets does not depend on the others in its batch (grasps
+    lifted 2 mm, pushed 2 mm in, and a draw-like one with its joints turned 0.1 rad; the
+    converged ones agree to 1e-9, and every candidate's converged flag and step count)."""
+    from graspdb.runtime.repair import repair, repair_many
+
+    lib, s = sampler
+    P, Q, TH = [], [], []
+    for i in range(min(lib.n_grasps, 4)):
+        out = -lib.contact_normals[i].mean(axis=0)
+        out /= np.linalg.norm(out)
+        for shift, turn in ((0.002, 0.0), (-0.002, 0.0), (0.0, 0.1)):
+            P.append(lib.palm_position[i] - shift * out)
+            Q.append(lib.palm_quaternion[i])
+            TH.append(lib.joint_positions[i] + turn)
+    B = len(P)
+    steps = np.arange(B) % 3  # 0-2 slide steps each, then 6 more
+    target = (lib.palm_position[0], lib.palm_quaternion[0])
+    pulls = np.array([(0.008, 0.08), (0.005, 0.05)])[np.arange(B) % 2]
+    many = repair_many(s.hand, s.surface, np.array(P), np.array(Q), np.array(TH),
+                       iterations=steps + 6, target=target, slide=steps, pull_step=pulls)
+    assert sum(r.converged for r in many) >= 1
+    for k in range(B):
+        one = repair(s.hand, s.surface, P[k], Q[k], TH[k], iterations=int(steps[k]) + 6,
+                     target=target, slide=int(steps[k]), pull_step=tuple(pulls[k]))
+        assert (one.converged, one.iterations) == (many[k].converged, many[k].iterations)
+        if one.converged:
+            np.testing.assert_allclose(many[k].position, one.position, atol=1e-9)
+            np.testing.assert_allclose(many[k].theta, one.theta, atol=1e-9)
+            np.testing.assert_allclose(many[k].contact_points, one.contact_points, atol=1e-9)
+
+
 def test_the_real_hand_geometry_is_checked_when_it_can_be_loaded(sampler, barrett_grasps,
                                                                  shared_data):
     """The Barrett's URDF meshes (../shared/data) are the sampler's real geometry: its depth
