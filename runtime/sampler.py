@@ -60,9 +60,10 @@ class SampleStats:
     accepted: int = 0
     elapsed_s: float = 0.0
 
-    def reject(self, why: str) -> None:
-        self.rejected_by = self.rejected_by or {}
-        self.rejected_by[why] = self.rejected_by.get(why, 0) + 1
+    def reject(self, why: str, count: int = 1) -> None:
+        if count:
+            self.rejected_by = self.rejected_by or {}
+            self.rejected_by[why] = self.rejected_by.get(why, 0) + count
 
     def to_dict(self) -> dict:
         return {"drawn": self.drawn, "repaired": self.repaired, "accepted": self.accepted,
@@ -137,11 +138,18 @@ class LibrarySampler:
                        cell.ravel(), tuple(settings_from_spec(spec, m, w) for m, w in keys),
                        geometry, note)
 
+    @staticmethod
+    def distance(positions, quaternions, position, quaternion_xyzw,
+                 rotation_weight: float = 0.1) -> np.ndarray:
+        """(N,) the service's palm distance (m + rotation_weight m/rad × rad) from palm poses
+        (N, 3), (N, 4) to one pose (3,), (4,)."""
+        ang = 2 * np.arccos(np.clip(np.abs(quaternions @ np.asarray(quaternion_xyzw)), 0, 1))
+        return np.linalg.norm(positions - np.asarray(position), axis=1) + rotation_weight * ang
+
     def nearest(self, position, quaternion_xyzw, k: int = 1, rotation_weight: float = 0.1):
         """Indices (k,) of the stored grasps nearest a palm pose (the service's distance)."""
-        ang = 2 * np.arccos(np.clip(np.abs(self.palm_quaternion @ np.asarray(quaternion_xyzw)),
-                                    0, 1))
-        d = np.linalg.norm(self.palm_position - position, axis=1) + rotation_weight * ang
+        d = self.distance(self.palm_position, self.palm_quaternion, position, quaternion_xyzw,
+                          rotation_weight)
         return np.argsort(d, kind="stable")[:k]
 
     def _points(self, position, quat, theta, contacts) -> tuple[np.ndarray, np.ndarray]:
@@ -176,8 +184,9 @@ class LibrarySampler:
         """Up to ``n`` accepted grasps near the palm pose (object frame) within ``budget_s``
         (a repair under way is cut off at the deadline). ``admissible(points (P, 3), radii
         (P,), palm quaternion (4,)) -> reason or None`` applies the query's plane and cone
-        to a repaired candidate. ``drawn`` counts the candidates repaired: a group is
-        repaired together, then checked in order until ``n`` are accepted."""
+        to a repaired candidate. A group of candidates is repaired together (``drawn``
+        counts them, ``repaired`` those that converged), then checked nearest the palm pose
+        first until ``n`` are accepted or the budget is spent."""
         t0 = time.perf_counter()
         deadline = t0 + budget_s
         stats, out = SampleStats(), []
@@ -192,13 +201,18 @@ class LibrarySampler:
                                    slide=steps, deadline=deadline,
                                    pull_step=np.array([sl[1] for sl in slides]))
             stats.drawn += len(group)
-            for kind, row, r in zip(kinds, rows, repaired):
-                if len(out) >= n:
+            stats.reject("repair", sum(not r.converged for r in repaired))
+            # the converged ones nearest the palm pose first: a reply takes the first that
+            # passes, so it is the nearest of its batch
+            done = [i for i, r in enumerate(repaired) if r.converged]
+            stats.repaired += len(done)
+            near = self.distance(np.array([repaired[i].position for i in done]).reshape(-1, 3),
+                                 np.array([repaired[i].quaternion_xyzw for i in done]
+                                          ).reshape(-1, 4), *target)
+            for i in np.array(done, int)[np.argsort(near, kind="stable")]:
+                kind, row, r = kinds[i], rows[i], repaired[i]
+                if len(out) >= n or time.perf_counter() >= deadline:
                     break
-                if not r.converged:
-                    stats.reject("repair")
-                    continue
-                stats.repaired += 1
                 why = admissible(*self._points(r.position, r.quaternion_xyzw, r.theta,
                                                r.contact_points), r.quaternion_xyzw) \
                     if admissible else None
