@@ -33,14 +33,16 @@ MARGIN_NODES = 2  # nodes beyond the band on each side, so the band lies in the 
 EPS_OUT = 1e-4  # m: √(|p − q|² + ε²) − ε, the distance beyond the box, smooth where it starts
 
 
-def _weights(t: np.ndarray):
+def _weights(t: np.ndarray, order: int = 2):
     """Uniform cubic B-spline weights of the 4 coefficients i−1 … i+2 at offset t ∈ [0, 1],
-    and their first and second derivatives: three (N, 4) arrays."""
+    and their first and second derivatives up to ``order`` (None beyond): three (N, 4)
+    arrays."""
     t2, t3 = t * t, t * t * t
     s = 1.0 - t
     w = np.stack([s ** 3, 3 * t3 - 6 * t2 + 4, -3 * t3 + 3 * t2 + 3 * t + 1, t3], -1) / 6.0
-    dw = np.stack([-0.5 * s ** 2, 1.5 * t2 - 2 * t, -1.5 * t2 + t + 0.5, 0.5 * t2], -1)
-    ddw = np.stack([s, 3 * t - 2, -3 * t + 1, t], -1)
+    dw = np.stack([-0.5 * s ** 2, 1.5 * t2 - 2 * t, -1.5 * t2 + t + 0.5, 0.5 * t2], -1) \
+        if order >= 1 else None
+    ddw = np.stack([s, 3 * t - 2, -3 * t + 1, t], -1) if order >= 2 else None
     return w, dw, ddw
 
 
@@ -101,14 +103,21 @@ class GridSDF(ImplicitSurface):
         u = (q - self.origin) / self.spacing
         i = np.clip(np.floor(u).astype(int), 1, self.n - 3)  # t reaches 1 at the last node
         t = u - i
-        W = [_weights(t[:, a]) for a in range(3)]  # per axis: (w, dw, ddw), each (N, 4)
+        W = [_weights(t[:, a], order) for a in range(3)]  # per axis: (w, dw, ddw), (N, 4)
         k = np.arange(-1, 3)
         C = self.coefficients[(i[:, 0, None] + k)[:, :, None, None],
                               (i[:, 1, None] + k)[:, None, :, None],
                               (i[:, 2, None] + k)[:, None, None, :]]  # (N, 4, 4, 4)
+        # contracted one axis at a time (z, then y, then x) as batched matrix products,
+        # each z-contraction shared by the terms that use it: a several-fold cheaper than
+        # one four-operand einsum per term, the cost of the service's repair on a grid
+        by_z: dict = {}
 
         def term(dx, dy, dz):
-            return np.einsum("nijk,ni,nj,nk->n", C, W[0][dx], W[1][dy], W[2][dz])
+            if dz not in by_z:
+                by_z[dz] = (C.reshape(-1, 16, 4) @ W[2][dz][:, :, None]).reshape(-1, 4, 4)
+            cy = (by_z[dz] @ W[1][dy][:, :, None])[:, :, 0]  # (N, 4)
+            return np.einsum("ni,ni->n", cy, W[0][dx])
 
         outside = p - q
         smooth = np.sqrt(np.sum(outside ** 2, axis=1) + EPS_OUT ** 2)
