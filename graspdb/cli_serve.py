@@ -98,14 +98,18 @@ def _cmd_serve(args) -> int:
     if args.sample_budget_ms > 0:
         import importlib.util
 
-        try:  # the sampler's checks need scipy: say so now, not on the first query
-            found = importlib.util.find_spec("scipy.optimize") is not None
-        except ModuleNotFoundError:
-            found = False
-        if not found:
-            print("graspdb: error: --sample-budget-ms needs scipy, which this installation "
-                  "lacks; install the 'sample' extra: pip install 'graspdb[sample]'",
-                  file=sys.stderr)
+        missing = []
+        for module in ("scipy.spatial", "highspy"):  # the sampler's checks: qhull, HiGHS
+            try:  # say so now, not on the first query
+                found = importlib.util.find_spec(module) is not None
+            except ModuleNotFoundError:
+                found = False
+            if not found:
+                missing.append(module.split(".")[0])
+        if missing:
+            print(f"graspdb: error: --sample-budget-ms needs {' and '.join(missing)}, which "
+                  "this installation lacks; install the 'sample' extra: "
+                  "pip install 'graspdb[sample]'", file=sys.stderr)
             return 2
     index = load_folder(args.libraries)
     if not len(index):

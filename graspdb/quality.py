@@ -1,4 +1,4 @@
-"""Independent numerical checks of a multi-fingered grasp (numpy/scipy only).
+"""Independent numerical checks of a multi-fingered grasp (numpy, scipy's qhull, HiGHS).
 
 These functions deliberately avoid the optimisation stack used to *synthesise*
 grasps, so they can serve as an external check of its results. They sit below every
@@ -13,12 +13,11 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import null_space
-from scipy.optimize import linprog
 from scipy.spatial import ConvexHull, QhullError
 
+from graspdb.lp import solve_lp
+
 _WRENCH_DIM = 6
-# Tighter than HiGHS' 1e-7 default so equilibrium residuals stay well below 1e-6.
-_HIGHS_OPTIONS = {"primal_feasibility_tolerance": 1e-9, "dual_feasibility_tolerance": 1e-9}
 
 
 def friction_cone_edges(normal_in: np.ndarray, mu: float, m: int = 8,
@@ -138,9 +137,8 @@ def positively_spans(wrenches: np.ndarray, tol: float = 1e-9) -> bool:
                       np.hstack([np.ones((1, k)), np.zeros((1, 1))])])
     b_eq = np.concatenate([np.zeros(_WRENCH_DIM), [1.0]])
     a_ub = np.hstack([-np.eye(k), np.ones((k, 1))])  # s - c_i <= 0
-    res = linprog(cost, A_ub=a_ub, b_ub=np.zeros(k), A_eq=a_eq, b_eq=b_eq,
-                  bounds=[(0.0, None)] * (k + 1), method="highs", options=_HIGHS_OPTIONS)
-    return bool(res.status == 0 and -res.fun > tol)
+    res = solve_lp(cost, a_ub, np.zeros(k), a_eq, b_eq)
+    return bool(res.ok and -res.objective > tol)
 
 
 @dataclass(frozen=True)
@@ -266,22 +264,19 @@ def gravity_balance_loads(points, edges, jacobians, tau_max, f_max, wrenches,
         a_cut[r, k * width + j * m:k * width + (j + 1) * m] = e[j] @ np.asarray(d, float)
         b_cut[r] = bound
     cost = np.tile(np.r_[np.zeros(n_a), np.ones(n_joints)], len(W))  # every load's Σ|τ|
-    res = linprog(cost, A_ub=csr_matrix(sparse_vstack([block_diag([b[0] for b in blocks]),
-                                                       csr_matrix(a_cut)])),
-                  b_ub=np.concatenate([b[1] for b in blocks] + [b_cut]),
-                  A_eq=csr_matrix(block_diag([b[2] for b in blocks])),
-                  b_eq=np.concatenate([b[3] for b in blocks]),
-                  bounds=([(0.0, None)] * n_a + [(0.0, float(t)) for t in tau_max]) * len(W),
-                  method="highs", options=_HIGHS_OPTIONS)
-    if res.status != 0:
-        return [GravityBalance(False, None, None, float("nan"), str(res.message))] * len(W)
+    res = solve_lp(cost, sparse_vstack([block_diag([b[0] for b in blocks]), csr_matrix(a_cut)]),
+                   np.concatenate([b[1] for b in blocks] + [b_cut]),
+                   block_diag([b[2] for b in blocks]), np.concatenate([b[3] for b in blocks]),
+                   upper=np.tile(np.r_[np.full(n_a, np.inf), tau_max], len(W)))
+    if not res.ok:
+        return [GravityBalance(False, None, None, float("nan"), res.message)] * len(W)
     out = []
     for i, b in enumerate(blocks):
         x = res.x[i * width:(i + 1) * width]
         a = x[:n_a].reshape(f, m)
         tau = b[4] @ x[:n_a]
         out.append(GravityBalance(True, np.einsum("fi,fik->fk", a, e), tau,
-                                  float(x[n_a:].sum()), str(res.message)))
+                                  float(x[n_a:].sum()), res.message))
     return out
 
 
@@ -350,11 +345,9 @@ def squeeze_for_all_loads(points: np.ndarray, edges: np.ndarray, jacobians: np.n
         rhs_ub.append(np.full(f, float(f_max)))
     cost = np.zeros(nv)
     cost[K * n_a:] = 1.0
-    res = linprog(cost, A_ub=np.vstack(rows_ub), b_ub=np.concatenate(rhs_ub),
-                  A_eq=np.vstack(rows_eq), b_eq=np.concatenate(rhs_eq),
-                  bounds=[(0.0, None)] * nv, method="highs", options=_HIGHS_OPTIONS)
-    if res.status != 0:
-        return Squeeze(False, None, None, str(res.message))
+    res = solve_lp(cost, np.vstack(rows_ub), np.concatenate(rhs_ub), np.vstack(rows_eq),
+                   np.concatenate(rhs_eq))
+    if not res.ok:
+        return Squeeze(False, None, None, res.message)
     a = res.x[:K * n_a].reshape(K, f, m)
-    return Squeeze(True, res.x[K * n_a:].copy(), np.einsum("kfi,fid->kfd", a, e),
-                   str(res.message))
+    return Squeeze(True, res.x[K * n_a:].copy(), np.einsum("kfi,fid->kfd", a, e), res.message)

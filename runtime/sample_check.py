@@ -23,8 +23,8 @@ so that what passes here passes there (tests/runtime/test_sample_check.py compar
   (the minimal-Σ|τ| LP); with the library's ``all_loads`` margin, forces that hold the
   weight along each of ±x, ±y, ±z too (an LP each: the certificate the verifier checks).
 
-Object frame, SI units. scipy (HiGHS, qhull) is imported on the first check only: a
-service that never samples stays as light as before.
+Object frame, SI units. scipy (qhull) and highspy (HiGHS) are imported on the first check
+only: a service that never samples stays as light as before.
 """
 
 from __future__ import annotations

@@ -29,8 +29,10 @@ class Samplers:
         self._built: dict[str, LibrarySampler] = {}
 
     def get(self, lib) -> LibrarySampler:
-        """The sampler of ``lib`` (ModuleNotFoundError without the sample extra's scipy)."""
-        import scipy.optimize  # noqa: F401 (the check's LPs: fail here, not mid-query)
+        """The sampler of ``lib`` (ModuleNotFoundError without the sample extra's scipy
+        and highspy)."""
+        import highspy  # noqa: F401 (the check's LPs: fail here, not mid-query)
+        import scipy.spatial  # noqa: F401 (its ε: qhull)
 
         with self._lock:
             s = self._built.get(lib.path)

@@ -16,7 +16,7 @@ from source_imports import imports
 
 REPO = Path(__file__).resolve().parents[1]
 #: subpackage → the graspdb subpackages (and bottom modules) it may import
-_BASE = {"errors", "validation", "quality", "processes"}  # graspdb/<these>.py
+_BASE = {"errors", "validation", "quality", "lp", "processes"}  # graspdb/<these>.py
 ALLOWED = {
     "hands": _BASE | {"hands"},
     "objects": _BASE | {"objects"},
@@ -24,7 +24,8 @@ ALLOWED = {
     "runtime": _BASE | {"hands", "objects", "databases", "runtime"},
     "builder": _BASE | {"hands", "objects", "databases", "runtime", "builder"},
 }
-BOTTOM = {"errors": set(), "validation": {"errors"}, "quality": set(), "processes": set()}  # what the bottom modules may import
+BOTTOM = {"errors": set(), "validation": {"errors"}, "quality": {"lp"}, "lp": set(),
+          "processes": set()}  # what the bottom modules may import
 
 
 def _targets(path: Path):

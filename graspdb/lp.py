@@ -1,0 +1,78 @@
+"""Small linear programs through HiGHS' own Python interface (highspy).
+
+The grasp checks solve many small LPs (graspdb/quality.py: a few hundred variables each, one
+to a few per grasp checked). For those, scipy's ``linprog`` spends more time checking and
+converting its arguments than HiGHS spends solving: measured on the service's check of the
+default Barrett library's grasps (7 loads, 728 variables), 18 ms per LP of which HiGHS' run
+was 6 ms. Here the matrices go to HiGHS as they are (column-wise sparse).
+
+    minimise cᵀx  subject to  A_ub x ≤ b_ub,  A_eq x = b_eq,  lower ≤ x ≤ upper
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+# Tighter than HiGHS' 1e-7 default so equilibrium residuals stay well below 1e-6; no
+# presolve, whose setup costs these small LPs more than it saves (the service's check of the
+# default Barrett library's 107 grasps: 35 → 28 ms per check, the same 106 pass)
+OPTIONS = {"primal_feasibility_tolerance": 1e-9, "dual_feasibility_tolerance": 1e-9,
+           "presolve": "off"}
+
+
+@dataclass(frozen=True)
+class LpResult:
+    """ok: HiGHS found an optimum; x (n,) and objective then, else None and nan."""
+
+    ok: bool
+    x: np.ndarray | None
+    objective: float
+    message: str
+
+
+def solve_lp(cost, a_ub=None, b_ub=None, a_eq=None, b_eq=None, lower=0.0,
+             upper=np.inf) -> LpResult:
+    """The LP above; matrices dense or scipy sparse, bounds scalars or (n,) (±inf for
+    none)."""
+    import highspy
+    from scipy.sparse import csc_matrix, vstack
+
+    c = np.asarray(cost, float)
+    n = len(c)
+    blocks, lo_rows, hi_rows = [], [], []
+    if a_ub is not None and np.shape(a_ub)[0]:
+        blocks.append(csc_matrix(a_ub))
+        hi_rows.append(np.asarray(b_ub, float))
+        lo_rows.append(np.full(len(hi_rows[-1]), -np.inf))
+    if a_eq is not None and np.shape(a_eq)[0]:
+        blocks.append(csc_matrix(a_eq))
+        hi_rows.append(np.asarray(b_eq, float))
+        lo_rows.append(hi_rows[-1])
+    A = csc_matrix(vstack(blocks)) if blocks else csc_matrix((0, n))
+    if A.shape[1] != n:
+        raise ValueError(f"constraint matrices have {A.shape[1]} columns, the cost {n}")
+    lp = highspy.HighsLp()
+    lp.num_col_, lp.num_row_ = n, A.shape[0]
+    lp.col_cost_ = c
+    lp.col_lower_ = np.broadcast_to(np.asarray(lower, float), (n,)).copy()
+    lp.col_upper_ = np.broadcast_to(np.asarray(upper, float), (n,)).copy()
+    lp.row_lower_ = np.concatenate(lo_rows) if lo_rows else np.zeros(0)
+    lp.row_upper_ = np.concatenate(hi_rows) if hi_rows else np.zeros(0)
+    lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
+    lp.a_matrix_.start_ = A.indptr
+    lp.a_matrix_.index_ = A.indices
+    lp.a_matrix_.value_ = A.data
+    h = highspy.Highs()
+    h.setOptionValue("output_flag", False)
+    for key, value in OPTIONS.items():
+        h.setOptionValue(key, value)
+    h.passModel(lp)
+    h.run()
+    status = h.getModelStatus()
+    message = h.modelStatusToString(status)
+    if status != highspy.HighsModelStatus.kOptimal:
+        return LpResult(False, None, float("nan"), message)
+    return LpResult(True, np.array(h.getSolution().col_value, float),
+                    float(h.getInfo().objective_function_value), message)

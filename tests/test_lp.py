@@ -1,0 +1,35 @@
+"""graspdb/lp.py: small LPs through HiGHS, on problems whose answers are known."""
+
+import numpy as np
+import pytest
+from scipy.sparse import csr_matrix
+
+from graspdb.lp import solve_lp
+
+
+def test_a_corner_optimum_with_inequalities_equalities_and_bounds():
+    """max x + 2y s.t. x + y ≤ 4, x − y = 1, 0 ≤ x, 0 ≤ y ≤ 1.2: y = 1.2 would need x = 2.2
+    (x + y = 3.4 ≤ 4): the optimum is (2.2, 1.2), objective −4.6 (minimising −x − 2y)."""
+    r = solve_lp([-1.0, -2.0], [[1.0, 1.0]], [4.0], [[1.0, -1.0]], [1.0],
+                 upper=[np.inf, 1.2])
+    assert r.ok and r.message == "Optimal"
+    np.testing.assert_allclose(r.x, [2.2, 1.2], atol=1e-9)
+    assert r.objective == pytest.approx(-4.6, abs=1e-9)
+
+
+def test_sparse_matrices_give_the_same_answer_as_dense_ones():
+    rng = np.random.default_rng(0)
+    A = rng.uniform(0, 1, (20, 30)) * (rng.uniform(size=(20, 30)) < 0.3)
+    b = A @ rng.uniform(0, 1, 30) + 0.5
+    c = -rng.uniform(0, 1, 30)
+    dense, sparse = solve_lp(c, A, b, upper=2.0), solve_lp(c, csr_matrix(A), b, upper=2.0)
+    assert dense.ok and sparse.ok
+    assert dense.objective == pytest.approx(sparse.objective, abs=1e-9)
+    assert np.all(A @ dense.x <= b + 1e-9) and np.all((dense.x >= -1e-12) & (dense.x <= 2 + 1e-12))
+
+
+def test_an_infeasible_lp_says_so_and_a_mismatched_matrix_is_an_error():
+    r = solve_lp([1.0], [[1.0]], [-1.0])  # x ≤ −1 with x ≥ 0
+    assert not r.ok and r.x is None and np.isnan(r.objective) and "nfeasible" in r.message
+    with pytest.raises(ValueError, match="2 columns, the cost 3"):
+        solve_lp([1.0, 1.0, 1.0], [[1.0, 1.0]], [1.0])
