@@ -68,7 +68,10 @@ class GridSDF(ImplicitSurface):
     # starts: 0 and 2 converged)
     program_hessian = "limited-memory"
     # most of a mesh build's time is solves that fail, most never within 0.01 of feasible by
-    # iteration 200 (measured, builder/iterate_watch.py): stop those there
+    # iteration 200 (measured, builder/iterate_watch.py): stop those there. At iteration
+    # 300 instead (bench/solver_options.py, soup can + mustard bottle, 2026-12-22): Allegro
+    # 42 starts each 21 vs 21 verified for 1.13 × the CPU, Barrett + iCub 21 each 22 vs 21
+    # for 1.08 ×
     program_stall = (200, 0.01)
 
     def __post_init__(self):
