@@ -163,10 +163,9 @@ def repair_many(hand: HandModel, surface, positions, quaternions_xyzw, thetas,
         # the steps of the candidates that go on, as one stacked system
         run, tr, qr = run[keep], tr[keep], qr[keep]
         R, o, Z, O = R[keep], o[keep], Z[keep], O[keep]
-        pts, d, centres, ds = pts[keep], d[keep], centres[keep], ds[keep]
+        pts, d, centres, ds, n_t = pts[keep], d[keep], centres[keep], ds[keep], n_t[keep]
         A = len(run)
-        J = ch.rows_many(ch.contact_link, pts, surface.normal(pts.reshape(-1, 3)).reshape(A, F, 3),
-                         tr, Z, O, C)
+        J = ch.rows_many(ch.contact_link, pts, n_t, tr, Z, O, C)
         H = np.einsum("afi,afj->aij", J, J)
         g = np.einsum("afi,af->ai", J, -d)
         if S:
