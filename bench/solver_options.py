@@ -6,8 +6,8 @@
         [--variant none='{"stall": null}' --variant stall='{}' ...]
 
 A variant is a name and the solver options it changes (JSON: ``stall`` as null, "auto" or
-{"after": N, "violation": v}; ``presolve_max_iter``; ``max_iter``); the first is the
-reference. Each unit (a paper start through the cell μ 0.5, weight ratio 0.22, on the
+{"after": N, "violation": v}; ``presolve_max_iter``; ``max_iter``; ``ipopt_extra`` as
+[[IPOPT option, value], ...]); the first is the reference. Each unit (a paper start through the cell μ 0.5, weight ratio 0.22, on the
 object's mesh grid, verified against the mesh and the hand's real geometry as a build
 does) is solved once per variant in the same worker process, the order turning from unit
 to unit, so all see the same machine load. Printed per library and in all: trials
@@ -37,6 +37,8 @@ def _options(changes: dict) -> dict:
     out = dict(changes)
     if isinstance(out.get("stall"), dict):
         out["stall"] = Stall(**out["stall"])
+    if "ipopt_extra" in out:  # [[name, value], ...] → the options' hashable pairs
+        out["ipopt_extra"] = tuple((str(k), v) for k, v in out["ipopt_extra"])
     return out
 
 
