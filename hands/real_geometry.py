@@ -114,9 +114,13 @@ class HandGeometry:
 
 
 def sample_links(meshes: dict, source: str, spacing: float = 0.003,
-                 max_per_link: int = 800, keep: tuple[str, ...] = ()) -> HandGeometry:
+                 max_per_link: int = 5000, keep: tuple[str, ...] = ()) -> HandGeometry:
     """Samples about ``spacing`` m apart (by area) on each link mesh (link → trimesh); the
-    meshes of the ``keep`` links are kept whole."""
+    meshes of the ``keep`` links are kept whole. The cap is high enough for a palm: at 800
+    the Allegro's palm box (0.039 m²) got samples 7 mm apart, and a banana grasp whose palm
+    MuJoCo found 1.3 mm inside the object (it pushed 55 N and dropped it) passed; at 5000
+    (3 mm) it is refused, the other 72 Allegro grasps of the banana, cracker box and mustard
+    bottle libraries still pass (the Allegro's samples 11,505 → 15,152)."""
     import trimesh
 
     samples = {}
