@@ -32,11 +32,6 @@ from graspdb.runtime.library_index import load_library
 from graspdb.runtime.sampler import LibrarySampler
 
 
-def _palm_distance(p, q, P, Q, w=0.1):
-    ang = 2 * np.arccos(np.clip(np.abs(Q @ q), 0, 1))
-    return np.linalg.norm(P - p, axis=1) + w * ang
-
-
 def _random_turn(q, angle, rng):
     from graspdb.runtime.hand_chain import quat_mul, rotvec_to_quat
     axis = rng.normal(size=3)
@@ -170,8 +165,8 @@ def main() -> None:
             else:
                 p, q = lib.palm_position[k], lib.palm_quaternion[k]
                 s, others = _without(sampler, k), np.arange(lib.n_grasps) != k
-            d_stored = float(_palm_distance(p, q, lib.palm_position[others],
-                                            lib.palm_quaternion[others]).min())
+            d_stored = float(LibrarySampler.distance(lib.palm_position[others],
+                                                  lib.palm_quaternion[others], p, q).min())
             stored.append(d_stored)
             t = time.perf_counter()
             out, st = s.sample(p, q, 1, a.budget_ms / 1e3, srng)
@@ -181,7 +176,8 @@ def main() -> None:
             replied.append(d_stored)
             if out:
                 g = out[0]
-                d = float(_palm_distance(p, q, g.position[None], g.quaternion_xyzw[None])[0])
+                d = float(LibrarySampler.distance(g.position[None], g.quaternion_xyzw[None],
+                                                  p, q)[0])
                 replied[-1] = min(d, d_stored)  # the service returns the nearer of the two
                 sampled.append(d)
                 paired.append((d_stored, d))

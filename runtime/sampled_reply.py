@@ -15,7 +15,7 @@ import threading
 import numpy as np
 
 from graspdb.runtime.query import Query
-from graspdb.runtime.sampler import ORIGIN, LibrarySampler, SampledGrasp
+from graspdb.runtime.sampler import ORIGIN, LibrarySampler, SampledGrasp, palm_gaps
 from graspdb.runtime.selection import RigidPose
 
 _TOL = 1e-9
@@ -83,9 +83,9 @@ def sampled_json(lib, g: SampledGrasp, pose: RigidPose, query: Query) -> tuple[f
     chk = g.check
     palm = query.palm_pose
     q_o = pose.L.T @ np.asarray(palm.quaternion_xyzw)
-    dpos = float(np.linalg.norm(g.position - R.T @ (np.asarray(palm.position) - t)))
-    dang = float(2.0 * np.arccos(np.clip(abs(float(np.asarray(g.quaternion_xyzw) @ q_o)),
-                                         0.0, 1.0)))
+    dpos, dang = (float(v[0]) for v in palm_gaps(g.position[None],
+                                                   np.asarray(g.quaternion_xyzw)[None],
+                                                   R.T @ (np.asarray(palm.position) - t), q_o))
     distance = dpos + palm.rotation_weight * dang
     density = lib.density
     loglik = None if density is None else _finite(density.score_grasps(
@@ -140,7 +140,8 @@ def sample_for_query(samplers: Samplers, lib, pose: RigidPose, query: Query,
     q_o = pose.L.T @ np.asarray(palm.quaternion_xyzw)  # q_object⁻¹ ⊗ q_palm
     found, stats = sampler.sample(p_o, q_o, query.n, budget / 1e3,
                                   np.random.default_rng(query.seed),
-                                  admissible(query, pose, sampler.hand.palm_normal))
+                                  admissible(query, pose, sampler.hand.palm_normal),
+                                  palm.rotation_weight)
     return [sampled_json(lib, g, pose, query) for g in found], \
         {"budget_ms": budget, **stats.to_dict(),
          "real_geometry": sampler.geometry_note or "checked"}

@@ -23,6 +23,7 @@ from graspdb.hands.kinematics import hand_points_in_object
 from graspdb.hands.model import HandModel
 from graspdb.runtime.conditional import PalmConditioner
 from graspdb.runtime.density import GraspDensity
+from graspdb.runtime.query import DEFAULT_ROTATION_WEIGHT
 from graspdb.runtime.repair import repair_many
 from graspdb.runtime.sample_check import CheckSettings, SampleCheck, check_sample
 
@@ -36,6 +37,14 @@ ANCHORS = 3  # stored grasps slid towards the palm pose before any draw
 # requests) about as many are answered (Barrett 21 against 24 of 60, iCub 31 against 33)
 SLIDES = ((5, (0.008, 0.08)), (3, (0.005, 0.05)))  # (steps, pull per step (m, rad))
 SETTLE = 6  # then steps without the pull, to converge
+
+
+def palm_gaps(positions, quaternions, position, quaternion_xyzw):
+    """((N,) m, (N,) rad): how far palm poses (N, 3), (N, 4) are from one pose (3,), (4,),
+    in position and in angle (object frame)."""
+    dang = 2 * np.arccos(np.clip(np.abs(np.asarray(quaternions) @ np.asarray(quaternion_xyzw)),
+                                 0, 1))
+    return np.linalg.norm(np.asarray(positions) - np.asarray(position), axis=1), dang
 
 
 @dataclass(frozen=True, eq=False)
@@ -140,13 +149,14 @@ class LibrarySampler:
 
     @staticmethod
     def distance(positions, quaternions, position, quaternion_xyzw,
-                 rotation_weight: float = 0.1) -> np.ndarray:
+                 rotation_weight: float = DEFAULT_ROTATION_WEIGHT) -> np.ndarray:
         """(N,) the service's palm distance (m + rotation_weight m/rad × rad) from palm poses
         (N, 3), (N, 4) to one pose (3,), (4,)."""
-        ang = 2 * np.arccos(np.clip(np.abs(quaternions @ np.asarray(quaternion_xyzw)), 0, 1))
-        return np.linalg.norm(positions - np.asarray(position), axis=1) + rotation_weight * ang
+        dpos, dang = palm_gaps(positions, quaternions, position, quaternion_xyzw)
+        return dpos + rotation_weight * dang
 
-    def nearest(self, position, quaternion_xyzw, k: int = 1, rotation_weight: float = 0.1):
+    def nearest(self, position, quaternion_xyzw, k: int = 1,
+                rotation_weight: float = DEFAULT_ROTATION_WEIGHT):
         """Indices (k,) of the stored grasps nearest a palm pose (the service's distance)."""
         d = self.distance(self.palm_position, self.palm_quaternion, position, quaternion_xyzw,
                           rotation_weight)
@@ -179,14 +189,16 @@ class LibrarySampler:
                    for p, q, th in zip(P, Q, TH)]
 
     def sample(self, position, quaternion_xyzw, n: int, budget_s: float,
-               rng: np.random.Generator, admissible=None) -> tuple[list[SampledGrasp],
-                                                                    SampleStats]:
+               rng: np.random.Generator, admissible=None,
+               rotation_weight: float = DEFAULT_ROTATION_WEIGHT
+               ) -> tuple[list[SampledGrasp], SampleStats]:
         """Up to ``n`` accepted grasps near the palm pose (object frame) within ``budget_s``
         (a repair under way is cut off at the deadline). ``admissible(points (P, 3), radii
         (P,), palm quaternion (4,)) -> reason or None`` applies the query's plane and cone
         to a repaired candidate. A group of candidates is repaired together (``drawn``
         counts them, ``repaired`` those that converged), then checked nearest the palm pose
-        first until ``n`` are accepted or the budget is spent."""
+        first (``distance`` with the query's ``rotation_weight``, m/rad, as the reply ranks
+        them) until ``n`` are accepted or the budget is spent."""
         t0 = time.perf_counter()
         deadline = t0 + budget_s
         stats, out = SampleStats(), []
@@ -208,7 +220,7 @@ class LibrarySampler:
             stats.repaired += len(done)
             near = self.distance(np.array([repaired[i].position for i in done]).reshape(-1, 3),
                                  np.array([repaired[i].quaternion_xyzw for i in done]
-                                          ).reshape(-1, 4), *target)
+                                          ).reshape(-1, 4), *target, rotation_weight)
             for i in np.array(done, int)[np.argsort(near, kind="stable")]:
                 kind, row, r = kinds[i], rows[i], repaired[i]
                 if len(out) >= n or time.perf_counter() >= deadline:
