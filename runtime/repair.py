@@ -178,14 +178,13 @@ def repair_many(hand: HandModel, surface, positions, quaternions_xyzw, thetas,
                 Js = ch.rows_many(ch.sphere_link, centres, ns, tr, Z, O, C) * act[..., None]
                 H += np.einsum("asi,asj->aij", Js, Js)
                 g += np.einsum("asi,as->ai", Js, np.where(act, np.maximum(clearance - ds, 0), 0))
-        new_index = np.full(len(keep), -1)
-        new_index[np.flatnonzero(keep)] = np.arange(A)
-        sel = new_index[owner] >= 0
-        for a, row, r in zip(new_index[owner[sel]], pad_J[sel], pad_r[sel]):
-            H[a] += np.outer(row, row)
-            g[a] += row * r
+        # the pad rows of the candidates that go on, each added to its own system
+        sel = keep[owner]
+        a_new = (np.cumsum(keep) - 1)[owner[sel]]
+        np.add.at(H, a_new, np.einsum("pi,pj->pij", pad_J[sel], pad_J[sel]))
+        np.add.at(g, a_new, pad_J[sel] * pad_r[sel][:, None])
         pull = np.zeros((A, n_x))
-        on = slides[run] > it
+        on = pulling[keep]
         if target is not None and on.any():
             pull[on, :6] = _pull(tr[on], qr[on], target, pulls[run[on]])
         step = _solve(H, g, W, pull)
