@@ -71,7 +71,8 @@ def _offline(sampler, lib, g, truth, geometry):
                              sampler.hand.q_of(g.theta),
                              g.check.forces, s.mu, s.weight, s.gravity,
                              tol=Tolerances(margins=m), contact_points=g.check.contact_points,
-                             truth=truth, geometry=geometry, axis_forces=g.check.axis_forces)
+                             truth=truth, geometry=geometry, axis_forces=g.check.axis_forces,
+                             centre_of_mass=s.centre_of_mass)
     return verdict
 
 

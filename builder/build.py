@@ -147,7 +147,9 @@ class _Build:
                          f"{target.name}.unreadable", error=True)
             lib = GraspLibrary.create(building, hand, obj.surface, library_spec(job, hand),
                                       hashes, overwrite=True,
-                                      file_to_object=obj.file_to_object)
+                                      file_to_object=obj.file_to_object,
+                                      centre_of_mass=obj.centre_of_mass,
+                                      centre_of_mass_source=obj.centre_of_mass_source)
         try:
             if o.status == "resumed":
                 from graspdb.objects.loading import load_object_file
@@ -156,7 +158,8 @@ class _Build:
                 if job.obj.kind == "file":
                     truth = load_object_file(job.obj.file, scale=job.obj.scale,
                                              viewpoint=job.obj.viewpoint).mesh
-                obj = ResolvedObject(lib.surface(), truth)
+                obj = ResolvedObject(lib.surface(), truth,
+                                     centre_of_mass=tuple(lib.centre_of_mass()))
             done = lib.completed_keys()
             task = make_task(job, hand, obj, hashes)
             units = work_units(task, starts_for(job, hand, obj.surface), done)

@@ -76,19 +76,26 @@ class ResolvedObject:
     surface: ImplicitSurface
     truth_mesh: object = None  # trimesh.Trimesh in the object frame when the file is a mesh
     file_to_object: np.ndarray | None = None  # (4, 4) p_object = T @ p_file, for a file
+    # m, object frame: where the weight acts (objects/mass.py), and where that came from
+    centre_of_mass: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    centre_of_mass_source: str = "the object frame's origin (the model's centre)"
 
 
 def resolve_object(entry: ObjectEntry) -> ResolvedObject:
     """The object's surface (a GP is fitted here, for file objects) and its mesh truth."""
+    from graspdb.objects.mass import object_centre_of_mass
     from graspdb.objects.models import resolve_surface
 
     surface, loaded = resolve_surface(
         builtin=entry.builtin, superquadric=entry.superquadric, model=entry.model,
         file=entry.file, scale=entry.scale, viewpoint=entry.viewpoint, surface=entry.surface,
         name=entry.label if entry.kind in ("file", "superquadric") else None)
+    com, source = object_centre_of_mass(loaded)
     if loaded is None:
-        return ResolvedObject(surface)
-    return ResolvedObject(surface, loaded.mesh, loaded.file_to_object)
+        return ResolvedObject(surface, centre_of_mass=tuple(map(float, com)),
+                              centre_of_mass_source=source)
+    return ResolvedObject(surface, loaded.mesh, loaded.file_to_object,
+                          tuple(map(float, com)), source)
 
 
 def weights_N(spec: BuildSpec, hand: HandModel, obj: ObjectEntry | None = None
@@ -111,6 +118,10 @@ def library_spec(job: LibraryJob, hand: HandModel) -> dict:
     obj_doc = {"name": o.label, "kind": o.kind}
     if o.mass is not None:  # only when given: the libraries built without one keep their hashes
         obj_doc["mass_kg"] = o.mass
+    if o.kind == "file":
+        # the weight acts at the volume's centre of mass (objects/mass.py), no longer at the
+        # points' centroid: a new input, so that no library planned the old way is resumed
+        obj_doc["weight_at"] = "centre_of_mass"
     if o.kind == "builtin":
         obj_doc["builtin"] = o.builtin
     elif o.kind == "superquadric":
@@ -220,7 +231,8 @@ def make_task(job: LibraryJob, hand: HandModel, obj: ResolvedObject,
     # the GP program stays in the VM (its C would be ≈ 100 MB); the grid program is small
     compiled = (obj.surface.kind in ("superquadric", "sdf_grid") if s.compile is None
                 else s.compile)
-    trials = tuple(TrialParams(mu=float(m), weight=w, gravity=GRAVITY)
+    trials = tuple(TrialParams(mu=float(m), weight=w, gravity=GRAVITY,
+                               centre_of_mass=tuple(obj.centre_of_mass))
                    for m in job.spec.mu for w in weights_N(job.spec, hand, job.obj))
     truth = None
     if obj.truth_mesh is not None:

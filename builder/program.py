@@ -10,14 +10,14 @@ Decision variables (object frame):
     β ∈ R^{6·F·m}   with margins.all_loads: the same for the weight along ±x, ±y, ±z
 
 Parameters per solve: μ, weight (N), gravity direction (object frame), torque length L (m),
-a collision-radius scale (1 = the hand's radii; smaller values serve a continuation), and the
-object's shape parameters.  Constraints, all named in ``constraint_names``:
+a collision-radius scale (1 = the hand's radii; smaller values serve a continuation), the
+object's centre of mass c (m, object frame: where its weight acts) and its shape parameters.  Constraints, all named in ``constraint_names``:
     g(p_j) = 0                       contacts on the object's surface           (8)
     p_j = T_j S_j(−R_jᵀ n(p_j))      ... and on the finger's pad, where the pad's normal
                                      opposes the object's (rolling contact, hands.pads)
     R_j a_j · n(p_j) ≤ −cos β_j      on the touching side of the pad, and within its face
     Σ φ_ij w_ij = 0, Σ φ = 1         force closure                             (11)
-    Σ ᾱ_ij w_ij = −W_ext / f_max     gravity balance                           (15)
+    Σ ᾱ_ij w_ij = −W_ext / f_max     gravity balance, W_ext = [w g; c × w g / L]  (15)
     ‖Σ_i ᾱ_ij l_ij‖² ≤ 1, Σ_i ᾱ_ij ≥ ᾱ_min   bounded finger force, a least normal force
     |τ_k| ≤ τ_max,k,  τ = Σ_j J_j(p_j)ᵀ f_j  joint torque limits              (13, 14)
     clearance(c_k) ≥ r_k             collision spheres outside the object      (16)
@@ -84,6 +84,9 @@ class TrialParams:
     weight: float  # N
     gravity: tuple[float, float, float] = (0.0, 0.0, -1.0)  # unit direction, object frame
     torque_length: float = 0.05  # m: makes torques commensurate with forces in wrenches
+    # m, object frame: where the weight acts (the object's centre of mass; the origin is the
+    # centroid of its points, not of its volume: 8.5 mm away on the YCB mug scan)
+    centre_of_mass: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self):
         if not (np.isfinite(self.mu) and 0.0 < self.mu <= 5.0):
@@ -95,6 +98,10 @@ class TrialParams:
             raise InvalidValueError("gravity direction", self.gravity, "a unit 3-vector")
         if not (np.isfinite(self.torque_length) and self.torque_length > 0):
             raise InvalidValueError("torque_length", self.torque_length, "> 0 m")
+        c = np.asarray(self.centre_of_mass, dtype=float)
+        if c.shape != (3,) or not np.all(np.isfinite(c)) or np.linalg.norm(c) > 1.0:
+            raise InvalidValueError("centre of mass", self.centre_of_mass,
+                                    "a finite 3-vector within 1 m of the object origin (m)")
 
 
 @dataclass(frozen=True, eq=False)
@@ -157,8 +164,9 @@ class GraspProgram:
         self.sl = {k: lay.add(k, n) for k, n in blocks}
         self.nx = sum(lay.sizes.values())
         x = ca.SX.sym("x", self.nx)
-        P = ca.SX.sym("p", 7 + n_shape_params)
-        mu, weight, grav, L, radius_scale, shape = P[0], P[1], P[2:5], P[5], P[6], P[7:]
+        P = ca.SX.sym("p", 10 + n_shape_params)
+        mu, weight, grav, L, radius_scale = P[0], P[1], P[2:5], P[5], P[6]
+        com, shape = P[7:10], P[10:]
         self.n_params = P.shape[0]
 
         d, quat, q = x[self.sl["d"]], x[self.sl["quat"]], x[self.sl["q"]]
@@ -182,9 +190,9 @@ class GraspProgram:
         # Σ_i ᾱ_ij l_ij · n_in = Σ_i ᾱ_ij / √(1+μ²): the least normal force as a linear bound
         alpha_min = options.margins.min_normal_force_ratio * ca.sqrt(1 + mu_in ** 2)
         fingers = add_contacts(rows, sym, surf, shape, alpha_min)
-        tau_scaled, loaded = add_closure_balance_torques(rows, sym, fingers, weight, grav)
+        tau_scaled, loaded = add_closure_balance_torques(rows, sym, fingers, weight, grav, com)
         axis_forces = (add_axis_loads(rows, sym, fingers, ca.reshape(x[self.sl["beta"]], m, 6 * F),
-                                      weight, loaded) if options.margins.all_loads else [])
+                                      weight, loaded, com) if options.margins.all_loads else [])
         add_collisions(rows, sym, clearance, shape, radius_scale,
                        options.margins.link_clearance)
         g, names, lbg, ubg = rows.g, rows.names, rows.lbg, rows.ubg
@@ -267,7 +275,7 @@ class GraspProgram:
     def parameter_vector(self, trial: TrialParams, surface: ImplicitSurface,
                          radius_scale: float = 1.0) -> np.ndarray:
         return np.concatenate([[trial.mu, trial.weight], trial.gravity, [trial.torque_length],
-                               [radius_scale], surface.params])
+                               [radius_scale], trial.centre_of_mass, surface.params])
 
     def initial_guess(self, position, quaternion, q=None) -> np.ndarray:
         x0 = np.zeros(self.nx)

@@ -132,13 +132,20 @@ def add_contacts(rows: Rows, s: Symbols, surf, shape, alpha_min) -> Fingers:
     return out
 
 
-def add_closure_balance_torques(rows: Rows, s: Symbols, fingers: Fingers, weight, grav):
-    """Force closure (11), gravity balance (15), joint torque limits (13, 14); returns the
-    scaled torques of the loaded joints (the objective's terms) and those joints."""
+def _load(s: Symbols, direction, com):
+    """The weight's unit wrench along ``direction`` acting at the centre of mass ``com``,
+    scaled as the primitive wrenches are: [d; com × d / L]."""
+    return s.ca.vertcat(direction, s.ca.cross(com, direction) / s.L)
+
+
+def add_closure_balance_torques(rows: Rows, s: Symbols, fingers: Fingers, weight, grav, com):
+    """Force closure (11), gravity balance (15) for the weight acting at the centre of mass
+    ``com``, joint torque limits (13, 14); returns the scaled torques of the loaded joints
+    (the objective's terms) and those joints."""
     ca, hand = s.ca, s.hand
     rows.add(fingers.closure, "force_closure", 0.0, 0.0)
     rows.add(ca.sum1(ca.vec(s.phi)), "force_closure_sum", 1.0, 1.0)
-    target = -(weight / hand.max_contact_force) * ca.vertcat(grav, ca.DM.zeros(3, 1))
+    target = -(weight / hand.max_contact_force) * _load(s, grav, com)
     rows.add(fingers.balance - target, "gravity_balance", 0.0, 0.0)
     loaded = sorted({k for ct in hand.contacts for k in hand.finger_joints(ct.link)})
     tau_scaled = ca.vertcat(*[fingers.tau[k] / hand.tau_max[k] for k in loaded])
@@ -147,7 +154,7 @@ def add_closure_balance_torques(rows: Rows, s: Symbols, fingers: Fingers, weight
     return tau_scaled, loaded
 
 
-def add_axis_loads(rows: Rows, s: Symbols, fingers: Fingers, beta, weight, loaded) -> list:
+def add_axis_loads(rows: Rows, s: Symbols, fingers: Fingers, beta, weight, loaded, com) -> list:
     """The weight along ±x, ±y, ±z too, each with forces of its own within the same cones
     and limits (the grasp then can hold a load from any axis direction); returns the
     forces (N), axis-major."""
@@ -163,7 +170,7 @@ def add_axis_loads(rows: Rows, s: Symbols, fingers: Fingers, beta, weight, loade
             rows.add(ca.dot(f_kj, f_kj), f"axis_force[{k}:{contact.finger}]", -ca.inf, 1.0)
             forces.append(hand.max_contact_force * f_kj)
             tau_k = tau_k + ca.mtimes(fingers.jacobians[j].T, hand.max_contact_force * f_kj)
-        target = -(weight / hand.max_contact_force) * ca.vertcat(ca.DM(axis), ca.DM.zeros(3, 1))
+        target = -(weight / hand.max_contact_force) * _load(s, ca.DM(axis), com)
         rows.add(wrench - target, f"axis_balance[{k}]", 0.0, 0.0)
         for kk in loaded:
             rows.add(tau_k[kk] / hand.tau_max[kk], f"axis_torque[{k}:{hand.joint_names[kk]}]",

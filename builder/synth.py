@@ -147,7 +147,8 @@ def _verified(hand, surface, trial, start, options, tol, sol, truth, geometry) -
         hand, surface, sol.position, sol.quaternion, sol.q, sol.forces, trial.mu, trial.weight,
         gravity=trial.gravity, torque_length=trial.torque_length,
         cone_sides=options.cone_sides, tol=tol, truth=truth,
-        contact_points=sol.contact_points, geometry=geometry, axis_forces=sol.axis_forces)
+        contact_points=sol.contact_points, geometry=geometry, axis_forces=sol.axis_forces,
+        centre_of_mass=trial.centre_of_mass)
     return TrialResult(
         hand=hand.name, start=start, trial=trial, solution=sol, verdict=verdict,
         joint_names=hand.joint_names, joint_positions=hand.theta(sol.q),

@@ -18,8 +18,8 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from graspdb.quality import (Squeeze, ferrari_canny_epsilon, friction_cone_edges,
-                             gravity_balance, positively_spans, primitive_wrenches,
-                             squeeze_for_all_loads)
+                             gravity_balance, load_wrenches, positively_spans,
+                             primitive_wrenches, squeeze_for_all_loads)
 from graspdb.builder.margins import AXIS_LOADS, Margins
 from graspdb.hands.kinematics import hand_points_in_object
 from graspdb.hands.model import HandModel
@@ -118,9 +118,10 @@ def verify_grasp(hand: HandModel, surface: ImplicitSurface, position, quaternion
                  forces, mu: float, weight: float, gravity=(0.0, 0.0, -1.0),
                  torque_length: float = 0.05, cone_sides: int = 8,
                  tol: Tolerances = Tolerances(), truth=None, contact_points=None,
-                 geometry: HandGeometry | None = None) -> Verdict:
+                 geometry: HandGeometry | None = None, centre_of_mass=None) -> Verdict:
     """Check one grasp. ``forces`` (F, 3) N are applied by the fingers on the object at
-    ``contact_points`` (F, 3) m (the pads' middles when None).
+    ``contact_points`` (F, 3) m (the pads' middles when None); the weight acts at
+    ``centre_of_mass`` (3,) m, object frame (None: the origin).
 
     ``truth`` (anything with ``signed_distance``, e.g. objects.mesh_truth.MeshTruth) is the
     real surface when the model only approximates it (a GP fitted to a mesh): contacts and
@@ -129,7 +130,7 @@ def verify_grasp(hand: HandModel, surface: ImplicitSurface, position, quaternion
     """
     return check_grasp(hand, surface, position, quaternion_xyzw, q, forces, mu, weight,
                        gravity, torque_length, cone_sides, tol, truth, contact_points,
-                       geometry)[0]
+                       geometry, centre_of_mass=centre_of_mass)[0]
 
 
 class _Failures:
@@ -279,9 +280,11 @@ def _depths_inside(body, P: np.ndarray, model=None, bound: float | None = None) 
 
 def _force_figures(hand, pts, n_out, jac, f, load, mu, torque_length) -> dict:
     """Balance residual, torques and the force, torque and Coulomb friction ratios of
-    finger forces f (F, 3) N against a load force (3,) N applied at the object origin."""
-    res_t = np.sum(np.cross(pts, f), axis=0)
-    residual = float(np.linalg.norm(np.sum(f, axis=0) + load)
+    finger forces f (F, 3) N against a load wrench (6,): force N, torque N·m about the
+    object origin (quality.load_wrenches: the weight at the centre of mass)."""
+    load = np.asarray(load, float)
+    res_t = np.sum(np.cross(pts, f), axis=0) + load[3:]
+    residual = float(np.linalg.norm(np.sum(f, axis=0) + load[:3])
                      + np.linalg.norm(res_t) / torque_length)
     tau = np.einsum("fkn,fk->n", jac, f)
     fn = np.sum(f * -n_out, axis=1)
@@ -312,7 +315,7 @@ def _force_failures(fig: dict, hand, weight: float, tol: Tolerances) -> list[tup
 
 
 def _statics(hand, hp, pts, n_out, forces, mu, weight, gravity, torque_length, cone_sides,
-             tol, fail, axis_forces=None) -> dict:
+             tol, fail, axis_forces=None, com=None) -> dict:
     """Closure with its margin, balance, and the forces within cones and limits."""
     m = tol.margins
     edges, eps, spans = _closure(pts, n_out, mu, torque_length, tol.closure_sides)
@@ -321,14 +324,14 @@ def _statics(hand, hp, pts, n_out, forces, mu, weight, gravity, torque_length, c
     elif eps < m.epsilon_min:
         fail("epsilon_margin", f"epsilon {eps:.3g} below the margin {m.epsilon_min:g}")
     jac = np.array([hp.point_jacobian(hand, c.link, p) for c, p in zip(hand.contacts, pts)])
-    w_ext = np.concatenate([weight * np.asarray(gravity, float), np.zeros(3)])
+    w_ext = load_wrenches(weight, gravity, com)[0]
     lp = gravity_balance(pts, edges, jac, hand.tau_max, hand.max_contact_force, w_ext,
                          torque_length)
     # The LP's force bound (Σ cone coefficients ≤ f_max) is a conservative inner bound of
     # ‖f‖ ≤ f_max, so an infeasible LP does not reject a grasp whose reported forces pass
     # the exact checks below; those forces are themselves the certificate of balance.
     f = np.asarray(forces, dtype=float).reshape(len(hand.contacts), 3)
-    fig = _force_figures(hand, pts, n_out, jac, f, w_ext[:3], mu, torque_length)
+    fig = _force_figures(hand, pts, n_out, jac, f, w_ext, mu, torque_length)
     for code, message in _force_failures(fig, hand, weight, tol):
         fail(code, message)
     fn = fig["fn"]
@@ -341,19 +344,21 @@ def _statics(hand, hp, pts, n_out, forces, mu, weight, gravity, torque_length, c
             "force_ratio": fig["force_ratio"], "friction_ratio": fig["friction_ratio"],
             "min_fn": float(np.min(fn)),
             "squeeze": _squeeze(hand, pts, n_out, jac, mu, weight, gravity, torque_length,
-                                cone_sides, tol, fail, axis_forces)}
+                                cone_sides, tol, fail, axis_forces, com)}
 
 
-def _axis_certificate(hand, pts, n_out, jac, mu, weight, axis_forces, torque_length, tol):
+def _axis_certificate(hand, pts, n_out, jac, mu, weight, axis_forces, torque_length, tol,
+                      com=None):
     """Whether the program's own forces for the weight along each axis (6, F, 3) N pass the
     exact checks the designed forces pass: balance, cones less the margin, limits."""
-    return not any(_force_failures(_force_figures(hand, pts, n_out, jac, f, weight * load,
-                                                  mu, torque_length), hand, weight, tol)
-                   for load, f in zip(AXIS_LOADS, np.asarray(axis_forces, float)))
+    return not any(_force_failures(_force_figures(hand, pts, n_out, jac, f, load, mu,
+                                                  torque_length), hand, weight, tol)
+                   for load, f in zip(load_wrenches(weight, AXIS_LOADS, com),
+                                      np.asarray(axis_forces, float)))
 
 
 def _squeeze(hand, pts, n_out, jac, mu, weight, gravity, torque_length, cone_sides, tol,
-             fail, axis_forces=None):
+             fail, axis_forces=None, com=None):
     """The least grip (normal force per finger) with which the grasp holds its weight along
     the designed direction and all six axes, inside the cones less the friction margin. With
     the program's forces for the axis loads (``axis_forces``) those are checked exactly
@@ -363,15 +368,14 @@ def _squeeze(hand, pts, n_out, jac, mu, weight, gravity, torque_length, cone_sid
         return None
     if axis_forces is not None and m.all_loads:
         if not _axis_certificate(hand, pts, n_out, jac, mu, weight, axis_forces,
-                                 torque_length, tol):
+                                 torque_length, tol, com):
             fail("all_loads", "the forces planned for the weight along an axis fail the check")
         f = np.asarray(axis_forces, float)
         N = np.max(np.sum(f * -n_out[None], axis=2), axis=0)
         return Squeeze(True, N, f, "the program's forces for the axis loads")
     edges = np.stack([friction_cone_edges(-n, mu * (1 - m.friction), 4 * cone_sides)
                       for n in n_out])
-    dirs = np.vstack([np.asarray(gravity, float), AXIS_LOADS])
-    loads = np.hstack([weight * dirs, np.zeros((len(dirs), 3))])
+    loads = load_wrenches(weight, np.vstack([np.asarray(gravity, float), AXIS_LOADS]), com)
     sq = squeeze_for_all_loads(pts, edges, jac, hand.tau_max, hand.max_contact_force, loads,
                                torque_length)
     if m.all_loads and not sq.feasible:
@@ -384,8 +388,9 @@ def check_grasp(hand: HandModel, surface: ImplicitSurface, position, quaternion_
                 torque_length: float = 0.05, cone_sides: int = 8,
                 tol: Tolerances = Tolerances(), truth=None, contact_points=None,
                 geometry: HandGeometry | None = None,
-                axis_forces=None) -> tuple[Verdict, Recomputed]:
-    """``verify_grasp`` that also returns what it recomputed, for reporting the grasp."""
+                axis_forces=None, centre_of_mass=None) -> tuple[Verdict, Recomputed]:
+    """``verify_grasp`` that also returns what it recomputed, for reporting the grasp.
+    ``centre_of_mass`` (3,) m, object frame: where the weight acts (None: the origin)."""
     fail = _Failures()
     hp = hand_points_in_object(hand, position, quaternion_xyzw, q)
     pts = np.array(hp.contact_points if contact_points is None else contact_points, float)
@@ -403,7 +408,7 @@ def check_grasp(hand: HandModel, surface: ImplicitSurface, position, quaternion_
         fail("joint_limit", f"joint limit exceeded by {excess:.2e} rad")
 
     st = _statics(hand, hp, pts, ct["n_out"], forces, mu, weight, gravity, torque_length,
-                  cone_sides, tol, fail, axis_forces)
+                  cone_sides, tol, fail, axis_forces, centre_of_mass)
 
     truth_dist, truth_angle, truth_eps = (), (), float("nan")
     if truth is not None:

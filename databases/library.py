@@ -73,7 +73,8 @@ class GraspLibrary(LibraryReader):
     def create(cls, path, hand: HandModel, surface: ImplicitSurface, spec: Mapping,
                input_hashes: Mapping[str, str], overwrite: bool = False, *,
                mass_kg: float | None = None, fsync: bool = True, checkpoint_rows: int = 256,
-               checkpoint_interval_s: float = 60.0, file_to_object=None) -> GraspLibrary:
+               checkpoint_interval_s: float = 60.0, file_to_object=None,
+               centre_of_mass=None, centre_of_mass_source: str = "") -> GraspLibrary:
         """A new, empty library for ``hand`` on ``surface``, open for appending (mode "a").
 
         ``spec`` is the whole build spec (any JSON-able dict), ``input_hashes`` name → sha256
@@ -82,7 +83,8 @@ class GraspLibrary(LibraryReader):
         cut. Checkpoints come every ``checkpoint_rows`` trials (or 1/8 of the file, if more),
         or after ``checkpoint_interval_s`` seconds. ``file_to_object`` (4, 4), for an object
         read from a file: p_object = T @ p_file, stored in /object so grasps can be put back
-        into the file's frame.
+        into the file's frame. ``centre_of_mass`` (3,) m, object frame: where the object's
+        weight acts (objects/mass.py), stored in /object with ``centre_of_mass_source``.
         """
         path = Path(path)
         journal_path = Path(f"{path}.journal")
@@ -112,7 +114,7 @@ class GraspLibrary(LibraryReader):
                     units=UNITS_NOTE, state="building", n_trials=0, n_grasps=0)
                 models.write_hand(f.create_group("hand"), hand)
                 models.write_surface(f.create_group("object"), surface, mass_kg,
-                                     file_to_object)
+                                     file_to_object, centre_of_mass, centre_of_mass_source)
                 J, F = len(hand.joint_names), len(hand.contacts)
                 create_table(f.create_group("trials"), TRIAL_COLUMNS, J, F)
                 create_table(f.create_group("grasps"), GRASP_COLUMNS, J, F)

@@ -55,7 +55,8 @@ def read_hand(group: h5py.Group, path) -> HandModel:
 
 
 def write_surface(group: h5py.Group, surface: ImplicitSurface, mass_kg: float | None,
-                  file_to_object=None) -> None:
+                  file_to_object=None, centre_of_mass=None, centre_of_mass_source: str = ""
+                  ) -> None:
     d = surface.to_dict()
     kind = d.get("kind", surface.kind)
     large = LARGE_KEYS.get(kind, ())
@@ -74,6 +75,11 @@ def write_surface(group: h5py.Group, surface: ImplicitSurface, mass_kg: float | 
         group.attrs["file_to_object_description"] = (
             "p_object = T @ p_file (homogeneous): the object frame of every grasp from the "
             "coordinates of the file the object was read from")
+    if centre_of_mass is not None:
+        c = np.asarray(centre_of_mass, float)
+        check_centre_of_mass(c, "centre_of_mass")
+        group.attrs["centre_of_mass_m"] = c
+        group.attrs["centre_of_mass_source"] = str(centre_of_mass_source)
     if mass_kg is not None:
         if not (np.isfinite(mass_kg) and mass_kg > 0):
             raise LibraryError(f"invalid mass_kg: {mass_kg!r}; valid: a finite mass > 0 kg")
@@ -97,6 +103,27 @@ def write_surface(group: h5py.Group, surface: ImplicitSurface, mass_kg: float | 
                 sub.attrs[k] = v
             except TypeError:  # not an HDF5 type (mixed lists, ...): model_json has it anyway
                 sub.attrs[f"{k}_json"] = json.dumps(v)
+
+
+def check_centre_of_mass(c: np.ndarray, where: str) -> np.ndarray:
+    """``c`` if it is a centre of mass a library may hold: (3,) finite, within 1 m of the
+    object origin (the largest object graspdb loads is 1 m across)."""
+    if c.shape != (3,) or not np.all(np.isfinite(c)) or float(np.linalg.norm(c)) > 1.0:
+        raise LibraryError(f"invalid {where}: {c.tolist()}; valid: a finite 3-vector (m, "
+                           "object frame) within 1 m of the origin")
+    return c
+
+
+def read_centre_of_mass(group: h5py.Group, path) -> np.ndarray:
+    """(3,) m, object frame: where the library's object's weight acts; the origin for a
+    library written before it was recorded (its grasps were planned so)."""
+    if "centre_of_mass_m" not in group.attrs:
+        return np.zeros(3)
+    try:
+        c = np.asarray(group.attrs["centre_of_mass_m"], float)
+    except (TypeError, ValueError) as exc:
+        raise LibraryError(f"{path}: /object centre_of_mass_m is not numeric ({exc})") from exc
+    return check_centre_of_mass(c, f"{path}: /object centre_of_mass_m").copy()
 
 
 def read_surface(group: h5py.Group, path) -> ImplicitSurface:

@@ -111,6 +111,12 @@ class LibraryReader:
         with self._file() as f:
             return models.read_surface(f["object"], self.path)
 
+    def centre_of_mass(self) -> np.ndarray:
+        """(3,) m, object frame: where the object's weight acts (/object centre_of_mass_m;
+        the origin for a library written before it was recorded)."""
+        with self._file() as f:
+            return models.read_centre_of_mass(f["object"], self.path)
+
     def attrs(self) -> dict:
         """The root attributes (schema, versions, times, state, names, counts)."""
         with self._file() as f:

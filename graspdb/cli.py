@@ -80,7 +80,10 @@ def _cmd_synth(args) -> int:
         weight = args.weight
     else:
         weight = hand.weight_for_ratio(args.weight_ratio)
-    trial = TrialParams(mu=args.mu, weight=weight)
+    from graspdb.objects.mass import object_centre_of_mass
+
+    com, com_source = object_centre_of_mass(loaded)
+    trial = TrialParams(mu=args.mu, weight=weight, centre_of_mass=tuple(map(float, com)))
     starts = paper_starts(obj.bounding_radius, palm_normal=hand.palm_normal, n=args.starts)
     # large GP expressions compile slowly; CasADi's VM evaluates them well enough
     from graspdb.builder.margins import Margins
@@ -96,7 +99,8 @@ def _cmd_synth(args) -> int:
                                  geometry is not None))
     if args.continuation:
         easy = TrialParams(mu=max(trial.mu, 0.9),
-                           weight=min(trial.weight, hand.weight_for_ratio(0.22)))
+                           weight=min(trial.weight, hand.weight_for_ratio(0.22)),
+                           centre_of_mass=trial.centre_of_mass)
         grasps = [sweep_cells(hand, obj, [easy, trial], s, True, True, options,
                               truth=truth, geometry=geometry)[1] for s in starts]
     else:
@@ -113,7 +117,9 @@ def _cmd_synth(args) -> int:
     if args.json:
         doc = {"hand": hand.to_dict(),
                "object": {**_object_summary(obj), "file_to_object": None if file_to_object
-                          is None else np.asarray(file_to_object).tolist()},
+                          is None else np.asarray(file_to_object).tolist(),
+                          "centre_of_mass_m": list(trial.centre_of_mass),
+                          "centre_of_mass_source": com_source},
                "trial": {"mu": trial.mu, "weight_N": trial.weight,
                          "gravity_object_frame": list(trial.gravity)},
                "summary": summary, "grasps": [g.to_dict() for g in shown]}

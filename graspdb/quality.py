@@ -20,6 +20,22 @@ from graspdb.lp import solve_lp
 _WRENCH_DIM = 6
 
 
+def load_wrenches(weight: float, directions, centre_of_mass=None) -> np.ndarray:
+    """The physical wrenches (K, 6) of an object's weight along each unit direction (K, 3):
+    [force N; torque N·m about the object-frame origin]. The weight acts at the object's
+    centre of mass ``centre_of_mass`` (3,) m, object frame (None: at the origin), so its
+    torque about the origin is c × (w d): a mug whose centre of mass lies 8.5 mm off its
+    frame's origin (the YCB scan) asks the fingers for that torque too."""
+    d = np.atleast_2d(np.asarray(directions, float))
+    if d.ndim != 2 or d.shape[1] != 3:
+        raise ValueError(f"directions must be (K, 3), got {d.shape}")
+    force = float(weight) * d
+    c = np.zeros(3) if centre_of_mass is None else np.asarray(centre_of_mass, float)
+    if c.shape != (3,) or not np.all(np.isfinite(c)):
+        raise ValueError(f"centre_of_mass must be a finite 3-vector (m), got {centre_of_mass!r}")
+    return np.hstack([force, np.cross(c, force)])
+
+
 def friction_cone_edges(normal_in: np.ndarray, mu: float, m: int = 8,
                         hint: np.ndarray | None = None) -> np.ndarray:
     """Unit edges (m, 3) of the m-sided pyramid linearising a Coulomb cone.

@@ -64,6 +64,8 @@ class CheckSettings:
     all_loads: bool = False
     torque_length: float = 0.05  # m
     cone_sides: int = 8
+    # m, object frame: where the weight acts (the library's /object centre_of_mass_m)
+    centre_of_mass: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True, eq=False)
@@ -102,7 +104,8 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     hand's real collision geometry (hands.real_geometry.HandGeometry), whose samples must
     stay within REAL_TOL of the surface's outside."""
     from graspdb.quality import (ferrari_canny_epsilon, friction_cone_edges,
-                                 gravity_balance_loads, positively_spans, primitive_wrenches)
+                                 gravity_balance_loads, load_wrenches, positively_spans,
+                                 primitive_wrenches)
 
     failed: list[str] = []
     theta = np.asarray(theta, float)
@@ -172,7 +175,6 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
                                           4 * s.cone_sides, hint=h)
                       for v, h in zip(n, np.asarray(hp.tangent_hints, float).reshape(-1, 3))])
     jac = np.array([hp.point_jacobian(hand, c.link, p) for c, p in zip(hand.contacts, pts)])
-    w_ext = np.concatenate([s.weight * np.asarray(s.gravity, float), np.zeros(3)])
     f_min = s.min_normal_force_ratio * hand.max_contact_force
     f_max = hand.max_contact_force
     # The LP bounds Σ of a finger's edge coefficients, which is ‖f‖ only for a force along
@@ -186,9 +188,10 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     # the designed load and, with the all_loads margin, the weight along each of ±x, ±y,
     # ±z: one LP (blocks per load), the axis forces being the certificate the verifier
     # checks (builder/verify.py _axis_certificate)
-    loads = [w_ext]
+    dirs = [np.asarray(s.gravity, float)]
     if s.all_loads and s.weight > 0:
-        loads += [np.r_[s.weight * a, np.zeros(3)] for a in np.vstack([np.eye(3), -np.eye(3)])]
+        dirs += list(np.vstack([np.eye(3), -np.eye(3)]))
+    loads = load_wrenches(s.weight, np.array(dirs), s.centre_of_mass)
     cuts: list = []
     for _ in range(CUT_ROUNDS):
         res = gravity_balance_loads(pts, cones, jac, hand.tau_max, f_lp, np.array(loads),

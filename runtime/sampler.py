@@ -80,12 +80,14 @@ class SampleStats:
                 "elapsed_ms": round(self.elapsed_s * 1e3, 3)}
 
 
-def settings_from_spec(spec: dict, mu: float, weight: float) -> CheckSettings:
+def settings_from_spec(spec: dict, mu: float, weight: float,
+                       centre_of_mass=(0.0, 0.0, 0.0)) -> CheckSettings:
     """The check of one cell (μ, weight N) of a library, with its spec's gravity and
-    margins."""
+    margins, the weight acting at ``centre_of_mass`` (3,) m, object frame."""
     m = spec.get("margins") or {}
     g = np.asarray(spec.get("gravity") or (0.0, 0.0, -1.0), float)
     return CheckSettings(mu=float(mu), weight=float(weight),
+                         centre_of_mass=tuple(map(float, centre_of_mass)),
                          gravity=tuple(g / np.linalg.norm(g)),
                          friction_margin=float(m.get("friction", 0.1)),
                          epsilon_min=float(m.get("epsilon_min", 0.002)),
@@ -142,9 +144,11 @@ class LibrarySampler:
                                                         keepdims=True)
             hand = lib.hand_model()
             geometry, note = _real_geometry(hand, spec)
+            com = lib.centre_of_mass()
             return cls(hand, lib.surface(), PalmConditioner(density),
                        np.array(G.palm_position, float), q, np.array(G.joint_positions, float),
-                       cell.ravel(), tuple(settings_from_spec(spec, m, w) for m, w in keys),
+                       cell.ravel(),
+                       tuple(settings_from_spec(spec, m, w, com) for m, w in keys),
                        geometry, note)
 
     @staticmethod

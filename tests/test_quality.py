@@ -241,3 +241,17 @@ def test_cone_edges_turned_by_a_hint_lean_the_first_edge_towards_it_and_nest():
     np.testing.assert_allclose(e8[0], (u + mu * t) / np.sqrt(1 + mu * mu), atol=1e-12)
     np.testing.assert_allclose(e32[::4], e8, atol=1e-12)
     np.testing.assert_allclose(e8 @ u, 1 / np.sqrt(1 + mu * mu), atol=1e-12)
+
+
+def test_load_wrenches_put_the_weight_at_the_centre_of_mass():
+    from graspdb.quality import load_wrenches
+
+    dirs = np.array([[0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])
+    w = load_wrenches(2.0, dirs, (0.01, 0.0, 0.0))
+    np.testing.assert_allclose(w, [[0, 0, -2, 0, 0.02, 0], [2, 0, 0, 0, 0, 0]], atol=1e-15)
+    np.testing.assert_array_equal(load_wrenches(2.0, dirs)[:, 3:], 0.0)  # at the origin
+    np.testing.assert_allclose(load_wrenches(2.0, dirs[0]), [[0, 0, -2, 0, 0, 0]])
+    with pytest.raises(ValueError, match=r"\(K, 3\)"):
+        load_wrenches(1.0, np.zeros((2, 2)))
+    with pytest.raises(ValueError, match="finite 3-vector"):
+        load_wrenches(1.0, dirs, (np.nan, 0.0, 0.0))

@@ -21,6 +21,7 @@ import trimesh
 
 from graspdb.builder.physics.sources import PhysicsError
 from graspdb.objects.base import ImplicitSurface
+from graspdb.objects.mass import mesh_mass_properties
 
 # 128 pieces at 0.1 % volume error: measured on the YCB soup can, 24 pieces at 1 % (the
 # earlier setting) bridged its recessed lid by up to 5.5 mm (p99 of the pieces' surface
@@ -184,11 +185,10 @@ def object_geometry(spec: dict, surface: ImplicitSurface, cache: Path | None = N
     """The object of a library, ready for the scene (mass properties per kg: the mass is the
     grasp's weight / g, set per grasp)."""
     mesh, source = library_object_mesh(spec, surface)
-    solid = mesh if mesh.is_watertight and mesh.volume > 0 else mesh.convex_hull
-    if solid is not mesh:
+    props = mesh_mass_properties(mesh)  # the builder's too (objects/mass.py)
+    if not mesh.is_watertight:
         source += " (not watertight: mass properties of its convex hull)"
-    com = np.asarray(solid.center_mass, float)
-    inertia = np.asarray(solid.moment_inertia, float) / float(solid.mass)
+    com, inertia = props.centre_of_mass, props.inertia_per_kg
     convex = surface.kind == "superquadric" and source.startswith("superquadric")
     parts, excess = convex_parts(mesh, cache, convex)
     return ObjectGeometry(str(surface.to_dict().get("name", surface.kind)), source, mesh,

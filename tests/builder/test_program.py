@@ -49,7 +49,7 @@ def test_program_is_inspectable_without_solving(barrett_program):
     assert sum(n.startswith("force_closure[") for n in names) == 6
     assert sum(n.startswith("gravity_balance[") for n in names) == 6
     assert sum(n.startswith("collision[") for n in names) == len(hand.spheres)
-    assert d["n_parameters"] == 7 + 5
+    assert d["n_parameters"] == 10 + 5  # μ, w, g, L, radius scale, centre of mass, shape
 
 
 def test_collision_points_of_links_without_a_contact_keep_the_link_clearance():
@@ -209,3 +209,32 @@ def test_all_loads_adds_forces_for_the_weight_along_each_axis_and_they_verify():
     for f, axis in zip(g.solution.axis_forces, axes):
         np.testing.assert_allclose(f.sum(axis=0), -trial.weight * axis, atol=1e-3)
     assert len(g.verdict.all_loads_squeeze) == 3
+
+
+def test_the_weight_acts_at_the_trials_centre_of_mass():
+    """A centre of mass 1 cm off the cylinder's axis: the verified grasp's finger forces
+    balance the weight's torque about the origin, c × W, as well as its force, and the same
+    forces judged with the weight at the origin leave that torque unbalanced."""
+    from graspdb.builder.verify import verify_grasp
+
+    hand, obj = load_hand("barrett"), cylinder()
+    c = np.array([0.01, 0.0, 0.02])
+    trial = TrialParams(mu=0.5, weight=0.22 * 3 * 15.0, centre_of_mass=tuple(c))
+    _, g = verifying_start(hand, obj, trial)
+    f, p = g.solution.forces, g.solution.contact_points
+    W = trial.weight * np.asarray(trial.gravity)
+    np.testing.assert_allclose(f.sum(axis=0) + W, 0.0, atol=1e-4)
+    np.testing.assert_allclose(np.cross(p, f).sum(axis=0) + np.cross(c, W), 0.0, atol=1e-5)
+    at_origin = verify_grasp(hand, obj, g.solution.position, g.solution.quaternion,
+                             g.solution.q, f, trial.mu, trial.weight,
+                             contact_points=p, cone_sides=8)
+    assert not at_origin.ok and "balance" in at_origin.failed
+    assert at_origin.force_residual == pytest.approx(
+        np.linalg.norm(np.cross(c, W)) / trial.torque_length, rel=1e-3)
+
+
+@pytest.mark.parametrize("com", [(0.0, 0.0), (float("nan"), 0.0, 0.0), (0.0, 2.0, 0.0)])
+def test_a_centre_of_mass_that_is_not_a_nearby_point_is_refused(com):
+    with pytest.raises(InvalidValueError, match="within 1 m") as err:
+        TrialParams(0.5, 1.0, centre_of_mass=com)
+    assert "centre of mass" in str(err.value)

@@ -32,7 +32,7 @@ def constraint_values(prog, grid, x, trial):
 def test_surface_constraints_are_the_grids_values(setup):
     hand, cyl, grid = setup
     prog = program_of(hand, grid, OPTS)
-    assert prog.describe()["surface"] == "sdf_grid" and prog.n_params == 7
+    assert prog.describe()["surface"] == "sdf_grid" and prog.n_params == 10  # no shape
     trial = TrialParams(0.5, hand.weight_for_ratio(0.22))
     start = paper_starts(cyl.bounding_radius, palm_normal=hand.palm_normal, n=12)[0]
     x = prog.initial_guess(start.position, start.quaternion)

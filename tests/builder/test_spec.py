@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from graspdb.builder.spec import (PAPER_MU, PAPER_RATIOS, SpecError, default_spec, load_spec,
@@ -332,3 +333,26 @@ def test_the_link_clearance_is_kept_only_for_hands_with_real_geometry():
         assert library_spec(job, hand)["margins"]["link_clearance"] == want
         task = make_task(job, hand, resolve_object(job.obj), {})
         assert task.options.margins.link_clearance == want
+
+
+def test_a_mesh_objects_weight_acts_at_its_volumes_centre_in_every_trial(shared_data):
+    """The mug scan's centre of mass (≈ 8 mm off its frame's origin) reaches every trial of
+    its library and is named in its spec (a new input: no library planned with the weight at
+    the origin resumes); the built-in cylinder's stays at its centre."""
+    from graspdb.builder.jobs import expand, library_spec, make_task, resolve_hand, resolve_object
+    from graspdb.objects.mass import mesh_mass_properties
+
+    mug = shared_data / "objects/ycb/025_mug/decimated_3k.ply"
+    jobs = {j.obj.label: j for j in expand(parse(
+        {**BASE, "objects": ["cylinder", {"file": str(mug), "surface": "grid"}]}))}
+    hand = resolve_hand(jobs["cylinder"].hand)
+    obj = resolve_object(jobs["025_mug"].obj)
+    expected = mesh_mass_properties(obj.truth_mesh).centre_of_mass
+    np.testing.assert_allclose(obj.centre_of_mass, expected, atol=1e-12)
+    assert np.linalg.norm(expected) > 3e-3 and "uniform density" in obj.centre_of_mass_source
+    task = make_task(jobs["025_mug"], hand, obj, {})
+    assert {t.centre_of_mass for t in task.trials} == {tuple(obj.centre_of_mass)}
+    assert library_spec(jobs["025_mug"], hand)["object"]["weight_at"] == "centre_of_mass"
+    cyl = resolve_object(jobs["cylinder"].obj)
+    assert cyl.centre_of_mass == (0.0, 0.0, 0.0)
+    assert "weight_at" not in library_spec(jobs["cylinder"], hand)["object"]

@@ -300,3 +300,30 @@ def test_the_true_distance_is_asked_only_where_the_grid_says_it_can_matter(monke
     assert "truth_penetration" in results[0.002, "bounded"][0]
     assert "truth_penetration" not in results[-0.004, "bounded"][0]
     assert results[0.002, "bounded"][2] == pytest.approx(0.002, abs=2e-4)
+
+
+def test_the_weight_acts_at_the_centre_of_mass():
+    """A 1 N object whose centre of mass lies 1 cm towards finger 0: its weight's torque about
+    the origin, c × W = (0, 0.01, 0) N·m, is balanced when finger 0 lifts 0.2 N more than the
+    others (vertical shares 0.467, 0.267, 0.267 N). The equal shares that hold the weight at
+    the origin leave 0.01 N·m / L = 0.2 unbalanced once the weight acts at c."""
+    angles, mu, c = (0, 120, 240), 0.5, (0.01, 0.0, 0.0)
+    hand, q = probe_hand(angles), np.zeros(3)
+    shares = np.array([1.4, 0.8, 0.8]) / 3
+    f = np.array([[0.0, 0.0, s] for s in shares])
+    for k, a in enumerate(np.radians(angles)):  # one squeeze for all: radial, no torque
+        f[k, :2] = -1.25 * shares[0] / mu * np.array([np.cos(a), np.sin(a)])
+
+    def at(forces, com):
+        return verify_grasp(hand, SPHERE, *IDENTITY_POSE, q, forces, mu, 1.0,
+                            torque_length=R, centre_of_mass=com)
+
+    offset = at(f, c)
+    assert offset.ok, offset.reasons
+    assert offset.force_residual < 1e-9
+    assert not at(f, None).ok  # these forces tip an object whose weight acts at the origin
+    equal = equator_forces(angles, 1.0, mu)
+    assert at(equal, None).ok
+    wrong = at(equal, c)
+    assert not wrong.ok and "balance" in wrong.failed
+    assert wrong.force_residual == pytest.approx(0.01 / R, rel=1e-9)

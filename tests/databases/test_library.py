@@ -549,3 +549,30 @@ def test_a_large_gp_model_fits_in_the_file(tmp_path):
         np.testing.assert_array_equal(lib.surface().g(p), gp.g(p))
     with h5py.File(path) as f:
         assert f["object/gp/points"].shape == (m, 3) and len(f["object"].attrs["model_json"]) > 64e3
+
+
+def test_the_centre_of_mass_is_stored_read_back_and_checked(tmp_path, library):
+    """/object centre_of_mass_m round trips exactly with its source; a library written
+    before it was recorded reads the origin (where its grasps were planned); a NaN or a
+    point metres away is refused, on writing and on reading, saying what is valid."""
+    hand, obj = load_hand("barrett"), load_object("cylinder")
+    c = (0.0012, -0.0085, 0.0031)
+    path = tmp_path / "com.h5"
+    with GraspLibrary.create(path, hand, obj, SPEC, HASHES, centre_of_mass=c,
+                             centre_of_mass_source="the mesh's volume") as lib:
+        pass
+    with GraspLibrary.open(path) as lib:
+        assert lib.centre_of_mass().tolist() == list(c)
+    with h5py.File(path) as f:
+        assert f["object"].attrs["centre_of_mass_source"] == "the mesh's volume"
+    with GraspLibrary.open(library) as lib:  # made without one
+        assert lib.centre_of_mass().tolist() == [0.0, 0.0, 0.0]
+    with pytest.raises(LibraryError, match="valid: a finite 3-vector"):
+        GraspLibrary.create(tmp_path / "nan.h5", hand, obj, SPEC, HASHES,
+                            centre_of_mass=(np.nan, 0.0, 0.0))
+    for bad in ([0.0, 3.0, 0.0], [0.0, 0.0]):
+        with h5py.File(path, "a") as f:
+            f["object"].attrs["centre_of_mass_m"] = bad
+        with GraspLibrary.open(path) as lib, pytest.raises(
+                LibraryError, match=r"centre_of_mass_m.*valid: a finite 3-vector"):
+            lib.centre_of_mass()

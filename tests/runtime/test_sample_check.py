@@ -225,3 +225,28 @@ def test_grasps_planned_for_all_six_loads_pass_the_service_check_with_forces_wit
     # how many converge differs between CPUs; the test needs one (this cell verified 119
     # of 126 starts in the README's paper table, so none of 10 is a regression)
     assert checked >= 1, "none of 10 all-loads starts verified"
+
+
+def test_the_service_check_balances_the_weight_at_its_cells_centre_of_mass(sampler):
+    """The same stored grasps judged for an object whose weight acts 5 mm off the origin:
+    where the check passes, its forces balance the weight's torque c × W about the origin as
+    well as its force."""
+    import dataclasses
+
+    from graspdb.runtime.sample_check import check_sample
+
+    lib, s = sampler
+    c = np.array([0.005, -0.003, 0.004])
+    passed = 0
+    for i in range(min(lib.n_grasps, 20)):
+        cell = dataclasses.replace(s.cells[s.cell[i]], centre_of_mass=tuple(c))
+        chk = check_sample(s.hand, s.surface, lib.palm_position[i], lib.palm_quaternion[i],
+                           lib.joint_positions[i], lib.contact_points[i], cell)
+        if not chk.ok:
+            continue
+        passed += 1
+        w = cell.weight * np.asarray(cell.gravity)
+        np.testing.assert_allclose(chk.forces.sum(axis=0) + w, 0.0, atol=1e-6)
+        torque = np.cross(chk.contact_points, chk.forces).sum(axis=0) + np.cross(c, w)
+        np.testing.assert_allclose(torque, 0.0, atol=1e-6)
+    assert passed > 0, "no stored grasp holds the weight 5 mm off the origin"
