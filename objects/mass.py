@@ -1,8 +1,9 @@
 """Where an object's weight acts: its mass properties at uniform density.
 
-The object frame's origin is the centroid of the file's points (objects/loading.py), which
-is not the centre of the volume: a scan has more vertices where it has more detail. On the
-shared YCB scans the volume's centre of mass lies 0.9–2.6 mm from the origin for the soup
+The object frame's origin is the centroid of the points the loader has (objects/loading.py:
+a cloud's, or samples spread evenly over a mesh's surface), the centre of a surface, not of
+a volume: a mug's handle and thin wall weigh less than their area says. On the shared YCB
+scans the volume's centre of mass lies 0.9–2.6 mm from the origin for the soup
 can, mustard bottle, cracker box and banana, 3.9 mm for the power drill, 8.5 mm for the
 mug and 17 mm for the Windex bottle. The grasp program, the verifier and the service's
 check apply the weight there (its torque about the origin, c × W), as MuJoCo does.
@@ -41,7 +42,8 @@ def object_centre_of_mass(loaded=None) -> tuple[np.ndarray, str]:
     from a file (objects.loading.LoadedObject) or given as a model (``loaded`` None).
 
     A mesh gives its volume's; a point cloud or a model (a superquadric, symmetric about its
-    origin; a stored surface) gives the origin, the best the builder knows without a volume."""
+    origin; a stored surface) gives the origin, the best the builder knows without a volume
+    (a single view's cloud has none)."""
     if loaded is not None and getattr(loaded, "mesh", None) is not None:
         props = mesh_mass_properties(loaded.mesh)
         return props.centre_of_mass, props.source

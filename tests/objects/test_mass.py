@@ -39,8 +39,8 @@ def test_a_model_and_a_cloud_weigh_at_their_origin():
 
 
 def test_the_ycb_mugs_weight_acts_off_its_frames_origin(shared_data):
-    """The scan's frame is centred on its points' centroid, which the handle's dense
-    vertices pull away from the volume's centre: measured 8.5 mm on the 16k scan."""
+    """The scan's frame is centred on the centroid of its surface, which the handle and the
+    thin wall pull away from the volume's centre: measured 8.5 mm on the 16k scan."""
     loaded = load_object_file(shared_data / "objects/ycb/025_mug/google_16k_nontextured.ply")
     com, source = object_centre_of_mass(loaded)
     solid = loaded.mesh if loaded.mesh.is_watertight else loaded.mesh.convex_hull
