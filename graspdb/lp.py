@@ -4,7 +4,9 @@ The grasp checks solve many small LPs (graspdb/quality.py: a few hundred variabl
 to a few per grasp checked). For those, scipy's ``linprog`` spends more time checking and
 converting its arguments than HiGHS spends solving: measured on the service's check of the
 default Barrett library's grasps (7 loads, 728 variables), 18 ms per LP of which HiGHS' run
-was 6 ms. Here the matrices go to HiGHS as they are (column-wise sparse).
+was 6 ms. Here the matrices go to HiGHS as they are (column-wise sparse): ``solve_lp``
+takes them as ≤ and = blocks, ``solve_lp_rows`` as one CSC matrix with row bounds, for a
+caller that lays its matrix out itself (quality.gravity_balance_loads).
 
     minimise cᵀx  subject to  A_ub x ≤ b_ub,  A_eq x = b_eq,  lower ≤ x ≤ upper
 """
@@ -36,21 +38,36 @@ def solve_lp(cost, a_ub=None, b_ub=None, a_eq=None, b_eq=None, lower=0.0,
              upper=np.inf) -> LpResult:
     """The LP above; matrices dense or scipy sparse, bounds scalars or (n,) (±inf for
     none)."""
-    import highspy
-    from scipy.sparse import csc_matrix, vstack
+    from scipy.sparse import csc_matrix, issparse, vstack
 
     c = np.asarray(cost, float)
     n = len(c)
     blocks, lo_rows, hi_rows = [], [], []
     if a_ub is not None and np.shape(a_ub)[0]:
-        blocks.append(csc_matrix(a_ub))
+        blocks.append(a_ub)
         hi_rows.append(np.asarray(b_ub, float))
         lo_rows.append(np.full(len(hi_rows[-1]), -np.inf))
     if a_eq is not None and np.shape(a_eq)[0]:
-        blocks.append(csc_matrix(a_eq))
+        blocks.append(a_eq)
         hi_rows.append(np.asarray(b_eq, float))
         lo_rows.append(hi_rows[-1])
-    A = csc_matrix(vstack(blocks)) if blocks else csc_matrix((0, n))
+    if not blocks:
+        A = csc_matrix((0, n))
+    elif any(issparse(b) for b in blocks):
+        A = csc_matrix(vstack([csc_matrix(b) for b in blocks]))
+    else:  # dense rows: stacked by numpy and converted once (scipy's vstack costs more)
+        A = csc_matrix(np.vstack([np.asarray(b, float) for b in blocks]))
+    return solve_lp_rows(c, A, np.concatenate(lo_rows) if lo_rows else np.zeros(0),
+                         np.concatenate(hi_rows) if hi_rows else np.zeros(0), lower, upper)
+
+
+def solve_lp_rows(cost, A, row_lower, row_upper, lower=0.0, upper=np.inf) -> LpResult:
+    """minimise cᵀx subject to row_lower ≤ A x ≤ row_upper, lower ≤ x ≤ upper, with A a
+    scipy CSC matrix (m, n) as it is (equal bounds make a row an equality)."""
+    import highspy
+
+    c = np.asarray(cost, float)
+    n = len(c)
     if A.shape[1] != n:
         raise ValueError(f"constraint matrices have {A.shape[1]} columns, the cost {n}")
     lp = highspy.HighsLp()
@@ -58,8 +75,8 @@ def solve_lp(cost, a_ub=None, b_ub=None, a_eq=None, b_eq=None, lower=0.0,
     lp.col_cost_ = c
     lp.col_lower_ = np.broadcast_to(np.asarray(lower, float), (n,)).copy()
     lp.col_upper_ = np.broadcast_to(np.asarray(upper, float), (n,)).copy()
-    lp.row_lower_ = np.concatenate(lo_rows) if lo_rows else np.zeros(0)
-    lp.row_upper_ = np.concatenate(hi_rows) if hi_rows else np.zeros(0)
+    lp.row_lower_ = np.asarray(row_lower, float)
+    lp.row_upper_ = np.asarray(row_upper, float)
     lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
     lp.a_matrix_.start_ = A.indptr
     lp.a_matrix_.index_ = A.indices

@@ -15,7 +15,7 @@ import numpy as np
 from scipy.linalg import null_space
 from scipy.spatial import ConvexHull, QhullError
 
-from graspdb.lp import solve_lp
+from graspdb.lp import solve_lp, solve_lp_rows
 
 _WRENCH_DIM = 6
 
@@ -216,6 +216,28 @@ def _balance_block(p, e, jac, tau_max, f_max, w_ext, torque_length, min_normal_f
     return a_ub, b_ub, a_eq, rhs, t_map
 
 
+@dataclass(frozen=True, eq=False)
+class _BlockNonzeros:
+    """One load's LP block (``_balance_block``) as row, column, value triplets."""
+
+    ub_rows: np.ndarray
+    ub_cols: np.ndarray
+    ub_vals: np.ndarray
+    b_ub: np.ndarray
+    eq_rows: np.ndarray
+    eq_cols: np.ndarray
+    eq_vals: np.ndarray
+    t_map: np.ndarray  # (n_joints, F*m): tau = T a
+
+
+def _block_nonzeros(p, e, jac, tau_max, f_max, torque_length, min_normal_force):
+    a_ub, b_ub, a_eq, _, t_map = _balance_block(p, e, jac, tau_max, f_max, np.zeros(6),
+                                                torque_length, min_normal_force)
+    ur, uc = np.nonzero(a_ub)
+    er, ec = np.nonzero(a_eq)
+    return _BlockNonzeros(ur, uc, a_ub[ur, uc], b_ub, er, ec, a_eq[er, ec], t_map)
+
+
 def gravity_balance(
     points: np.ndarray,
     edges: np.ndarray,
@@ -262,8 +284,6 @@ def gravity_balance_loads(points, edges, jacobians, tau_max, f_max, wrenches,
     ``force_cuts``: (load k, finger j, unit direction d (3,), bound N) rows d · f_j ≤ bound
     in load k's block — tangent planes of ‖f_j‖ ≤ f_max where an answer went beyond it
     (runtime/sample_check.py cuts until none does)."""
-    from scipy.sparse import block_diag, csr_matrix, vstack as sparse_vstack
-
     p, e = np.asarray(points, float), np.asarray(edges, float)
     jac, tau_max = np.asarray(jacobians, float), np.asarray(tau_max, float)
     W = np.atleast_2d(np.asarray(wrenches, float))
@@ -271,26 +291,48 @@ def gravity_balance_loads(points, edges, jacobians, tau_max, f_max, wrenches,
         _validate_balance_inputs(p, e, jac, tau_max, f_max, w)
     f, m, _ = e.shape
     n_a, n_joints = f * m, tau_max.shape[0]
-    blocks = [_balance_block(p, e, jac, tau_max, f_max, w, torque_length,
-                             min_normal_force if (i == 0 or not min_normal_first_only) else 0.0)
-              for i, w in enumerate(W)]
+    # the blocks differ only in their right-hand sides and in the least normal force rows,
+    # so each distinct block's nonzeros are found once and laid out along the diagonal by
+    # index arithmetic: scipy's block_diag and vstack, or a dense matrix's nonzero(), cost
+    # these LPs more than HiGHS' solve does (the service's check, graspdb/lp.py)
+    from scipy.sparse import coo_matrix
+
+    mins = [min_normal_force if (i == 0 or not min_normal_first_only) else 0.0
+            for i in range(len(W))]
+    made = {v: _block_nonzeros(p, e, jac, tau_max, f_max, torque_length, v) for v in set(mins)}
     width = n_a + n_joints
-    a_cut, b_cut = np.zeros((len(force_cuts), len(W) * width)), np.zeros(len(force_cuts))
-    for r, (k, j, d, bound) in enumerate(force_cuts):  # d · Σ_i a_kji l_ji ≤ bound
-        a_cut[r, k * width + j * m:k * width + (j + 1) * m] = e[j] @ np.asarray(d, float)
-        b_cut[r] = bound
+    n_ub = sum(len(made[v].b_ub) for v in mins)
+    rows, cols, vals = [], [], []
+    r_ub, r_eq = 0, n_ub + len(force_cuts)  # rows: every block's ≤, the cuts, the equalities
+    for k, v in enumerate(mins):
+        b = made[v]
+        rows += [b.ub_rows + r_ub, b.eq_rows + r_eq]
+        cols += [b.ub_cols + k * width, b.eq_cols + k * width]
+        vals += [b.ub_vals, b.eq_vals]
+        r_ub, r_eq = r_ub + len(b.b_ub), r_eq + _WRENCH_DIM
+    for c, (k, j, d, bound) in enumerate(force_cuts):  # d · Σ_i a_kji l_ji ≤ bound
+        rows.append(np.full(m, n_ub + c))
+        cols.append(k * width + j * m + np.arange(m))
+        vals.append(e[j] @ np.asarray(d, float))
+    b_eq = -W.copy()
+    b_eq[:, 3:] /= torque_length  # same scaling on both sides keeps physical meaning
+    b_eq = b_eq.ravel()
+    row_lower = np.concatenate([np.full(n_ub + len(force_cuts), -np.inf), b_eq])
+    row_upper = np.concatenate([made[v].b_ub for v in mins]
+                               + [np.array([float(c[3]) for c in force_cuts]), b_eq])
+    A = coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                   shape=(len(row_lower), len(W) * width)).tocsc()
+    t_maps = [made[v].t_map for v in mins]
     cost = np.tile(np.r_[np.zeros(n_a), np.ones(n_joints)], len(W))  # every load's Σ|τ|
-    res = solve_lp(cost, sparse_vstack([block_diag([b[0] for b in blocks]), csr_matrix(a_cut)]),
-                   np.concatenate([b[1] for b in blocks] + [b_cut]),
-                   block_diag([b[2] for b in blocks]), np.concatenate([b[3] for b in blocks]),
-                   upper=np.tile(np.r_[np.full(n_a, np.inf), tau_max], len(W)))
+    res = solve_lp_rows(cost, A, row_lower, row_upper,
+                        upper=np.tile(np.r_[np.full(n_a, np.inf), tau_max], len(W)))
     if not res.ok:
         return [GravityBalance(False, None, None, float("nan"), res.message)] * len(W)
     out = []
-    for i, b in enumerate(blocks):
+    for i, t_map in enumerate(t_maps):
         x = res.x[i * width:(i + 1) * width]
         a = x[:n_a].reshape(f, m)
-        tau = b[4] @ x[:n_a]
+        tau = t_map @ x[:n_a]
         out.append(GravityBalance(True, np.einsum("fi,fik->fk", a, e), tau,
                                   float(x[n_a:].sum()), res.message))
     return out

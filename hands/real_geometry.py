@@ -112,6 +112,13 @@ class HandGeometry:
         kept = [k for k in self.samples if k in link_frames]
         return np.repeat(np.array(kept, dtype=object), [len(self.samples[k]) for k in kept])
 
+    def on_links(self, link_frames: dict, links) -> np.ndarray:
+        """(N,) bool: whether each of ``points(link_frames)`` lies on one of ``links`` (one
+        test per link, not per point: the Allegro has 15k samples)."""
+        kept, links = [k for k in self.samples if k in link_frames], set(links)
+        return np.repeat(np.array([k in links for k in kept], bool),
+                         [len(self.samples[k]) for k in kept])
+
 
 def sample_links(meshes: dict, source: str, spacing: float = 0.003,
                  max_per_link: int = 5000, keep: tuple[str, ...] = ()) -> HandGeometry:

@@ -145,7 +145,7 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
         sd = surface.distance_estimate(P)
         real = float(max(0.0, -np.min(sd, initial=np.inf)))
         # links without a contact: the verifier allows none of them inside
-        off_tips = ~np.isin(geometry.point_links(hp.link_frames), list(hand.contact_links))
+        off_tips = ~geometry.on_links(hp.link_frames, hand.contact_links)
         if real > REAL_TOL or np.min(sd[off_tips], initial=np.inf) < FREE_LINK_CLEARANCE:
             failed.append("real_penetration")
     lo = np.array([j.lower for j in hand.revolute_joints])

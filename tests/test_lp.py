@@ -33,3 +33,20 @@ def test_an_infeasible_lp_says_so_and_a_mismatched_matrix_is_an_error():
     assert not r.ok and r.x is None and np.isnan(r.objective) and "nfeasible" in r.message
     with pytest.raises(ValueError, match="2 columns, the cost 3"):
         solve_lp([1.0, 1.0, 1.0], [[1.0, 1.0]], [1.0])
+
+
+def test_rows_with_bounds_on_both_sides_give_the_same_answer_as_the_blocks():
+    """max x + 2y with x + y ≤ 4, x − y = 1: (2.5, 1.5), through solve_lp's ≤ and = blocks
+    and through solve_lp_rows' one matrix with row bounds (−inf ≤ · ≤ 4, 1 ≤ · ≤ 1)."""
+    from scipy.sparse import csc_matrix
+
+    from graspdb.lp import solve_lp_rows
+
+    blocks = solve_lp([-1.0, -2.0], [[1.0, 1.0]], [4.0], [[1.0, -1.0]], [1.0])
+    rows = solve_lp_rows([-1.0, -2.0], csc_matrix([[1.0, 1.0], [1.0, -1.0]]),
+                         [-np.inf, 1.0], [4.0, 1.0])
+    assert rows.ok and blocks.ok
+    np.testing.assert_allclose(rows.x, [2.5, 1.5], atol=1e-9)
+    np.testing.assert_allclose(rows.x, blocks.x, atol=1e-12)
+    with pytest.raises(ValueError, match="3 columns, the cost 2"):
+        solve_lp_rows([1.0, 1.0], csc_matrix(np.ones((1, 3))), [-np.inf], [1.0])
