@@ -14,6 +14,10 @@ def add_validate_parser(sub) -> None:
     p.add_argument("--control", choices=("compliance", "squeeze"), default="compliance",
                    help="finger control: the paper's eq. 17 up to the planned normal forces "
                         "(default) or a fixed 0.1 rad squeeze")
+    p.add_argument("--sensing", choices=("tip", "finger"), default="tip",
+                   help="what the force loop measures: the tip link's normal force on the "
+                        "object (default; fingertip sensors) or that of every link the "
+                        "finger's own joints move (joint-torque sensing)")
     p.add_argument("--track", action="store_true",
                    help="keep the force controller running while the load is on (default: "
                         "the servos hold the targets they settled at)")
@@ -32,7 +36,7 @@ def _cmd_validate(args) -> int:
     from graspdb.builder.physics.validate import DEEP, validate_library
     from graspdb.builder.report_physics import pieces_text
 
-    settings = HoldSettings(control=ControlSettings(mode=args.control),
+    settings = HoldSettings(control=ControlSettings(mode=args.control, sensing=args.sensing),
                             track_during_hold=args.track)
     for path in args.libraries:
         r = validate_library(path, settings, write=not args.no_write)

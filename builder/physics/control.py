@@ -32,6 +32,7 @@ from graspdb.builder.physics.scene import Scene
 from graspdb.errors import InvalidValueError
 
 MODES = ("compliance", "squeeze")
+SENSING = ("tip", "finger")
 
 
 @dataclass(frozen=True)
@@ -44,10 +45,16 @@ class ControlSettings:
     approach_speed: float = 2.0  # rad/s: a finger without contact closes at least this fast
     seat_tolerance: float = 0.0005  # m: fingers are backed off until no deeper than this
     seat_step: float = 0.005  # rad per backing-off step
+    # what the force loop measures: the tip link's normal force on the object ("tip": the
+    # paper's fingertip sensors), or that of every link the finger's own joints move
+    # ("finger": joint-torque sensing, which also feels a phalanx touching before the tip)
+    sensing: str = "tip"
 
     def __post_init__(self):
         if self.mode not in MODES:
             raise InvalidValueError("control mode", self.mode, ", ".join(MODES))
+        if self.sensing not in SENSING:
+            raise InvalidValueError("control sensing", self.sensing, ", ".join(SENSING))
 
 
 def finger_dofs(hand) -> np.ndarray:
@@ -122,9 +129,11 @@ class FingerController:
         self.q = np.array(q, float)
 
     def normal_forces(self, d: mj.MjData) -> np.ndarray:
-        """(F,) N: normal force of each contact finger's tip link on the object, now."""
+        """(F,) N: normal force of each contact finger's tip link (``sensing`` "finger":
+        of every link its own joints move) on the object, now."""
         f = np.zeros(len(self.f_d))
-        for k, i in self._object_contacts(d, self._finger_of_geom):
+        sensed = self._chain_of_geom if self.st.sensing == "finger" else self._finger_of_geom
+        for k, i in self._object_contacts(d, sensed):
             mj.mj_contactForce(self.scene.model, d, k, self._f6)
             f[i] += self._f6[0]
         return f

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 
 import h5py
 import mujoco as mj
@@ -22,6 +23,7 @@ from graspdb.builder.starts import paper_starts
 from graspdb.builder.synth import run_trial
 from graspdb.databases import GraspLibrary
 from graspdb.cli import main
+from graspdb.errors import InvalidValueError
 from graspdb.hands.barrett import DISTAL_RATIO
 from graspdb.hands.real_geometry import hand_geometry
 from graspdb.hands.registry import load_hand
@@ -188,6 +190,34 @@ def test_compliance_reaches_the_planned_normal_forces(scene, barrett):
     assert np.median(errors) < 0.1 * hand.max_contact_force, errors
 
 
+def test_finger_sensing_feels_every_link_of_the_finger_and_the_tip_sensing_only_its_tip(
+        scene, barrett):
+    """After the fingers settle on the welded object, the force a finger feels with
+    ``sensing="finger"`` is its tip's plus that of its other own links, so never less; the
+    two agree where only the tips touch. An unknown sensing names the valid ones."""
+    g = state(barrett[2][0])
+    tip = FingerController(scene, g.joint_positions, g.contact_normals, g.contact_forces)
+    chain = FingerController(scene, g.joint_positions, g.contact_normals, g.contact_forces,
+                             ControlSettings(sensing="finger"))
+    d = mj.MjData(scene.model)
+    scene.reset(d, g.palm_position, g.palm_quaternion_xyzw, g.joint_positions, 0.5, 1.0)
+    tip.start(d)
+    d.eq_active[scene.pin] = 1
+    for _ in range(150):
+        mj.mj_step(scene.model, d, nstep=2)
+        tip.update(d)
+    f_tip, f_chain = tip.normal_forces(d), chain.normal_forces(d)
+    assert np.all(f_chain >= f_tip - 1e-12) and np.any(f_tip > 0)
+    obj = set(scene.object_geoms)
+    phalanx = [k for k in range(d.ncon) if set(d.contact[k].geom) & obj and any(
+        chain._chain_of_geom[gm] >= 0 and tip._finger_of_geom[gm] < 0
+        for gm in d.contact[k].geom)]
+    if not phalanx:
+        np.testing.assert_allclose(f_chain, f_tip)
+    with pytest.raises(InvalidValueError, match="tip, finger"):
+        ControlSettings(sensing="palm")
+
+
 def test_friction_decides_the_hold(scene, barrett):
     """μ 2 on a light object (1/10 of the weight): some real grasp holds in all 7 directions;
     at μ 0.02 none of those holds in all of them, and fewer hold the designed way."""
@@ -240,6 +270,8 @@ def test_validate_library_writes_physics(tmp_path, shared_data, barrett, capsys)
     assert main(["validate", str(path), "--no-write"]) == 0
     out = capsys.readouterr().out
     assert f"{n + 1} grasps" in out and "designed" in out
+    assert main(["validate", str(path), "--no-write", "--json", "--sensing", "finger"]) == 0
+    assert json.loads(capsys.readouterr().out)["n_grasps"] == n + 1
     bad = tmp_path / "bad.h5"
     bad.write_text("not hdf5")
     assert main(["validate", str(bad)]) == 2
