@@ -23,7 +23,7 @@ from graspdb.quality import (Squeeze, ferrari_canny_epsilon, friction_cone_edges
 from graspdb.builder.margins import AXIS_LOADS, Margins
 from graspdb.hands.kinematics import hand_points_in_object
 from graspdb.hands.model import HandModel
-from graspdb.hands.real_geometry import HandGeometry
+from graspdb.hands.real_geometry import REFINE_MARGIN, HandGeometry
 from graspdb.objects.base import ImplicitSurface
 
 
@@ -195,15 +195,28 @@ def _clearances(hand, hp, surface, truth, geometry, local, tol, fail) -> dict:
         body = truth if truth is not None else surface
         # one truth query over every link's samples (in geometry.points' order), then the
         # deepest point's link
-        depth = _depths_inside(body, geometry.points(hp.link_frames),
-                               surface if truth is not None and bound is not None else None,
-                               bound)
+        model = surface if truth is not None and bound is not None else None
+        P = geometry.points(hp.link_frames)
+        sd = _signed_near(body, P, model, bound, REFINE_MARGIN)
+        depth = np.maximum(-sd, 0.0)
         owner = geometry.point_links(hp.link_frames)
+        free = ~geometry.on_links(hp.link_frames, hand.contact_links)
+        out["real_free"] = float(np.max(depth[free], initial=0.0))
+        # around the contact links' samples within REFINE_MARGIN of the object, their dense
+        # samples (hands/real_geometry.py: a fingertip's rim is deeper than its 3 mm
+        # samples say)
+        Q, q_owner = geometry.refine(hp.link_frames, ~free & (sd < REFINE_MARGIN))
+        if len(Q):
+            # these are all within a centimetre of the surface, where a mesh's grid is as
+            # close to the mesh as measured (its error band): only the points it puts
+            # within twice that error outside are asked of the mesh (else 3-4× the time)
+            near = 2 * surface.error["max_m"] if bound is not None else bound
+            depth = np.concatenate([depth, np.maximum(-_signed_near(body, Q, model, near),
+                                                      0.0)])
+            owner = np.concatenate([owner, q_owner])
         k = int(np.argmax(depth)) if len(depth) else -1
         deepest = owner[k] if k >= 0 and depth[k] > 0 else (owner[0] if len(owner) else "")
         out["real"], out["source"] = (float(depth[k]) if k >= 0 else 0.0), geometry.source
-        free = ~np.isin(owner, list(hand.contact_links))
-        out["real_free"] = float(np.max(depth[free], initial=0.0))
         # the pad model is a fit: each contact must also lie on its real fingertip
         off = [geometry.distance_to_link(c.link, p) for c, p in zip(hand.contacts, local)]
         out["finger_off"] = tuple(off)
@@ -214,7 +227,7 @@ def _clearances(hand, hp, surface, truth, geometry, local, tol, fail) -> dict:
             fail("real_penetration", f"the real hand geometry is {out['real'] * 1e3:.2f} mm "
                                      f"inside the object (deepest: link {deepest})")
         elif out["real_free"] > tol.real_penetration_free_link:
-            j = int(np.argmax(np.where(free, depth, -1.0)))
+            j = int(np.argmax(np.where(free, depth[:len(free)], -1.0)))
             fail("real_penetration", f"link {owner[j]}, which carries no contact, is "
                                      f"{out['real_free'] * 1e3:.2f} mm inside the object "
                                      f"(allowed: {tol.real_penetration_free_link * 1e3:g} mm)")
@@ -260,22 +273,33 @@ def truth_query_bound(surface, truth) -> float | None:
     return float(2 * err + 2 * np.max(surface.spacing))
 
 
-def _depths_inside(body, P: np.ndarray, model=None, bound: float | None = None) -> np.ndarray:
-    """How deep (m, ≥ 0; 0 outside) each of the points P (N, 3) is inside ``body``: a
-    distance query only for the points that can be inside (g < 0 is exact for an implicit
-    surface; for a mesh, those in its bounding box and, with a ``model`` surface whose
-    distance is within ``bound`` m of the mesh's, those it puts less than ``bound`` out)."""
+def _signed_near(body, P: np.ndarray, model=None, bound: float | None = None,
+                 margin: float = 0.0) -> np.ndarray:
+    """Signed distance (m, < 0 inside) to ``body`` of each of the points P (N, 3) that can
+    be inside it or within ``margin`` m of it, +inf for the others: a distance query only
+    for those (for an implicit surface, where g/‖∇g‖ < margin — g < 0 is exact; for a mesh,
+    those in its bounding box grown by the margin and, with a ``model`` surface whose
+    distance is within ``bound`` m of the mesh's, those it puts less than bound + margin
+    out)."""
     if hasattr(body, "g"):
         can = body.g(P) < 0
+        if margin > 0:
+            can |= body.distance_estimate(P) < margin
     else:
         lo, hi = body.mesh.bounds
-        can = np.all((P >= lo) & (P <= hi), axis=1)
+        can = np.all((P >= lo - margin) & (P <= hi + margin), axis=1)
         if model is not None and np.any(can):
-            can[can] = model.signed_distance(P[can]) < bound
-    depth = np.zeros(len(P))
+            can[can] = model.signed_distance(P[can]) < bound + margin
+    sd = np.full(len(P), np.inf)
     if np.any(can):
-        depth[can] = np.maximum(-body.signed_distance(P[can]), 0.0)
-    return depth
+        sd[can] = body.signed_distance(P[can])
+    return sd
+
+
+def _depths_inside(body, P: np.ndarray, model=None, bound: float | None = None) -> np.ndarray:
+    """How deep (m, ≥ 0; 0 outside) each of the points P (N, 3) is inside ``body``
+    (``_signed_near`` with no margin)."""
+    return np.maximum(-_signed_near(body, P, model, bound), 0.0)
 
 
 def _force_figures(hand, pts, n_out, jac, f, load, mu, torque_length) -> dict:

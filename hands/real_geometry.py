@@ -23,6 +23,9 @@ import numpy as np
 from graspdb.errors import HandModelError
 
 REPO = Path(__file__).resolve().parents[1]
+DENSE_SPACING = 5e-4  # m: the dense samples of a contact link (``HandGeometry.refine``)
+REFINE_RADIUS = 3e-3  # m around a coarse sample near the object: its ≈ 3 mm spacing
+REFINE_MARGIN = 1e-3  # m: coarse samples up to this far outside the object seed a refinement
 
 #: built-in hand → (description file under the shared data folder, why it matches)
 BUILTIN_DESCRIPTIONS = {
@@ -97,6 +100,35 @@ class HandGeometry:
         state.pop("_trimeshes", None)  # trimesh objects stay in the process that made them
         return state
 
+    def refine(self, link_frames: dict, seeds: np.ndarray, radius: float = REFINE_RADIUS
+               ) -> tuple[np.ndarray, np.ndarray]:
+        """Dense samples (M, 3) of the kept (contact) links' meshes, in the frame of
+        ``link_frames``, within ``radius`` m of the ``seeds`` (N,) bool over
+        ``points(link_frames)`` of the same link, and the link (M,) of each: where a
+        coarse sample came near the object, the dense ones around it.
+
+        Why: the deepest point of a fingertip's rim lies between samples 3 mm apart
+        (measured on Barrett grasps of the YCB mug: 0.43 mm deep by the coarse samples,
+        1.31 mm by a 0.5 mm sample of the same fingertip)."""
+        out, owners, start = [], [], 0
+        for k, v in self.samples.items():
+            if k not in link_frames:
+                continue
+            s = seeds[start:start + len(v)]
+            start += len(v)
+            if k not in self.meshes or not np.any(s):
+                continue
+            dense, tree = _dense_samples(*self.meshes[k])
+            near = np.unique(np.concatenate(tree.query_ball_point(v[s], radius)).astype(int))
+            if not len(near):
+                continue
+            R, o = (np.asarray(a, float) for a in link_frames[k])
+            out.append(dense[near] @ R.T + o.ravel())
+            owners.append(np.full(len(near), k, dtype=object))
+        if not out:
+            return np.zeros((0, 3)), np.zeros(0, dtype=object)
+        return np.vstack(out), np.concatenate(owners)
+
     @property
     def n_points(self) -> int:
         return sum(len(v) for v in self.samples.values())
@@ -118,6 +150,31 @@ class HandGeometry:
         kept, links = [k for k in self.samples if k in link_frames], set(links)
         return np.repeat(np.array([k in links for k in kept], bool),
                          [len(self.samples[k]) for k in kept])
+
+
+_DENSE: dict = {}  # mesh digest → (samples, their KD-tree): per process, not pickled
+
+
+def _dense_samples(vertices: np.ndarray, faces: np.ndarray):
+    """(samples (n, 3), cKDTree) of a link mesh: one random sample per DENSE_SPACING² (the
+    largest gap between them about twice that on a fingertip, where a rim of 2 mm radius
+    then bulges < 0.1 mm between samples; trimesh's evenly spread sampling costs 10× more)
+    and every vertex. Made once per mesh and process (the geometry travels to the workers
+    without them)."""
+    import hashlib
+
+    import trimesh
+    from scipy.spatial import cKDTree
+
+    key = hashlib.sha1(np.ascontiguousarray(vertices).tobytes()
+                       + np.ascontiguousarray(faces).tobytes()).hexdigest()
+    if key not in _DENSE:
+        mesh = trimesh.Trimesh(vertices, faces, process=False)
+        n = int(np.clip(mesh.area / DENSE_SPACING ** 2, 200, 100_000))
+        pts, _ = trimesh.sample.sample_surface(mesh, n, seed=1)
+        dense = np.vstack([np.asarray(pts, float), np.asarray(vertices, float)])
+        _DENSE[key] = (dense, cKDTree(dense))
+    return _DENSE[key]
 
 
 def sample_links(meshes: dict, source: str, spacing: float = 0.003,

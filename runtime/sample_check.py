@@ -35,6 +35,7 @@ import numpy as np
 
 from graspdb.hands.kinematics import hand_points_in_object
 from graspdb.hands.model import HandModel
+from graspdb.hands.real_geometry import REFINE_MARGIN
 from graspdb.runtime.hand_chain import tangent_basis
 
 CONTACT_TOL = 5e-4  # m
@@ -143,9 +144,14 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
         # the soup can passed everything else and failed the verifier's real penetration
         P = geometry.points(hp.link_frames)
         sd = surface.distance_estimate(P)
-        real = float(max(0.0, -np.min(sd, initial=np.inf)))
         # links without a contact: the verifier allows none of them inside
         off_tips = ~geometry.on_links(hp.link_frames, hand.contact_links)
+        # the contact links' dense samples around those near the surface, as the verifier
+        # looks (a fingertip's rim lies deeper than its coarse samples)
+        Q, _ = geometry.refine(hp.link_frames, ~off_tips & (sd < REFINE_MARGIN))
+        real = float(max(0.0, -np.min(sd, initial=np.inf),
+                         -np.min(surface.distance_estimate(Q), initial=np.inf) if len(Q)
+                         else 0.0))
         if real > REAL_TOL or np.min(sd[off_tips], initial=np.inf) < FREE_LINK_CLEARANCE:
             failed.append("real_penetration")
     lo = np.array([j.lower for j in hand.revolute_joints])

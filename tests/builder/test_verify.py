@@ -197,6 +197,29 @@ def test_a_link_without_a_contact_may_not_enter_the_object_at_all():
                         geometry=palm, tol=relaxed).ok
 
 
+def test_the_fingertip_is_searched_densely_around_its_samples_near_the_object():
+    """A flat fingertip face 1.5 mm into the sphere at its middle, whose only sample on that
+    face sits 8 mm off the middle (0.84 mm deep: the sphere falls away): the coarse samples
+    alone pass it; with the fingertip's mesh the dense samples around that one find it
+    deeper than 1 mm and it fails."""
+    import trimesh
+
+    angles = (0, 120, 240)
+    hand, q, f = probe_hand(angles), np.zeros(3), equator_forces(angles, 1.0, 0.5)
+    face = -0.0415  # link f0's frame: the sphere's surface is at −0.04 on its axis
+    tip = trimesh.creation.box((0.01, 0.03, 0.03)).apply_translation([face + 0.005, 0, 0])
+    samples = {"f0": np.array([[-0.03, 0.0, 0.0], [face, 0.008, 0.0]])}
+    coarse = HandGeometry("probe", samples)
+    v = verify_grasp(hand, SPHERE, *IDENTITY_POSE, q, f, 0.5, 1.0, torque_length=R,
+                     geometry=coarse)
+    assert v.ok and v.real_penetration == pytest.approx(R - np.hypot(0.0485, 0.008), abs=1e-9)
+    dense = HandGeometry("probe", samples, {"f0": (tip.vertices, tip.faces)})
+    v = verify_grasp(hand, SPHERE, *IDENTITY_POSE, q, f, 0.5, 1.0, torque_length=R,
+                     geometry=dense)
+    assert v.failed == ("real_penetration",)
+    assert 1.2e-3 < v.real_penetration <= 1.5e-3 + 1e-9
+
+
 def test_a_contact_off_its_real_fingertip_is_rejected():
     """The pad is a model of the fingertip: with the link's real mesh at hand, each contact
     must lie on it (within 2 mm); a fingertip mesh 5 mm short of the contact fails."""
