@@ -164,6 +164,19 @@ def test_hand_geometry_and_couplings_from_the_urdf(scene, barrett):
     assert np.all(np.abs(d.actuator_force[scene.actuators]) <= hand.tau_max + 1e-9)
 
 
+def settled(scene, g: GraspState, ctrl: FingerController, mu: float, seconds: float):
+    """The grasp's MjData after ``ctrl`` closed the fingers for ``seconds`` on the object
+    welded still (μ, 1 kg)."""
+    d = mj.MjData(scene.model)
+    scene.reset(d, g.palm_position, g.palm_quaternion_xyzw, g.joint_positions, mu, 1.0)
+    ctrl.start(d)
+    d.eq_active[scene.pin] = 1
+    for _ in range(int(round(seconds / (2 * scene.model.opt.timestep)))):
+        mj.mj_step(scene.model, d, nstep=2)
+        ctrl.update(d)
+    return d
+
+
 def test_compliance_reaches_the_planned_normal_forces(scene, barrett):
     """Eq. 17 with the object welded still: after 0.6 s the fingers of the verified grasps
     touch (at least 80 % of them: a finger whose pad model is off the real mesh there may
@@ -175,14 +188,7 @@ def test_compliance_reaches_the_planned_normal_forces(scene, barrett):
     for grasp in barrett[2]:
         g = state(grasp)
         ctrl = FingerController(scene, g.joint_positions, g.contact_normals, g.contact_forces)
-        d = mj.MjData(scene.model)
-        scene.reset(d, g.palm_position, g.palm_quaternion_xyzw, g.joint_positions, 2.0, 1.0)
-        ctrl.start(d)
-        d.eq_active[scene.pin] = 1
-        for _ in range(300):
-            mj.mj_step(scene.model, d, nstep=2)
-            ctrl.update(d)
-        f = ctrl.normal_forces(d)
+        f = ctrl.normal_forces(settled(scene, g, ctrl, 2.0, 0.6))
         touching += list(f > 0)
         reachable = ctrl.f_d < 0.5 * hand.max_contact_force
         errors += list(np.abs(f - ctrl.f_d)[reachable])
@@ -199,13 +205,7 @@ def test_finger_sensing_feels_every_link_of_the_finger_and_the_tip_sensing_only_
     tip = FingerController(scene, g.joint_positions, g.contact_normals, g.contact_forces)
     chain = FingerController(scene, g.joint_positions, g.contact_normals, g.contact_forces,
                              ControlSettings(sensing="finger"))
-    d = mj.MjData(scene.model)
-    scene.reset(d, g.palm_position, g.palm_quaternion_xyzw, g.joint_positions, 0.5, 1.0)
-    tip.start(d)
-    d.eq_active[scene.pin] = 1
-    for _ in range(150):
-        mj.mj_step(scene.model, d, nstep=2)
-        tip.update(d)
+    d = settled(scene, g, tip, 0.5, 0.3)
     f_tip, f_chain = tip.normal_forces(d), chain.normal_forces(d)
     assert np.all(f_chain >= f_tip - 1e-12) and np.any(f_tip > 0)
     obj = set(scene.object_geoms)
