@@ -11,7 +11,8 @@ Decision variables (object frame):
 
 Parameters per solve: μ, weight (N), gravity direction (object frame), torque length L (m),
 a collision-radius scale (1 = the hand's radii; smaller values serve a continuation), the
-object's centre of mass c (m, object frame: where its weight acts) and its shape parameters.  Constraints, all named in ``constraint_names``:
+object's centre of mass c (m, object frame: where its weight acts) and its shape
+parameters.  Constraints, all named in ``constraint_names``:
     g(p_j) = 0                       contacts on the object's surface           (8)
     p_j = T_j S_j(−R_jᵀ n(p_j))      ... and on the finger's pad, where the pad's normal
                                      opposes the object's (rolling contact, hands.pads)
