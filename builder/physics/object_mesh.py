@@ -99,6 +99,7 @@ def gp_mesh(surface: ImplicitSurface, cells: int = MC_CELLS) -> trimesh.Trimesh:
 def library_object_mesh(spec: dict, surface: ImplicitSurface) -> tuple[trimesh.Trimesh, str]:
     """(mesh in the object frame, where it came from) for a library's object."""
     doc = spec.get("object", {}) if isinstance(spec, dict) else {}
+    doc = doc if isinstance(doc, dict) else {}  # a spec written by hand may name it only
     if doc.get("kind") == "file" and doc.get("file"):
         from graspdb.objects.loading import load_object_file
 

@@ -42,6 +42,7 @@ class HandSource:
 def hand_source(hand_name: str, spec: dict) -> HandSource:
     """The description file of a library's hand (spec: the library's stored spec)."""
     doc = spec.get("hand", {}) if isinstance(spec, dict) else {}
+    doc = doc if isinstance(doc, dict) else {}  # a spec written by hand may name it only
     if doc.get("file"):
         path = Path(doc["file"])
         if not path.is_file():

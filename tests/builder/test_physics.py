@@ -14,7 +14,8 @@ import trimesh
 from graspdb.builder.physics import (DIRECTIONS, GraspState, HoldSettings, NotSimulableError,
                              PhysicsError, hold_test, read_validation, validate_library)
 from graspdb.builder.physics.control import ControlSettings, FingerController
-from graspdb.builder.physics.object_mesh import (convex_parts, object_geometry, pieces_excess,
+from graspdb.builder.physics.object_mesh import (convex_parts, library_object_mesh,
+                                                 object_geometry, pieces_excess,
                                                  superquadric_mesh)
 from graspdb.builder.physics.scene import build_scene
 from graspdb.builder.physics.sources import hand_source
@@ -286,3 +287,13 @@ def test_builtin_icub_is_not_simulable(tmp_path):
                         {"hand": {"builtin": "icub"}, "object": SPEC["object"]}, {}).close()
     r = validate_library(path)
     assert r.not_simulable and "iKin" in r.not_simulable and r.n_grasps == 0
+
+
+def test_a_spec_that_only_names_the_hand_and_object_still_finds_them(shared_data):
+    """A library made with GraspLibrary.create and a spec of names (``{"hand": "barrett"}``)
+    is simulated from the hand model's name and the stored surface, not refused with an
+    AttributeError."""
+    spec = {"hand": "barrett", "object": "cylinder"}
+    assert hand_source("barrett", spec).file == hand_source("barrett", SPEC).file
+    mesh, source = library_object_mesh(spec, load_object("cylinder"))
+    assert source.startswith("superquadric") and mesh.is_watertight
