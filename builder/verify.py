@@ -198,22 +198,22 @@ def _clearances(hand, hp, surface, truth, geometry, local, tol, fail) -> dict:
         model = surface if truth is not None and bound is not None else None
         P = geometry.points(hp.link_frames)
         sd = _signed_near(body, P, model, bound, REFINE_MARGIN)
-        depth = np.maximum(-sd, 0.0)
         owner = geometry.point_links(hp.link_frames)
         free = ~geometry.on_links(hp.link_frames, hand.contact_links)
-        out["real_free"] = float(np.max(depth[free], initial=0.0))
-        # around the contact links' samples within REFINE_MARGIN of the object, their dense
-        # samples (hands/real_geometry.py: a fingertip's rim is deeper than its 3 mm
-        # samples say)
-        Q, q_owner = geometry.refine(hp.link_frames, ~free & (sd < REFINE_MARGIN))
+        # around the samples within REFINE_MARGIN of the object, their links' dense samples
+        # (hands/real_geometry.py: a fingertip's rim, or a can's rim poking into a
+        # phalanx, lies between samples 3 mm apart)
+        Q, q_owner = geometry.refine(hp.link_frames, sd < REFINE_MARGIN)
         if len(Q):
             # these are all within a centimetre of the surface, where a mesh's grid is as
             # close to the mesh as measured (its error band): only the points it puts
             # within twice that error outside are asked of the mesh (else 3-4× the time)
             near = 2 * surface.error["max_m"] if bound is not None else bound
-            depth = np.concatenate([depth, np.maximum(-_signed_near(body, Q, model, near),
-                                                      0.0)])
+            sd = np.concatenate([sd, _signed_near(body, Q, model, near)])
             owner = np.concatenate([owner, q_owner])
+            free = np.concatenate([free, ~np.isin(q_owner, list(hand.contact_links))])
+        depth = np.maximum(-sd, 0.0)
+        out["real_free"] = float(np.max(depth[free], initial=0.0))
         k = int(np.argmax(depth)) if len(depth) else -1
         deepest = owner[k] if k >= 0 and depth[k] > 0 else (owner[0] if len(owner) else "")
         out["real"], out["source"] = (float(depth[k]) if k >= 0 else 0.0), geometry.source
@@ -227,7 +227,7 @@ def _clearances(hand, hp, surface, truth, geometry, local, tol, fail) -> dict:
             fail("real_penetration", f"the real hand geometry is {out['real'] * 1e3:.2f} mm "
                                      f"inside the object (deepest: link {deepest})")
         elif out["real_free"] > tol.real_penetration_free_link:
-            j = int(np.argmax(np.where(free, depth[:len(free)], -1.0)))
+            j = int(np.argmax(np.where(free, depth, -1.0)))
             fail("real_penetration", f"link {owner[j]}, which carries no contact, is "
                                      f"{out['real_free'] * 1e3:.2f} mm inside the object "
                                      f"(allowed: {tol.real_penetration_free_link * 1e3:g} mm)")

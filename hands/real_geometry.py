@@ -73,7 +73,7 @@ def builtin_description(name: str) -> Path:
 @dataclass(frozen=True, eq=False)
 class HandGeometry:
     """Surface samples of each link's collision geometry, in the link's frame (m), and the
-    meshes of the links that carry a contact (for distances to the real fingertip)."""
+    links' meshes (for distances to the real fingertips and the dense search)."""
 
     source: str  # the description file
     samples: dict  # link → (n, 3)
@@ -102,14 +102,16 @@ class HandGeometry:
 
     def refine(self, link_frames: dict, seeds: np.ndarray, radius: float = REFINE_RADIUS
                ) -> tuple[np.ndarray, np.ndarray]:
-        """Dense samples (M, 3) of the kept (contact) links' meshes, in the frame of
+        """Dense samples (M, 3) of the kept links' meshes, in the frame of
         ``link_frames``, within ``radius`` m of the ``seeds`` (N,) bool over
         ``points(link_frames)`` of the same link, and the link (M,) of each: where a
         coarse sample came near the object, the dense ones around it.
 
         Why: the deepest point of a fingertip's rim lies between samples 3 mm apart
         (measured on Barrett grasps of the YCB mug: 0.43 mm deep by the coarse samples,
-        1.31 mm by a 0.5 mm sample of the same fingertip)."""
+        1.31 mm by a 0.5 mm sample of the same fingertip), and so does a can's rim
+        pressed into a flat phalanx (Allegro on the YCB soup can: 1.97 mm into a distal
+        link whose coarse samples were at most 0.02 mm inside)."""
         out, owners, start = [], [], 0
         for k, v in self.samples.items():
             if k not in link_frames:
@@ -201,11 +203,11 @@ def sample_links(meshes: dict, source: str, spacing: float = 0.003,
 
 
 @lru_cache(maxsize=8)
-def _from_file(path: str, links: tuple[str, ...], tips: tuple[str, ...]) -> HandGeometry:
+def _from_file(path: str, links: tuple[str, ...]) -> HandGeometry:
     from graspdb.hands.assemble import load_description
 
     desc = load_description(path)
-    return sample_links({k: desc.link_mesh(k) for k in links}, path, keep=tips)
+    return sample_links({k: desc.link_mesh(k) for k in links}, path, keep=links)
 
 
 def hand_geometry(hand, description: str | Path | None = None) -> HandGeometry | None:
@@ -217,5 +219,4 @@ def hand_geometry(hand, description: str | Path | None = None) -> HandGeometry |
         if hand.name in NOT_DESCRIBED:
             return None
         description = builtin_description(hand.name)
-    return _from_file(str(Path(description).resolve()), tuple(hand.links),
-                      tuple(c.link for c in hand.contacts))
+    return _from_file(str(Path(description).resolve()), tuple(hand.links))

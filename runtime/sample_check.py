@@ -146,12 +146,13 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
         sd = surface.distance_estimate(P)
         # links without a contact: the verifier allows none of them inside
         off_tips = ~geometry.on_links(hp.link_frames, hand.contact_links)
-        # the contact links' dense samples around those near the surface, as the verifier
-        # looks (a fingertip's rim lies deeper than its coarse samples)
-        Q, _ = geometry.refine(hp.link_frames, ~off_tips & (sd < REFINE_MARGIN))
-        real = float(max(0.0, -np.min(sd, initial=np.inf),
-                         -np.min(surface.distance_estimate(Q), initial=np.inf) if len(Q)
-                         else 0.0))
+        # the dense samples around those near the surface, as the verifier looks (a rim
+        # lies deeper than the coarse samples say)
+        Q, q_owner = geometry.refine(hp.link_frames, sd < REFINE_MARGIN)
+        if len(Q):
+            sd = np.concatenate([sd, surface.distance_estimate(Q)])
+            off_tips = np.concatenate([off_tips, ~np.isin(q_owner, list(hand.contact_links))])
+        real = float(max(0.0, -np.min(sd[~off_tips], initial=np.inf)))
         if real > REAL_TOL or np.min(sd[off_tips], initial=np.inf) < FREE_LINK_CLEARANCE:
             failed.append("real_penetration")
     lo = np.array([j.lower for j in hand.revolute_joints])

@@ -220,6 +220,30 @@ def test_the_fingertip_is_searched_densely_around_its_samples_near_the_object():
     assert 1.2e-3 < v.real_penetration <= 1.5e-3 + 1e-9
 
 
+def test_a_link_without_a_contact_is_searched_densely_too():
+    """The palm's flat face 0.3 mm into the sphere at its pole, its one sample there 8 mm
+    off the pole (0.34 mm outside): the coarse samples pass it; with the palm's mesh the
+    dense samples around that one find it inside, which a link without a contact may not
+    be."""
+    import trimesh
+
+    angles = (0, 120, 240)
+    hand, q, f = probe_hand(angles), np.zeros(3), equator_forces(angles, 1.0, 0.5)
+    face = R - 3e-4
+    palm = trimesh.creation.box((0.03, 0.03, 0.01)).apply_translation([0, 0, face + 0.005])
+    samples = {"palm": np.array([[0.008, 0.0, face], [0.0, 0.0, face + 0.01]])}
+    v = verify_grasp(hand, SPHERE, *IDENTITY_POSE, q, f, 0.5, 1.0, torque_length=R,
+                     geometry=HandGeometry("probe", samples))
+    assert v.ok and v.real_penetration == 0.0
+    v = verify_grasp(hand, SPHERE, *IDENTITY_POSE, q, f, 0.5, 1.0, torque_length=R,
+                     geometry=HandGeometry("probe", samples, {"palm": (palm.vertices,
+                                                                        palm.faces)}))
+    assert v.failed == ("real_penetration",) and "link palm, which carries no contact" in \
+        v.reasons[0]
+    # the dense samples within 3 mm of that one reach 5 mm off the pole: 0.05 mm inside
+    assert 3e-5 < v.real_penetration <= R - np.hypot(0.005, face) + 1e-9
+
+
 def test_a_contact_off_its_real_fingertip_is_rejected():
     """The pad is a model of the fingertip: with the link's real mesh at hand, each contact
     must lie on it (within 2 mm); a fingertip mesh 5 mm short of the contact fails."""
