@@ -1,6 +1,7 @@
 """The paper's cylinder experiment (§8.1): 126 starts × 5 μ × 3 weight ratios per hand.
 
     python bench/cylinder_experiment.py [--hands icub barrett] [--starts 126] [--processes 2]
+                                        [--friction-margin 0.1]
 
 Prints verified grasps per (μ, ratio), solve-time median / p90, iterations, IPOPT statuses
 and why rejected trials were rejected; writes every trial to --out as JSON lines. The weight
@@ -33,7 +34,7 @@ def _start_job(job):
     from graspdb.builder.margins import Margins
     from graspdb.hands.real_geometry import hand_geometry
 
-    hand_name, start, max_iter, continuation, retry, all_loads = job
+    hand_name, start, max_iter, continuation, retry, all_loads, friction = job
     hand, obj = load_hand(hand_name), load_object("cylinder")
     cells = [(mu, r) for mu in MUS for r in RATIOS]
     trials = [TrialParams(mu=mu, weight=hand.weight_for_ratio(r))
@@ -41,7 +42,8 @@ def _start_job(job):
     # "default" as the default build spec: every axis load for the Barrett, not for the
     # iCub (whose 0.3 N fingertips rarely hold them); the Barrett's real geometry checked
     # (the iCub has no description file that matches its iKin model)
-    margins = Margins(all_loads=hand_name != "icub" if all_loads == "default"
+    margins = Margins(friction=friction,
+                      all_loads=hand_name != "icub" if all_loads == "default"
                       else all_loads == "on")
     grasps = sweep_cells(hand, obj, trials, start, continuation, retry,
                          ProgramOptions(max_iter=max_iter, margins=margins),
@@ -56,6 +58,8 @@ def _start_job(job):
 
 
 def main() -> None:
+    from graspdb.builder.margins import Margins
+
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--hands", nargs="+", default=["icub", "barrett"])
     ap.add_argument("--starts", type=int, default=126)
@@ -69,6 +73,9 @@ def main() -> None:
     ap.add_argument("--all-loads", choices=("default", "on", "off"), default="default",
                     help="margins.all_loads: default = as the default build spec (Barrett "
                          "on, iCub off)")
+    ap.add_argument("--friction-margin", type=float, default=Margins().friction,
+                    help="margins.friction m_mu: forces within cones of mu (1 - m_mu) "
+                         "(default: the build spec's default)")
     ap.add_argument("--out", type=Path, default=Path("out/bench/cylinder_trials.jsonl"))
     args = ap.parse_args()
 
@@ -80,14 +87,14 @@ def main() -> None:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     scheme = "continuation across cells" if args.continuation else "independent trials"
     print(f"cylinder {obj.to_dict()}, {args.processes} processes, {scheme}, "
-          f"all_loads {args.all_loads}")
+          f"all_loads {args.all_loads}, friction margin {args.friction_margin}")
     with mp.get_context("spawn").Pool(args.processes) as pool, open(args.out, "w") as fh:
         for hand_name in args.hands:
             hand = load_hand(hand_name)
             starts = paper_starts(obj.bounding_radius, palm_normal=hand.palm_normal,
                                   n=args.starts)
             jobs = [(hand_name, s, args.max_iter, args.continuation, args.retry_cold,
-                     args.all_loads) for s in starts]
+                     args.all_loads, args.friction_margin) for s in starts]
             t0 = time.perf_counter()
             rows = [row for rows in pool.map(_start_job, jobs, chunksize=2) for row in rows]
             wall = time.perf_counter() - t0
