@@ -14,7 +14,8 @@ so that what passes here passes there (tests/runtime/test_sample_check.py compar
   1° and 0.5 mm);
 - every collision sphere outside the surface (the verifier allows 0.5 mm of overlap), and
   where the hand's real collision geometry can be loaded (its URDF/MJCF and the build
-  extra's loaders) its samples within 0.9 mm of it (the verifier allows 1 mm);
+  extra's loaders) its samples, and its dense samples around those near the surface,
+  within 0.9 mm of it (the verifier allows 1 mm);
 - joints within limits;
 - force closure with ε ≥ the library's ε_min, on the program's 8-sided pyramids (inside
   the verifier's 16-sided ones, whose every second edge they are, so a smaller ε);
