@@ -91,11 +91,10 @@ def resolve_object(entry: ObjectEntry) -> ResolvedObject:
         file=entry.file, scale=entry.scale, viewpoint=entry.viewpoint, surface=entry.surface,
         name=entry.label if entry.kind in ("file", "superquadric") else None)
     com, source = object_centre_of_mass(loaded)
+    com = tuple(map(float, com))
     if loaded is None:
-        return ResolvedObject(surface, centre_of_mass=tuple(map(float, com)),
-                              centre_of_mass_source=source)
-    return ResolvedObject(surface, loaded.mesh, loaded.file_to_object,
-                          tuple(map(float, com)), source)
+        return ResolvedObject(surface, centre_of_mass=com, centre_of_mass_source=source)
+    return ResolvedObject(surface, loaded.mesh, loaded.file_to_object, com, source)
 
 
 def weights_N(spec: BuildSpec, hand: HandModel, obj: ObjectEntry | None = None

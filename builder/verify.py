@@ -203,15 +203,16 @@ def _clearances(hand, hp, surface, truth, geometry, local, tol, fail) -> dict:
         # around the samples within REFINE_MARGIN of the object, their links' dense samples
         # (hands/real_geometry.py: a fingertip's rim, or a can's rim poking into a
         # phalanx, lies between samples 3 mm apart)
-        Q, q_owner = geometry.refine(hp.link_frames, sd < REFINE_MARGIN)
+        Q, q_owner, q_tip = geometry.refine(hp.link_frames, sd < REFINE_MARGIN,
+                                            hand.contact_links)
         if len(Q):
             # these are all within a centimetre of the surface, where a mesh's grid is as
             # close to the mesh as measured (its error band): only the points it puts
             # within twice that error outside are asked of the mesh (else 3-4× the time)
-            near = 2 * surface.error["max_m"] if bound is not None else bound
+            near = 2 * _mesh_grid_error(surface, truth) if model is not None else None
             sd = np.concatenate([sd, _signed_near(body, Q, model, near)])
             owner = np.concatenate([owner, q_owner])
-            free = np.concatenate([free, ~np.isin(q_owner, list(hand.contact_links))])
+            free = np.concatenate([free, ~q_tip])
         depth = np.maximum(-sd, 0.0)
         out["real_free"] = float(np.max(depth[free], initial=0.0))
         k = int(np.argmax(depth)) if len(depth) else -1
@@ -264,13 +265,20 @@ def truth_query_bound(surface, truth) -> float | None:
     plus two grid spacings for the nodes away from the band where that error was measured:
     beyond it the nodes' distances are coarser, and within two spacings of the surface they
     are exact); None where no such bound is known (a GP, a grid of a GP, no truth)."""
+    err = _mesh_grid_error(surface, truth)
+    return None if err is None else float(2 * err + 2 * np.max(surface.spacing))
+
+
+def _mesh_grid_error(surface, truth) -> float | None:
+    """m: the largest error measured of a grid fitted to the truth's mesh, within its band
+    around the surface; None where the model is no such grid."""
     if truth is None or getattr(surface, "kind", None) != "sdf_grid":
         return None
     err = (getattr(surface, "error", None) or {}).get("max_m")
     if (getattr(surface, "source", None) or {}).get("built_from") != "mesh" or err is None \
             or not np.isfinite(err):
         return None
-    return float(2 * err + 2 * np.max(surface.spacing))
+    return float(err)
 
 
 def _signed_near(body, P: np.ndarray, model=None, bound: float | None = None,
@@ -295,11 +303,6 @@ def _signed_near(body, P: np.ndarray, model=None, bound: float | None = None,
         sd[can] = body.signed_distance(P[can])
     return sd
 
-
-def _depths_inside(body, P: np.ndarray, model=None, bound: float | None = None) -> np.ndarray:
-    """How deep (m, ≥ 0; 0 outside) each of the points P (N, 3) is inside ``body``
-    (``_signed_near`` with no margin)."""
-    return np.maximum(-_signed_near(body, P, model, bound), 0.0)
 
 
 def _force_figures(hand, pts, n_out, jac, f, load, mu, torque_length) -> dict:

@@ -190,13 +190,12 @@ def _validate_balance_inputs(p, e, jac, tau_max, f_max, w_ext) -> None:
         raise ValueError(f"f_max must be finite and > 0 N, got {f_max}")
 
 
-def _balance_block(p, e, jac, tau_max, f_max, w_ext, torque_length, min_normal_force):
-    """One load's LP rows over x = [a (F*m), u (n)]: (A_ub, b_ub, A_eq, b_eq, tau map)."""
+def _balance_block(p, e, jac, tau_max, f_max, torque_length, min_normal_force):
+    """One load's LP rows over x = [a (F*m), u (n)]: (A_ub, b_ub, A_eq, tau map); the
+    equalities' right-hand side is the load's (gravity_balance_loads)."""
     f, m, _ = e.shape
     n_joints = tau_max.shape[0]
     g = primitive_wrenches(p, e, torque_length).T  # (6, F*m), torque rows / L
-    rhs = -w_ext.copy()
-    rhs[3:] /= torque_length  # same scaling on both sides keeps physical meaning
     t_map = np.einsum("fkn,fik->nfi", jac, e).reshape(n_joints, f * m)  # tau = T a
     n_a = f * m
     # u_k >= |tau_k| (and u_k <= tau_max_k by the bounds)
@@ -213,7 +212,7 @@ def _balance_block(p, e, jac, tau_max, f_max, w_ext, torque_length, min_normal_f
         a_ub = np.vstack([a_ub, np.hstack([rows, np.zeros((f, n_joints))])])
         b_ub = np.concatenate([b_ub, np.full(f, -float(min_normal_force))])
     a_eq = np.hstack([g, np.zeros((_WRENCH_DIM, n_joints))])
-    return a_ub, b_ub, a_eq, rhs, t_map
+    return a_ub, b_ub, a_eq, t_map
 
 
 @dataclass(frozen=True, eq=False)
@@ -231,8 +230,8 @@ class _BlockNonzeros:
 
 
 def _block_nonzeros(p, e, jac, tau_max, f_max, torque_length, min_normal_force):
-    a_ub, b_ub, a_eq, _, t_map = _balance_block(p, e, jac, tau_max, f_max, np.zeros(6),
-                                                torque_length, min_normal_force)
+    a_ub, b_ub, a_eq, t_map = _balance_block(p, e, jac, tau_max, f_max, torque_length,
+                                             min_normal_force)
     ur, uc = np.nonzero(a_ub)
     er, ec = np.nonzero(a_eq)
     return _BlockNonzeros(ur, uc, a_ub[ur, uc], b_ub, er, ec, a_eq[er, ec], t_map)

@@ -23,7 +23,7 @@ import numpy as np
 from graspdb.errors import HandModelError
 
 REPO = Path(__file__).resolve().parents[1]
-DENSE_SPACING = 5e-4  # m: the dense samples of a contact link (``HandGeometry.refine``)
+DENSE_SPACING = 5e-4  # m: the dense samples of a link (``HandGeometry.refine``)
 REFINE_RADIUS = 3e-3  # m around a coarse sample near the object: its ≈ 3 mm spacing
 REFINE_MARGIN = 1e-3  # m: coarse samples up to this far outside the object seed a refinement
 
@@ -95,24 +95,31 @@ class HandGeometry:
     def _trimeshes(self) -> dict:
         return {}
 
+    @cached_property
+    def _dense_keys(self) -> dict:
+        """link → its mesh's digest in _DENSE, hashed once per instance (not per check)."""
+        return {k: _mesh_digest(*m) for k, m in self.meshes.items()}
+
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)
-        state.pop("_trimeshes", None)  # trimesh objects stay in the process that made them
+        for made in ("_trimeshes", "_dense_keys"):  # remade in the process that uses them
+            state.pop(made, None)
         return state
 
-    def refine(self, link_frames: dict, seeds: np.ndarray, radius: float = REFINE_RADIUS
-               ) -> tuple[np.ndarray, np.ndarray]:
+    def refine(self, link_frames: dict, seeds: np.ndarray, links=(),
+               radius: float = REFINE_RADIUS) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Dense samples (M, 3) of the kept links' meshes, in the frame of
         ``link_frames``, within ``radius`` m of the ``seeds`` (N,) bool over
-        ``points(link_frames)`` of the same link, and the link (M,) of each: where a
-        coarse sample came near the object, the dense ones around it.
+        ``points(link_frames)`` of the same link; the link (M,) of each, and whether it is
+        one of ``links`` (M,) bool: where a coarse sample came near the object, the dense
+        ones around it.
 
         Why: the deepest point of a fingertip's rim lies between samples 3 mm apart
         (measured on Barrett grasps of the YCB mug: 0.43 mm deep by the coarse samples,
         1.31 mm by a 0.5 mm sample of the same fingertip), and so does a can's rim
         pressed into a flat phalanx (Allegro on the YCB soup can: 1.97 mm into a distal
         link whose coarse samples were at most 0.02 mm inside)."""
-        out, owners, start = [], [], 0
+        out, owners, on, start, links = [], [], [], 0, set(links)
         for k, v in self.samples.items():
             if k not in link_frames:
                 continue
@@ -120,16 +127,17 @@ class HandGeometry:
             start += len(v)
             if k not in self.meshes or not np.any(s):
                 continue
-            dense, tree = _dense_samples(*self.meshes[k])
+            dense, tree = _dense_samples(self._dense_keys[k], *self.meshes[k])
             near = np.unique(np.concatenate(tree.query_ball_point(v[s], radius)).astype(int))
             if not len(near):
                 continue
             R, o = (np.asarray(a, float) for a in link_frames[k])
             out.append(dense[near] @ R.T + o.ravel())
             owners.append(np.full(len(near), k, dtype=object))
+            on.append(np.full(len(near), k in links))
         if not out:
-            return np.zeros((0, 3)), np.zeros(0, dtype=object)
-        return np.vstack(out), np.concatenate(owners)
+            return np.zeros((0, 3)), np.zeros(0, dtype=object), np.zeros(0, bool)
+        return np.vstack(out), np.concatenate(owners), np.concatenate(on)
 
     @property
     def n_points(self) -> int:
@@ -157,19 +165,22 @@ class HandGeometry:
 _DENSE: dict = {}  # mesh digest → (samples, their KD-tree): per process, not pickled
 
 
-def _dense_samples(vertices: np.ndarray, faces: np.ndarray):
-    """(samples (n, 3), cKDTree) of a link mesh: one random sample per DENSE_SPACING² (the
-    largest gap between them about twice that on a fingertip, where a rim of 2 mm radius
-    then bulges < 0.1 mm between samples; trimesh's evenly spread sampling costs 10× more)
-    and every vertex. Made once per mesh and process (the geometry travels to the workers
-    without them)."""
+def _mesh_digest(vertices: np.ndarray, faces: np.ndarray) -> str:
     import hashlib
 
+    return hashlib.sha1(np.ascontiguousarray(vertices).tobytes()
+                        + np.ascontiguousarray(faces).tobytes()).hexdigest()
+
+
+def _dense_samples(key: str, vertices: np.ndarray, faces: np.ndarray):
+    """(samples (n, 3), cKDTree) of a link mesh (``key`` its _mesh_digest): one random
+    sample per DENSE_SPACING² (the largest gap between them about twice that on a
+    fingertip, where a rim of 2 mm radius then bulges < 0.1 mm between samples; trimesh's
+    evenly spread sampling costs 10× more) and every vertex. Made once per mesh and process
+    (the geometry travels to the workers without them)."""
     import trimesh
     from scipy.spatial import cKDTree
 
-    key = hashlib.sha1(np.ascontiguousarray(vertices).tobytes()
-                       + np.ascontiguousarray(faces).tobytes()).hexdigest()
     if key not in _DENSE:
         mesh = trimesh.Trimesh(vertices, faces, process=False)
         n = int(np.clip(mesh.area / DENSE_SPACING ** 2, 200, 100_000))

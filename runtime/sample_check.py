@@ -149,10 +149,10 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
         off_tips = ~geometry.on_links(hp.link_frames, hand.contact_links)
         # the dense samples around those near the surface, as the verifier looks (a rim
         # lies deeper than the coarse samples say)
-        Q, q_owner = geometry.refine(hp.link_frames, sd < REFINE_MARGIN)
+        Q, _, q_tip = geometry.refine(hp.link_frames, sd < REFINE_MARGIN, hand.contact_links)
         if len(Q):
             sd = np.concatenate([sd, surface.distance_estimate(Q)])
-            off_tips = np.concatenate([off_tips, ~np.isin(q_owner, list(hand.contact_links))])
+            off_tips = np.concatenate([off_tips, ~q_tip])
         real = float(max(0.0, -np.min(sd[~off_tips], initial=np.inf)))
         if real > REAL_TOL or np.min(sd[off_tips], initial=np.inf) < FREE_LINK_CLEARANCE:
             failed.append("real_penetration")
