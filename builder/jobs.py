@@ -190,14 +190,25 @@ class LibraryTask:
 
 
 def margins_for(job: LibraryJob):
-    """The spec's margins with the hand's own ``all_loads`` where it gives one, and without
+    """The margins a library is planned and checked with: the spec's, with the hand entry's
+    own ``all_loads`` and ``friction_margin`` where it gives them; where neither the entry
+    nor the spec's ``margins`` names the friction margin, the hand sidecar's
+    ``friction_margin`` (how far that hand's model is from its real contacts); and without
     the link clearance for a built-in that has no description file (Margins.for_hand; from
     the hand's name, so the stored spec does not depend on this machine's shared data)."""
     from graspdb.hands.real_geometry import NOT_DESCRIBED
 
-    described = job.hand.builtin is None or job.hand.builtin not in NOT_DESCRIBED
+    h = job.hand
+    described = h.builtin is None or h.builtin not in NOT_DESCRIBED
     m = job.spec.margins.for_hand(described)
-    return m if job.hand.all_loads is None else dataclasses.replace(m, all_loads=job.hand.all_loads)
+    if h.all_loads is not None:
+        m = dataclasses.replace(m, all_loads=h.all_loads)
+    friction = h.friction_margin
+    if friction is None and h.sidecar is not None and "friction" not in job.spec.margins_named:
+        from graspdb.hands.sidecar import load_sidecar
+
+        friction = load_sidecar(h.sidecar).friction_margin
+    return m if friction is None else dataclasses.replace(m, friction=friction)
 
 
 def hand_geometry_for(entry: HandEntry, hand: HandModel):

@@ -5,6 +5,7 @@
     hands:                               # built-in names, or a description file + sidecar
       - barrett
       - {builtin: icub, all_loads: true}   # this hand's margins.all_loads
+      - {builtin: barrett, friction_margin: 0.3}   # this hand's margins.friction
       - {file: ../shared/data/hands/wonik_allegro_mjcf/right_hand.xml,
          sidecar: hands/sidecars/allegro_right.yaml, name: allegro}
     objects:
@@ -24,7 +25,8 @@
              stall: auto}                 # or {after: 200, violation: 0.01}: stop a solve
                       # never that close to feasible by then; auto: grids 200, 0.01; null: never
     margins: {friction: 0.1, epsilon_min: 0.002, min_normal_force_ratio: 0.3,
-              link_clearance: 0.001, all_loads: false}   # no link clearance for the iCub
+              link_clearance: 0.001, all_loads: false}   # no link clearance for the iCub;
+                      # friction unnamed: each hand's sidecar `friction_margin`, else 0.1
     validate: false                      # true: every library's grasps held in MuJoCo too
 
 Every path in a spec is relative to the spec file's folder (a nightly job's working
@@ -59,6 +61,8 @@ PAPER_RATIOS = (0.22, 0.44, 0.66)  # weight / (fingers × max fingertip force)
 SCHEMES = ("paper",)
 N_PAPER_STARTS = 126  # 42 orientations × 3 positions
 DEFAULT_SPEC = Path(__file__).with_name("default_spec.yaml")
+_MARGIN_KEYS = ("friction", "epsilon_min", "min_normal_force_ratio", "link_clearance",
+                "all_loads")
 
 
 @dataclass(frozen=True)
@@ -68,6 +72,9 @@ class HandEntry:
     file: Path | None = None  # URDF / MJCF
     sidecar: Path | None = None
     all_loads: bool | None = None  # this hand's margins.all_loads; None: the spec's
+    # this hand's margins.friction; None: the spec's margins.friction where it names one,
+    # else the hand's sidecar ``friction_margin``, else Margins' default (builder/jobs.py)
+    friction_margin: float | None = None
 
 
 @dataclass(frozen=True)
@@ -126,6 +133,9 @@ class BuildSpec:
     output: Path = Path("graspdb-build")
     margins: Margins = Margins()
     validate: bool = False  # hold every stored grasp in MuJoCo (builder/physics) when built
+    # the margins the spec names (the rest are Margins' defaults): a hand's sidecar
+    # ``friction_margin`` applies only where the spec does not name margins.friction
+    margins_named: tuple[str, ...] = ()
 
     def to_dict(self) -> dict:
         """JSON-able, paths as absolute strings."""
@@ -140,23 +150,33 @@ def _hand(src: str, i: int, doc, base: Path) -> HandEntry:
                             f"{', '.join(sorted(BUILTIN_HANDS))}) or {{file: PATH, sidecar: PATH}}")
         return HandEntry(doc, builtin=doc)
     if isinstance(doc, dict) and "builtin" in doc:
-        r = FieldReader(src, where, doc, ("builtin", "name", "all_loads"))
+        r = FieldReader(src, where, doc, ("builtin", "name", "all_loads", "friction_margin"))
         name = doc["builtin"]
         if name not in BUILTIN_HANDS:
             r.fail("builtin", f"{name!r}", f"a built-in hand ({', '.join(sorted(BUILTIN_HANDS))})")
-        all_loads = None if "all_loads" not in doc else r.boolean("all_loads", doc["all_loads"])
         return HandEntry(r.label("name", doc.get("name", name)), builtin=name,
-                         all_loads=all_loads)
-    r = FieldReader(src, where, doc, ("file", "sidecar", "name", "all_loads"))
+                         **_hand_margins(r, doc))
+    r = FieldReader(src, where, doc, ("file", "sidecar", "name", "all_loads", "friction_margin"))
     for k in ("file", "sidecar"):
         if k not in doc:
             r.fail(k, "missing", "a hand from files needs both file (URDF/MJCF) and sidecar "
                    "(YAML, see docs/adding-a-hand.md)")
     f = r.path("file", doc["file"], base, "URDF or MJCF file")
     sc = r.path("sidecar", doc["sidecar"], base, "grasp sidecar (YAML)")
-    all_loads = None if "all_loads" not in doc else r.boolean("all_loads", doc["all_loads"])
     return HandEntry(r.label("name", doc.get("name", sc.stem)), file=f, sidecar=sc,
-                     all_loads=all_loads)
+                     **_hand_margins(r, doc))
+
+
+def _hand_margins(r: FieldReader, doc: dict) -> dict:
+    """A hand entry's own all_loads and friction_margin (None where it gives none)."""
+    out = {"all_loads": None if "all_loads" not in doc else r.boolean("all_loads",
+                                                                       doc["all_loads"]),
+           "friction_margin": None}
+    if "friction_margin" in doc:
+        out["friction_margin"] = r.number("friction_margin", doc["friction_margin"],
+                                          "0 <= friction_margin <= 0.9 (forces within "
+                                          "μ(1 − m_μ))", lambda x: 0 <= x <= 0.9)
+    return out
 
 
 def _object(src: str, i: int, doc, base: Path) -> ObjectEntry:
@@ -277,9 +297,7 @@ def parse_spec(doc, base: Path, source: str = "<spec>", output_base: Path | None
                         continuation=v.boolean("continuation", v.doc.get("continuation", True)),
                         retry_cold=v.boolean("retry_cold", v.doc.get("retry_cold", True)),
                         compile=None if comp == "auto" else comp)
-    g = FieldReader(source, "margins", doc.get("margins", {}),
-                    ("friction", "epsilon_min", "min_normal_force_ratio", "link_clearance",
-                     "all_loads"))
+    g = FieldReader(source, "margins", doc.get("margins", {}), _MARGIN_KEYS)
     d = Margins()
     values = {k: g.number(k, g.doc.get(k, getattr(d, k)), "a finite number")
               for k in ("friction", "epsilon_min", "min_normal_force_ratio", "link_clearance")}
@@ -292,7 +310,8 @@ def parse_spec(doc, base: Path, source: str = "<spec>", output_base: Path | None
     out = out if out.is_absolute() else (output_base or base) / out
     return BuildSpec(r.label("name", doc.get("name", default_name)), source, tuple(hands),
                      tuple(objects), mu, weights, ratios, starts, solver, out.resolve(),
-                     margins, r.boolean("validate", doc.get("validate", False)))
+                     margins, r.boolean("validate", doc.get("validate", False)),
+                     tuple(sorted(k for k in g.doc if k in _MARGIN_KEYS)))
 
 
 def _optional_count(r: FieldReader, key: str, default: int | None) -> int | None:

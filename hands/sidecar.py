@@ -8,6 +8,8 @@
                                   #   the palm face (default: from the palm origin towards the
                                   #   mean fingertip contact at mid-range; `hand check` prints it)
     max_contact_force: 10.0       # N per fingertip
+    friction_margin: 0.3          # optional: the m_μ a build plans this hand with (forces
+                                  #   within μ(1 − m_μ)) unless its spec names one
     torque_limits:                # N·m
       default: 0.7                #   for joints the file gives no effort
       all: null                   #   for every joint, replacing the file's efforts
@@ -45,7 +47,7 @@ from graspdb.errors import HandModelError
 
 SCHEMA = "graspdb.hand-sidecar/1"
 _TOP = {"schema", "name", "description", "palm_link", "palm_normal", "max_contact_force",
-        "torque_limits", "fingers", "held", "couplings", "joint_limits", "collision"}
+        "friction_margin", "torque_limits", "fingers", "held", "couplings", "joint_limits", "collision"}
 _COLLISION = {"exclude_links", "max_spheres_per_link", "radius_scale", "extra_spheres",
               "outer_points_per_link"}
 
@@ -133,6 +135,9 @@ class Sidecar:
     description: str | None = None  # absolute path, when the sidecar names its file
     palm_normal: tuple[float, float, float] | None = None
     max_contact_force: float = 10.0
+    # the friction margin m_μ a build uses for this hand where its spec names none (how far
+    # the hand's model is from the real contact: builder/margins.py); None: the build's
+    friction_margin: float | None = None
     torque_default: float | None = None
     torque_all: float | None = None
     torque_joints: dict = field(default_factory=dict)
@@ -241,6 +246,12 @@ def parse_sidecar(doc, source: str = "<sidecar>", base: Path | None = None) -> S
     if not isinstance(outer, int) or isinstance(outer, bool) or not 0 <= outer <= 64:
         raise SidecarError(f"{w}collision.outer_points_per_link: {outer!r}; valid: an "
                            f"integer 0..64")
+    fm = doc.get("friction_margin")
+    if fm is not None:
+        fm = _number(fm, w + "friction_margin", False)
+        if not 0 <= fm <= 0.9:
+            raise SidecarError(f"{w}friction_margin: {fm}; valid: 0 <= friction_margin <= 0.9 "
+                               f"(forces within μ(1 − m_μ))")
     max_spheres = col.get("max_spheres_per_link", 6)
     if not isinstance(max_spheres, int) or max_spheres < 0:
         raise SidecarError(f"{w}collision.max_spheres_per_link: expected an integer >= 0")
@@ -250,6 +261,7 @@ def parse_sidecar(doc, source: str = "<sidecar>", base: Path | None = None) -> S
         palm_normal=None if doc.get("palm_normal") is None else _vec3(
             doc["palm_normal"], w + "palm_normal", unit=True),
         max_contact_force=_number(doc.get("max_contact_force", 10.0), w + "max_contact_force"),
+        friction_margin=fm,
         torque_default=None if tl.get("default") is None else _number(
             tl["default"], w + "torque_limits.default"),
         torque_all=None if tl.get("all") is None else _number(tl["all"], w + "torque_limits.all"),

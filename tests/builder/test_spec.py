@@ -81,6 +81,31 @@ def test_hand_from_files(shared_data):
     assert h.file == urdf and h.sidecar == SIDECAR and h.label == "barrett_bh280"
 
 
+def test_the_friction_margin_comes_from_the_hand_entry_the_spec_or_the_sidecar(
+        shared_data, tmp_path):
+    from graspdb.builder.jobs import expand, margins_for
+
+    urdf = shared_data / "hands" / "barrett_bh280_urdf" / "bh280.urdf"
+    sidecar = tmp_path / "barrett.yaml"
+    sidecar.write_text(SIDECAR.read_text() + "\nfriction_margin: 0.25\n")
+    own = {"file": str(urdf), "sidecar": str(sidecar), "name": "own"}
+
+    def friction(**spec):
+        return {j.hand.label: margins_for(j).friction for j in expand(parse({**BASE, **spec}))}
+
+    # the sidecar's where the spec names none; a hand without one keeps the default
+    assert friction(hands=[own, "barrett"]) == {"own": 0.25, "barrett": 0.1}
+    # the spec's margins.friction, named, wins over the sidecar's
+    assert friction(hands=[own, "barrett"], margins={"friction": 0.05}) == \
+        {"own": 0.05, "barrett": 0.05}
+    # and a hand entry's own wins over both
+    assert friction(hands=[{**own, "friction_margin": 0.4}, {"builtin": "barrett",
+                                                            "friction_margin": 0.0}],
+                    margins={"friction": 0.05}) == {"own": 0.4, "barrett": 0.0}
+    msg = error({**BASE, "hands": [{"builtin": "barrett", "friction_margin": 0.95}]})
+    assert "hands[0].friction_margin" in msg and "0 <= friction_margin <= 0.9" in msg
+
+
 def test_unknown_hand_lists_the_valid_ones():
     msg = error({**BASE, "hands": ["barret"]})
     assert "hands[0]" in msg and "'barret'" in msg and "barrett, icub" in msg

@@ -98,6 +98,8 @@ def test_several_problems_are_listed_together(allegro, shared_data, tmp_path):
     ({**BASE, "fingers": [{"link": "a", "normal": [0, 0, 0]}, {"link": "b"}]},
      "a direction of zero length"),
     ({**BASE, "max_contact_force": -1}, "max_contact_force: must be > 0"),
+    ({**BASE, "friction_margin": 1.2}, "friction_margin: 1.2; valid: 0 <= friction_margin"),
+    ({**BASE, "friction_margin": "high"}, "friction_margin: expected a number"),
     ({**BASE, "joint_limits": {"ffj0": [1, 0]}}, "lower 1.0 > upper 0.0"),
     ({**BASE, "couplings": {"ffj1": {"multiplier": 2}}}, "expected {follows"),
     ({**BASE, "collision": {"radius": 1}}, "collision: unknown key(s) ['radius']"),
@@ -107,6 +109,11 @@ def test_malformed_sidecars(doc, needle):
     with pytest.raises(SidecarError) as err:
         parse_sidecar(doc, "s.yaml")
     assert needle in str(err.value)
+
+
+def test_a_friction_margin_is_read_and_absent_by_default():
+    assert parse_sidecar(BASE).friction_margin is None
+    assert parse_sidecar({**BASE, "friction_margin": 0.3}).friction_margin == 0.3
 
 
 def test_unreadable_sidecar_files(tmp_path):
