@@ -113,16 +113,23 @@ class Superquadric(ImplicitSurface):
 
     def distance_estimate(self, p) -> np.ndarray:
         """g/‖∇g‖ from one evaluation of the shared terms (the repair calls it thousands of
-        times a query)."""
-        p, x2, y2, z2, s, F = self._parts(p)
+        times a query). Each power is taken once: u^(k−1) = u^k / u (u ≥ _SMOOTH > 0), and
+        h = F^(ε1/2) gives ∂h/∂F = (ε1/2) h / F, so g/‖∇g‖ = (h − 1) F / ((ε1/2) h ‖∇F‖)."""
+        p = as_points(p)
         e1, e2 = self.eps1, self.eps2
+        x2 = (p[:, 0] / self.a) ** 2 + _SMOOTH
+        y2 = (p[:, 1] / self.b) ** 2 + _SMOOTH
+        z2 = (p[:, 2] / self.c) ** 2 + _SMOOTH
+        xk, yk, zk = x2 ** (1 / e2), y2 ** (1 / e2), z2 ** (1 / e1)
+        s = xk + yk
+        sk = s ** (e2 / e1)
+        F = sk + zk
         h = F ** (e1 / 2)
-        dh_dF = (e1 / 2) * F ** (e1 / 2 - 1)
-        dF_ds = (e2 / e1) * s ** (e2 / e1 - 1)
-        gx = dF_ds * (1 / e2) * x2 ** (1 / e2 - 1) * 2 * p[:, 0] / self.a ** 2
-        gy = dF_ds * (1 / e2) * y2 ** (1 / e2 - 1) * 2 * p[:, 1] / self.b ** 2
-        gz = (1 / e1) * z2 ** (1 / e1 - 1) * 2 * p[:, 2] / self.c ** 2
-        return (h - 1.0) / (dh_dF * np.sqrt(gx * gx + gy * gy + gz * gz))
+        c = (sk / s) * (2 / e1)  # ∂F/∂s · (1/ε2) · 2, the x and y terms' common factor
+        gx = c * (xk / x2) * p[:, 0] / self.a ** 2
+        gy = c * (yk / y2) * p[:, 1] / self.b ** 2
+        gz = (2 / e1) * (zk / z2) * p[:, 2] / self.c ** 2
+        return (h - 1.0) * F / ((e1 / 2) * h * np.sqrt(gx * gx + gy * gy + gz * gz))
 
     def signed_distance_near(self, p) -> np.ndarray:
         """signed_distance in 16 descent steps: from the surface sample's nearest point, 16

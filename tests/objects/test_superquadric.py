@@ -144,6 +144,20 @@ def test_grad_matches_central_differences(s):
 
 
 @pytest.mark.parametrize("s", SHAPES, ids=IDS)
+def test_distance_estimate_is_g_over_its_gradient_norm(s):
+    p = shell(s, 300, 0.5, 2.0, seed=3)
+    expected = s.g(p) / np.linalg.norm(s.grad(p), axis=1)
+    np.testing.assert_allclose(s.distance_estimate(p), expected, rtol=1e-10, atol=1e-15)
+
+
+def test_distance_estimate_is_the_distance_on_a_sphere():
+    p = directions(50, seed=4) * np.linspace(0.2 * R, 3 * R, 50)[:, None]
+    # g = r/R − 1, ‖∇g‖ = 1/R: the estimate is exact
+    np.testing.assert_allclose(SPHERE.distance_estimate(p), np.linalg.norm(p, axis=1) - R,
+                               atol=1e-12)
+
+
+@pytest.mark.parametrize("s", SHAPES, ids=IDS)
 def test_casadi_g_and_gradient_equal_numpy(s):
     x, th = ca.SX.sym("p", 3), ca.SX.sym("theta", 5)
     gs = Superquadric.casadi_g(x, th)
