@@ -5,6 +5,12 @@ schema: graspdb.hand-sidecar/1
 name: allegro
 palm_link: palm                  # palm body frame: fingers extend along +z, palm face towards +x
 max_contact_force: 10.0          # N per fingertip (assumed: the datasheet gives no fingertip force)
+# plan within μ(1 − 0.3) unless the build spec names margins.friction: its capsule tips and
+# box phalanges touch further from the modelled pads than the Barrett's. The 7 YCB meshes at
+# their masses, 42 paper starts, μ 0.5 (2026-12-22): 0.1 → 0.3 took the verified grasps from
+# 46 to 53 and those holding the designed load in MuJoCo from 78 % to 85 % (soup can and
+# mustard bottle, 126 starts: 78 % → 92 %)
+friction_margin: 0.3
 torque_limits:
   default: 0.7                   # N·m per joint (Allegro Hand v4 datasheet, max joint torque)
 fingers:                         # four contact fingers; contact points and pad normals from the geometry

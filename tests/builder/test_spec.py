@@ -102,6 +102,10 @@ def test_the_friction_margin_comes_from_the_hand_entry_the_spec_or_the_sidecar(
     assert friction(hands=[{**own, "friction_margin": 0.4}, {"builtin": "barrett",
                                                             "friction_margin": 0.0}],
                     margins={"friction": 0.05}) == {"own": 0.4, "barrett": 0.0}
+    # the shipped Allegro sidecar plans with 0.3 (README "The friction margin")
+    allegro = {"file": str(shared_data / "hands/wonik_allegro_mjcf/right_hand.xml"),
+               "sidecar": str(REPO / "hands/sidecars/allegro_right.yaml"), "name": "allegro"}
+    assert friction(hands=[allegro]) == {"allegro": 0.3}
     msg = error({**BASE, "hands": [{"builtin": "barrett", "friction_margin": 0.95}]})
     assert "hands[0].friction_margin" in msg and "0 <= friction_margin <= 0.9" in msg
 
