@@ -49,6 +49,9 @@ def _synth_parser(sub) -> None:
     p.add_argument("--starts", type=int, default=20, help="number of starts, 1..126")
     p.add_argument("--all-loads", action="store_true",
                    help="plan for the weight along ±x, ±y, ±z too (builder/margins.py)")
+    p.add_argument("--friction-margin", type=float,
+                   help="m_μ: forces within μ(1 − m_μ), 0..0.9 (default: the sidecar's "
+                        "friction_margin, else 0.1)")
     p.add_argument("--max-iter", type=int, default=600, help="IPOPT iteration limit")
     p.add_argument("--continuation", action="store_true",
                    help="solve each start first at μ 0.9 and a light weight, then warm-start "
@@ -93,10 +96,16 @@ def _cmd_synth(args) -> int:
 
     # the verifier checks the real hand (its description file) as a build does
     geometry = hand_geometry(hand, description_file(args.hand_file, args.sidecar))
+    friction = args.friction_margin
+    if friction is None and args.sidecar:  # the hand's own, as a build takes it
+        from graspdb.hands.sidecar import load_sidecar
+
+        friction = load_sidecar(args.sidecar).friction_margin
+    margins = Margins(**({} if friction is None else {"friction": friction}),
+                      all_loads=args.all_loads)
     options = ProgramOptions(max_iter=args.max_iter,
                              compile=obj.kind in ("superquadric", "sdf_grid"),
-                             margins=Margins(all_loads=args.all_loads).for_hand(
-                                 geometry is not None))
+                             margins=margins.for_hand(geometry is not None))
     if args.continuation:
         easy = TrialParams(mu=max(trial.mu, 0.9),
                            weight=min(trial.weight, hand.weight_for_ratio(0.22)),
@@ -122,6 +131,7 @@ def _cmd_synth(args) -> int:
                           "centre_of_mass_source": com_source},
                "trial": {"mu": trial.mu, "weight_N": trial.weight,
                          "gravity_object_frame": list(trial.gravity)},
+               "margins": options.margins.to_dict(),
                "summary": summary, "grasps": [g.to_dict() for g in shown]}
         json.dump(doc, sys.stdout, indent=1)
         print()

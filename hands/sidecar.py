@@ -47,7 +47,8 @@ from graspdb.errors import HandModelError
 
 SCHEMA = "graspdb.hand-sidecar/1"
 _TOP = {"schema", "name", "description", "palm_link", "palm_normal", "max_contact_force",
-        "friction_margin", "torque_limits", "fingers", "held", "couplings", "joint_limits", "collision"}
+        "friction_margin", "torque_limits", "fingers", "held", "couplings", "joint_limits",
+        "collision"}
 _COLLISION = {"exclude_links", "max_spheres_per_link", "radius_scale", "extra_spheres",
               "outer_points_per_link"}
 

@@ -2,6 +2,8 @@
 
 import json
 
+import numpy as np
+
 import pytest
 
 from graspdb.cli import main
@@ -21,6 +23,21 @@ def test_synth_json_reports_every_field_another_program_needs(capsys):
     for key in ("epsilon", "verified", "verdict", "torque_objective_Nm", "joint_torques_Nm"):
         assert key in g
     assert g["solver"]["iterations"] > 0 and g["solver"]["solve_time_s"] > 0
+    assert doc["margins"]["friction"] == 0.1  # a built-in hand: the build default
+
+
+def test_synth_plans_within_the_friction_margin_it_is_given(capsys):
+    assert main(["synth", "--hand", "barrett", "--starts", "6", "--mu", "0.5",
+                 "--friction-margin", "0.3", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["margins"]["friction"] == 0.3
+    solved = [g for g in doc["grasps"] if g["solver"]["success"]]
+    assert solved, "none of 6 Barrett cylinder starts solved"
+    for g in solved:  # the program's forces keep inside μ(1 − m_μ)
+        for c in g["contacts"]:
+            f, n = np.array(c["force_N"]), np.array(c["normal"])
+            fn = -f @ n  # normals point out of the object, forces into it
+            assert np.linalg.norm(f + fn * n) <= 0.5 * 0.7 * fn * (1 + 1e-2) + 1e-6
 
 
 def test_synth_text_output_names_the_verdict(capsys):
@@ -37,6 +54,7 @@ def test_synth_text_output_names_the_verdict(capsys):
     (["synth", "--mu", "nan"], "0 < mu"),
     (["synth", "--weight", "-1"], "weight >= 0"),
     (["synth", "--starts", "500"], "1..126"),
+    (["synth", "--friction-margin", "1.5"], "0.0 <= friction <= 0.9"),
     (["synth", "--superquadric", "0.03", "0.03", "0.06", "3", "1"], "0.1 <= eps <= 1.9"),
 ])
 def test_bad_input_gets_a_clear_error_not_a_traceback(argv, needle, capsys):
