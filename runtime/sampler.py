@@ -35,8 +35,12 @@ ANCHORS = 3  # stored grasps slid towards the palm pose before any draw
 # at held-out poses the reply is 6.7× (Barrett) and 8.3× (iCub) closer than the nearest
 # stored grasp, against 2.1× and 2.1× with the near slide alone; off the grasps ("near"
 # requests) about as many are answered (Barrett 21 against 24 of 60, iCub 31 against 33)
+# (docs/service.md). The far slide's 5 steps are lengthened to the stored grasp's gap to the
+# request, up to FAR_STEPS (LibrarySampler._reach): on YCB libraries, whose nearest stored
+# grasp is 6-10 cm away, the reply went from 1.11x to 1.80x closer (Barrett, soup can)
 SLIDES = ((5, (0.008, 0.08)), (3, (0.005, 0.05)))  # (steps, pull per step (m, rad))
 SETTLE = 6  # then steps without the pull, to converge
+FAR_STEPS = 12  # the far slide's most steps, where a stored grasp is further than 5 reach
 
 
 def palm_gaps(positions, quaternions, position, quaternion_xyzw):
@@ -173,6 +177,18 @@ class LibrarySampler:
         radii = np.r_[np.zeros(1 + len(contacts)), [s.radius for s in self.hand.spheres]]
         return pts, radii
 
+    def _reach(self, row: int, slide, position, quaternion_xyzw):
+        """The far slide lengthened to cover the stored grasp's gap to the palm pose (up to
+        FAR_STEPS steps); the near slide as it is."""
+        steps, (dp, da) = slide
+        if slide != SLIDES[0] or not FAR_STEPS:
+            return slide
+        gap_p, gap_a = (float(v[0]) for v in palm_gaps(self.palm_position[row][None],
+                                                         self.palm_quaternion[row][None],
+                                                         position, quaternion_xyzw))
+        need = int(np.ceil(max(gap_p / dp, gap_a / da)))
+        return (int(np.clip(need, steps, FAR_STEPS)), (dp, da))
+
     def candidates(self, position, quaternion_xyzw, rng: np.random.Generator,
                    anchors: int = ANCHORS):
         """Groups of starts for the repair, best first, each a list of (kind, stored row,
@@ -182,7 +198,7 @@ class LibrarySampler:
         its likeliest component's mean, each with the nearest stored grasp's row (whose
         cell, μ and weight, it is checked in). A group is repaired in one batch."""
         yield [("anchor", int(row), self.palm_position[row], self.palm_quaternion[row],
-                self.joints[row], slide)
+                self.joints[row], self._reach(row, slide, position, quaternion_xyzw))
                for row in self.nearest(position, quaternion_xyzw, anchors) for slide in SLIDES]
         first = True
         while True:
