@@ -35,12 +35,12 @@ ANCHORS = 3  # stored grasps slid towards the palm pose before any draw
 # at held-out poses the reply is 6.7× (Barrett) and 8.3× (iCub) closer than the nearest
 # stored grasp, against 2.1× and 2.1× with the near slide alone; off the grasps ("near"
 # requests) about as many are answered (Barrett 21 against 24 of 60, iCub 31 against 33)
-# (docs/service.md). The far slide's 5 steps are lengthened to the stored grasp's gap to the
-# request, up to FAR_STEPS (LibrarySampler._reach): on YCB libraries, whose nearest stored
-# grasp is 6-10 cm away, the reply went from 1.11x to 1.80x closer (Barrett, soup can)
+# The far slide's 5 steps are lengthened to the stored grasp's gap to the request, up to
+# FAR_STEPS (LibrarySampler._reach): on YCB libraries, whose nearest stored grasp is 6-10 cm
+# away, the reply went from 1.11x to 1.80x closer (Barrett, soup can; docs/service.md)
 SLIDES = ((5, (0.008, 0.08)), (3, (0.005, 0.05)))  # (steps, pull per step (m, rad))
 SETTLE = 6  # then steps without the pull, to converge
-FAR_STEPS = 12  # the far slide's most steps, where a stored grasp is further than 5 reach
+FAR_STEPS = 12  # the far slide's most steps, for a stored grasp beyond 5 steps' reach
 
 
 def palm_gaps(positions, quaternions, position, quaternion_xyzw):
