@@ -24,7 +24,10 @@ AXIS_LOADS = np.vstack([np.eye(3), -np.eye(3)])
 
 @dataclass(frozen=True)
 class Margins:
-    friction: float = 0.1  # m_μ: forces within μ(1 − m_μ); 0 = the Coulomb limit itself
+    # m_μ: forces within μ(1 − m_μ); 0 = the Coulomb limit itself. A hand may have its own
+    # (its sidecar's or its spec entry's ``friction_margin``: builder/jobs.margins_for); the
+    # shipped Allegro sidecar says 0.3 (README "The friction margin")
+    friction: float = 0.1
     epsilon_min: float = 0.002  # least Ferrari–Canny ε (torque length 0.05 m, L1 wrenches)
     # each finger pushes ≥ this × f_max (N / N). A finger at a token force lets go first
     # in MuJoCo (the Allegro's tray-like grasps: three tips under the object, the thumb at
