@@ -56,29 +56,44 @@ class Superquadric(ImplicitSurface):
 
     # --- numpy -------------------------------------------------------------------------
     def _parts(self, p):
+        """(p, F (N,), the terms ∇F is made of) at points p of the inside-outside function
+        F = h^(2/ε1); each power is taken once and reused: u^(k−1) = u^k / u (u ≥ _SMOOTH)."""
         p = as_points(p)
         x2 = (p[:, 0] / self.a) ** 2 + _SMOOTH
         y2 = (p[:, 1] / self.b) ** 2 + _SMOOTH
         z2 = (p[:, 2] / self.c) ** 2 + _SMOOTH
-        s = x2 ** (1 / self.eps2) + y2 ** (1 / self.eps2)
-        F = s ** (self.eps2 / self.eps1) + z2 ** (1 / self.eps1)
-        return p, x2, y2, z2, s, F
+        xk, yk, zk = x2 ** (1 / self.eps2), y2 ** (1 / self.eps2), z2 ** (1 / self.eps1)
+        s = xk + yk
+        sk = s ** (self.eps2 / self.eps1)
+        return p, sk + zk, (x2, y2, z2, xk, yk, zk, s, sk)
+
+    def _grad_F(self, p, terms) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """∂F/∂x, ∂F/∂y, ∂F/∂z, each (N,), from ``_parts``' terms (unstacked: the repair's
+        distance estimate needs only their norm)."""
+        x2, y2, z2, xk, yk, zk, s, sk = terms
+        c = (sk / s) * (2 / self.eps1)  # ∂F/∂s · (1/ε2) · 2, the x and y terms' factor
+        return (c * (xk / x2) * p[:, 0] / self.a ** 2, c * (yk / y2) * p[:, 1] / self.b ** 2,
+                (2 / self.eps1) * (zk / z2) * p[:, 2] / self.c ** 2)
 
     def h(self, p) -> np.ndarray:
-        return self._parts(p)[-1] ** (self.eps1 / 2)
+        return self._parts(p)[1] ** (self.eps1 / 2)
 
     def g(self, p) -> np.ndarray:
         return self.h(p) - 1.0
 
     def grad(self, p) -> np.ndarray:
-        p, x2, y2, z2, s, F = self._parts(p)
-        e1, e2 = self.eps1, self.eps2
-        dh_dF = (e1 / 2) * F ** (e1 / 2 - 1)
-        dF_ds = (e2 / e1) * s ** (e2 / e1 - 1)
-        gx = dF_ds * (1 / e2) * x2 ** (1 / e2 - 1) * 2 * p[:, 0] / self.a ** 2
-        gy = dF_ds * (1 / e2) * y2 ** (1 / e2 - 1) * 2 * p[:, 1] / self.b ** 2
-        gz = (1 / e1) * z2 ** (1 / e1 - 1) * 2 * p[:, 2] / self.c ** 2
-        return dh_dF[:, None] * np.stack([gx, gy, gz], axis=1)
+        p, F, terms = self._parts(p)
+        e1 = self.eps1
+        return ((e1 / 2) * F ** (e1 / 2 - 1))[:, None] * np.stack(self._grad_F(p, terms), axis=1)
+
+    def distance_estimate(self, p) -> np.ndarray:
+        """g/‖∇g‖ from one evaluation of the shared terms (the repair calls it thousands of
+        times a query): with h = F^(ε1/2), ∂h/∂F = (ε1/2) h / F, so g/‖∇g‖ =
+        (h − 1) F / ((ε1/2) h ‖∇F‖)."""
+        p, F, terms = self._parts(p)
+        gx, gy, gz = self._grad_F(p, terms)
+        h = F ** (self.eps1 / 2)
+        return (h - 1.0) * F / ((self.eps1 / 2) * h * np.sqrt(gx * gx + gy * gy + gz * gz))
 
     def signed_distance(self, p, iterations: int = 80) -> np.ndarray:
         """True signed Euclidean distance: nearest surface sample, then a descent on the surface.
@@ -110,26 +125,6 @@ class Superquadric(ImplicitSurface):
             if not len(live):
                 break
         return np.where(self.g(p) < 0, -dist, dist)
-
-    def distance_estimate(self, p) -> np.ndarray:
-        """g/‖∇g‖ from one evaluation of the shared terms (the repair calls it thousands of
-        times a query). Each power is taken once: u^(k−1) = u^k / u (u ≥ _SMOOTH > 0), and
-        h = F^(ε1/2) gives ∂h/∂F = (ε1/2) h / F, so g/‖∇g‖ = (h − 1) F / ((ε1/2) h ‖∇F‖)."""
-        p = as_points(p)
-        e1, e2 = self.eps1, self.eps2
-        x2 = (p[:, 0] / self.a) ** 2 + _SMOOTH
-        y2 = (p[:, 1] / self.b) ** 2 + _SMOOTH
-        z2 = (p[:, 2] / self.c) ** 2 + _SMOOTH
-        xk, yk, zk = x2 ** (1 / e2), y2 ** (1 / e2), z2 ** (1 / e1)
-        s = xk + yk
-        sk = s ** (e2 / e1)
-        F = sk + zk
-        h = F ** (e1 / 2)
-        c = (sk / s) * (2 / e1)  # ∂F/∂s · (1/ε2) · 2, the x and y terms' common factor
-        gx = c * (xk / x2) * p[:, 0] / self.a ** 2
-        gy = c * (yk / y2) * p[:, 1] / self.b ** 2
-        gz = (2 / e1) * (zk / z2) * p[:, 2] / self.c ** 2
-        return (h - 1.0) * F / ((e1 / 2) * h * np.sqrt(gx * gx + gy * gy + gz * gz))
 
     def signed_distance_near(self, p) -> np.ndarray:
         """signed_distance in 16 descent steps: from the surface sample's nearest point, 16
