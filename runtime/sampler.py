@@ -180,9 +180,9 @@ class LibrarySampler:
     def _reach(self, row: int, slide, position, quaternion_xyzw):
         """The far slide lengthened to cover the stored grasp's gap to the palm pose (up to
         FAR_STEPS steps); the near slide as it is."""
-        steps, (dp, da) = slide
-        if slide != SLIDES[0] or not FAR_STEPS:
+        if slide != SLIDES[0]:
             return slide
+        steps, (dp, da) = slide
         gap_p, gap_a = (float(v[0]) for v in palm_gaps(self.palm_position[row][None],
                                                          self.palm_quaternion[row][None],
                                                          position, quaternion_xyzw))
