@@ -145,6 +145,22 @@ def test_the_programs_friction_cones_are_real_cones(barrett_program, mu):
         assert np.allclose(steps, 360 / len(e))
 
 
+def test_a_friction_margin_narrows_the_programs_cones_to_mu_times_one_minus_it():
+    """The margin a hand or spec gives (builder/jobs.margins_for, `synth --friction-margin`)
+    is the program's: its cone edges lie at atan(μ (1 − m_μ)) from the inward normal."""
+    from graspdb.builder.margins import Margins
+
+    hand, obj = load_hand("barrett"), cylinder()
+    prog = program_for(hand, Superquadric, 5,
+                       ProgramOptions(compile=False, margins=Margins(friction=0.3)))
+    trial = TrialParams(mu=0.5, weight=5.0)
+    start = paper_starts(obj.bounding_radius, palm_normal=hand.palm_normal)[4]
+    x = prog.initial_guess(start.position, start.quaternion)
+    pts = np.array(hand_points_in_object(hand, x[:3], x[3:7], x[prog.sl["q"]]).contact_points)
+    for e, n_out in zip(prog.cone_edges(x, trial, obj), obj.normal(pts)):
+        assert np.allclose(np.degrees(np.arccos(e @ -n_out)), np.degrees(np.arctan(0.5 * 0.7)))
+
+
 def test_sweep_keeps_the_trial_order_and_cold_sweeps_equal_independent_trials():
     hand, obj = load_hand("barrett"), cylinder()
     trials = [TrialParams(0.5, 20.0), TrialParams(0.9, 5.0)]
