@@ -93,7 +93,7 @@ def run(label, hand, hand_spec, surface, truth, obj_spec, margins, geometry, sta
         forces = gripped(g.solution.forces, g.contact_normals, g.verdict.all_loads_squeeze)
         st = GraspState(g.solution.position, g.solution.quaternion, g.joint_positions,
                         g.contact_normals, forces, trial.mu, trial.weight,
-                        np.asarray(trial.gravity))
+                        np.asarray(trial.gravity), g.contact_points)
         held.append(hold_test(scene, st))
     des = np.mean([h.held_designed for h in held]) if held else float("nan")
     six = np.mean([h.held[1:].all() for h in held]) if held else float("nan")

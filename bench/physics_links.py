@@ -80,7 +80,7 @@ def library(path: Path, min_force: float) -> list[tuple[bool, bool]]:
         scene.reset(d, g.palm_position, g.palm_quaternion_xyzw, g.joint_positions, g.mu,
                     g.weight / G)
         ctrl = FingerController(scene, g.joint_positions, g.contact_normals, g.contact_forces,
-                                st.control)
+                                st.control, g.contact_points)
         ctrl.start(d)
         d.eq_active[scene.pin] = True
         run(m, scene, d, ctrl, st.settle_s, st)

@@ -106,7 +106,7 @@ class _Physics:
         n = g.check.contact_normals
         state = GraspState(g.position, g.quaternion_xyzw, g.theta, n,
                            gripped(g.check.forces, n, verdict.all_loads_squeeze), s.mu,
-                           s.weight, np.asarray(s.gravity, float))
+                           s.weight, np.asarray(s.gravity, float), g.check.contact_points)
         self.held.append(hold_test(self.scene, state).held)
 
     def report(self) -> str:

@@ -9,8 +9,14 @@ move only a finger's *own* coordinates: those that move this contact finger and 
 Compliance (eq. 17, δθ = K (f_d − f)): every ``period`` the normal force f_i that finger i's
 tip link exerts on the object (mj_contactForce over its geoms' contacts with the object) is
 compared with the planned one, f_d,i = −f_i·n_i (the stored force on its outward normal),
-and the finger's targets move along its closing direction v_i = Cᵀ Jᵢᵀ n_pad (the pad
-point's Jacobian on the pad normal): δq = K v_i (f_d − f) period. With a blocked finger
+and the finger's targets move along its closing direction v_i = Cᵀ Jᵢᵀ (−n_i): the
+Jacobian of the grasp's own contact point, pushing along the object's inward normal there,
+both fixed on the tip link as they were at t = 0: δq = K v_i (f_d − f) period. The grasp's
+contact, not the pad's middle and axis: a rolling pad touches anywhere on its surface, and
+with the middle's normal a finger of the Allegro's YCB banana and drill grasps turned its
+proximal joint open, slid away and settled at 0 N. Measured on last stop's 53 Allegro
+grasps (7 YCB meshes, m_μ 0.3), before / after in one run: 45 / 50 held the designed load,
+12 / 13 all six; the default Barrett cylinder library's 107: 107 / 107 and 79 / 84. With a blocked finger
 f ≈ kp vᵀδq / |v|², so K = 1 / (kp τ) makes the force error decay with time constant τ.
 A finger that touches nothing yet (f = 0 < f_d) closes at least at ``approach_speed``, as
 eq. 17 with a small f_d would take seconds to cover the gap left by the real geometry.
@@ -77,8 +83,14 @@ class FingerController:
     """Servo targets for one grasp; ``update`` once per ``settings.period`` of sim time."""
 
     def __init__(self, scene: Scene, theta, contact_normals, contact_forces,
-                 settings: ControlSettings = ControlSettings()):
+                 settings: ControlSettings = ControlSettings(), contact_points=None):
+        """``contact_points`` (F, 3) m, object frame (= world at t = 0): where the grasp
+        touches; None pushes at each pad's middle along its axis (a point pad's contact)."""
         self.scene, self.st = scene, settings
+        self.contact_points = None if contact_points is None else \
+            np.asarray(contact_points, float).reshape(len(contact_normals), 3)
+        # (points (F, 3), inward normals (F, 3)) in the tip links' frames: fix_contacts
+        self.link_contacts = None
         hand = scene.hand
         self.C, self.c = hand.coupling
         idx = [hand.joint_names.index(n) for n in hand.dof_names]
@@ -88,6 +100,7 @@ class FingerController:
         self.lo = np.maximum(lo, self.q0 - settings.max_closure)
         self.hi = np.minimum(hi, self.q0 + settings.max_closure)
         n, F = np.asarray(contact_normals, float), np.asarray(contact_forces, float)
+        self.normals = n
         self.f_d = np.maximum(0.0, -np.sum(n * F, axis=1))  # planned normal force, N
         self.own = finger_dofs(hand)
         kp = scene.model.actuator_gainprm[scene.actuators, 0]
@@ -148,13 +161,31 @@ class FingerController:
             if i >= 0:
                 yield k, i
 
-    def closing_directions(self, d: mj.MjData) -> np.ndarray:
-        """(F, nq): v_i = Cᵀ Jᵢᵀ n_pad, restricted to each finger's own coordinates."""
+    def fix_contacts(self, d: mj.MjData) -> None:
+        """The grasp's contact points and inward normals in their tip links' frames, from
+        the configuration in ``d`` (t = 0), so that they move with the fingers."""
         sc, hand = self.scene, self.scene.hand
-        V = np.zeros((len(hand.contacts), self.C.shape[1]))
+        pts, nrm = [], []
         for i, (c, b) in enumerate(zip(hand.contacts, sc.finger_bodies)):
+            if self.contact_points is None:
+                pts.append(c.point)
+                nrm.append(c.normal)
+                continue
             R = d.xmat[b].reshape(3, 3)
-            p, n = d.xpos[b] + R @ c.point, R @ c.normal
+            pts.append(R.T @ (self.contact_points[i] - d.xpos[b]))
+            nrm.append(R.T @ -self.normals[i])
+        self.link_contacts = (np.array(pts), np.array(nrm))
+
+    def closing_directions(self, d: mj.MjData) -> np.ndarray:
+        """(F, nq): v_i = Cᵀ Jᵢᵀ n (the contact point's Jacobian on the inward normal, both
+        fixed on the tip link), restricted to each finger's own coordinates."""
+        sc, hand = self.scene, self.scene.hand
+        if self.link_contacts is None:
+            self.fix_contacts(d)
+        V = np.zeros((len(hand.contacts), self.C.shape[1]))
+        for i, (point, normal, b) in enumerate(zip(*self.link_contacts, sc.finger_bodies)):
+            R = d.xmat[b].reshape(3, 3)
+            p, n = d.xpos[b] + R @ point, R @ normal
             mj.mj_jac(sc.model, d, self._jac, None, p, b)
             V[i] = self.C.T @ (self._jac[:, sc.joint_dof].T @ n)
         return np.where(self.own, V, 0.0)
@@ -192,6 +223,7 @@ class FingerController:
 
     def start(self, d: mj.MjData) -> None:
         """Seat the fingers, then set the targets at t = 0 (the squeeze here, once)."""
+        self.fix_contacts(d)
         self.backed_off = self.seat(d)
         self.q_seated = self.q.copy()
         if self.st.mode == "squeeze":

@@ -65,6 +65,9 @@ class GraspState:
     mu: float
     weight: float  # N
     gravity: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, -1.0]))
+    # (F, 3) m: where each finger touches (the controller pushes there); None: at the pads'
+    # middles, as a point pad touches
+    contact_points: np.ndarray | None = None
 
     @classmethod
     def from_table(cls, grasps, i: int, gravity, grip=None) -> GraspState:
@@ -74,7 +77,8 @@ class GraspState:
         return cls(grasps.palm_position[i], grasps.palm_quaternion_xyzw[i],
                    grasps.joint_positions[i], grasps.contact_normals[i],
                    gripped(grasps.contact_forces[i], grasps.contact_normals[i], grip),
-                   float(grasps.mu[i]), float(grasps.weight[i]), np.asarray(gravity, float))
+                   float(grasps.mu[i]), float(grasps.weight[i]), np.asarray(gravity, float),
+                   grasps.contact_points[i])
 
 
 def gripped(forces, normals, grip=None) -> np.ndarray:
@@ -141,7 +145,7 @@ def hold_test(scene: Scene, grasp: GraspState, settings: HoldSettings = HoldSett
     ctrl = None
     if scene.hand is not None:
         ctrl = FingerController(scene, grasp.joint_positions, grasp.contact_normals,
-                                grasp.contact_forces, st.control)
+                                grasp.contact_forces, st.control, grasp.contact_points)
         ctrl.start(d)
     per = max(1, int(round(st.control.period / m.opt.timestep)))
     ob = scene.object_body

@@ -38,7 +38,8 @@ def state(g, **change) -> GraspState:
     s = g.solution
     return dataclasses.replace(GraspState(s.position, s.quaternion, g.joint_positions,
                                           g.contact_normals, s.forces, g.trial.mu,
-                                          g.trial.weight, np.asarray(g.trial.gravity)), **change)
+                                          g.trial.weight, np.asarray(g.trial.gravity),
+                                          g.contact_points), **change)
 
 
 @pytest.fixture(scope="module")
@@ -188,13 +189,55 @@ def test_compliance_reaches_the_planned_normal_forces(scene, barrett):
     errors, touching = [], []
     for grasp in barrett[2]:
         g = state(grasp)
-        ctrl = FingerController(scene, g.joint_positions, g.contact_normals, g.contact_forces)
+        ctrl = FingerController(scene, g.joint_positions, g.contact_normals, g.contact_forces,
+                                contact_points=g.contact_points)
         f = ctrl.normal_forces(settled(scene, g, ctrl, 2.0, 0.6))
         touching += list(f > 0)
         reachable = ctrl.f_d < 0.5 * hand.max_contact_force
         errors += list(np.abs(f - ctrl.f_d)[reachable])
     assert np.mean(touching) >= 0.8, touching
     assert np.median(errors) < 0.1 * hand.max_contact_force, errors
+
+
+def test_the_force_loop_pushes_where_the_grasp_touches(scene, barrett):
+    """Eq. 17 acts at the grasp's own contacts: fixed on the tip links at t = 0, they map
+    back onto the stored points and inward normals; a small closing step moves each point
+    into the object along its normal; and the same step brings the finger's real geometry
+    (MuJoCo's collision of the URDF's meshes) nearer the object, or into it."""
+    m = scene.model
+    for grasp in barrett[2]:
+        g = state(grasp)
+        ctrl = FingerController(scene, g.joint_positions, g.contact_normals, g.contact_forces,
+                                contact_points=g.contact_points)
+        d = mj.MjData(m)
+        scene.reset(d, g.palm_position, g.palm_quaternion_xyzw, g.joint_positions, 0.5, 1.0)
+        ctrl.fix_contacts(d)
+        V = ctrl.closing_directions(d)
+        for i, (point, normal, b) in enumerate(zip(*ctrl.link_contacts, scene.finger_bodies)):
+            R = d.xmat[b].reshape(3, 3)
+            np.testing.assert_allclose(d.xpos[b] + R @ point, g.contact_points[i], atol=1e-9)
+            np.testing.assert_allclose(R @ normal, -g.contact_normals[i], atol=1e-9)
+            if not np.any(V[i]):
+                continue
+            gap0 = _finger_gap(scene, ctrl, d, i)
+            e = mj.MjData(m)
+            mj.mj_copyData(e, m, d)
+            step = 0.01 * V[i] / np.abs(V[i]).max()  # 0.01 rad on its most effective joint
+            e.qpos[scene.joint_qpos] = ctrl.C @ (ctrl.q0 + step) + ctrl.c
+            mj.mj_forward(m, e)
+            moved = e.xpos[b] + e.xmat[b].reshape(3, 3) @ point - g.contact_points[i]
+            # inwards: to first order n·J C v = |v|² (a finger's own joints need not move
+            # the point along n itself, only into the object)
+            assert moved @ -g.contact_normals[i] > 0.1 * np.linalg.norm(moved) > 0
+            assert _finger_gap(scene, ctrl, e, i) < gap0
+
+
+def _finger_gap(scene, ctrl, d, finger: int) -> float:
+    """m: the least signed distance between finger's tip geoms and the object (MuJoCo's
+    collision geometry; < 0 inside)."""
+    fromto = np.zeros(6)
+    return min(mj.mj_geomDistance(scene.model, d, int(h), int(o), 0.05, fromto)
+               for h in scene.finger_geoms[finger] for o in scene.object_geoms)
 
 
 def test_finger_sensing_feels_every_link_of_the_finger_and_the_tip_sensing_only_its_tip(
