@@ -7,7 +7,7 @@ name: default
 output: graspdb-build
 hands:
   # planned to hold its weight along every axis too (builder/margins.py): 100 % of its grasps
-  # hold the designed load in MuJoCo and 74 % all six axes (`graspdb validate`, 2026-12-21)
+  # hold the designed load in MuJoCo and 79 % all six axes (`graspdb validate`, 2026-12-22)
   - {builtin: barrett, all_loads: true}
   # not the iCub: its 0.3 N fingertips rarely can (5 of 168 trials verify with it), and no
   # description file lets its grasps be simulated
