@@ -24,7 +24,8 @@ so that what passes here passes there (tests/runtime/test_sample_check.py compar
   (the minimal-Σ|τ| LP); with the library's ``all_loads`` margin, forces that hold the
   weight along each of ±x, ±y, ±z too (an LP each: the certificate the verifier checks).
 
-Object frame, SI units. scipy (qhull) and highspy (HiGHS) are imported on the first check
+In that order, stopping at the first that fails, except that the real links come last: they
+reject seldom and cost as much as ε. Object frame, SI units. scipy (qhull) and highspy (HiGHS) are imported on the first check
 only: a service that never samples stays as light as before.
 """
 
@@ -98,6 +99,25 @@ def _normal_spread_deg(surface, pts: np.ndarray, n: np.ndarray) -> float:
     return float(np.degrees(np.arccos(np.clip(cos.min(), -1.0, 1.0))))
 
 
+def _real_penetration(hand: HandModel, surface, geometry, hp) -> tuple[float, bool]:
+    """(m the contact links' real geometry lies inside, whether that is within REAL_TOL and
+    every other link keeps FREE_LINK_CLEARANCE outside) for the hand at ``hp``'s frames."""
+    # the real links, not the program's spheres: measured, 1 of 26 Allegro samples on the
+    # soup can passed everything else and failed the verifier's real penetration
+    P = geometry.points(hp.link_frames)
+    sd = surface.distance_estimate(P)
+    # links without a contact: the verifier allows none of them inside
+    off_tips = ~geometry.on_links(hp.link_frames, hand.contact_links)
+    # the dense samples around those near the surface, as the verifier looks (a rim lies
+    # deeper than the coarse samples say)
+    Q, _, q_tip = geometry.refine(hp.link_frames, sd < REFINE_MARGIN, hand.contact_links)
+    if len(Q):
+        sd = np.concatenate([sd, surface.distance_estimate(Q)])
+        off_tips = np.concatenate([off_tips, ~q_tip])
+    real = float(max(0.0, -np.min(sd[~off_tips], initial=np.inf)))
+    return real, real <= REAL_TOL and np.min(sd[off_tips], initial=np.inf) >= FREE_LINK_CLEARANCE
+
+
 def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, contact_points,
                  settings: CheckSettings, stop_early: bool = True,
                  geometry=None) -> SampleCheck:
@@ -139,23 +159,6 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
         clear = float(np.min(surface.signed_distance_near(centres[near]) - radii[near]))
     if clear < -CLEARANCE_TOL:
         failed.append("penetration")
-    real = float("nan")
-    if geometry is not None and not (failed and stop_early):
-        # the real links, not the program's spheres: measured, 1 of 26 Allegro samples on
-        # the soup can passed everything else and failed the verifier's real penetration
-        P = geometry.points(hp.link_frames)
-        sd = surface.distance_estimate(P)
-        # links without a contact: the verifier allows none of them inside
-        off_tips = ~geometry.on_links(hp.link_frames, hand.contact_links)
-        # the dense samples around those near the surface, as the verifier looks (a rim
-        # lies deeper than the coarse samples say)
-        Q, _, q_tip = geometry.refine(hp.link_frames, sd < REFINE_MARGIN, hand.contact_links)
-        if len(Q):
-            sd = np.concatenate([sd, surface.distance_estimate(Q)])
-            off_tips = np.concatenate([off_tips, ~q_tip])
-        real = float(max(0.0, -np.min(sd[~off_tips], initial=np.inf)))
-        if real > REAL_TOL or np.min(sd[off_tips], initial=np.inf) < FREE_LINK_CLEARANCE:
-            failed.append("real_penetration")
     lo = np.array([j.lower for j in hand.revolute_joints])
     hi = np.array([j.upper for j in hand.revolute_joints])
     free = np.array([j.held_at is None for j in hand.revolute_joints])
@@ -226,6 +229,14 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
             failed.append("all_loads")
         else:
             axis_forces = np.array([a.forces for a in axis])
+    # the real links last: they reject a sample seldom (1 of 137 Barrett samples, against 104
+    # for the LP above) and cost as much as ε (2.6 ms), so checking them after the LP spares
+    # the rejected ones
+    real = float("nan")
+    if geometry is not None and not (failed and stop_early):
+        real, clear_links = _real_penetration(hand, surface, geometry, hp)
+        if not clear_links:
+            failed.append("real_penetration")
     return SampleCheck(not failed, tuple(failed), pts, n, base.contact_distance_m, clear, eps,
                        lp.forces, lp.joint_torques, lp.torque_sum,
                        {"mu": s.mu, "weight_N": s.weight,
