@@ -38,14 +38,35 @@ STEP = 10  # iterations between looks: the callback's cost stays ≪ an iteratio
 @dataclass(frozen=True)
 class Stall:
     """Stop a solve whose constraint violation has stayed above ``violation`` at every look
-    up to iteration ``after`` or later."""
+    up to iteration ``after`` or later; ``earlier`` adds checkpoints ((after, violation),
+    ...) of the same kind, e.g. a looser bound sooner."""
 
     after: int
     violation: float
+    earlier: tuple[tuple[int, float], ...] = ()
 
     def __post_init__(self) -> None:
-        if self.after < 1 or not (self.violation > 0 and np.isfinite(self.violation)):
-            raise ValueError(f"Stall needs after ≥ 1 and a finite violation > 0, got {self}")
+        pairs = tuple((int(a), float(v)) for a, v in self.earlier)
+        object.__setattr__(self, "earlier", pairs)  # from JSON lists too; hashable
+        for a, v in ((self.after, self.violation),) + pairs:
+            if a < 1 or not (v > 0 and np.isfinite(v)):
+                raise ValueError(f"Stall needs after ≥ 1 and a finite violation > 0, got "
+                                 f"{self}")
+
+    def to_doc(self) -> dict | list:
+        """The build spec's form (builder/spec.py ``solver.stall``)."""
+        steps = self.earlier + ((self.after, self.violation),)
+        docs = [{"after": a, "violation": v} for a, v in steps]
+        return docs[0] if len(docs) == 1 else docs
+
+    def missed(self, iteration: int, best: float) -> tuple[int, float] | None:
+        """The checkpoint (after, violation) that a solve at ``iteration`` whose smallest
+        violation so far is ``best`` has missed, or None: the best only falls, so missing
+        one at its first look is missing it at every later one."""
+        for a, v in self.earlier + ((self.after, self.violation),):
+            if iteration >= a and best > v:
+                return a, v
+        return None
 
 
 def make_watch(nx: int, ng: int, excess):
@@ -100,10 +121,9 @@ def make_watch(nx: int, ng: int, excess):
             self.best = min(self.best, v)
             if self.max_iterations is not None and it >= self.max_iterations:
                 self.stopped = f"cap of {self.max_iterations} iterations"
-            elif self.stall is not None and it >= self.stall.after and \
-                    self.best > self.stall.violation:
+            elif self.stall is not None and (hit := self.stall.missed(it, self.best)):
                 self.stopped = (f"stalled: violation never below {self.best:.3g} "
-                                f"(> {self.stall.violation:g}) by iteration {it}")
+                                f"(> {hit[1]:g}) by iteration {it}")
             return [1 if self.stopped else 0]
 
     return IterateWatch()

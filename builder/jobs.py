@@ -147,7 +147,7 @@ def library_spec(job: LibraryJob, hand: HandModel) -> dict:
                        "presolve_max_iter": s.solver.program.presolve_max_iter,
                        "stall": s.solver.program.stall if not isinstance(
                            s.solver.program.stall, Stall) else
-                       dataclasses.asdict(s.solver.program.stall)},
+                       s.solver.program.stall.to_doc()},
             "margins": margins_for(job).to_dict(),
             "trial_key": "mu=<mu>|w=<weight N>|start=<paper start index>"}
 

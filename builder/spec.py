@@ -23,7 +23,8 @@
              presolve_smoothing: 1.0,     # grids: a first solve on the grid smoothed (nodes)
              presolve_max_iter: null,     # that first solve's own cap (null: max_iter)
              stall: auto}                 # or {after: 200, violation: 0.01}: stop a solve
-                      # never that close to feasible by then; auto: grids 200, 0.01; null: never
+                      # never that close to feasible by then (a list of them: checkpoints);
+                      # auto: the surface kind's (grids: 200, 0.01); null: never
     margins: {friction: 0.1, epsilon_min: 0.002, min_normal_force_ratio: 0.3,
               link_clearance: 0.001, all_loads: false}   # no link clearance for the iCub;
                       # friction unnamed: each hand's sidecar `friction_margin`, else 0.1
@@ -321,18 +322,29 @@ def _optional_count(r: FieldReader, key: str, default: int | None) -> int | None
 
 def _stall(source: str, doc) -> Stall | str | None:
     """``solver.stall``: "auto" (the surface kind's rule), null/false (never stop a solve
-    early) or {after, violation}."""
+    early), {after, violation}, or a list of those (checkpoints: stop at the first one a
+    solve misses)."""
     if doc is None or doc is False or doc == "auto":
         return None if doc is False else doc
+    valid = '"auto", null or {after: iterations ≥ 1, violation: > 0}, or a list of those'
+    if isinstance(doc, list) and doc:
+        steps = sorted(_stall_step(source, f"solver.stall[{i}]", d, valid)
+                       for i, d in enumerate(doc))
+        return Stall(*steps[-1], earlier=tuple(steps[:-1]))
     if not isinstance(doc, dict):
-        FieldReader(source, "solver", {}, ()).fail(
-            "stall", f"{doc!r}", '"auto", null or {after: iterations ≥ 1, violation: > 0}')
-    r = FieldReader(source, "solver.stall", doc, ("after", "violation"))
+        FieldReader(source, "solver", {}, ()).fail("stall", f"{doc!r}", valid)
+    return Stall(*_stall_step(source, "solver.stall", doc, valid))
+
+
+def _stall_step(source: str, where: str, doc, valid: str) -> tuple[int, float]:
+    if not isinstance(doc, dict):
+        FieldReader(source, "solver", {}, ()).fail(where[len("solver."):], f"{doc!r}", valid)
+    r = FieldReader(source, where, doc, ("after", "violation"))
     for key in ("after", "violation"):
         if key not in doc:
             r.fail(key, "missing", 'after (iterations ≥ 1) and violation (> 0), or "auto" or null')
-    return Stall(r.integer("after", doc["after"], 1, 100000),
-                 r.number("violation", doc["violation"], "a number > 0", lambda x: x > 0))
+    return (r.integer("after", doc["after"], 1, 100000),
+            r.number("violation", doc["violation"], "a number > 0", lambda x: x > 0))
 
 
 def load_spec(path) -> BuildSpec:

@@ -81,3 +81,18 @@ def test_a_stall_that_is_no_rule_is_refused_naming_the_valid_ones():
 def test_a_stall_rule_refuses_meaningless_values(after, violation):
     with pytest.raises(ValueError, match="Stall needs"):
         Stall(after, violation)
+
+
+def test_a_stall_rule_with_an_earlier_checkpoint_stops_at_the_first_one_missed():
+    """Checkpoints by hand: the best violation only falls, so a solve misses a checkpoint
+    at any look at or after it where its best is still above that checkpoint's bound."""
+    rule = Stall(200, 0.01, earlier=[[100, 0.03]])  # JSON gives lists: kept as tuples
+    assert rule.earlier == ((100, 0.03),) and hash(rule) == hash(Stall(200, 0.01, ((100, 0.03),)))
+    assert rule.missed(90, 1.0) is None  # before any checkpoint
+    assert rule.missed(100, 0.05) == (100, 0.03)
+    assert rule.missed(150, 0.02) is None  # within the earlier bound, before the later one
+    assert rule.missed(200, 0.02) == (200, 0.01)
+    assert rule.missed(400, 0.005) is None
+    assert Stall(200, 0.01).missed(199, 1.0) is None and Stall(200, 0.01).missed(200, 0.011)
+    with pytest.raises(ValueError, match="Stall needs"):
+        Stall(200, 0.01, earlier=((100, 0.0),))

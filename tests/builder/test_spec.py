@@ -332,6 +332,11 @@ def test_the_first_stages_cap_and_the_stall_rule_reach_the_program_and_the_libra
     off = parse({**BASE, "solver": {"stall": None, "presolve_max_iter": None}}).solver.program
     assert off.stall is None and off.presolve_max_iter is None
     assert parse({**BASE, "solver": {"stall": False}}).solver.program.stall is None
+    # checkpoints: a list, kept in order of iteration and recorded as given
+    steps = [{"after": 200, "violation": 0.01}, {"after": 100, "violation": 0.03}]
+    two = parse({**BASE, "solver": {"stall": steps}}).solver.program.stall
+    assert two == Stall(200, 0.01, earlier=((100, 0.03),))
+    assert two.to_doc() == sorted(steps, key=lambda d: d["after"])
     # by default the surface kind's rule, recorded as such
     assert parse(BASE).solver.program.stall == "auto"
     assert library_spec(expand(parse(BASE))[0], hand)["solver"]["stall"] == "auto"
@@ -344,6 +349,9 @@ def test_the_first_stages_cap_and_the_stall_rule_reach_the_program_and_the_libra
                         ("solver.stall.when", "after, violation")),
                        ({"stall": 3}, ("solver.stall", '"auto", null or')),
                        ({"stall": "fast"}, ("solver.stall", '"auto", null or')),
+                       ({"stall": [{"after": 100, "violation": 0.03}, 5]},
+                        ("solver.stall[1]", "a list of those")),
+                       ({"stall": [{"after": 100}]}, ("solver.stall[0].violation", "missing")),
                        ({"presolve_max_iter": 0}, ("solver.presolve_max_iter", "1..100000"))]:
         msg = error({**BASE, "solver": bad})
         assert all(w in msg for w in words), (bad, msg)
