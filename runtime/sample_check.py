@@ -25,8 +25,9 @@ so that what passes here passes there (tests/runtime/test_sample_check.py compar
   weight along each of ±x, ±y, ±z too (an LP each: the certificate the verifier checks).
 
 In that order, stopping at the first that fails, except that the real links come last: they
-reject seldom and cost as much as ε. Object frame, SI units. scipy (qhull) and highspy (HiGHS) are imported on the first check
-only: a service that never samples stays as light as before.
+reject seldom and cost as much as ε. Object frame, SI units. scipy (qhull) and highspy
+(HiGHS) are imported on the first check only: a service that never samples stays as light
+as before.
 """
 
 from __future__ import annotations

@@ -15,9 +15,10 @@ both fixed on the tip link as they were at t = 0: δq = K v_i (f_d − f) period
 contact, not the pad's middle and axis: a rolling pad touches anywhere on its surface, and
 with the middle's normal a finger of the Allegro's YCB banana and drill grasps turned its
 proximal joint open, slid away and settled at 0 N. Measured on last stop's 53 Allegro
-grasps (7 YCB meshes, m_μ 0.3), before / after in one run: 45 / 50 held the designed load,
-12 / 13 all six; the default Barrett cylinder library's 107: 107 / 107 and 79 / 84. With a blocked finger
-f ≈ kp vᵀδq / |v|², so K = 1 / (kp τ) makes the force error decay with time constant τ.
+grasps (7 YCB meshes, m_μ 0.3), before / after, one run after the other: 45 / 50 held the
+designed load, 12 / 13 all six; the default Barrett cylinder library's 107: 107 / 107 and
+79 / 84 (README "Where the fingers push"). With a blocked finger f ≈ kp vᵀδq / |v|², so
+K = 1 / (kp τ) makes the force error decay with time constant τ.
 A finger that touches nothing yet (f = 0 < f_d) closes at least at ``approach_speed``, as
 eq. 17 with a small f_d would take seconds to cover the gap left by the real geometry.
 Targets stay within the joint limits and ``max_closure`` of the grasp angles (no wind-up
