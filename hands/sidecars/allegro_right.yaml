@@ -8,8 +8,8 @@ max_contact_force: 10.0          # N per fingertip (assumed: the datasheet gives
 # plan within μ(1 − 0.3) unless the build spec names margins.friction: its capsule tips and
 # box phalanges touch further from the modelled pads than the Barrett's. The 7 YCB meshes at
 # their masses, 42 paper starts, μ 0.5 (2026-12-22): 0.1 → 0.3 took the verified grasps from
-# 46 to 53 and those holding the designed load in MuJoCo from 78 % to 85 % (soup can and
-# mustard bottle, 126 starts: 78 % → 92 %)
+# 46 to 53; with the MuJoCo controller pushing at the grasp's own contacts (README "Where
+# the fingers push") both hold the designed load about equally often, 93 % and 94 %
 friction_margin: 0.3
 torque_limits:
   default: 0.7                   # N·m per joint (Allegro Hand v4 datasheet, max joint torque)
