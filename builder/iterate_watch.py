@@ -48,22 +48,26 @@ class Stall:
     def __post_init__(self) -> None:
         pairs = tuple((int(a), float(v)) for a, v in self.earlier)
         object.__setattr__(self, "earlier", pairs)  # from JSON lists too; hashable
-        for a, v in ((self.after, self.violation),) + pairs:
+        for a, v in self.checkpoints:
             if a < 1 or not (v > 0 and np.isfinite(v)):
                 raise ValueError(f"Stall needs after ≥ 1 and a finite violation > 0, got "
                                  f"{self}")
 
+    @property
+    def checkpoints(self) -> tuple[tuple[int, float], ...]:
+        """Every (after, violation), the earlier ones first."""
+        return self.earlier + ((self.after, self.violation),)
+
     def to_doc(self) -> dict | list:
         """The build spec's form (builder/spec.py ``solver.stall``)."""
-        steps = self.earlier + ((self.after, self.violation),)
-        docs = [{"after": a, "violation": v} for a, v in steps]
+        docs = [{"after": a, "violation": v} for a, v in self.checkpoints]
         return docs[0] if len(docs) == 1 else docs
 
     def missed(self, iteration: int, best: float) -> tuple[int, float] | None:
         """The checkpoint (after, violation) that a solve at ``iteration`` whose smallest
         violation so far is ``best`` has missed, or None: the best only falls, so missing
         one at its first look is missing it at every later one."""
-        for a, v in self.earlier + ((self.after, self.violation),):
+        for a, v in self.checkpoints:
             if iteration >= a and best > v:
                 return a, v
         return None

@@ -204,10 +204,10 @@ def margins_for(job: LibraryJob):
     if h.all_loads is not None:
         m = dataclasses.replace(m, all_loads=h.all_loads)
     friction = h.friction_margin
-    if friction is None and h.sidecar is not None and "friction" not in job.spec.margins_named:
-        from graspdb.hands.sidecar import load_sidecar
+    if friction is None and "friction" not in job.spec.margins_named:
+        from graspdb.hands.sidecar import sidecar_friction_margin
 
-        friction = load_sidecar(h.sidecar).friction_margin
+        friction = sidecar_friction_margin(h.sidecar)
     return m if friction is None else dataclasses.replace(m, friction=friction)
 
 

@@ -97,10 +97,10 @@ def _cmd_synth(args) -> int:
     # the verifier checks the real hand (its description file) as a build does
     geometry = hand_geometry(hand, description_file(args.hand_file, args.sidecar))
     friction = args.friction_margin
-    if friction is None and args.sidecar:  # the hand's own, as a build takes it
-        from graspdb.hands.sidecar import load_sidecar
+    if friction is None:  # the hand's own, as a build takes it (builder/jobs.margins_for)
+        from graspdb.hands.sidecar import sidecar_friction_margin
 
-        friction = load_sidecar(args.sidecar).friction_margin
+        friction = sidecar_friction_margin(args.sidecar)
     margins = Margins(**({} if friction is None else {"friction": friction}),
                       all_loads=args.all_loads)
     options = ProgramOptions(max_iter=args.max_iter,

@@ -277,6 +277,12 @@ def parse_sidecar(doc, source: str = "<sidecar>", base: Path | None = None) -> S
         outer_points_per_link=outer)
 
 
+def sidecar_friction_margin(path) -> float | None:
+    """The ``friction_margin`` the sidecar at ``path`` gives its hand (None: it gives none,
+    or there is no sidecar)."""
+    return None if path is None else load_sidecar(path).friction_margin
+
+
 def load_sidecar(path) -> Sidecar:
     path = Path(path)
     if not path.is_file():
