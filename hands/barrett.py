@@ -44,6 +44,30 @@ PAD = FingertipPad(np.array([-0.017287, 0.015866, 0.000577]), pad_frame(_PAD_AXI
 #: inside the real finger, and behind the pad on its side
 _DISTAL_SPHERES = (((-0.0352, 0.0334, 0.0066), 0.0055), ((-0.0171, 0.0152, -0.0052), 0.0057),
                    ((-0.0278, 0.0248, 0.0041), 0.0061), ((-0.0349, 0.0339, 0.0039), 0.0057))
+#: the proximal links and the spread knuckles carry no contact, so they must not touch the
+#: object at all: each is kept out by spheres whose union contains its whole mesh (finger.stl,
+#: knucke.stl; hands.collision_points.bounding_cover, 6 spheres, 0.5 mm margin, radii then
+#: rounded up; tests/hands/test_collision_points.py checks the shared meshes lie inside).
+#: Three inscribed spheres on the proximal links, and none on the knuckles, let the
+#: proximal's inner face (link-frame y 13-15 mm) and the knuckles 1-6 mm into YCB objects
+#: in most grasps the real-geometry check rejected. The union is 3-6 mm fatter than the
+#: link on its back and sides, which those links need not touch anything with.
+PROXIMAL_COVER = (
+    ((-0.0695, 0.0029, 0.0008), 0.0146),
+    ((-0.0523, 0.0031, 0.0008), 0.0161),
+    ((-0.0377, 0.0035, 0.0007), 0.0169),
+    ((-0.0228, 0.0013, 0.0007), 0.0168),
+    ((-0.0021, -0.0049, 0.0007), 0.0162),
+    ((0.0011, 0.0044, 0.0009), 0.0160),
+)
+KNUCKLE_COVER = (
+    ((-0.0521, 0.0000, 0.0126), 0.0214),
+    ((-0.0519, 0.0000, 0.0367), 0.0215),
+    ((-0.0295, 0.0000, 0.0323), 0.0200),
+    ((-0.0269, 0.0000, 0.0113), 0.0211),
+    ((-0.0023, 0.0000, 0.0038), 0.0195),
+    ((-0.0021, 0.0000, 0.0212), 0.0196),
+)
 
 
 def _finger(k: int, base: np.ndarray, spread: Joint | None) -> list[Joint]:
@@ -71,8 +95,9 @@ def barrett_bh280() -> HandModel:
     spheres = []
     for k in (1, 2, 3):
         # proximal link runs along −x of its frame (0.07 m), ~25 mm thick
-        spheres += [CollisionSphere(f"bh_finger_{k}2_link", (x, 0.001, 0.0), 0.0125)
-                    for x in (-0.018, -0.040, -0.060)]
+        spheres += [CollisionSphere(f"bh_finger_{k}2_link", c, r) for c, r in PROXIMAL_COVER]
+        if k < 3:  # finger 3 is mounted on the palm, without a knuckle
+            spheres += [CollisionSphere(f"bh_finger_{k}1_link", c, r) for c, r in KNUCKLE_COVER]
         spheres += [CollisionSphere(f"bh_finger_{k}3_link", c, r) for c, r in _DISTAL_SPHERES]
     # palm face at z ≈ 0.077 m: a 2 × 3 grid of spheres just under it
     spheres += [CollisionSphere("bh_base_link", (x, y, 0.060), 0.017)

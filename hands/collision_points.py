@@ -9,6 +9,11 @@ covers most of the not-yet-covered surface samples, until the surface is covered
 budget is spent. An open mesh, whose inside is undefined, is covered through its convex
 hull (slightly fatter than a concave link), and flat geometry through spheres on the
 mid-plane of its oriented bounding box.
+
+Inscribed spheres never forbid a pose the real link allows, but leave its faces bare between
+them; a link that must not touch the object at all (one that carries no contact) is better
+kept out by ``bounding_cover``: spheres whose union contains the whole link, a few mm fatter
+than it.
 """
 
 from __future__ import annotations
@@ -161,3 +166,36 @@ def outer_points(parts: list[LinkGeometry], spheres, max_points: int,
         pick.append(k)
         d = np.minimum(d, np.linalg.norm(P - P[k], axis=1))
     return [(P[k].copy(), 0.0) for k in pick]
+
+
+def bounding_cover(mesh, n: int, margin: float = 5e-4, n_surface: int = 8000, seed: int = 0):
+    """``n`` spheres (centre (3,), radius) whose union contains the closed ``mesh``: every
+    surface sample and vertex lies within ``margin`` m of the boundary inside some sphere,
+    so the link cannot reach into the object without a sphere doing so first. Centres
+    start from k-means of points inside the mesh; each then moves to the middle of the
+    bounding box of the surface samples nearest it, which lowers the largest radius, and
+    the cover with the smallest largest radius is kept. Each radius is the distance to the
+    farthest of its samples, plus ``margin`` (the gap between samples)."""
+    import trimesh
+    from scipy.cluster.vq import kmeans2
+
+    S, _ = trimesh.sample.sample_surface(mesh, n_surface, seed=seed)
+    S = np.vstack([S, mesh.vertices])
+    rng = np.random.default_rng(seed)
+    lo, hi = mesh.bounds
+    inside = rng.uniform(lo, hi, size=(20 * n_surface, 3))
+    inside = inside[mesh.contains(inside)]
+    if len(inside) < n:
+        raise ValueError(f"bounding_cover: {len(inside)} interior samples for {n} spheres; "
+                         f"the mesh encloses (almost) no volume")
+    C, _ = kmeans2(inside, n, seed=seed, minit="++")
+    best = None
+    for _ in range(30):
+        D = np.linalg.norm(S[:, None, :] - C[None], axis=2)
+        a = np.argmin(D, axis=1)
+        used = np.unique(a)
+        R = np.array([D[a == i, i].max() for i in used])
+        if best is None or R.max() < best[1].max():
+            best = (C[used].copy(), R)
+        C = np.array([(S[a == i].min(axis=0) + S[a == i].max(axis=0)) / 2 for i in used])
+    return [(c, float(r + margin)) for c, r in zip(*best)]
