@@ -17,7 +17,8 @@ import numpy as np
 import trimesh
 
 from graspdb.errors import GraspdbError
-from graspdb.hands.collision_points import behind_pad, link_spheres, off_pad, outer_points
+from graspdb.hands.collision_points import (behind_pad, bounding_link_spheres, link_spheres,
+                                            off_pad, outer_points)
 from graspdb.hands.description import HandDescription
 from graspdb.hands.model import CollisionSphere, Contact, HandModel, Joint, Mimic
 from graspdb.hands.pad_defaults import chain_to, closing_directions, default_pad
@@ -309,8 +310,15 @@ def _spheres(desc, sc, sub, to_palm, tips: dict):
             continue
         parts = [g for g in desc.geometry if g.link == link and g.collision] or \
                 [g for g in desc.geometry if g.link == link]
-        found = link_spheres(parts, sc.max_spheres_per_link, sc.radius_scale)
         tip = tips.get(link)
+        if tip is None and link != sc.palm_link and sc.bounding_spheres_per_link:
+            # a link without a contact must not touch the object at all: spheres that hold
+            # all of it (the palm keeps inscribed ones: bounding a flat face overshoots it
+            # by 5-10 mm, where objects rest in power grasps)
+            out += [CollisionSphere(link, c, r * sc.radius_scale)
+                    for c, r in bounding_link_spheres(parts, sc.bounding_spheres_per_link)]
+            continue
+        found = link_spheres(parts, sc.max_spheres_per_link, sc.radius_scale)
         if tip is not None:
             found = behind_pad(found, tip.point, tip.normal)
         if sc.outer_points_per_link:  # on a fingertip: off its pad, which must touch

@@ -199,3 +199,28 @@ def bounding_cover(mesh, n: int, margin: float = 5e-4, n_surface: int = 8000, se
             best = (C[used].copy(), R)
         C = np.array([(S[a == i].min(axis=0) + S[a == i].max(axis=0)) / 2 for i in used])
     return [(c, float(r + margin)) for c, r in zip(*best)]
+
+
+def bounding_link_spheres(parts: list[LinkGeometry], n_per_link: int):
+    """Up to ``n_per_link`` spheres whose union holds every part of one link: spheres and
+    capsules as they are (their rows of spheres are exact), meshes by ``bounding_cover``
+    (an open mesh through its convex hull), the budget shared between the meshes."""
+    out, meshes = [], []
+    for g in parts:
+        if g.sphere is not None:
+            out.append((np.asarray(g.sphere[0], float), float(g.sphere[1])))
+        elif g.capsule is not None:
+            # a row of spheres along the axis, each grown so that the union has no waist
+            # between neighbours: radius √(r² + (s/2)²) for centres s apart
+            a, b, r = g.capsule
+            length = float(np.linalg.norm(np.asarray(b) - np.asarray(a)))
+            n = int(np.clip(np.ceil(length / r) + 1, 2, max(n_per_link, 2)))
+            grown = float(np.hypot(r, length / (n - 1) / 2))
+            out += [((1 - t) * np.asarray(a, float) + t * np.asarray(b, float), grown)
+                    for t in np.linspace(0, 1, n)]
+        elif g.mesh is not None and len(g.mesh.faces):
+            meshes.append(g.mesh if g.mesh.is_watertight else g.mesh.convex_hull)
+    share = max((n_per_link - len(out)) // max(len(meshes), 1), 1)
+    for m in meshes:
+        out += bounding_cover(m, share)
+    return out

@@ -30,6 +30,8 @@
       radius_scale: 1.0
       extra_spheres: [{link: palm, center: [0, 0, 0.01], radius: 0.01}]
       outer_points_per_link: 0    # points on corners the inscribed spheres leave bare
+      bounding_spheres_per_link: 0  # links without contacts (the palm aside): spheres holding
+                                    # their whole mesh instead of inscribed ones; 0: inscribed
 
 Only the structure is checked here; names are checked against the file by
 ``hands.assemble.check_hand``, which lists every problem at once.
@@ -50,7 +52,7 @@ _TOP = {"schema", "name", "description", "palm_link", "palm_normal", "max_contac
         "friction_margin", "torque_limits", "fingers", "held", "couplings", "joint_limits",
         "collision"}
 _COLLISION = {"exclude_links", "max_spheres_per_link", "radius_scale", "extra_spheres",
-              "outer_points_per_link"}
+              "outer_points_per_link", "bounding_spheres_per_link"}
 
 
 class SidecarError(HandModelError):
@@ -150,6 +152,7 @@ class Sidecar:
     radius_scale: float = 1.0
     extra_spheres: tuple[SphereSpec, ...] = ()
     outer_points_per_link: int = 0  # hands.collision_points.outer_points; 0: none
+    bounding_spheres_per_link: int = 0  # hands.collision_points.bounding_cover; 0: inscribed
 
 
 def _vec3(value, where: str, unit: bool = False):
@@ -247,6 +250,10 @@ def parse_sidecar(doc, source: str = "<sidecar>", base: Path | None = None) -> S
     if not isinstance(outer, int) or isinstance(outer, bool) or not 0 <= outer <= 64:
         raise SidecarError(f"{w}collision.outer_points_per_link: {outer!r}; valid: an "
                            f"integer 0..64")
+    bounding = col.get("bounding_spheres_per_link", 0)
+    if not isinstance(bounding, int) or isinstance(bounding, bool) or not 0 <= bounding <= 32:
+        raise SidecarError(f"{w}collision.bounding_spheres_per_link: {bounding!r}; valid: an "
+                           f"integer 0..32 (0: inscribed spheres)")
     fm = doc.get("friction_margin")
     if fm is not None:
         fm = _number(fm, w + "friction_margin", False)
@@ -274,7 +281,7 @@ def parse_sidecar(doc, source: str = "<sidecar>", base: Path | None = None) -> S
         max_spheres_per_link=max_spheres,
         radius_scale=_number(col.get("radius_scale", 1.0), w + "collision.radius_scale"),
         extra_spheres=tuple(extra),
-        outer_points_per_link=outer)
+        outer_points_per_link=outer, bounding_spheres_per_link=bounding)
 
 
 def sidecar_friction_margin(path) -> float | None:

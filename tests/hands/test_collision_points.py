@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 trimesh = pytest.importorskip("trimesh")
 
 from graspdb.hands.collision_points import bounding_cover, inscribed_cover  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[2]
 
 
 def _inside_union(points, cover) -> np.ndarray:
@@ -77,3 +81,51 @@ def test_the_builtin_barrett_links_without_contacts_lie_inside_their_covers(shar
         assert len(cover) == 6, link
         gap = _inside_union(np.vstack([P, mesh.vertices]), cover)
         assert gap.max() <= 0.0, f"{link}: its mesh reaches {gap.max() * 1e3:.2f} mm beyond"
+
+
+def test_a_capsule_is_bounded_without_a_waist_between_its_spheres():
+    from graspdb.hands.collision_points import bounding_link_spheres
+    from graspdb.hands.description import LinkGeometry
+
+    a, b, r = np.zeros(3), np.array([0.0, 0.0, 0.05]), 0.01
+    mesh = trimesh.creation.capsule(height=0.05, radius=r)  # axis z, centred on 0
+    mesh.apply_translation([0, 0, 0.025])
+    geom = LinkGeometry("tip", "capsule", mesh, True, capsule=(a, b, r))
+    cover = bounding_link_spheres([geom], 4)
+    assert len(cover) == 4
+    P, _ = trimesh.sample.sample_surface(mesh, 20000, seed=5)
+    assert _inside_union(P, cover).max() <= 1e-6
+    # the exact spheres of the inscribed row leave the waist out
+    inscribed = [(c, r) for c, _ in cover]
+    assert _inside_union(P, inscribed).max() > 5e-4
+
+
+def test_a_sidecar_can_bound_the_links_without_contacts(shared_data, tmp_path):
+    from graspdb.hands.registry import load_hand_files
+    from graspdb.hands.sidecar import SidecarError, load_sidecar
+
+    urdf = shared_data / "hands/barrett_bh280_urdf/bh280.urdf"
+    text = (REPO / "hands/sidecars/barrett_bh280.yaml").read_text()
+    side = tmp_path / "bounded.yaml"
+    side.write_text(text.rstrip() + "\n  bounding_spheres_per_link: 5\n")
+    plain = load_hand_files(urdf, REPO / "hands/sidecars/barrett_bh280.yaml").model
+    bounded = load_hand_files(urdf, side).model
+    contact_links = set(bounded.contact_links)
+    for link in ("bh_finger_12_link", "bh_finger_21_link"):
+        got = [s for s in bounded.spheres if s.link == link]
+        assert 1 <= len(got) <= 5
+        # the union now holds the link's whole mesh, which the inscribed spheres did not
+        from graspdb.hands.real_geometry import hand_geometry
+        V, F = hand_geometry(bounded, urdf).meshes[link]
+        mesh = trimesh.Trimesh(V, F)
+        P = np.vstack([trimesh.sample.sample_surface(mesh, 20000, seed=2)[0], mesh.vertices])
+        assert _inside_union(P, [(s.center, s.radius) for s in got]).max() <= 0.0
+        inscribed = [(s.center, s.radius) for s in plain.spheres if s.link == link]
+        assert _inside_union(P, inscribed).max() > 1e-3
+    # the fingertips and the palm keep their inscribed spheres
+    for link in contact_links | {"bh_base_link"}:
+        assert ([s.radius for s in bounded.spheres if s.link == link]
+                == [s.radius for s in plain.spheres if s.link == link])
+    side.write_text(text.rstrip() + "\n  bounding_spheres_per_link: 40\n")
+    with pytest.raises(SidecarError, match="bounding_spheres_per_link.*0..32"):
+        load_sidecar(side)
