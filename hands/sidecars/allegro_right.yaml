@@ -24,4 +24,10 @@ collision:
   # to 18.6 mm on the proximal phalanges): with the grid's first solve (builder/presolve.py)
   # the soup can went from 2 to 6 of 12 starts verified against the real geometry, and the
   # paper's cylinder from 0 of 21 to 7 of 12
-  outer_points_per_link: 8
+  outer_points_per_link: 8       # now on the fingertips only: the links below bound theirs
+  # links without contacts (the palm aside): 6 spheres holding each whole box instead of 4
+  # inscribed ones and 8 outer points; the verifier allows those links no penetration at
+  # all. The 7 YCB meshes, 12 paper starts each, μ 0.5, ratio 0.22, paired per start
+  # (bench/covers.py, 2026-12-22): 13 → 35 of 84 verified at 0.93 × the CPU, 147 collision
+  # points instead of 243
+  bounding_spheres_per_link: 6
