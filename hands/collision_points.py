@@ -202,9 +202,10 @@ def bounding_cover(mesh, n: int, margin: float = 5e-4, n_surface: int = 8000, se
 
 
 def bounding_link_spheres(parts: list[LinkGeometry], n_per_link: int):
-    """Up to ``n_per_link`` spheres whose union holds every part of one link: spheres and
-    capsules as they are (their rows of spheres are exact), meshes by ``bounding_cover``
-    (an open mesh through its convex hull), the budget shared between the meshes."""
+    """About ``n_per_link`` spheres whose union holds every part of one link: a sphere as it
+    is, a capsule as a row of spheres grown to leave no waist, a mesh by ``bounding_cover``
+    (an open mesh through its convex hull); what the spheres and capsules leave of the
+    budget is shared between the meshes, at least one sphere each."""
     out, meshes = [], []
     for g in parts:
         if g.sphere is not None:
