@@ -211,14 +211,11 @@ def bounding_link_spheres(parts: list[LinkGeometry], n_per_link: int):
         if g.sphere is not None:
             out.append((np.asarray(g.sphere[0], float), float(g.sphere[1])))
         elif g.capsule is not None:
-            # a row of spheres along the axis, each grown so that the union has no waist
+            # spheres_for's row along the axis, each grown so that the union has no waist
             # between neighbours: radius √(r² + (s/2)²) for centres s apart
-            a, b, r = g.capsule
-            length = float(np.linalg.norm(np.asarray(b) - np.asarray(a)))
-            n = int(np.clip(np.ceil(length / r) + 1, 2, max(n_per_link, 2)))
-            grown = float(np.hypot(r, length / (n - 1) / 2))
-            out += [((1 - t) * np.asarray(a, float) + t * np.asarray(b, float), grown)
-                    for t in np.linspace(0, 1, n)]
+            row = spheres_for(g, max(n_per_link, 2))  # a row has both ends
+            s = float(np.linalg.norm(row[1][0] - row[0][0]))
+            out += [(c, float(np.hypot(r, s / 2))) for c, r in row]
         elif g.mesh is not None and len(g.mesh.faces):
             meshes.append(g.mesh if g.mesh.is_watertight else g.mesh.convex_hull)
     share = max((n_per_link - len(out)) // max(len(meshes), 1), 1)
