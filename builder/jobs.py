@@ -192,22 +192,26 @@ class LibraryTask:
 def margins_for(job: LibraryJob):
     """The margins a library is planned and checked with: the spec's, with the hand entry's
     own ``all_loads`` and ``friction_margin`` where it gives them; where neither the entry
-    nor the spec's ``margins`` names the friction margin, the hand sidecar's
-    ``friction_margin`` (how far that hand's model is from its real contacts); and without
-    the link clearance for a built-in that has no description file (Margins.for_hand; from
-    the hand's name, so the stored spec does not depend on this machine's shared data)."""
+    nor the spec's ``margins`` names one of those, the hand sidecar's (``friction_margin``:
+    how far that hand's model is from its real contacts; ``all_loads``: whether its grasps
+    must hold the weight along every axis); and without the link clearance for a built-in
+    that has no description file (Margins.for_hand; from the hand's name, so the stored
+    spec does not depend on this machine's shared data)."""
     from graspdb.hands.real_geometry import NOT_DESCRIBED
+    from graspdb.hands.sidecar import sidecar_margins
 
     h = job.hand
     described = h.builtin is None or h.builtin not in NOT_DESCRIBED
     m = job.spec.margins.for_hand(described)
-    if h.all_loads is not None:
-        m = dataclasses.replace(m, all_loads=h.all_loads)
+    side_friction, side_all_loads = sidecar_margins(h.sidecar)
+    all_loads = h.all_loads
+    if all_loads is None and "all_loads" not in job.spec.margins_named:
+        all_loads = side_all_loads
+    if all_loads is not None:
+        m = dataclasses.replace(m, all_loads=all_loads)
     friction = h.friction_margin
     if friction is None and "friction" not in job.spec.margins_named:
-        from graspdb.hands.sidecar import sidecar_friction_margin
-
-        friction = sidecar_friction_margin(h.sidecar)
+        friction = side_friction
     return m if friction is None else dataclasses.replace(m, friction=friction)
 
 

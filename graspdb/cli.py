@@ -47,8 +47,9 @@ def _synth_parser(sub) -> None:
     w.add_argument("--weight-ratio", type=float, default=0.44,
                    help="weight / (fingers × max fingertip force), as in the paper")
     p.add_argument("--starts", type=int, default=20, help="number of starts, 1..126")
-    p.add_argument("--all-loads", action="store_true",
-                   help="plan for the weight along ±x, ±y, ±z too (builder/margins.py)")
+    p.add_argument("--all-loads", action=argparse.BooleanOptionalAction, default=None,
+                   help="plan for the weight along ±x, ±y, ±z too (builder/margins.py; "
+                        "default: the sidecar's all_loads, else off)")
     p.add_argument("--friction-margin", type=float,
                    help="m_μ: forces within μ(1 − m_μ), 0..0.9 (default: the sidecar's "
                         "friction_margin, else 0.1)")
@@ -96,13 +97,15 @@ def _cmd_synth(args) -> int:
 
     # the verifier checks the real hand (its description file) as a build does
     geometry = hand_geometry(hand, description_file(args.hand_file, args.sidecar))
-    friction = args.friction_margin
-    if friction is None:  # the hand's own, as a build takes it (builder/jobs.margins_for)
-        from graspdb.hands.sidecar import sidecar_friction_margin
+    from graspdb.hands.sidecar import sidecar_margins
 
-        friction = sidecar_friction_margin(args.sidecar)
+    # the hand's own where the command line does not say, as a build takes them
+    # (builder/jobs.margins_for)
+    side_friction, side_all_loads = sidecar_margins(args.sidecar)
+    friction = side_friction if args.friction_margin is None else args.friction_margin
+    all_loads = side_all_loads if args.all_loads is None else args.all_loads
     margins = Margins(**({} if friction is None else {"friction": friction}),
-                      all_loads=args.all_loads)
+                      all_loads=bool(all_loads))
     options = ProgramOptions(max_iter=args.max_iter,
                              compile=obj.kind in ("superquadric", "sdf_grid"),
                              margins=margins.for_hand(geometry is not None))

@@ -10,6 +10,8 @@
     max_contact_force: 10.0       # N per fingertip
     friction_margin: 0.3          # optional: the m_μ a build plans this hand with (forces
                                   #   within μ(1 − m_μ)) unless its spec names one
+    all_loads: true               # optional: a build plans this hand to hold its weight along
+                                  #   ±x, ±y, ±z too unless its spec names margins.all_loads
     torque_limits:                # N·m
       default: 0.7                #   for joints the file gives no effort
       all: null                   #   for every joint, replacing the file's efforts
@@ -49,7 +51,7 @@ from graspdb.errors import HandModelError
 
 SCHEMA = "graspdb.hand-sidecar/1"
 _TOP = {"schema", "name", "description", "palm_link", "palm_normal", "max_contact_force",
-        "friction_margin", "torque_limits", "fingers", "held", "couplings", "joint_limits",
+        "friction_margin", "all_loads", "torque_limits", "fingers", "held", "couplings", "joint_limits",
         "collision"}
 _COLLISION = {"exclude_links", "max_spheres_per_link", "radius_scale", "extra_spheres",
               "outer_points_per_link", "bounding_spheres_per_link"}
@@ -141,6 +143,9 @@ class Sidecar:
     # the friction margin m_μ a build uses for this hand where its spec names none (how far
     # the hand's model is from the real contact: builder/margins.py); None: the build's
     friction_margin: float | None = None
+    # whether a build plans this hand for its weight along every axis where its spec does
+    # not say (builder/margins.py); None: the build's
+    all_loads: bool | None = None
     torque_default: float | None = None
     torque_all: float | None = None
     torque_joints: dict = field(default_factory=dict)
@@ -260,6 +265,10 @@ def parse_sidecar(doc, source: str = "<sidecar>", base: Path | None = None) -> S
         if not 0 <= fm <= 0.9:
             raise SidecarError(f"{w}friction_margin: {fm}; valid: 0 <= friction_margin <= 0.9 "
                                f"(forces within μ(1 − m_μ))")
+    all_loads = doc.get("all_loads")
+    if all_loads is not None and not isinstance(all_loads, bool):
+        raise SidecarError(f"{w}all_loads: {all_loads!r}; valid: true or false (plan for the "
+                           f"weight along ±x, ±y, ±z too, or for the designed load only)")
     max_spheres = col.get("max_spheres_per_link", 6)
     if not isinstance(max_spheres, int) or max_spheres < 0:
         raise SidecarError(f"{w}collision.max_spheres_per_link: expected an integer >= 0")
@@ -269,7 +278,7 @@ def parse_sidecar(doc, source: str = "<sidecar>", base: Path | None = None) -> S
         palm_normal=None if doc.get("palm_normal") is None else _vec3(
             doc["palm_normal"], w + "palm_normal", unit=True),
         max_contact_force=_number(doc.get("max_contact_force", 10.0), w + "max_contact_force"),
-        friction_margin=fm,
+        friction_margin=fm, all_loads=all_loads,
         torque_default=None if tl.get("default") is None else _number(
             tl["default"], w + "torque_limits.default"),
         torque_all=None if tl.get("all") is None else _number(tl["all"], w + "torque_limits.all"),
@@ -284,10 +293,13 @@ def parse_sidecar(doc, source: str = "<sidecar>", base: Path | None = None) -> S
         outer_points_per_link=outer, bounding_spheres_per_link=bounding)
 
 
-def sidecar_friction_margin(path) -> float | None:
-    """The ``friction_margin`` the sidecar at ``path`` gives its hand (None: it gives none,
-    or there is no sidecar)."""
-    return None if path is None else load_sidecar(path).friction_margin
+def sidecar_margins(path) -> tuple[float | None, bool | None]:
+    """The ``friction_margin`` and ``all_loads`` the sidecar at ``path`` gives its hand
+    (None for each it does not give, both None without a sidecar)."""
+    if path is None:
+        return None, None
+    sc = load_sidecar(path)
+    return sc.friction_margin, sc.all_loads
 
 
 def load_sidecar(path) -> Sidecar:

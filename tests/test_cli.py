@@ -24,6 +24,7 @@ def test_synth_json_reports_every_field_another_program_needs(capsys):
         assert key in g
     assert g["solver"]["iterations"] > 0 and g["solver"]["solve_time_s"] > 0
     assert doc["margins"]["friction"] == 0.1  # a built-in hand: the build default
+    assert doc["margins"]["all_loads"] is False  # no --all-loads and no sidecar to say it
 
 
 def test_synth_plans_within_the_friction_margin_it_is_given(capsys):

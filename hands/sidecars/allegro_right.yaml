@@ -11,6 +11,11 @@ max_contact_force: 10.0          # N per fingertip (assumed: the datasheet gives
 # 46 to 53; with the MuJoCo controller pushing at the grasp's own contacts (README "Where
 # the fingers push") both hold the designed load about equally often, 93 % and 94 %
 friction_margin: 0.3
+# plan its grasps to hold the weight along ±x, ±y, ±z too unless the build spec names
+# margins.all_loads. The 7 YCB meshes at their masses, 42 paper starts, μ 0.5, validated in
+# MuJoCo (2026-12-22): 108 grasps of 294 trials without it, 93 % holding the designed load
+# and 20 % all six axes; 63 with it, 92 % and 81 %. A trial takes about 1.5 × the time
+all_loads: true
 torque_limits:
   default: 0.7                   # N·m per joint (Allegro Hand v4 datasheet, max joint torque)
 fingers:                         # four contact fingers; contact points and pad normals from the geometry

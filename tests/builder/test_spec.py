@@ -110,6 +110,34 @@ def test_the_friction_margin_comes_from_the_hand_entry_the_spec_or_the_sidecar(
     assert "hands[0].friction_margin" in msg and "0 <= friction_margin <= 0.9" in msg
 
 
+def test_all_loads_comes_from_the_hand_entry_the_spec_or_the_sidecar(shared_data, tmp_path):
+    from graspdb.builder.jobs import expand, margins_for
+
+    urdf = shared_data / "hands" / "barrett_bh280_urdf" / "bh280.urdf"
+    sidecar = tmp_path / "barrett.yaml"
+    sidecar.write_text(SIDECAR.read_text() + "\nall_loads: true\n")
+    own = {"file": str(urdf), "sidecar": str(sidecar), "name": "own"}
+
+    def all_loads(**spec):
+        return {j.hand.label: margins_for(j).all_loads for j in expand(parse({**BASE, **spec}))}
+
+    # the sidecar's where the spec names none; a hand without one keeps the default (off)
+    assert all_loads(hands=[own, "barrett"]) == {"own": True, "barrett": False}
+    # the spec's margins.all_loads, named, wins over the sidecar's, even when it is false
+    assert all_loads(hands=[own, "barrett"], margins={"all_loads": False}) == \
+        {"own": False, "barrett": False}
+    assert all_loads(hands=[own, "barrett"], margins={"all_loads": True}) == \
+        {"own": True, "barrett": True}
+    # and a hand entry's own wins over both
+    assert all_loads(hands=[{**own, "all_loads": False}, {"builtin": "barrett",
+                                                          "all_loads": True}],
+                     margins={"all_loads": True}) == {"own": False, "barrett": True}
+    # the shipped Allegro sidecar plans for every axis (README "Grasps that hold")
+    allegro = {"file": str(shared_data / "hands/wonik_allegro_mjcf/right_hand.xml"),
+               "sidecar": str(REPO / "hands/sidecars/allegro_right.yaml"), "name": "allegro"}
+    assert all_loads(hands=[allegro]) == {"allegro": True}
+
+
 def test_unknown_hand_lists_the_valid_ones():
     msg = error({**BASE, "hands": ["barret"]})
     assert "hands[0]" in msg and "'barret'" in msg and "barrett, icub" in msg

@@ -116,6 +116,14 @@ def test_a_friction_margin_is_read_and_absent_by_default():
     assert parse_sidecar({**BASE, "friction_margin": 0.3}).friction_margin == 0.3
 
 
+def test_all_loads_is_read_absent_by_default_and_must_be_a_boolean():
+    assert parse_sidecar(BASE).all_loads is None
+    assert parse_sidecar({**BASE, "all_loads": True}).all_loads is True
+    assert parse_sidecar({**BASE, "all_loads": False}).all_loads is False
+    with pytest.raises(SidecarError, match=r"all_loads: 'yes'; valid: true or false"):
+        parse_sidecar({**BASE, "all_loads": "yes"})
+
+
 def test_unreadable_sidecar_files(tmp_path):
     with pytest.raises(SidecarError, match="no such sidecar"):
         load_sidecar(tmp_path / "none.yaml")
