@@ -16,6 +16,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from graspdb.errors import InvalidValueError
+from graspdb.hands.sidecar import MAX_FRICTION_MARGIN
 
 #: what ``all_loads`` asks a grasp to hold besides its designed load: its weight along +x, +y,
 #: +z, −x, −y, −z of the object frame (unit directions, the program's and verifier's order)
@@ -56,7 +57,7 @@ class Margins:
     all_loads: bool = False
 
     def __post_init__(self):
-        for name, value, lo, hi in (("friction", self.friction, 0.0, 0.9),
+        for name, value, lo, hi in (("friction", self.friction, 0.0, MAX_FRICTION_MARGIN),
                                     ("epsilon_min", self.epsilon_min, 0.0, 0.5),
                                     ("min_normal_force_ratio", self.min_normal_force_ratio,
                                      0.0, 0.5),

@@ -51,6 +51,7 @@ from graspdb.builder.program import HESSIANS, ProgramOptions
 from graspdb.builder.spec_reader import SpecError, FieldReader
 from graspdb.errors import InvalidValueError
 from graspdb.hands.registry import BUILTIN_HANDS
+from graspdb.hands.sidecar import MAX_FRICTION_MARGIN
 from graspdb.objects.registry import BUILTIN_OBJECTS
 from graspdb.objects.sdf_fit import FILE_SURFACES as SURFACES
 from graspdb.objects.superquadric import Superquadric
@@ -175,8 +176,9 @@ def _hand_margins(r: FieldReader, doc: dict) -> dict:
            "friction_margin": None}
     if "friction_margin" in doc:
         out["friction_margin"] = r.number("friction_margin", doc["friction_margin"],
-                                          "0 <= friction_margin <= 0.9 (forces within "
-                                          "μ(1 − m_μ))", lambda x: 0 <= x <= 0.9)
+                                          f"0 <= friction_margin <= {MAX_FRICTION_MARGIN} "
+                                          "(forces within μ(1 − m_μ))",
+                                          lambda x: 0 <= x <= MAX_FRICTION_MARGIN)
     return out
 
 

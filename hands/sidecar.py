@@ -50,6 +50,9 @@ import yaml
 from graspdb.errors import HandModelError
 
 SCHEMA = "graspdb.hand-sidecar/1"
+#: the largest friction margin m_μ a hand or a build may plan with (forces within μ(1 − m_μ));
+#: one bound for sidecars, build specs and builder.margins.Margins
+MAX_FRICTION_MARGIN = 0.9
 _TOP = {"schema", "name", "description", "palm_link", "palm_normal", "max_contact_force",
         "friction_margin", "all_loads", "torque_limits", "fingers", "held", "couplings", "joint_limits",
         "collision"}
@@ -262,8 +265,9 @@ def parse_sidecar(doc, source: str = "<sidecar>", base: Path | None = None) -> S
     fm = doc.get("friction_margin")
     if fm is not None:
         fm = _number(fm, w + "friction_margin", False)
-        if not 0 <= fm <= 0.9:
-            raise SidecarError(f"{w}friction_margin: {fm}; valid: 0 <= friction_margin <= 0.9 "
+        if not 0 <= fm <= MAX_FRICTION_MARGIN:
+            raise SidecarError(f"{w}friction_margin: {fm}; valid: 0 <= friction_margin <= "
+                               f"{MAX_FRICTION_MARGIN} "
                                f"(forces within μ(1 − m_μ))")
     all_loads = doc.get("all_loads")
     if all_loads is not None and not isinstance(all_loads, bool):
