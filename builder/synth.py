@@ -114,17 +114,18 @@ def program_of(hand: HandModel, surface: ImplicitSurface,
 def run_trial(hand: HandModel, surface: ImplicitSurface, trial: TrialParams, start: Start,
               options: ProgramOptions = ProgramOptions(),
               tol: Tolerances | None = None, x0: np.ndarray | None = None,
-              truth=None, geometry=None) -> TrialResult:
+              truth=None, geometry=None, presolve: bool = True) -> TrialResult:
     """Solve from ``start`` (or from the primal guess ``x0``), then verify (against the
     true surface ``truth`` too, when the model is an approximation of it, and with the
     hand's real geometry ``geometry`` when given). ``tol`` defaults to the program's
-    margins."""
+    margins. ``presolve`` False: no first stage on a grid (for an ``x0`` that is already a
+    grasp on the real surface)."""
     prog = program_of(hand, surface, options)
     if tol is None:
         tol = Tolerances(margins=options.margins)
     if x0 is None:
         x0 = prog.initial_guess(start.position, start.quaternion)
-    first = first_stage(hand, surface, options.presolve_sigma)
+    first = first_stage(hand, surface, options.presolve_sigma) if presolve else None
     if first is not None:  # on a grid: the smoothed object first (builder/presolve.py)
         hand1, surface1 = first
         # the first stage runs its course (or its own cap): stopped by the stall rule it
@@ -176,6 +177,12 @@ def sweep_cells(hand: HandModel, surface: ImplicitSurface, trials: list[TrialPar
     it every cell is an independent trial from the start pose, as in the paper; with
     ``retry_cold`` a warm-started solve that fails is repeated from the start pose (the
     TrialResult then reports that second solve). Results come back in the order of ``trials``.
+
+    On a grid, a warm start skips the first stage (builder/presolve.py): it starts from a
+    verified grasp, on the real surface already, which smoothing would move off it. Paired on
+    the same starts (8-10 starts × the nightly's 4 cells on 3-4 YCB meshes per hand,
+    2026-12-23, README "Two stages on a grid"): 122 against 116 of 472 trials verified
+    for 0.83 × the CPU (the Allegro 18 against 16 of 96 for 0.78 ×).
     """
     order = sorted(range(len(trials)), key=lambda i: (trials[i].weight, -trials[i].mu))
     prog = program_of(hand, surface, options)
@@ -183,7 +190,7 @@ def sweep_cells(hand: HandModel, surface: ImplicitSurface, trials: list[TrialPar
     x0, out = x_start, {}
     for i in order:
         g = run_trial(hand, surface, trials[i], start, options, tol, x0=x0, truth=truth,
-                      geometry=geometry)
+                      geometry=geometry, presolve=x0 is x_start)
         if retry_cold and not g.verified and x0 is not x_start:
             first = g
             g = run_trial(hand, surface, trials[i], start, options, tol, x0=x_start,

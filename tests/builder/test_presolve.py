@@ -87,3 +87,42 @@ def test_the_real_program_reports_the_trial_from_the_first_stage_s_answer(cube_g
     direct = synth.run_trial(hand, cube_grid, trial, start,
                              dataclasses.replace(OPTS, presolve_sigma=0.0))
     assert len(calls) == 1 and calls[0][0] is cube_grid and direct.attempts_iterations == 0
+
+
+def test_a_warm_start_skips_the_first_stage_and_a_cold_retry_runs_it(cube_grid, monkeypatch):
+    """sweep_cells: a cell warm-started from the last verified grasp is solved on the real
+    program alone; the start pose (the first cell, a cold retry) goes through the first
+    stage. The solves are faked: this is the sweep's bookkeeping, not IPOPT's outcome."""
+    hand = load_hand("barrett")
+    cells = [TrialParams(0.9, 1.0), TrialParams(0.5, 1.0), TrialParams(0.5, 2.0)]
+    start = paper_starts(0.052, palm_normal=hand.palm_normal, n=12)[0]
+    x_start = synth.program_of(hand, cube_grid, OPTS).initial_guess(start.position,
+                                                                     start.quaternion)
+    verdicts = iter([True, False, True, True])  # cell 1 ok; cell 2 warm fails, cold ok
+    calls = []
+
+    @dataclasses.dataclass(frozen=True)
+    class Solution:
+        x: np.ndarray
+        solve_time: float = 0.0
+        iterations: int = 0
+
+    @dataclasses.dataclass(frozen=True)
+    class Result:
+        verified: bool
+        solution: Solution
+        attempts_time: float = 0.0
+        attempts_iterations: int = 0
+
+    def fake_run_trial(hand_, surface, trial, start_, options, tol, x0=None, truth=None,
+                       geometry=None, presolve=True):
+        calls.append((trial.mu, trial.weight, np.array_equal(x0, x_start), presolve))
+        return Result(next(verdicts), Solution(np.asarray(x0) + 1.0))
+
+    monkeypatch.setattr(synth, "run_trial", fake_run_trial)
+    synth.sweep_cells(hand, cube_grid, cells, start, True, True, OPTS)
+    # (μ, weight, from the start pose, first stage) in the sweep's order, easiest first
+    assert calls == [(0.9, 1.0, True, True),   # cold: both stages
+                     (0.5, 1.0, False, False),  # warm from cell 1: the real program only
+                     (0.5, 1.0, True, True),   # its cold retry: both stages
+                     (0.5, 2.0, False, False)]  # warm from the retry's grasp
