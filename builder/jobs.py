@@ -203,16 +203,15 @@ def margins_for(job: LibraryJob):
     h = job.hand
     described = h.builtin is None or h.builtin not in NOT_DESCRIBED
     m = job.spec.margins.for_hand(described)
-    side_friction, side_all_loads = sidecar_margins(h.sidecar)
-    all_loads = h.all_loads
-    if all_loads is None and "all_loads" not in job.spec.margins_named:
-        all_loads = side_all_loads
-    if all_loads is not None:
-        m = dataclasses.replace(m, all_loads=all_loads)
-    friction = h.friction_margin
-    if friction is None and "friction" not in job.spec.margins_named:
-        friction = side_friction
-    return m if friction is None else dataclasses.replace(m, friction=friction)
+    own = {"friction": h.friction_margin, "all_loads": h.all_loads}
+    side = dict(zip(own, sidecar_margins(h.sidecar)))
+    changes = {}
+    for key, value in own.items():  # the entry's, else the sidecar's unless the spec names it
+        if value is None and key not in job.spec.margins_named:
+            value = side[key]
+        if value is not None:
+            changes[key] = value
+    return dataclasses.replace(m, **changes)
 
 
 def hand_geometry_for(entry: HandEntry, hand: HandModel):

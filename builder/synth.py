@@ -181,9 +181,9 @@ def sweep_cells(hand: HandModel, surface: ImplicitSurface, trials: list[TrialPar
     On a grid, a warm start skips the first stage (builder/presolve.py): it starts from a
     verified grasp, on the real surface already, which smoothing would move off it. Paired on
     the same starts (8-10 starts × the nightly's 4 cells on 3-4 YCB meshes per hand,
-    2026-12-23, README "A warm start skips the first stage"): 122 against 116 of 376 trials verified
-    for 0.83 × the CPU (the Allegro 18 against 16 of 96 for 0.78 ×); bench/nightly.py at
-    6 starts took as long after as before.
+    2026-12-23, README "A warm start skips the first stage"): 122 against 116 of 376 trials
+    verified for 0.83 × the CPU (the Allegro 18 against 16 of 96 for 0.78 ×);
+    bench/nightly.py at 6 starts took as long after as before.
     """
     order = sorted(range(len(trials)), key=lambda i: (trials[i].weight, -trials[i].mu))
     prog = program_of(hand, surface, options)

@@ -54,8 +54,8 @@ SCHEMA = "graspdb.hand-sidecar/1"
 #: one bound for sidecars, build specs and builder.margins.Margins
 MAX_FRICTION_MARGIN = 0.9
 _TOP = {"schema", "name", "description", "palm_link", "palm_normal", "max_contact_force",
-        "friction_margin", "all_loads", "torque_limits", "fingers", "held", "couplings", "joint_limits",
-        "collision"}
+        "friction_margin", "all_loads", "torque_limits", "fingers", "held", "couplings",
+        "joint_limits", "collision"}
 _COLLISION = {"exclude_links", "max_spheres_per_link", "radius_scale", "extra_spheres",
               "outer_points_per_link", "bounding_spheres_per_link"}
 

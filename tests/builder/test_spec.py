@@ -81,17 +81,33 @@ def test_hand_from_files(shared_data):
     assert h.file == urdf and h.sidecar == SIDECAR and h.label == "barrett_bh280"
 
 
-def test_the_friction_margin_comes_from_the_hand_entry_the_spec_or_the_sidecar(
-        shared_data, tmp_path):
+def _own_barrett(shared_data, tmp_path, sidecar_line: str) -> dict:
+    """A hand entry "own": the shared Barrett URDF with the shipped sidecar plus one line."""
+    sidecar = tmp_path / "barrett.yaml"
+    sidecar.write_text(SIDECAR.read_text() + f"\n{sidecar_line}\n")
+    return {"file": str(shared_data / "hands" / "barrett_bh280_urdf" / "bh280.urdf"),
+            "sidecar": str(sidecar), "name": "own"}
+
+
+def _shipped_allegro(shared_data) -> dict:
+    return {"file": str(shared_data / "hands/wonik_allegro_mjcf/right_hand.xml"),
+            "sidecar": str(REPO / "hands/sidecars/allegro_right.yaml"), "name": "allegro"}
+
+
+def _margin_per_hand(name: str, **spec) -> dict:
+    """{hand label: margins_for(job).<name>} of the jobs of BASE updated with ``spec``."""
     from graspdb.builder.jobs import expand, margins_for
 
-    urdf = shared_data / "hands" / "barrett_bh280_urdf" / "bh280.urdf"
-    sidecar = tmp_path / "barrett.yaml"
-    sidecar.write_text(SIDECAR.read_text() + "\nfriction_margin: 0.25\n")
-    own = {"file": str(urdf), "sidecar": str(sidecar), "name": "own"}
+    return {j.hand.label: getattr(margins_for(j), name)
+            for j in expand(parse({**BASE, **spec}))}
+
+
+def test_the_friction_margin_comes_from_the_hand_entry_the_spec_or_the_sidecar(
+        shared_data, tmp_path):
+    own = _own_barrett(shared_data, tmp_path, "friction_margin: 0.25")
 
     def friction(**spec):
-        return {j.hand.label: margins_for(j).friction for j in expand(parse({**BASE, **spec}))}
+        return _margin_per_hand("friction", **spec)
 
     # the sidecar's where the spec names none; a hand without one keeps the default
     assert friction(hands=[own, "barrett"]) == {"own": 0.25, "barrett": 0.1}
@@ -103,23 +119,16 @@ def test_the_friction_margin_comes_from_the_hand_entry_the_spec_or_the_sidecar(
                                                             "friction_margin": 0.0}],
                     margins={"friction": 0.05}) == {"own": 0.4, "barrett": 0.0}
     # the shipped Allegro sidecar plans with 0.3 (README "The friction margin")
-    allegro = {"file": str(shared_data / "hands/wonik_allegro_mjcf/right_hand.xml"),
-               "sidecar": str(REPO / "hands/sidecars/allegro_right.yaml"), "name": "allegro"}
-    assert friction(hands=[allegro]) == {"allegro": 0.3}
+    assert friction(hands=[_shipped_allegro(shared_data)]) == {"allegro": 0.3}
     msg = error({**BASE, "hands": [{"builtin": "barrett", "friction_margin": 0.95}]})
     assert "hands[0].friction_margin" in msg and "0 <= friction_margin <= 0.9" in msg
 
 
 def test_all_loads_comes_from_the_hand_entry_the_spec_or_the_sidecar(shared_data, tmp_path):
-    from graspdb.builder.jobs import expand, margins_for
-
-    urdf = shared_data / "hands" / "barrett_bh280_urdf" / "bh280.urdf"
-    sidecar = tmp_path / "barrett.yaml"
-    sidecar.write_text(SIDECAR.read_text() + "\nall_loads: true\n")
-    own = {"file": str(urdf), "sidecar": str(sidecar), "name": "own"}
+    own = _own_barrett(shared_data, tmp_path, "all_loads: true")
 
     def all_loads(**spec):
-        return {j.hand.label: margins_for(j).all_loads for j in expand(parse({**BASE, **spec}))}
+        return _margin_per_hand("all_loads", **spec)
 
     # the sidecar's where the spec names none; a hand without one keeps the default (off)
     assert all_loads(hands=[own, "barrett"]) == {"own": True, "barrett": False}
@@ -133,9 +142,7 @@ def test_all_loads_comes_from_the_hand_entry_the_spec_or_the_sidecar(shared_data
                                                           "all_loads": True}],
                      margins={"all_loads": True}) == {"own": False, "barrett": True}
     # the shipped Allegro sidecar plans for every axis (README "Grasps that hold")
-    allegro = {"file": str(shared_data / "hands/wonik_allegro_mjcf/right_hand.xml"),
-               "sidecar": str(REPO / "hands/sidecars/allegro_right.yaml"), "name": "allegro"}
-    assert all_loads(hands=[allegro]) == {"allegro": True}
+    assert all_loads(hands=[_shipped_allegro(shared_data)]) == {"allegro": True}
 
 
 def test_unknown_hand_lists_the_valid_ones():
