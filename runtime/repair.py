@@ -16,6 +16,11 @@ points and surface of every candidate still running in one pass (numpy's per-cal
 most of a step's time for one candidate, is paid once per batch) and solves their normal
 equations as one stacked system. A candidate's answer does not depend on the others in its
 batch. Object frame, SI units; numpy only.
+
+Where numba is installed (the ``sample`` extra) and the surface is one it evaluates,
+``repair_many`` runs the same steps compiled, one candidate at a time
+(runtime/repair_kernel.py: about 40× less time per step); ``engine="numpy"`` keeps this
+module's, which stays the reference the compiled one is tested against.
 """
 
 from __future__ import annotations
@@ -85,17 +90,53 @@ def _solve(H, g, W, pull) -> np.ndarray:
 def repair(hand: HandModel, surface, position, quaternion_xyzw, theta, iterations: int = 10,
            tol: float = 2e-4, clearance: float = 2e-4, target=None, slide: int = 0,
            deadline: float | None = None,
-           pull_step: tuple[float, float] = (SLIDE, SLIDE_TURN)) -> Repaired:
+           pull_step: tuple[float, float] = (SLIDE, SLIDE_TURN), engine: str = "auto"
+           ) -> Repaired:
     """``repair_many`` of one candidate: palm pose (3,) m, (4,) xyzw, angles θ (nθ,) rad."""
     return repair_many(hand, surface, np.asarray(position, float)[None],
                        np.asarray(quaternion_xyzw, float)[None], np.asarray(theta, float)[None],
-                       iterations, tol, clearance, target, slide, deadline, pull_step)[0]
+                       iterations, tol, clearance, target, slide, deadline, pull_step,
+                       engine)[0]
+
+
+ENGINES = ("auto", "numpy", "compiled")
+
+
+def compiled_engine(hand: HandModel, surface):
+    """The compiled repair's arrays for ``hand`` on ``surface``, or None where numba is
+    not installed or the surface's kind is not one it evaluates."""
+    try:
+        from graspdb.runtime.repair_kernel import compiled_model
+    except ModuleNotFoundError:  # an installation without the sample extra's numba
+        return None
+    return compiled_model(hand, surface)
+
+
+def _repair_compiled(model, hand, positions, quaternions, q0, iters, slides, pulls, target,
+                     tol, clearance, deadline) -> list[Repaired]:
+    from graspdb.runtime.repair_kernel import run
+
+    out = []
+    for b in range(len(positions)):
+        if deadline is not None and time.perf_counter() > deadline:
+            # not started: the budget ran out on the candidates before it
+            F = len(hand.contacts)
+            out.append(Repaired(np.array(positions[b], float), quaternions[b], hand.theta(q0[b]),
+                                np.full((F, 3), np.nan), np.full(F, np.nan), float("nan"), 0,
+                                False))
+            continue
+        t, quat, q, canon, d_canon, it, ok, min_ds = run(
+            model, positions[b], quaternions[b], q0[b], iters[b], slides[b], pulls[b], target,
+            tol, clearance)
+        out.append(Repaired(t, quat if quat[3] >= 0 else -quat, hand.theta(q), canon, d_canon,
+                            min_ds, it, ok))
+    return out
 
 
 def repair_many(hand: HandModel, surface, positions, quaternions_xyzw, thetas,
                 iterations=10, tol: float = 2e-4, clearance: float = 2e-4, target=None,
                 slide=0, deadline: float | None = None,
-                pull_step=(SLIDE, SLIDE_TURN)) -> list[Repaired]:
+                pull_step=(SLIDE, SLIDE_TURN), engine: str = "auto") -> list[Repaired]:
     """Gauss–Newton from B palm poses (B, 3) m, (B, 4) xyzw and angles θ (B, nθ) rad, object
     frame, until every contact of a candidate is within ``tol`` m of the surface and none
     of its spheres inside it, or its ``iterations`` steps (an int or (B,)) are spent. A
@@ -106,8 +147,14 @@ def repair_many(hand: HandModel, surface, positions, quaternions_xyzw, thetas,
     step, or (B, 2)) along the grasps the constraints allow: each step minimises
     ‖δx − Δ‖²_W + ρ‖J δx − r‖² (Δ the pull), so the palm follows the target as far as the
     contacts can follow it, which a draw repaired in place does not. ``deadline``
-    (time.perf_counter() s): every candidate still running gives up there, not converged."""
-    ch = chain(hand)
+    (time.perf_counter() s): every candidate still running gives up there, not converged
+    (compiled: a candidate runs to its end, and those not started by then are not
+    converged, with NaN contacts). ``engine``: one of ENGINES ("auto": compiled where
+    ``compiled_engine`` allows)."""
+    if engine not in ENGINES:
+        from graspdb.errors import UnknownNameError
+
+        raise UnknownNameError("repair engine", engine, ENGINES)
     C, c0 = hand.coupling
     lo, hi = hand.q_bounds
     B = len(positions)
@@ -119,6 +166,16 @@ def repair_many(hand: HandModel, surface, positions, quaternions_xyzw, thetas,
     t = np.array(positions, float)
     quat = np.asarray(quaternions_xyzw, float)
     quat = quat / np.linalg.norm(quat, axis=1, keepdims=True)
+    model = None if engine == "numpy" else compiled_engine(hand, surface)
+    if model is not None:
+        return _repair_compiled(model, hand, t, quat, q, iters, slides, pulls, target, tol,
+                                clearance, deadline)
+    if engine == "compiled":
+        raise ModuleNotFoundError("the compiled repair needs numba (pip install "
+                                  "'graspdb[sample]') and a superquadric, sdf_grid or gp "
+                                  f"surface, not {getattr(surface, 'kind', surface)!r}",
+                                  name="numba")
+    ch = chain(hand)
     n_x = 6 + C.shape[1]
     W = np.r_[np.ones(3), np.full(3, ROTATION_WEIGHT ** 2), np.full(C.shape[1], JOINT_WEIGHT ** 2)]
     out: list[Repaired | None] = [None] * B

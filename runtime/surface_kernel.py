@@ -1,0 +1,172 @@
+"""The object surfaces the service's compiled repair evaluates (runtime/repair_kernel.py).
+
+The repair asks a surface for its first-order distance g/‖∇g‖ and its normal at a few
+hundred points per step, one point at a time from inside a compiled loop; numpy's cost per
+call, not the arithmetic, is what the numpy repair pays for them. ``pack`` turns a stored
+surface into plain arrays and ``evaluate`` computes, for one point, what the surface's own
+numpy methods compute (objects/superquadric.py ``distance_estimate``, objects/sdf_grid.py
+``_eval``, objects/gp.py ``g`` and ``grad``): the same formulas, summed in another order
+(tests/runtime/test_repair_kernel.py compares them). Object frame, SI units.
+
+Kinds: superquadric (analytic), sdf_grid (a tricubic B-spline of the signed distance) and
+gp (an m-term kernel sum). Any other surface is not packed (``pack`` returns None) and the
+repair stays in numpy for it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+SUPERQUADRIC, SDF_GRID, GP = 0, 1, 2
+
+
+@dataclass(frozen=True, eq=False)
+class PackedSurface:
+    """A surface as the kernel's arrays: ``kind``, its scalars ``params`` and up to three
+    arrays (``a1`` (m,), ``a2`` (m, 3), ``a3`` (n, n, n)); empty where the kind has none."""
+
+    kind: int
+    params: np.ndarray
+    a1: np.ndarray
+    a2: np.ndarray
+    a3: np.ndarray
+
+
+def pack(surface) -> PackedSurface | None:
+    """The kernel's arrays of ``surface``, or None for a kind it does not evaluate."""
+    e1, e2, e3 = np.zeros(0), np.zeros((0, 3)), np.zeros((1, 1, 1))
+    kind = getattr(surface, "kind", None)
+    if kind == "superquadric":
+        from graspdb.objects.superquadric import _SMOOTH
+
+        return PackedSurface(SUPERQUADRIC, np.r_[surface.params, _SMOOTH], e1, e2, e3)
+    if kind == "sdf_grid":
+        from graspdb.objects.sdf_grid import EPS_OUT
+
+        return PackedSurface(SDF_GRID, np.r_[surface.origin, surface.spacing, surface.n,
+                                             EPS_OUT], e1, e2,
+                             np.ascontiguousarray(surface.coefficients, float))
+    if kind == "gp":
+        from graspdb.objects.gp import _EPS_MEAN
+
+        return PackedSurface(GP, np.r_[surface.lam, surface.sigma, surface.centre,
+                                       surface.axes, _EPS_MEAN],
+                             np.ascontiguousarray(surface.alpha, float),
+                             np.ascontiguousarray(surface.points, float), e3)
+    return None
+
+
+@njit(cache=True, fastmath=False)
+def _superquadric(sp, x, y, z):
+    a, b, c, eps1, eps2, smooth = sp[0], sp[1], sp[2], sp[3], sp[4], sp[5]
+    x2 = (x / a) ** 2 + smooth
+    y2 = (y / b) ** 2 + smooth
+    z2 = (z / c) ** 2 + smooth
+    xk, yk, zk = x2 ** (1 / eps2), y2 ** (1 / eps2), z2 ** (1 / eps1)
+    s = xk + yk
+    sk = s ** (eps2 / eps1)
+    F = sk + zk
+    f = (sk / s) * (2 / eps1)
+    gx = f * (xk / x2) * x / a ** 2
+    gy = f * (yk / y2) * y / b ** 2
+    gz = (2 / eps1) * (zk / z2) * z / c ** 2
+    h = F ** (eps1 / 2)
+    d = (h - 1.0) * F / ((eps1 / 2) * h * math.sqrt(gx * gx + gy * gy + gz * gz))
+    return d, gx, gy, gz  # ∇F is parallel to ∇g (∂g/∂F > 0)
+
+
+@njit(cache=True, fastmath=False)
+def _bspline(t, out, dout):
+    s = 1.0 - t
+    t2, t3 = t * t, t * t * t
+    out[0] = s ** 3 / 6.0
+    out[1] = (3 * t3 - 6 * t2 + 4) / 6.0
+    out[2] = (-3 * t3 + 3 * t2 + 3 * t + 1) / 6.0
+    out[3] = t3 / 6.0
+    dout[0] = -0.5 * s ** 2
+    dout[1] = 1.5 * t2 - 2 * t
+    dout[2] = -1.5 * t2 + t + 0.5
+    dout[3] = 0.5 * t2
+
+
+@njit(cache=True, fastmath=False)
+def _grid(sp, C, x, y, z):
+    n = int(sp[6])
+    eps = sp[7]
+    p = (x, y, z)
+    w = np.empty((3, 4))
+    dw = np.empty((3, 4))
+    idx = np.empty(3, np.int64)
+    outside = np.empty(3)
+    for a in range(3):
+        o, h = sp[a], sp[3 + a]
+        q = min(max(p[a], o + h), o + h * (n - 2))  # clamped onto the spline's box
+        outside[a] = p[a] - q
+        u = (q - o) / h
+        i = min(max(int(math.floor(u)), 1), n - 3)
+        idx[a] = i
+        _bspline(u - i, w[a], dw[a])
+    v = gx = gy = gz = 0.0
+    for i in range(4):
+        for j in range(4):
+            for k in range(4):
+                cf = C[idx[0] - 1 + i, idx[1] - 1 + j, idx[2] - 1 + k]
+                v += cf * w[0, i] * w[1, j] * w[2, k]
+                gx += cf * dw[0, i] * w[1, j] * w[2, k]
+                gy += cf * w[0, i] * dw[1, j] * w[2, k]
+                gz += cf * w[0, i] * w[1, j] * dw[2, k]
+    smooth = math.sqrt(outside[0] ** 2 + outside[1] ** 2 + outside[2] ** 2 + eps * eps)
+    g = (gx / sp[3], gy / sp[4], gz / sp[5])
+    # a clamped axis: the spline is constant along it, the box distance's slope counts
+    gr = np.empty(3)
+    for a in range(3):
+        gr[a] = outside[a] / smooth if outside[a] != 0 else g[a]
+    return v + smooth - eps, gr[0], gr[1], gr[2]  # a distance field: g is the estimate
+
+
+@njit(cache=True, fastmath=False)
+def _gp(sp, alpha, X, x, y, z):
+    lam, sigma = sp[0], sp[1]
+    ux, uy, uz = (x - sp[2]) / sp[5], (y - sp[3]) / sp[6], (z - sp[4]) / sp[7]
+    dm = math.sqrt(ux * ux + uy * uy + uz * uz + sp[8] ** 2)
+    s = sx = sy = sz = 0.0
+    inv = 1.0 / sigma ** 2
+    for i in range(len(alpha)):
+        dx, dy, dz = x - X[i, 0], y - X[i, 1], z - X[i, 2]
+        k = lam * lam * math.exp(-(dx * dx + dy * dy + dz * dz) * inv) * alpha[i]
+        s += k
+        sx += k * X[i, 0]
+        sy += k * X[i, 1]
+        sz += k * X[i, 2]
+    g = dm - 1.0 + s
+    gx = ux / (dm * sp[5]) - 2.0 * inv * (s * x - sx)
+    gy = uy / (dm * sp[6]) - 2.0 * inv * (s * y - sy)
+    gz = uz / (dm * sp[7]) - 2.0 * inv * (s * z - sz)
+    return g / math.sqrt(gx * gx + gy * gy + gz * gz), gx, gy, gz
+
+
+@njit(cache=True, fastmath=False)
+def evaluate(kind, sp, a1, a2, a3, x, y, z):
+    """(distance estimate m, ∇ direction (3 floats, not unit)) at one point (x, y, z) m."""
+    if kind == 0:
+        return _superquadric(sp, x, y, z)
+    if kind == 1:
+        return _grid(sp, a3, x, y, z)
+    return _gp(sp, a1, a2, x, y, z)
+
+
+@njit(cache=True, fastmath=False)
+def evaluate_many(kind, sp, a1, a2, a3, P):
+    """(distance estimates (N,), unit normals (N, 3)) at points P (N, 3): for tests."""
+    d = np.empty(len(P))
+    n = np.empty((len(P), 3))
+    for i in range(len(P)):
+        v, gx, gy, gz = evaluate(kind, sp, a1, a2, a3, P[i, 0], P[i, 1], P[i, 2])
+        size = math.sqrt(gx * gx + gy * gy + gz * gz)
+        d[i] = v
+        n[i, 0], n[i, 1], n[i, 2] = gx / size, gy / size, gz / size
+    return d, n
