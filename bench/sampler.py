@@ -23,6 +23,7 @@ hold rates are printed beside the library's stored ones (its /physics group).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 from collections import Counter
 
@@ -138,6 +139,9 @@ def main() -> None:
     ap.add_argument("--turn", type=float, default=0.3, help="rad")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--requests", choices=("near", "held-out"), default="near")
+    ap.add_argument("--engines", default="auto",
+                    help="comma-separated repair engines (runtime.repair.ENGINES), each run on "
+                         "the same requests in this process, e.g. numpy,compiled")
     ap.add_argument("--physics", action="store_true",
                     help="also hold every accepted sample in MuJoCo (as `graspdb validate`)")
     a = ap.parse_args()
@@ -147,71 +151,81 @@ def main() -> None:
             print(f"{path}: no density, nothing to sample")
             continue
         t = time.perf_counter()
-        sampler = LibrarySampler.load(path, lib.density)
+        loaded = LibrarySampler.load(path, lib.density)
         load_ms = (time.perf_counter() - t) * 1e3
-        truth, geometry = _truth_and_geometry(path, sampler.hand)
-        physics = _Physics(path, sampler) if a.physics else None
-        # the requests' draws apart from the sampler's, so that every variant of the sampler
-        # answers the same requests
-        rng, srng = np.random.default_rng(a.seed), np.random.default_rng(a.seed + 10_000)
-        stored, sampled, paired, lat, offline, why = [], [], [], [], Counter(), Counter()
-        replied = []
-        drawn, kinds = 0, Counter()
-        for _ in range(a.queries):
-            k = rng.integers(lib.n_grasps)
-            if a.requests == "near":
-                p = lib.palm_position[k] + rng.normal(size=3) * a.spread
-                q = _random_turn(lib.palm_quaternion[k], a.turn, rng)
-                s, others = sampler, np.ones(lib.n_grasps, bool)
-            else:
-                p, q = lib.palm_position[k], lib.palm_quaternion[k]
-                s, others = _without(sampler, k), np.arange(lib.n_grasps) != k
-            d_stored = float(LibrarySampler.distance(lib.palm_position[others],
-                                                  lib.palm_quaternion[others], p, q).min())
-            stored.append(d_stored)
-            t = time.perf_counter()
-            out, st = s.sample(p, q, 1, a.budget_ms / 1e3, srng)
-            lat.append(time.perf_counter() - t)
-            drawn += st.drawn
-            why.update(st.rejected_by or {})
-            replied.append(d_stored)
-            if out:
-                g = out[0]
-                d = float(LibrarySampler.distance(g.position[None], g.quaternion_xyzw[None],
-                                                  p, q)[0])
-                replied[-1] = min(d, d_stored)  # the service returns the nearer of the two
-                sampled.append(d)
-                paired.append((d_stored, d))
-                v = _offline(s, lib, g, truth, geometry)
-                offline.update(["accepted"] if v.ok else v.failed)
-                if physics is not None:
-                    physics.hold(s, g, v)
-                kinds[g.kind] += 1
-        lat_ms = np.array(lat) * 1e3
-        n_acc = len(sampled)
-        print(f"\n{path}: {lib.n_grasps} stored grasps, density K={lib.density.n_components}, "
-              f"sampler built in {load_ms:.0f} ms; {a.queries} {a.requests} queries, budget "
-              f"{a.budget_ms:g} ms")
-        print(f"  queries answered by a sample: {n_acc}/{a.queries}; samples drawn {drawn}, "
-              f"acceptance {n_acc / max(drawn, 1):.1%}; rejected by {dict(why.most_common())}")
-        print(f"  latency per query: p50 {np.median(lat_ms):.1f} ms, p90 "
-              f"{np.percentile(lat_ms, 90):.1f} ms, p99 {np.percentile(lat_ms, 99):.1f} ms")
-        print(f"  palm distance to the nearest stored grasp: median {np.median(stored) * 1e3:.1f}"
-              f" mm, p90 {np.percentile(stored, 90) * 1e3:.1f} mm (all queries)")
-        print(f"  palm distance to the grasp a sampling reply returns first: median "
-              f"{np.median(replied) * 1e3:.1f} mm, p90 {np.percentile(replied, 90) * 1e3:.1f} mm "
-              f"(stored only: the line above); ratio of medians "
-              f"{np.median(stored) / max(np.median(replied), 1e-12):.2f}")
-        if paired:
-            ps, pd = np.array(paired).T
-            print(f"  on the {n_acc} answered: stored median {np.median(ps) * 1e3:.1f} mm, "
-                  f"sampled median {np.median(pd) * 1e3:.1f} mm (p90 {np.percentile(pd, 90) * 1e3:.1f}"
-                  f"), ratio of medians {np.median(ps) / np.median(pd):.2f}; sampled closer in "
-                  f"{np.mean(pd < ps):.0%}")
-            print(f"  accepted by kind: {dict(kinds)}; offline verifier on the accepted "
-                  f"samples: {dict(offline.most_common())}")
-        if physics is not None:
-            print(physics.report())
+        truth, geometry = _truth_and_geometry(path, loaded.hand)
+        for engine in a.engines.split(","):
+            _run(a, path, lib, dataclasses.replace(loaded, engine=engine), load_ms, truth,
+                 geometry)
+
+
+def _run(a, path, lib, sampler, load_ms, truth, geometry) -> None:
+    """The requests on one library with one sampler (its repair engine), and the report."""
+    if sampler.engine != "numpy":  # compile (or load) the kernels outside the timings
+        sampler.sample(lib.palm_position[0], lib.palm_quaternion[0], 1, 1.0,
+                       np.random.default_rng(0))
+    physics = _Physics(path, sampler) if a.physics else None
+    # the requests' draws apart from the sampler's, so that every variant of the sampler
+    # answers the same requests
+    rng, srng = np.random.default_rng(a.seed), np.random.default_rng(a.seed + 10_000)
+    stored, sampled, paired, lat, offline, why = [], [], [], [], Counter(), Counter()
+    replied = []
+    drawn, kinds = 0, Counter()
+    for _ in range(a.queries):
+        k = rng.integers(lib.n_grasps)
+        if a.requests == "near":
+            p = lib.palm_position[k] + rng.normal(size=3) * a.spread
+            q = _random_turn(lib.palm_quaternion[k], a.turn, rng)
+            s, others = sampler, np.ones(lib.n_grasps, bool)
+        else:
+            p, q = lib.palm_position[k], lib.palm_quaternion[k]
+            s, others = _without(sampler, k), np.arange(lib.n_grasps) != k
+        d_stored = float(LibrarySampler.distance(lib.palm_position[others],
+                                              lib.palm_quaternion[others], p, q).min())
+        stored.append(d_stored)
+        t = time.perf_counter()
+        out, st = s.sample(p, q, 1, a.budget_ms / 1e3, srng)
+        lat.append(time.perf_counter() - t)
+        drawn += st.drawn
+        why.update(st.rejected_by or {})
+        replied.append(d_stored)
+        if out:
+            g = out[0]
+            d = float(LibrarySampler.distance(g.position[None], g.quaternion_xyzw[None],
+                                              p, q)[0])
+            replied[-1] = min(d, d_stored)  # the service returns the nearer of the two
+            sampled.append(d)
+            paired.append((d_stored, d))
+            v = _offline(s, lib, g, truth, geometry)
+            offline.update(["accepted"] if v.ok else v.failed)
+            if physics is not None:
+                physics.hold(s, g, v)
+            kinds[g.kind] += 1
+    lat_ms = np.array(lat) * 1e3
+    n_acc = len(sampled)
+    print(f"\n{path}: {lib.n_grasps} stored grasps, density K={lib.density.n_components}, "
+          f"sampler built in {load_ms:.0f} ms; {a.queries} {a.requests} queries, budget "
+          f"{a.budget_ms:g} ms; repair engine {sampler.engine}")
+    print(f"  queries answered by a sample: {n_acc}/{a.queries}; samples drawn {drawn}, "
+          f"acceptance {n_acc / max(drawn, 1):.1%}; rejected by {dict(why.most_common())}")
+    print(f"  latency per query: p50 {np.median(lat_ms):.1f} ms, p90 "
+          f"{np.percentile(lat_ms, 90):.1f} ms, p99 {np.percentile(lat_ms, 99):.1f} ms")
+    print(f"  palm distance to the nearest stored grasp: median {np.median(stored) * 1e3:.1f}"
+          f" mm, p90 {np.percentile(stored, 90) * 1e3:.1f} mm (all queries)")
+    print(f"  palm distance to the grasp a sampling reply returns first: median "
+          f"{np.median(replied) * 1e3:.1f} mm, p90 {np.percentile(replied, 90) * 1e3:.1f} mm "
+          f"(stored only: the line above); ratio of medians "
+          f"{np.median(stored) / max(np.median(replied), 1e-12):.2f}")
+    if paired:
+        ps, pd = np.array(paired).T
+        print(f"  on the {n_acc} answered: stored median {np.median(ps) * 1e3:.1f} mm, "
+              f"sampled median {np.median(pd) * 1e3:.1f} mm (p90 {np.percentile(pd, 90) * 1e3:.1f}"
+              f"), ratio of medians {np.median(ps) / np.median(pd):.2f}; sampled closer in "
+              f"{np.mean(pd < ps):.0%}")
+        print(f"  accepted by kind: {dict(kinds)}; offline verifier on the accepted "
+              f"samples: {dict(offline.most_common())}")
+    if physics is not None:
+        print(physics.report())
 
 
 if __name__ == "__main__":

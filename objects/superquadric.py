@@ -25,6 +25,7 @@ EPS_RANGE = (0.1, 1.9)
 #: keeps (x²)^s differentiable twice at x = 0; moves the surface by nanometres (most for
 #: exponents near 1.9, where (1e-12)^(1/ε) is largest)
 _SMOOTH = 1e-12
+NEAR_ITERATIONS = 16  # signed_distance_near's descent steps (runtime/surface_kernel.py too)
 
 
 @dataclass(frozen=True)
@@ -130,7 +131,7 @@ class Superquadric(ImplicitSurface):
         """signed_distance in 16 descent steps: from the surface sample's nearest point, 16
         steps leave < 0.3 µm of error within 10 cm of a 3 cm cylinder (measured against
         300), at a fifth of the cost of 80."""
-        return self.signed_distance(p, iterations=16)
+        return self.signed_distance(p, iterations=NEAR_ITERATIONS)
 
     @cached_property
     def _surface_sample(self) -> np.ndarray:

@@ -90,6 +90,19 @@ class SampleCheck:
     axis_forces: np.ndarray | None = None  # (6, F, 3) N for the weight along ±x, ±y, ±z
 
 
+def _near_distance(surface, p, engine: str = "auto") -> np.ndarray:
+    """surface.signed_distance_near(p), compiled where numba is installed and ``engine``
+    allows (the superquadric's descent: a quarter of a check's time in numpy;
+    runtime/surface_kernel.py)."""
+    if engine == "numpy":
+        return surface.signed_distance_near(p)
+    try:
+        from graspdb.runtime.surface_kernel import signed_distance_near
+    except ModuleNotFoundError:
+        return surface.signed_distance_near(p)
+    return signed_distance_near(surface, p)
+
+
 def _normal_spread_deg(surface, pts: np.ndarray, n: np.ndarray) -> float:
     """The largest angle (deg) between a contact's normal and the surface's normals at four
     points SPREAD_RADIUS away on its tangent plane (projected onto the surface)."""
@@ -121,11 +134,12 @@ def _real_penetration(hand: HandModel, surface, geometry, hp) -> tuple[float, bo
 
 def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, contact_points,
                  settings: CheckSettings, stop_early: bool = True,
-                 geometry=None) -> SampleCheck:
+                 geometry=None, engine: str = "auto") -> SampleCheck:
     """Check a grasp: palm pose (3,) m, (4,) xyzw and angles θ (nθ,) rad, object frame,
     touching at ``contact_points`` (F, 3) m (runtime.repair.Repaired's). ``geometry``: the
     hand's real collision geometry (hands.real_geometry.HandGeometry), whose samples must
-    stay within REAL_TOL of the surface's outside."""
+    stay within REAL_TOL of the surface's outside. ``engine``: "numpy" keeps the exact
+    distances in numpy, else compiled where it can (runtime.repair.ENGINES)."""
     from graspdb.quality import (ferrari_canny_epsilon, friction_cone_edges,
                                  gravity_balance_loads, load_wrenches, positively_spans,
                                  primitive_wrenches)
@@ -134,7 +148,7 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     theta = np.asarray(theta, float)
     hp = hand_points_in_object(hand, position, quaternion_xyzw, hand.q_of(theta))
     pts = np.asarray(contact_points, float).reshape(len(hand.contacts), 3)
-    d = surface.signed_distance_near(pts)
+    d = _near_distance(surface, pts, engine)
     n = surface.normal(pts)
     if np.max(np.abs(d)) > CONTACT_TOL:
         failed.append("contact_distance")
@@ -157,7 +171,7 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     near = surface.distance_estimate(centres) - radii < 0.01 if len(centres) else []
     clear = float("inf")
     if np.any(near):  # far spheres cannot touch; the exact distance only for the near ones
-        clear = float(np.min(surface.signed_distance_near(centres[near]) - radii[near]))
+        clear = float(np.min(_near_distance(surface, centres[near], engine) - radii[near]))
     if clear < -CLEARANCE_TOL:
         failed.append("penetration")
     lo = np.array([j.lower for j in hand.revolute_joints])

@@ -134,6 +134,9 @@ class LibrarySampler:
     # and the build extra's loaders are at hand; else None and ``geometry_note`` says why
     geometry: object | None = None
     geometry_note: str = ""
+    # runtime.repair.ENGINES: "auto" repairs (and takes the check's exact distances)
+    # compiled where numba is installed; "numpy" keeps both in numpy (the reference)
+    engine: str = "auto"
 
     @classmethod
     def load(cls, path, density: GraspDensity) -> LibrarySampler:
@@ -231,7 +234,8 @@ class LibrarySampler:
             repaired = repair_many(self.hand, self.surface, np.array(P), np.array(Q),
                                    np.array(TH), iterations=steps + SETTLE, target=target,
                                    slide=steps, deadline=deadline,
-                                   pull_step=np.array([sl[1] for sl in slides]))
+                                   pull_step=np.array([sl[1] for sl in slides]),
+                                   engine=self.engine)
             stats.drawn += len(group)
             stats.reject("repair", sum(not r.converged for r in repaired))
             # the converged ones nearest the palm pose first: a reply takes the first that
@@ -253,7 +257,7 @@ class LibrarySampler:
                     continue
                 chk = check_sample(self.hand, self.surface, r.position, r.quaternion_xyzw,
                                    r.theta, r.contact_points, self.cells[self.cell[row]],
-                                   geometry=self.geometry)
+                                   geometry=self.geometry, engine=self.engine)
                 if not chk.ok:
                     stats.reject(chk.failed[0])
                     continue

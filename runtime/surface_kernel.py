@@ -170,3 +170,65 @@ def evaluate_many(kind, sp, a1, a2, a3, P):
         d[i] = v
         n[i, 0], n[i, 1], n[i, 2] = gx / size, gy / size, gz / size
     return d, n
+
+
+@njit(cache=True, fastmath=False)
+def _sq_h(sp, x, y, z):
+    a, b, c, eps1, eps2, smooth = sp[0], sp[1], sp[2], sp[3], sp[4], sp[5]
+    xk = ((x / a) ** 2 + smooth) ** (1 / eps2)
+    yk = ((y / b) ** 2 + smooth) ** (1 / eps2)
+    zk = ((z / c) ** 2 + smooth) ** (1 / eps1)
+    return ((xk + yk) ** (eps2 / eps1) + zk) ** (eps1 / 2)
+
+
+@njit(cache=True, fastmath=False)
+def _sq_project(sp, x, y, z):
+    """objects/superquadric.py _radial_projection of one point."""
+    h = _sq_h(sp, x, y, z)
+    if h < 1e-3:  # the centre has no ray: nudged off it
+        x += 1e-3 * sp[0]
+        h = _sq_h(sp, x, y, z)
+    return x / h, y / h, z / h
+
+
+@njit(cache=True, fastmath=False)
+def superquadric_distance(sp, P, Q, iterations):
+    """Superquadric.signed_distance (the descent on the surface from its nearest surface
+    sample) of points P (N, 3) from starts Q (N, 3), one point at a time: (N,) m."""
+    out = np.empty(len(P))
+    for i in range(len(P)):
+        px, py, pz = P[i, 0], P[i, 1], P[i, 2]
+        qx, qy, qz = Q[i, 0], Q[i, 1], Q[i, 2]
+        dist = math.sqrt((px - qx) ** 2 + (py - qy) ** 2 + (pz - qz) ** 2)
+        step = 0.5
+        for _ in range(iterations):
+            _, gx, gy, gz = _superquadric(sp, qx, qy, qz)
+            r = 1.0 / math.sqrt(gx * gx + gy * gy + gz * gz)
+            nx, ny, nz = gx * r, gy * r, gz * r
+            vx, vy, vz = px - qx, py - qy, pz - qz
+            vn = vx * nx + vy * ny + vz * nz
+            tx, ty, tz = vx - vn * nx, vy - vn * ny, vz - vn * nz
+            cx, cy, cz = _sq_project(sp, qx + step * tx, qy + step * ty, qz + step * tz)
+            cd = math.sqrt((px - cx) ** 2 + (py - cy) ** 2 + (pz - cz) ** 2)
+            if cd < dist:
+                qx, qy, qz, dist = cx, cy, cz, cd
+                step = min(step * 1.5, 1.0)
+            else:
+                step *= 0.5
+            if step * math.sqrt(tx * tx + ty * ty + tz * tz) < 1e-8:
+                break
+        out[i] = -dist if _sq_h(sp, px, py, pz) - 1.0 < 0 else dist
+    return out
+
+
+def signed_distance_near(surface, P) -> np.ndarray:
+    """surface.signed_distance_near(P) (N,) m, the superquadric's descent compiled (16 steps,
+    as its own method takes; the other kinds' is already cheap or not compiled here)."""
+    P = np.ascontiguousarray(P, float).reshape(-1, 3)
+    if getattr(surface, "kind", None) != "superquadric":
+        return surface.signed_distance_near(P)
+    from graspdb.objects.superquadric import _SMOOTH, NEAR_ITERATIONS
+
+    Q = surface._surface_sample[surface._sample_tree.query(P)[1]]
+    return superquadric_distance(np.r_[surface.params, _SMOOTH], P,
+                                 np.ascontiguousarray(Q), NEAR_ITERATIONS)

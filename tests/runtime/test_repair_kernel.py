@@ -147,3 +147,17 @@ def test_a_spent_deadline_starts_no_candidate(sampler):
                       engine="compiled")
     assert [r.converged for r in out] == [False] * 3
     assert all(np.isnan(r.contact_points).all() and r.iterations == 0 for r in out)
+
+
+@pytest.mark.parametrize("k", range(2))
+def test_the_compiled_superquadric_distance_is_its_own(k):
+    """The check's exact distance to a superquadric (runtime/surface_kernel.py) against
+    Superquadric.signed_distance_near, inside, outside and far; other kinds pass through."""
+    from graspdb.runtime.surface_kernel import signed_distance_near
+
+    s = _surfaces()[k]
+    P = np.random.default_rng(k).normal(size=(300, 3)) * 0.05
+    np.testing.assert_allclose(signed_distance_near(s, P), s.signed_distance_near(P),
+                               atol=1e-12)
+    grid = _surfaces()[2]
+    np.testing.assert_array_equal(signed_distance_near(grid, P), grid.signed_distance_near(P))
