@@ -151,6 +151,16 @@ def _normal(surface, p):
 
 # --- the hand ------------------------------------------------------------------------------
 @njit(cache=True)
+def _mm3(A, B, out):
+    """out = A B for 3 × 3 matrices, in a loop: numba's @ calls BLAS, whose cost per call is
+    most of a 3 × 3 product's time."""
+    for i in range(3):
+        a0, a1, a2 = A[i, 0], A[i, 1], A[i, 2]
+        for j in range(3):
+            out[i, j] = a0 * B[0, j] + a1 * B[1, j] + a2 * B[2, j]
+
+
+@njit(cache=True)
 def _frames(joints, L, n_theta, R0, t0, theta):
     parent, child, rot, pos, axis, kk, K, K2 = joints
     R = np.zeros((L, 3, 3))
@@ -158,17 +168,23 @@ def _frames(joints, L, n_theta, R0, t0, theta):
     Z = np.zeros((n_theta, 3))
     O = np.zeros((n_theta, 3))
     R[0], o[0] = R0, t0
+    Rc, RK, RK2 = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
     for j in range(len(parent)):
         Rp = R[parent[j]]
-        Rc = Rp @ rot[j]
-        o[child[j]] = o[parent[j]] + Rp @ pos[j]
+        _mm3(Rp, rot[j], Rc)
+        x, y, z = _mv(Rp, pos[j, 0], pos[j, 1], pos[j, 2])
+        op = o[parent[j]]
+        o[child[j], 0], o[child[j], 1], o[child[j], 2] = op[0] + x, op[1] + y, op[2] + z
         k = kk[j]
         if k >= 0:
-            Z[k] = Rc @ axis[j]
+            Z[k, 0], Z[k, 1], Z[k, 2] = _mv(Rc, axis[j, 0], axis[j, 1], axis[j, 2])
             O[k] = o[child[j]]
             s, c = math.sin(theta[k]), math.cos(theta[k])
-            Rc = Rc + s * (Rc @ K[j]) + (1.0 - c) * (Rc @ K2[j])
-        R[child[j]] = Rc
+            _mm3(Rc, K[j], RK)
+            _mm3(Rc, K2[j], RK2)
+            R[child[j]] = Rc + s * RK + (1.0 - c) * RK2
+        else:
+            R[child[j]] = Rc
     return R, o, Z, O
 
 
@@ -363,8 +379,9 @@ def repair_one(joints, moves, C, c0, lo, hi, spheres, contact_link, grids, pads,
                     v = evaluate(kind, sp, a1, a2, a3, px, py, pz)[0]
                     if v < best:
                         best, arg = v, m
-            pts[f], nus[f] = _touch(pads, f, R[k], o[k], surface, pad_normals[f, arg], 6, 5e-4,
-                                    stencil, smooth)
+            start = pad_normals[f, arg]
+            pts[f], nus[f] = _touch(pads, f, R[k], o[k], surface, start, 6, 5e-4, stencil,
+                                    smooth)
             d[f] = _dist(surface, pts[f])[0]
             n_t[f] = _normal(surface, pts[f])
             # the verifier's contact: where the pad's normal opposes the surface's there
@@ -375,7 +392,8 @@ def repair_one(joints, moves, C, c0, lo, hi, spheres, contact_link, grids, pads,
         min_ds = np.inf
         any_in = False
         for s in range(S):
-            centres[s] = R[sph_link[s]] @ sph_local[s] + o[sph_link[s]]
+            centres[s, 0], centres[s, 1], centres[s, 2] = _to_object(
+                R[sph_link[s]], o[sph_link[s]], sph_local[s])
             ds[s] = _dist(surface, centres[s])[0] - radii[s]
             min_ds = min(min_ds, ds[s])
             any_in = any_in or ds[s] < -1e-6
@@ -420,7 +438,9 @@ def repair_one(joints, moves, C, c0, lo, hi, spheres, contact_link, grids, pads,
                     oa[a] += 1e-5
                     _, nu = _touch(pads, f, Rl, oa, surface, nus[f], 2, 5e-4, stencil, smooth)
                 else:
-                    _, nu = _touch(pads, f, turns[a - 3] @ Rl, ol, surface, nus[f], 2, 5e-4,
+                    Rt = np.empty((3, 3))
+                    _mm3(turns[a - 3], Rl, Rt)
+                    _, nu = _touch(pads, f, Rt, ol, surface, nus[f], 2, 5e-4,
                                    stencil, smooth)
                 de[a] = (_excess(pads, f, nu[0], nu[1], nu[2], lever, smooth) - e0[f]) / 1e-5
             dv, dw = de[:3], de[3:]
