@@ -66,26 +66,27 @@ def solve_lp_rows(cost, A, row_lower, row_upper, lower=0.0, upper=np.inf) -> LpR
     scipy CSC matrix (m, n) as it is (equal bounds make a row an equality)."""
     import highspy
 
-    c = np.asarray(cost, float)
+    c = np.ascontiguousarray(cost, float)
     n = len(c)
     if A.shape[1] != n:
         raise ValueError(f"constraint matrices have {A.shape[1]} columns, the cost {n}")
-    lp = highspy.HighsLp()
-    lp.num_col_, lp.num_row_ = n, A.shape[0]
-    lp.col_cost_ = c
-    lp.col_lower_ = np.broadcast_to(np.asarray(lower, float), (n,)).copy()
-    lp.col_upper_ = np.broadcast_to(np.asarray(upper, float), (n,)).copy()
-    lp.row_lower_ = np.asarray(row_lower, float)
-    lp.row_upper_ = np.asarray(row_upper, float)
-    lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
-    lp.a_matrix_.start_ = A.indptr
-    lp.a_matrix_.index_ = A.indices
-    lp.a_matrix_.value_ = A.data
     h = highspy.Highs()
     h.setOptionValue("output_flag", False)
     for key, value in OPTIONS.items():
         h.setOptionValue(key, value)
-    h.passModel(lp)
+    # the model as arrays in one call: setting a HighsLp's fields converts each array
+    # element by element (the service's check, 7-load LPs of the default Barrett library:
+    # 3.66 → 2.23 ms per LP, the same optima)
+    passed = h.passModel(n, A.shape[0], A.nnz, int(highspy.MatrixFormat.kColwise),
+                         int(highspy.ObjSense.kMinimize), 0.0, c,
+                         np.ascontiguousarray(np.broadcast_to(np.asarray(lower, float), (n,))),
+                         np.ascontiguousarray(np.broadcast_to(np.asarray(upper, float), (n,))),
+                         np.ascontiguousarray(row_lower, float),
+                         np.ascontiguousarray(row_upper, float), A.indptr.astype(np.int32),
+                         A.indices.astype(np.int32), np.ascontiguousarray(A.data, float),
+                         np.zeros(n, np.int32))  # every column continuous
+    if passed == highspy.HighsStatus.kError:  # e.g. a lower bound above its upper one
+        return LpResult(False, None, float("nan"), "HiGHS refused the model")
     h.run()
     status = h.getModelStatus()
     message = h.modelStatusToString(status)

@@ -87,6 +87,7 @@ class HandChain:
             K = skew(axis)
             self.order.append((index[j.parent], index[j.child], T[:3, :3].copy(),
                                T[:3, 3].copy(), axis, k, K, K @ K))
+        self.revolute = {k for *_, k, _K, _K2 in self.order if k >= 0}  # θ indices
         self.moves = np.zeros((len(self.links), len(hand.joint_names)))  # link × θ: moves it
         for k, link in enumerate(self.links):
             self.moves[k, hand.finger_joints(link)] = 1.0
@@ -160,6 +161,50 @@ def pad_samples(pad, n: int = 96) -> tuple[np.ndarray, np.ndarray]:
     pts = pad.support(nu)
     keep = pad.on_face(pts)
     return (nu[keep], pts[keep]) if np.any(keep) else (pad.axis[None], pad.middle[None])
+
+
+def chain_points(hand: HandModel, position, quaternion_xyzw, theta):
+    """hands.kinematics.hand_points_in_object of the palm pose (3,) m, (4,) xyzw and the
+    angles θ (nθ,) rad (θ projected onto the couplings, as there), from the chain's one pass
+    over the joints: the sample check's kinematics at a tenth of the generic evaluator's
+    time (which is written once for numpy and CasADi, one point at a time)."""
+    from graspdb.hands.kinematics import HandPoints, quat_to_matrix, tangent_hint
+
+    ch = chain(hand)
+    q = np.asarray(quaternion_xyzw, float)
+    R, o, Z, O = ch.frames(quat_to_matrix(q / np.linalg.norm(q)), np.asarray(position, float),
+                           hand.theta(hand.q_of(theta)))
+    frames = {link: (R[i], o[i]) for i, link in enumerate(ch.links)}
+    axes = {hand.joint_names[k]: (Z[k], O[k]) for k in range(len(hand.joint_names))
+            if k in ch.revolute}
+    k = ch.contact_link
+    pts = list(np.einsum("fij,fj->fi", R[k], [c.point for c in hand.contacts]) + o[k])
+    normals = list(np.einsum("fij,fj->fi", R[k], [c.normal for c in hand.contacts]))
+    hints = list(np.einsum("fij,fj->fi", R[k], [tangent_hint(np.asarray(c.normal, float))
+                                                 for c in hand.contacts]))
+    centres = list(np.einsum("sij,sj->si", R[ch.sphere_link], ch.sphere_local)
+                   + o[ch.sphere_link]) if len(ch.sphere_link) else []
+    hp = HandPoints(pts, normals, hints, [], centres, frames, axes)
+    hp.contact_jacobians.extend(point_jacobians(hand, hp, [c.link for c in hand.contacts],
+                                                np.array(pts)))
+    return hp
+
+
+def point_jacobians(hand: HandModel, hp, links, points) -> np.ndarray:
+    """(P, 3, nθ) position Jacobians of points (P, 3) fixed on ``links`` (P names), in
+    ``hp``'s frame: HandPoints.point_jacobian for all of them in one product (the generic
+    one takes a cross product per joint and point: 1.8 ms of a Barrett check)."""
+    ch = chain(hand)
+    names = hand.joint_names
+    Z = np.array([hp.joint_axes[n][0] if n in hp.joint_axes else np.zeros(3) for n in names],
+                 float).reshape(-1, 3)
+    O = np.array([hp.joint_axes[n][1] if n in hp.joint_axes else np.zeros(3) for n in names],
+                 float).reshape(-1, 3)
+    index = {k: i for i, k in enumerate(ch.links)}
+    moves = ch.moves[[index[k] for k in links]]  # (P, nθ)
+    P = np.asarray(points, float).reshape(-1, 3)
+    cols = cross(Z[None], P[:, None, :] - O[None]) * moves[:, :, None]  # (P, nθ, 3)
+    return np.moveaxis(cols, 2, 1)
 
 
 @lru_cache(maxsize=32)

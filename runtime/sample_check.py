@@ -36,10 +36,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from graspdb.hands.kinematics import hand_points_in_object
 from graspdb.hands.model import HandModel
 from graspdb.hands.real_geometry import REFINE_MARGIN
-from graspdb.runtime.hand_chain import tangent_basis
+from graspdb.runtime.hand_chain import chain_points, point_jacobians, tangent_basis
 
 CONTACT_TOL = 5e-4  # m
 PAD_TOL = 2.5e-4  # m
@@ -146,7 +145,7 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
 
     failed: list[str] = []
     theta = np.asarray(theta, float)
-    hp = hand_points_in_object(hand, position, quaternion_xyzw, hand.q_of(theta))
+    hp = chain_points(hand, position, quaternion_xyzw, theta)
     pts = np.asarray(contact_points, float).reshape(len(hand.contacts), 3)
     d = _near_distance(surface, pts, engine)
     n = surface.normal(pts)
@@ -200,7 +199,7 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     cones = np.stack([friction_cone_edges(-v, s.mu * (1 - s.friction_margin),
                                           4 * s.cone_sides, hint=h)
                       for v, h in zip(n, np.asarray(hp.tangent_hints, float).reshape(-1, 3))])
-    jac = np.array([hp.point_jacobian(hand, c.link, p) for c, p in zip(hand.contacts, pts)])
+    jac = point_jacobians(hand, hp, [c.link for c in hand.contacts], pts)
     f_min = s.min_normal_force_ratio * hand.max_contact_force
     f_max = hand.max_contact_force
     # The LP bounds Σ of a finger's edge coefficients, which is ‖f‖ only for a force along

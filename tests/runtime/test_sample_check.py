@@ -74,6 +74,44 @@ def test_repair_rows_match_finite_differences(sampler):
     np.testing.assert_allclose(row, fd, atol=1e-7)
 
 
+@pytest.mark.parametrize("name", ["barrett", "icub"])
+def test_the_chains_hand_points_are_the_generic_evaluators(name):
+    """runtime.hand_chain.chain_points (the check's kinematics) against
+    hands.kinematics.hand_points_in_object: link frames, joint axes, sphere centres, pad
+    middles, normals, tangent hints and contact Jacobians, at random poses and angles."""
+    from graspdb.hands.kinematics import hand_points_in_object
+    from graspdb.hands.registry import load_hand
+    from graspdb.runtime.hand_chain import chain_points, point_jacobians
+
+    hand = load_hand(name)
+    rng = np.random.default_rng(7)
+    lo, hi = hand.q_bounds
+    for _ in range(3):
+        q = rng.uniform(np.maximum(lo, -3), np.minimum(hi, 3))
+        p, quat = rng.normal(size=3) * 0.1, rng.normal(size=4)
+        quat /= np.linalg.norm(quat)
+        a = chain_points(hand, p, quat, hand.theta(q))
+        b = hand_points_in_object(hand, p, quat, q)
+        assert a.link_frames.keys() == b.link_frames.keys()
+        assert a.joint_axes.keys() == b.joint_axes.keys()
+        for link, (R, o) in b.link_frames.items():
+            np.testing.assert_allclose(a.link_frames[link][0], R, atol=1e-12)
+            np.testing.assert_allclose(a.link_frames[link][1], o, atol=1e-12)
+        for j, (z, o) in b.joint_axes.items():
+            np.testing.assert_allclose(a.joint_axes[j][0], z, atol=1e-12)
+            np.testing.assert_allclose(a.joint_axes[j][1], o, atol=1e-12)
+        for f in ("contact_points", "pad_normals", "tangent_hints", "sphere_centers",
+                  "contact_jacobians"):
+            np.testing.assert_allclose(np.array(getattr(a, f), float),
+                                       np.array(getattr(b, f), float), atol=1e-12, err_msg=f)
+        # the check's Jacobians of other points on the contact links
+        pts = np.array(b.contact_points) + rng.normal(size=(len(hand.contacts), 3)) * 0.01
+        links = [c.link for c in hand.contacts]
+        np.testing.assert_allclose(point_jacobians(hand, a, links, pts),
+                                   [b.point_jacobian(hand, k, p) for k, p in zip(links, pts)],
+                                   atol=1e-12)
+
+
 def test_repair_brings_a_lifted_grasp_back_onto_the_surface(sampler):
     """A stored grasp whose palm is lifted 2 mm off the object: the repair's contacts end on
     the surface (|d| ≤ its tolerance) with no sphere inside, or it says it did not
