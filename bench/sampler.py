@@ -125,9 +125,11 @@ def _without(sampler, row):
     import dataclasses
 
     keep = np.arange(len(sampler.palm_position)) != row
-    return dataclasses.replace(sampler, palm_position=sampler.palm_position[keep],
-                               palm_quaternion=sampler.palm_quaternion[keep],
-                               joints=sampler.joints[keep], cell=sampler.cell[keep])
+    out = dataclasses.replace(sampler, palm_position=sampler.palm_position[keep],
+                              palm_quaternion=sampler.palm_quaternion[keep],
+                              joints=sampler.joints[keep], cell=sampler.cell[keep])
+    object.__setattr__(out, "costs", sampler.costs)  # the same library's running costs
+    return out
 
 
 def main() -> None:
@@ -161,9 +163,7 @@ def main() -> None:
 
 def _run(a, path, lib, sampler, load_ms, truth, geometry) -> None:
     """The requests on one library with one sampler (its repair engine), and the report."""
-    if sampler.engine != "numpy":  # compile (or load) the kernels outside the timings
-        sampler.sample(lib.palm_position[0], lib.palm_quaternion[0], 1, 1.0,
-                       np.random.default_rng(0))
+    sampler.warm_up()  # this engine's costs, and its kernels loaded outside the timings
     physics = _Physics(path, sampler) if a.physics else None
     # the requests' draws apart from the sampler's, so that every variant of the sampler
     # answers the same requests

@@ -172,8 +172,14 @@ def chain_points(hand: HandModel, position, quaternion_xyzw, theta):
 
     ch = chain(hand)
     q = np.asarray(quaternion_xyzw, float)
-    R, o, Z, O = ch.frames(quat_to_matrix(q / np.linalg.norm(q)), np.asarray(position, float),
-                           hand.theta(hand.q_of(theta)))
+    args = (quat_to_matrix(q / np.linalg.norm(q)), np.asarray(position, float),
+            hand.theta(hand.q_of(theta)))
+    try:  # compiled where numba is installed (runtime/repair_kernel.py)
+        from graspdb.runtime.repair_kernel import chain_frames
+    except ModuleNotFoundError:
+        R, o, Z, O = ch.frames(*args)
+    else:
+        R, o, Z, O = chain_frames(hand, *args)
     frames = {link: (R[i], o[i]) for i, link in enumerate(ch.links)}
     axes = {hand.joint_names[k]: (Z[k], O[k]) for k in range(len(hand.joint_names))
             if k in ch.revolute}

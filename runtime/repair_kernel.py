@@ -97,6 +97,15 @@ def compiled_model(hand, surface) -> CompiledModel | None:
                          surface=(ps.kind, ps.params, ps.a1, ps.a2, ps.a3), consts=_consts())
 
 
+def chain_frames(hand, R0, t0, theta):
+    """HandChain.frames compiled: link rotations (L, 3, 3), origins (L, 3), joint axes and
+    points on them (nθ, 3) for the palm pose (R0 (3, 3), t0 (3,)) and angles θ (nθ,)."""
+    a = _hand_arrays(hand)
+    L, n_theta = a["moves"].shape
+    return _frames(a["joints"], L, n_theta, np.ascontiguousarray(R0, float),
+                   np.ascontiguousarray(t0, float), np.ascontiguousarray(theta, float))
+
+
 # --- small vector helpers ------------------------------------------------------------------
 @njit(cache=True)
 def _cross(a, b, out):

@@ -18,7 +18,9 @@ so that what passes here passes there (tests/runtime/test_sample_check.py compar
   within 0.9 mm of it (the verifier allows 1 mm);
 - joints within limits;
 - force closure with ε ≥ the library's ε_min, on the program's 8-sided pyramids (inside
-  the verifier's 16-sided ones, whose every second edge they are, so a smaller ε);
+  the verifier's 16-sided ones, whose every second edge they are, so a smaller ε), or on
+  every second edge of those where that is enough (a smaller ε still: the figure says
+  which, ``epsilon_cone_sides``);
 - forces that balance the weight in the designed direction, inside cones of μ(1 − m_μ),
   within the torque and force limits, each finger pushing at least the least normal force
   (the minimal-Σ|τ| LP); with the library's ``all_loads`` margin, forces that hold the
@@ -131,6 +133,22 @@ def _real_penetration(hand: HandModel, surface, geometry, hp) -> tuple[float, bo
     return real, real <= REAL_TOL and np.min(sd[off_tips], initial=np.inf) >= FREE_LINK_CLEARANCE
 
 
+# directions in wrench space for an upper bound of ε (``_epsilon_bound``): fixed, so a check
+# is repeatable; the axes and 512 spread at random
+_DIRECTIONS = np.hstack([np.eye(6), -np.eye(6),
+                         (lambda u: u / np.linalg.norm(u, axis=0))(
+                             np.random.default_rng(0).normal(size=(6, 512)))])
+
+
+def _epsilon_bound(w: np.ndarray) -> float:
+    """An upper bound of the Ferrari–Canny ε of wrenches w (K, 6): a ball of radius ε
+    about the origin inside their hull reaches along every unit direction u no further
+    than the hull, ε ≤ max_k w_k·u. Cheap (30 µs); measured on the default libraries'
+    samples, it shows ε < ε_min for 38–57 % (iCub) and 8–17 % (Barrett) of those that
+    fail, before qhull (2.5 ms) is asked."""
+    return float((w @ _DIRECTIONS).max(axis=0).min())
+
+
 def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, contact_points,
                  settings: CheckSettings, stop_early: bool = True,
                  geometry=None, engine: str = "auto") -> SampleCheck:
@@ -184,7 +202,21 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     # (Barrett: 2.6 against 31 ms)
     edges = np.stack([friction_cone_edges(-v, s.mu, s.cone_sides) for v in n])
     w = primitive_wrenches(pts, edges, s.torque_length)
-    eps = ferrari_canny_epsilon(w) if not (failed and stop_early) else float("nan")
+    eps, sides = float("nan"), s.cone_sides
+    if not failed and stop_early and _epsilon_bound(w) < s.epsilon_min:
+        # the hull reaches less than ε_min along some direction, so ε < ε_min: no qhull
+        failed.append("force_closure")
+    elif not (failed and stop_early):
+        # first on every second edge (a pyramid inside these: its hull inside theirs, so a
+        # smaller ε) at a fifth of qhull's time in 6-D (0.5 against 2.5 ms, 3 fingers); the
+        # full pyramids only where that falls short of ε_min (measured on the default
+        # libraries' samples: enough for 94 % (Barrett) and 50 % (iCub) of those that pass)
+        if s.cone_sides % 2 == 0 and s.cone_sides >= 6:
+            sides = s.cone_sides // 2
+            eps = ferrari_canny_epsilon(w.reshape(len(pts), s.cone_sides, 6)[:, ::2]
+                                        .reshape(-1, 6))
+        if not eps >= s.epsilon_min:
+            eps, sides = ferrari_canny_epsilon(w), s.cone_sides
     # ε > 0 is the origin's distance inside the hull of the wrenches, so they span it
     # positively: the verifier's second test (an LP) adds nothing once ε ≥ ε_min > 0
     if not failed and not (eps >= s.epsilon_min > 0 or (eps > 0 and positively_spans(w)
@@ -253,6 +285,6 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
             failed.append("real_penetration")
     return SampleCheck(not failed, tuple(failed), pts, n, base.contact_distance_m, clear, eps,
                        lp.forces, lp.joint_torques, lp.torque_sum,
-                       {"mu": s.mu, "weight_N": s.weight,
+                       {"mu": s.mu, "weight_N": s.weight, "epsilon_cone_sides": sides,
                         "real_penetration_m": None if np.isnan(real) else real},
                        None if axis_forces is None else np.array(axis_forces))

@@ -107,7 +107,9 @@ def sampled_json(lib, g: SampledGrasp, pose: RigidPose, query: Query) -> tuple[f
                      "contact_distance_m": _finite(chk.contact_distance_m),
                      "min_clearance_m": _finite(chk.min_clearance_m),
                      "real_penetration_m": chk.figures.get("real_penetration_m"),
-                     "epsilon": _finite(chk.epsilon), "start": g.kind,
+                     "epsilon": _finite(chk.epsilon),
+                     "epsilon_cone_sides": chk.figures.get("epsilon_cone_sides"),
+                     "start": g.kind,
                      "start_row": int(g.anchor_row),
                      "repair_iterations": int(g.repair_iterations)}}
     return distance, json.dumps(doc)

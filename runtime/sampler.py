@@ -15,7 +15,8 @@ samples imports no scipy.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from collections import deque
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -63,6 +64,37 @@ class SampledGrasp:
     repair_iterations: int
     kind: str = "draw"  # "anchor": a stored grasp slid towards the palm pose; "draw"
     anchor_row: int = -1  # the stored grasp it started from (or is nearest to)
+
+
+class Costs:
+    """Running estimates (s) of one repair step and of one check on a library: the 90th
+    percentile of the last ``keep`` measured, 0 before any (LibrarySampler.warm_up gives
+    the first)."""
+
+    def __init__(self, keep: int = 64):
+        self._step: deque = deque(maxlen=keep)
+        self._check: deque = deque(maxlen=keep)
+        self._est = [0.0, 0.0]
+
+    def clear(self) -> None:
+        self._step.clear()
+        self._check.clear()
+        self._est = [0.0, 0.0]
+
+    def add_step(self, seconds: float) -> None:
+        self._step.append(seconds)
+        self._est[0] = float(np.percentile(self._step, 90))
+
+    def add_check(self, seconds: float) -> None:
+        self._check.append(seconds)
+        self._est[1] = float(np.percentile(self._check, 90))
+
+    def repair_s(self, iterations: int) -> float:
+        """A repair of at most ``iterations`` steps (it evaluates one more than it steps)."""
+        return self._est[0] * (iterations + 1)
+
+    def check_s(self) -> float:
+        return self._est[1]
 
 
 @dataclass
@@ -137,6 +169,8 @@ class LibrarySampler:
     # runtime.repair.ENGINES: "auto" repairs (and takes the check's exact distances)
     # compiled where numba is installed; "numpy" keeps both in numpy (the reference)
     engine: str = "auto"
+    # the repair's and the check's running costs, for keeping to a budget (fresh in a copy)
+    costs: Costs = field(default_factory=Costs, init=False, repr=False)
 
     @classmethod
     def load(cls, path, density: GraspDensity) -> LibrarySampler:
@@ -152,11 +186,12 @@ class LibrarySampler:
             hand = lib.hand_model()
             geometry, note = _real_geometry(hand, spec)
             com = lib.centre_of_mass()
-            return cls(hand, lib.surface(), PalmConditioner(density),
-                       np.array(G.palm_position, float), q, np.array(G.joint_positions, float),
-                       cell.ravel(),
-                       tuple(settings_from_spec(spec, m, w, com) for m, w in keys),
-                       geometry, note)
+            out = cls(hand, lib.surface(), PalmConditioner(density),
+                      np.array(G.palm_position, float), q, np.array(G.joint_positions, float),
+                      cell.ravel(), tuple(settings_from_spec(spec, m, w, com) for m, w in keys),
+                      geometry, note)
+        out.warm_up()
+        return out
 
     @staticmethod
     def distance(positions, quaternions, position, quaternion_xyzw,
@@ -211,58 +246,102 @@ class LibrarySampler:
             yield [("draw", int(self.nearest(p, q, 1)[0]), p, q, th, SLIDES[-1])
                    for p, q, th in zip(P, Q, TH)]
 
+    def warm_up(self) -> None:
+        """Repair and check the first stored grasp once: loads (or, the first time on a
+        machine, compiles) the repair kernel and imports the check's solvers outside any
+        query's budget, and gives ``costs`` their first measurements."""
+        if not len(self.joints):
+            return
+        kind, row, p, q, th, (steps, pull) = next(self.candidates(
+            self.palm_position[0], self.palm_quaternion[0], np.random.default_rng(0), 1))[0]
+        for _ in range(2):  # the second is timed without the first call's loading
+            self.costs.clear()
+            r = self._repair(p, q, th, 2, 0, pull, None, None)
+            self._check(r, row)
+
+    def _repair(self, p, q, th, steps: int, slide: int, pull, target, deadline):
+        t = time.perf_counter()
+        r = repair_many(self.hand, self.surface, np.asarray(p, float)[None],
+                        np.asarray(q, float)[None], np.asarray(th, float)[None],
+                        iterations=steps, target=target, slide=slide, deadline=deadline,
+                        pull_step=pull, engine=self.engine)[0]
+        if r.iterations or r.converged:  # a candidate the deadline did not skip
+            self.costs.add_step((time.perf_counter() - t) / (r.iterations + 1))
+        return r
+
+    def _check(self, r, row):
+        t = time.perf_counter()
+        chk = check_sample(self.hand, self.surface, r.position, r.quaternion_xyzw, r.theta,
+                           r.contact_points, self.cells[self.cell[row]],
+                           geometry=self.geometry, engine=self.engine)
+        self.costs.add_check(time.perf_counter() - t)
+        return chk
+
     def sample(self, position, quaternion_xyzw, n: int, budget_s: float,
                rng: np.random.Generator, admissible=None,
                rotation_weight: float = DEFAULT_ROTATION_WEIGHT
                ) -> tuple[list[SampledGrasp], SampleStats]:
-        """Up to ``n`` accepted grasps near the palm pose (object frame) within ``budget_s``
-        (a repair under way is cut off at the deadline). ``admissible(points (P, 3), radii
-        (P,), palm quaternion (4,)) -> reason or None`` applies the query's plane and cone
-        to a repaired candidate. A group of candidates is repaired together (``drawn``
-        counts them, ``repaired`` those that converged), then checked nearest the palm pose
-        first (``distance`` with the query's ``rotation_weight``, m/rad, as the reply ranks
-        them) until ``n`` are accepted or the budget is spent."""
+        """Up to ``n`` accepted grasps near the palm pose (object frame) within ``budget_s``.
+        ``admissible(points (P, 3), radii (P,), palm quaternion (4,)) -> reason or None``
+        applies the query's plane and cone to a repaired candidate.
+
+        Candidates (``candidates``: the nearest stored grasps slid towards the pose, then
+        draws) are repaired one at a time and each that converges is checked at once
+        (``drawn`` counts the repaired, ``repaired`` those that converged). Once ``n`` are
+        accepted, the rest of the stored grasps' slides are still repaired while the budget
+        lasts and checked when nearer than the n-th (``distance`` with the query's
+        ``rotation_weight``, m/rad, as the reply ranks them); draws are made only while
+        fewer than ``n`` are found. Returned nearest first. The budget is kept, not
+        overrun: a repair or a check is begun only when its expected time (``costs``: the
+        90th percentile of the last ones, this library's) fits in what is left of it — a
+        repair or a check cannot be cut off half way."""
         t0 = time.perf_counter()
         deadline = t0 + budget_s
         stats, out = SampleStats(), []
         target = (np.asarray(position, float), np.asarray(quaternion_xyzw, float))
+
+        def fits(seconds: float) -> bool:
+            return time.perf_counter() + seconds <= deadline
+
         for group in self.candidates(position, quaternion_xyzw, rng):
-            if len(out) >= n or time.perf_counter() >= deadline:
-                break
-            kinds, rows, P, Q, TH, slides = zip(*group)
-            steps = np.array([sl[0] for sl in slides])
-            repaired = repair_many(self.hand, self.surface, np.array(P), np.array(Q),
-                                   np.array(TH), iterations=steps + SETTLE, target=target,
-                                   slide=steps, deadline=deadline,
-                                   pull_step=np.array([sl[1] for sl in slides]),
-                                   engine=self.engine)
-            stats.drawn += len(group)
-            stats.reject("repair", sum(not r.converged for r in repaired))
-            # the converged ones nearest the palm pose first: a reply takes the first that
-            # passes, so it is the nearest of its batch
-            done = [i for i, r in enumerate(repaired) if r.converged]
-            stats.repaired += len(done)
-            near = self.distance(np.array([repaired[i].position for i in done]).reshape(-1, 3),
-                                 np.array([repaired[i].quaternion_xyzw for i in done]
-                                          ).reshape(-1, 4), *target, rotation_weight)
-            for i in np.array(done, int)[np.argsort(near, kind="stable")]:
-                kind, row, r = kinds[i], rows[i], repaired[i]
-                if len(out) >= n or time.perf_counter() >= deadline:
+            if len(out) >= n:
+                break  # draws only until n are found
+            for kind, row, p, q, th, (steps, pull) in group:
+                if not fits(self.costs.repair_s(steps + SETTLE)):
                     break
+                r = self._repair(p, q, th, steps + SETTLE, steps, pull, target, deadline)
+                stats.drawn += 1
+                if not r.converged:
+                    stats.reject("repair")
+                    continue
+                stats.repaired += 1
+                gap = float(self.distance(r.position[None], r.quaternion_xyzw[None], *target,
+                                          rotation_weight)[0])
+                if len(out) >= n and gap >= out[-1][0]:
+                    # n found: the rest of the stored grasps' slides are checked only when
+                    # nearer (what is left of the budget buys a nearer grasp)
+                    stats.reject("farther")
+                    continue
                 why = admissible(*self._points(r.position, r.quaternion_xyzw, r.theta,
                                                r.contact_points), r.quaternion_xyzw) \
                     if admissible else None
                 if why:
                     stats.reject(why)
                     continue
-                chk = check_sample(self.hand, self.surface, r.position, r.quaternion_xyzw,
-                                   r.theta, r.contact_points, self.cells[self.cell[row]],
-                                   geometry=self.geometry, engine=self.engine)
+                if not fits(self.costs.check_s()):
+                    stats.reject("budget")
+                    break
+                chk = self._check(r, row)
                 if not chk.ok:
                     stats.reject(chk.failed[0])
                     continue
-                out.append(SampledGrasp(r.position, r.quaternion_xyzw, r.theta, chk,
-                                        r.iterations, kind, row))
+                out.append((gap, len(out), SampledGrasp(r.position, r.quaternion_xyzw, r.theta,
+                                                        chk, r.iterations, kind, row)))
+                out = sorted(out)[:n]
+            else:
+                continue
+            break  # the budget is spent
+        out = [g for *_, g in out]  # nearest first
         stats.accepted = len(out)
         stats.elapsed_s = time.perf_counter() - t0
         return out, stats
