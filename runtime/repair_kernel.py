@@ -102,8 +102,9 @@ def chain_frames(hand, R0, t0, theta):
     points on them (nθ, 3) for the palm pose (R0 (3, 3), t0 (3,)) and angles θ (nθ,)."""
     a = _hand_arrays(hand)
     L, n_theta = a["moves"].shape
-    return _frames(a["joints"], L, n_theta, np.ascontiguousarray(R0, float),
-                   np.ascontiguousarray(t0, float), np.ascontiguousarray(theta, float))
+    # copies: numba compiles again for a read-only array (a library's are)
+    return _frames(a["joints"], L, n_theta, np.array(R0, float), np.array(t0, float),
+                   np.array(theta, float))
 
 
 # --- small vector helpers ------------------------------------------------------------------
@@ -523,8 +524,9 @@ def run(model: CompiledModel, t, quat, q, iters: int, slide: int, pull_step, tar
     F = len(model.contact_link)
     canon, d_canon = np.empty((F, 3)), np.empty(F)
     has = target is not None
-    tp = np.asarray(target[0], float) if has else np.zeros(3)
-    tq = np.asarray(target[1], float) if has else np.array([0.0, 0.0, 0.0, 1.0])
+    # copies: numba compiles again for a read-only array (a library's are)
+    tp = np.array(target[0], float) if has else np.zeros(3)
+    tq = np.array(target[1], float) if has else np.array([0.0, 0.0, 0.0, 1.0])
     it, ok, min_ds = repair_one(model.joints, model.moves, model.C, model.c0, model.lo,
                                 model.hi, model.spheres, model.contact_link, model.grids,
                                 model.pads, model.surface, model.consts, _STENCIL, t, quat, q,

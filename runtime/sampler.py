@@ -67,31 +67,36 @@ class SampledGrasp:
 
 
 class Costs:
-    """Running estimates (s) of one repair step and of one check on a library: the 90th
-    percentile of the last ``keep`` measured, 0 before any (LibrarySampler.warm_up gives
-    the first)."""
+    """Running estimates (s) of a repair and of a check on a library, for keeping to a
+    budget: a repair of k steps costs ``overhead`` + k × the 90th percentile of the last
+    ``keep`` steps measured (a repair is budgeted for all its steps, which most do not
+    take), a check the longest of the last ``keep`` checks (one that passes takes two to
+    three times one that fails early: with a percentile, the replies' p99 overran the
+    budget by a check); 0 before any (LibrarySampler.warm_up measures the first)."""
 
     def __init__(self, keep: int = 64):
         self._step: deque = deque(maxlen=keep)
         self._check: deque = deque(maxlen=keep)
+        self.overhead = 0.0  # s per repair call, whatever its steps
         self._est = [0.0, 0.0]
 
     def clear(self) -> None:
         self._step.clear()
         self._check.clear()
+        self.overhead = 0.0
         self._est = [0.0, 0.0]
 
-    def add_step(self, seconds: float) -> None:
-        self._step.append(seconds)
+    def add_repair(self, seconds: float, evaluations: int) -> None:
+        self._step.append(max(seconds - self.overhead, 0.0) / evaluations)
         self._est[0] = float(np.percentile(self._step, 90))
 
     def add_check(self, seconds: float) -> None:
         self._check.append(seconds)
-        self._est[1] = float(np.percentile(self._check, 90))
+        self._est[1] = max(self._check)
 
     def repair_s(self, iterations: int) -> float:
         """A repair of at most ``iterations`` steps (it evaluates one more than it steps)."""
-        return self._est[0] * (iterations + 1)
+        return self.overhead + self._est[0] * (iterations + 1)
 
     def check_s(self) -> float:
         return self._est[1]
@@ -247,17 +252,30 @@ class LibrarySampler:
                    for p, q, th in zip(P, Q, TH)]
 
     def warm_up(self) -> None:
-        """Repair and check the first stored grasp once: loads (or, the first time on a
-        machine, compiles) the repair kernel and imports the check's solvers outside any
-        query's budget, and gives ``costs`` their first measurements."""
+        """Repair and check the first stored grasp: loads (or, the first time on a machine,
+        compiles) the repair kernel and imports the check's solvers outside any query's
+        budget, and gives ``costs`` their first measurements (a repair's cost per call
+        from one of 1 and one of FAR_STEPS + SETTLE + 1 evaluations)."""
         if not len(self.joints):
             return
         kind, row, p, q, th, (steps, pull) = next(self.candidates(
             self.palm_position[0], self.palm_quaternion[0], np.random.default_rng(0), 1))[0]
-        for _ in range(2):  # the second is timed without the first call's loading
-            self.costs.clear()
-            r = self._repair(p, q, th, 2, 0, pull, None, None)
-            self._check(r, row)
+        long = FAR_STEPS + SETTLE
+        self._repair(p, q, th, 0, 0, pull, None, None)  # loads the kernel, untimed
+        self.costs.clear()
+        times = []
+        for iters in (0, long):
+            t = time.perf_counter()
+            # θ turned, so that the repair has steps to take (a stored grasp has none)
+            r = repair_many(self.hand, self.surface, np.asarray(p, float)[None],
+                            np.asarray(q, float)[None], np.asarray(th, float)[None] + 0.2,
+                            iterations=iters, tol=0.0, engine=self.engine)[0]
+            times.append((time.perf_counter() - t, r.iterations + 1))
+        (t0, n0), (t1, n1) = times
+        step = max(t1 - t0, 0.0) / max(n1 - n0, 1)
+        self.costs.overhead = max(t0 - step * n0, 0.0)
+        self.costs.add_repair(t1, n1)
+        self._check(r, row)
 
     def _repair(self, p, q, th, steps: int, slide: int, pull, target, deadline):
         t = time.perf_counter()
@@ -266,7 +284,7 @@ class LibrarySampler:
                         iterations=steps, target=target, slide=slide, deadline=deadline,
                         pull_step=pull, engine=self.engine)[0]
         if r.iterations or r.converged:  # a candidate the deadline did not skip
-            self.costs.add_step((time.perf_counter() - t) / (r.iterations + 1))
+            self.costs.add_repair(time.perf_counter() - t, r.iterations + 1)
         return r
 
     def _check(self, r, row):
@@ -292,9 +310,9 @@ class LibrarySampler:
         lasts and checked when nearer than the n-th (``distance`` with the query's
         ``rotation_weight``, m/rad, as the reply ranks them); draws are made only while
         fewer than ``n`` are found. Returned nearest first. The budget is kept, not
-        overrun: a repair or a check is begun only when its expected time (``costs``: the
-        90th percentile of the last ones, this library's) fits in what is left of it — a
-        repair or a check cannot be cut off half way."""
+        overrun: a repair or a check is begun only when its expected time (``costs``, this
+        library's) fits in what is left of it — a repair or a check cannot be cut off half
+        way."""
         t0 = time.perf_counter()
         deadline = t0 + budget_s
         stats, out = SampleStats(), []

@@ -224,11 +224,11 @@ def superquadric_distance(sp, P, Q, iterations):
 def signed_distance_near(surface, P) -> np.ndarray:
     """surface.signed_distance_near(P) (N,) m, the superquadric's descent compiled (16 steps,
     as its own method takes; the other kinds' is already cheap or not compiled here)."""
-    P = np.ascontiguousarray(P, float).reshape(-1, 3)
+    P = np.array(P, float).reshape(-1, 3)  # a copy: a read-only array compiles again
     if getattr(surface, "kind", None) != "superquadric":
         return surface.signed_distance_near(P)
     from graspdb.objects.superquadric import _SMOOTH, NEAR_ITERATIONS
 
     Q = surface._surface_sample[surface._sample_tree.query(P)[1]]
-    return superquadric_distance(np.r_[surface.params, _SMOOTH], P,
-                                 np.ascontiguousarray(Q), NEAR_ITERATIONS)
+    return superquadric_distance(np.r_[surface.params, _SMOOTH], P, np.array(Q, float),
+                                 NEAR_ITERATIONS)
