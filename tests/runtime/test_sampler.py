@@ -1,4 +1,5 @@
-"""runtime/sampler.py on real Barrett grasps of the cylinder: how far its anchors slide."""
+"""runtime/sampler.py on real Barrett grasps of the cylinder: how far its anchors slide, how
+it keeps to a budget, what its warm-up measures."""
 
 from __future__ import annotations
 
@@ -33,3 +34,51 @@ def test_the_far_slide_covers_a_turn_too(sampler):
     p, q = sampler.palm_position[0], sampler.palm_quaternion[0]
     turned = quat_mul(rotvec_to_quat(np.array([0.0, 0.0, 0.6])), q)  # 0.6 rad: 8 × 0.08
     assert sampler._reach(0, far, p, turned / np.linalg.norm(turned))[0] == 8
+
+
+def _fresh(sampler):
+    import dataclasses
+
+    return dataclasses.replace(sampler)  # the same library with fresh running costs
+
+
+def test_the_warm_up_measures_a_repair_and_a_check(sampler):
+    c = sampler.costs
+    assert c.overhead >= 0 and c.repair_s(18) > c.repair_s(0) > 0 and c.check_s() > 0
+
+
+def test_a_check_that_would_not_fit_in_the_budget_is_not_begun(sampler):
+    """With a check expected to take 10 s, a 1 s budget begins none: nothing is accepted,
+    and a candidate that was repaired is turned away with "budget"."""
+    s = _fresh(sampler)
+    s.costs.add_check(10.0)
+    out, st = s.sample(s.palm_position[0], s.palm_quaternion[0], 1, 1.0,
+                       np.random.default_rng(0))
+    assert out == [] and st.accepted == 0 and st.drawn >= 1
+    if st.repaired:
+        assert st.rejected_by.get("budget") == 1  # the first: then the query stops
+
+
+def test_a_repair_that_would_not_fit_is_not_begun(sampler):
+    s = _fresh(sampler)
+    s.costs.overhead = 10.0
+    out, st = s.sample(s.palm_position[0], s.palm_quaternion[0], 1, 1.0,
+                       np.random.default_rng(0))
+    assert out == [] and st.drawn == 0
+
+
+def test_grasps_come_nearest_first_and_farther_slides_only_once_n_are_found(sampler):
+    """n = 3 at a stored grasp's own pose: what is returned is sorted by the palm distance,
+    and a slide is turned away as "farther" only once 3 are found."""
+    from graspdb.runtime.sampler import LibrarySampler
+
+    s = _fresh(sampler)
+    s.warm_up()
+    p, q = s.palm_position[1], s.palm_quaternion[1]
+    out, st = s.sample(p, q, 3, 5.0, np.random.default_rng(1))
+    d = [float(LibrarySampler.distance(g.position[None], g.quaternion_xyzw[None], p, q)[0])
+         for g in out]
+    assert d == sorted(d) and len(out) <= 3
+    assert st.accepted == len(out) and st.repaired <= st.drawn
+    if (st.rejected_by or {}).get("farther"):
+        assert len(out) == 3
