@@ -100,9 +100,47 @@ class HandGeometry:
         """link → its mesh's digest in _DENSE, hashed once per instance (not per check)."""
         return {k: _mesh_digest(*m) for k, m in self.meshes.items()}
 
+    def _neighbours(self, link: str) -> tuple[np.ndarray, np.ndarray]:
+        """(indptr, indices) CSR: the dense samples of ``link`` within REFINE_RADIUS of each
+        of its coarse samples. Both sets are fixed in the link's frame, so the search is
+        made once per link and process (the Barrett: 3.1 M pairs, 12 MB, 0.5 s for all its
+        links) instead of at every check (2.6 of a passing service check's 4.3 ms)."""
+        got = self._csr.get(link)
+        if got is None:
+            _, tree = _dense_samples(self._dense_keys[link], *self.meshes[link])
+            lists = tree.query_ball_point(self.samples[link], REFINE_RADIUS)
+            lengths = np.fromiter((len(x) for x in lists), np.int64, len(lists))
+            indices = np.fromiter((i for x in lists for i in x), np.int32, int(lengths.sum()))
+            got = self._csr[link] = (np.r_[0, np.cumsum(lengths)], indices)
+        return got
+
+    def prepare_refine(self) -> None:
+        """Find every link's neighbours now (``_neighbours``), not at the first refine."""
+        for k in self.samples:
+            if k in self.meshes:
+                self._neighbours(k)
+
+    @cached_property
+    def _csr(self) -> dict:
+        return {}
+
+    @cached_property
+    def bounds(self) -> dict:
+        """link → (centre (3,) m, radius m) of a ball, link frame, holding its samples and
+        its mesh (so every dense sample too): a point farther than d + radius from the
+        object has none of them within d."""
+        out = {}
+        for k, v in self.samples.items():
+            pts = np.vstack([v, self.meshes[k][0]]) if k in self.meshes else np.asarray(v)
+            if not len(pts):
+                continue
+            c = (pts.min(axis=0) + pts.max(axis=0)) / 2
+            out[k] = (c, float(np.max(np.linalg.norm(pts - c, axis=1))))
+        return out
+
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)
-        for made in ("_trimeshes", "_dense_keys"):  # remade in the process that uses them
+        for made in ("_trimeshes", "_dense_keys", "bounds", "_csr"):  # remade where used
             state.pop(made, None)
         return state
 
@@ -128,7 +166,11 @@ class HandGeometry:
             if k not in self.meshes or not np.any(s):
                 continue
             dense, tree = _dense_samples(self._dense_keys[k], *self.meshes[k])
-            near = np.unique(np.concatenate(tree.query_ball_point(v[s], radius)).astype(int))
+            if radius == REFINE_RADIUS:  # the neighbours of every coarse sample, found once
+                near = _rows(self._neighbours(k), np.flatnonzero(s))
+            else:
+                near = np.unique(np.concatenate(tree.query_ball_point(v[s], radius))
+                                 .astype(int))
             if not len(near):
                 continue
             R, o = (np.asarray(a, float) for a in link_frames[k])
@@ -163,6 +205,18 @@ class HandGeometry:
 
 
 _DENSE: dict = {}  # mesh digest → (samples, their KD-tree): per process, not pickled
+
+
+def _rows(csr: tuple[np.ndarray, np.ndarray], rows: np.ndarray) -> np.ndarray:
+    """The sorted union of CSR ``rows``' column indices."""
+    indptr, indices = csr
+    starts, ends = indptr[rows], indptr[rows + 1]
+    lengths = ends - starts
+    if not lengths.sum():
+        return np.zeros(0, int)
+    # every row's positions in ``indices``, without a loop over the rows
+    offsets = np.repeat(starts - np.r_[0, np.cumsum(lengths)[:-1]], lengths)
+    return np.unique(indices[offsets + np.arange(lengths.sum())]).astype(int)
 
 
 def _mesh_digest(vertices: np.ndarray, faces: np.ndarray) -> str:

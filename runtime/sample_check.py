@@ -114,18 +114,44 @@ def _normal_spread_deg(surface, pts: np.ndarray, n: np.ndarray) -> float:
     return float(np.degrees(np.arccos(np.clip(cos.min(), -1.0, 1.0))))
 
 
+CULL_MARGIN = 5e-3  # m beyond REFINE_MARGIN a link's ball must keep to be left out
+
+
+def _near_links(surface, geometry, link_frames: dict) -> dict:
+    """The link frames of the links whose real geometry may come within REFINE_MARGIN of the
+    object: a link whose ball (HandGeometry.bounds) keeps CULL_MARGIN beyond that, by the
+    exact distance of its centre, has no sample the check below would look at (measured:
+    most of the Barrett's 24k samples, a third of a passing check's time). Only on surfaces
+    whose distance is a true one near the object: a superquadric's (the descent from its
+    nearest surface sample) and a grid's (a distance field, capped further out, so never
+    larger than the truth by more than its error there); a GP's is first order, so every
+    link stays."""
+    if getattr(surface, "kind", None) not in ("superquadric", "sdf_grid"):
+        return link_frames
+    keys = [k for k in geometry.bounds if k in link_frames]
+    if not keys:
+        return link_frames
+    R = np.array([link_frames[k][0] for k in keys], float).reshape(-1, 3, 3)
+    o = np.array([link_frames[k][1] for k in keys], float).reshape(-1, 3)
+    c = np.einsum("kij,kj->ki", R, [geometry.bounds[k][0] for k in keys]) + o
+    gap = _near_distance(surface, c) - np.array([geometry.bounds[k][1] for k in keys])
+    far = {k for k, g in zip(keys, gap) if g > REFINE_MARGIN + CULL_MARGIN}
+    return {k: v for k, v in link_frames.items() if k not in far}
+
+
 def _real_penetration(hand: HandModel, surface, geometry, hp) -> tuple[float, bool]:
     """(m the contact links' real geometry lies inside, whether that is within REAL_TOL and
     every other link keeps FREE_LINK_CLEARANCE outside) for the hand at ``hp``'s frames."""
     # the real links, not the program's spheres: measured, 1 of 26 Allegro samples on the
     # soup can passed everything else and failed the verifier's real penetration
-    P = geometry.points(hp.link_frames)
+    frames = _near_links(surface, geometry, hp.link_frames)
+    P = geometry.points(frames)
     sd = surface.distance_estimate(P)
     # links without a contact: the verifier allows none of them inside
-    off_tips = ~geometry.on_links(hp.link_frames, hand.contact_links)
+    off_tips = ~geometry.on_links(frames, hand.contact_links)
     # the dense samples around those near the surface, as the verifier looks (a rim lies
     # deeper than the coarse samples say)
-    Q, _, q_tip = geometry.refine(hp.link_frames, sd < REFINE_MARGIN, hand.contact_links)
+    Q, _, q_tip = geometry.refine(frames, sd < REFINE_MARGIN, hand.contact_links)
     if len(Q):
         sd = np.concatenate([sd, surface.distance_estimate(Q)])
         off_tips = np.concatenate([off_tips, ~q_tip])

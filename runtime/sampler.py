@@ -258,6 +258,8 @@ class LibrarySampler:
         from one of 1 and one of FAR_STEPS + SETTLE + 1 evaluations)."""
         if not len(self.joints):
             return
+        if self.geometry is not None:  # its refinement's neighbours (0.5 s, the Barrett)
+            self.geometry.prepare_refine()
         kind, row, p, q, th, (steps, pull) = next(self.candidates(
             self.palm_position[0], self.palm_quaternion[0], np.random.default_rng(0), 1))[0]
         long = FAR_STEPS + SETTLE

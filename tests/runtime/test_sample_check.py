@@ -288,3 +288,34 @@ def test_the_service_check_balances_the_weight_at_its_cells_centre_of_mass(sampl
         torque = np.cross(chk.contact_points, chk.forces).sum(axis=0) + np.cross(c, w)
         np.testing.assert_allclose(torque, 0.0, atol=1e-6)
     assert passed > 0, "no stored grasp holds the weight 5 mm off the origin"
+
+
+def test_links_left_out_of_the_real_geometry_check_are_far_from_the_object(sampler):
+    """At every stored grasp and at its palm moved 2 cm out: each link the check leaves
+    out (_near_links) has every sample farther than REFINE_MARGIN from the cylinder by the
+    exact distance, and the check's depth and verdict are those it gives with every link."""
+    from graspdb.hands.real_geometry import REFINE_MARGIN
+    from graspdb.runtime import sample_check as sc
+    from graspdb.runtime.hand_chain import chain_points
+
+    lib, s = sampler
+    g, left_out = s.geometry, 0
+    for i in range(min(lib.n_grasps, 12)):
+        for lift in (0.0, 0.02):
+            out = -lib.contact_normals[i].mean(axis=0)
+            p = lib.palm_position[i] + lift * out / np.linalg.norm(out)
+            hp = chain_points(s.hand, p, lib.palm_quaternion[i], lib.joint_positions[i])
+            kept = sc._near_links(s.surface, g, hp.link_frames)
+            for k in set(hp.link_frames) - set(kept):
+                if k in g.samples:
+                    left_out += 1
+                    pts = g.points({k: hp.link_frames[k]})
+                    assert s.surface.signed_distance(pts).min() > REFINE_MARGIN, k
+            got = sc._real_penetration(s.hand, s.surface, g, hp)
+            orig = sc._near_links
+            try:
+                sc._near_links = lambda surface, geometry, frames: frames  # every link
+                assert sc._real_penetration(s.hand, s.surface, g, hp) == got
+            finally:
+                sc._near_links = orig
+    assert left_out > 0

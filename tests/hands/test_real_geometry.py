@@ -1,0 +1,50 @@
+"""hands/real_geometry.py on the Barrett's URDF meshes (../shared/data): each link's ball
+holds its samples and mesh, and the refinement's neighbours found once are those the
+search finds at every call."""
+
+import numpy as np
+import pytest
+
+
+@pytest.fixture(scope="module")
+def geometry(shared_data):
+    from graspdb.hands.real_geometry import hand_geometry
+    from graspdb.hands.registry import load_hand
+
+    return hand_geometry(load_hand("barrett"))
+
+
+def test_each_links_ball_holds_its_samples_and_its_mesh(geometry):
+    assert geometry.bounds.keys() == geometry.samples.keys()
+    for k, (c, r) in geometry.bounds.items():
+        pts = [geometry.samples[k]] + ([geometry.meshes[k][0]] if k in geometry.meshes else [])
+        assert np.max(np.linalg.norm(np.vstack(pts) - c, axis=1)) <= r + 1e-12
+
+
+def test_the_neighbours_found_once_are_the_searchs(geometry):
+    """For random seeds on every link with a mesh: the CSR rows' union (refine's path at
+    REFINE_RADIUS) is exactly cKDTree.query_ball_point's at every call."""
+    from graspdb.hands.real_geometry import REFINE_RADIUS, _dense_samples, _rows
+
+    rng = np.random.default_rng(0)
+    for k in geometry.meshes:
+        v = geometry.samples[k]
+        seeds = np.flatnonzero(rng.uniform(size=len(v)) < 0.02)
+        _, tree = _dense_samples(geometry._dense_keys[k], *geometry.meshes[k])
+        want = np.unique(np.concatenate([np.asarray(x, int) for x in
+                                         tree.query_ball_point(v[seeds], REFINE_RADIUS)]
+                                        + [np.zeros(0, int)]))
+        np.testing.assert_array_equal(_rows(geometry._neighbours(k), seeds), want)
+        assert len(_rows(geometry._neighbours(k), np.zeros(0, int))) == 0
+
+
+def test_refine_at_another_radius_still_searches(geometry):
+    from graspdb.hands.real_geometry import REFINE_RADIUS
+
+    k = next(iter(geometry.meshes))
+    frames = {k: (np.eye(3), np.zeros(3))}
+    seeds = np.zeros(len(geometry.samples[k]), bool)
+    seeds[:3] = True
+    near, _, _ = geometry.refine(frames, seeds, radius=REFINE_RADIUS)
+    wide, _, _ = geometry.refine(frames, seeds, radius=2 * REFINE_RADIUS)
+    assert 0 < len(near) < len(wide)
