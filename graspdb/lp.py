@@ -61,9 +61,18 @@ def solve_lp(cost, a_ub=None, b_ub=None, a_eq=None, b_eq=None, lower=0.0,
                          np.concatenate(hi_rows) if hi_rows else np.zeros(0), lower, upper)
 
 
-def solve_lp_rows(cost, A, row_lower, row_upper, lower=0.0, upper=np.inf) -> LpResult:
+# HiGHS options the service's sample check adds (runtime/sample_check.py): its LPs without
+# HiGHS' scaling take 0.6–0.4 of the time (Barrett 2.77 → 1.89 ms, Allegro 4.31 → 1.65 ms a
+# 7-load LP), and were feasible exactly where the scaled ones were (301 of 301 LPs from
+# four libraries' samples, optima within 1e-13); the builder's verifier keeps OPTIONS
+FAST_OPTIONS = {"simplex_scale_strategy": 0}
+
+
+def solve_lp_rows(cost, A, row_lower, row_upper, lower=0.0, upper=np.inf,
+                  options: dict | None = None) -> LpResult:
     """minimise cᵀx subject to row_lower ≤ A x ≤ row_upper, lower ≤ x ≤ upper, with A a
-    scipy CSC matrix (m, n) as it is (equal bounds make a row an equality)."""
+    scipy CSC matrix (m, n) as it is (equal bounds make a row an equality). ``options``:
+    HiGHS options over OPTIONS (e.g. FAST_OPTIONS)."""
     import highspy
 
     c = np.ascontiguousarray(cost, float)
@@ -72,7 +81,7 @@ def solve_lp_rows(cost, A, row_lower, row_upper, lower=0.0, upper=np.inf) -> LpR
         raise ValueError(f"constraint matrices have {A.shape[1]} columns, the cost {n}")
     h = highspy.Highs()
     h.setOptionValue("output_flag", False)
-    for key, value in OPTIONS.items():
+    for key, value in {**OPTIONS, **(options or {})}.items():
         h.setOptionValue(key, value)
     # the model as arrays in one call: setting a HighsLp's fields converts each array
     # element by element (the service's check, 7-load LPs of the default Barrett library:

@@ -271,7 +271,8 @@ def gravity_balance(
 def gravity_balance_loads(points, edges, jacobians, tau_max, f_max, wrenches,
                           torque_length: float, min_normal_force: float = 0.0,
                           min_normal_first_only: bool = True,
-                          force_cuts=()) -> list[GravityBalance]:
+                          force_cuts=(), lp_options: dict | None = None
+                          ) -> list[GravityBalance]:
     """``gravity_balance`` for each of L external wrenches (L, 6) in one LP (one solver
     call: HiGHS' setup, not the problem, is most of a small LP's time). The blocks share
     no variable, so minimising the sum of every load's Σ|τ| gives each load its own
@@ -282,7 +283,8 @@ def gravity_balance_loads(points, edges, jacobians, tau_max, f_max, wrenches,
 
     ``force_cuts``: (load k, finger j, unit direction d (3,), bound N) rows d · f_j ≤ bound
     in load k's block — tangent planes of ‖f_j‖ ≤ f_max where an answer went beyond it
-    (runtime/sample_check.py cuts until none does)."""
+    (runtime/sample_check.py cuts until none does). ``lp_options``: HiGHS options for the
+    LP (graspdb/lp.py)."""
     p, e = np.asarray(points, float), np.asarray(edges, float)
     jac, tau_max = np.asarray(jacobians, float), np.asarray(tau_max, float)
     W = np.atleast_2d(np.asarray(wrenches, float))
@@ -324,7 +326,8 @@ def gravity_balance_loads(points, edges, jacobians, tau_max, f_max, wrenches,
     t_maps = [made[v].t_map for v in mins]
     cost = np.tile(np.r_[np.zeros(n_a), np.ones(n_joints)], len(W))  # every load's Σ|τ|
     res = solve_lp_rows(cost, A, row_lower, row_upper,
-                        upper=np.tile(np.r_[np.full(n_a, np.inf), tau_max], len(W)))
+                        upper=np.tile(np.r_[np.full(n_a, np.inf), tau_max], len(W)),
+                        options=lp_options)
     if not res.ok:
         return [GravityBalance(False, None, None, float("nan"), res.message)] * len(W)
     out = []

@@ -40,6 +40,7 @@ import numpy as np
 
 from graspdb.hands.model import HandModel
 from graspdb.hands.real_geometry import REFINE_MARGIN
+from graspdb.lp import FAST_OPTIONS
 from graspdb.runtime.hand_chain import chain_points, point_jacobians, tangent_basis
 
 CONTACT_TOL = 5e-4  # m
@@ -278,7 +279,8 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     cuts: list = []
     for _ in range(CUT_ROUNDS):
         res = gravity_balance_loads(pts, cones, jac, hand.tau_max, f_lp, np.array(loads),
-                                    s.torque_length, min_normal_force=f_min, force_cuts=cuts)
+                                    s.torque_length, min_normal_force=f_min, force_cuts=cuts,
+                                    lp_options=FAST_OPTIONS)
         if not res[0].feasible or all(within(r.forces) for r in res):
             break
         # the minimal-torque forces went beyond f_max, where other forces may not: cut each
