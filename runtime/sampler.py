@@ -41,6 +41,7 @@ ANCHORS = 3  # stored grasps slid towards the palm pose before any draw
 # away, the reply went from 1.11x to 1.80x closer (Barrett, soup can; docs/service.md)
 SLIDES = ((5, (0.008, 0.08)), (3, (0.005, 0.05)))  # (steps, pull per step (m, rad))
 SETTLE = 6  # then steps without the pull, to converge
+WARM_CHECKS = 3  # stored grasps a sampler's warm-up checks, for its first check costs
 FAR_STEPS = 12  # the far slide's most steps, for a stored grasp beyond 5 steps' reach
 
 
@@ -70,9 +71,12 @@ class Costs:
     """Running estimates (s) of a repair and of a check on a library, for keeping to a
     budget: a repair of k steps costs ``overhead`` + k × the 90th percentile of the last
     ``keep`` steps measured (a repair is budgeted for all its steps, which most do not
-    take), a check the longest of the last ``keep`` checks (one that passes takes two to
-    three times one that fails early: with a percentile, the replies' p99 overran the
-    budget by a check); 0 before any (LibrarySampler.warm_up measures the first)."""
+    take), a check the 90th percentile of the last ``keep`` checks (one that passes takes
+    up to twice one that fails early); 0 before any (LibrarySampler.warm_up measures the
+    first). A percentile, not the longest: an estimate above the budget is never measured
+    again (no check is begun), so one slow check would stop every later query from
+    checking anything; measured, the 95th percentile or the longest of the warm-up's
+    checks left the iCub's 10 ms queries 2 of 60 answered instead of 48."""
 
     def __init__(self, keep: int = 64):
         self._step: deque = deque(maxlen=keep)
@@ -92,7 +96,7 @@ class Costs:
 
     def add_check(self, seconds: float) -> None:
         self._check.append(seconds)
-        self._est[1] = max(self._check)
+        self._est[1] = float(np.percentile(self._check, 90))
 
     def repair_s(self, iterations: int) -> float:
         """A repair of at most ``iterations`` steps (it evaluates one more than it steps)."""
@@ -252,19 +256,23 @@ class LibrarySampler:
                    for p, q, th in zip(P, Q, TH)]
 
     def warm_up(self) -> None:
-        """Repair and check the first stored grasp: loads (or, the first time on a machine,
-        compiles) the repair kernel and imports the check's solvers outside any query's
-        budget, and gives ``costs`` their first measurements (a repair's cost per call
-        from one of 1 and one of FAR_STEPS + SETTLE + 1 evaluations)."""
+        """Repair and check stored grasps once untimed — loading (or, the first time on a
+        machine, compiling) the repair kernel and importing the check's solvers outside
+        any query's budget — then time them for ``costs``' first figures: a repair's cost
+        per call from one of 1 and one of FAR_STEPS + SETTLE + 1 evaluations, and the
+        check of up to WARM_CHECKS stored grasps slid a little."""
         if not len(self.joints):
             return
         if self.geometry is not None:  # its refinement's neighbours (0.5 s, the Barrett)
             self.geometry.prepare_refine()
-        kind, row, p, q, th, (steps, pull) = next(self.candidates(
-            self.palm_position[0], self.palm_quaternion[0], np.random.default_rng(0), 1))[0]
-        long = FAR_STEPS + SETTLE
-        self._repair(p, q, th, 0, 0, pull, None, None)  # loads the kernel, untimed
+        rows = np.linspace(0, len(self.joints) - 1, min(WARM_CHECKS, len(self.joints))
+                           ).astype(int)
+        starts = [next(self.candidates(self.palm_position[r], self.palm_quaternion[r],
+                                       np.random.default_rng(0), 1))[0] for r in rows]
+        _, row, p, q, th, (steps, pull) = starts[0]
+        self._check(self._repair(p, q, th, 0, 0, pull, None, None), row)  # untimed
         self.costs.clear()
+        long = FAR_STEPS + SETTLE
         times = []
         for iters in (0, long):
             t = time.perf_counter()
@@ -277,7 +285,8 @@ class LibrarySampler:
         step = max(t1 - t0, 0.0) / max(n1 - n0, 1)
         self.costs.overhead = max(t0 - step * n0, 0.0)
         self.costs.add_repair(t1, n1)
-        self._check(r, row)
+        for _, row, p, q, th, (steps, pull) in starts:  # stored grasps: checks that pass
+            self._check(self._repair(p, q, th, steps + SETTLE, 0, pull, None, None), row)
 
     def _repair(self, p, q, th, steps: int, slide: int, pull, target, deadline):
         t = time.perf_counter()
