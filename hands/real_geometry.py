@@ -26,6 +26,7 @@ REPO = Path(__file__).resolve().parents[1]
 DENSE_SPACING = 5e-4  # m: the dense samples of a link (``HandGeometry.refine``)
 REFINE_RADIUS = 3e-3  # m around a coarse sample near the object: its ≈ 3 mm spacing
 REFINE_MARGIN = 1e-3  # m: coarse samples up to this far outside the object seed a refinement
+CHUNK = 0.01  # m: the cells a link's samples are grouped by (HandGeometry.chunks)
 
 #: built-in hand → (description file under the shared data folder, why it matches)
 BUILTIN_DESCRIPTIONS = {
@@ -125,22 +126,51 @@ class HandGeometry:
         return {}
 
     @cached_property
-    def bounds(self) -> dict:
-        """link → (centre (3,) m, radius m) of a ball, link frame, holding its samples and
-        its mesh (so every dense sample too): a point farther than d + radius from the
-        object has none of them within d."""
+    def chunks(self) -> dict:
+        """link → (label (n,) of each sample, centres (C, 3) m, radii (C,) m), link frame:
+        the samples grouped by CHUNK-sized cells, each group inside its ball (a point
+        farther than d + radius from the object has none of the group's samples within
+        d of it)."""
         out = {}
         for k, v in self.samples.items():
-            pts = np.vstack([v, self.meshes[k][0]]) if k in self.meshes else np.asarray(v)
-            if not len(pts):
+            v = np.asarray(v, float).reshape(-1, 3)
+            if not len(v):
                 continue
-            c = (pts.min(axis=0) + pts.max(axis=0)) / 2
-            out[k] = (c, float(np.max(np.linalg.norm(pts - c, axis=1))))
+            _, label = np.unique(np.floor(v / CHUNK).astype(np.int64), axis=0,
+                                 return_inverse=True)
+            label = label.ravel()
+            lo = np.full((label.max() + 1, 3), np.inf)
+            hi = np.full((label.max() + 1, 3), -np.inf)
+            np.minimum.at(lo, label, v)
+            np.maximum.at(hi, label, v)
+            centres = (lo + hi) / 2
+            radii = np.zeros(len(centres))
+            np.maximum.at(radii, label, np.linalg.norm(v - centres[label], axis=1))
+            out[k] = (label, centres, radii)
         return out
+
+    @cached_property
+    def chunk_table(self) -> tuple:
+        """``chunks`` of every link at once: (links (L,), centres (C, 3), radii (C,), each
+        group's link index (C,), each sample's group index (N,) in ``samples`` order)."""
+        links = [k for k in self.samples if k in self.chunks]
+        centres, radii, owner, label, start = [], [], [], [], 0
+        for i, k in enumerate(links):
+            lab, c, r = self.chunks[k]
+            centres.append(c)
+            radii.append(r)
+            owner.append(np.full(len(r), i))
+            label.append(lab + start)
+            start += len(r)
+        if not links:
+            return (), np.zeros((0, 3)), np.zeros(0), np.zeros(0, int), np.zeros(0, int)
+        return (tuple(links), np.vstack(centres), np.concatenate(radii), np.concatenate(owner),
+                np.concatenate(label))
 
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)
-        for made in ("_trimeshes", "_dense_keys", "bounds", "_csr"):  # remade where used
+        for made in ("_trimeshes", "_dense_keys", "chunks", "chunk_table", "_csr"):
+            # remade in the process that uses them
             state.pop(made, None)
         return state
 
@@ -167,7 +197,7 @@ class HandGeometry:
                 continue
             dense, tree = _dense_samples(self._dense_keys[k], *self.meshes[k])
             if radius == REFINE_RADIUS:  # the neighbours of every coarse sample, found once
-                near = _rows(self._neighbours(k), np.flatnonzero(s))
+                near = _rows(self._neighbours(k), np.flatnonzero(s), len(dense))
             else:
                 near = np.unique(np.concatenate(tree.query_ball_point(v[s], radius))
                                  .astype(int))
@@ -207,16 +237,19 @@ class HandGeometry:
 _DENSE: dict = {}  # mesh digest → (samples, their KD-tree): per process, not pickled
 
 
-def _rows(csr: tuple[np.ndarray, np.ndarray], rows: np.ndarray) -> np.ndarray:
-    """The sorted union of CSR ``rows``' column indices."""
+def _rows(csr: tuple[np.ndarray, np.ndarray], rows: np.ndarray, size: int) -> np.ndarray:
+    """The sorted union of CSR ``rows``' column indices (columns < ``size``)."""
     indptr, indices = csr
     starts, ends = indptr[rows], indptr[rows + 1]
     lengths = ends - starts
     if not lengths.sum():
         return np.zeros(0, int)
-    # every row's positions in ``indices``, without a loop over the rows
+    # every row's positions in ``indices``, without a loop over the rows; the union by a
+    # mask over the columns (np.unique sorts: twice the time here)
     offsets = np.repeat(starts - np.r_[0, np.cumsum(lengths)[:-1]], lengths)
-    return np.unique(indices[offsets + np.arange(lengths.sum())]).astype(int)
+    mask = np.zeros(size, bool)
+    mask[indices[offsets + np.arange(lengths.sum())]] = True
+    return np.flatnonzero(mask)
 
 
 def _mesh_digest(vertices: np.ndarray, faces: np.ndarray) -> str:

@@ -127,6 +127,16 @@ class Superquadric(ImplicitSurface):
                 break
         return np.where(self.g(p) < 0, -dist, dist)
 
+    def distance_lower_bound(self, p) -> np.ndarray:
+        """(N,) m, at most the distance of points p (N, 3) outside the surface (negative
+        inside): n · (p − q), q the radial projection of p onto the surface and n the
+        normal there. A convex body lies behind each of its tangent planes, so no point of
+        it is nearer p than that plane. One evaluation, no descent (the service's check
+        leaves out hand samples with it, runtime/sample_check.py)."""
+        p = as_points(p)
+        q = self._radial_projection(p)
+        return np.sum(self.normal(q) * (p - q), axis=1)
+
     def signed_distance_near(self, p) -> np.ndarray:
         """signed_distance in 16 descent steps: from the surface sample's nearest point, 16
         steps leave < 0.3 µm of error within 10 cm of a 3 cm cylinder (measured against

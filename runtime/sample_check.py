@@ -115,29 +115,40 @@ def _normal_spread_deg(surface, pts: np.ndarray, n: np.ndarray) -> float:
     return float(np.degrees(np.arccos(np.clip(cos.min(), -1.0, 1.0))))
 
 
-CULL_MARGIN = 5e-3  # m beyond REFINE_MARGIN a link's ball must keep to be left out
+CULL_MARGIN = 1e-3  # m beyond REFINE_MARGIN a group's ball must keep to be left out
+GRID_SLOPE = 1.5  # a grid's g changes at most this much per m (a distance field: about 1)
 
 
-def _near_links(surface, geometry, link_frames: dict) -> dict:
-    """The link frames of the links whose real geometry may come within REFINE_MARGIN of the
-    object: a link whose ball (HandGeometry.bounds) keeps CULL_MARGIN beyond that, by the
-    exact distance of its centre, has no sample the check below would look at (measured:
-    most of the Barrett's 24k samples, a third of a passing check's time). Only on surfaces
-    whose distance is a true one near the object: a superquadric's (the descent from its
-    nearest surface sample) and a grid's (a distance field, capped further out, so never
-    larger than the truth by more than its error there); a GP's is first order, so every
-    link stays."""
-    if getattr(surface, "kind", None) not in ("superquadric", "sdf_grid"):
-        return link_frames
-    keys = [k for k in geometry.bounds if k in link_frames]
-    if not keys:
-        return link_frames
-    R = np.array([link_frames[k][0] for k in keys], float).reshape(-1, 3, 3)
-    o = np.array([link_frames[k][1] for k in keys], float).reshape(-1, 3)
-    c = np.einsum("kij,kj->ki", R, [geometry.bounds[k][0] for k in keys]) + o
-    gap = _near_distance(surface, c) - np.array([geometry.bounds[k][1] for k in keys])
-    far = {k for k, g in zip(keys, gap) if g > REFINE_MARGIN + CULL_MARGIN}
-    return {k: v for k, v in link_frames.items() if k not in far}
+def _ball_gaps(surface, centres: np.ndarray, radii: np.ndarray) -> np.ndarray | None:
+    """(C,) m that balls (centres (C, 3), radii (C,)) keep from the object at least, or
+    None where the surface gives no such bound: a superquadric's tangent plane at its
+    radial projection (a convex body lies behind it), a grid's g less GRID_SLOPE × the
+    radius (a distance field's slope is about 1); a GP's g is no distance."""
+    kind = getattr(surface, "kind", None)
+    if kind == "superquadric":
+        return surface.distance_lower_bound(centres) - radii
+    if kind == "sdf_grid":
+        return surface.g(centres) - GRID_SLOPE * radii
+    return None
+
+
+def _near_samples(surface, geometry, link_frames: dict) -> np.ndarray:
+    """(N,) bool over geometry.points(link_frames): the samples whose group's ball
+    (HandGeometry.chunks, 1 cm cells) may come within REFINE_MARGIN + CULL_MARGIN of the
+    object (``_ball_gaps``); the others lie farther than REFINE_MARGIN from it, and the
+    check below would not look at them (measured on the Barrett: 95 % of its 24k samples
+    at a grasp, half a passing check's time)."""
+    links, centres, radii, owner, label = geometry.chunk_table
+    keys = [k for k in geometry.samples if k in link_frames]
+    if tuple(keys) != links:  # a subset of the links: every sample stays
+        return np.ones(sum(len(geometry.samples[k]) for k in keys), bool)
+    R = np.array([link_frames[k][0] for k in links], float).reshape(-1, 3, 3)
+    o = np.array([link_frames[k][1] for k in links], float).reshape(-1, 3)
+    world = np.einsum("cij,cj->ci", R[owner], centres) + o[owner]
+    gap = _ball_gaps(surface, world, radii)
+    if gap is None:
+        return np.ones(len(label), bool)
+    return (gap <= REFINE_MARGIN + CULL_MARGIN)[label]
 
 
 def _real_penetration(hand: HandModel, surface, geometry, hp) -> tuple[float, bool]:
@@ -145,9 +156,11 @@ def _real_penetration(hand: HandModel, surface, geometry, hp) -> tuple[float, bo
     every other link keeps FREE_LINK_CLEARANCE outside) for the hand at ``hp``'s frames."""
     # the real links, not the program's spheres: measured, 1 of 26 Allegro samples on the
     # soup can passed everything else and failed the verifier's real penetration
-    frames = _near_links(surface, geometry, hp.link_frames)
+    frames = hp.link_frames
     P = geometry.points(frames)
-    sd = surface.distance_estimate(P)
+    near = _near_samples(surface, geometry, frames)
+    sd = np.full(len(P), np.inf)  # the others are farther than REFINE_MARGIN
+    sd[near] = surface.distance_estimate(P[near])
     # links without a contact: the verifier allows none of them inside
     off_tips = ~geometry.on_links(frames, hand.contact_links)
     # the dense samples around those near the surface, as the verifier looks (a rim lies

@@ -1,6 +1,6 @@
-"""hands/real_geometry.py on the Barrett's URDF meshes (../shared/data): each link's ball
-holds its samples and mesh, and the refinement's neighbours found once are those the
-search finds at every call."""
+"""hands/real_geometry.py on the Barrett's URDF meshes (../shared/data): its samples' groups
+lie in their balls, and the refinement's neighbours found once are those the search finds
+at every call."""
 
 import numpy as np
 import pytest
@@ -14,11 +14,15 @@ def geometry(shared_data):
     return hand_geometry(load_hand("barrett"))
 
 
-def test_each_links_ball_holds_its_samples_and_its_mesh(geometry):
-    assert geometry.bounds.keys() == geometry.samples.keys()
-    for k, (c, r) in geometry.bounds.items():
-        pts = [geometry.samples[k]] + ([geometry.meshes[k][0]] if k in geometry.meshes else [])
-        assert np.max(np.linalg.norm(np.vstack(pts) - c, axis=1)) <= r + 1e-12
+def test_each_group_of_samples_lies_in_its_ball_and_cell(geometry):
+    from graspdb.hands.real_geometry import CHUNK
+
+    assert geometry.chunks.keys() == geometry.samples.keys()
+    for k, (label, c, r) in geometry.chunks.items():
+        v = geometry.samples[k]
+        assert len(label) == len(v) and set(label) == set(range(len(c)))
+        assert np.all(np.linalg.norm(v - c[label], axis=1) <= r[label] + 1e-12)
+        assert np.all(r <= np.sqrt(3) * CHUNK / 2 + 1e-12)  # a cell's half diagonal
 
 
 def test_the_neighbours_found_once_are_the_searchs(geometry):
@@ -30,12 +34,12 @@ def test_the_neighbours_found_once_are_the_searchs(geometry):
     for k in geometry.meshes:
         v = geometry.samples[k]
         seeds = np.flatnonzero(rng.uniform(size=len(v)) < 0.02)
-        _, tree = _dense_samples(geometry._dense_keys[k], *geometry.meshes[k])
+        dense, tree = _dense_samples(geometry._dense_keys[k], *geometry.meshes[k])
         want = np.unique(np.concatenate([np.asarray(x, int) for x in
                                          tree.query_ball_point(v[seeds], REFINE_RADIUS)]
                                         + [np.zeros(0, int)]))
-        np.testing.assert_array_equal(_rows(geometry._neighbours(k), seeds), want)
-        assert len(_rows(geometry._neighbours(k), np.zeros(0, int))) == 0
+        np.testing.assert_array_equal(_rows(geometry._neighbours(k), seeds, len(dense)), want)
+        assert len(_rows(geometry._neighbours(k), np.zeros(0, int), len(dense))) == 0
 
 
 def test_refine_at_another_radius_still_searches(geometry):

@@ -290,10 +290,10 @@ def test_the_service_check_balances_the_weight_at_its_cells_centre_of_mass(sampl
     assert passed > 0, "no stored grasp holds the weight 5 mm off the origin"
 
 
-def test_links_left_out_of_the_real_geometry_check_are_far_from_the_object(sampler):
-    """At every stored grasp and at its palm moved 2 cm out: each link the check leaves
-    out (_near_links) has every sample farther than REFINE_MARGIN from the cylinder by the
-    exact distance, and the check's depth and verdict are those it gives with every link."""
+def test_samples_left_out_of_the_real_geometry_check_are_far_from_the_object(sampler):
+    """At stored grasps and at their palms moved 2 cm out: every sample the check leaves
+    out (_near_samples) is farther than REFINE_MARGIN from the cylinder by the exact
+    distance, and the check's depth and verdict are those it gives with every sample."""
     from graspdb.hands.real_geometry import REFINE_MARGIN
     from graspdb.runtime import sample_check as sc
     from graspdb.runtime.hand_chain import chain_points
@@ -305,17 +305,17 @@ def test_links_left_out_of_the_real_geometry_check_are_far_from_the_object(sampl
             out = -lib.contact_normals[i].mean(axis=0)
             p = lib.palm_position[i] + lift * out / np.linalg.norm(out)
             hp = chain_points(s.hand, p, lib.palm_quaternion[i], lib.joint_positions[i])
-            kept = sc._near_links(s.surface, g, hp.link_frames)
-            for k in set(hp.link_frames) - set(kept):
-                if k in g.samples:
-                    left_out += 1
-                    pts = g.points({k: hp.link_frames[k]})
-                    assert s.surface.signed_distance(pts).min() > REFINE_MARGIN, k
+            near = sc._near_samples(s.surface, g, hp.link_frames)
+            far = g.points(hp.link_frames)[~near]
+            left_out += len(far)
+            if len(far):
+                assert s.surface.signed_distance(far).min() > REFINE_MARGIN
             got = sc._real_penetration(s.hand, s.surface, g, hp)
-            orig = sc._near_links
+            orig = sc._near_samples
             try:
-                sc._near_links = lambda surface, geometry, frames: frames  # every link
+                sc._near_samples = lambda surface, geometry, frames: np.ones(
+                    len(geometry.points(frames)), bool)  # every sample
                 assert sc._real_penetration(s.hand, s.surface, g, hp) == got
             finally:
-                sc._near_links = orig
+                sc._near_samples = orig
     assert left_out > 0
