@@ -69,41 +69,59 @@ class SampledGrasp:
 
 class Costs:
     """Running estimates (s) of a repair and of a check on a library, for keeping to a
-    budget: a repair of k steps costs ``overhead`` + k × the 90th percentile of the last
-    ``keep`` steps measured (a repair is budgeted for all its steps, which most do not
-    take), a check the 90th percentile of the last ``keep`` checks (one that passes takes
-    up to twice one that fails early); 0 before any (LibrarySampler.warm_up measures the
-    first). A percentile, not the longest: an estimate above the budget is never measured
-    again (no check is begun), so one slow check would stop every later query from
-    checking anything; measured, the 95th percentile or the longest of the warm-up's
-    checks left the iCub's 10 ms queries 2 of 60 answered instead of 48."""
+    budget: a repair of at most k steps costs ``overhead`` + (the 90th percentile of the
+    last ``keep`` repairs' evaluations, at most k + 1) × (the 90th percentile of their
+    time per evaluation) — most stop well before k (budgeting every repair for all k
+    steps left the iCub's 10 ms queries a third as many checks) — and a check the 90th
+    percentile of the last ``keep`` checks (one that passes takes up to twice one that
+    fails early); 0 before any (LibrarySampler.warm_up measures the first). An estimate
+    above what a budget leaves would never be measured again (nothing is begun), so a
+    few slow measurements (a busy machine during the warm-up) would stop every later
+    query from checking anything — measured: the iCub's 10 ms queries 0 of 60 answered
+    in one run, 45 in the next. So each time the budget turns a check (a repair) away,
+    the longest measurement of its kind is dropped (down to three), and the estimate
+    comes down until one is begun and measured again."""
 
     def __init__(self, keep: int = 64):
         self._step: deque = deque(maxlen=keep)
+        self._evals: deque = deque(maxlen=keep)
         self._check: deque = deque(maxlen=keep)
         self.overhead = 0.0  # s per repair call, whatever its steps
-        self._est = [0.0, 0.0]
+        self._est = [0.0, 0.0, 0.0]  # s per evaluation, evaluations, s per check
 
     def clear(self) -> None:
         self._step.clear()
+        self._evals.clear()
         self._check.clear()
         self.overhead = 0.0
-        self._est = [0.0, 0.0]
+        self._est = [0.0, 0.0, 0.0]
 
     def add_repair(self, seconds: float, evaluations: int) -> None:
         self._step.append(max(seconds - self.overhead, 0.0) / evaluations)
+        self._evals.append(evaluations)
         self._est[0] = float(np.percentile(self._step, 90))
+        self._est[1] = float(np.percentile(self._evals, 90))
 
     def add_check(self, seconds: float) -> None:
         self._check.append(seconds)
-        self._est[1] = float(np.percentile(self._check, 90))
+        self._est[2] = float(np.percentile(self._check, 90))
+
+    def turned_away(self, what: str) -> None:
+        """The budget turned a "check" or a "repair" away: drop its longest measurement."""
+        window = self._check if what == "check" else self._step
+        if len(window) > 3:
+            window.remove(max(window))
+            if what == "check":
+                self._est[2] = float(np.percentile(window, 90))
+            else:
+                self._est[0] = float(np.percentile(window, 90))
 
     def repair_s(self, iterations: int) -> float:
         """A repair of at most ``iterations`` steps (it evaluates one more than it steps)."""
-        return self.overhead + self._est[0] * (iterations + 1)
+        return self.overhead + self._est[0] * min(iterations + 1, max(self._est[1], 1.0))
 
     def check_s(self) -> float:
-        return self._est[1]
+        return self._est[2]
 
 
 @dataclass
@@ -337,6 +355,7 @@ class LibrarySampler:
                 break  # draws only until n are found
             for kind, row, p, q, th, (steps, pull) in group:
                 if not fits(self.costs.repair_s(steps + SETTLE)):
+                    self.costs.turned_away("repair")
                     break
                 r = self._repair(p, q, th, steps + SETTLE, steps, pull, target, deadline)
                 stats.drawn += 1
@@ -358,6 +377,7 @@ class LibrarySampler:
                     stats.reject(why)
                     continue
                 if not fits(self.costs.check_s()):
+                    self.costs.turned_away("check")
                     stats.reject("budget")
                     break
                 chk = self._check(r, row)

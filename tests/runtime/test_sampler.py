@@ -82,3 +82,25 @@ def test_grasps_come_nearest_first_and_farther_slides_only_once_n_are_found(samp
     assert st.accepted == len(out) and st.repaired <= st.drawn
     if (st.rejected_by or {}).get("farther"):
         assert len(out) == 3
+
+
+def test_the_budget_turning_a_check_away_drops_the_longest_measurement():
+    """Costs come down when the budget turns work away (else an estimate above the budget
+    would never be measured again), to at least three measurements."""
+    from graspdb.runtime.sampler import Costs
+
+    c = Costs()
+    for s in (0.004, 0.005, 0.006, 0.020, 0.021):
+        c.add_check(s)
+    before = c.check_s()
+    c.turned_away("check")
+    assert c.check_s() < before and sorted(c._check) == [0.004, 0.005, 0.006, 0.020]
+    for _ in range(5):
+        c.turned_away("check")
+    assert sorted(c._check) == [0.004, 0.005, 0.006]
+    c.overhead = 1e-4
+    for s, n in ((0.002, 10), (0.004, 10), (0.003, 10), (0.05, 10)):
+        c.add_repair(s, n)
+    r = c.repair_s(18)
+    c.turned_away("repair")
+    assert c.repair_s(18) < r and c.repair_s(0) == pytest.approx(1e-4 + c._est[0])
