@@ -69,11 +69,18 @@ def test_a_layer_rule_violation_is_caught(tmp_path):
                                                         "graspdb.hands")]
 
 
+# the sample extra's compiled kernels: numba (which loads scipy) is imported by them, and
+# they only by a query that samples (runtime/repair.py, runtime/sample_check.py lazily)
+SAMPLE_ONLY = ("repair_kernel", "surface_kernel")
+
+
 def test_the_runtime_loads_nothing_heavy():
-    heavy = ("graspdb.builder", "scipy", "trimesh", "casadi", "torch", "sklearn", "mujoco")
+    heavy = ("graspdb.builder", "scipy", "trimesh", "casadi", "torch", "sklearn", "mujoco",
+             "numba")
     code = ("import json, sys, pkgutil, importlib, graspdb.runtime\n"
             "for m in pkgutil.iter_modules(graspdb.runtime.__path__):\n"
-            "    importlib.import_module('graspdb.runtime.' + m.name)\n"
+            f"    if m.name not in {SAMPLE_ONLY!r}:\n"
+            "        importlib.import_module('graspdb.runtime.' + m.name)\n"
             "import graspdb.databases\n"
             f"print(json.dumps([m for m in {heavy!r} if m in sys.modules]))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
