@@ -19,8 +19,9 @@ batch. Object frame, SI units; numpy only.
 
 Where numba is installed (the ``sample`` extra) and the surface is one it evaluates,
 ``repair_many`` runs the same steps compiled, one candidate at a time
-(runtime/repair_kernel.py: about 40× less time per step); ``engine="numpy"`` keeps this
-module's, which stays the reference the compiled one is tested against.
+(runtime/repair_kernel.py: 12 candidates in 7–15 ms against 41–115 ms batched here,
+2026-12-23); ``engine="numpy"`` keeps this module's, the reference the compiled one is
+tested against.
 """
 
 from __future__ import annotations

@@ -10,7 +10,10 @@ repair's to rounding (tests/runtime/test_repair_kernel.py); the numpy repair sta
 reference and the fallback where numba is not installed or the surface kind is not packed.
 
 Arrays are built once per (hand, surface) (``compiled_model``); the first call compiles the
-kernels (cached on disk by numba, so a later process loads them). Object frame, SI units.
+kernels (about 25 s; cached on disk by numba, so a later process loads them in about 0.5 s;
+a read-only input array would compile them again, so inputs are copied). Measured, 12
+perturbed stored grasps: 7.4 against 64.6 ms (Barrett, cylinder), 15.2 against 114.7 ms
+(Barrett, a YCB grid). Object frame, SI units.
 """
 
 from __future__ import annotations

@@ -8,8 +8,8 @@ the budget runs out or enough are accepted. Object frame throughout; the service
 query into it and the answers out of it.
 
 A library's sampler is built on its first sampled query (LibrarySampler.load: the hand model,
-the object's surface and the spec's cell), not at service start: a service that never
-samples imports no scipy.
+the object's surface and the spec's cells, then a warm-up that measures its costs), not at
+service start: a service that never samples imports no scipy or numba.
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ from graspdb.runtime.repair import repair_many
 from graspdb.runtime.sample_check import CheckSettings, SampleCheck, check_sample
 
 ORIGIN = "sampled-verified"
-BATCH = 4  # candidates drawn and repaired together per round (one draw, one batched repair)
+BATCH = 4  # draws made together from the density (one conditional draw of 4)
 ANCHORS = 3  # stored grasps slid towards the palm pose before any draw
 # each stored grasp is tried twice: slid far (5 steps of ≤ 8 mm, 0.08 rad), then near (3 of
 # ≤ 5 mm, 0.05 rad). Measured (bench/sampler.py --seed 3, 60 requests, the same in both):
@@ -261,7 +261,7 @@ class LibrarySampler:
         grasps nearest the palm pose, each slid far and then near towards it (SLIDES), then
         groups of BATCH draws from the density near it (runtime/conditional.py), the first
         its likeliest component's mean, each with the nearest stored grasp's row (whose
-        cell, μ and weight, it is checked in). A group is repaired in one batch."""
+        cell, μ and weight, it is checked in)."""
         yield [("anchor", int(row), self.palm_position[row], self.palm_quaternion[row],
                 self.joints[row], self._reach(row, slide, position, quaternion_xyzw))
                for row in self.nearest(position, quaternion_xyzw, anchors) for slide in SLIDES]
