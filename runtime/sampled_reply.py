@@ -11,11 +11,13 @@ from __future__ import annotations
 
 import json
 import threading
+import time
 
 import numpy as np
 
 from graspdb.runtime.query import Query
-from graspdb.runtime.sampler import ORIGIN, LibrarySampler, SampledGrasp, palm_gaps
+from graspdb.runtime.sampler import (ORIGIN, LibrarySampler, SampledGrasp, SampleStats,
+                                     palm_gaps)
 from graspdb.runtime.selection import RigidPose
 
 _TOL = 1e-9
@@ -126,9 +128,15 @@ def sampling_budget_ms(lib, query: Query, default_budget_ms: float) -> float:
 
 
 def sample_for_query(samplers: Samplers, lib, pose: RigidPose, query: Query,
-                     default_budget_ms: float):
+                     default_budget_ms: float, arrived: float | None = None):
     """([(palm distance, grasp JSON)], statistics) of new grasps near the query's palm
-    pose, or ([], None) where the query does not sample (``sampling_budget_ms``)."""
+    pose, or ([], None) where the query does not sample (``sampling_budget_ms``).
+
+    ``arrived``: time.monotonic() when the query reached the service (another process's:
+    the clock is the machine's). The budget then counts from there, so the time a query
+    waited for a sampling worker, or for its library's sampler to be built, is spent
+    from it (``waited_ms``): queued queries get their stored grasps on time instead of
+    late. Without it the budget counts from here."""
     budget = sampling_budget_ms(lib, query, default_budget_ms)
     if budget <= 0:
         return [], None
@@ -137,13 +145,19 @@ def sample_for_query(samplers: Samplers, lib, pose: RigidPose, query: Query,
     except ModuleNotFoundError as exc:  # an installation without the sample extra
         return [], {"budget_ms": budget, "unavailable": f"sampling needs {exc.name}, which "
                     "this installation lacks: pip install 'graspdb[sample]'"}
+    waited = 0.0 if arrived is None else max(0.0, (time.monotonic() - arrived) * 1e3)
+    left = budget - waited
+    if left <= 0:
+        return [], {"budget_ms": budget, "waited_ms": round(waited, 3),
+                    **SampleStats().to_dict(),
+                    "real_geometry": sampler.geometry_note or "checked"}
     palm = query.palm_pose
     p_o = pose.R.T @ (np.asarray(palm.position) - pose.t)
     q_o = pose.L.T @ np.asarray(palm.quaternion_xyzw)  # q_object⁻¹ ⊗ q_palm
-    found, stats = sampler.sample(p_o, q_o, query.n, budget / 1e3,
+    found, stats = sampler.sample(p_o, q_o, query.n, left / 1e3,
                                   np.random.default_rng(query.seed),
                                   admissible(query, pose, sampler.hand.palm_normal),
                                   palm.rotation_weight)
     return [sampled_json(lib, g, pose, query) for g in found], \
-        {"budget_ms": budget, **stats.to_dict(),
+        {"budget_ms": budget, "waited_ms": round(waited, 3), **stats.to_dict(),
          "real_geometry": sampler.geometry_note or "checked"}

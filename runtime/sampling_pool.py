@@ -26,8 +26,9 @@ def _init_worker(parent: int) -> None:
     die_with_parent(parent)
 
 
-def _sample(path: str, pose, query, default_budget_ms: float):
-    """In a worker: runtime.sampled_reply.sample_for_query on the library at ``path``."""
+def _sample(path: str, pose, query, default_budget_ms: float, arrived: float | None = None):
+    """In a worker: runtime.sampled_reply.sample_for_query on the library at ``path``, its
+    budget counted from ``arrived`` (time.monotonic() when the query reached the service)."""
     from graspdb.runtime.library_index import load_library
     from graspdb.runtime.sampled_reply import Samplers, sample_for_query
 
@@ -35,7 +36,7 @@ def _sample(path: str, pose, query, default_budget_ms: float):
     if got is None:
         got = _STATE[path] = (load_library(path), Samplers())
     lib, samplers = got
-    return sample_for_query(samplers, lib, pose, query, default_budget_ms)
+    return sample_for_query(samplers, lib, pose, query, default_budget_ms, arrived)
 
 
 class SamplingPool:
@@ -45,13 +46,16 @@ class SamplingPool:
         self.workers = workers or max(1, (os.cpu_count() or 2) - 1)
         self._pool: ProcessPoolExecutor | None = None
 
-    def submit(self, lib, pose, query, default_budget_ms: float) -> Future:
-        """A Future of ([(palm distance, grasp JSON)], statistics)."""
+    def submit(self, lib, pose, query, default_budget_ms: float,
+               arrived: float | None = None) -> Future:
+        """A Future of ([(palm distance, grasp JSON)], statistics); ``arrived``:
+        time.monotonic() when the query reached the service (the budget counts from
+        there)."""
         if self._pool is None:
             self._pool = ProcessPoolExecutor(self.workers, mp_context=mp.get_context("spawn"),
                                              initializer=_init_worker,
                                              initargs=(os.getpid(),))
-        return self._pool.submit(_sample, lib.path, pose, query, default_budget_ms)
+        return self._pool.submit(_sample, lib.path, pose, query, default_budget_ms, arrived)
 
     def close(self) -> None:
         if self._pool is not None:

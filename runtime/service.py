@@ -274,7 +274,7 @@ class GraspService:
         return self._reply(key, ctx, sampled, sampling, err, t0)
 
     def _on_query(self, query) -> None:
-        t0 = time.perf_counter()
+        t0, arrived = time.perf_counter(), time.monotonic()
         payload = query.payload
         key = str(query.key_expr)
         ctx, err = self._prepare(key, "" if payload is None else payload.to_bytes())
@@ -282,7 +282,9 @@ class GraspService:
             # the samples are made in a worker process; this handler returns at once, so
             # the queries behind this one are not held up (runtime/sampling_pool.py)
             lib, q, pose = ctx[:3]
-            future = self._pool.submit(lib, pose, q, self.sample_budget_ms)
+            # the budget counts from the query's arrival: a query that waits for a busy
+            # worker spends its budget waiting, and gets its stored grasps on time
+            future = self._pool.submit(lib, pose, q, self.sample_budget_ms, arrived)
             future.add_done_callback(lambda f: self._sampled(query, key, ctx, f, t0))
             return
         self._send(query, *self._reply(key, ctx, [], None, err, t0))

@@ -130,3 +130,23 @@ def test_the_client_parses_sampled_grasps(service, index):
             assert g.fingertip_forces.shape == (3, 3)
             return
     pytest.fail("no sampled grasp in any reply at the stored grasps' own palm poses")
+
+
+def test_the_budget_counts_from_the_querys_arrival(service, index):
+    """A query that arrived longer ago than its budget (it waited for a worker) samples
+    nothing and says how long it waited; one that has just arrived samples as before."""
+    import time
+
+    from graspdb.runtime.query import parse_query
+    from graspdb.runtime.sampled_reply import sample_for_query
+    from graspdb.runtime.selection import rigid_pose
+
+    lib = index.libraries[("barrett", "cylinder")]
+    q = parse_query(_query(palm_pose=_world_palm(lib, 0), sample_budget_ms=40))
+    pose = rigid_pose(OBJECT["position_m"], OBJECT["quaternion_xyzw"])
+    found, stats = sample_for_query(service._samplers, lib, pose, q, 0.0,
+                                    arrived=time.monotonic() - 0.05)
+    assert found == [] and stats["drawn"] == 0 and stats["waited_ms"] >= 50
+    found, stats = sample_for_query(service._samplers, lib, pose, q, 0.0,
+                                    arrived=time.monotonic())
+    assert stats["waited_ms"] < 40 and stats["drawn"] >= 1
