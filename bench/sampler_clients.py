@@ -3,7 +3,8 @@
 One server process (GraspService on one library, 127.0.0.1), N client processes started
 together; each sends ``--queries`` queries with a palm pose near a stored grasp (moved by
 2 cm), alternating a stored-only query (``sample_budget_ms`` 0) and a sampling one
-(``--budget-ms``). Prints p50 / p99 / max of the round trip per kind and client count, the
+(``--budget-ms``; ``--spread`` m moves the palm, 2 cm by default). Prints p50 / p99 / max
+of the round trip per kind and client count, the
 share of sampling replies that held a sampled grasp, and the server's own p50 / p99.
 
     python bench/sampler_clients.py graspdb-build/barrett_cylinder.h5 --queries 60
@@ -79,6 +80,9 @@ def main() -> None:
     ap.add_argument("--queries", type=int, default=60, help="per kind and client")
     ap.add_argument("--budget-ms", type=float, default=50.0)
     ap.add_argument("--clients", type=int, nargs="+", default=[1, 4])
+    ap.add_argument("--spread", type=float, default=0.02,
+                    help="m (per axis) the requests' palm positions are moved off stored "
+                         "grasps: at 0.02 most admit no grasp, at 0.003 most do")
     a = ap.parse_args()
     from graspdb.runtime.library_index import load_library
     from graspdb.runtime.selection import rigid_pose
@@ -88,7 +92,7 @@ def main() -> None:
     rng = np.random.default_rng(0)
     palms = []
     for k in rng.integers(lib.n_grasps, size=50):  # near stored grasps, in the world
-        p = pose.R @ (lib.palm_position[k] + rng.normal(size=3) * 0.02) + pose.t
+        p = pose.R @ (lib.palm_position[k] + rng.normal(size=3) * a.spread) + pose.t
         palms.append((p.tolist(), (pose.L @ lib.palm_quaternion[k]).tolist()))
     folder = Path(tempfile.mkdtemp())
     shutil.copy(a.library, folder / Path(a.library).name)

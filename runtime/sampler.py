@@ -78,9 +78,8 @@ class Costs:
     above what a budget leaves would never be measured again (nothing is begun), so a
     few slow measurements (a busy machine during the warm-up) would stop every later
     query from checking anything — measured: the iCub's 10 ms queries 0 of 60 answered
-    in one run, 45 in the next. So each time the budget turns a check (a repair) away,
-    the longest measurement of its kind is dropped (down to three), and the estimate
-    comes down until one is begun and measured again."""
+    in one run, 45 in the next. So each time the budget turns a check (a repair) away, the
+    estimate is brought down (``turned_away``) until one is begun and measured again."""
 
     def __init__(self, keep: int = 64):
         self._step: deque = deque(maxlen=keep)
@@ -107,14 +106,23 @@ class Costs:
         self._est[2] = float(np.percentile(self._check, 90))
 
     def turned_away(self, what: str) -> None:
-        """The budget turned a "check" or a "repair" away: drop its longest measurement."""
+        """The budget turned a "check" or a "repair" away: drop its longest measurement, or
+        with three or fewer left (the warm-up's, which a process just started can make
+        slow: measured, a sampling worker's froze every later query) shorten them all by a
+        fifth, so that the estimate comes down until one is begun and measured again."""
         window = self._check if what == "check" else self._step
+        if not window:
+            return
         if len(window) > 3:
             window.remove(max(window))
-            if what == "check":
-                self._est[2] = float(np.percentile(window, 90))
-            else:
-                self._est[0] = float(np.percentile(window, 90))
+        else:
+            kept = [0.8 * v for v in window]
+            window.clear()
+            window.extend(kept)
+        if what == "check":
+            self._est[2] = float(np.percentile(window, 90))
+        else:
+            self._est[0] = float(np.percentile(window, 90))
 
     def repair_s(self, iterations: int) -> float:
         """A repair of at most ``iterations`` steps (it evaluates one more than it steps)."""

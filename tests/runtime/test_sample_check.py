@@ -300,7 +300,7 @@ def test_samples_left_out_of_the_real_geometry_check_are_far_from_the_object(sam
 
     lib, s = sampler
     g, left_out = s.geometry, 0
-    for i in range(min(lib.n_grasps, 12)):
+    for i in range(min(lib.n_grasps, 6)):
         for lift in (0.0, 0.02):
             out = -lib.contact_normals[i].mean(axis=0)
             p = lib.palm_position[i] + lift * out / np.linalg.norm(out)

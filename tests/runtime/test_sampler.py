@@ -95,9 +95,10 @@ def test_the_budget_turning_a_check_away_drops_the_longest_measurement():
     before = c.check_s()
     c.turned_away("check")
     assert c.check_s() < before and sorted(c._check) == [0.004, 0.005, 0.006, 0.020]
-    for _ in range(5):
-        c.turned_away("check")
+    c.turned_away("check")
     assert sorted(c._check) == [0.004, 0.005, 0.006]
+    c.turned_away("check")  # three left: all shortened, so the estimate still comes down
+    assert sorted(c._check) == pytest.approx([0.0032, 0.004, 0.0048])
     c.overhead = 1e-4
     for s, n in ((0.002, 10), (0.004, 10), (0.003, 10), (0.05, 10)):
         c.add_repair(s, n)
