@@ -319,3 +319,35 @@ def test_samples_left_out_of_the_real_geometry_check_are_far_from_the_object(sam
             finally:
                 sc._near_samples = orig
     assert left_out > 0
+
+
+def test_on_a_grid_the_samples_left_out_are_far_and_the_verdict_the_same(sampler):
+    """The same on a distance grid (a YCB library's surface): a 4 cm ball's grid at the
+    cylinder's place, the Barrett at its stored grasps."""
+    import trimesh
+
+    from graspdb.hands.real_geometry import REFINE_MARGIN
+    from graspdb.objects.sdf_fit import grid_from_mesh
+    from graspdb.runtime import sample_check as sc
+    from graspdb.runtime.hand_chain import chain_points
+
+    lib, s = sampler
+    grid = grid_from_mesh(trimesh.creation.icosphere(subdivisions=3, radius=0.04), "ball", n=32)
+    g, left_out, kept = s.geometry, 0, 0
+    for i in range(min(lib.n_grasps, 6)):
+        hp = chain_points(s.hand, lib.palm_position[i], lib.palm_quaternion[i],
+                          lib.joint_positions[i])
+        near = sc._near_samples(grid, g, hp.link_frames)
+        far = g.points(hp.link_frames)[~near]
+        left_out, kept = left_out + len(far), kept + int(near.sum())
+        if len(far):
+            assert grid.g(far).min() > REFINE_MARGIN
+        got = sc._real_penetration(s.hand, grid, g, hp)
+        orig = sc._near_samples
+        try:
+            sc._near_samples = lambda surface, geometry, frames: np.ones(
+                len(geometry.points(frames)), bool)
+            assert sc._real_penetration(s.hand, grid, g, hp) == got
+        finally:
+            sc._near_samples = orig
+    assert left_out > 0 and kept > 0
