@@ -93,17 +93,22 @@ class Costs:
         self._evals.clear()
         self._check.clear()
         self.overhead = 0.0
-        self._est = [0.0, 0.0, 0.0]
+        self._refresh()
+
+    def _refresh(self) -> None:
+        """The estimates from the windows (kept, not computed per query: a percentile of
+        64 values costs about as much as a repair step)."""
+        self._est = [float(np.percentile(w, 90)) if w else 0.0
+                     for w in (self._step, self._evals, self._check)]
 
     def add_repair(self, seconds: float, evaluations: int) -> None:
         self._step.append(max(seconds - self.overhead, 0.0) / evaluations)
         self._evals.append(evaluations)
-        self._est[0] = float(np.percentile(self._step, 90))
-        self._est[1] = float(np.percentile(self._evals, 90))
+        self._refresh()
 
     def add_check(self, seconds: float) -> None:
         self._check.append(seconds)
-        self._est[2] = float(np.percentile(self._check, 90))
+        self._refresh()
 
     def turned_away(self, what: str) -> None:
         """The budget turned a "check" or a "repair" away: drop its longest measurement, or
@@ -111,18 +116,13 @@ class Costs:
         slow: measured, a sampling worker's froze every later query) shorten them all by a
         fifth, so that the estimate comes down until one is begun and measured again."""
         window = self._check if what == "check" else self._step
-        if not window:
-            return
         if len(window) > 3:
             window.remove(max(window))
-        else:
+        elif window:
             kept = [0.8 * v for v in window]
             window.clear()
             window.extend(kept)
-        if what == "check":
-            self._est[2] = float(np.percentile(window, 90))
-        else:
-            self._est[0] = float(np.percentile(window, 90))
+        self._refresh()
 
     def repair_s(self, iterations: int) -> float:
         """A repair of at most ``iterations`` steps (it evaluates one more than it steps)."""
