@@ -37,8 +37,9 @@ def _options(changes: dict) -> dict:
     out = dict(changes)
     if isinstance(out.get("stall"), dict):
         out["stall"] = Stall(**out["stall"])
-    if "ipopt_extra" in out:  # [[name, value], ...] → the options' hashable pairs
-        out["ipopt_extra"] = tuple((str(k), v) for k, v in out["ipopt_extra"])
+    for key in ("ipopt_extra", "presolve_ipopt"):  # [[name, value], ...] → hashable pairs
+        if key in out:
+            out[key] = tuple((str(k), v) for k, v in out[key])
     return out
 
 

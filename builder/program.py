@@ -75,6 +75,12 @@ class ProgramOptions:
     # stop for solves still far from feasible (builder/iterate_watch.py; None = none)
     presolve_max_iter: int | None = None
     stall: Stall | str | None = "auto"  # "auto": the surface kind's (``program_stall``)
+    # with margins.all_loads: whether the grid's first stage plans the six axis loads too
+    # ("all") or the designed load only ("designed"; the real program then adds them)
+    presolve_loads: str = "all"
+    # further IPOPT options for the grid's first stage alone, (name, value), after
+    # ``ipopt_extra``: its end is only the real program's start
+    presolve_ipopt: tuple[tuple[str, object], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -291,6 +297,23 @@ class GraspProgram:
         if "beta" in self.sl:
             x0[self.sl["beta"]] = 0.1
         return x0
+
+    def guess_from(self, x: np.ndarray, other: "GraspProgram") -> np.ndarray:
+        """``x``, a primal vector of ``other`` (the same hand), as a start for this program:
+        the blocks both have are copied, one only this program has (β) starts as in
+        ``initial_guess``."""
+        x = np.asarray(x, dtype=float)
+        if x.shape != (other.nx,):
+            raise InvalidValueError("primal vector", x.shape, f"({other.nx},) of that program")
+        out = np.zeros(self.nx)
+        for name, sl in self.sl.items():
+            if name in other.sl:
+                out[sl] = x[other.sl[name]]
+            elif name == "beta":
+                out[sl] = 0.1
+            else:
+                raise InvalidValueError("program block", name, ", ".join(other.sl))
+        return out
 
     def violations(self, x: np.ndarray, trial: TrialParams, surface: ImplicitSurface,
                    tol: float = 1e-6) -> dict[str, float]:

@@ -131,10 +131,15 @@ def run_trial(hand: HandModel, surface: ImplicitSurface, trial: TrialParams, sta
         # the first stage runs its course (or its own cap): stopped by the stall rule it
         # handed the real program worse starts (measured: 2 of 11 verified Allegro soup-can
         # trials lost, both after first stages of 460-510 iterations)
-        first_options = dataclasses.replace(options, stall=None)
-        sol1 = program_of(hand1, surface1, first_options).solve(
-            x0, trial, surface1, max_iterations=options.presolve_max_iter)
-        sol = prog.solve(sol1.x, trial, surface)  # the real program reports the grasp
+        first_options = dataclasses.replace(
+            options, stall=None, ipopt_extra=options.ipopt_extra + options.presolve_ipopt)
+        if options.margins.all_loads and options.presolve_loads == "designed":
+            first_options = dataclasses.replace(
+                first_options, margins=dataclasses.replace(options.margins, all_loads=False))
+        prog1 = program_of(hand1, surface1, first_options)
+        sol1 = prog1.solve(prog1.guess_from(x0, prog), trial, surface1,
+                           max_iterations=options.presolve_max_iter)
+        sol = prog.solve(prog.guess_from(sol1.x, prog1), trial, surface)  # the real program reports the grasp
         return dataclasses.replace(
             _verified(hand, surface, trial, start, options, tol, sol, truth, geometry),
             attempts_time=sol1.solve_time, attempts_iterations=sol1.iterations)

@@ -254,3 +254,26 @@ def test_a_centre_of_mass_that_is_not_a_nearby_point_is_refused(com):
     with pytest.raises(InvalidValueError, match="within 1 m") as err:
         TrialParams(0.5, 1.0, centre_of_mass=com)
     assert "centre of mass" in str(err.value)
+
+
+def test_a_guess_moves_between_programs_with_and_without_the_axis_loads(barrett_program):
+    """guess_from: the blocks both programs have are copied; β, which only the all-loads
+    program has, starts as its initial guess does; a vector of another size is refused."""
+    from graspdb.builder.margins import Margins
+
+    hand = load_hand("barrett")
+    loads = program_for(hand, Superquadric, 5, ProgramOptions(margins=Margins(all_loads=True)))
+    start = paper_starts(0.05, palm_normal=hand.palm_normal)[3]
+    small = barrett_program.initial_guess(start.position, start.quaternion)
+    small += np.linspace(0.0, 0.1, small.size)  # every entry its own value
+    big = loads.guess_from(small, barrett_program)
+    assert big.shape == (loads.nx,)
+    for name, sl in barrett_program.sl.items():
+        np.testing.assert_array_equal(big[loads.sl[name]], small[sl])
+    np.testing.assert_array_equal(big[loads.sl["beta"]],
+                                  loads.initial_guess(start.position, start.quaternion)[
+                                      loads.sl["beta"]])
+    np.testing.assert_array_equal(barrett_program.guess_from(big, loads), small)
+    np.testing.assert_array_equal(loads.guess_from(big, loads), big)
+    with pytest.raises(InvalidValueError, match="primal vector"):
+        loads.guess_from(small[:-1], barrett_program)
