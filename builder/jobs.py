@@ -27,6 +27,7 @@ import numpy as np
 from graspdb.builder.iterate_watch import Stall
 from graspdb.builder.program import ProgramOptions, TrialParams
 from graspdb.builder.spec import SCHEMA, STANDARD_GRAVITY, BuildSpec, HandEntry, ObjectEntry
+from graspdb.builder.facing_starts import facing_starts
 from graspdb.builder.starts import Start, paper_starts
 from graspdb.hands.model import HandModel
 from graspdb.objects.base import ImplicitSurface
@@ -261,6 +262,8 @@ def make_task(job: LibraryJob, hand: HandModel, obj: ResolvedObject,
 
 def starts_for(job: LibraryJob, hand: HandModel, surface: ImplicitSurface) -> list[Start]:
     st = job.spec.starts
+    if st.scheme == "facing":
+        return facing_starts(surface, st.standoff, palm_normal=hand.palm_normal, n=st.count)
     return paper_starts(surface.bounding_radius, st.standoff, palm_normal=hand.palm_normal,
                         n=st.count)
 

@@ -60,7 +60,7 @@ SCHEMA = "graspdb.build-spec/1"
 STANDARD_GRAVITY = 9.80665  # m/s², for an object's mass
 PAPER_MU = (0.1, 0.3, 0.5, 0.7, 0.9)  # §8.1, bench/cylinder_experiment.py
 PAPER_RATIOS = (0.22, 0.44, 0.66)  # weight / (fingers × max fingertip force)
-SCHEMES = ("paper",)
+SCHEMES = ("paper", "facing")
 N_PAPER_STARTS = 126  # 42 orientations × 3 positions
 DEFAULT_SPEC = Path(__file__).with_name("default_spec.yaml")
 _MARGIN_KEYS = ("friction", "epsilon_min", "min_normal_force_ratio", "link_clearance",
@@ -106,7 +106,9 @@ class ObjectEntry:
 class StartSpec:
     scheme: str = "paper"
     count: int = N_PAPER_STARTS
-    standoff: float = 0.06  # m beyond the object's bounding sphere
+    # m beyond the object's bounding sphere ("paper"), beyond its outermost surface along
+    # the palm normal ("facing")
+    standoff: float = 0.06
 
 
 @dataclass(frozen=True)
@@ -273,7 +275,7 @@ def parse_spec(doc, base: Path, source: str = "<spec>", output_base: Path | None
     scheme = s.doc.get("scheme", "paper")
     if scheme not in SCHEMES:
         s.fail("scheme", f"{scheme!r}", ", ".join(SCHEMES) + " (the paper's 42 orientations "
-               "× 3 positions)")
+               "× 3 positions; those orientations aimed at the object, builder/facing_starts.py)")
     starts = StartSpec(scheme, s.integer("count", s.doc.get("count", N_PAPER_STARTS), 1,
                                          N_PAPER_STARTS),
                        s.number("standoff", s.doc.get("standoff", 0.06), "0 < standoff <= "

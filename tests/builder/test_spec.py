@@ -215,7 +215,8 @@ def test_wrong_types_and_values():
     msg = error({**BASE, "starts": {"count": 500}})
     assert "starts.count" in msg and "1..126" in msg
     assert "starts.count" in error({**BASE, "starts": {"count": True}})
-    assert "starts.scheme" in error({**BASE, "starts": {"scheme": "random"}})
+    msg = error({**BASE, "starts": {"scheme": "random"}})
+    assert "starts.scheme" in msg and "paper, facing" in msg
     msg = error({**BASE, "solver": {"continuation": "yes"}})
     assert "solver.continuation" in msg and "true or false" in msg
     msg = error({**BASE, "objects": [{"superquadric": [0.03, 0.04, 0.05, 3.0, 1.0]}]})
@@ -428,3 +429,13 @@ def test_a_mesh_objects_weight_acts_at_its_volumes_centre_in_every_trial(shared_
     cyl = resolve_object(jobs["cylinder"].obj)
     assert cyl.centre_of_mass == (0.0, 0.0, 0.0)
     assert "weight_at" not in library_spec(jobs["cylinder"], hand)["object"]
+
+
+def test_the_facing_start_scheme_is_read_and_gives_its_starts():
+    from graspdb.builder.jobs import expand, resolve_hand, resolve_object, starts_for
+
+    s = parse({**BASE, "starts": {"scheme": "facing", "count": 6, "standoff": 0.04}})
+    assert (s.starts.scheme, s.starts.count, s.starts.standoff) == ("facing", 6, 0.04)
+    job = expand(s)[0]
+    starts = starts_for(job, resolve_hand(job.hand), resolve_object(job.obj).surface)
+    assert len(starts) == 6 and all(st.label.startswith("facing/") for st in starts)
