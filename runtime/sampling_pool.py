@@ -17,25 +17,45 @@ from concurrent.futures import Future, ProcessPoolExecutor
 _STATE: dict = {}  # in a worker: library path -> (LoadedLibrary, Samplers)
 
 
-def _init_worker(parent: int) -> None:
+def _init_worker(parent: int, warm: tuple[str, ...] = ()) -> None:
     import signal
 
     from graspdb.processes import die_with_parent
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the service handles Ctrl-C
     die_with_parent(parent)
+    for path in warm:  # each library's sampler built and warmed before any query
+        try:
+            _loaded(path)
+        except Exception:  # noqa: BLE001 (its first query reports what went wrong)
+            import logging
+
+            logging.getLogger("graspdb.service").warning(
+                "could not warm the sampler of %s", path, exc_info=True)
+
+
+def _loaded(path: str):
+    """(LoadedLibrary, Samplers) of ``path`` in this worker, its sampler built (and so
+    warmed up: LibrarySampler.load)."""
+    from graspdb.runtime.library_index import load_library
+    from graspdb.runtime.sampled_reply import Samplers
+
+    got = _STATE.get(path)
+    if got is None:
+        lib = load_library(path)
+        samplers = Samplers()
+        if lib.density is not None:
+            samplers.get(lib)
+        got = _STATE[path] = (lib, samplers)
+    return got
 
 
 def _sample(path: str, pose, query, default_budget_ms: float, arrived: float | None = None):
     """In a worker: runtime.sampled_reply.sample_for_query on the library at ``path``, its
     budget counted from ``arrived`` (time.monotonic() when the query reached the service)."""
-    from graspdb.runtime.library_index import load_library
-    from graspdb.runtime.sampled_reply import Samplers, sample_for_query
+    from graspdb.runtime.sampled_reply import sample_for_query
 
-    got = _STATE.get(path)
-    if got is None:
-        got = _STATE[path] = (load_library(path), Samplers())
-    lib, samplers = got
+    lib, samplers = _loaded(path)
     return sample_for_query(samplers, lib, pose, query, default_budget_ms, arrived)
 
 
@@ -45,16 +65,37 @@ class SamplingPool:
     def __init__(self, workers: int | None = None):
         self.workers = workers or max(1, (os.cpu_count() or 2) - 1)
         self._pool: ProcessPoolExecutor | None = None
+        self._warm: tuple[str, ...] = ()
+        self._ready: list[Future] = []
+
+    def start(self, warm=()) -> None:
+        """Start the workers now, each building and warming the samplers of the libraries
+        at the paths ``warm`` before its first query (instead of that query paying it:
+        0.1–2.5 s, about 25 s more where numba has not compiled its kernels yet)."""
+        self._warm = tuple(str(p) for p in warm)
+        self._ensure()
+        # ProcessPoolExecutor spawns its workers on demand: one no-op each starts them all
+        self._ready = [self._pool.submit(os.getpid) for _ in range(self.workers)]
+
+    def wait_ready(self, timeout: float | None = None) -> bool:
+        """Whether the workers ``start`` began have all warmed up (within ``timeout`` s)."""
+        from concurrent.futures import wait
+
+        done, pending = wait(self._ready, timeout)
+        return not pending
+
+    def _ensure(self) -> None:
+        if self._pool is None:
+            self._pool = ProcessPoolExecutor(self.workers, mp_context=mp.get_context("spawn"),
+                                             initializer=_init_worker,
+                                             initargs=(os.getpid(), self._warm))
 
     def submit(self, lib, pose, query, default_budget_ms: float,
                arrived: float | None = None) -> Future:
         """A Future of ([(palm distance, grasp JSON)], statistics); ``arrived``:
         time.monotonic() when the query reached the service (the budget counts from
         there)."""
-        if self._pool is None:
-            self._pool = ProcessPoolExecutor(self.workers, mp_context=mp.get_context("spawn"),
-                                             initializer=_init_worker,
-                                             initargs=(os.getpid(),))
+        self._ensure()
         return self._pool.submit(_sample, lib.path, pose, query, default_budget_ms, arrived)
 
     def close(self) -> None:

@@ -25,6 +25,7 @@ from graspdb.runtime.pose_message import PoseMessage, parse_pose
 from graspdb.runtime.query import MAX_SAMPLE_BUDGET_MS, Query, QueryError, parse_query
 from graspdb.runtime.reply_body import reply_body
 from graspdb.runtime.sampled_reply import Samplers, sample_for_query, sampling_budget_ms
+from graspdb.runtime.reply_deadline import Deadlines, grace_ms
 from graspdb.runtime.sampling_pool import SamplingPool
 from graspdb.runtime.selection import RigidPose, rigid_pose, select
 from graspdb.runtime.service_stats import ServiceStats
@@ -68,6 +69,7 @@ class GraspService:
                             tls, access)
         self._session, self._owns_session = session, session is None
         self._declared: list = []
+        self._deadlines: Deadlines | None = None  # the sampled replies' (while started)
         self._poses: dict[str, PoseMessage] = {}  # only served objects (_on_pose)
         self._served = frozenset(obj for _, obj in self.index.libraries)
         self._warned: set[str] = set()  # pose keys warned about in this summary interval
@@ -85,6 +87,10 @@ class GraspService:
         self._declared = [self._session.declare_queryable(f"{GRASP_PREFIX}/**", self._on_query),
                           self._session.declare_subscriber(f"{POSE_PREFIX}/*", self._on_pose)]
         self._stop.clear()
+        self._deadlines = Deadlines()
+        if self.sample_budget_ms > 0:  # a sampling service: its workers warm up now
+            self._pool.start(warm=[lib.path for lib in self.index.libraries.values()
+                                   if lib.density is not None])
         if self.summary_interval_s > 0:
             self._thread = threading.Thread(target=self._summaries, name="graspdb-summary",
                                             daemon=True)
@@ -104,6 +110,9 @@ class GraspService:
         if self._declared:
             self._log_summary()
         self._declared = []
+        if self._deadlines is not None:
+            self._deadlines.close()
+            self._deadlines = None
         if self._owns_session and self._session is not None:
             self._session.close()
             self._session = None
@@ -125,9 +134,11 @@ class GraspService:
             self._warned.clear()
         p = "" if s["p50_us"] is None else \
             f"; server time p50 {s['p50_us']:.0f} µs, p99 {s['p99_us']:.0f} µs"
-        log.info("%d queries (%d errors%s) in %.0f s%s; %d pose messages (%d ignored); "
+        late = f", {s['late_sampling_replies']} sampled replies late" \
+            if s["late_sampling_replies"] else ""
+        log.info("%d queries (%d errors%s%s) in %.0f s%s; %d pose messages (%d ignored); "
                  "%d queries since start", s["queries"], sum(s["errors"].values()),
-                 "".join(f", {k} {v}" for k, v in sorted(s["errors"].items())),
+                 "".join(f", {k} {v}" for k, v in sorted(s["errors"].items())), late,
                  s["interval_s"], p, s["pose_messages"], s["bad_pose_messages"],
                  s["total_queries"])
 
@@ -284,18 +295,36 @@ class GraspService:
             lib, q, pose = ctx[:3]
             # the budget counts from the query's arrival: a query that waits for a busy
             # worker spends its budget waiting, and gets its stored grasps on time
+            # and a worker that cannot answer in time (busy loading, compiling, stalled)
+            # does not hold the reply: past the budget and a grace the stored grasps go
+            budget = sampling_budget_ms(lib, q, self.sample_budget_ms)
+            entry = self._deadlines.add(
+                arrived + (budget + grace_ms(budget)) / 1e3,
+                lambda: self._late(query, key, ctx, t0, budget, arrived))
             future = self._pool.submit(lib, pose, q, self.sample_budget_ms, arrived)
-            future.add_done_callback(lambda f: self._sampled(query, key, ctx, f, t0))
+            future.add_done_callback(lambda f: self._sampled(query, key, ctx, f, t0, entry))
             return
         self._send(query, *self._reply(key, ctx, [], None, err, t0))
 
-    def _sampled(self, query, key, ctx, future, t0: float) -> None:
+    def _sampled(self, query, key, ctx, future, t0: float, entry: int) -> None:
+        if not self._deadlines.claim(entry):
+            return  # answered already, late (_late); these samples come too late
         try:
             sampled, sampling = future.result()
         except Exception as exc:  # noqa: BLE001 (a worker that died: stored grasps only)
             log.warning("sampling for %s failed: %r", key, exc)
             sampled, sampling = [], {"error": f"{type(exc).__name__}: {exc}"}
         self._send(query, *self._reply(key, ctx, sampled, sampling, None, t0))
+
+    def _late(self, query, key, ctx, t0: float, budget: float, arrived: float) -> None:
+        """The stored grasps of a sampling query whose worker has not answered within its
+        budget and the grace (runtime/reply_deadline.py)."""
+        self.stats.count_late()
+        waited = round((time.monotonic() - arrived) * 1e3, 3)
+        sampling = {"budget_ms": budget, "late": True, "waited_ms": waited,
+                    "note": f"no answer from the sampling worker within the budget and "
+                            f"{grace_ms(budget):.1f} ms; the stored grasps instead"}
+        self._send(query, *self._reply(key, ctx, [], sampling, None, t0))
 
     def _send(self, query, ok: bool, text: str) -> None:
         try:

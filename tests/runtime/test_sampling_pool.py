@@ -49,13 +49,16 @@ def test_a_sampling_query_does_not_hold_up_the_next(index):
 
     lib = index.libraries[("barrett", "cylinder")]
     ep = endpoint()
-    svc = GraspService(index, listen=[ep], summary_interval_s=0).start()
+    # a service that samples by default warms its workers' samplers at start
+    svc = GraspService(index, listen=[ep], summary_interval_s=0, sample_budget_ms=50).start()
     try:
+        assert svc._pool.wait_ready(300)
         with GraspClient(connect=[ep]) as a, GraspClient(connect=[ep]) as b:
             out: dict = {}
-            # warm up: the route, and a worker with the library's sampler built
-            _request(a, _palm(lib, 0), 50, out, "warm")
-            assert out["warm"][2].sampling is not None
+            # the first sampling query finds the sampler built: it samples, on time
+            _request(a, _palm(lib, 0), 200, out, "warm")
+            warm = out["warm"][2].sampling
+            assert "late" not in warm and warm["drawn"] >= 1
             slow = threading.Thread(target=_request, args=(a, _palm(lib, 1), 600, out, "slow"))
             slow.start()
             time.sleep(0.1)
