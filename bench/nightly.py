@@ -6,7 +6,10 @@
 The spec is what a nightly job would run: the 8 shared meshes (the YCB Google 16k scans
 and the toy duck, an open mesh, at its URDF's scale 0.05), the grid surrogate in the
 program, every grasp verified against the mesh and the hand's real geometry; the built-in
-Barrett and iCub and the Allegro from its MJCF + sidecar; the paper's starts, μ {0.5, 0.9}
+Barrett and iCub and the Allegro from its MJCF + sidecar; the paper's 42 orientations
+aimed at the object (``--scheme facing``, the default since 2026-12-23: 42 % more verified
+trials than the paper's starts for 0.93 × the CPU, bench/start_schemes.py) or the paper's
+own starts (``--scheme paper``, the runs before), μ {0.5, 0.9}
 × weight ratio {0.22, 0.44}, continuation and cold retries, compiled programs, on the local
 process pool. Printed: the build's table, its wall time, trials/s, and per hand the
 verified yield and the median solve.
@@ -70,12 +73,14 @@ def main() -> None:
     ap.add_argument("--hands", nargs="+", default=["barrett", "icub", "allegro"])
     ap.add_argument("--objects", nargs="+", default=list(MESHES))
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--scheme", default="facing", choices=("facing", "paper"),
+                    help="the start scheme (default facing: builder/facing_starts.py)")
     ap.add_argument("--keep", type=Path, help="write the libraries here (default: a temp dir)")
     a = ap.parse_args()
     data = shared_data_root()
     doc = {"name": "nightly-bench", "hands": hand_entries(data, a.hands),
            "objects": object_entries(data, a.objects), "mu": [0.5, 0.9],
-           "weight_ratios": [0.22, 0.44], "starts": {"scheme": "paper", "count": a.starts},
+           "weight_ratios": [0.22, 0.44], "starts": {"scheme": a.scheme, "count": a.starts},
            "solver": {"continuation": True, "retry_cold": True, "compile": "auto"}}
     with tempfile.TemporaryDirectory() as tmp:
         out = a.keep or Path(tmp)

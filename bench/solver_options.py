@@ -5,6 +5,9 @@
         [--objects 005_tomato_soup_can 006_mustard_bottle] [--starts 42] [--workers 2]
         [--variant none='{"stall": null}' --variant stall='{}' ...]
 
+``--scheme facing`` takes the starts of builder/facing_starts.py; ``--nightly-cells`` takes
+each unit through the nightly's four cells as a build does (bench/nightly.py).
+
 A variant is a name and the solver options it changes (JSON: ``stall`` as null, "auto" or
 {"after": N, "violation": v}; ``presolve_max_iter``; ``max_iter``; ``ipopt_extra`` as
 [[IPOPT option, value], ...]); the first is the reference. Each unit (a paper start through the cell μ 0.5, weight ratio 0.22, on the
@@ -71,6 +74,10 @@ def main() -> None:
     ap.add_argument("--objects", nargs="+", default=["005_tomato_soup_can", "006_mustard_bottle"])
     ap.add_argument("--starts", type=int, default=42)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--scheme", default="paper", help="the start scheme (paper or facing)")
+    ap.add_argument("--nightly-cells", action="store_true",
+                    help="each unit through the nightly's 4 cells (μ 0.5, 0.9 × ratio 0.22, "
+                         "0.44, continuation and cold retries) instead of μ 0.5, ratio 0.22")
     ap.add_argument("--variant", action="append", default=[],
                     help='NAME=JSON, e.g. cap=\'{"presolve_max_iter": 300}\'')
     a = ap.parse_args()
@@ -79,7 +86,10 @@ def main() -> None:
     data = shared_data_root()
     doc = {"name": "solver-options-bench", "hands": hand_entries(data, a.hands),
            "objects": object_entries(data, a.objects), "mu": [0.5], "weight_ratios": [0.22],
-           "starts": {"scheme": "paper", "count": a.starts}, "output": "unused"}
+           "starts": {"scheme": a.scheme, "count": a.starts}, "output": "unused"}
+    if a.nightly_cells:
+        doc.update({"mu": [0.5, 0.9], "weight_ratios": [0.22, 0.44],
+                    "solver": {"continuation": True, "retry_cold": True}})
     spec = parse_spec(doc, Path.cwd(), "(bench/solver_options.py)")
     units = []
     for job in expand(spec):
