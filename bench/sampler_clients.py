@@ -5,7 +5,9 @@ together; each sends ``--queries`` queries with a palm pose near a stored grasp 
 2 cm), alternating a stored-only query (``sample_budget_ms`` 0) and a sampling one
 (``--budget-ms``; ``--spread`` m moves the palm, 2 cm by default). Prints p50 / p99 / max
 of the round trip per kind and client count, the
-share of sampling replies that held a sampled grasp, and the server's own p50 / p99.
+share of sampling replies that held a sampled grasp and of those that came late (the
+service's deadline, runtime/reply_deadline.py), and the server's own p50 / p99. The server
+samples by default (``--budget-ms``), so its workers warm up before the clients start.
 
     python bench/sampler_clients.py graspdb-build/barrett_cylinder.h5 --queries 60
 """
@@ -26,12 +28,15 @@ import numpy as np
 OBJECT = ([0.4, -0.1, 0.82], [0.0, 0.0, 0.0, 1.0])
 
 
-def _serve(folder: str, ep: str, ready, stop) -> None:
+def _serve(folder: str, ep: str, budget: float, ready, stop) -> None:
     from graspdb.runtime.library_index import load_folder
     from graspdb.runtime.service import GraspService
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    svc = GraspService(load_folder(folder), listen=[ep], summary_interval_s=0).start()
+    # a sampling service: its workers build and warm the sampler at start
+    svc = GraspService(load_folder(folder), listen=[ep], summary_interval_s=0,
+                       sample_budget_ms=budget).start()
+    svc._pool.wait_ready(600)
     ready.set()
     stop.wait()
     print(json.dumps({"server": svc.stats.summary()}), flush=True)
@@ -48,7 +53,7 @@ def _client(ep: str, hand: str, obj: str, palms: list, budget: float, count: int
         while time.time() < start_at:
             time.sleep(0.001)
         times = {"stored": [], "sampled": []}
-        hits = 0
+        hits = late = 0
         for i in range(count):
             for kind, b in (("stored", 0.0), ("sampled", budget)):
                 t0 = time.perf_counter()
@@ -57,7 +62,8 @@ def _client(ep: str, hand: str, obj: str, palms: list, budget: float, count: int
                 times[kind].append(time.perf_counter() - t0)
                 if kind == "sampled":
                     hits += any(g.origin == "sampled-verified" for g in r.grasps)
-    out.put({"times": times, "hits": hits})
+                    late += bool(r.sampling and r.sampling.get("late"))
+    out.put({"times": times, "hits": hits, "late": late})
 
 
 def _free_port() -> int:
@@ -102,9 +108,9 @@ def main() -> None:
     for n in a.clients:
         ep = f"tcp/127.0.0.1:{_free_port()}"
         ready, stop, out = ctx.Event(), ctx.Event(), ctx.Queue()
-        server = ctx.Process(target=_serve, args=(str(folder), ep, ready, stop))
+        server = ctx.Process(target=_serve, args=(str(folder), ep, a.budget_ms, ready, stop))
         server.start()
-        ready.wait(60)
+        ready.wait(600)
         start_at = time.time() + 15.0  # after every client's warm-up
         clients = [ctx.Process(target=_client, args=(ep, lib.hand, lib.object, palms,
                                                      a.budget_ms, a.queries, start_at, out))
@@ -119,9 +125,11 @@ def main() -> None:
         stored = sum((g["times"]["stored"] for g in got), [])
         sampled = sum((g["times"]["sampled"] for g in got), [])
         hits = sum(g["hits"] for g in got)
+        late = sum(g["late"] for g in got)
         print(f"  {n} client(s): stored-only (palm pose) {_pct(stored)}")
         print(f"  {n} client(s): sampling            {_pct(sampled)}; "
-              f"{hits}/{len(sampled)} replies held a sampled grasp")
+              f"{hits}/{len(sampled)} replies held a sampled grasp, {late} came late "
+              f"(stored grasps past the budget and its grace)")
     shutil.rmtree(folder, ignore_errors=True)
 
 
