@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from graspdb.builder.starts import Start, orientation_towards, palm_directions
+from graspdb.builder.starts import Start, orientation_towards, palm_directions, spread_subset
 from graspdb.errors import InvalidValueError
 
 AIM_NAMES = ("centre", "axis_plus", "axis_minus")
@@ -73,9 +73,4 @@ def facing_starts(surface, standoff: float = 0.06, palm_normal=(0.0, 0.0, 1.0),
             pos = aim - (t + standoff) * u
             starts.append(Start(len(starts), tuple(map(float, pos)), quat,
                                 f"facing/{name}/o{k}"))
-    if n is None:
-        return starts
-    if not 1 <= n <= len(starts):
-        raise InvalidValueError("number of starts", n, f"1..{len(starts)}")
-    idx = np.unique(np.linspace(0, len(starts) - 1, n).round().astype(int))
-    return [starts[i] for i in idx]
+    return spread_subset(starts, n)

@@ -50,10 +50,14 @@ def paper_starts(bounding_radius: float, standoff: float = 0.06,
         for name in POSITION_NAMES:
             starts.append(Start(len(starts), tuple(positions[name]),
                                 tuple(orientation_towards(u, palm_normal)), f"{name}/o{k}"))
+    return spread_subset(starts, n)
+
+
+def spread_subset(starts: list[Start], n: int | None) -> list[Start]:
+    """Every (len / n)-th of ``starts`` (all of them for None), the first and last kept."""
     if n is None:
         return starts
     if not 1 <= n <= len(starts):
         raise InvalidValueError("number of starts", n, f"1..{len(starts)}")
-    # a spread subset: every (126 / n)-th start
     idx = np.unique(np.linspace(0, len(starts) - 1, n).round().astype(int))
     return [starts[i] for i in idx]
