@@ -18,7 +18,7 @@
                                          # of the spec's weights or weight_ratios
     mu: [0.1, 0.3, 0.5, 0.7, 0.9]        # default: the paper's
     weight_ratios: [0.22, 0.44, 0.66]    # or weights: [9.9, 19.8] (N); default: the paper's
-    starts: {scheme: paper, count: 126, standoff: 0.06}   # or scheme: facing (builder/facing_starts.py)
+    starts: {scheme: paper, count: 126, standoff: 0.06}   # scheme: paper or facing
     solver: {max_iter: 600, continuation: true, retry_cold: true, compile: auto, hessian: auto,
              presolve_smoothing: 1.0,     # grids: a first solve on the grid smoothed (nodes)
              presolve_max_iter: null,     # that first solve's own cap (null: max_iter)
