@@ -139,7 +139,8 @@ def run_trial(hand: HandModel, surface: ImplicitSurface, trial: TrialParams, sta
         prog1 = program_of(hand1, surface1, first_options)
         sol1 = prog1.solve(prog1.guess_from(x0, prog), trial, surface1,
                            max_iterations=options.presolve_max_iter)
-        sol = prog.solve(prog.guess_from(sol1.x, prog1), trial, surface)  # the real program reports the grasp
+        # the real program, from the first stage's answer, reports the grasp
+        sol = prog.solve(prog.guess_from(sol1.x, prog1), trial, surface)
         return dataclasses.replace(
             _verified(hand, surface, trial, start, options, tol, sol, truth, geometry),
             attempts_time=sol1.solve_time, attempts_iterations=sol1.iterations)

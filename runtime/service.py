@@ -24,8 +24,8 @@ from graspdb.runtime.library_index import LibraryIndex, load_folder
 from graspdb.runtime.pose_message import PoseMessage, parse_pose
 from graspdb.runtime.query import MAX_SAMPLE_BUDGET_MS, Query, QueryError, parse_query
 from graspdb.runtime.reply_body import reply_body
-from graspdb.runtime.sampled_reply import Samplers, sample_for_query, sampling_budget_ms
 from graspdb.runtime.reply_deadline import Deadlines, grace_ms
+from graspdb.runtime.sampled_reply import Samplers, sample_for_query, sampling_budget_ms
 from graspdb.runtime.sampling_pool import SamplingPool
 from graspdb.runtime.selection import RigidPose, rigid_pose, select
 from graspdb.runtime.service_stats import ServiceStats
@@ -84,10 +84,10 @@ class GraspService:
             return self
         if self._session is None:
             self._session = open_session(*self._zenoh_args)
+        self._deadlines = Deadlines()  # before the queryable: its handler uses them
         self._declared = [self._session.declare_queryable(f"{GRASP_PREFIX}/**", self._on_query),
                           self._session.declare_subscriber(f"{POSE_PREFIX}/*", self._on_pose)]
         self._stop.clear()
-        self._deadlines = Deadlines()
         if self.sample_budget_ms > 0:  # a sampling service: its workers warm up now
             self._pool.start(warm=[lib.path for lib in self.index.libraries.values()
                                    if lib.density is not None])
@@ -307,7 +307,8 @@ class GraspService:
         self._send(query, *self._reply(key, ctx, [], None, err, t0))
 
     def _sampled(self, query, key, ctx, future, t0: float, entry: int) -> None:
-        if not self._deadlines.claim(entry):
+        deadlines = self._deadlines  # None once stopped: then no late reply will come
+        if deadlines is not None and not deadlines.claim(entry):
             return  # answered already, late (_late); these samples come too late
         try:
             sampled, sampling = future.result()
