@@ -99,6 +99,13 @@ class SamplingPool:
         return self._pool.submit(_sample, lib.path, pose, query, default_budget_ms, arrived)
 
     def close(self) -> None:
+        """End the workers now: queued queries are cancelled, a running one is cut off (a
+        sampling worker holds nothing that needs saving)."""
         if self._pool is not None:
+            procs = list((self._pool._processes or {}).values())
             self._pool.shutdown(wait=False, cancel_futures=True)
+            # an idle worker was seen to miss shutdown's sentinel (bench/sampler_clients.py,
+            # 2026-12-23), and the service's process then waited for it at exit for ever
+            for p in procs:
+                p.terminate()
             self._pool = None
