@@ -93,22 +93,24 @@ class Costs:
         self._evals.clear()
         self._check.clear()
         self.overhead = 0.0
-        self._refresh()
+        self._est = [0.0, 0.0, 0.0]
 
-    def _refresh(self) -> None:
-        """The estimates from the windows (kept, not computed per query: a percentile of
-        64 values costs about as much as a repair step)."""
-        self._est = [float(np.percentile(w, 90)) if w else 0.0
-                     for w in (self._step, self._evals, self._check)]
+    def _refresh(self, *kinds: int) -> None:
+        """The estimates of the windows ``kinds`` (0 step, 1 evaluations, 2 check) that
+        changed (kept, not computed per query: a percentile of 64 values costs about as
+        much as a repair step)."""
+        windows = (self._step, self._evals, self._check)
+        for k in kinds:
+            self._est[k] = float(np.percentile(windows[k], 90)) if windows[k] else 0.0
 
     def add_repair(self, seconds: float, evaluations: int) -> None:
         self._step.append(max(seconds - self.overhead, 0.0) / evaluations)
         self._evals.append(evaluations)
-        self._refresh()
+        self._refresh(0, 1)
 
     def add_check(self, seconds: float) -> None:
         self._check.append(seconds)
-        self._refresh()
+        self._refresh(2)
 
     def turned_away(self, what: str) -> None:
         """The budget turned a "check" or a "repair" away: drop its longest measurement, or
@@ -122,7 +124,7 @@ class Costs:
             kept = [0.8 * v for v in window]
             window.clear()
             window.extend(kept)
-        self._refresh()
+        self._refresh(2 if what == "check" else 0)
 
     def repair_s(self, iterations: int) -> float:
         """A repair of at most ``iterations`` steps (it evaluates one more than it steps)."""
