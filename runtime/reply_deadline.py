@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import heapq
 import itertools
+import logging
 import threading
 import time
 from typing import Callable
@@ -72,8 +73,6 @@ class Deadlines:
                 try:
                     fn()
                 except Exception:  # noqa: BLE001 (one late reply must not stop the others)
-                    import logging
-
                     logging.getLogger("graspdb.service").exception("late reply failed")
 
     def pending(self) -> int:

@@ -225,8 +225,9 @@ class GraspService:
         pose, source = self._object_pose(lib.object, query)
         return lib, query, pose, source, select(lib, pose, query)
 
-    def _samples(self, ctx) -> bool:
-        return sampling_budget_ms(ctx[0], ctx[1], self.sample_budget_ms) > 0
+    def _budget_ms(self, ctx) -> float:
+        """The ms the prepared query ``ctx`` may spend sampling (0: it does not sample)."""
+        return sampling_budget_ms(ctx[0], ctx[1], self.sample_budget_ms)
 
     def _reply(self, key: str, ctx, sampled, sampling, err, t0: float) -> tuple[bool, str]:
         """The reply text of a selection (and its samples), or of ``err``; counted."""
@@ -274,7 +275,7 @@ class GraspService:
         t0 = time.perf_counter() if t0 is None else t0
         ctx, err = self._prepare(key, payload)
         sampled, sampling = [], None
-        if err is None and self._samples(ctx):
+        if err is None and self._budget_ms(ctx) > 0:
             try:
                 lib, query, pose = ctx[:3]
                 sampled, sampling = sample_for_query(self._samplers, lib, pose, query,
@@ -289,15 +290,15 @@ class GraspService:
         payload = query.payload
         key = str(query.key_expr)
         ctx, err = self._prepare(key, "" if payload is None else payload.to_bytes())
-        if err is None and self._samples(ctx):
+        budget = self._budget_ms(ctx) if err is None else 0.0
+        if budget > 0:
             # the samples are made in a worker process; this handler returns at once, so
             # the queries behind this one are not held up (runtime/sampling_pool.py)
             lib, q, pose = ctx[:3]
             # the budget counts from the query's arrival: a query that waits for a busy
-            # worker spends its budget waiting, and gets its stored grasps on time
-            # and a worker that cannot answer in time (busy loading, compiling, stalled)
-            # does not hold the reply: past the budget and a grace the stored grasps go
-            budget = sampling_budget_ms(lib, q, self.sample_budget_ms)
+            # worker spends its budget waiting, and gets its stored grasps on time; and a
+            # worker that cannot answer in time (busy loading, compiling, stalled) does
+            # not hold the reply: past the budget and a grace the stored grasps go
             entry = self._deadlines.add(
                 arrived + (budget + grace_ms(budget)) / 1e3,
                 lambda: self._late(query, key, ctx, t0, budget, arrived))

@@ -33,7 +33,8 @@ class ServiceStats:
         with self.lock:
             t = np.asarray(self.times_us) if self.times_us else None
             out = {"queries": len(self.times_us), "errors": dict(self.errors),
-                   "late_sampling_replies": self.late, "pose_messages": self.poses, "bad_pose_messages": self.bad_poses,
+                   "late_sampling_replies": self.late, "pose_messages": self.poses,
+                   "bad_pose_messages": self.bad_poses,
                    "interval_s": time.monotonic() - self.since,
                    "p50_us": None if t is None else float(np.percentile(t, 50)),
                    "p99_us": None if t is None else float(np.percentile(t, 99)),
