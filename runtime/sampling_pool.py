@@ -108,4 +108,4 @@ class SamplingPool:
             # 2026-12-23), and the service's process then waited for it at exit for ever
             for p in procs:
                 p.terminate()
-            self._pool = None
+            self._pool, self._ready = None, []
