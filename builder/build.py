@@ -30,7 +30,8 @@ from pathlib import Path
 import numpy as np
 
 from graspdb.builder.jobs import (LibraryJob, ResolvedObject, expand, input_hashes, library_spec,
-                          make_task, resolve_hand, resolve_object, starts_for, work_units)
+                          make_task, refused_cells, resolve_hand, resolve_object, starts_for,
+                          work_units)
 from graspdb.builder.build_report import BuildReport, LibraryOutcome
 from graspdb.builder.spec import BuildSpec
 from graspdb.errors import GraspdbError
@@ -124,7 +125,8 @@ class _Build:
         new = target.with_name(target.name + ".new")
         hand = resolve_hand(job.hand)
         hashes = input_hashes(job, hand)
-        o = LibraryOutcome(job.name, str(target), "built")
+        o = LibraryOutcome(job.name, str(target), "built",
+                           refused_cells=[c.to_doc() for c in refused_cells(job, hand)])
         cur = _peek(target)
         if not self.force and cur == ("final", hashes):
             with GraspLibrary.open(target) as lib:
@@ -162,6 +164,8 @@ class _Build:
                                      centre_of_mass=tuple(lib.centre_of_mass()))
             done = lib.completed_keys()
             task = make_task(job, hand, obj, hashes)
+            for c in o.refused_cells:
+                self.say(f"{job.name}: not solved: {c['reason']}")
             units = work_units(task, starts_for(job, hand, obj.surface), done)
         except BaseException:
             lib.close()

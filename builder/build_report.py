@@ -27,6 +27,8 @@ class LibraryOutcome:
     hold_designed: float | None = None
     hold_all_axes: float | None = None
     validation: str = ""
+    # the (μ, weight) cells no grasp of the hand can meet, not solved (builder/strength_bound)
+    refused_cells: list = field(default_factory=list)
 
     @property
     def yield_pct(self) -> float | None:
@@ -75,4 +77,6 @@ class BuildReport:
             lines.append(row)
         notes = [f"{o.name}: {o.validation}" for o in self.libraries
                  if o.validation and o.hold_designed is None]
+        notes += [f"{o.name}: not solved: {c['reason']}" for o in self.libraries
+                  for c in o.refused_cells]
         return "\n".join(lines + notes)

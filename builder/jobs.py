@@ -29,6 +29,7 @@ from graspdb.builder.program import ProgramOptions, TrialParams
 from graspdb.builder.spec import SCHEMA, STANDARD_GRAVITY, BuildSpec, HandEntry, ObjectEntry
 from graspdb.builder.facing_starts import facing_starts
 from graspdb.builder.starts import Start, paper_starts
+from graspdb.builder.strength_bound import AxisLoadBound, refused
 from graspdb.hands.model import HandModel
 from graspdb.objects.base import ImplicitSurface
 
@@ -150,7 +151,22 @@ def library_spec(job: LibraryJob, hand: HandModel) -> dict:
                            s.solver.program.stall, Stall) else
                        s.solver.program.stall.to_doc()},
             "margins": margins_for(job).to_dict(),
-            "trial_key": "mu=<mu>|w=<weight N>|start=<paper start index>"}
+            "trial_key": "mu=<mu>|w=<weight N>|start=<paper start index>",
+            # only when there are some: the libraries of before keep their hashes
+            **({"refused_cells": [r.to_doc() for r in cut]}
+               if (cut := refused_cells(job, hand)) else {})}
+
+
+def refused_cells(job: LibraryJob, hand: HandModel) -> tuple[AxisLoadBound, ...]:
+    """The (μ, weight) cells no grasp of ``hand`` can meet (builder/strength_bound.py): a
+    build records them in the library's spec and solves none of their trials."""
+    from graspdb.builder.verify import Tolerances
+
+    margins = margins_for(job)
+    tol = Tolerances(margins=margins)
+    cells = (refused(len(hand.contacts), hand.max_contact_force, float(m), w, margins, tol)
+             for m in job.spec.mu for w in weights_N(job.spec, hand, job.obj))
+    return tuple(c for c in cells if c is not None)
 
 
 def input_hashes(job: LibraryJob, hand: HandModel) -> dict[str, str]:
@@ -245,9 +261,11 @@ def make_task(job: LibraryJob, hand: HandModel, obj: ResolvedObject,
     # the GP program stays in the VM (its C would be ≈ 100 MB); the grid program is small
     compiled = (obj.surface.kind in ("superquadric", "sdf_grid") if s.compile is None
                 else s.compile)
+    cut = {(c.mu, c.weight) for c in refused_cells(job, hand)}
     trials = tuple(TrialParams(mu=float(m), weight=w, gravity=GRAVITY,
                                centre_of_mass=tuple(obj.centre_of_mass))
-                   for m in job.spec.mu for w in weights_N(job.spec, hand, job.obj))
+                   for m in job.spec.mu for w in weights_N(job.spec, hand, job.obj)
+                   if (float(m), w) not in cut)
     truth = None
     if obj.truth_mesh is not None:
         truth = (np.asarray(obj.truth_mesh.vertices, float),
