@@ -10,8 +10,10 @@ Barrett and iCub and the Allegro from its MJCF + sidecar; the paper's 42 orienta
 aimed at the object (``--scheme facing``, the default since 2026-12-23: 42 % more verified
 trials than the paper's starts for 0.93 × the CPU, bench/start_schemes.py) or the paper's
 own starts (``--scheme paper``, the runs before), μ {0.5, 0.9}
-× weight ratio {0.22, 0.44}, continuation and cold retries, compiled programs, on the local
-process pool. Printed: the build's table, its wall time, trials/s, and per hand the
+× weight ratio {0.22, 0.44}, continuation and cold retries (not for the Allegro: RETRY_NOTE
+below; ``--allegro-retry-cold`` for the runs before), compiled programs, on the local
+process pool. A cell no grasp of a hand can hold is not solved (builder/strength_bound.py):
+the Allegro's 17.6 N at μ 0.5. Printed: the build's table, its wall time, trials/s, and per hand the
 verified yield and the median solve.
 
 With ``--starts`` below 126 the wall time is also extrapolated to the full 126 starts (the
@@ -36,6 +38,12 @@ sys.path.insert(0, str(REPO))
 from graspdb.builder.build import build  # noqa: E402
 from graspdb.builder.spec import parse_spec  # noqa: E402
 from graspdb.hands.real_geometry import shared_data_root  # noqa: E402
+
+# The Allegro's failed warm solves are not retried cold: paired (bench/solver_options.py,
+# soup can, banana, mustard × 8 facing starts through the nightly's cells, 2026-12-23) 17
+# against 19 of 216 trials verified for 0.70 × the CPU; in the nightly run before, 0 of its
+# 72 cold retries verified (Barrett 14 of 28, iCub 4 of 31: they keep theirs)
+RETRY_NOTE = "Allegro: retry_cold false"
 
 MESHES = ("003_cracker_box", "005_tomato_soup_can", "006_mustard_bottle", "011_banana",
           "022_windex_bottle", "025_mug", "035_power_drill", "duck")
@@ -75,10 +83,15 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--scheme", default="facing", choices=("facing", "paper"),
                     help="the start scheme (default facing: builder/facing_starts.py)")
+    ap.add_argument("--allegro-retry-cold", action="store_true",
+                    help="retry the Allegro's failed warm solves cold too (the runs before "
+                         "2026-12-23; see RETRY_NOTE)")
     ap.add_argument("--keep", type=Path, help="write the libraries here (default: a temp dir)")
     a = ap.parse_args()
     data = shared_data_root()
-    doc = {"name": "nightly-bench", "hands": hand_entries(data, a.hands),
+    hands = [{**h, "retry_cold": False} if isinstance(h, dict) and h.get("name") == "allegro"
+             and not a.allegro_retry_cold else h for h in hand_entries(data, a.hands)]
+    doc = {"name": "nightly-bench", "hands": hands,
            "objects": object_entries(data, a.objects), "mu": [0.5, 0.9],
            "weight_ratios": [0.22, 0.44], "starts": {"scheme": a.scheme, "count": a.starts},
            "solver": {"continuation": True, "retry_cold": True, "compile": "auto"}}
@@ -100,8 +113,11 @@ def main() -> None:
         t = sum(o.trials for o in libs)
         v = sum(o.verified for o in libs)
         med = sorted(o.median_solve_s for o in libs if o.median_solve_s is not None)
+        cut = sum(len(o.refused_cells) for o in libs)
         print(f"{hand}: {v}/{t} verified ({100 * v / max(t, 1):.1f} %), median of the "
-              f"libraries' median solves {1e3 * med[len(med) // 2]:.0f} ms" if med else hand)
+              f"libraries' median solves {1e3 * med[len(med) // 2]:.0f} ms" if med else hand,
+              f"; {cut} cell(s) not solved, no grasp can hold them (builder/strength_bound.py)"
+              if cut else "")
     if a.starts < 126:
         # the trials scale with the starts; the rest (grid builds, compiles, clustering,
         # density fits, idle workers) is counted once, as it is

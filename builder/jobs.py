@@ -142,7 +142,7 @@ def library_spec(job: LibraryJob, hand: HandModel) -> dict:
                        "standoff_m": s.starts.standoff},
             "solver": {"max_iter": s.solver.program.max_iter,
                        "continuation": s.solver.continuation,
-                       "retry_cold": s.solver.retry_cold,
+                       "retry_cold": retry_cold_for(job),
                        "compile": "auto" if s.solver.compile is None else s.solver.compile,
                        "hessian": s.solver.program.hessian or "auto",
                        "presolve_smoothing": s.solver.program.presolve_sigma,
@@ -231,6 +231,13 @@ def margins_for(job: LibraryJob):
     return dataclasses.replace(m, **changes)
 
 
+def retry_cold_for(job: LibraryJob) -> bool:
+    """Whether a failed warm solve of this library is retried from the start pose: the hand
+    entry's own ``retry_cold``, else the spec's ``solver.retry_cold``."""
+    own = job.hand.retry_cold
+    return job.spec.solver.retry_cold if own is None else own
+
+
 def hand_geometry_for(entry: HandEntry, hand: HandModel):
     """The real geometry the verifier checks a library's grasps with (None for a built-in
     without a description file, the iCub)."""
@@ -274,7 +281,7 @@ def make_task(job: LibraryJob, hand: HandModel, obj: ResolvedObject,
         library=job.name, ident=f"{job.name}:{_sha_json(hashes)[:16]}", hand=hand.to_dict(),
         surface=obj.surface.to_dict(), truth=truth,
         options=dataclasses.replace(s.program, compile=compiled, margins=margins_for(job)),
-        trials=trials, continuation=s.continuation, retry_cold=s.retry_cold,
+        trials=trials, continuation=s.continuation, retry_cold=retry_cold_for(job),
         geometry=hand_geometry_for(job.hand, hand))
 
 

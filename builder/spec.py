@@ -6,6 +6,7 @@
       - barrett
       - {builtin: icub, all_loads: true}   # this hand's margins.all_loads
       - {builtin: barrett, friction_margin: 0.3}   # this hand's margins.friction
+      - {builtin: barrett, retry_cold: false}      # this hand's solver.retry_cold
       - {file: ../shared/data/hands/wonik_allegro_mjcf/right_hand.xml,
          sidecar: hands/sidecars/allegro_right.yaml, name: allegro}
     objects:
@@ -63,6 +64,7 @@ PAPER_RATIOS = (0.22, 0.44, 0.66)  # weight / (fingers × max fingertip force)
 SCHEMES = ("paper", "facing")
 N_PAPER_STARTS = 126  # 42 orientations × 3 positions
 DEFAULT_SPEC = Path(__file__).with_name("default_spec.yaml")
+_ENTRY_KEYS = ("all_loads", "friction_margin", "retry_cold")  # a hand entry's own settings
 _MARGIN_KEYS = ("friction", "epsilon_min", "min_normal_force_ratio", "link_clearance",
                 "all_loads")
 
@@ -77,6 +79,7 @@ class HandEntry:
     # this hand's margins.friction; None: the spec's margins.friction where it names one,
     # else the hand's sidecar ``friction_margin``, else Margins' default (builder/jobs.py)
     friction_margin: float | None = None
+    retry_cold: bool | None = None  # this hand's solver.retry_cold; None: the spec's
 
 
 @dataclass(frozen=True)
@@ -154,13 +157,13 @@ def _hand(src: str, i: int, doc, base: Path) -> HandEntry:
                             f"{', '.join(sorted(BUILTIN_HANDS))}) or {{file: PATH, sidecar: PATH}}")
         return HandEntry(doc, builtin=doc)
     if isinstance(doc, dict) and "builtin" in doc:
-        r = FieldReader(src, where, doc, ("builtin", "name", "all_loads", "friction_margin"))
+        r = FieldReader(src, where, doc, ("builtin", "name") + _ENTRY_KEYS)
         name = doc["builtin"]
         if name not in BUILTIN_HANDS:
             r.fail("builtin", f"{name!r}", f"a built-in hand ({', '.join(sorted(BUILTIN_HANDS))})")
         return HandEntry(r.label("name", doc.get("name", name)), builtin=name,
                          **_hand_margins(r, doc))
-    r = FieldReader(src, where, doc, ("file", "sidecar", "name", "all_loads", "friction_margin"))
+    r = FieldReader(src, where, doc, ("file", "sidecar", "name") + _ENTRY_KEYS)
     for k in ("file", "sidecar"):
         if k not in doc:
             r.fail(k, "missing", "a hand from files needs both file (URDF/MJCF) and sidecar "
@@ -172,10 +175,10 @@ def _hand(src: str, i: int, doc, base: Path) -> HandEntry:
 
 
 def _hand_margins(r: FieldReader, doc: dict) -> dict:
-    """A hand entry's own all_loads and friction_margin (None where it gives none)."""
-    out = {"all_loads": None if "all_loads" not in doc else r.boolean("all_loads",
-                                                                       doc["all_loads"]),
-           "friction_margin": None}
+    """A hand entry's own all_loads, friction_margin and retry_cold (None where it gives
+    none)."""
+    out = {k: None if k not in doc else r.boolean(k, doc[k]) for k in ("all_loads", "retry_cold")}
+    out["friction_margin"] = None
     if "friction_margin" in doc:
         out["friction_margin"] = r.number("friction_margin", doc["friction_margin"],
                                           f"0 <= friction_margin <= {MAX_FRICTION_MARGIN} "

@@ -292,6 +292,25 @@ def test_margins_and_a_hands_own_all_loads_reach_the_program_options():
     assert "validate" in error({**BASE, "validate": "yes"})
 
 
+def test_a_hands_own_retry_cold_wins_over_the_spec():
+    from graspdb.builder.jobs import expand, library_spec, make_task, resolve_hand, resolve_object
+
+    s = parse({**BASE, "hands": ["barrett", {"builtin": "icub", "retry_cold": False}],
+               "solver": {"retry_cold": True}})
+    for job in expand(s):
+        hand = resolve_hand(job.hand)
+        task = make_task(job, hand, resolve_object(job.obj), {})
+        assert task.retry_cold is (job.hand.label == "barrett")
+        assert library_spec(job, hand)["solver"]["retry_cold"] is task.retry_cold
+    s = parse({**BASE, "hands": [{"builtin": "barrett", "retry_cold": True}],
+               "solver": {"retry_cold": False}})
+    assert make_task(expand(s)[0], resolve_hand(s.hands[0]), resolve_object(s.objects[0]),
+                     {}).retry_cold
+    msg = error({**BASE, "hands": [{"builtin": "barrett", "retry_cold": "no"}]})
+    assert "hands[0].retry_cold" in msg and "true or false" in msg
+    assert "retry_cold" in error({**BASE, "hands": [{"builtin": "barrett", "retry": False}]})
+
+
 def test_a_builtin_hand_without_the_shared_data_is_verified_without_real_geometry_and_says_so(
         monkeypatch):
     import graspdb.hands.real_geometry as rg
