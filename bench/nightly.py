@@ -41,7 +41,7 @@ from graspdb.hands.real_geometry import shared_data_root  # noqa: E402
 
 # The Allegro's failed warm solves are not retried cold: paired (bench/solver_options.py,
 # soup can, banana, mustard × 8 facing starts through the nightly's cells, 2026-12-23) 17
-# against 19 of 216 trials verified for 0.70 × the CPU; in the nightly run before, 0 of its
+# against 19 of 72 trials verified for 0.70 × the CPU; in the nightly run before, 0 of its
 # 72 cold retries verified (Barrett 14 of 28, iCub 4 of 31: they keep theirs)
 RETRY_NOTE = "Allegro: retry_cold false"
 
