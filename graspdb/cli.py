@@ -65,7 +65,10 @@ def _synth_parser(sub) -> None:
 def _cmd_synth(args) -> int:
     from graspdb.builder.program import ProgramOptions, TrialParams
     from graspdb.builder.starts import paper_starts
+    from graspdb.builder.strength_bound import refused
     from graspdb.builder.synth import sweep_cells, synthesize
+    from graspdb.builder.verify import Tolerances
+    from graspdb.errors import InvalidValueError
     from graspdb.hands.registry import resolve_hand
     from graspdb.objects.models import resolve_surface
 
@@ -109,6 +112,11 @@ def _cmd_synth(args) -> int:
     options = ProgramOptions(max_iter=args.max_iter,
                              compile=obj.kind in ("superquadric", "sdf_grid"),
                              margins=margins.for_hand(geometry is not None))
+    cut = refused(len(hand.contacts), hand.max_contact_force, trial.mu, trial.weight,
+                  options.margins, Tolerances(margins=options.margins))
+    if cut is not None:  # nothing to solve: say so before the first solve
+        raise InvalidValueError("weight", f"{trial.weight:.3g} N", f"{cut.reason}; a lighter "
+                                "weight, a higher μ, or --no-all-loads")
     if args.continuation:
         easy = TrialParams(mu=max(trial.mu, 0.9),
                            weight=min(trial.weight, hand.weight_for_ratio(0.22)),
