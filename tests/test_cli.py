@@ -58,7 +58,7 @@ def test_synth_text_output_names_the_verdict(capsys):
     (["synth", "--starts", "500"], "1..126"),
     (["synth", "--friction-margin", "1.5"], "0.0 <= friction <= 0.9"),
     # the Barrett's 3 × 15 N cannot hold 40 N along all six axes at μ 0.5 (strength_bound)
-    (["synth", "--mu", "0.5", "--weight", "40", "--all-loads"],
+    (["synth", "--hand", "barrett", "--mu", "0.5", "--weight", "40", "--all-loads"],
      "no grasp holds 40 N along all six axes at μ 0.5"),
     (["synth", "--superquadric", "0.03", "0.03", "0.06", "3", "1"], "0.1 <= eps <= 1.9"),
 ])
