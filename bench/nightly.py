@@ -10,8 +10,8 @@ Barrett and iCub and the Allegro from its MJCF + sidecar; the paper's 42 orienta
 aimed at the object (``--scheme facing``, the default since 2026-12-23: 42 % more verified
 trials than the paper's starts for 0.93 × the CPU, bench/start_schemes.py) or the paper's
 own starts (``--scheme paper``, the runs before), μ {0.5, 0.9}
-× weight ratio {0.22, 0.44}, continuation and cold retries (not for the Allegro: RETRY_NOTE
-below; ``--allegro-retry-cold`` for the runs before), compiled programs, on the local
+× weight ratio {0.22, 0.44}, continuation and cold retries (the Allegro without, and skipping
+the cells harder than one a start failed: ALLEGRO_NOTE below; ``--allegro-as-before``), compiled programs, on the local
 process pool. A cell no grasp of a hand can hold is not solved (builder/strength_bound.py):
 the Allegro's 17.6 N at μ 0.5. Printed: the build's table, its wall time, trials/s, and per hand the
 verified yield and the median solve.
@@ -42,8 +42,12 @@ from graspdb.hands.real_geometry import shared_data_root  # noqa: E402
 # The Allegro's failed warm solves are not retried cold: paired (bench/solver_options.py,
 # soup can, banana, mustard × 8 facing starts through the nightly's cells, 2026-12-23) 17
 # against 19 of 72 trials verified for 0.70 × the CPU; in the nightly run before, 0 of its
-# 72 cold retries verified (Barrett 14 of 28, iCub 4 of 31: they keep theirs)
-RETRY_NOTE = "Allegro: retry_cold false"
+# 72 cold retries verified (Barrett 14 of 28, iCub 4 of 31: they keep theirs). And a start
+# that fails a cell skips the cells harder than it (skip_dominated): replayed on the two
+# nightly runs of 2026-12-23, all 28 verified Allegro trials of each came from starts whose
+# easiest cell verified, for 0.67 and 0.58 of its trial time (the Barrett would lose 30 of
+# 132, the iCub 22 of 67: they solve every cell)
+ALLEGRO_NOTE = "Allegro: retry_cold false, skip_dominated true"
 
 MESHES = ("003_cracker_box", "005_tomato_soup_can", "006_mustard_bottle", "011_banana",
           "022_windex_bottle", "025_mug", "035_power_drill", "duck")
@@ -83,14 +87,15 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--scheme", default="facing", choices=("facing", "paper"),
                     help="the start scheme (default facing: builder/facing_starts.py)")
-    ap.add_argument("--allegro-retry-cold", action="store_true",
-                    help="retry the Allegro's failed warm solves cold too (the runs before "
-                         "2026-12-23; see RETRY_NOTE)")
+    ap.add_argument("--allegro-as-before", action="store_true",
+                    help="the Allegro with cold retries and every cell solved (the runs "
+                         "before 2026-12-23; see ALLEGRO_NOTE)")
     ap.add_argument("--keep", type=Path, help="write the libraries here (default: a temp dir)")
     a = ap.parse_args()
     data = shared_data_root()
-    hands = [{**h, "retry_cold": False} if isinstance(h, dict) and h.get("name") == "allegro"
-             and not a.allegro_retry_cold else h for h in hand_entries(data, a.hands)]
+    allegro = {} if a.allegro_as_before else {"retry_cold": False, "skip_dominated": True}
+    hands = [{**h, **allegro} if isinstance(h, dict) and h.get("name") == "allegro" else h
+             for h in hand_entries(data, a.hands)]
     doc = {"name": "nightly-bench", "hands": hands,
            "objects": object_entries(data, a.objects), "mu": [0.5, 0.9],
            "weight_ratios": [0.22, 0.44], "starts": {"scheme": a.scheme, "count": a.starts},

@@ -108,7 +108,8 @@ def solve_unit(unit: WorkUnit) -> UnitResult:
             hand, surface, truth = _context(task)
             grasps = sweep_cells(hand, surface, list(task.trials), unit.start,
                                  task.continuation, task.retry_cold, task.options,
-                                 truth=truth, geometry=task.geometry)
+                                 truth=truth, geometry=task.geometry,
+                                 skip_dominated=task.skip_dominated)
         return UnitResult(task.library, unit.start.index, tuple(zip(unit.keys, grasps)),
                           None, time.perf_counter() - t0, who, time.process_time() - c0)
     except Exception:  # noqa: BLE001 - reported to the writer, which fails the library

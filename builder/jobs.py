@@ -143,6 +143,8 @@ def library_spec(job: LibraryJob, hand: HandModel) -> dict:
             "solver": {"max_iter": s.solver.program.max_iter,
                        "continuation": s.solver.continuation,
                        "retry_cold": retry_cold_for(job),
+                       # only when on: the libraries of before keep their hashes
+                       **({"skip_dominated": True} if skip_dominated_for(job) else {}),
                        "compile": "auto" if s.solver.compile is None else s.solver.compile,
                        "hessian": s.solver.program.hessian or "auto",
                        "presolve_smoothing": s.solver.program.presolve_sigma,
@@ -204,6 +206,7 @@ class LibraryTask:
     continuation: bool
     retry_cold: bool
     geometry: object = None  # hands.real_geometry.HandGeometry: the verifier's real hand
+    skip_dominated: bool = False  # builder/synth.sweep_cells
 
 
 def margins_for(job: LibraryJob):
@@ -236,6 +239,13 @@ def retry_cold_for(job: LibraryJob) -> bool:
     entry's own ``retry_cold``, else the spec's ``solver.retry_cold``."""
     own = job.hand.retry_cold
     return job.spec.solver.retry_cold if own is None else own
+
+
+def skip_dominated_for(job: LibraryJob) -> bool:
+    """Whether a start skips the cells harder than one it failed (builder/synth.sweep_cells):
+    the hand entry's own ``skip_dominated``, else the spec's ``solver.skip_dominated``."""
+    own = job.hand.skip_dominated
+    return job.spec.solver.skip_dominated if own is None else own
 
 
 def hand_geometry_for(entry: HandEntry, hand: HandModel):
@@ -282,7 +292,7 @@ def make_task(job: LibraryJob, hand: HandModel, obj: ResolvedObject,
         surface=obj.surface.to_dict(), truth=truth,
         options=dataclasses.replace(s.program, compile=compiled, margins=margins_for(job)),
         trials=trials, continuation=s.continuation, retry_cold=retry_cold_for(job),
-        geometry=hand_geometry_for(job.hand, hand))
+        geometry=hand_geometry_for(job.hand, hand), skip_dominated=skip_dominated_for(job))
 
 
 def starts_for(job: LibraryJob, hand: HandModel, surface: ImplicitSurface) -> list[Start]:

@@ -7,6 +7,7 @@
       - {builtin: icub, all_loads: true}   # this hand's margins.all_loads
       - {builtin: barrett, friction_margin: 0.3}   # this hand's margins.friction
       - {builtin: barrett, retry_cold: false}      # this hand's solver.retry_cold
+      - {builtin: barrett, skip_dominated: true}   # ... and solver.skip_dominated
       - {file: ../shared/data/hands/wonik_allegro_mjcf/right_hand.xml,
          sidecar: hands/sidecars/allegro_right.yaml, name: allegro}
     objects:
@@ -21,6 +22,8 @@
     weight_ratios: [0.22, 0.44, 0.66]    # or weights: [9.9, 19.8] (N); default: the paper's
     starts: {scheme: paper, count: 126, standoff: 0.06}   # scheme: paper or facing
     solver: {max_iter: 600, continuation: true, retry_cold: true, compile: auto, hessian: auto,
+             skip_dominated: false,       # true: a start skips the cells harder than one it
+                                          # failed (recorded as not_attempted)
              presolve_smoothing: 1.0,     # grids: a first solve on the grid smoothed (nodes)
              presolve_max_iter: null,     # that first solve's own cap (null: max_iter)
              stall: auto}                 # or {after: 200, violation: 0.01}: stop a solve
@@ -64,7 +67,7 @@ PAPER_RATIOS = (0.22, 0.44, 0.66)  # weight / (fingers × max fingertip force)
 SCHEMES = ("paper", "facing")
 N_PAPER_STARTS = 126  # 42 orientations × 3 positions
 DEFAULT_SPEC = Path(__file__).with_name("default_spec.yaml")
-_ENTRY_KEYS = ("all_loads", "friction_margin", "retry_cold")  # a hand entry's own settings
+_ENTRY_KEYS = ("all_loads", "friction_margin", "retry_cold", "skip_dominated")  # a hand entry's own settings
 _MARGIN_KEYS = ("friction", "epsilon_min", "min_normal_force_ratio", "link_clearance",
                 "all_loads")
 
@@ -80,6 +83,7 @@ class HandEntry:
     # else the hand's sidecar ``friction_margin``, else Margins' default (builder/jobs.py)
     friction_margin: float | None = None
     retry_cold: bool | None = None  # this hand's solver.retry_cold; None: the spec's
+    skip_dominated: bool | None = None  # this hand's solver.skip_dominated; None: the spec's
 
 
 @dataclass(frozen=True)
@@ -123,6 +127,8 @@ class SolverSpec:
     program: ProgramOptions = ProgramOptions()
     continuation: bool = True  # each start through its cells easiest first (README: best)
     retry_cold: bool = True  # a failed warm solve is retried from the start pose
+    # a start skips the cells harder than one it failed (builder/synth.sweep_cells)
+    skip_dominated: bool = False
     compile: bool | None = None  # None ("auto"): compiled C for superquadrics and grids
 
 
@@ -175,9 +181,10 @@ def _hand(src: str, i: int, doc, base: Path) -> HandEntry:
 
 
 def _hand_margins(r: FieldReader, doc: dict) -> dict:
-    """A hand entry's own all_loads, friction_margin and retry_cold (None where it gives
-    none)."""
-    out = {k: None if k not in doc else r.boolean(k, doc[k]) for k in ("all_loads", "retry_cold")}
+    """A hand entry's own all_loads, friction_margin, retry_cold and skip_dominated (None
+    where it gives none)."""
+    out = {k: None if k not in doc else r.boolean(k, doc[k])
+           for k in ("all_loads", "retry_cold", "skip_dominated")}
     out["friction_margin"] = None
     if "friction_margin" in doc:
         out["friction_margin"] = r.number("friction_margin", doc["friction_margin"],
@@ -284,8 +291,8 @@ def parse_spec(doc, base: Path, source: str = "<spec>", output_base: Path | None
                        s.number("standoff", s.doc.get("standoff", 0.06), "0 < standoff <= "
                                 "0.5 m", lambda x: 0 < x <= 0.5))
     v = FieldReader(source, "solver", doc.get("solver", {}),
-                ("max_iter", "continuation", "retry_cold", "compile", "hessian",
-                 "presolve_smoothing", "presolve_max_iter", "stall"))
+                ("max_iter", "continuation", "retry_cold", "skip_dominated", "compile",
+                 "hessian", "presolve_smoothing", "presolve_max_iter", "stall"))
     comp = v.doc.get("compile", "auto")
     if comp != "auto":
         comp = v.boolean("compile", comp)
@@ -304,6 +311,8 @@ def parse_spec(doc, base: Path, source: str = "<spec>", output_base: Path | None
     solver = SolverSpec(program=program,
                         continuation=v.boolean("continuation", v.doc.get("continuation", True)),
                         retry_cold=v.boolean("retry_cold", v.doc.get("retry_cold", True)),
+                        skip_dominated=v.boolean("skip_dominated",
+                                                 v.doc.get("skip_dominated", False)),
                         compile=None if comp == "auto" else comp)
     g = FieldReader(source, "margins", doc.get("margins", {}), _MARGIN_KEYS)
     d = Margins()

@@ -171,10 +171,37 @@ def synthesize(hand: HandModel, surface: ImplicitSurface, trial: TrialParams,
             for s in starts]
 
 
+def dominated(trial: TrialParams, failed: list[TrialParams]) -> TrialParams | None:
+    """A failed cell at least as easy as ``trial`` (μ no lower, weight no higher), or None."""
+    return next((f for f in failed if f.mu >= trial.mu and f.weight <= trial.weight), None)
+
+
+def not_attempted(hand: HandModel, start: Start, trial: TrialParams, x0: np.ndarray,
+                  prog: GraspProgram, reason: str) -> TrialResult:
+    """The record of a trial that was not solved: at its start pose, no figures, failed
+    ``not_attempted`` with ``reason``."""
+    q = x0[prog.sl["q"]]
+    F = len(hand.contacts)
+    nan3 = np.full((F, 3), np.nan)
+    sol = RawSolution(position=np.asarray(start.position, float),
+                      quaternion=np.asarray(start.quaternion, float), q=q,
+                      phi=np.zeros((F, prog.m)), forces=nan3, contact_points=nan3,
+                      axis_forces=None, objective=float("nan"), status="Not_Attempted",
+                      success=False, iterations=0, solve_time=0.0,
+                      constraint_violation=float("nan"), x=x0)
+    return TrialResult(hand=hand.name, start=start, trial=trial, solution=sol,
+                       verdict=Verdict.not_attempted(reason), joint_names=hand.joint_names,
+                       joint_positions=hand.theta(q), contact_points=nan3,
+                       contact_normals=nan3, joint_torques=np.full(len(hand.joint_names),
+                                                                    np.nan),
+                       fingers=tuple(c.finger for c in hand.contacts))
+
+
 def sweep_cells(hand: HandModel, surface: ImplicitSurface, trials: list[TrialParams],
                 start: Start, continuation: bool = True, retry_cold: bool = False,
                 options: ProgramOptions = ProgramOptions(),
-                tol: Tolerances | None = None, truth=None, geometry=None) -> list[TrialResult]:
+                tol: Tolerances | None = None, truth=None, geometry=None,
+                skip_dominated: bool = False) -> list[TrialResult]:
     """One start through many (μ, weight) cells, easiest first (μ down, weight up).
 
     With ``continuation`` each solve starts from the last verified grasp of this start
@@ -182,7 +209,11 @@ def sweep_cells(hand: HandModel, surface: ImplicitSurface, trials: list[TrialPar
     from 154 to 41 iterations and raised the verified share (bench/warm_start.py). Without
     it every cell is an independent trial from the start pose, as in the paper; with
     ``retry_cold`` a warm-started solve that fails is repeated from the start pose (the
-    TrialResult then reports that second solve). Results come back in the order of ``trials``.
+    TrialResult then reports that second solve). With ``skip_dominated`` a cell is not
+    solved once a cell at least as easy (μ no lower, weight no higher) has failed from this
+    start: it is recorded ``not_attempted`` (measured on the Allegro, which plans every load
+    and is strength-bound there: 0 of its verified grasps lost, README "Nightly builds").
+    Results come back in the order of ``trials``.
 
     On a grid, a warm start skips the first stage (builder/presolve.py): it starts from a
     verified grasp, on the real surface already, which smoothing would move off it. Paired on
@@ -194,8 +225,14 @@ def sweep_cells(hand: HandModel, surface: ImplicitSurface, trials: list[TrialPar
     order = sorted(range(len(trials)), key=lambda i: (trials[i].weight, -trials[i].mu))
     prog = program_of(hand, surface, options)
     x_start = prog.initial_guess(start.position, start.quaternion)
-    x0, out = x_start, {}
+    x0, out, failed = x_start, {}, []
     for i in order:
+        easier = dominated(trials[i], failed) if skip_dominated else None
+        if easier is not None:
+            out[i] = not_attempted(hand, start, trials[i], x_start, prog,
+                                   f"not solved: this start failed the easier cell μ "
+                                   f"{easier.mu:g}, {easier.weight:.3g} N")
+            continue
         g = run_trial(hand, surface, trials[i], start, options, tol, x0=x0, truth=truth,
                       geometry=geometry, presolve=x0 is x_start)
         if retry_cold and not g.verified and x0 is not x_start:
@@ -207,6 +244,8 @@ def sweep_cells(hand: HandModel, surface: ImplicitSurface, trials: list[TrialPar
                 attempts_iterations=(first.attempts_iterations + first.solution.iterations
                                      + g.attempts_iterations))
         out[i] = g
+        if not g.verified:
+            failed.append(trials[i])
         if continuation and g.verified:
             x0 = g.solution.x
     return [out[i] for i in range(len(trials))]

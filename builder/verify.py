@@ -60,7 +60,7 @@ CHECKS = ("contact_distance", "pad_contact", "pad_angle", "penetration", "joint_
           "force_closure", "epsilon_margin", "balance", "torque_limit", "force_limit",
           "friction", "normal_force", "truth_contact_distance", "truth_penetration",
           "real_penetration", "real_contact", "all_loads", "truth_normal",
-          "truth_force_closure")
+          "truth_force_closure", "not_attempted")
 
 
 @dataclass(frozen=True)
@@ -98,6 +98,16 @@ class Verdict:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+    @classmethod
+    def not_attempted(cls, reason: str) -> Verdict:
+        """The verdict of a trial that was not solved (``reason``: why): no figures."""
+        nan = float("nan")
+        return cls(ok=False, reasons=(reason,), failed=("not_attempted",), contact_distance=(),
+                   contact_g=(), pad_angle_deg=(), min_clearance=nan, joint_limit_excess=nan,
+                   epsilon=nan, positively_spans=False, balance_lp_feasible=False,
+                   balance_torque_sum=nan, force_residual=nan, max_torque_ratio=nan,
+                   max_force_ratio=nan, max_friction_ratio=nan)
 
     @classmethod
     def from_dict(cls, d: dict) -> Verdict:

@@ -399,3 +399,30 @@ def test_the_summary_is_strict_json_when_a_figure_does_not_exist():
     lib = json.loads(doc)["libraries"][0]
     assert lib["median_solve_s"] is None and lib["hold_designed"] is None
     assert lib["yield_pct"] == 0.0
+
+
+def test_skip_dominated_stores_the_unsolved_cells_as_trials(tmp_path):
+    # 1000 N is beyond the Barrett (3 × 15 N) at any μ: the μ 0.9 cell fails from every
+    # start, so the μ 0.5 cell at 1000 N is not solved, and says so in the library
+    doc = {**TINY, "hands": [{"builtin": "barrett", "skip_dominated": True}],
+           "weights": [5.0, 1000.0], "starts": {"count": 2}}
+    del doc["weight_ratios"]
+    spec_path = tmp_path / "spec.yaml"
+    spec_path.write_text(yaml.safe_dump(doc))
+    report = build(load_spec(spec_path), workers=1, quiet=True)
+    o = report.libraries[0]
+    assert o.status == "built" and o.trials == 8
+    with GraspLibrary.open(Path(o.path)) as lib:
+        t = lib.trials()
+        assert lib.spec()["solver"]["skip_dominated"] is True
+    rows = list(zip(t.start_index, t.mu, t.weight, t.status, t.verified, t.failed_checks,
+                    t.solve_time_s))
+    for s, m, w, status, ok, failed, seconds in rows:
+        if w == 1000.0:
+            assert not ok
+        if m == 0.5 and w == 1000.0:  # dominated by the μ 0.9 cell at 1000 N, which failed
+            assert status == "Not_Attempted"
+        if status == "Not_Attempted":  # only ever after a failed cell at least as easy
+            assert failed == "not_attempted" and seconds == 0.0 and not ok
+            assert any(s2 == s and m2 >= m and w2 <= w and st2 != "Not_Attempted" and not ok2
+                       for s2, m2, w2, st2, ok2, _, _ in rows)

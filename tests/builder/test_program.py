@@ -186,6 +186,33 @@ def test_a_failed_warm_solve_is_retried_from_the_start_pose_and_its_time_counted
     assert g[1].solution.objective == pytest.approx(alone.solution.objective, rel=1e-9)
 
 
+def test_a_start_skips_the_cells_harder_than_one_it_failed():
+    from graspdb.builder.synth import dominated
+
+    hand, obj = load_hand("barrett"), cylinder()
+    harder = TrialParams(0.05, TOO_HEAVY.weight * 1.5)  # lower μ, heavier: dominated
+    other = TrialParams(0.9, TOO_HEAVY.weight * 2)  # heavier but higher μ: not dominated
+    assert dominated(harder, [TOO_HEAVY]) is TOO_HEAVY and dominated(other, [TOO_HEAVY]) is None
+    assert dominated(TOO_HEAVY, [TOO_HEAVY]) is TOO_HEAVY and dominated(harder, []) is None
+    trials = [harder, TrialParams(0.9, 5.0), other, TOO_HEAVY]
+    start, _ = verifying_start(hand, obj, trials[1])
+    g = sweep_cells(hand, obj, trials, start, continuation=True, skip_dominated=True)
+    assert [r.trial for r in g] == trials
+    assert g[1].verified and not g[3].verified and g[3].solution.status != "Not_Attempted"
+    assert g[2].solution.status != "Not_Attempted"  # tried, whatever its outcome
+    skipped = g[0]
+    assert skipped.solution.status == "Not_Attempted" and not skipped.verified
+    assert skipped.verdict.failed == ("not_attempted",)
+    assert "μ 0.1, 54 N" in skipped.verdict.reasons[0]
+    assert skipped.solution.iterations == 0 and skipped.solution.solve_time == 0.0
+    assert np.allclose(skipped.solution.position, start.position)
+    rec = skipped.to_record()
+    assert rec.grasp is None and rec.trial["status"] == "Not_Attempted"
+    assert rec.trial["failed_checks"] == "not_attempted"
+    # without the rule the same cell is solved
+    assert sweep_cells(hand, obj, trials, start, True)[0].solution.status != "Not_Attempted"
+
+
 def test_hessian_defaults_to_the_surface_kinds_choice_and_rejects_unknown_names(
         barrett_program):
     from graspdb.builder.program import GraspProgram

@@ -292,7 +292,7 @@ def test_margins_and_a_hands_own_all_loads_reach_the_program_options():
     assert "validate" in error({**BASE, "validate": "yes"})
 
 
-def test_a_hands_own_retry_cold_wins_over_the_spec():
+def test_a_hands_own_retry_cold_and_skip_dominated_win_over_the_spec():
     from graspdb.builder.jobs import expand, library_spec, make_task, resolve_hand, resolve_object
 
     s = parse({**BASE, "hands": ["barrett", {"builtin": "icub", "retry_cold": False}],
@@ -306,6 +306,15 @@ def test_a_hands_own_retry_cold_wins_over_the_spec():
                "solver": {"retry_cold": False}})
     assert make_task(expand(s)[0], resolve_hand(s.hands[0]), resolve_object(s.objects[0]),
                      {}).retry_cold
+    s = parse({**BASE, "hands": ["barrett", {"builtin": "icub", "skip_dominated": True}]})
+    assert {j.hand.label: make_task(j, resolve_hand(j.hand), resolve_object(j.obj),
+                                    {}).skip_dominated for j in expand(s)} == \
+        {"barrett": False, "icub": True}
+    s = parse({**BASE, "solver": {"skip_dominated": True}})
+    job = expand(s)[0]
+    assert library_spec(job, resolve_hand(job.hand))["solver"]["skip_dominated"] is True
+    assert "skip_dominated" not in library_spec(*[(j, resolve_hand(j.hand)) for j in
+                                                  expand(parse(BASE))][0])["solver"]
     msg = error({**BASE, "hands": [{"builtin": "barrett", "retry_cold": "no"}]})
     assert "hands[0].retry_cold" in msg and "true or false" in msg
     assert "retry_cold" in error({**BASE, "hands": [{"builtin": "barrett", "retry": False}]})
