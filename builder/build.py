@@ -34,6 +34,7 @@ from graspdb.builder.jobs import (LibraryJob, ResolvedObject, expand, input_hash
                           work_units)
 from graspdb.builder.build_report import BuildReport, LibraryOutcome
 from graspdb.builder.spec import BuildSpec
+from graspdb.databases.records import NOT_ATTEMPTED
 from graspdb.errors import GraspdbError
 
 
@@ -67,7 +68,10 @@ def _discard(path: Path) -> None:
 def _stats(lib, o: LibraryOutcome) -> None:
     t = lib.trials()
     o.trials, o.verified = len(t), int(t.verified.sum())
-    o.median_solve_s = float(np.median(t.solve_time_s + t.attempts_time_s)) if len(t) else None
+    solved = t.status != NOT_ATTEMPTED  # a trial not attempted took no time
+    o.not_attempted = int(np.sum(~solved))
+    o.median_solve_s = (float(np.median((t.solve_time_s + t.attempts_time_s)[solved]))
+                        if solved.any() else None)
     summary = lib.summary()
     o.clusters = summary["n_clusters"]
     if "density" in summary["groups"]:

@@ -29,6 +29,7 @@ class LibraryOutcome:
     validation: str = ""
     # the (μ, weight) cells no grasp of the hand can meet, not solved (builder/strength_bound)
     refused_cells: list = field(default_factory=list)
+    not_attempted: int = 0  # trials a start skipped (solver skip_dominated), in ``trials``
 
     @property
     def yield_pct(self) -> float | None:

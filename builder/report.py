@@ -27,6 +27,7 @@ from graspdb.builder.report_html import esc, html_page, html_table, kv_table
 from graspdb.builder.report_physics import physics_section, read_physics
 from graspdb.builder.grasp_render import surface_mesh
 from graspdb.databases import GraspLibrary
+from graspdb.databases.records import NOT_ATTEMPTED
 from graspdb.errors import GraspdbError
 
 MAX_PANELS = 40  # gallery panels at most (one per cluster)
@@ -178,7 +179,8 @@ def write_report(library, out_dir) -> ReportResult:
         figs.quality_bars(out / "quality.png", list(range(len(c))), _quality_columns(G, c),
                           f"{name}: per-cluster quality (/clusters columns)")
         written["quality"] = out / "quality.png"
-    figs.solve_times(out / "solve_times.png", T.solve_time_s, T.verified,
+    solved = T.status != NOT_ATTEMPTED  # a trial not attempted has no solve time
+    figs.solve_times(out / "solve_times.png", T.solve_time_s[solved], T.verified[solved],
                      f"{name}: IPOPT solve time per trial")
     written["solve_times"] = out / "solve_times.png"
     physics_html, fail_png = physics_section(Path(library), phys, G, hand, tris,

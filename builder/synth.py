@@ -13,7 +13,7 @@ from graspdb.builder.presolve import first_stage
 from graspdb.builder.program import GraspProgram, ProgramOptions, RawSolution, TrialParams
 from graspdb.builder.starts import Start
 from graspdb.builder.verify import Tolerances, Verdict, check_grasp
-from graspdb.databases.records import TrialRecord
+from graspdb.databases.records import NOT_ATTEMPTED, TrialRecord
 from graspdb.databases.rows import grasp_dict
 from graspdb.hands.model import HandModel
 from graspdb.objects.base import ImplicitSurface
@@ -186,7 +186,7 @@ def not_attempted(hand: HandModel, start: Start, trial: TrialParams, x0: np.ndar
     sol = RawSolution(position=np.asarray(start.position, float),
                       quaternion=np.asarray(start.quaternion, float), q=q,
                       phi=np.zeros((F, prog.m)), forces=nan3, contact_points=nan3,
-                      axis_forces=None, objective=float("nan"), status="Not_Attempted",
+                      axis_forces=None, objective=float("nan"), status=NOT_ATTEMPTED,
                       success=False, iterations=0, solve_time=0.0,
                       constraint_violation=float("nan"), x=x0)
     return TrialResult(hand=hand.name, start=start, trial=trial, solution=sol,

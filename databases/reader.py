@@ -11,6 +11,7 @@ import h5py
 import numpy as np
 
 from graspdb.databases import groups, models
+from graspdb.databases.records import NOT_ATTEMPTED
 from graspdb.databases.rows import (GraspTable, TrialTable, grasp_dict, read_table, row_of)
 from graspdb.databases.schema import (GRASP_COLUMNS, RESERVED_GROUPS, SCHEMA, TRIAL_COLUMNS,
                               LibraryError, check_library)
@@ -158,6 +159,9 @@ class LibraryReader:
             "cells": [{"mu": mu, "weight_N": w, "trials": n, "verified": won[(mu, w)]}
                       for (mu, w), n in sorted(cells.items())],
             "failed_checks": dict(failed.most_common()),
-            "solve_time_s_median": float(np.median(t.solve_time_s)) if len(t) else None,
+            # over the trials solved: one not attempted took no time
+            "n_not_attempted": int(np.sum(t.status == NOT_ATTEMPTED)),
+            "solve_time_s_median": (float(np.median(t.solve_time_s[t.status != NOT_ATTEMPTED]))
+                                    if np.any(t.status != NOT_ATTEMPTED) else None),
             "n_clusters": n_clusters, "groups": extra,
         }

@@ -415,6 +415,13 @@ def test_skip_dominated_stores_the_unsolved_cells_as_trials(tmp_path):
     with GraspLibrary.open(Path(o.path)) as lib:
         t = lib.trials()
         assert lib.spec()["solver"]["skip_dominated"] is True
+        summary = lib.summary()
+    n_skipped = int(np.sum(t.status == "Not_Attempted"))
+    assert o.not_attempted == summary["n_not_attempted"] == n_skipped >= 2
+    solved = t.status != "Not_Attempted"  # the medians are of the trials solved
+    assert summary["solve_time_s_median"] == pytest.approx(np.median(t.solve_time_s[solved]))
+    assert o.median_solve_s == pytest.approx(
+        np.median((t.solve_time_s + t.attempts_time_s)[solved]))
     rows = list(zip(t.start_index, t.mu, t.weight, t.status, t.verified, t.failed_checks,
                     t.solve_time_s))
     for s, m, w, status, ok, failed, seconds in rows:
