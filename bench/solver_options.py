@@ -10,8 +10,8 @@ each unit through the nightly's four cells as a build does (bench/nightly.py).
 
 A variant is a name and the solver options it changes (JSON: ``stall`` as null, "auto" or
 {"after": N, "violation": v}; ``presolve_max_iter``; ``max_iter``; ``ipopt_extra`` as
-[[IPOPT option, value], ...]; ``retry_cold`` and ``continuation``, the unit's policy, with
-``--nightly-cells``); the first is the reference. Each unit (a paper start through the cell μ 0.5, weight ratio 0.22, on the
+[[IPOPT option, value], ...]; ``retry_cold``, ``continuation`` and ``skip_dominated``, the
+unit's policy, with ``--nightly-cells``); the first is the reference. Each unit (a paper start through the cell μ 0.5, weight ratio 0.22, on the
 object's mesh grid, verified against the mesh and the hand's real geometry as a build
 does) is solved once per variant in the same worker process, the order turning from unit
 to unit, so all see the same machine load. Printed per library and in all: trials
@@ -37,7 +37,8 @@ from graspdb.builder.iterate_watch import Stall  # noqa: E402
 from graspdb.hands.real_geometry import shared_data_root  # noqa: E402
 
 
-TASK_FIELDS = ("retry_cold", "continuation")  # the unit's policy, not the program's options
+# the unit's policy, not the program's options
+TASK_FIELDS = ("retry_cold", "continuation", "skip_dominated")
 
 
 def _options(changes: dict) -> dict:
