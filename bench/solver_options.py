@@ -115,7 +115,7 @@ def main() -> None:
                     t[n][0] += v
                     t[n][1] += cpu
                     t[n][2] += stopped
-    print(f"{len(units)} trials, each with " + ", ".join(f"{n} {json.dumps(c)}"
+    print(f"{len(units)} units (a start through its cells), each with " + ", ".join(f"{n} {json.dumps(c)}"
                                                        for n, c in variants)
           + f"; {a.workers} workers, wall {time.perf_counter() - t0:.0f} s")
     ref = variants[0][0]
