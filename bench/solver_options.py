@@ -115,8 +115,8 @@ def main() -> None:
                     t[n][0] += v
                     t[n][1] += cpu
                     t[n][2] += stopped
-    print(f"{len(units)} units (a start through its cells), each with " + ", ".join(f"{n} {json.dumps(c)}"
-                                                       for n, c in variants)
+    print(f"{len(units)} units (a start through its cells), each with "
+          + ", ".join(f"{n} {json.dumps(c)}" for n, c in variants)
           + f"; {a.workers} workers, wall {time.perf_counter() - t0:.0f} s")
     ref = variants[0][0]
     for lib, t in totals.items():
