@@ -80,4 +80,7 @@ class BuildReport:
                  if o.validation and o.hold_designed is None]
         notes += [f"{o.name}: not solved: {c['reason']}" for o in self.libraries
                   for c in o.refused_cells]
+        notes += [f"{o.name}: {o.not_attempted} of {o.trials} trials not attempted (a start "
+                  "had failed a cell at least as easy: solver skip_dominated)"
+                  for o in self.libraries if o.not_attempted]
         return "\n".join(lines + notes)

@@ -211,12 +211,16 @@ def _body(path, s, attrs, spec, hashes, T, G, c, qual, notes, written, out,
     rel = {k: p.relative_to(out).as_posix() for k, p in written.items()}
     parts = [f"<h1>Grasp library: {esc(s['hand'])} on {esc(s['object'])}</h1>"]
     parts += [f'<p class=note>{esc(x)}</p>' for x in notes]
+    # the cells the build left out, and why (builder/strength_bound.py)
+    parts += [f"<p class=note>not solved: {esc(c.get('reason', ''))}</p>"
+              for c in spec.get("refused_cells", [])]
     parts.append(kv_table([
         ("file", path.name), ("hand", s["hand"]), ("object", f"{s['object']} ({s['object_kind']})"),
         ("schema", s["schema"]), ("state", s["state"]),
         ("software version", s["software_version"]), ("created (UTC)", s["created_utc"]),
         ("modified (UTC)", s["modified_utc"]), ("library id", attrs.get("library_id", "")),
-        ("trials", n), ("solver converged", int(T.success.sum())), ("verified grasps", v),
+        ("trials", n), ("not attempted (skip_dominated)", s["n_not_attempted"]),
+        ("solver converged", int(T.success.sum())), ("verified grasps", v),
         ("verified", f"{100 * v / n:.1f} %" if n else "–"),
         ("median solve time", f"{s['solve_time_s_median'] * 1e3:.1f} ms"
          if s["solve_time_s_median"] is not None else "–"),

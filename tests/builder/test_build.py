@@ -418,6 +418,7 @@ def test_skip_dominated_stores_the_unsolved_cells_as_trials(tmp_path):
         summary = lib.summary()
     n_skipped = int(np.sum(t.status == "Not_Attempted"))
     assert o.not_attempted == summary["n_not_attempted"] == n_skipped >= 2
+    assert f"{n_skipped} of 8 trials not attempted" in report.table()
     solved = t.status != "Not_Attempted"  # the medians are of the trials solved
     assert summary["solve_time_s_median"] == pytest.approx(np.median(t.solve_time_s[solved]))
     assert o.median_solve_s == pytest.approx(

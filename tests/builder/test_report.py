@@ -317,3 +317,30 @@ def test_report_shows_hold_rates_and_the_grasps_that_let_go(tmp_path, barrett_tr
     page = Page((tmp_path / "after" / "index.html").read_text("utf-8"))
     assert "stale" in " ".join(page.text) and "physics_failures.png" not in page.images
     assert not (tmp_path / "after" / "physics_failures.png").exists()
+
+
+def test_a_trial_not_attempted_and_a_refused_cell_are_reported(tmp_path, barrett_trials):
+    from graspdb.builder.synth import not_attempted, program_of
+
+    hand, obj, grasps = barrett_trials
+    g = grasps[0]
+    x0 = program_of(hand, obj, ProgramOptions()).initial_guess(g.start.position,
+                                                              g.start.quaternion)
+    skipped = not_attempted(hand, g.start, g.trial, x0, program_of(hand, obj, ProgramOptions()),
+                            "not solved: (test)")
+    path = tmp_path / "skips.h5"
+    refused = {"mu": 0.5, "weight_N": 99.0, "bound_N": 20.0, "reason": "no grasp holds 99 N"}
+    with GraspLibrary.create(path, hand, obj, {**SPEC, "refused_cells": [refused]},
+                             {"hand": "a" * 64}, fsync=False) as lib:
+        for i, t in enumerate(list(grasps) + [skipped]):
+            lib.append_trial(t.to_record(), f"k{i}")
+        lib.finalise()
+    out = tmp_path / "out"
+    out.mkdir()
+    write_report(path, out)
+    page = Page((out / "index.html").read_text(encoding="utf-8"))
+    assert "not solved: no grasp holds 99 N" in " ".join(page.text)
+    assert page.kv["not attempted (skip_dominated)"] == "1"
+    assert page.kv["trials"] == str(len(grasps) + 1)
+    solved = np.median([t.solution.solve_time for t in grasps]) * 1e3
+    assert page.kv["median solve time"] == f"{solved:.1f} ms"
