@@ -67,7 +67,8 @@ PAPER_RATIOS = (0.22, 0.44, 0.66)  # weight / (fingers × max fingertip force)
 SCHEMES = ("paper", "facing")
 N_PAPER_STARTS = 126  # 42 orientations × 3 positions
 DEFAULT_SPEC = Path(__file__).with_name("default_spec.yaml")
-_ENTRY_KEYS = ("all_loads", "friction_margin", "retry_cold", "skip_dominated")  # a hand entry's own settings
+# a hand entry's own settings, over the spec's (builder/jobs.py)
+_ENTRY_KEYS = ("all_loads", "friction_margin", "retry_cold", "skip_dominated")
 _MARGIN_KEYS = ("friction", "epsilon_min", "min_normal_force_ratio", "link_clearance",
                 "all_loads")
 
@@ -168,7 +169,7 @@ def _hand(src: str, i: int, doc, base: Path) -> HandEntry:
         if name not in BUILTIN_HANDS:
             r.fail("builtin", f"{name!r}", f"a built-in hand ({', '.join(sorted(BUILTIN_HANDS))})")
         return HandEntry(r.label("name", doc.get("name", name)), builtin=name,
-                         **_hand_margins(r, doc))
+                         **_entry_settings(r, doc))
     r = FieldReader(src, where, doc, ("file", "sidecar", "name") + _ENTRY_KEYS)
     for k in ("file", "sidecar"):
         if k not in doc:
@@ -177,10 +178,10 @@ def _hand(src: str, i: int, doc, base: Path) -> HandEntry:
     f = r.path("file", doc["file"], base, "URDF or MJCF file")
     sc = r.path("sidecar", doc["sidecar"], base, "grasp sidecar (YAML)")
     return HandEntry(r.label("name", doc.get("name", sc.stem)), file=f, sidecar=sc,
-                     **_hand_margins(r, doc))
+                     **_entry_settings(r, doc))
 
 
-def _hand_margins(r: FieldReader, doc: dict) -> dict:
+def _entry_settings(r: FieldReader, doc: dict) -> dict:
     """A hand entry's own all_loads, friction_margin, retry_cold and skip_dominated (None
     where it gives none)."""
     out = {k: None if k not in doc else r.boolean(k, doc[k])

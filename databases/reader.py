@@ -151,6 +151,7 @@ class LibraryReader:
         cells = Counter(zip(t.mu.tolist(), t.weight.tolist()))
         won = Counter(zip(t.mu[t.verified].tolist(), t.weight[t.verified].tolist()))
         failed = Counter(c for s in t.failed_checks for c in s.split(",") if c)
+        solved = t.status != NOT_ATTEMPTED  # the medians leave out trials that took no time
         return {
             "path": str(self.path), "schema": a["schema"], "state": a["state"],
             "software_version": a["software_version"], "created_utc": a["created_utc"],
@@ -159,9 +160,8 @@ class LibraryReader:
             "cells": [{"mu": mu, "weight_N": w, "trials": n, "verified": won[(mu, w)]}
                       for (mu, w), n in sorted(cells.items())],
             "failed_checks": dict(failed.most_common()),
-            # over the trials solved: one not attempted took no time
-            "n_not_attempted": int(np.sum(t.status == NOT_ATTEMPTED)),
-            "solve_time_s_median": (float(np.median(t.solve_time_s[t.status != NOT_ATTEMPTED]))
-                                    if np.any(t.status != NOT_ATTEMPTED) else None),
+            "n_not_attempted": int(np.sum(~solved)),
+            "solve_time_s_median": (float(np.median(t.solve_time_s[solved]))
+                                    if solved.any() else None),
             "n_clusters": n_clusters, "groups": extra,
         }

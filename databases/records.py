@@ -16,10 +16,10 @@ import numpy as np
 
 from graspdb.databases.schema import GRASP_COLUMNS, TRIAL_COLUMNS, Column, LibraryError
 
-#: columns the library fills itself: the trial's key and its grasp row, the grasp's trial
-#: row and cluster label
 #: the status of a trial that was not solved (builder/synth.not_attempted): no solve time
 NOT_ATTEMPTED = "Not_Attempted"
+#: columns the library fills itself: the trial's key and its grasp row, the grasp's trial
+#: row and cluster label
 TRIAL_FIELDS = tuple(c for c in TRIAL_COLUMNS if c.name not in ("key", "grasp"))
 GRASP_FIELDS = tuple(c for c in GRASP_COLUMNS if c.name not in ("trial", "cluster"))
 #: trial columns a failed solve may leave non-finite (IPOPT's figures of a diverged run)

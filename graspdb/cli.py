@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from graspdb.errors import GraspdbError
+from graspdb.errors import GraspdbError, InvalidValueError
 from graspdb.extras import missing_module_message
 
 
@@ -68,7 +68,6 @@ def _cmd_synth(args) -> int:
     from graspdb.builder.strength_bound import refused
     from graspdb.builder.synth import sweep_cells, synthesize
     from graspdb.builder.verify import Tolerances
-    from graspdb.errors import InvalidValueError
     from graspdb.hands.registry import resolve_hand
     from graspdb.objects.models import resolve_surface
 
