@@ -69,6 +69,9 @@ def _init_process(parent: int | None = None) -> None:
 
     from threadpoolctl import threadpool_limits
 
+    # libigl's tree queries spread large batches over every core; read at its first call
+    os.environ.setdefault("IGL_NUM_THREADS", "1")
+
     _LIMITS.append(threadpool_limits(limits=1))  # held: the limits stay while it lives
     if "torch" in sys.modules:
         sys.modules["torch"].set_num_threads(1)

@@ -87,13 +87,16 @@ class HandGeometry:
             return float("nan")
         import trimesh
 
-        mesh = self._trimeshes.get(link)
-        if mesh is None:  # built once per object and process (the arrays travel, not these)
-            mesh = self._trimeshes[link] = trimesh.Trimesh(*self.meshes[link], process=False)
-        return float(abs(trimesh.proximity.signed_distance(mesh, [np.asarray(point)])[0]))
+        from graspdb.mesh_distance import MeshDistance
+
+        tree = self._link_trees.get(link)
+        if tree is None:  # built once per object and process (the arrays travel, not these)
+            tree = self._link_trees[link] = MeshDistance(
+                trimesh.Trimesh(*self.meshes[link], process=False))
+        return float(tree.closest(np.asarray(point, float))[0][0])
 
     @cached_property
-    def _trimeshes(self) -> dict:
+    def _link_trees(self) -> dict:
         return {}
 
     @cached_property
@@ -169,7 +172,7 @@ class HandGeometry:
 
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)
-        for made in ("_trimeshes", "_dense_keys", "chunks", "chunk_table", "_csr"):
+        for made in ("_link_trees", "_dense_keys", "chunks", "chunk_table", "_csr"):
             # remade in the process that uses them
             state.pop(made, None)
         return state

@@ -1,13 +1,15 @@
-"""A mesh as ground truth for the verifier: signed distance positive outside (trimesh's own
-convention is positive inside, so it is flipped here, once)."""
+"""A mesh as ground truth for the verifier: signed distance positive outside, exact nearest
+triangles from a tree built once per mesh (graspdb/mesh_distance.py)."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import trimesh
 
+from graspdb.mesh_distance import MeshDistance
 from graspdb.validation import as_points
 
 
@@ -18,15 +20,20 @@ class MeshTruth:
     mesh: trimesh.Trimesh
     source: str = ""
 
+    @cached_property
+    def distance(self) -> MeshDistance:
+        """The mesh's nearest-triangle tree, built on first use (about 15 ms for 16k faces)."""
+        return MeshDistance(self.mesh)
+
     def signed_distance(self, p) -> np.ndarray:
-        return -trimesh.proximity.signed_distance(self.mesh, as_points(p))
+        return self.distance.signed(p)
 
     def normal(self, p, radius: float = 0.003) -> np.ndarray:
         """Outward unit normals (N, 3) of the mesh at points p near it: the area-weighted
         mean of the face normals within ``radius`` m of the nearest surface point (a scan's
         facets are noisy; one facet's normal is not the surface's)."""
         p = as_points(p)
-        closest, _, tri = trimesh.proximity.closest_point(self.mesh, p)
+        _, tri, closest = self.distance.closest(p)
         centres = self.mesh.triangles_center
         normals, area = self.mesh.face_normals, self.mesh.area_faces
         out = np.empty_like(p)

@@ -16,7 +16,7 @@ from source_imports import imports
 
 REPO = Path(__file__).resolve().parents[1]
 #: subpackage → the graspdb subpackages (and bottom modules) it may import
-_BASE = {"errors", "validation", "quality", "lp", "processes"}  # graspdb/<these>.py
+_BASE = {"errors", "validation", "quality", "lp", "processes", "mesh_distance"}  # graspdb/<these>.py
 ALLOWED = {
     "hands": _BASE | {"hands"},
     "objects": _BASE | {"objects"},
@@ -25,7 +25,7 @@ ALLOWED = {
     "builder": _BASE | {"hands", "objects", "databases", "runtime", "builder"},
 }
 BOTTOM = {"errors": set(), "validation": {"errors"}, "quality": {"lp"}, "lp": set(),
-          "processes": set()}  # what the bottom modules may import
+          "processes": set(), "mesh_distance": {"validation"}}  # what the bottom modules may import
 
 
 def _targets(path: Path):
