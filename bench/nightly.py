@@ -119,8 +119,10 @@ def main() -> None:
         v = sum(o.verified for o in libs)
         med = sorted(o.median_solve_s for o in libs if o.median_solve_s is not None)
         cut = sum(len(o.refused_cells) for o in libs)
+        hand_cpu = sum(o.worker_cpu_s for o in libs)
         print(f"{hand}: {v}/{t} verified ({100 * v / max(t, 1):.1f} %), median of the "
-              f"libraries' median solves {1e3 * med[len(med) // 2]:.0f} ms" if med else hand,
+              f"libraries' median solves {1e3 * med[len(med) // 2]:.0f} ms, the workers' "
+              f"CPU in its trials {hand_cpu:.0f} s" if med else hand,
               f"; {cut} cell(s) not solved, no grasp can hold them (builder/strength_bound.py)"
               if cut else "")
     if a.starts < 126:
