@@ -1,11 +1,10 @@
 """Build a GridSDF (objects/sdf_grid.py) from a mesh or from another implicit surface.
 
-Node distances: the exact point-to-triangle distance of every node (graspdb/mesh_distance.py:
-0.9 s for the 110,592 nodes of a 16k-face scan on one core; until 2026-12-24 only the nodes
-within two spacings of the surface were exact, by trimesh, and the others took the nearest
-of dense surface samples, since trimesh needed 28 s per 20k nodes). The sign comes from the
-mesh's own inside test when it is watertight, else from the nearest triangle's face normal.
-Then the interpolating B-spline's coefficients. Finally its error
+Node distances: exact point-to-triangle distances (trimesh) for nodes within two spacings
+of the surface, where the program's contacts and tight clearances live; a nearest-sample
+estimate (scipy cKDTree over dense surface samples) further out, capped at ``cap``. The
+sign comes from the mesh's own inside test when it is watertight, else from the nearest
+sample's face normal. Then the interpolating B-spline's coefficients. Finally its error
 against the exact signed distance of the source, at points scattered within ``error_band``
 of the surface on both sides (max and p99), which the build stores and the verifier reads.
 """
@@ -26,6 +25,7 @@ N = 48  # nodes per axis: 110,592 coefficients, 0.9 MiB
 CAP = 0.03  # m: nodes nearer the surface than this get an accurate distance
 ERROR_BAND = 0.01  # m each side of the surface where the error is measured
 ERROR_SAMPLES = 4000
+FAR_STEP = 4  # far nodes: the nearest of every 4th sample (50,000; ≈ 1 mm apart on a can)
 MAX_N = 128  # nodes per axis at most (2.1 M coefficients, 16 MiB)
 
 
@@ -54,21 +54,33 @@ def grid_from_mesh(mesh, name: str, n: int = N, cap: float = CAP,
                    source: dict | None = None, seed: int = 0) -> GridSDF:
     """The signed distance of ``mesh`` (object frame, m) as a GridSDF."""
     import trimesh
+    from scipy.spatial import cKDTree
 
-    from graspdb.mesh_distance import MeshDistance
     from graspdb.objects.mesh_truth import MeshTruth, inside_mesh
 
     t0 = time.perf_counter()
     origin, spacing = _axes(mesh.bounds[0], mesh.bounds[1], n, cap)
     X = _nodes(origin, n, spacing)
-    # exact everywhere: a far node's error does not matter, but its slope does (the
-    # program's normals at points still far from the surface). Barrett on the cylinder's
-    # mesh grid, 12 starts: 8 verified with every 50th of 200k surface samples far out, 9
-    # with every 4th, 10 with exact distances everywhere
-    d, tri, closest = MeshDistance(mesh).closest(X)
-    values = np.where(inside_mesh(mesh, X, closest, mesh.face_normals[tri]), -d, d)
-    values = values.reshape(n, n, n)
-    samples, face = trimesh.sample.sample_surface(mesh, ERROR_SAMPLES, seed=seed)
+    samples, face = trimesh.sample.sample_surface(mesh, 200_000, seed=seed)
+    d, k = cKDTree(samples).query(X, distance_upper_bound=cap, workers=-1)
+    # far nodes (the dense tree is slow for them): the nearest of a sparser sample. Its
+    # error does not matter there, but its slope does (the program's normals at points
+    # still far from the surface). Barrett on the cylinder's mesh grid, 12 starts: 8
+    # verified with every 50th sample, 9 with every 4th, 10 with exact distances
+    # everywhere (too slow on a 16k-face mesh: 28 s per 20k nodes). Exact everywhere by
+    # libigl (0.9 s) was tried on the YCB scans on 2026-12-24 and did much worse: the
+    # nightly bench verified 106 / 49 / 26 trials against 132 / 67 / 28 (README)
+    far = np.flatnonzero(~np.isfinite(d))
+    d[far], k[far] = cKDTree(samples[::FAR_STEP]).query(X[far], workers=-1)
+    k[far] *= FAR_STEP
+    near = np.flatnonzero(d < 2 * spacing.max())
+    closest, exact, tri = trimesh.proximity.closest_point(mesh, X[near])
+    d[near] = exact
+    # the side: the nearest sample's face, or the nearest triangle's for near nodes
+    kk = np.minimum(k, len(samples) - 1)
+    anchors, normals = samples[kk], mesh.face_normals[face[kk]]
+    anchors[near], normals[near] = closest, mesh.face_normals[tri]
+    values = np.where(inside_mesh(mesh, X, anchors, normals), -d, d).reshape(n, n, n)
     radius = float(np.max(np.linalg.norm(mesh.vertices, axis=1)))
     grid = GridSDF(origin, spacing, _coefficients(values), radius, cap, name,
                    dict(source or {}, built_from="mesh", watertight=bool(mesh.is_watertight),

@@ -102,9 +102,7 @@ def test_three_steps_on_every_surface_kind_agree(sampler, k):
     what is compared, spheres dipping in and pads at their edges included). The contact
     points to 10 µm: on the Barrett's flat pads the touch point moves far for a small
     tilt, so a rounding-sized difference in the pose shows there (measured: 2 µm on the
-    grid's ball). The palm position to 5 µm: the surfaces agree to 1e-11 (the test above),
-    but three Gauss–Newton steps amplify the engines' rounding; on the grid's ball they
-    differed by 1.02 µm once its far nodes became exact (2026-12-24)."""
+    grid's ball)."""
     from graspdb.runtime.repair import repair_many
 
     lib, s = sampler
@@ -114,7 +112,7 @@ def test_three_steps_on_every_surface_kind_agree(sampler, k):
     got = repair_many(s.hand, surface, P, Q, TH, iterations=3, engine="compiled")
     for a, b in zip(got, ref):
         assert (a.converged, a.iterations) == (b.converged, b.iterations)
-        np.testing.assert_allclose(a.position, b.position, atol=5e-6)
+        np.testing.assert_allclose(a.position, b.position, atol=1e-6)
         np.testing.assert_allclose(a.theta, b.theta, atol=1e-4)
         np.testing.assert_allclose(a.contact_points, b.contact_points, atol=1e-5)
 
