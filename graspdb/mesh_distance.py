@@ -1,11 +1,10 @@
 """Exact point-to-mesh distance over a bounding-volume tree built once per mesh (libigl).
 
 trimesh's ``proximity.closest_point`` gathers candidate triangles from an r-tree of their
-bounding boxes and is not exact: on the shared YCB soup can (16k faces), for 300 points
-within about a centimetre of the surface it missed the nearest triangle by up to 6.9 µm
-(checked against a brute-force search over every triangle), and it costs about 19 ms where
-libigl's AABB tree takes about 1 ms (bench/mesh_distance.py). The verifier asks a mesh for
-distances several times per grasp, so the tree is built once and kept.
+bounding boxes and is not exact: on the shared YCB scans and the duck it missed the nearest
+triangle by up to 15 µm (against a search over every triangle), and it took 5–21× the time
+of libigl's AABB tree on the same points (bench/mesh_distance.py). The verifier asks a mesh
+for distances several times per grasp, so the tree is built once and kept.
 
 The side of a point (inside or outside) stays the mesh's own test (``trimesh.Trimesh.contains``,
 a ray test), as trimesh's ``signed_distance`` did: only the distance changes.
@@ -15,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from graspdb.errors import InvalidValueError
 from graspdb.validation import as_points
 
 
@@ -33,7 +33,7 @@ class MeshDistance:
         self._V = np.ascontiguousarray(mesh.vertices, dtype=np.float64)
         self._F = np.ascontiguousarray(mesh.faces, dtype=np.int64)
         if len(self._F) == 0:
-            raise ValueError("a mesh distance needs at least one triangle; this mesh has none")
+            raise InvalidValueError("mesh", "no triangles", "a mesh of at least one triangle")
         self._tree = igl.AABB()
         self._tree.init(self._V, self._F)
 

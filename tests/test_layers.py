@@ -15,8 +15,9 @@ import pytest
 from source_imports import imports
 
 REPO = Path(__file__).resolve().parents[1]
+#: the bottom modules (graspdb/<name>.py), which every layer may import
+_BASE = {"errors", "validation", "quality", "lp", "processes", "mesh_distance"}
 #: subpackage → the graspdb subpackages (and bottom modules) it may import
-_BASE = {"errors", "validation", "quality", "lp", "processes", "mesh_distance"}  # graspdb/<these>.py
 ALLOWED = {
     "hands": _BASE | {"hands"},
     "objects": _BASE | {"objects"},
@@ -25,7 +26,8 @@ ALLOWED = {
     "builder": _BASE | {"hands", "objects", "databases", "runtime", "builder"},
 }
 BOTTOM = {"errors": set(), "validation": {"errors"}, "quality": {"lp"}, "lp": set(),
-          "processes": set(), "mesh_distance": {"validation"}}  # what the bottom modules may import
+          "processes": set(),
+          "mesh_distance": {"errors", "validation"}}  # what the bottom modules may import
 
 
 def _targets(path: Path):

@@ -72,5 +72,5 @@ def test_no_points_and_bad_points(box):
         d.signed([[np.nan, 0.0, 0.0]])
     with pytest.raises(InvalidValueError, match="shape"):
         d.closest(np.zeros((4, 2)))
-    with pytest.raises(ValueError, match="no"):
+    with pytest.raises(InvalidValueError, match="no triangles"):
         MeshDistance(trimesh.Trimesh(vertices=np.zeros((3, 3)), faces=np.zeros((0, 3), int)))
