@@ -69,8 +69,9 @@ def grid_from_mesh(mesh, name: str, n: int = N, cap: float = CAP,
     # verified with every 50th sample, 9 with every 4th, 10 with exact distances
     # everywhere (too slow on a 16k-face mesh: 28 s per 20k nodes). Exact everywhere by
     # libigl (0.9 s) was tried on the YCB scans on 2026-12-24: the nightly bench verified
-    # 106 / 49 / 26 trials against 132 / 67 / 28, but a refit of these very node values
-    # moves a library's count as much (README "The grid surrogate"), so it stays as it was
+    # 106 / 49 / 26 trials against 132 / 67 / 28, but refitting these very node values
+    # (0.12 mm in the field) moves a library's count as much (README "The grid
+    # surrogate"), so it stays as it was
     far = np.flatnonzero(~np.isfinite(d))
     d[far], k[far] = cKDTree(samples[::FAR_STEP]).query(X[far], workers=-1)
     k[far] *= FAR_STEP
