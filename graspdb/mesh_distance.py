@@ -42,17 +42,21 @@ class MeshDistance:
 
     def closest(self, p) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Unsigned distance (N,) m, the nearest face (N,) and nearest point (N, 3)."""
-        P = np.ascontiguousarray(as_points(p), dtype=np.float64)
+        return self._closest(_points(p))
+
+    def signed(self, p) -> np.ndarray:
+        """Signed distance (N,) m: > 0 outside, < 0 inside by the mesh's own inside test."""
+        P = _points(p)
+        d = self._closest(P)[0]
+        return np.where(self.mesh.contains(P), -d, d) if len(P) else d
+
+    def _closest(self, P: np.ndarray):
         if len(P) == 0:
             return np.zeros(0), np.zeros(0, np.int64), np.zeros((0, 3))
         sq, face, point = self._tree.squared_distance(self._V, self._F, P)
         return np.sqrt(np.maximum(sq, 0.0)), face, point
 
-    def signed(self, p) -> np.ndarray:
-        """Signed distance (N,) m: > 0 outside, < 0 inside by the mesh's own inside test."""
-        P = np.ascontiguousarray(as_points(p), dtype=np.float64)
-        d, _, _ = self.closest(P)
-        if len(P) == 0:
-            return d
-        inside = self.mesh.contains(P)
-        return np.where(inside, -d, d)
+
+def _points(p) -> np.ndarray:
+    """(N, 3) finite points, C-contiguous float64 as libigl takes them (checked once)."""
+    return np.ascontiguousarray(as_points(p), dtype=np.float64)

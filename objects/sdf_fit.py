@@ -71,7 +71,8 @@ def grid_from_mesh(mesh, name: str, n: int = N, cap: float = CAP,
     # libigl (0.9 s) was tried on the YCB scans on 2026-12-24: the nightly bench verified
     # 106 / 49 / 26 trials against 132 / 67 / 28, but refitting these very node values
     # (0.12 mm in the field) moves a library's count as much (README "The grid
-    # surrogate"), so it stays as it was
+    # surrogate"), so it stays as it was. The near nodes stay trimesh's too (within 15 µm
+    # of exact, graspdb/mesh_distance.py): the grids stay bit-identical to those built
     far = np.flatnonzero(~np.isfinite(d))
     d[far], k[far] = cKDTree(samples[::FAR_STEP]).query(X[far], workers=-1)
     k[far] *= FAR_STEP

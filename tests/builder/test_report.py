@@ -324,10 +324,9 @@ def test_a_trial_not_attempted_and_a_refused_cell_are_reported(tmp_path, barrett
 
     hand, obj, grasps = barrett_trials
     g = grasps[0]
-    x0 = program_of(hand, obj, ProgramOptions()).initial_guess(g.start.position,
-                                                              g.start.quaternion)
-    skipped = not_attempted(hand, g.start, g.trial, x0, program_of(hand, obj, ProgramOptions()),
-                            "not solved: (test)")
+    prog = program_of(hand, obj, ProgramOptions())
+    x0 = prog.initial_guess(g.start.position, g.start.quaternion)
+    skipped = not_attempted(hand, g.start, g.trial, x0, prog, "not solved: (test)")
     path = tmp_path / "skips.h5"
     refused = {"mu": 0.5, "weight_N": 99.0, "bound_N": 20.0, "reason": "no grasp holds 99 N"}
     with GraspLibrary.create(path, hand, obj, {**SPEC, "refused_cells": [refused]},
