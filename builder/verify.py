@@ -17,9 +17,9 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from graspdb.quality import (Squeeze, ferrari_canny_epsilon, friction_cone_edges,
-                             gravity_balance, load_wrenches, positively_spans,
-                             primitive_wrenches, squeeze_for_all_loads)
+from graspdb.balance import Squeeze, gravity_balance, squeeze_for_all_loads
+from graspdb.quality import (ferrari_canny_epsilon, friction_cone_edges, load_wrenches,
+                             positively_spans, primitive_wrenches)
 from graspdb.builder.margins import AXIS_LOADS, Margins
 from graspdb.hands.kinematics import hand_points_in_object
 from graspdb.hands.model import HandModel

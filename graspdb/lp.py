@@ -13,6 +13,7 @@ caller that lays its matrix out itself (quality.gravity_balance_loads).
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -68,6 +69,47 @@ def solve_lp(cost, a_ub=None, b_ub=None, a_eq=None, b_eq=None, lower=0.0,
 FAST_OPTIONS = {"simplex_scale_strategy": 0}
 
 
+@dataclass(frozen=True, eq=False)
+class ColumnMatrix:
+    """A sparse matrix (m, n) in HiGHS' column-wise layout: column j's row indices
+    ``indices[indptr[j]:indptr[j + 1]]`` (ascending) and values ``data`` there. What
+    ``solve_lp_rows`` reads of a scipy CSC matrix, without scipy's checks and conversions
+    (for the many small LPs of the service's check)."""
+
+    indptr: np.ndarray  # (n + 1,) int32
+    indices: np.ndarray  # (nnz,) int32
+    data: np.ndarray  # (nnz,) float
+    shape: tuple[int, int]
+
+    @property
+    def nnz(self) -> int:
+        return len(self.data)
+
+
+_SOLVERS = threading.local()  # one HiGHS instance per thread and options
+
+
+def _solver(highspy, options: dict | None):
+    """A HiGHS instance with OPTIONS (and ``options``) set and no model, kept per thread:
+    a new instance and its options cost 0.12 ms, a twelfth of a 7-load LP's solve, and its
+    model is cleared before each LP (the same statuses and optima: 764 of the service's
+    Barrett LPs solved both ways)."""
+    key = tuple(sorted((options or {}).items()))
+    kept = getattr(_SOLVERS, "by_options", None)
+    if kept is None:
+        kept = _SOLVERS.by_options = {}
+    h = kept.get(key)
+    if h is None:
+        h = highspy.Highs()
+        h.setOptionValue("output_flag", False)
+        for name, value in {**OPTIONS, **(options or {})}.items():
+            h.setOptionValue(name, value)
+        kept[key] = h
+    else:
+        h.clearModel()  # the options stay; the model, its basis and solution go
+    return h
+
+
 def solve_lp_rows(cost, A, row_lower, row_upper, lower=0.0, upper=np.inf,
                   options: dict | None = None) -> LpResult:
     """minimise cᵀx subject to row_lower ≤ A x ≤ row_upper, lower ≤ x ≤ upper, with A a
@@ -79,10 +121,7 @@ def solve_lp_rows(cost, A, row_lower, row_upper, lower=0.0, upper=np.inf,
     n = len(c)
     if A.shape[1] != n:
         raise ValueError(f"constraint matrices have {A.shape[1]} columns, the cost {n}")
-    h = highspy.Highs()
-    h.setOptionValue("output_flag", False)
-    for key, value in {**OPTIONS, **(options or {})}.items():
-        h.setOptionValue(key, value)
+    h = _solver(highspy, options)
     # the model as arrays in one call: setting a HighsLp's fields converts each array
     # element by element (the service's check, 7-load LPs of the default Barrett library:
     # 3.66 → 2.23 ms per LP, the same optima)
@@ -91,8 +130,8 @@ def solve_lp_rows(cost, A, row_lower, row_upper, lower=0.0, upper=np.inf,
                          np.ascontiguousarray(np.broadcast_to(np.asarray(lower, float), (n,))),
                          np.ascontiguousarray(np.broadcast_to(np.asarray(upper, float), (n,))),
                          np.ascontiguousarray(row_lower, float),
-                         np.ascontiguousarray(row_upper, float), A.indptr.astype(np.int32),
-                         A.indices.astype(np.int32), np.ascontiguousarray(A.data, float),
+                         np.ascontiguousarray(row_upper, float), np.asarray(A.indptr, np.int32),
+                         np.asarray(A.indices, np.int32), np.ascontiguousarray(A.data, float),
                          np.zeros(n, np.int32))  # every column continuous
     if passed == highspy.HighsStatus.kError:  # e.g. a lower bound above its upper one
         return LpResult(False, None, float("nan"), "HiGHS refused the model")

@@ -218,10 +218,20 @@ class HandGeometry:
     def n_points(self) -> int:
         return sum(len(v) for v in self.samples.values())
 
-    def points(self, link_frames: dict) -> np.ndarray:
-        """Every sample (N, 3) in the frame of ``link_frames`` (link → (R, p))."""
-        out = [v @ np.asarray(link_frames[k][0]).T + np.asarray(link_frames[k][1]).ravel()
-               for k, v in self.samples.items() if k in link_frames]
+    def points(self, link_frames: dict, where: np.ndarray | None = None) -> np.ndarray:
+        """Every sample (N, 3) in the frame of ``link_frames`` (link → (R, p)), or only
+        those ``where`` (N,) bool over them is True (the service's check moves the 3 % of
+        the Barrett's 24k samples that can be near the object, not all)."""
+        out, start = [], 0
+        for k, v in self.samples.items():
+            if k not in link_frames:
+                continue
+            if where is not None:
+                v, start = v[where[start:start + len(v)]], start + len(v)
+                if not len(v):
+                    continue
+            out.append(v @ np.asarray(link_frames[k][0]).T
+                       + np.asarray(link_frames[k][1]).ravel())
         return np.vstack(out) if out else np.zeros((0, 3))
 
     def point_links(self, link_frames: dict) -> np.ndarray:

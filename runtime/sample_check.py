@@ -105,6 +105,19 @@ def _near_distance(surface, p, engine: str = "auto") -> np.ndarray:
     return signed_distance_near(surface, p)
 
 
+def _lower_bound(surface, p, engine: str = "auto") -> np.ndarray:
+    """surface.distance_lower_bound(p) of a superquadric, compiled where numba is installed
+    and ``engine`` allows (numpy's fixed cost per call is most of it for the few dozen
+    groups the box leaves: 190 against 20 µs)."""
+    if engine == "numpy":
+        return surface.distance_lower_bound(p)
+    try:
+        from graspdb.runtime.surface_kernel import distance_lower_bound
+    except ModuleNotFoundError:
+        return surface.distance_lower_bound(p)
+    return distance_lower_bound(surface, p)
+
+
 def _normal_spread_deg(surface, pts: np.ndarray, n: np.ndarray) -> float:
     """The largest angle (deg) between a contact's normal and the surface's normals at four
     points SPREAD_RADIUS away on its tangent plane (projected onto the surface)."""
@@ -119,20 +132,29 @@ CULL_MARGIN = 1e-3  # m beyond REFINE_MARGIN a group's ball must keep to be left
 GRID_SLOPE = 1.5  # a grid's g changes at most this much per m (a distance field: about 1)
 
 
-def _ball_gaps(surface, centres: np.ndarray, radii: np.ndarray) -> np.ndarray | None:
+def _ball_gaps(surface, centres: np.ndarray, radii: np.ndarray,
+               engine: str = "auto") -> np.ndarray | None:
     """(C,) m that balls (centres (C, 3), radii (C,)) keep from the object at least, or
     None where the surface gives no such bound: a superquadric's tangent plane at its
     radial projection (a convex body lies behind it), a grid's g less GRID_SLOPE × the
     radius (a distance field's slope is about 1); a GP's g is no distance."""
     kind = getattr(surface, "kind", None)
     if kind == "superquadric":
-        return surface.distance_lower_bound(centres) - radii
+        # the body lies inside its box (±a, ±b, ±c): the distance to the box is a bound too,
+        # and a tenth of the tangent plane's cost (fractional powers); measured on the
+        # Barrett's passing samples, it leaves 4 % of the groups for the tangent bound
+        half = np.array([surface.a, surface.b, surface.c])
+        gap = np.linalg.norm(np.maximum(np.abs(centres) - half, 0.0), axis=1) - radii
+        close = gap <= REFINE_MARGIN + CULL_MARGIN
+        gap[close] = np.maximum(gap[close], _lower_bound(surface, centres[close], engine)
+                                - radii[close])
+        return gap
     if kind == "sdf_grid":
         return surface.g(centres) - GRID_SLOPE * radii
     return None
 
 
-def _near_samples(surface, geometry, link_frames: dict) -> np.ndarray:
+def _near_samples(surface, geometry, link_frames: dict, engine: str = "auto") -> np.ndarray:
     """(N,) bool over geometry.points(link_frames): the samples whose group's ball
     (HandGeometry.chunks, 1 cm cells) may come within REFINE_MARGIN + CULL_MARGIN of the
     object (``_ball_gaps``); the others lie farther than REFINE_MARGIN from it, and the
@@ -145,22 +167,22 @@ def _near_samples(surface, geometry, link_frames: dict) -> np.ndarray:
     R = np.array([link_frames[k][0] for k in links], float).reshape(-1, 3, 3)
     o = np.array([link_frames[k][1] for k in links], float).reshape(-1, 3)
     world = np.einsum("cij,cj->ci", R[owner], centres) + o[owner]
-    gap = _ball_gaps(surface, world, radii)
+    gap = _ball_gaps(surface, world, radii, engine)
     if gap is None:
         return np.ones(len(label), bool)
     return (gap <= REFINE_MARGIN + CULL_MARGIN)[label]
 
 
-def _real_penetration(hand: HandModel, surface, geometry, hp) -> tuple[float, bool]:
+def _real_penetration(hand: HandModel, surface, geometry, hp,
+                      engine: str = "auto") -> tuple[float, bool]:
     """(m the contact links' real geometry lies inside, whether that is within REAL_TOL and
     every other link keeps FREE_LINK_CLEARANCE outside) for the hand at ``hp``'s frames."""
     # the real links, not the program's spheres: measured, 1 of 26 Allegro samples on the
     # soup can passed everything else and failed the verifier's real penetration
     frames = hp.link_frames
-    P = geometry.points(frames)
-    near = _near_samples(surface, geometry, frames)
-    sd = np.full(len(P), np.inf)  # the others are farther than REFINE_MARGIN
-    sd[near] = surface.distance_estimate(P[near])
+    near = _near_samples(surface, geometry, frames, engine=engine)
+    sd = np.full(len(near), np.inf)  # the others are farther than REFINE_MARGIN
+    sd[near] = surface.distance_estimate(geometry.points(frames, where=near))
     # links without a contact: the verifier allows none of them inside
     off_tips = ~geometry.on_links(frames, hand.contact_links)
     # the dense samples around those near the surface, as the verifier looks (a rim lies
@@ -197,8 +219,9 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     hand's real collision geometry (hands.real_geometry.HandGeometry), whose samples must
     stay within REAL_TOL of the surface's outside. ``engine``: "numpy" keeps the exact
     distances in numpy, else compiled where it can (runtime.repair.ENGINES)."""
-    from graspdb.quality import (ferrari_canny_epsilon, friction_cone_edges,
-                                 gravity_balance_loads, load_wrenches, positively_spans,
+    from graspdb.balance import gravity_balance_loads_cut
+    from graspdb.quality import (ferrari_canny_epsilon, friction_cone_edges_many,
+                                 load_wrenches, positively_spans,
                                  primitive_wrenches)
 
     failed: list[str] = []
@@ -240,7 +263,7 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     # ε on the program's 8-sided pyramids, inside the verifier's 16-sided ones: its hull is
     # inside theirs, so ε ≥ ε_min here means ε ≥ ε_min there, at a tenth of qhull's time
     # (Barrett: 2.6 against 31 ms)
-    edges = np.stack([friction_cone_edges(-v, s.mu, s.cone_sides) for v in n])
+    edges = friction_cone_edges_many(-n, s.mu, s.cone_sides)
     w = primitive_wrenches(pts, edges, s.torque_length)
     eps, sides = float("nan"), s.cone_sides
     if not failed and stop_early and _epsilon_bound(w) < s.epsilon_min:
@@ -268,9 +291,8 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     # a 32-sided pyramid inside the cone of μ(1 − m_μ), turned as the program turns its 8
     # sides, every fourth of its edges being one of them: within 0.5 % of the cone, and the
     # forces of a grasp the program found stay inside it, wherever they lie on its cones
-    cones = np.stack([friction_cone_edges(-v, s.mu * (1 - s.friction_margin),
-                                          4 * s.cone_sides, hint=h)
-                      for v, h in zip(n, np.asarray(hp.tangent_hints, float).reshape(-1, 3))])
+    cones = friction_cone_edges_many(-n, s.mu * (1 - s.friction_margin), 4 * s.cone_sides,
+                                     np.asarray(hp.tangent_hints, float).reshape(-1, 3))
     jac = point_jacobians(hand, hp, [c.link for c in hand.contacts], pts)
     f_min = s.min_normal_force_ratio * hand.max_contact_force
     f_max = hand.max_contact_force
@@ -289,23 +311,14 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     if s.all_loads and s.weight > 0:
         dirs += list(np.vstack([np.eye(3), -np.eye(3)]))
     loads = load_wrenches(s.weight, np.array(dirs), s.centre_of_mass)
-    cuts: list = []
-    for _ in range(CUT_ROUNDS):
-        res = gravity_balance_loads(pts, cones, jac, hand.tau_max, f_lp, np.array(loads),
-                                    s.torque_length, min_normal_force=f_min, force_cuts=cuts,
-                                    lp_options=FAST_OPTIONS)
-        if not res[0].feasible or all(within(r.forces) for r in res):
-            break
-        # the minimal-torque forces went beyond f_max, where other forces may not: cut each
-        # such force off by the tangent plane of ‖f‖ ≤ f_max in its direction and solve
-        # again. Without the cuts, 57 of 107 stored grasps of the default Barrett library
-        # (planned for all six loads, near f_max) failed here; with them 0 do. Every
-        # answer is still checked exactly (``within``)
-        for k, r in enumerate(res):
-            for j, f in enumerate(r.forces):
-                size = float(np.linalg.norm(f))
-                if size > f_max:
-                    cuts.append((k, j, f / size, f_max))
+    # the minimal-torque forces may go beyond f_max, where other forces may not: each such
+    # force is cut off by the tangent plane of ‖f‖ ≤ f_max in its direction and its load
+    # solved again (that load's block alone). Without the cuts, 57 of 107 stored grasps of
+    # the default Barrett library (planned for all six loads, near f_max) failed here; with
+    # them 0 do. Every answer is still checked exactly (``within``)
+    res, _ = gravity_balance_loads_cut(pts, cones, jac, hand.tau_max, f_lp, np.array(loads),
+                                       s.torque_length, f_max, CUT_ROUNDS,
+                                       min_normal_force=f_min, lp_options=FAST_OPTIONS)
     lp, axis = res[0], res[1:]
     axis_forces = None
     if not lp.feasible or not within(lp.forces):
@@ -321,7 +334,7 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     # the rejected ones
     real = float("nan")
     if geometry is not None and not (failed and stop_early):
-        real, clear_links = _real_penetration(hand, surface, geometry, hp)
+        real, clear_links = _real_penetration(hand, surface, geometry, hp, engine)
         if not clear_links:
             failed.append("real_penetration")
     return SampleCheck(not failed, tuple(failed), pts, n, base.contact_distance_m, clear, eps,

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from numba import njit
@@ -219,6 +220,35 @@ def superquadric_distance(sp, P, Q, iterations):
                 break
         out[i] = -dist if _sq_h(sp, px, py, pz) - 1.0 < 0 else dist
     return out
+
+
+@njit(cache=True, fastmath=False)
+def superquadric_lower_bound(sp, P):
+    """Superquadric.distance_lower_bound of points P (N, 3): n · (p − q), q the radial
+    projection of p and n the normal there, one point at a time (N,) m."""
+    out = np.empty(len(P))
+    for i in range(len(P)):
+        px, py, pz = P[i, 0], P[i, 1], P[i, 2]
+        qx, qy, qz = _sq_project(sp, px, py, pz)
+        _, gx, gy, gz = _superquadric(sp, qx, qy, qz)
+        out[i] = ((px - qx) * gx + (py - qy) * gy + (pz - qz) * gz) / math.sqrt(
+            gx * gx + gy * gy + gz * gz)
+    return out
+
+
+@lru_cache(maxsize=32)
+def packed(surface) -> PackedSurface | None:
+    """``pack(surface)``, once per surface."""
+    return pack(surface)
+
+
+def distance_lower_bound(surface, P) -> np.ndarray:
+    """surface.distance_lower_bound(P) (N,) m of a superquadric, compiled."""
+    ps = packed(surface)
+    P = np.array(P, float).reshape(-1, 3)
+    if ps is None or ps.kind != SUPERQUADRIC:
+        return surface.distance_lower_bound(P)
+    return superquadric_lower_bound(ps.params, P)
 
 
 def signed_distance_near(surface, P) -> np.ndarray:

@@ -16,7 +16,7 @@ from source_imports import imports
 
 REPO = Path(__file__).resolve().parents[1]
 #: the bottom modules (graspdb/<name>.py), which every layer may import
-_BASE = {"errors", "validation", "quality", "lp", "processes", "mesh_distance"}
+_BASE = {"errors", "validation", "quality", "balance", "lp", "processes", "mesh_distance"}
 #: subpackage → the graspdb subpackages (and bottom modules) it may import
 ALLOWED = {
     "hands": _BASE | {"hands"},
@@ -25,7 +25,8 @@ ALLOWED = {
     "runtime": _BASE | {"hands", "objects", "databases", "runtime"},
     "builder": _BASE | {"hands", "objects", "databases", "runtime", "builder"},
 }
-BOTTOM = {"errors": set(), "validation": {"errors"}, "quality": {"lp"}, "lp": set(),
+BOTTOM = {"errors": set(), "validation": {"errors"}, "quality": {"lp"},
+          "balance": {"lp", "quality"}, "lp": set(),
           "processes": set(),
           "mesh_distance": {"errors", "validation"}}  # what the bottom modules may import
 

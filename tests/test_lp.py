@@ -50,3 +50,20 @@ def test_rows_with_bounds_on_both_sides_give_the_same_answer_as_the_blocks():
     np.testing.assert_allclose(rows.x, blocks.x, atol=1e-12)
     with pytest.raises(ValueError, match="3 columns, the cost 2"):
         solve_lp_rows([1.0, 1.0], csc_matrix(np.ones((1, 3))), [-np.inf], [1.0])
+
+
+def test_a_kept_solver_gives_each_lp_its_own_answer():
+    """The per-thread HiGHS instance (lp._solver) cleared between LPs: a feasible LP after
+    an infeasible one, and one with other options, answer as each does alone."""
+    from graspdb.lp import FAST_OPTIONS, ColumnMatrix, solve_lp_rows
+    from scipy.sparse import csc_matrix
+
+    A = csc_matrix([[1.0, 1.0], [1.0, -1.0]])
+    first = solve_lp_rows([-1.0, -2.0], A, [-np.inf, 1.0], [4.0, 1.0])
+    assert not solve_lp([1.0], [[1.0]], [-1.0]).ok
+    again = solve_lp_rows([-1.0, -2.0], A, [-np.inf, 1.0], [4.0, 1.0])
+    fast = solve_lp_rows([-1.0, -2.0], ColumnMatrix(A.indptr, A.indices, A.data, A.shape),
+                         [-np.inf, 1.0], [4.0, 1.0], options=FAST_OPTIONS)
+    for r in (first, again, fast):
+        assert r.ok
+        np.testing.assert_allclose(r.x, [2.5, 1.5], atol=1e-9)

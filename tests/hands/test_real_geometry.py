@@ -52,3 +52,20 @@ def test_refine_at_another_radius_still_searches(geometry):
     near, _, _ = geometry.refine(frames, seeds, radius=REFINE_RADIUS)
     wide, _, _ = geometry.refine(frames, seeds, radius=2 * REFINE_RADIUS)
     assert 0 < len(near) < len(wide)
+
+
+def test_points_where_are_the_chosen_rows_of_every_point(geometry):
+    """points(frames, where) is points(frames)[where], for frames of a subset of the links
+    too, and an empty choice gives no points."""
+    from graspdb.hands.registry import load_hand
+    from graspdb.runtime.hand_chain import chain_points
+
+    hand = load_hand("barrett")
+    hp = chain_points(hand, np.array([0.0, 0.0, 0.1]), np.array([0.0, 0.0, 0.0, 1.0]),
+                      np.full(len(hand.revolute_joints), 0.3))
+    rng = np.random.default_rng(0)
+    for frames in (hp.link_frames, dict(list(hp.link_frames.items())[::2])):
+        every = geometry.points(frames)
+        where = rng.uniform(size=len(every)) < 0.05
+        np.testing.assert_array_equal(geometry.points(frames, where=where), every[where])
+        assert geometry.points(frames, where=np.zeros(len(every), bool)).shape == (0, 3)

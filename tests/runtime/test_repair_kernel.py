@@ -161,3 +161,21 @@ def test_the_compiled_superquadric_distance_is_its_own(k):
                                atol=1e-12)
     grid = _surfaces()[2]
     np.testing.assert_array_equal(signed_distance_near(grid, P), grid.signed_distance_near(P))
+
+
+@pytest.mark.parametrize("k", range(2))
+def test_the_compiled_lower_bound_is_the_superquadrics_and_a_bound(k):
+    """surface_kernel.distance_lower_bound against Superquadric.distance_lower_bound, and
+    below the exact distance everywhere (near the centre too, where the projection nudges
+    the point) outside it; a grid passes through to its own method's error."""
+    from graspdb.runtime.surface_kernel import distance_lower_bound
+
+    s = _surfaces()[k]
+    P = np.random.default_rng(k + 5).normal(size=(300, 3)) * 0.05
+    P[0] = 0.0  # the centre: no ray
+    got = distance_lower_bound(s, P)
+    np.testing.assert_allclose(got, s.distance_lower_bound(P), rtol=1e-12, atol=1e-15)
+    exact = s.signed_distance(P)
+    assert np.all(got[exact > 0] <= exact[exact > 0] + 1e-9) and np.all(got[exact < 0] < 0)
+    with pytest.raises(AttributeError):
+        distance_lower_bound(_surfaces()[2], P)  # a grid has no such bound

@@ -313,7 +313,7 @@ def test_samples_left_out_of_the_real_geometry_check_are_far_from_the_object(sam
             got = sc._real_penetration(s.hand, s.surface, g, hp)
             orig = sc._near_samples
             try:
-                sc._near_samples = lambda surface, geometry, frames: np.ones(
+                sc._near_samples = lambda surface, geometry, frames, **kw: np.ones(
                     len(geometry.points(frames)), bool)  # every sample
                 assert sc._real_penetration(s.hand, s.surface, g, hp) == got
             finally:
@@ -345,7 +345,7 @@ def test_on_a_grid_the_samples_left_out_are_far_and_the_verdict_the_same(sampler
         got = sc._real_penetration(s.hand, grid, g, hp)
         orig = sc._near_samples
         try:
-            sc._near_samples = lambda surface, geometry, frames: np.ones(
+            sc._near_samples = lambda surface, geometry, frames, **kw: np.ones(
                 len(geometry.points(frames)), bool)
             assert sc._real_penetration(s.hand, grid, g, hp) == got
         finally:

@@ -1,0 +1,191 @@
+"""graspdb/balance.py: the gravity-balance LPs on contacts whose answers are known (a sphere's
+equator, one finger under a weight)."""
+
+import numpy as np
+import pytest
+from grasp_cases import RADIUS, equator_dirs, sphere_grasp
+
+from graspdb.balance import GravityBalance, gravity_balance
+from graspdb.quality import friction_cone_edges
+
+
+def _balance_case(f_max=10.0, tau_max=10.0, wrench_ext=None, torque_length=RADIUS,
+                  min_normal_force=0.0):
+    points, edges = sphere_grasp(equator_dirs(), 0.5)
+    jac = np.zeros((3, 3, 9))
+    for j in range(3):
+        jac[j, :, 3 * j:3 * j + 3] = np.eye(3)  # each finger owns 3 joints, tau = f
+    w = np.array([0, 0, -1.0, 0, 0, 0]) if wrench_ext is None else wrench_ext
+    res = gravity_balance(points, edges, jac, np.full(9, tau_max), f_max, w, torque_length,
+                          min_normal_force)
+    return points, edges, w, res
+
+
+def test_gravity_balance_with_a_least_normal_force_squeezes_every_finger():
+    """Minimal torques hold a 1 N weight by friction alone, pushing little; with a least
+    normal force of 2 N every finger pushes at least that (still balanced, in its cone),
+    and more than f_max allows is infeasible."""
+    points, _, w, free = _balance_case()
+    points, _, _, res = _balance_case(min_normal_force=2.0)
+    assert free.feasible and res.feasible
+    normal_in = -points / RADIUS
+    fn_free = np.sum(free.forces * normal_in, axis=1)
+    fn = np.sum(res.forces * normal_in, axis=1)
+    assert fn_free.min() < 2.0 - 1e-6 and fn.min() >= 2.0 - 1e-6
+    np.testing.assert_allclose(res.forces.sum(axis=0) + w[:3], 0.0, atol=1e-6)
+    assert res.torque_sum > free.torque_sum
+    assert not _balance_case(min_normal_force=11.0)[3].feasible
+
+
+def test_gravity_balance_holds_1N_weight():
+    points, edges, w, res = _balance_case()
+    assert isinstance(res, GravityBalance) and res.feasible
+    np.testing.assert_allclose(res.forces.sum(axis=0) + w[:3], 0.0, atol=1e-6)
+    np.testing.assert_allclose(np.cross(points, res.forces).sum(axis=0) + w[3:], 0.0, atol=1e-6)
+    np.testing.assert_allclose(res.joint_torques, res.forces.ravel(), atol=1e-9)
+    assert res.torque_sum == pytest.approx(np.abs(res.joint_torques).sum(), abs=1e-7)
+    for j in range(3):  # each force lies in its friction cone (normal = -point / R)
+        normal = -points[j] / RADIUS
+        fn = res.forces[j] @ normal
+        assert fn > 0 and np.linalg.norm(res.forces[j] - fn * normal) <= 0.5 * fn + 1e-9
+        assert np.linalg.norm(res.forces[j]) <= 10.0 + 1e-9
+
+
+@pytest.mark.parametrize("length", [0.01, 1.0])
+def test_gravity_balance_uses_physical_torque(length):
+    # Weight applied 1 cm off-centre: torque about the origin in N m, not scaled.
+    w = np.array([0, 0, -1.0, -0.01, 0.0, 0.0])
+    points, _, _, res = _balance_case(wrench_ext=w, torque_length=length)
+    assert res.feasible
+    np.testing.assert_allclose(res.forces.sum(axis=0) + w[:3], 0.0, atol=1e-6)
+    np.testing.assert_allclose(np.cross(points, res.forces).sum(axis=0) + w[3:], 0.0, atol=1e-6)
+
+
+def test_gravity_balance_torque_sum_independent_of_torque_length():
+    sums = [_balance_case(torque_length=L)[3].torque_sum for L in (0.01, 0.05, 1.0)]
+    np.testing.assert_allclose(sums, sums[0], rtol=1e-6)
+
+
+@pytest.mark.parametrize("kwargs", [dict(f_max=0.1), dict(tau_max=0.01)])
+def test_gravity_balance_infeasible_with_tight_limits(kwargs):
+    *_, res = _balance_case(**kwargs)
+    assert not res.feasible
+    assert res.forces is None and res.joint_torques is None
+    assert np.isnan(res.torque_sum)
+
+
+def test_the_least_grip_for_every_axis_load_of_three_equator_contacts():
+    """Three fingers at 120° on the equator of a sphere, μ 0.5, a 1 N weight: along ±z each
+    finger's friction carries a third, so each needs (1/3)/μ' N (μ' the pyramid's friction
+    straight up: its steepest edge's vertical over normal component); the sideways loads
+    need more of the fingers they push against; too weak a finger (f_max 0.5 N) makes it
+    infeasible."""
+    from graspdb.balance import squeeze_for_all_loads
+
+    points, edges = sphere_grasp(equator_dirs(), 0.5, 32)
+    jac, tau = np.zeros((3, 3, 3)), np.ones(3)
+    axes = np.vstack([np.eye(3), -np.eye(3)])
+    loads = np.hstack([axes, np.zeros((6, 3))])
+    inward = -points / RADIUS
+    mu_up = np.max(edges[:, :, 2] / np.einsum("fmd,fd->fm", edges, inward), axis=1)
+    down = squeeze_for_all_loads(points, edges, jac, tau, 10.0, loads[5:], RADIUS)
+    np.testing.assert_allclose(down.normal_forces, (1 / 3) / mu_up, rtol=1e-6)
+    np.testing.assert_allclose(down.forces[0].sum(axis=0), [0, 0, 1], atol=1e-9)
+    every = squeeze_for_all_loads(points, edges, jac, tau, 10.0, loads, RADIUS)
+    assert every.feasible and np.all(every.normal_forces >= down.normal_forces - 1e-9)
+    for k, load in enumerate(loads):  # each load balanced, no finger beyond its grip
+        np.testing.assert_allclose(every.forces[k].sum(axis=0), -load[:3], atol=1e-9)
+        fn = np.einsum("fd,fd->f", every.forces[k], -points / RADIUS)
+        assert np.all(fn <= every.normal_forces + 1e-9)
+    assert not squeeze_for_all_loads(points, edges, jac, tau, 0.5, loads, RADIUS).feasible
+
+
+@pytest.mark.parametrize("tilt_deg", [0.0, 30.0])
+def test_a_force_cut_bounds_the_fingers_force_along_its_direction_in_its_loads_block(tilt_deg):
+    """One finger at the origin pushing up (+z) holds a weight W pushing down: its force
+    must be (0, 0, W), so the cut d · f ≤ b with d at ``tilt_deg`` from +z is feasible
+    exactly when b ≥ W cos(tilt). The same cut in the block of a second load that needs no
+    force (zero wrench) changes nothing."""
+    from graspdb.balance import gravity_balance_loads
+
+    W, t = 2.0, np.radians(tilt_deg)
+    points = np.zeros((1, 3))
+    edges = friction_cone_edges(np.array([0.0, 0.0, 1.0]), 0.5, 8)[None]
+    jac = np.eye(3)[None]  # τ = f: three unit joints
+    loads = np.array([[0, 0, -W, 0, 0, 0], [0, 0, 0, 0, 0, 0]], float)
+    d = np.array([np.sin(t), 0.0, np.cos(t)])
+    need = W * np.cos(t)
+
+    def solve(bound, k=0):
+        return gravity_balance_loads(points, edges, jac, np.full(3, 10.0), 10.0, loads, RADIUS,
+                                     force_cuts=[(k, 0, d, bound)])
+
+    ok = solve(need * 1.001)
+    assert ok[0].feasible and ok[1].feasible
+    np.testing.assert_allclose(ok[0].forces[0], [0, 0, W], atol=1e-7)
+    np.testing.assert_allclose(ok[1].forces[0], 0.0, atol=1e-9)
+    assert not solve(need * 0.999)[0].feasible
+    assert solve(need * 0.5, k=1)[0].feasible  # the second load's block: its force is 0
+
+
+def test_loads_in_one_lp_with_cuts_are_each_loads_own_lp():
+    """gravity_balance_loads' block-diagonal LP (its matrix laid out column by column, a
+    cut in one block) has, per load, the minimal Σ|τ| of that load alone (the blocks share
+    no variable): three equator contacts, the weight down and along ±x."""
+    from graspdb.balance import gravity_balance_loads
+    from graspdb.quality import load_wrenches
+
+    points = RADIUS * equator_dirs()
+    edges = np.stack([friction_cone_edges(-p, 0.8, 8) for p in points])
+    jac = np.stack([np.eye(3)[:, [0, 1, 2]] for _ in range(3)])  # τ = f, shared joints
+    loads = load_wrenches(2.0, np.array([[0, 0, -1.0], [1.0, 0, 0], [-1.0, 0, 0]]))
+    cut = [(2, 1, np.array([0.0, 0.0, 1.0]), 0.3)]
+    both = gravity_balance_loads(points, edges, jac, np.full(3, 20.0), 10.0, loads, RADIUS,
+                                 min_normal_force=0.5, force_cuts=cut)
+    for k in range(3):
+        alone = gravity_balance_loads(points, edges, jac, np.full(3, 20.0), 10.0,
+                                      loads[k:k + 1], RADIUS,
+                                      min_normal_force=0.5 if k == 0 else 0.0,
+                                      force_cuts=[(0, 1, cut[0][2], 0.3)] if k == 2 else ())
+        assert both[k].feasible and alone[0].feasible
+        assert both[k].torque_sum == pytest.approx(alone[0].torque_sum, abs=1e-9)
+        np.testing.assert_allclose(both[k].forces.sum(axis=0), -loads[k][:3], atol=1e-7)
+    assert both[2].forces[1] @ cut[0][2] <= 0.3 + 1e-9
+
+
+def test_cutting_planes_bring_each_force_within_its_limit_solving_only_the_cut_loads():
+    """Three equator fingers (μ 0.9, τ = f) and a 7 N weight along ±x, ±y, ±z: the minimal
+    torques push the finger facing the +x load with all 7 N. With a 6 N limit the cut
+    leaves it 6 N and the two others carry the rest by friction, one LP more, the other
+    loads' answers untouched; with 5 N two more loads are cut and still held; with 3 N no
+    grip holds the +x load. One round is the LP alone."""
+    from graspdb.balance import gravity_balance_loads, gravity_balance_loads_cut
+    from graspdb.quality import load_wrenches
+
+    points, edges = sphere_grasp(equator_dirs(), 0.9)
+    jac = np.zeros((3, 3, 9))
+    for j in range(3):
+        jac[j, :, 3 * j:3 * j + 3] = np.eye(3)
+    loads = load_wrenches(7.0, np.vstack([np.eye(3), -np.eye(3)]))
+    args = (points, edges, jac, np.full(9, 50.0), 20.0, loads, RADIUS)
+    plain = gravity_balance_loads(*args, min_normal_force=0.5)
+    assert np.linalg.norm(plain[0].forces, axis=1).max() == pytest.approx(7.0, abs=1e-6)
+
+    one, n = gravity_balance_loads_cut(*args, 6.0, 1, min_normal_force=0.5)
+    assert n == 1 and all(np.array_equal(a.forces, b.forces) for a, b in zip(one, plain))
+
+    cut, n = gravity_balance_loads_cut(*args, 6.0, 8, min_normal_force=0.5)
+    assert n == 2 and all(r.feasible for r in cut)
+    for k, r in enumerate(cut):
+        assert np.linalg.norm(r.forces, axis=1).max() <= 6.0 * (1 + 1e-3)
+        np.testing.assert_allclose(r.forces.sum(axis=0), -loads[k, :3], atol=1e-7)
+        np.testing.assert_allclose(np.cross(points, r.forces).sum(axis=0), 0.0, atol=1e-7)
+        if k:  # within the limit at once: not solved again
+            np.testing.assert_array_equal(r.forces, plain[k].forces)
+    assert np.linalg.norm(cut[0].forces, axis=1).max() == pytest.approx(6.0, abs=1e-6)
+
+    five, _ = gravity_balance_loads_cut(*args, 5.0, 12, min_normal_force=0.5)
+    assert all(r.feasible and np.linalg.norm(r.forces, axis=1).max() <= 5.0 * (1 + 1e-3)
+               for r in five)
+    weak, _ = gravity_balance_loads_cut(*args, 3.0, 12, min_normal_force=0.5)
+    assert not any(r.feasible for r in weak) and weak[0].forces is None
