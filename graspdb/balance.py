@@ -8,6 +8,7 @@ The offline verifier (builder/verify.py) and the service's check of the grasps i
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,6 +32,7 @@ class GravityBalance:
     joint_torques: np.ndarray | None
     torque_sum: float
     message: str
+    timed_out: bool = False  # the LP ran out of its deadline: not feasible, not infeasible
 
 
 def _validate_balance_inputs(p, e, jac, tau_max, f_max, w_ext) -> None:
@@ -165,17 +167,20 @@ def gravity_balance_loads(points, edges, jacobians, tau_max, f_max, wrenches,
 def gravity_balance_loads_cut(points, edges, jacobians, tau_max, f_max, wrenches,
                               torque_length: float, force_limit: float, rounds: int,
                               min_normal_force: float = 0.0, lp_options: dict | None = None,
-                              slack: float = 1e-3) -> tuple[list[GravityBalance], int]:
+                              slack: float = 1e-3, deadline: float | None = None
+                              ) -> tuple[list[GravityBalance], int]:
     """``gravity_balance_loads`` whose forces keep ‖f_j‖ ≤ ``force_limit`` (N) where the
     LP's bound on Σ of a finger's edge coefficients (``f_max``) lets larger ones in: a
     force of a load's answer beyond ``force_limit`` × (1 + ``slack``) is cut off by the
     tangent plane of that ball in its direction and the loads so cut are solved again
     (their blocks alone: the others' answers stand, since no block shares a variable),
     ``rounds`` LPs at most. Returns the answers (a load's may still go beyond the limit
-    when the rounds run out: the caller checks) and the LPs solved."""
+    when the rounds run out: the caller checks) and the LPs solved. ``deadline``
+    (time.perf_counter() s): no LP runs past it; one that would is stopped and every
+    answer says ``timed_out``."""
     lp = _LoadsLP(points, edges, jacobians, tau_max, f_max, wrenches, torque_length,
                   min_normal_force, True)
-    out = lp.solve(range(len(lp.W)), (), lp_options)
+    out = lp.solve(range(len(lp.W)), (), lp_options, deadline)
     cuts, solved = [], 1
     while solved < rounds and out[0].feasible:
         over = [k for k, r in enumerate(out)
@@ -187,7 +192,7 @@ def gravity_balance_loads_cut(points, edges, jacobians, tau_max, f_max, wrenches
                 size = float(np.linalg.norm(f))
                 if size > force_limit:
                     cuts.append((k, j, f / size, force_limit))
-        again = lp.solve(over, [c for c in cuts if c[0] in over], lp_options)
+        again = lp.solve(over, [c for c in cuts if c[0] in over], lp_options, deadline)
         solved += 1
         if not again[0].feasible:
             return [again[0]] * len(out), solved
@@ -223,9 +228,11 @@ class _LoadsLP:
         b_eq[:, 3:] /= torque_length  # same scaling on both sides keeps physical meaning
         self.b_eq = b_eq
 
-    def solve(self, loads, force_cuts, lp_options) -> list[GravityBalance]:
+    def solve(self, loads, force_cuts, lp_options, deadline: float | None = None
+              ) -> list[GravityBalance]:
         """The answers for ``loads`` (indices into the wrenches), in that order, with the
-        ``force_cuts`` of those loads (gravity_balance_loads' form), in one LP."""
+        ``force_cuts`` of those loads (gravity_balance_loads' form), in one LP, stopped at
+        ``deadline`` (time.perf_counter() s) if it has one."""
         loads = list(loads)
         e, m, width = self.e, self.e.shape[1], self.width
         blocks = [self.made[self.mins[k]] for k in loads]
@@ -264,9 +271,12 @@ class _LoadsLP:
         res = solve_lp_rows(cost, A, row_lower, row_upper,
                             upper=np.tile(np.r_[np.full(n_a, np.inf), self.tau_max],
                                           len(loads)),
-                            options=lp_options)
+                            options=lp_options,
+                            time_limit=None if deadline is None
+                            else deadline - time.perf_counter())
         if not res.ok:
-            return [GravityBalance(False, None, None, float("nan"), res.message)] * len(loads)
+            return [GravityBalance(False, None, None, float("nan"), res.message,
+                                   res.timed_out)] * len(loads)
         out = []
         for i, b in enumerate(blocks):
             x = res.x[i * width:(i + 1) * width]

@@ -33,6 +33,7 @@ class LpResult:
     x: np.ndarray | None
     objective: float
     message: str
+    timed_out: bool = False  # stopped at its time limit: neither feasible nor not
 
 
 def solve_lp(cost, a_ub=None, b_ub=None, a_eq=None, b_eq=None, lower=0.0,
@@ -111,10 +112,12 @@ def _solver(highspy, options: dict | None):
 
 
 def solve_lp_rows(cost, A, row_lower, row_upper, lower=0.0, upper=np.inf,
-                  options: dict | None = None) -> LpResult:
+                  options: dict | None = None, time_limit: float | None = None) -> LpResult:
     """minimise cᵀx subject to row_lower ≤ A x ≤ row_upper, lower ≤ x ≤ upper, with A a
-    scipy CSC matrix (m, n) as it is (equal bounds make a row an equality). ``options``:
-    HiGHS options over OPTIONS (e.g. FAST_OPTIONS)."""
+    scipy CSC matrix (m, n) or a ColumnMatrix as it is (equal bounds make a row an
+    equality). ``options``: HiGHS options over OPTIONS (e.g. FAST_OPTIONS).
+    ``time_limit`` (s): HiGHS stops there and the result says ``timed_out`` (the service's
+    check keeps a query's budget: tests/test_lp.py)."""
     import highspy
 
     c = np.ascontiguousarray(cost, float)
@@ -135,10 +138,21 @@ def solve_lp_rows(cost, A, row_lower, row_upper, lower=0.0, upper=np.inf,
                          np.zeros(n, np.int32))  # every column continuous
     if passed == highspy.HighsStatus.kError:  # e.g. a lower bound above its upper one
         return LpResult(False, None, float("nan"), "HiGHS refused the model")
-    h.run()
+    if time_limit is not None:
+        if not time_limit > 0:
+            return LpResult(False, None, float("nan"), "no time left", timed_out=True)
+        # HiGHS measures its limit on the instance's run clock, which every LP the kept
+        # instance ran adds to (clearModel does not reset it)
+        h.setOptionValue("time_limit", h.getRunTime() + float(time_limit))
+    try:
+        h.run()
+    finally:
+        if time_limit is not None:  # the kept instance's other LPs run without it
+            h.setOptionValue("time_limit", float("inf"))
     status = h.getModelStatus()
     message = h.modelStatusToString(status)
     if status != highspy.HighsModelStatus.kOptimal:
-        return LpResult(False, None, float("nan"), message)
+        return LpResult(False, None, float("nan"), message,
+                        timed_out=status == highspy.HighsModelStatus.kTimeLimit)
     return LpResult(True, np.array(h.getSolution().col_value, float),
                     float(h.getInfo().objective_function_value), message)

@@ -27,13 +27,16 @@ so that what passes here passes there (tests/runtime/test_sample_check.py compar
   weight along each of ±x, ±y, ±z too (an LP each: the certificate the verifier checks).
 
 In that order, stopping at the first that fails, except that the real links come last: they
-reject seldom and cost as much as ε. Object frame, SI units. scipy (qhull) and highspy
+reject seldom and cost as much as ε. Given a deadline, the check stops between its steps once
+it has passed (the LP at it) and fails with "budget". Object frame, SI units. scipy (qhull) and highspy
 (HiGHS) are imported on the first check only: a service that never samples stays as light
 as before.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -54,6 +57,7 @@ REAL_TOL = 9e-4  # m of the real hand geometry inside: the verifier allows 1 mm;
 # left for the distance estimate (measured within 0.016 mm of the verifier's on 20 Barrett grasps)
 FACE_TOL = 1e-5  # m beyond the pad's face (the verifier allows 0.5 mm)
 FREE_LINK_CLEARANCE = 1e-4  # m the real links without a contact keep outside (the verifier: 0)
+FULL_HULL_FACTOR = 6.0  # the full pyramids' qhull against the half's, at most (measured 5)
 CUT_ROUNDS = 6  # LPs at most per check: forces beyond f_max cut off by tangent planes
 
 
@@ -103,6 +107,10 @@ def _near_distance(surface, p, engine: str = "auto") -> np.ndarray:
     except ModuleNotFoundError:
         return surface.signed_distance_near(p)
     return signed_distance_near(surface, p)
+
+
+def _late(deadline: float | None) -> bool:
+    return deadline is not None and time.perf_counter() > deadline
 
 
 def _lower_bound(surface, p, engine: str = "auto") -> np.ndarray:
@@ -173,18 +181,23 @@ def _near_samples(surface, geometry, link_frames: dict, engine: str = "auto") ->
     return (gap <= REFINE_MARGIN + CULL_MARGIN)[label]
 
 
-def _real_penetration(hand: HandModel, surface, geometry, hp,
-                      engine: str = "auto") -> tuple[float, bool]:
+def _real_penetration(hand: HandModel, surface, geometry, hp, engine: str = "auto",
+                      deadline: float | None = None) -> tuple[float, bool | None]:
     """(m the contact links' real geometry lies inside, whether that is within REAL_TOL and
-    every other link keeps FREE_LINK_CLEARANCE outside) for the hand at ``hp``'s frames."""
+    every other link keeps FREE_LINK_CLEARANCE outside) for the hand at ``hp``'s frames;
+    (nan, None) when ``deadline`` passed before the dense samples."""
     # the real links, not the program's spheres: measured, 1 of 26 Allegro samples on the
     # soup can passed everything else and failed the verifier's real penetration
     frames = hp.link_frames
+    if _late(deadline):
+        return float("nan"), None
     near = _near_samples(surface, geometry, frames, engine=engine)
     sd = np.full(len(near), np.inf)  # the others are farther than REFINE_MARGIN
     sd[near] = surface.distance_estimate(geometry.points(frames, where=near))
     # links without a contact: the verifier allows none of them inside
     off_tips = ~geometry.on_links(frames, hand.contact_links)
+    if _late(deadline):
+        return float("nan"), None
     # the dense samples around those near the surface, as the verifier looks (a rim lies
     # deeper than the coarse samples say)
     Q, _, q_tip = geometry.refine(frames, sd < REFINE_MARGIN, hand.contact_links)
@@ -213,12 +226,16 @@ def _epsilon_bound(w: np.ndarray) -> float:
 
 def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, contact_points,
                  settings: CheckSettings, stop_early: bool = True,
-                 geometry=None, engine: str = "auto") -> SampleCheck:
+                 geometry=None, engine: str = "auto",
+                 deadline: float | None = None) -> SampleCheck:
     """Check a grasp: palm pose (3,) m, (4,) xyzw and angles θ (nθ,) rad, object frame,
     touching at ``contact_points`` (F, 3) m (runtime.repair.Repaired's). ``geometry``: the
     hand's real collision geometry (hands.real_geometry.HandGeometry), whose samples must
     stay within REAL_TOL of the surface's outside. ``engine``: "numpy" keeps the exact
-    distances in numpy, else compiled where it can (runtime.repair.ENGINES)."""
+    distances in numpy, else compiled where it can (runtime.repair.ENGINES).
+    ``deadline`` (time.perf_counter() s): the check stops once it has passed — between
+    its steps, and the LP at it — and fails with "budget": neither accepted nor refused
+    (a query's budget is kept to within one step, the longest about 1 ms)."""
     from graspdb.balance import gravity_balance_loads_cut
     from graspdb.quality import (ferrari_canny_epsilon, friction_cone_edges_many,
                                  load_wrenches, positively_spans,
@@ -259,6 +276,9 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     free = np.array([j.held_at is None for j in hand.revolute_joints])
     if np.any(free & ((theta < lo - JOINT_TOL) | (theta > hi + JOINT_TOL))):
         failed.append("joint_limit")
+    if _late(deadline) and not (failed and stop_early):
+        return SampleCheck(False, (*failed, "budget"), pts, n, float(np.max(np.abs(d))), clear,
+                           float("nan"))
     s = settings
     # ε on the program's 8-sided pyramids, inside the verifier's 16-sided ones: its hull is
     # inside theirs, so ε ≥ ε_min here means ε ≥ ε_min there, at a tenth of qhull's time
@@ -274,11 +294,18 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
         # smaller ε) at a fifth of qhull's time in 6-D (0.5 against 2.5 ms, 3 fingers); the
         # full pyramids only where that falls short of ε_min (measured on the default
         # libraries' samples: enough for 94 % (Barrett) and 50 % (iCub) of those that pass)
+        half_s = 0.0
         if s.cone_sides % 2 == 0 and s.cone_sides >= 6:
-            sides = s.cone_sides // 2
+            sides, t = s.cone_sides // 2, time.perf_counter()
             eps = ferrari_canny_epsilon(w.reshape(len(pts), s.cone_sides, 6)[:, ::2]
                                         .reshape(-1, 6))
+            half_s = time.perf_counter() - t
         if not eps >= s.epsilon_min:
+            # the full pyramids' hull cannot be stopped once begun, and takes about five
+            # times the half's (iCub: 3.4 against 0.7 ms): begun only if that fits
+            if _late(None if deadline is None else deadline - FULL_HULL_FACTOR * half_s):
+                return SampleCheck(False, (*failed, "budget"), pts, n,
+                                   float(np.max(np.abs(d))), clear, eps)
             eps, sides = ferrari_canny_epsilon(w), s.cone_sides
     # ε > 0 is the origin's distance inside the hull of the wrenches, so they span it
     # positively: the verifier's second test (an LP) adds nothing once ε ≥ ε_min > 0
@@ -288,6 +315,8 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     base = SampleCheck(not failed, tuple(failed), pts, n, float(np.max(np.abs(d))), clear, eps)
     if failed and stop_early:
         return base
+    if _late(deadline):
+        return dataclasses.replace(base, ok=False, failed=(*failed, "budget"))
     # a 32-sided pyramid inside the cone of μ(1 − m_μ), turned as the program turns its 8
     # sides, every fourth of its edges being one of them: within 0.5 % of the cone, and the
     # forces of a grasp the program found stay inside it, wherever they lie on its cones
@@ -318,8 +347,11 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     # them 0 do. Every answer is still checked exactly (``within``)
     res, _ = gravity_balance_loads_cut(pts, cones, jac, hand.tau_max, f_lp, np.array(loads),
                                        s.torque_length, f_max, CUT_ROUNDS,
-                                       min_normal_force=f_min, lp_options=FAST_OPTIONS)
+                                       min_normal_force=f_min, lp_options=FAST_OPTIONS,
+                                       deadline=deadline)
     lp, axis = res[0], res[1:]
+    if lp.timed_out:
+        return dataclasses.replace(base, ok=False, failed=(*failed, "budget"))
     axis_forces = None
     if not lp.feasible or not within(lp.forces):
         # with the axis loads in the same LP, infeasible means "not all of them"
@@ -334,7 +366,9 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     # the rejected ones
     real = float("nan")
     if geometry is not None and not (failed and stop_early):
-        real, clear_links = _real_penetration(hand, surface, geometry, hp, engine)
+        real, clear_links = _real_penetration(hand, surface, geometry, hp, engine, deadline)
+        if clear_links is None:  # stopped at the deadline
+            return dataclasses.replace(base, ok=False, failed=(*failed, "budget"))
         if not clear_links:
             failed.append("real_penetration")
     return SampleCheck(not failed, tuple(failed), pts, n, base.contact_distance_m, clear, eps,

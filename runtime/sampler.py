@@ -67,70 +67,90 @@ class SampledGrasp:
     anchor_row: int = -1  # the stored grasp it started from (or is nearest to)
 
 
+# s of the budget a check leaves at its end: it stops between its steps, and its longest
+# step begun just before its deadline runs on (measured on the Barrett's 10 ms queries: the
+# real geometry's dense samples up to 1.4 ms, the LP's stop 0.6 ms)
+CHECK_RESERVE = 1e-3
+
+
 class Costs:
-    """Running estimates (s) of a repair and of a check on a library, for keeping to a
-    budget: a repair of at most k steps costs ``overhead`` + (the 90th percentile of the
-    last ``keep`` repairs' evaluations, at most k + 1) × (the 90th percentile of their
-    time per evaluation) — most stop well before k (budgeting every repair for all k
-    steps left the iCub's 10 ms queries a third as many checks) — and a check the 90th
-    percentile of the last ``keep`` checks (one that passes takes up to twice one that
-    fails early); 0 before any (LibrarySampler.warm_up measures the first). An estimate
-    above what a budget leaves would never be measured again (nothing is begun), so a
-    few slow measurements (a busy machine during the warm-up) would stop every later
-    query from checking anything — measured: the iCub's 10 ms queries 0 of 60 answered
-    in one run, 45 in the next. So each time the budget turns a check (a repair) away, the
-    estimate is brought down (``turned_away``) until one is begun and measured again."""
+    """Running estimates (s) of a repair on a library, for keeping to a budget: a repair of
+    at most k steps costs ``overhead`` + (the 90th percentile of the last ``keep`` repairs'
+    evaluations, at most k + 1) × (the 90th percentile of their time per evaluation) —
+    most stop well before k (budgeting every repair for all k steps left the iCub's 10 ms
+    queries a third as many checks); 0 before any (LibrarySampler.warm_up measures the
+    first). An estimate above what a budget leaves would never be measured again (nothing
+    is begun), so a few slow measurements (a busy machine during the warm-up) would stop
+    every later query from repairing anything. So each time the budget turns a repair
+    away, the estimate is brought down (``turned_away``) until one is begun and measured
+    again.
+
+    A check stops at the deadline (runtime/sample_check.py), so it needs no such estimate;
+    but one begun with less time left than the quickest checks that passed
+    (``check_s``: the 10th percentile of the last ``keep`` passing checks) would only be
+    stopped: it is not begun (measured on the Barrett's 10 ms queries, such checks ran
+    about 1 ms past the deadline before their first stop), and each time that turns one
+    away the estimate comes down by a tenth, as the repair's does."""
 
     def __init__(self, keep: int = 64):
         self._step: deque = deque(maxlen=keep)
         self._evals: deque = deque(maxlen=keep)
-        self._check: deque = deque(maxlen=keep)
+        self._passed: deque = deque(maxlen=keep)
         self.overhead = 0.0  # s per repair call, whatever its steps
-        self._est = [0.0, 0.0, 0.0]  # s per evaluation, evaluations, s per check
+        self._est = [0.0, 0.0, 0.0]  # s per evaluation, evaluations, s per passing check
 
     def clear(self) -> None:
         self._step.clear()
         self._evals.clear()
-        self._check.clear()
+        self._passed.clear()
         self.overhead = 0.0
         self._est = [0.0, 0.0, 0.0]
 
     def _refresh(self, *kinds: int) -> None:
-        """The estimates of the windows ``kinds`` (0 step, 1 evaluations, 2 check) that
-        changed (kept, not computed per query: a percentile of 64 values costs about as
-        much as a repair step)."""
-        windows = (self._step, self._evals, self._check)
+        """The estimates of the windows ``kinds`` (0 step, 1 evaluations) that changed
+        (kept, not computed per query: a percentile of 64 values costs about as much as a
+        repair step)."""
+        windows = (self._step, self._evals, self._passed)
         for k in kinds:
-            self._est[k] = float(np.percentile(windows[k], 90)) if windows[k] else 0.0
+            q = 10 if k == 2 else 90
+            self._est[k] = float(np.percentile(windows[k], q)) if windows[k] else 0.0
 
     def add_repair(self, seconds: float, evaluations: int) -> None:
         self._step.append(max(seconds - self.overhead, 0.0) / evaluations)
         self._evals.append(evaluations)
         self._refresh(0, 1)
 
-    def add_check(self, seconds: float) -> None:
-        self._check.append(seconds)
+    def add_passed_check(self, seconds: float) -> None:
+        self._passed.append(seconds)
         self._refresh(2)
 
-    def turned_away(self, what: str) -> None:
-        """The budget turned a "check" or a "repair" away: drop its longest measurement, or
-        with three or fewer left (the warm-up's, which a process just started can make
-        slow: measured, a sampling worker's froze every later query) shorten them all by a
-        fifth, so that the estimate comes down until one is begun and measured again."""
-        window = self._check if what == "check" else self._step
+    def turned_away(self, what: str = "repair") -> None:
+        """The budget turned a "repair" away: drop the longest measurement, or with three
+        or fewer left (the warm-up's, which a process just started can make slow:
+        measured, a sampling worker's froze every later query) shorten them all by a fifth,
+        so that the estimate comes down until one is begun and measured again. A "check":
+        every passing check's time shortened by a tenth."""
+        if what == "check":
+            kept = [0.9 * v for v in self._passed]
+            self._passed.clear()
+            self._passed.extend(kept)
+            self._refresh(2)
+            return
+        window = self._step
         if len(window) > 3:
             window.remove(max(window))
         elif window:
             kept = [0.8 * v for v in window]
             window.clear()
             window.extend(kept)
-        self._refresh(2 if what == "check" else 0)
+        self._refresh(0)
 
     def repair_s(self, iterations: int) -> float:
         """A repair of at most ``iterations`` steps (it evaluates one more than it steps)."""
         return self.overhead + self._est[0] * min(iterations + 1, max(self._est[1], 1.0))
 
     def check_s(self) -> float:
+        """The least time a check that may pass needs (0 before any passed)."""
         return self._est[2]
 
 
@@ -287,8 +307,8 @@ class LibrarySampler:
         """Repair and check stored grasps once untimed — loading (or, the first time on a
         machine, compiling) the repair kernel and importing the check's solvers outside
         any query's budget — then time them for ``costs``' first figures: a repair's cost
-        per call from one of 1 and one of FAR_STEPS + SETTLE + 1 evaluations, and the
-        check of up to WARM_CHECKS stored grasps slid a little."""
+        per call from one of 1 and one of FAR_STEPS + SETTLE + 1 evaluations; and check up
+        to WARM_CHECKS stored grasps slid a little (the check's own caches)."""
         if not len(self.joints):
             return
         if self.geometry is not None:  # its refinement's neighbours (0.5 s, the Barrett)
@@ -326,12 +346,13 @@ class LibrarySampler:
             self.costs.add_repair(time.perf_counter() - t, r.iterations + 1)
         return r
 
-    def _check(self, r, row):
+    def _check(self, r, row, deadline=None):
         t = time.perf_counter()
         chk = check_sample(self.hand, self.surface, r.position, r.quaternion_xyzw, r.theta,
                            r.contact_points, self.cells[self.cell[row]],
-                           geometry=self.geometry, engine=self.engine)
-        self.costs.add_check(time.perf_counter() - t)
+                           geometry=self.geometry, engine=self.engine, deadline=deadline)
+        if chk.ok:
+            self.costs.add_passed_check(time.perf_counter() - t)
         return chk
 
     def sample(self, position, quaternion_xyzw, n: int, budget_s: float,
@@ -349,9 +370,10 @@ class LibrarySampler:
         lasts and checked when nearer than the n-th (``distance`` with the query's
         ``rotation_weight``, m/rad, as the reply ranks them); draws are made only while
         fewer than ``n`` are found. Returned nearest first. The budget is kept, not
-        overrun: a repair or a check is begun only when its expected time (``costs``, this
-        library's) fits in what is left of it — a repair or a check cannot be cut off half
-        way."""
+        overrun: a repair is begun only when its expected time (``costs``, this library's)
+        fits in what is left of it, a check only when what is left is as long as the
+        quickest that passed, and a check stops at the deadline (within one of its steps,
+        the longest about 1 ms)."""
         t0 = time.perf_counter()
         deadline = t0 + budget_s
         stats, out = SampleStats(), []
@@ -386,13 +408,17 @@ class LibrarySampler:
                 if why:
                     stats.reject(why)
                     continue
+                # a check stops at the deadline (runtime/sample_check.py), so the budget is
+                # kept; one is begun unless less is left than the quickest that passed
                 if not fits(self.costs.check_s()):
                     self.costs.turned_away("check")
                     stats.reject("budget")
                     break
-                chk = self._check(r, row)
+                chk = self._check(r, row, deadline - CHECK_RESERVE)
                 if not chk.ok:
-                    stats.reject(chk.failed[0])
+                    stats.reject("budget" if "budget" in chk.failed else chk.failed[0])
+                    if "budget" in chk.failed:
+                        break
                     continue
                 out.append((gap, len(out), SampledGrasp(r.position, r.quaternion_xyzw, r.theta,
                                                         chk, r.iterations, kind, row)))

@@ -189,3 +189,22 @@ def test_cutting_planes_bring_each_force_within_its_limit_solving_only_the_cut_l
                for r in five)
     weak, _ = gravity_balance_loads_cut(*args, 3.0, 12, min_normal_force=0.5)
     assert not any(r.feasible for r in weak) and weak[0].forces is None
+
+
+def test_a_deadline_already_past_times_every_load_out():
+    import time
+
+    from graspdb.balance import gravity_balance_loads_cut
+    from graspdb.quality import load_wrenches
+
+    points, edges = sphere_grasp(equator_dirs(), 0.9)
+    jac = np.zeros((3, 3, 9))
+    for j in range(3):
+        jac[j, :, 3 * j:3 * j + 3] = np.eye(3)
+    loads = load_wrenches(1.0, np.vstack([np.eye(3), -np.eye(3)]))
+    out, n = gravity_balance_loads_cut(points, edges, jac, np.full(9, 50.0), 20.0, loads,
+                                       RADIUS, 6.0, 4, deadline=time.perf_counter() - 1.0)
+    assert n == 1 and all(r.timed_out and not r.feasible for r in out)
+    fine, _ = gravity_balance_loads_cut(points, edges, jac, np.full(9, 50.0), 20.0, loads,
+                                        RADIUS, 6.0, 4, deadline=time.perf_counter() + 60.0)
+    assert all(r.feasible and not r.timed_out for r in fine)

@@ -67,3 +67,24 @@ def test_a_kept_solver_gives_each_lp_its_own_answer():
     for r in (first, again, fast):
         assert r.ok
         np.testing.assert_allclose(r.x, [2.5, 1.5], atol=1e-9)
+
+
+def test_a_time_limit_stops_an_lp_and_says_so_and_the_next_runs_without_it():
+    """No time left: not solved, ``timed_out`` (neither feasible nor infeasible); a second
+    of it: solved; and the kept instance's next LP has no limit left over."""
+    from graspdb.lp import _SOLVERS, solve_lp_rows
+    from scipy.sparse import csc_matrix
+
+    A = csc_matrix([[1.0, 1.0], [1.0, -1.0]])
+    args = ([-1.0, -2.0], A, [-np.inf, 1.0], [4.0, 1.0])
+    none = solve_lp_rows(*args, time_limit=0.0)
+    assert not none.ok and none.timed_out and none.x is None
+    assert solve_lp_rows(*args, time_limit=1.0).ok
+    after = solve_lp_rows(*args)
+    assert after.ok and not after.timed_out
+    # HiGHS' clock adds up every LP the kept instance ran: a limit shorter than that sum
+    # still gives this LP (some µs) its time
+    h = _SOLVERS.by_options[()]
+    while h.getRunTime() < 0.01:
+        solve_lp_rows(*args)
+    assert solve_lp_rows(*args, time_limit=0.005).ok

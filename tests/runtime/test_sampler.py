@@ -42,19 +42,43 @@ def _fresh(sampler):
     return dataclasses.replace(sampler)  # the same library with fresh running costs
 
 
-def test_the_warm_up_measures_a_repair_and_a_check(sampler):
+def test_the_warm_up_measures_a_repair_and_a_passing_check(sampler):
     c = sampler.costs
     assert c.overhead >= 0 and c.repair_s(18) > c.repair_s(0) > 0 and c.check_s() > 0
 
 
-def test_a_check_that_would_not_fit_in_the_budget_is_not_begun(sampler):
-    """With a check expected to take 10 s, a 1 s budget begins none: nothing is accepted,
-    and a candidate that was repaired is turned away with "budget"."""
+def test_a_check_shorter_than_the_quickest_pass_is_not_begun_and_the_estimate_comes_down(
+        sampler):
+    """With passing checks of 10 s, a 1 s budget begins none ("budget"), and each such turn
+    shortens the estimate by a tenth."""
     s = _fresh(sampler)
-    s.costs.add_check(10.0)
+    s.costs.add_passed_check(10.0)
     out, st = s.sample(s.palm_position[0], s.palm_quaternion[0], 1, 1.0,
                        np.random.default_rng(0))
     assert out == [] and st.accepted == 0 and st.drawn >= 1
+    if st.repaired:
+        assert st.rejected_by.get("budget") == 1
+        assert s.costs.check_s() == pytest.approx(9.0)
+
+
+def test_a_check_begun_past_its_deadline_stops_with_budget(sampler):
+    """A stored grasp's check passes without a deadline; with one already past it fails
+    with "budget" (neither accepted nor refused), and so does a query whose budget a
+    repair has used up: nothing accepted, the candidate turned away with "budget"."""
+    import time
+
+    s = _fresh(sampler)
+    s.warm_up()
+    r = s._repair(s.palm_position[0], s.palm_quaternion[0], s.joints[0], 3, 0, (0.008, 0.08),
+                  None, None)
+    assert s._check(r, 0).ok
+    late = s._check(r, 0, deadline=time.perf_counter() - 1.0)
+    assert not late.ok and "budget" in late.failed
+    s.costs.overhead = 0.0
+    s.costs._est = [0.0, 0.0]  # every repair fits: the check meets the deadline
+    out, st = s.sample(s.palm_position[0], s.palm_quaternion[0], 1, 1e-6,
+                       np.random.default_rng(0))
+    assert out == [] and st.accepted == 0
     if st.repaired:
         assert st.rejected_by.get("budget") == 1  # the first: then the query stops
 
@@ -84,24 +108,21 @@ def test_grasps_come_nearest_first_and_farther_slides_only_once_n_are_found(samp
         assert len(out) == 3
 
 
-def test_the_budget_turning_a_check_away_drops_the_longest_measurement():
-    """Costs come down when the budget turns work away (else an estimate above the budget
-    would never be measured again), to at least three measurements."""
+def test_the_budget_turning_a_repair_away_drops_the_longest_measurement():
+    """Costs come down when the budget turns a repair away (else an estimate above the
+    budget would never be measured again), to at least three measurements."""
     from graspdb.runtime.sampler import Costs
 
     c = Costs()
-    for s in (0.004, 0.005, 0.006, 0.020, 0.021):
-        c.add_check(s)
-    before = c.check_s()
-    c.turned_away("check")
-    assert c.check_s() < before and sorted(c._check) == [0.004, 0.005, 0.006, 0.020]
-    c.turned_away("check")
-    assert sorted(c._check) == [0.004, 0.005, 0.006]
-    c.turned_away("check")  # three left: all shortened, so the estimate still comes down
-    assert sorted(c._check) == pytest.approx([0.0032, 0.004, 0.0048])
     c.overhead = 1e-4
-    for s, n in ((0.002, 10), (0.004, 10), (0.003, 10), (0.05, 10)):
-        c.add_repair(s, n)
+    for s in (0.002, 0.004, 0.003, 0.05, 0.06):
+        c.add_repair(s, 10)
     r = c.repair_s(18)
     c.turned_away("repair")
     assert c.repair_s(18) < r and c.repair_s(0) == pytest.approx(1e-4 + c._est[0])
+    assert len(c._step) == 4
+    c.turned_away("repair")
+    assert len(c._step) == 3
+    before = sorted(c._step)
+    c.turned_away("repair")  # three left: all shortened, so the estimate still comes down
+    assert sorted(c._step) == pytest.approx([0.8 * v for v in before])
