@@ -127,6 +127,12 @@ def sampling_budget_ms(lib, query: Query, default_budget_ms: float) -> float:
     return max(float(budget), 0.0)
 
 
+#: ms a sampling worker's answer takes to reach the client (pickled back to the service, the
+#: reply built and sent over zenoh): measured 1.3–2.8 ms beyond a 10 ms budget at the median
+#: (bench/sampler_clients.py, one client, 2026-12-24), so the worker stops that much earlier
+RETURN_MS = 2.0
+
+
 def sample_for_query(samplers: Samplers, lib, pose: RigidPose, query: Query,
                      default_budget_ms: float, arrived: float | None = None):
     """([(palm distance, grasp JSON)], statistics) of new grasps near the query's palm
@@ -146,7 +152,8 @@ def sample_for_query(samplers: Samplers, lib, pose: RigidPose, query: Query,
         return [], {"budget_ms": budget, "unavailable": f"sampling needs {exc.name}, which "
                     "this installation lacks: pip install 'graspdb[sample]'"}
     waited = 0.0 if arrived is None else max(0.0, (time.monotonic() - arrived) * 1e3)
-    left = budget - waited
+    # in a worker, the answer's way back to the client comes out of the budget too
+    left = budget - waited - (RETURN_MS if arrived is not None else 0.0)
     if left <= 0:
         return [], {"budget_ms": budget, "waited_ms": round(waited, 3),
                     **SampleStats().to_dict(),
