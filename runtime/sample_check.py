@@ -28,9 +28,9 @@ so that what passes here passes there (tests/runtime/test_sample_check.py compar
 
 In that order, stopping at the first that fails, except that the real links come last: they
 reject seldom and cost as much as ε. Given a deadline, the check stops between its steps once
-it has passed (the LP at it) and fails with "budget". Object frame, SI units. scipy (qhull) and highspy
-(HiGHS) are imported on the first check only: a service that never samples stays as light
-as before.
+it has passed (the LP at it) and fails with "budget". Object frame, SI units. scipy (qhull)
+and highspy (HiGHS) are imported on the first check only: a service that never samples
+stays as light as before.
 """
 
 from __future__ import annotations
