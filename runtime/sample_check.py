@@ -113,6 +113,18 @@ def _late(deadline: float | None) -> bool:
     return deadline is not None and time.perf_counter() > deadline
 
 
+def _estimate(surface, p, engine: str = "auto") -> np.ndarray:
+    """surface.distance_estimate(p), compiled for a grid or a GP where numba is installed
+    and ``engine`` allows (runtime/surface_kernel.py: a grid's 3.4× quicker)."""
+    if engine == "numpy":
+        return surface.distance_estimate(p)
+    try:
+        from graspdb.runtime.surface_kernel import distance_estimate
+    except ModuleNotFoundError:
+        return surface.distance_estimate(p)
+    return distance_estimate(surface, p)
+
+
 def _lower_bound(surface, p, engine: str = "auto") -> np.ndarray:
     """surface.distance_lower_bound(p) of a superquadric, compiled where numba is installed
     and ``engine`` allows (numpy's fixed cost per call is most of it for the few dozen
@@ -157,8 +169,8 @@ def _ball_gaps(surface, centres: np.ndarray, radii: np.ndarray,
         gap[close] = np.maximum(gap[close], _lower_bound(surface, centres[close], engine)
                                 - radii[close])
         return gap
-    if kind == "sdf_grid":
-        return surface.g(centres) - GRID_SLOPE * radii
+    if kind == "sdf_grid":  # its g is its distance estimate
+        return _estimate(surface, centres, engine) - GRID_SLOPE * radii
     return None
 
 
@@ -193,7 +205,7 @@ def _real_penetration(hand: HandModel, surface, geometry, hp, engine: str = "aut
         return float("nan"), None
     near = _near_samples(surface, geometry, frames, engine=engine)
     sd = np.full(len(near), np.inf)  # the others are farther than REFINE_MARGIN
-    sd[near] = surface.distance_estimate(geometry.points(frames, where=near))
+    sd[near] = _estimate(surface, geometry.points(frames, where=near), engine)
     # links without a contact: the verifier allows none of them inside
     off_tips = ~geometry.on_links(frames, hand.contact_links)
     if _late(deadline):
@@ -202,7 +214,7 @@ def _real_penetration(hand: HandModel, surface, geometry, hp, engine: str = "aut
     # deeper than the coarse samples say)
     Q, _, q_tip = geometry.refine(frames, sd < REFINE_MARGIN, hand.contact_links)
     if len(Q):
-        sd = np.concatenate([sd, surface.distance_estimate(Q)])
+        sd = np.concatenate([sd, _estimate(surface, Q, engine)])
         off_tips = np.concatenate([off_tips, ~q_tip])
     real = float(max(0.0, -np.min(sd[~off_tips], initial=np.inf)))
     return real, real <= REAL_TOL and np.min(sd[off_tips], initial=np.inf) >= FREE_LINK_CLEARANCE

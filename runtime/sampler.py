@@ -318,7 +318,13 @@ class LibrarySampler:
         starts = [next(self.candidates(self.palm_position[r], self.palm_quaternion[r],
                                        np.random.default_rng(0), 1))[0] for r in rows]
         _, row, p, q, th, (steps, pull) = starts[0]
-        self._check(self._repair(p, q, th, 0, 0, pull, None, None), row)  # untimed
+        # untimed, and through every step whatever fails (the real geometry's group table,
+        # the compiled distances, HiGHS): else a library whose warm-up checks all fail early
+        # (the YCB soup can's, on its rim) pays them in its first query's budget, 43 ms
+        r = self._repair(p, q, th, 0, 0, pull, None, None)
+        check_sample(self.hand, self.surface, r.position, r.quaternion_xyzw, r.theta,
+                     r.contact_points, self.cells[self.cell[row]], stop_early=False,
+                     geometry=self.geometry, engine=self.engine)
         self.costs.clear()
         long = FAR_STEPS + SETTLE
         times = []

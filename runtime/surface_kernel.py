@@ -223,6 +223,15 @@ def superquadric_distance(sp, P, Q, iterations):
 
 
 @njit(cache=True, fastmath=False)
+def estimate_many(kind, sp, a1, a2, a3, P):
+    """The surface's distance estimates (N,) m at points P (N, 3) (``evaluate``'s first)."""
+    d = np.empty(len(P))
+    for i in range(len(P)):
+        d[i] = evaluate(kind, sp, a1, a2, a3, P[i, 0], P[i, 1], P[i, 2])[0]
+    return d
+
+
+@njit(cache=True, fastmath=False)
 def superquadric_lower_bound(sp, P):
     """Superquadric.distance_lower_bound of points P (N, 3): n · (p − q), q the radial
     projection of p and n the normal there, one point at a time (N,) m."""
@@ -240,6 +249,18 @@ def superquadric_lower_bound(sp, P):
 def packed(surface) -> PackedSurface | None:
     """``pack(surface)``, once per surface."""
     return pack(surface)
+
+
+def distance_estimate(surface, P) -> np.ndarray:
+    """surface.distance_estimate(P) (N,) m, compiled for a grid or a GP (the service's check
+    asks it of thousands of hand samples per grasp: a grid's numpy spline costs 5.0 against
+    1.5 ms for 3000 points); a superquadric's stays in numpy, whose fractional powers over
+    whole arrays are quicker than one point at a time (172 against 276 µs, 1300 points)."""
+    ps = packed(surface)
+    if ps is None or ps.kind == SUPERQUADRIC:
+        return surface.distance_estimate(P)
+    P = np.array(P, float).reshape(-1, 3)  # a copy: a read-only array compiles again
+    return estimate_many(ps.kind, ps.params, ps.a1, ps.a2, ps.a3, P)
 
 
 def distance_lower_bound(surface, P) -> np.ndarray:

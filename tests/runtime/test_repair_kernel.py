@@ -179,3 +179,19 @@ def test_the_compiled_lower_bound_is_the_superquadrics_and_a_bound(k):
     assert np.all(got[exact > 0] <= exact[exact > 0] + 1e-9) and np.all(got[exact < 0] < 0)
     with pytest.raises(AttributeError):
         distance_lower_bound(_surfaces()[2], P)  # a grid has no such bound
+
+
+@pytest.mark.parametrize("k", range(4))
+def test_the_checks_distance_estimate_is_the_surfaces_own(k):
+    """surface_kernel.distance_estimate: compiled for a grid and a GP, the superquadric's
+    own numpy method as it is; the same values either way, beyond the grid's box too."""
+    from graspdb.runtime.surface_kernel import distance_estimate
+
+    s = _surfaces()[k]
+    P = np.random.default_rng(k + 9).normal(size=(500, 3)) * 0.06
+    P[:5] *= 10
+    got = distance_estimate(s, P)
+    if k < 2:
+        np.testing.assert_array_equal(got, s.distance_estimate(P))
+    else:
+        np.testing.assert_allclose(got, s.distance_estimate(P), rtol=1e-11, atol=1e-13)
