@@ -96,46 +96,39 @@ class SampleCheck:
     axis_forces: np.ndarray | None = None  # (6, F, 3) N for the weight along ±x, ±y, ±z
 
 
+def _compiled(method: str, surface, p, engine: str) -> np.ndarray:
+    """surface.<method>(p), or the compiled function of that name in
+    runtime/surface_kernel.py where numba is installed and ``engine`` allows ("numpy"
+    keeps the surface's own method, the reference)."""
+    if engine != "numpy":
+        try:
+            from graspdb.runtime import surface_kernel
+        except ModuleNotFoundError:  # no numba: the surface's own method
+            pass
+        else:
+            return getattr(surface_kernel, method)(surface, p)
+    return getattr(surface, method)(p)
+
+
 def _near_distance(surface, p, engine: str = "auto") -> np.ndarray:
-    """surface.signed_distance_near(p), compiled where numba is installed and ``engine``
-    allows (the superquadric's descent: a quarter of a check's time in numpy;
-    runtime/surface_kernel.py)."""
-    if engine == "numpy":
-        return surface.signed_distance_near(p)
-    try:
-        from graspdb.runtime.surface_kernel import signed_distance_near
-    except ModuleNotFoundError:
-        return surface.signed_distance_near(p)
-    return signed_distance_near(surface, p)
+    """surface.signed_distance_near(p) (the superquadric's descent compiled: in numpy a
+    quarter of a check's time)."""
+    return _compiled("signed_distance_near", surface, p, engine)
+
+
+def _estimate(surface, p, engine: str = "auto") -> np.ndarray:
+    """surface.distance_estimate(p) (a grid's and a GP's compiled: a grid's 3.4× quicker)."""
+    return _compiled("distance_estimate", surface, p, engine)
+
+
+def _lower_bound(surface, p, engine: str = "auto") -> np.ndarray:
+    """surface.distance_lower_bound(p) of a superquadric (compiled: numpy's fixed cost per
+    call is most of it for the few dozen groups the box leaves, 190 against 20 µs)."""
+    return _compiled("distance_lower_bound", surface, p, engine)
 
 
 def _late(deadline: float | None) -> bool:
     return deadline is not None and time.perf_counter() > deadline
-
-
-def _estimate(surface, p, engine: str = "auto") -> np.ndarray:
-    """surface.distance_estimate(p), compiled for a grid or a GP where numba is installed
-    and ``engine`` allows (runtime/surface_kernel.py: a grid's 3.4× quicker)."""
-    if engine == "numpy":
-        return surface.distance_estimate(p)
-    try:
-        from graspdb.runtime.surface_kernel import distance_estimate
-    except ModuleNotFoundError:
-        return surface.distance_estimate(p)
-    return distance_estimate(surface, p)
-
-
-def _lower_bound(surface, p, engine: str = "auto") -> np.ndarray:
-    """surface.distance_lower_bound(p) of a superquadric, compiled where numba is installed
-    and ``engine`` allows (numpy's fixed cost per call is most of it for the few dozen
-    groups the box leaves: 190 against 20 µs)."""
-    if engine == "numpy":
-        return surface.distance_lower_bound(p)
-    try:
-        from graspdb.runtime.surface_kernel import distance_lower_bound
-    except ModuleNotFoundError:
-        return surface.distance_lower_bound(p)
-    return distance_lower_bound(surface, p)
 
 
 def _normal_spread_deg(surface, pts: np.ndarray, n: np.ndarray) -> float:
