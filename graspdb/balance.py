@@ -51,9 +51,10 @@ def _validate_balance_inputs(p, e, jac, tau_max, f_max, w_ext) -> None:
         raise ValueError(f"f_max must be finite and > 0 N, got {f_max}")
 
 
-def _balance_block(p, e, jac, tau_max, f_max, torque_length, min_normal_force):
-    """One load's LP rows over x = [a (F*m), u (n)]: (A_ub, b_ub, A_eq, tau map); the
-    equalities' right-hand side is the load's (gravity_balance_loads)."""
+def _balance_block(p, e, jac, tau_max, f_max, torque_length):
+    """One load's LP rows over x = [a (F*m), u (n)], without the least normal force's
+    (``_blocks`` appends them): (A_ub, b_ub, A_eq, tau map); the equalities' right-hand
+    side is the load's (gravity_balance_loads)."""
     f, m, _ = e.shape
     n_joints = tau_max.shape[0]
     g = primitive_wrenches(p, e, torque_length).T  # (6, F*m), torque rows / L
@@ -65,9 +66,6 @@ def _balance_block(p, e, jac, tau_max, f_max, torque_length, min_normal_force):
     a_ub = np.vstack([np.hstack([t_map, -eye_n]), np.hstack([-t_map, -eye_n]),
                       np.hstack([finger_sum, np.zeros((f, n_joints))])])
     b_ub = np.concatenate([np.zeros(2 * n_joints), np.full(f, float(f_max))])
-    if min_normal_force > 0:
-        a_ub = np.vstack([a_ub, _least_normal_rows(e, min_normal_force, n_joints)])
-        b_ub = np.concatenate([b_ub, np.full(f, -float(min_normal_force))])
     a_eq = np.hstack([g, np.zeros((WRENCH_DIM, n_joints))])
     return a_ub, b_ub, a_eq, t_map
 
@@ -99,7 +97,7 @@ class _Block:
 def _blocks(p, e, jac, tau_max, f_max, torque_length, mins) -> dict:
     """A ``_Block`` for each least normal force in ``mins`` (N): the block without those
     rows is built once and the rows appended (the same matrix as building each in full)."""
-    a_ub, b_ub, a_eq, t_map = _balance_block(p, e, jac, tau_max, f_max, torque_length, 0.0)
+    a_ub, b_ub, a_eq, t_map = _balance_block(p, e, jac, tau_max, f_max, torque_length)
     out = {}
     for v in mins:
         ub, b = a_ub, b_ub

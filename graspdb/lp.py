@@ -6,7 +6,7 @@ converting its arguments than HiGHS spends solving: measured on the service's ch
 default Barrett library's grasps (7 loads, 728 variables), 18 ms per LP of which HiGHS' run
 was 6 ms. Here the matrices go to HiGHS as they are (column-wise sparse): ``solve_lp``
 takes them as ≤ and = blocks, ``solve_lp_rows`` as one CSC matrix with row bounds, for a
-caller that lays its matrix out itself (quality.gravity_balance_loads).
+caller that lays its matrix out itself (balance.gravity_balance_loads).
 
     minimise cᵀx  subject to  A_ub x ≤ b_ub,  A_eq x = b_eq,  lower ≤ x ≤ upper
 """

@@ -35,7 +35,6 @@ stays as light as before.
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from dataclasses import dataclass, field
 
@@ -251,8 +250,9 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     hp = chain_points(hand, position, quaternion_xyzw, theta)
     pts = np.asarray(contact_points, float).reshape(len(hand.contacts), 3)
     d = _near_distance(surface, pts, engine)
+    d_max = float(np.max(np.abs(d)))
     n = surface.normal(pts)
-    if np.max(np.abs(d)) > CONTACT_TOL:
+    if d_max > CONTACT_TOL:
         failed.append("contact_distance")
     elif getattr(surface, "approximates_truth", False) and \
             _normal_spread_deg(surface, pts, n) > NORMAL_SPREAD_DEG:
@@ -281,9 +281,13 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     free = np.array([j.held_at is None for j in hand.revolute_joints])
     if np.any(free & ((theta < lo - JOINT_TOL) | (theta > hi + JOINT_TOL))):
         failed.append("joint_limit")
+
+    def stopped(eps_now: float) -> SampleCheck:
+        """Past the deadline: neither accepted nor refused ("budget", after any failure)."""
+        return SampleCheck(False, (*failed, "budget"), pts, n, d_max, clear, eps_now)
+
     if _late(deadline) and not (failed and stop_early):
-        return SampleCheck(False, (*failed, "budget"), pts, n, float(np.max(np.abs(d))), clear,
-                           float("nan"))
+        return stopped(float("nan"))
     s = settings
     # ε on the program's 8-sided pyramids, inside the verifier's 16-sided ones: its hull is
     # inside theirs, so ε ≥ ε_min here means ε ≥ ε_min there, at a tenth of qhull's time
@@ -309,19 +313,18 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
             # the full pyramids' hull cannot be stopped once begun, and takes about five
             # times the half's (iCub: 3.4 against 0.7 ms): begun only if that fits
             if _late(None if deadline is None else deadline - FULL_HULL_FACTOR * half_s):
-                return SampleCheck(False, (*failed, "budget"), pts, n,
-                                   float(np.max(np.abs(d))), clear, eps)
+                return stopped(eps)
             eps, sides = ferrari_canny_epsilon(w), s.cone_sides
     # ε > 0 is the origin's distance inside the hull of the wrenches, so they span it
     # positively: the verifier's second test (an LP) adds nothing once ε ≥ ε_min > 0
     if not failed and not (eps >= s.epsilon_min > 0 or (eps > 0 and positively_spans(w)
                                                         and eps >= s.epsilon_min)):
         failed.append("force_closure")
-    base = SampleCheck(not failed, tuple(failed), pts, n, float(np.max(np.abs(d))), clear, eps)
+    base = SampleCheck(not failed, tuple(failed), pts, n, d_max, clear, eps)
     if failed and stop_early:
         return base
     if _late(deadline):
-        return dataclasses.replace(base, ok=False, failed=(*failed, "budget"))
+        return stopped(eps)
     # a 32-sided pyramid inside the cone of μ(1 − m_μ), turned as the program turns its 8
     # sides, every fourth of its edges being one of them: within 0.5 % of the cone, and the
     # forces of a grasp the program found stay inside it, wherever they lie on its cones
@@ -356,7 +359,7 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
                                        deadline=deadline)
     lp, axis = res[0], res[1:]
     if lp.timed_out:
-        return dataclasses.replace(base, ok=False, failed=(*failed, "budget"))
+        return stopped(eps)
     axis_forces = None
     if not lp.feasible or not within(lp.forces):
         # with the axis loads in the same LP, infeasible means "not all of them"
@@ -373,7 +376,7 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     if geometry is not None and not (failed and stop_early):
         real, clear_links = _real_penetration(hand, surface, geometry, hp, engine, deadline)
         if clear_links is None:  # stopped at the deadline
-            return dataclasses.replace(base, ok=False, failed=(*failed, "budget"))
+            return stopped(eps)
         if not clear_links:
             failed.append("real_penetration")
     return SampleCheck(not failed, tuple(failed), pts, n, base.contact_distance_m, clear, eps,

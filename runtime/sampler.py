@@ -107,9 +107,9 @@ class Costs:
         self._est = [0.0, 0.0, 0.0]
 
     def _refresh(self, *kinds: int) -> None:
-        """The estimates of the windows ``kinds`` (0 step, 1 evaluations) that changed
-        (kept, not computed per query: a percentile of 64 values costs about as much as a
-        repair step)."""
+        """The estimates of the windows ``kinds`` that changed: 0 step, 1 evaluations (their
+        90th percentiles), 2 passing checks (its 10th). Kept, not computed per query: a
+        percentile of 64 values costs about as much as a repair step."""
         windows = (self._step, self._evals, self._passed)
         for k in kinds:
             q = 10 if k == 2 else 90
@@ -131,18 +131,13 @@ class Costs:
         so that the estimate comes down until one is begun and measured again. A "check":
         every passing check's time shortened by a tenth."""
         if what == "check":
-            kept = [0.9 * v for v in self._passed]
-            self._passed.clear()
-            self._passed.extend(kept)
+            _scale(self._passed, 0.9)
             self._refresh(2)
             return
-        window = self._step
-        if len(window) > 3:
-            window.remove(max(window))
-        elif window:
-            kept = [0.8 * v for v in window]
-            window.clear()
-            window.extend(kept)
+        if len(self._step) > 3:
+            self._step.remove(max(self._step))
+        else:
+            _scale(self._step, 0.8)
         self._refresh(0)
 
     def repair_s(self, iterations: int) -> float:
@@ -152,6 +147,13 @@ class Costs:
     def check_s(self) -> float:
         """The least time a check that may pass needs (0 before any passed)."""
         return self._est[2]
+
+
+def _scale(window: deque, factor: float) -> None:
+    """Every measurement in ``window`` times ``factor``, in place."""
+    kept = [factor * v for v in window]
+    window.clear()
+    window.extend(kept)
 
 
 @dataclass
@@ -422,8 +424,9 @@ class LibrarySampler:
                     break
                 chk = self._check(r, row, deadline - CHECK_RESERVE)
                 if not chk.ok:
-                    stats.reject("budget" if "budget" in chk.failed else chk.failed[0])
-                    if "budget" in chk.failed:
+                    stopped = "budget" in chk.failed  # the deadline passed: the query ends
+                    stats.reject("budget" if stopped else chk.failed[0])
+                    if stopped:
                         break
                     continue
                 out.append((gap, len(out), SampledGrasp(r.position, r.quaternion_xyzw, r.theta,

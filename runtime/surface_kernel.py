@@ -162,7 +162,8 @@ def evaluate(kind, sp, a1, a2, a3, x, y, z):
 
 @njit(cache=True, fastmath=False)
 def evaluate_many(kind, sp, a1, a2, a3, P):
-    """(distance estimates (N,), unit normals (N, 3)) at points P (N, 3): for tests."""
+    """(distance estimates (N,), unit normals (N, 3)) at points P (N, 3) (the check's
+    distances, ``distance_estimate``, and the tests)."""
     d = np.empty(len(P))
     n = np.empty((len(P), 3))
     for i in range(len(P)):
@@ -223,15 +224,6 @@ def superquadric_distance(sp, P, Q, iterations):
 
 
 @njit(cache=True, fastmath=False)
-def estimate_many(kind, sp, a1, a2, a3, P):
-    """The surface's distance estimates (N,) m at points P (N, 3) (``evaluate``'s first)."""
-    d = np.empty(len(P))
-    for i in range(len(P)):
-        d[i] = evaluate(kind, sp, a1, a2, a3, P[i, 0], P[i, 1], P[i, 2])[0]
-    return d
-
-
-@njit(cache=True, fastmath=False)
 def superquadric_lower_bound(sp, P):
     """Superquadric.distance_lower_bound of points P (N, 3): n · (p − q), q the radial
     projection of p and n the normal there, one point at a time (N,) m."""
@@ -260,7 +252,7 @@ def distance_estimate(surface, P) -> np.ndarray:
     if ps is None or ps.kind == SUPERQUADRIC:
         return surface.distance_estimate(P)
     P = np.array(P, float).reshape(-1, 3)  # a copy: a read-only array compiles again
-    return estimate_many(ps.kind, ps.params, ps.a1, ps.a2, ps.a3, P)
+    return evaluate_many(ps.kind, ps.params, ps.a1, ps.a2, ps.a3, P)[0]
 
 
 def distance_lower_bound(surface, P) -> np.ndarray:

@@ -9,12 +9,18 @@ from graspdb.balance import GravityBalance, gravity_balance
 from graspdb.quality import friction_cone_edges
 
 
+def _own_joints(fingers: int = 3) -> np.ndarray:
+    """Jacobians (F, 3, 3F) of fingers that each own 3 joints: τ = f."""
+    jac = np.zeros((fingers, 3, 3 * fingers))
+    for j in range(fingers):
+        jac[j, :, 3 * j:3 * j + 3] = np.eye(3)
+    return jac
+
+
 def _balance_case(f_max=10.0, tau_max=10.0, wrench_ext=None, torque_length=RADIUS,
                   min_normal_force=0.0):
     points, edges = sphere_grasp(equator_dirs(), 0.5)
-    jac = np.zeros((3, 3, 9))
-    for j in range(3):
-        jac[j, :, 3 * j:3 * j + 3] = np.eye(3)  # each finger owns 3 joints, tau = f
+    jac = _own_joints()
     w = np.array([0, 0, -1.0, 0, 0, 0]) if wrench_ext is None else wrench_ext
     res = gravity_balance(points, edges, jac, np.full(9, tau_max), f_max, w, torque_length,
                           min_normal_force)
@@ -163,9 +169,7 @@ def test_cutting_planes_bring_each_force_within_its_limit_solving_only_the_cut_l
     from graspdb.quality import load_wrenches
 
     points, edges = sphere_grasp(equator_dirs(), 0.9)
-    jac = np.zeros((3, 3, 9))
-    for j in range(3):
-        jac[j, :, 3 * j:3 * j + 3] = np.eye(3)
+    jac = _own_joints()
     loads = load_wrenches(7.0, np.vstack([np.eye(3), -np.eye(3)]))
     args = (points, edges, jac, np.full(9, 50.0), 20.0, loads, RADIUS)
     plain = gravity_balance_loads(*args, min_normal_force=0.5)
@@ -198,9 +202,7 @@ def test_a_deadline_already_past_times_every_load_out():
     from graspdb.quality import load_wrenches
 
     points, edges = sphere_grasp(equator_dirs(), 0.9)
-    jac = np.zeros((3, 3, 9))
-    for j in range(3):
-        jac[j, :, 3 * j:3 * j + 3] = np.eye(3)
+    jac = _own_joints()
     loads = load_wrenches(1.0, np.vstack([np.eye(3), -np.eye(3)]))
     out, n = gravity_balance_loads_cut(points, edges, jac, np.full(9, 50.0), 20.0, loads,
                                        RADIUS, 6.0, 4, deadline=time.perf_counter() - 1.0)
