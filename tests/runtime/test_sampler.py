@@ -42,9 +42,26 @@ def _fresh(sampler):
     return dataclasses.replace(sampler)  # the same library with fresh running costs
 
 
-def test_the_warm_up_measures_a_repair_and_a_passing_check(sampler):
+def test_the_warm_up_measures_a_repair_and_its_passing_checks(sampler):
+    """A repair's cost is measured; the quickest-pass estimate is there exactly when a
+    warm-up check passed (which of the solver's grasps pass is the CPU's, not asserted)."""
     c = sampler.costs
-    assert c.overhead >= 0 and c.repair_s(18) > c.repair_s(0) > 0 and c.check_s() > 0
+    assert c.overhead >= 0 and c.repair_s(18) > c.repair_s(0) > 0
+    assert (c.check_s() > 0) == bool(c._passed)
+
+
+def test_the_quickest_pass_is_the_10th_percentile_and_comes_down_by_a_tenth():
+    from graspdb.runtime.sampler import Costs
+
+    c = Costs()
+    assert c.check_s() == 0.0
+    times = [0.004, 0.005, 0.006, 0.008, 0.02]
+    for t in times:
+        c.add_passed_check(t)
+    assert c.check_s() == pytest.approx(np.percentile(times, 10))
+    c.turned_away("check")
+    assert c.check_s() == pytest.approx(0.9 * np.percentile(times, 10))
+    assert c.repair_s(18) == 0.0  # the repair's estimates untouched
 
 
 def test_a_check_shorter_than_the_quickest_pass_is_not_begun_and_the_estimate_comes_down(
@@ -62,20 +79,26 @@ def test_a_check_shorter_than_the_quickest_pass_is_not_begun_and_the_estimate_co
 
 
 def test_a_check_begun_past_its_deadline_stops_with_budget(sampler):
-    """A stored grasp's check passes without a deadline; with one already past it fails
-    with "budget" (neither accepted nor refused), and so does a query whose budget a
-    repair has used up: nothing accepted, the candidate turned away with "budget"."""
+    """Through every step (stop_early off, so whatever the grasp): with a deadline already
+    past the check fails with "budget" (neither accepted nor refused), without one it never
+    does; and a query whose budget a repair has used up accepts nothing, its candidate
+    turned away with "budget"."""
     import time
+
+    from graspdb.runtime.sample_check import check_sample
 
     s = _fresh(sampler)
     s.warm_up()
     r = s._repair(s.palm_position[0], s.palm_quaternion[0], s.joints[0], 3, 0, (0.008, 0.08),
                   None, None)
-    assert s._check(r, 0).ok
-    late = s._check(r, 0, deadline=time.perf_counter() - 1.0)
-    assert not late.ok and "budget" in late.failed
+    args = (s.hand, s.surface, r.position, r.quaternion_xyzw, r.theta, r.contact_points,
+            s.cells[s.cell[0]])
+    late = check_sample(*args, stop_early=False, geometry=s.geometry,
+                        deadline=time.perf_counter() - 1.0)
+    assert not late.ok and late.failed[-1] == "budget"
+    assert "budget" not in check_sample(*args, stop_early=False, geometry=s.geometry).failed
     s.costs.overhead = 0.0
-    s.costs._est = [0.0, 0.0]  # every repair fits: the check meets the deadline
+    s.costs._est = [0.0, 0.0, 0.0]  # every repair and check fits: the check meets the deadline
     out, st = s.sample(s.palm_position[0], s.palm_quaternion[0], 1, 1e-6,
                        np.random.default_rng(0))
     assert out == [] and st.accepted == 0
