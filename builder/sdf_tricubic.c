@@ -25,11 +25,16 @@ typedef struct {
 static grid_t grids[SLOTS];
 
 /* The program's derivatives call these functions many times at the same point (once per
-   derivative direction), so each slot remembers its last CACHE points, all orders. */
+   derivative direction), so each slot remembers its last CACHE points, with every order up
+   to the highest computed there. Orders are computed only as far as asked (at least the
+   gradient, which every constraint on g uses): IPOPT's constraint evaluations at trial points
+   need orders 0-1, its Jacobians 2, only an exact Hessian 3, and order 3 costs five times
+   order 1. Each coefficient sum is accumulated in the same sequence whatever the order, so
+   the values do not depend on it. */
 #define CACHE 256
 typedef struct {
   double p[3], v, d1[3], d2[9], d3[27];
-  int valid;
+  int valid, order;
 } entry_t;
 static entry_t cache[SLOTS][CACHE];
 
@@ -72,7 +77,8 @@ static void weights(double t, double w[4][4]) {
   w[3][3] = 1;
 }
 
-static int eval_all(int slot, const double *p, double *v, double *d1, double *d2, double *d3);
+static int eval_all(int slot, const double *p, int order, double *v, double *d1, double *d2,
+                    double *d3);
 
 static unsigned hash3(const double *p) {
   unsigned long long h = 1469598103934665603ULL, x;
@@ -83,13 +89,18 @@ static unsigned hash3(const double *p) {
   return (unsigned)(h ^ (h >> 29)) % CACHE;
 }
 
-/* the cached value and derivatives of slot's grid at p (computed on a miss), or null */
-static const entry_t *lookup(int slot, const double *p) {
+/* the cached value and derivatives up to ``order`` of slot's grid at p (computed on a miss
+   or when the entry stops below that order), or null */
+static const entry_t *lookup(int slot, const double *p, int order) {
   if (slot < 0 || slot >= SLOTS || !grids[slot].c) return 0;
   entry_t *e = &cache[slot][hash3(p)];
-  if (!(e->valid && e->p[0] == p[0] && e->p[1] == p[1] && e->p[2] == p[2])) {
-    if (eval_all(slot, p, &e->v, e->d1, e->d2, e->d3)) return 0;
+  int need = order < 1 ? 1 : order;
+  if (!(e->valid && e->order >= need && e->p[0] == p[0] && e->p[1] == p[1] &&
+        e->p[2] == p[2])) {
+    e->valid = 0; /* stays invalid if the evaluation fails */
+    if (eval_all(slot, p, need, &e->v, e->d1, e->d2, e->d3)) return 0;
     memcpy(e->p, p, sizeof(e->p));
+    e->order = need;
     e->valid = 1;
   }
   return e;
@@ -99,16 +110,17 @@ static const entry_t *lookup(int slot, const double *p) {
    gradient, Hessian col-major, d3[a + 3b + 9c] = d^3 g / dp_a dp_b dp_c) */
 static int put(int slot, const double *p, int order, double *out) {
   static const int size[4] = {1, 3, 9, 27};
-  const entry_t *e = lookup(slot, p);
+  const entry_t *e = lookup(slot, p, order);
   if (!e) return 1;
   const double *src[4] = {&e->v, e->d1, e->d2, e->d3};
   if (out) memcpy(out, src[order], size[order] * sizeof(double));
   return 0;
 }
 
-static int eval_all(int slot, const double *p, double *v, double *d1, double *d2,
+/* value and derivatives of orders 1..order (1 to 3) at p; d2 only from order 2, d3 only
+   from order 3 */
+static int eval_all(int slot, const double *p, int order, double *v, double *d1, double *d2,
                     double *d3) {
-  const int order = 3;
   if (slot < 0 || slot >= SLOTS || !grids[slot].c) return 1;
   const grid_t *g = &grids[slot];
   int n = g->n, i[3], clamped[3], a, b, c;
@@ -149,6 +161,7 @@ static int eval_all(int slot, const double *p, double *v, double *d1, double *d2
     d[a] = 1;
     d1[a] = clamped[a] ? e[a] / s : acc[d[0]][d[1]][d[2]] * r[a];
   }
+  if (order < 2) return 0;
   for (a = 0; a < 3; ++a)
     for (b = 0; b < 3; ++b) {
       double x = 0.0;
@@ -162,6 +175,7 @@ static int eval_all(int slot, const double *p, double *v, double *d1, double *d2
       }
       d2[a + 3 * b] = x;
     }
+  if (order < 3) return 0;
   for (a = 0; a < 3; ++a)
     for (b = 0; b < 3; ++b)
       for (c = 0; c < 3; ++c) {

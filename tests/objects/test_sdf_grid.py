@@ -80,6 +80,44 @@ def test_compiled_tricubic_matches_numpy_to_the_third_derivative(sphere_grid):
         np.testing.assert_allclose(HL, num, atol=1e-5 * np.abs(HL).max())
 
 
+def test_compiled_orders_are_computed_on_demand_with_the_same_values(sphere_grid):
+    """The C computes derivatives only up to the order asked (cached per point); a point
+    first asked for its third derivative, or first for its value and then its Hessian,
+    gives bit-identical values, and every order agrees with numpy's."""
+    casadi = pytest.importorskip("casadi")
+    from graspdb.builder import sdf_external
+
+    g, g_grad, slot, prepare = sdf_external.surface_functions(sphere_grid)
+    path, lib, _ = sdf_external.library()
+    x = casadi.SX.sym("x", 3)
+    v, gr = g_grad(x)
+    low = casadi.Function("low", [x], [v, gr])
+    hess = casadi.Function("hessian_of_g", [x], [casadi.hessian(v, x)[0]])
+    third = casadi.external(f"jac_jac_jac_sdf{slot}", str(path))
+    zeros = [np.zeros(s) for s in ((1, 1), (1, 3), (3, 3), (3, 1))]
+
+    def fresh():  # reloading a slot empties its cache
+        sdf_external._load(lib, slot, sphere_grid, sphere_grid.program_key())
+
+    for p in band_points(6, seed=7):
+        fresh()
+        v1, g1 = (np.asarray(o) for o in low(p))  # computed to order 1
+        h1 = np.asarray(hess(p))  # the same point again, now to order 2
+        fresh()
+        d3 = np.asarray(third(p, *zeros)[0]).reshape(3, 3, 3, order="F")  # order 3 first
+        v3, g3 = (np.asarray(o) for o in low(p))  # from the order-3 entry
+        h3 = np.asarray(hess(p))
+        assert v1.item() == v3.item() and np.array_equal(g1, g3) and np.array_equal(h1, h3)
+        np.testing.assert_allclose(h3, sphere_grid.hessian(p[None])[0], atol=1e-9)
+        # the third derivative against central differences of the Hessian
+        e = 1e-6
+        num = np.stack([(sphere_grid.hessian((p + d)[None])[0]
+                         - sphere_grid.hessian((p - d)[None])[0]) / (2 * e)
+                        for d in np.eye(3) * e], 2)
+        np.testing.assert_allclose(d3, num, atol=1e-4 * np.abs(num).max())
+    prepare()
+
+
 def test_round_trip_and_bad_grids(sphere_grid):
     back = GridSDF.from_dict(sphere_grid.to_dict())
     np.testing.assert_array_equal(back.coefficients, sphere_grid.coefficients)
