@@ -71,6 +71,13 @@ def _init_process(parent: int | None = None) -> None:
 
     # libigl's tree queries spread large batches over every core; read at its first call
     os.environ.setdefault("IGL_NUM_THREADS", "1")
+    # CasADi's own OpenBLAS (MUMPS's BLAS, libcasadi-tp-openblas) is not one threadpoolctl
+    # finds, and it reads its thread count once, when IPOPT is first loaded: in a worker not
+    # started by LocalPool (a Dask worker, a bench's pool) only the variable set here, before
+    # that, keeps it to one thread. With two, one Allegro start (solves and checks) took 1.19x
+    # the CPU, and the sums ran in another order: other solver paths.
+    for k in THREAD_ENV:
+        os.environ.setdefault(k, "1")
 
     _LIMITS.append(threadpool_limits(limits=1))  # held: the limits stay while it lives
     if "torch" in sys.modules:
