@@ -151,12 +151,33 @@ def library_spec(job: LibraryJob, hand: HandModel) -> dict:
                        "presolve_max_iter": s.solver.program.presolve_max_iter,
                        "stall": s.solver.program.stall if not isinstance(
                            s.solver.program.stall, Stall) else
-                       s.solver.program.stall.to_doc()},
+                       s.solver.program.stall.to_doc(),
+                       # only where the program's Hessian is limited-memory (a grid or a GP):
+                       # the superquadrics' libraries keep their hashes, their solves are the
+                       # same
+                       **({"lbfgs_system": s.solver.program.lbfgs_system}
+                          if limited_memory(job) else {})},
             "margins": margins_for(job).to_dict(),
             "trial_key": "mu=<mu>|w=<weight N>|start=<paper start index>",
             # only when there are some: the libraries of before keep their hashes
             **({"refused_cells": [r.to_doc() for r in cut]}
                if (cut := refused_cells(job, hand)) else {})}
+
+
+def limited_memory(job: LibraryJob) -> bool:
+    """Whether ``job``'s program takes IPOPT's limited-memory Hessian: the spec says so, or
+    it leaves the choice to the surface, which is a grid or a GP (a file's, or a saved
+    model of that kind; builtins and superquadrics take the exact one)."""
+    h = job.spec.solver.program.hessian
+    if h is not None:
+        return h == "limited-memory"
+    if job.obj.kind == "model":
+        try:
+            kind = json.loads(job.obj.model.read_text()).get("kind")
+        except (OSError, ValueError, AttributeError):
+            return True  # unreadable: the build refuses it when it loads the model
+        return kind != "superquadric"
+    return job.obj.kind == "file"
 
 
 def refused_cells(job: LibraryJob, hand: HandModel) -> tuple[AxisLoadBound, ...]:

@@ -49,6 +49,12 @@ from graspdb.objects.base import ImplicitSurface
 
 
 HESSIANS = ("exact", "limited-memory")
+# how IPOPT solves its steps with the limited-memory Hessian (its limited_memory_aug_solver):
+# the low-rank update as rows and columns of one larger system, or by Sherman-Morrison with a
+# multi-right-hand-side MUMPS solve per update, IPOPT's default. Paired on the nightly
+# bench's 576 grid trials (bench/solver_options.py, 2026-12-24), "extended" took 0.77x the
+# CPU for 218 against 227 verified: MUMPS's many small solves were most of an iteration.
+LBFGS_SYSTEMS = ("extended", "sherman-morrison")
 
 
 @dataclass(frozen=True)
@@ -67,6 +73,7 @@ class ProgramOptions:
     # (``ImplicitSurface.program_hessian``): a GP's exact Hessian needs third derivatives of
     # an m-term kernel sum at every point, about 70 % of an iteration (bench/gp_solver.py)
     hessian: str | None = None
+    lbfgs_system: str = "extended"  # LBFGS_SYSTEMS; used by the limited-memory Hessian only
     ipopt_extra: tuple[tuple[str, object], ...] = ()  # further IPOPT options, (name, value)
     # on a grid: a first solve on the grid smoothed by this many nodes (0 = none), see
     # builder/presolve.py; other surfaces ignore it
@@ -219,6 +226,9 @@ class GraspProgram:
         self.hessian = options.hessian or surface_type.program_hessian
         if self.hessian not in HESSIANS:
             raise InvalidValueError("Hessian", self.hessian, " or ".join(map(repr, HESSIANS)))
+        if options.lbfgs_system not in LBFGS_SYSTEMS:
+            raise InvalidValueError("limited-memory system", options.lbfgs_system,
+                                    " or ".join(map(repr, LBFGS_SYSTEMS)))
         self._make_solver({"x": x, "p": P, "f": objective, "g": ca.vertcat(*g)}, calls, cc)
         self._lbx, self._ubx = self._bounds()
         self.build_time = time.perf_counter() - t0
@@ -241,6 +251,8 @@ class GraspProgram:
                       "mu_strategy": "adaptive",
                       "obj_scaling_factor": options.objective_scaling,
                       "hessian_approximation": self.hessian,
+                      **({"limited_memory_aug_solver": options.lbfgs_system}
+                         if self.hessian == "limited-memory" else {}),
                       **dict(options.ipopt_extra)},
         }
         try:
@@ -277,6 +289,8 @@ class GraspProgram:
                 "n_variables": self.nx, "n_constraints": len(self.constraint_names),
                 "n_parameters": self.n_params, "constraints": list(self.constraint_names),
                 "hessian": self.hessian,
+                **({"lbfgs_system": self.options.lbfgs_system}
+                   if self.hessian == "limited-memory" else {}),
                 "build_time_s": self.build_time}
 
     def parameter_vector(self, trial: TrialParams, surface: ImplicitSurface,

@@ -26,6 +26,8 @@
                                           # failed (recorded as not_attempted)
              presolve_smoothing: 1.0,     # grids: a first solve on the grid smoothed (nodes)
              presolve_max_iter: null,     # that first solve's own cap (null: max_iter)
+             lbfgs_system: extended,      # or sherman-morrison: how IPOPT solves its steps
+                                          # with the limited-memory Hessian (grids, GPs)
              stall: auto}                 # or {after: 200, violation: 0.01}: stop a solve
                       # never that close to feasible by then (a list of them: checkpoints);
                       # auto: the surface kind's (grids: 200, 0.01); null: never
@@ -51,7 +53,7 @@ import yaml
 
 from graspdb.builder.margins import Margins
 from graspdb.builder.iterate_watch import Stall
-from graspdb.builder.program import HESSIANS, ProgramOptions
+from graspdb.builder.program import HESSIANS, LBFGS_SYSTEMS, ProgramOptions
 from graspdb.builder.spec_reader import SpecError, FieldReader
 from graspdb.errors import InvalidValueError
 from graspdb.hands.registry import BUILTIN_HANDS
@@ -293,13 +295,16 @@ def parse_spec(doc, base: Path, source: str = "<spec>", output_base: Path | None
                                 "0.5 m", lambda x: 0 < x <= 0.5))
     v = FieldReader(source, "solver", doc.get("solver", {}),
                 ("max_iter", "continuation", "retry_cold", "skip_dominated", "compile",
-                 "hessian", "presolve_smoothing", "presolve_max_iter", "stall"))
+                 "hessian", "presolve_smoothing", "presolve_max_iter", "stall", "lbfgs_system"))
     comp = v.doc.get("compile", "auto")
     if comp != "auto":
         comp = v.boolean("compile", comp)
     hess = v.doc.get("hessian", "auto")
     if hess != "auto" and hess not in HESSIANS:
         v.fail("hessian", f"{hess!r}", ", ".join(("auto",) + HESSIANS))
+    lbfgs = v.doc.get("lbfgs_system", ProgramOptions.lbfgs_system)
+    if lbfgs not in LBFGS_SYSTEMS:
+        v.fail("lbfgs_system", f"{lbfgs!r}", ", ".join(LBFGS_SYSTEMS))
     program = ProgramOptions(
         max_iter=v.integer("max_iter", v.doc.get("max_iter", ProgramOptions.max_iter), 1, 100000),
         hessian=None if hess == "auto" else hess,
@@ -308,7 +313,7 @@ def parse_spec(doc, base: Path, source: str = "<spec>", output_base: Path | None
             lambda s: 0 <= s <= 4),
         presolve_max_iter=_optional_count(v, "presolve_max_iter",
                                           ProgramOptions.presolve_max_iter),
-        stall=_stall(source, v.doc.get("stall", ProgramOptions.stall)))
+        stall=_stall(source, v.doc.get("stall", ProgramOptions.stall)), lbfgs_system=lbfgs)
     solver = SolverSpec(program=program,
                         continuation=v.boolean("continuation", v.doc.get("continuation", True)),
                         retry_cold=v.boolean("retry_cold", v.doc.get("retry_cold", True)),

@@ -227,6 +227,34 @@ def test_hessian_defaults_to_the_surface_kinds_choice_and_rejects_unknown_names(
     assert forced.describe()["hessian"] == "exact"
     with pytest.raises(InvalidValueError, match="limited-memory"):
         GraspProgram(hand, Superquadric, 5, ProgramOptions(compile=False, hessian="bfgs"))
+    # the limited-memory Hessian's step system: named where it is used, checked
+    assert gp_prog.describe()["lbfgs_system"] == "extended"
+    assert "lbfgs_system" not in barrett_program.describe()
+    with pytest.raises(InvalidValueError, match="'extended' or 'sherman-morrison'"):
+        GraspProgram(hand, GPSurface, 8 + 4 * m,
+                     ProgramOptions(compile=False, lbfgs_system="woodbury"))
+
+
+@pytest.mark.parametrize("system", ["extended", "sherman-morrison"])
+def test_ipopt_uses_the_limited_memory_system_asked_for(capfd, system):
+    """IPOPT's own list of the options it was given says it used the system; an exact
+    Hessian's program is not given one."""
+    from graspdb.builder.program import GraspProgram
+
+    hand, obj = load_hand("barrett"), cylinder()
+    start = paper_starts(obj.bounding_radius, palm_normal=hand.palm_normal, n=1)[0]
+    listed = {}
+    for hessian in ("limited-memory", "exact"):
+        prog = GraspProgram(hand, type(obj), len(obj.params), ProgramOptions(
+            compile=False, hessian=hessian, lbfgs_system=system, max_iter=1, print_level=5,
+            ipopt_extra=(("print_user_options", "yes"),)))
+        capfd.readouterr()
+        prog.solve(prog.initial_guess(start.position, start.quaternion),
+                   TrialParams(0.5, 5.0), obj)
+        listed[hessian] = [line.split() for line in capfd.readouterr().out.splitlines()
+                           if "limited_memory_aug_solver" in line]
+    assert listed["limited-memory"] == [["limited_memory_aug_solver", "=", system, "yes"]]
+    assert listed["exact"] == []
 
 
 def test_all_loads_adds_forces_for_the_weight_along_each_axis_and_they_verify():

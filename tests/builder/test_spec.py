@@ -359,6 +359,36 @@ def test_a_file_object_can_ask_for_the_grid_surface(shared_data, tmp_path):
     assert gp.surface.kind == "gp" and gp.file_to_object is not None
 
 
+def test_the_limited_memory_system_reaches_the_program_and_only_those_libraries_specs(
+        shared_data, tmp_path):
+    """``solver.lbfgs_system`` (default extended) goes to every program; a library records
+    it only where its program's Hessian is limited-memory: a mesh's grid, a saved GP, or a
+    spec that asks for it; a superquadric's (exact) spec stays as it was."""
+    from graspdb.builder.jobs import expand, library_spec, make_task, resolve_hand, resolve_object
+
+    can = shared_data / "objects/ycb/005_tomato_soup_can/decimated_3k.ply"
+    sq_model = tmp_path / "sq.json"
+    sq_model.write_text('{"kind": "superquadric", "params": [0.03, 0.03, 0.06, 1, 1]}')
+    gp_model = tmp_path / "gp.json"
+    gp_model.write_text('{"kind": "gp"}')
+    objects = ["cylinder", {"file": str(can), "name": "can"}, {"model": str(gp_model)},
+               {"model": str(sq_model)}]
+    hand = resolve_hand(parse(BASE).hands[0])
+    for doc, value in (({}, "extended"), ({"lbfgs_system": "sherman-morrison"},
+                                          "sherman-morrison")):
+        s = parse({**BASE, "objects": objects, "solver": doc})
+        assert s.solver.program.lbfgs_system == value
+        jobs = expand(s)
+        recorded = [library_spec(j, hand)["solver"].get("lbfgs_system") for j in jobs]
+        assert recorded == [None, value, value, None]
+        task = make_task(jobs[0], hand, resolve_object(jobs[0].obj), {})
+        assert task.options.lbfgs_system == value
+    forced = parse({**BASE, "solver": {"hessian": "limited-memory"}})
+    assert library_spec(expand(forced)[0], hand)["solver"]["lbfgs_system"] == "extended"
+    msg = error({**BASE, "solver": {"lbfgs_system": "woodbury"}})
+    assert "solver.lbfgs_system" in msg and "extended, sherman-morrison" in msg
+
+
 def test_a_file_object_is_named_after_its_folder_when_the_file_name_is_generic(shared_data):
     can = shared_data / "objects/ycb/005_tomato_soup_can/decimated_3k.ply"
     assert parse({**BASE, "objects": [{"file": str(can)}]}).objects[0].label == \
