@@ -53,7 +53,7 @@ HESSIANS = ("exact", "limited-memory")
 # the low-rank update as rows and columns of one larger system, or by Sherman-Morrison with a
 # multi-right-hand-side MUMPS solve per update, IPOPT's default. Paired on the nightly
 # bench's 576 grid trials (bench/solver_options.py, 2026-12-24), "extended" took 0.77x the
-# CPU for 218 against 227 verified: MUMPS's many small solves were most of an iteration.
+# CPU for 218 against 227 verified (MUMPS's solves had been a quarter of an iteration).
 LBFGS_SYSTEMS = ("extended", "sherman-morrison")
 
 

@@ -108,6 +108,8 @@ def test_compiled_orders_are_computed_on_demand_with_the_same_values(sphere_grid
         v3, g3 = (np.asarray(o) for o in low(p))  # from the order-3 entry
         h3 = np.asarray(hess(p))
         assert v1.item() == v3.item() and np.array_equal(g1, g3) and np.array_equal(h1, h3)
+        assert v1.item() == pytest.approx(sphere_grid.g(p[None])[0], abs=1e-14)
+        np.testing.assert_allclose(g1.ravel(), sphere_grid.grad(p[None])[0], atol=1e-12)
         np.testing.assert_allclose(h3, sphere_grid.hessian(p[None])[0], atol=1e-9)
         # the third derivative against central differences of the Hessian
         e = 1e-6
