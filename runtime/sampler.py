@@ -323,10 +323,7 @@ class LibrarySampler:
         # untimed, and through every step whatever fails (the real geometry's group table,
         # the compiled distances, HiGHS): else a library whose warm-up checks all fail early
         # (the YCB soup can's, on its rim) pays them in its first query's budget, 43 ms
-        r = self._repair(p, q, th, 0, 0, pull, None, None)
-        check_sample(self.hand, self.surface, r.position, r.quaternion_xyzw, r.theta,
-                     r.contact_points, self.cells[self.cell[row]], stop_early=False,
-                     geometry=self.geometry, engine=self.engine)
+        self._check(self._repair(p, q, th, 0, 0, pull, None, None), row, stop_early=False)
         self.costs.clear()
         long = FAR_STEPS + SETTLE
         times = []
@@ -354,10 +351,10 @@ class LibrarySampler:
             self.costs.add_repair(time.perf_counter() - t, r.iterations + 1)
         return r
 
-    def _check(self, r, row, deadline=None):
+    def _check(self, r, row, deadline=None, stop_early: bool = True):
         t = time.perf_counter()
         chk = check_sample(self.hand, self.surface, r.position, r.quaternion_xyzw, r.theta,
-                           r.contact_points, self.cells[self.cell[row]],
+                           r.contact_points, self.cells[self.cell[row]], stop_early=stop_early,
                            geometry=self.geometry, engine=self.engine, deadline=deadline)
         if chk.ok:
             self.costs.add_passed_check(time.perf_counter() - t)

@@ -30,8 +30,9 @@ def test_a_worker_keeps_casadis_own_openblas_to_one_thread():
     LocalPool started (Dask, a bench's pool) gets one thread only from the environment its
     _init_process sets before IPOPT loads. (On a one-core machine this holds either way.)"""
     pytest.importorskip("casadi")
-    env = {k: v for k, v in os.environ.items()
-           if k not in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
+    from graspdb.builder.executor import THREAD_ENV
+
+    env = {k: v for k, v in os.environ.items() if k not in THREAD_ENV}
     out = subprocess.run([sys.executable, "-c", _PROBE], env=env, capture_output=True,
                          text=True, timeout=120)
     assert out.returncode == 0, out.stderr
