@@ -129,6 +129,9 @@ def _without(sampler, row):
                               palm_quaternion=sampler.palm_quaternion[keep],
                               joints=sampler.joints[keep], cell=sampler.cell[keep])
     object.__setattr__(out, "costs", sampler.costs)  # the same library's running costs
+    # and the same stored grasps' kept LP bases, under their rows in the copy
+    object.__setattr__(out, "lp_starts", {i: sampler.lp_start(int(k))
+                                          for i, k in enumerate(np.flatnonzero(keep))})
     return out
 
 

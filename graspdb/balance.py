@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from graspdb.lp import ColumnMatrix, solve_lp, solve_lp_rows
+from graspdb.lp import ColumnMatrix, WarmStart, solve_lp, solve_lp_rows
 from graspdb.quality import WRENCH_DIM, primitive_wrenches
 
 
@@ -165,7 +165,8 @@ def gravity_balance_loads(points, edges, jacobians, tau_max, f_max, wrenches,
 def gravity_balance_loads_cut(points, edges, jacobians, tau_max, f_max, wrenches,
                               torque_length: float, force_limit: float, rounds: int,
                               min_normal_force: float = 0.0, lp_options: dict | None = None,
-                              slack: float = 1e-3, deadline: float | None = None
+                              slack: float = 1e-3, deadline: float | None = None,
+                              warm: WarmStart | None = None
                               ) -> tuple[list[GravityBalance], int]:
     """``gravity_balance_loads`` whose forces keep ‖f_j‖ ≤ ``force_limit`` (N) where the
     LP's bound on Σ of a finger's edge coefficients (``f_max``) lets larger ones in: a
@@ -175,10 +176,11 @@ def gravity_balance_loads_cut(points, edges, jacobians, tau_max, f_max, wrenches
     ``rounds`` LPs at most. Returns the answers (a load's may still go beyond the limit
     when the rounds run out: the caller checks) and the LPs solved. ``deadline``
     (time.perf_counter() s): no LP runs past it; one that would is stopped and every
-    answer says ``timed_out``."""
+    answer says ``timed_out``. ``warm``: the first LP (all the loads, no cuts) starts from
+    its basis and keeps its own (graspdb/lp.py WarmStart)."""
     lp = _LoadsLP(points, edges, jacobians, tau_max, f_max, wrenches, torque_length,
                   min_normal_force, True)
-    out = lp.solve(range(len(lp.W)), (), lp_options, deadline)
+    out = lp.solve(range(len(lp.W)), (), lp_options, deadline, warm)
     cuts, solved = [], 1
     while solved < rounds and out[0].feasible:
         over = [k for k, r in enumerate(out)
@@ -226,11 +228,11 @@ class _LoadsLP:
         b_eq[:, 3:] /= torque_length  # same scaling on both sides keeps physical meaning
         self.b_eq = b_eq
 
-    def solve(self, loads, force_cuts, lp_options, deadline: float | None = None
-              ) -> list[GravityBalance]:
+    def solve(self, loads, force_cuts, lp_options, deadline: float | None = None,
+              warm: WarmStart | None = None) -> list[GravityBalance]:
         """The answers for ``loads`` (indices into the wrenches), in that order, with the
         ``force_cuts`` of those loads (gravity_balance_loads' form), in one LP, stopped at
-        ``deadline`` (time.perf_counter() s) if it has one."""
+        ``deadline`` (time.perf_counter() s) if it has one, from ``warm``'s basis."""
         loads = list(loads)
         e, m, width = self.e, self.e.shape[1], self.width
         blocks = [self.made[self.mins[k]] for k in loads]
@@ -271,7 +273,7 @@ class _LoadsLP:
                                           len(loads)),
                             options=lp_options,
                             time_limit=None if deadline is None
-                            else deadline - time.perf_counter())
+                            else deadline - time.perf_counter(), warm=warm)
         if not res.ok:
             return [GravityBalance(False, None, None, float("nan"), res.message,
                                    res.timed_out)] * len(loads)

@@ -231,7 +231,7 @@ def _epsilon_bound(w: np.ndarray) -> float:
 def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, contact_points,
                  settings: CheckSettings, stop_early: bool = True,
                  geometry=None, engine: str = "auto",
-                 deadline: float | None = None) -> SampleCheck:
+                 deadline: float | None = None, warm=None) -> SampleCheck:
     """Check a grasp: palm pose (3,) m, (4,) xyzw and angles θ (nθ,) rad, object frame,
     touching at ``contact_points`` (F, 3) m (runtime.repair.Repaired's). ``geometry``: the
     hand's real collision geometry (hands.real_geometry.HandGeometry), whose samples must
@@ -239,7 +239,9 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     distances in numpy, else compiled where it can (runtime.repair.ENGINES).
     ``deadline`` (time.perf_counter() s): the check stops once it has passed — between
     its steps, and the LP at it — and fails with "budget": neither accepted nor refused
-    (a query's budget is kept to within one step, the longest about 1 ms)."""
+    (a query's budget is kept to within one step, the longest about 1 ms). ``warm``: a
+    graspdb.lp.WarmStart the force LP starts from and keeps its basis in (the sampler's,
+    one per stored grasp)."""
     from graspdb.balance import gravity_balance_loads_cut
     from graspdb.quality import (ferrari_canny_epsilon, friction_cone_edges_many,
                                  load_wrenches, positively_spans,
@@ -356,7 +358,7 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     res, _ = gravity_balance_loads_cut(pts, cones, jac, hand.tau_max, f_lp, np.array(loads),
                                        s.torque_length, f_max, CUT_ROUNDS,
                                        min_normal_force=f_min, lp_options=FAST_OPTIONS,
-                                       deadline=deadline)
+                                       deadline=deadline, warm=warm)
     lp, axis = res[0], res[1:]
     if lp.timed_out:
         return stopped(eps)

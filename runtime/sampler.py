@@ -22,6 +22,7 @@ import numpy as np
 
 from graspdb.hands.kinematics import hand_points_in_object
 from graspdb.hands.model import HandModel
+from graspdb.lp import WarmStart
 from graspdb.runtime.conditional import PalmConditioner
 from graspdb.runtime.density import GraspDensity
 from graspdb.runtime.query import DEFAULT_ROTATION_WEIGHT
@@ -144,6 +145,14 @@ class Costs:
         """A repair of at most ``iterations`` steps (it evaluates one more than it steps)."""
         return self.overhead + self._est[0] * min(iterations + 1, max(self._est[1], 1.0))
 
+    def steps_within(self, seconds: float) -> int:
+        """The most steps a repair can take in ``seconds`` at the estimated time per
+        evaluation (it evaluates one more than it steps); a large number before any
+        estimate."""
+        if self._est[0] <= 0.0:
+            return 1 << 30
+        return int((seconds - self.overhead) / self._est[0]) - 1
+
     def check_s(self) -> float:
         """The least time a check that may pass needs (0 before any passed)."""
         return self._est[2]
@@ -230,6 +239,9 @@ class LibrarySampler:
     engine: str = "auto"
     # the repair's and the check's running costs, for keeping to a budget (fresh in a copy)
     costs: Costs = field(default_factory=Costs, init=False, repr=False)
+    # per stored grasp (row), the force LP's last basis (graspdb.lp.WarmStart): the next
+    # candidate from that grasp starts its LP there (fresh in a copy)
+    lp_starts: dict = field(default_factory=dict, init=False, repr=False)
 
     @classmethod
     def load(cls, path, density: GraspDensity) -> LibrarySampler:
@@ -351,11 +363,19 @@ class LibrarySampler:
             self.costs.add_repair(time.perf_counter() - t, r.iterations + 1)
         return r
 
+    def lp_start(self, row: int) -> WarmStart:
+        """The force LP's kept basis for candidates from stored grasp ``row``."""
+        warm = self.lp_starts.get(row)
+        if warm is None:
+            warm = self.lp_starts[row] = WarmStart()
+        return warm
+
     def _check(self, r, row, deadline=None, stop_early: bool = True):
         t = time.perf_counter()
         chk = check_sample(self.hand, self.surface, r.position, r.quaternion_xyzw, r.theta,
                            r.contact_points, self.cells[self.cell[row]], stop_early=stop_early,
-                           geometry=self.geometry, engine=self.engine, deadline=deadline)
+                           geometry=self.geometry, engine=self.engine, deadline=deadline,
+                           warm=self.lp_start(row))
         if chk.ok:
             self.costs.add_passed_check(time.perf_counter() - t)
         return chk
@@ -391,10 +411,15 @@ class LibrarySampler:
             if len(out) >= n:
                 break  # draws only until n are found
             for kind, row, p, q, th, (steps, pull) in group:
-                if not fits(self.costs.repair_s(steps + SETTLE)):
+                # begun when its expected cost fits, and cut to the steps that fit: a repair
+                # that runs to all its steps (measured: 2.1–2.5 ms begun with 1.2–1.9 ms left)
+                # would overrun the budget, so it stops unconverged instead
+                iters = min(steps + SETTLE,
+                            self.costs.steps_within(deadline - time.perf_counter()))
+                if iters < steps or not fits(self.costs.repair_s(steps + SETTLE)):
                     self.costs.turned_away("repair")
                     break
-                r = self._repair(p, q, th, steps + SETTLE, steps, pull, target, deadline)
+                r = self._repair(p, q, th, iters, steps, pull, target, deadline)
                 stats.drawn += 1
                 if not r.converged:
                     stats.reject("repair")

@@ -210,3 +210,29 @@ def test_a_deadline_already_past_times_every_load_out():
     fine, _ = gravity_balance_loads_cut(points, edges, jac, np.full(9, 50.0), 20.0, loads,
                                         RADIUS, 6.0, 4, deadline=time.perf_counter() + 60.0)
     assert all(r.feasible and not r.timed_out for r in fine)
+
+
+def test_loads_solved_from_a_kept_basis_answer_as_they_do_cold():
+    """Three equator fingers, the weight down and along ±x, ±y, ±z (one 7-load LP, cut where
+    a force passes its limit), for contacts moved a little each time: started from the last
+    LP's basis (graspdb/lp.py WarmStart), every answer is the cold one."""
+    from graspdb.balance import gravity_balance_loads_cut
+    from graspdb.lp import WarmStart
+    from graspdb.quality import load_wrenches
+
+    rng = np.random.default_rng(4)
+    warm = WarmStart()
+    loads = load_wrenches(5.0, np.vstack([[0, 0, -1.0], np.eye(3), -np.eye(3)]))
+    for _ in range(5):
+        dirs = equator_dirs() + rng.normal(scale=0.05, size=(3, 3))
+        points, edges = sphere_grasp(dirs / np.linalg.norm(dirs, axis=1, keepdims=True), 0.9)
+        args = (points, edges, _own_joints(), np.full(9, 50.0), 20.0, loads, RADIUS, 6.0, 6)
+        cold, _ = gravity_balance_loads_cut(*args, min_normal_force=0.5)
+        hot, _ = gravity_balance_loads_cut(*args, min_normal_force=0.5, warm=warm)
+        assert warm.basis is not None
+        for a, b in zip(cold, hot):
+            assert a.feasible == b.feasible
+            if a.feasible:
+                assert b.torque_sum == pytest.approx(a.torque_sum, abs=1e-9)
+                np.testing.assert_allclose(b.forces.sum(axis=0), a.forces.sum(axis=0),
+                                           atol=1e-7)

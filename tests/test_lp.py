@@ -88,3 +88,32 @@ def test_a_time_limit_stops_an_lp_and_says_so_and_the_next_runs_without_it():
     while h.getRunTime() < 0.01:
         solve_lp_rows(*args)
     assert solve_lp_rows(*args, time_limit=0.005).ok
+
+
+def test_a_warm_start_gives_the_cold_optimum_and_is_kept_for_its_shape_only():
+    """max x + 2y, x − y = 1, x + y ≤ 4 and then ≤ 6: from the first's basis the second's
+    optimum is (3.5, 2.5), as cold; an LP of another shape starts cold and keeps its own; an
+    infeasible one leaves the kept basis as it was."""
+    from scipy.sparse import csc_matrix
+
+    from graspdb.lp import WarmStart, solve_lp_rows
+
+    A = csc_matrix([[1.0, 1.0], [1.0, -1.0]])
+    warm = WarmStart()
+    first = solve_lp_rows([-1.0, -2.0], A, [-np.inf, 1.0], [4.0, 1.0], warm=warm)
+    assert first.ok and warm.shape == (2, 2) and warm.basis is not None
+    kept = warm.basis
+    second = solve_lp_rows([-1.0, -2.0], A, [-np.inf, 1.0], [6.0, 1.0], warm=warm)
+    cold = solve_lp_rows([-1.0, -2.0], A, [-np.inf, 1.0], [6.0, 1.0])
+    assert second.ok and warm.basis is not kept
+    np.testing.assert_allclose(second.x, [3.5, 2.5], atol=1e-9)
+    np.testing.assert_allclose(second.x, cold.x, atol=1e-12)
+    # another shape: x + y + z ≤ 3, x = 1, minimise −z
+    other = solve_lp_rows([0.0, 0.0, -1.0], csc_matrix([[1.0, 1.0, 1.0], [1.0, 0.0, 0.0]]),
+                          [-np.inf, 1.0], [3.0, 1.0], warm=warm)
+    assert other.ok and warm.shape == (3, 2)
+    np.testing.assert_allclose(other.x, [1.0, 0.0, 2.0], atol=1e-9)
+    kept = warm.basis
+    infeasible = solve_lp_rows([0.0, 0.0, -1.0], csc_matrix([[1.0, 1.0, 1.0], [1.0, 0.0, 0.0]]),
+                               [-np.inf, 5.0], [3.0, 5.0], upper=1.0, warm=warm)
+    assert not infeasible.ok and warm.basis is kept

@@ -149,3 +149,41 @@ def test_the_budget_turning_a_repair_away_drops_the_longest_measurement():
     before = sorted(c._step)
     c.turned_away("repair")  # three left: all shortened, so the estimate still comes down
     assert sorted(c._step) == pytest.approx([0.8 * v for v in before])
+
+
+def test_the_steps_that_fit_follow_the_time_per_evaluation():
+    """Overhead 1 ms and 0.5 ms an evaluation: 4 ms hold 6 evaluations, so 5 steps; none
+    measured yet: no cap."""
+    from graspdb.runtime.sampler import Costs
+
+    c = Costs()
+    assert c.steps_within(1e-3) > 10**6
+    c.overhead = 1e-3
+    c.add_repair(3e-3, 4)  # (3 − 1) ms over 4 evaluations
+    assert c.steps_within(4e-3) == 5
+    assert c.steps_within(1e-3) == -1  # nothing fits: the sampler begins no repair
+
+
+def test_no_repair_is_given_more_steps_than_what_is_left_of_the_budget_holds(sampler):
+    """Every repair a query begins takes at most the steps its time left holds (at the
+    estimate when it began), and at least its slide's: a repair that runs to all its steps
+    would otherwise overrun the budget."""
+    import time
+
+    s = _fresh(sampler)
+    s.costs.overhead = 1e-4
+    s.costs.add_repair(1e-4 + 18 * 2e-4, 18)  # 0.2 ms an evaluation
+    begun = []
+    plain = type(s)._repair
+
+    def recorded(p, q, th, steps, slide, pull, target, deadline):
+        begun.append((steps, slide, s.costs.steps_within(deadline - time.perf_counter())))
+        return plain(s, p, q, th, steps, slide, pull, target, deadline)
+
+    object.__setattr__(s, "_repair", recorded)
+    for k in range(4):
+        s.sample(s.palm_position[k] + 0.01, s.palm_quaternion[k], 1, 3e-3,
+                 np.random.default_rng(k))
+    assert begun
+    for steps, slide, fit in begun:
+        assert slide <= steps <= fit + 1  # + 1: the estimate may move between the two reads
