@@ -53,6 +53,7 @@ def _client(ep: str, hand: str, obj: str, palms: list, budget: float, count: int
         while time.time() < start_at:
             time.sleep(0.001)
         times = {"stored": [], "sampled": []}
+        parts = []  # (round trip, waited for the worker, sampling in it) s, sampling replies
         hits = late = 0
         for i in range(count):
             for kind, b in (("stored", 0.0), ("sampled", budget)):
@@ -63,7 +64,11 @@ def _client(ep: str, hand: str, obj: str, palms: list, budget: float, count: int
                 if kind == "sampled":
                     hits += any(g.origin == "sampled-verified" for g in r.grasps)
                     late += bool(r.sampling and r.sampling.get("late"))
-    out.put({"times": times, "hits": hits, "late": late})
+                    sm = r.sampling or {}
+                    if "elapsed_ms" in sm:
+                        parts.append((times[kind][-1], sm.get("waited_ms", 0.0) / 1e3,
+                                      sm["elapsed_ms"] / 1e3))
+    out.put({"times": times, "hits": hits, "late": late, "parts": parts})
 
 
 def _free_port() -> int:
@@ -130,6 +135,12 @@ def main() -> None:
         print(f"  {n} client(s): sampling            {_pct(sampled)}; "
               f"{hits}/{len(sampled)} replies held a sampled grasp, {late} came late "
               f"(stored grasps past the budget and its grace)")
+        parts = np.array(sum((g["parts"] for g in got), []))
+        if len(parts):  # where a sampling reply's time went
+            rest = parts[:, 0] - parts[:, 1] - parts[:, 2]
+            print(f"  {n} client(s): of a sampling reply, waiting for the worker "
+                  f"{_pct(parts[:, 1])}; sampling in it {_pct(parts[:, 2])}; the rest (the "
+                  f"hand-overs, the reply, zenoh both ways) {_pct(rest)}")
     shutil.rmtree(folder, ignore_errors=True)
 
 
