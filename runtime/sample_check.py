@@ -242,7 +242,7 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     (a query's budget is kept to within one step, the longest about 1 ms). ``warm``: a
     graspdb.lp.WarmStart the force LP starts from and keeps its basis in (the sampler's,
     one per stored grasp)."""
-    from graspdb.balance import gravity_balance_loads_cut
+    from graspdb.balance import gravity_balance_loads_cut, load_beyond_reach
     from graspdb.quality import (ferrari_canny_epsilon, friction_cone_edges_many,
                                  load_wrenches, positively_spans,
                                  primitive_wrenches)
@@ -291,6 +291,22 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     if _late(deadline) and not (failed and stop_early):
         return stopped(float("nan"))
     s = settings
+    # the designed load and, with the all_loads margin, the weight along each of ±x, ±y,
+    # ±z: one LP below (blocks per load), the axis forces being the certificate the
+    # verifier checks (builder/verify.py _axis_certificate)
+    dirs = [np.asarray(s.gravity, float)]
+    if s.all_loads and s.weight > 0:
+        dirs += list(np.vstack([np.eye(3), -np.eye(3)]))
+    loads = load_wrenches(s.weight, np.array(dirs), s.centre_of_mass)
+    f_max = hand.max_contact_force
+    # a load beyond what forces within the cones and f_max can reach along some direction
+    # makes the LP infeasible: found first, in a tenth of its time and before ε (the LP
+    # refused 152 of 243 Barrett samples, this finds 99 of them; ε refused 26)
+    if not failed and stop_early and load_beyond_reach(
+            pts, -n, s.mu * (1 - s.friction_margin), f_max * (1 + 1e-3), loads,
+            s.torque_length, _DIRECTIONS) is not None:
+        failed.append("all_loads" if len(loads) > 1 else "balance")
+        return SampleCheck(False, tuple(failed), pts, n, d_max, clear, float("nan"))
     # ε on the program's 8-sided pyramids, inside the verifier's 16-sided ones: its hull is
     # inside theirs, so ε ≥ ε_min here means ε ≥ ε_min there, at a tenth of qhull's time
     # (Barrett: 2.6 against 31 ms)
@@ -334,7 +350,6 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
                                      np.asarray(hp.tangent_hints, float).reshape(-1, 3))
     jac = point_jacobians(hand, hp, [c.link for c in hand.contacts], pts)
     f_min = s.min_normal_force_ratio * hand.max_contact_force
-    f_max = hand.max_contact_force
     # The LP bounds Σ of a finger's edge coefficients, which is ‖f‖ only for a force along
     # one edge; bounding it by f_max / cos(cone half angle) lets every force with ‖f‖ ≤
     # f_max in, and ‖f‖ ≤ f_max is then checked exactly, as the verifier does
@@ -343,13 +358,6 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     def within(forces) -> bool:
         return bool(np.max(np.linalg.norm(forces, axis=-1)) <= f_max * (1 + 1e-3))
 
-    # the designed load and, with the all_loads margin, the weight along each of ±x, ±y,
-    # ±z: one LP (blocks per load), the axis forces being the certificate the verifier
-    # checks (builder/verify.py _axis_certificate)
-    dirs = [np.asarray(s.gravity, float)]
-    if s.all_loads and s.weight > 0:
-        dirs += list(np.vstack([np.eye(3), -np.eye(3)]))
-    loads = load_wrenches(s.weight, np.array(dirs), s.centre_of_mass)
     # the minimal-torque forces may go beyond f_max, where other forces may not: each such
     # force is cut off by the tangent plane of ‖f‖ ≤ f_max in its direction and its load
     # solved again (that load's block alone). Without the cuts, 57 of 107 stored grasps of

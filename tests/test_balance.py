@@ -236,3 +236,55 @@ def test_loads_solved_from_a_kept_basis_answer_as_they_do_cold():
                 assert b.torque_sum == pytest.approx(a.torque_sum, abs=1e-9)
                 np.testing.assert_allclose(b.forces.sum(axis=0), a.forces.sum(axis=0),
                                            atol=1e-7)
+
+
+def test_a_load_beyond_the_fingers_reach_is_found_without_an_lp():
+    """One finger at the origin pushing up (+z), μ 0.5, ‖f‖ ≤ 10 N: it holds 8 N down and
+    4 N of it sideways (inside its cone), not 4 N sideways with 6 N down (outside it), nor
+    12 N down (beyond 10 N)."""
+    from graspdb.balance import load_beyond_reach
+    from graspdb.runtime.sample_check import _DIRECTIONS
+
+    p, n = np.zeros((1, 3)), np.array([[0.0, 0.0, 1.0]])
+
+    def load(fx, fz):  # the weight's wrench: the finger must push (−fx, 0, −fz)
+        return np.array([[fx, 0.0, fz, 0.0, 0.0, 0.0]])
+
+    assert load_beyond_reach(p, n, 0.5, 10.0, load(-4.0, -8.0), RADIUS, _DIRECTIONS) is None
+    assert load_beyond_reach(p, n, 0.5, 10.0, load(-4.0, -6.0), RADIUS, _DIRECTIONS) == 0
+    assert load_beyond_reach(p, n, 0.5, 10.0, load(0.0, -12.0), RADIUS, _DIRECTIONS) == 0
+    two = np.vstack([load(-4.0, -8.0), load(0.0, -12.0)])
+    assert load_beyond_reach(p, n, 0.5, 10.0, two, RADIUS, _DIRECTIONS) == 1
+
+
+def test_every_load_found_beyond_reach_is_one_the_cut_lp_cannot_hold():
+    """Random three-finger grasps on a sphere under loads along ±x, ±y, ±z of growing
+    weight: wherever the reach test finds a load, the LP (pyramids inside the cones, the
+    force cut to f_max, torque limits, a least normal force) is infeasible; and it finds
+    some (the test would be vacuous otherwise)."""
+    from graspdb.balance import gravity_balance_loads_cut, load_beyond_reach
+    from graspdb.quality import load_wrenches
+    from graspdb.runtime.sample_check import _DIRECTIONS
+
+    rng = np.random.default_rng(7)
+    found = held = 0
+    for _ in range(60):
+        dirs = rng.normal(size=(3, 3))
+        dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+        mu = rng.uniform(0.3, 0.9)
+        points, edges = sphere_grasp(dirs, mu, m=32)
+        loads = load_wrenches(rng.uniform(1.0, 25.0), np.vstack([[0, 0, -1.0], np.eye(3),
+                                                                  -np.eye(3)]))
+        f_max = 10.0
+        out, _ = gravity_balance_loads_cut(points, edges, _own_joints(), np.full(9, 8.0),
+                                           f_max * np.sqrt(1 + mu**2), loads, RADIUS, f_max,
+                                           8, min_normal_force=1.0)
+        ok = out[0].feasible and all(np.linalg.norm(r.forces, axis=1).max() <= f_max * 1.001
+                                     for r in out)
+        k = load_beyond_reach(points, -points / RADIUS, mu, f_max * 1.001, loads, RADIUS,
+                              _DIRECTIONS)
+        if k is not None:
+            found += 1
+            assert not ok
+        held += ok
+    assert found >= 5 and held >= 3
