@@ -362,11 +362,12 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     # force is cut off by the tangent plane of ‖f‖ ≤ f_max in its direction and its load
     # solved again (that load's block alone). Without the cuts, 57 of 107 stored grasps of
     # the default Barrett library (planned for all six loads, near f_max) failed here; with
-    # them 0 do. Every answer is still checked exactly (``within``)
+    # them 0 do. Every answer is still checked exactly (``within``). The axis loads are
+    # certificates: any forces that hold them, the least total grip, not the least torques
     res, _ = gravity_balance_loads_cut(pts, cones, jac, hand.tau_max, f_lp, np.array(loads),
                                        s.torque_length, f_max, CUT_ROUNDS,
                                        min_normal_force=f_min, lp_options=FAST_OPTIONS,
-                                       deadline=deadline, warm=warm)
+                                       deadline=deadline, warm=warm, certificates=True)
     lp, axis = res[0], res[1:]
     if lp.timed_out:
         return stopped(eps)

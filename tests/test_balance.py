@@ -288,3 +288,42 @@ def test_every_load_found_beyond_reach_is_one_the_cut_lp_cannot_hold():
             assert not ok
         held += ok
     assert found >= 5 and held >= 3
+
+
+def test_certificate_loads_hold_what_the_minimal_torque_loads_hold():
+    """Three equator fingers and 7 N down then along ±x, ±y, ±z (the designed load first,
+    −z again among the axes): with ``certificates`` the first load's answer is the minimal
+    torque one as without; every axis load is held exactly where it is without, by forces
+    that balance it within the cones, f_max and τ_max, with no less Σ|τ| than the least;
+    and −z, equal to the first, is answered with the first's forces."""
+    from graspdb.balance import gravity_balance_loads_cut
+    from graspdb.quality import load_wrenches
+
+    points, edges = sphere_grasp(equator_dirs(), 0.9, m=32)
+    jac = _own_joints()
+    tau_max = np.full(9, 6.5)
+    loads = load_wrenches(7.0, np.vstack([[0, 0, -1.0], np.eye(3), -np.eye(3)]))
+    args = (points, edges, jac, tau_max, 20.0 * np.sqrt(1 + 0.81), loads, RADIUS, 20.0, 6)
+    least, _ = gravity_balance_loads_cut(*args, min_normal_force=0.5)
+    cert, _ = gravity_balance_loads_cut(*args, min_normal_force=0.5, certificates=True)
+    assert least[0].torque_sum == pytest.approx(cert[0].torque_sum, abs=1e-9)
+    assert [r.feasible for r in least] == [r.feasible for r in cert]
+    assert all(r.feasible for r in cert)
+    for k, (a, b) in enumerate(zip(least, cert)):
+        np.testing.assert_allclose(b.forces.sum(axis=0), -loads[k, :3], atol=1e-7)
+        np.testing.assert_allclose(np.cross(points, b.forces).sum(axis=0), -loads[k, 3:],
+                                   atol=1e-7)
+        assert np.linalg.norm(b.forces, axis=1).max() <= 20.0 * (1 + 1e-3)
+        n_in = -points / RADIUS
+        normal = np.sum(b.forces * n_in, axis=1)
+        tangent = np.linalg.norm(b.forces - normal[:, None] * n_in, axis=1)
+        assert np.all(tangent <= 0.9 * normal + 1e-9)
+        assert np.all(np.abs(b.joint_torques) <= tau_max + 1e-9)
+        assert b.torque_sum == pytest.approx(np.abs(b.joint_torques).sum(), abs=1e-12)
+        assert b.torque_sum >= a.torque_sum - 1e-9
+    assert cert[6] is cert[0]  # −z is the first load: not solved again
+    # a grip too weak for one axis load: infeasible both ways
+    weak = (points, edges, jac, np.full(9, 2.0)) + args[4:]
+    assert not gravity_balance_loads_cut(*weak, min_normal_force=0.5)[0][0].feasible
+    assert not gravity_balance_loads_cut(*weak, min_normal_force=0.5,
+                                         certificates=True)[0][0].feasible
