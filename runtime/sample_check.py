@@ -130,13 +130,20 @@ def _late(deadline: float | None) -> bool:
     return deadline is not None and time.perf_counter() > deadline
 
 
-def _normal_spread_deg(surface, pts: np.ndarray, n: np.ndarray) -> float:
+def _normal(surface, p, engine: str = "auto") -> np.ndarray:
+    """surface.normal(p) (a grid's and a GP's compiled: their numpy calls cost 0.2–0.3 ms
+    each whatever the points, most of a check on a YCB grid)."""
+    return _compiled("normal", surface, p, engine)
+
+
+def _normal_spread_deg(surface, pts: np.ndarray, n: np.ndarray, engine: str = "auto") -> float:
     """The largest angle (deg) between a contact's normal and the surface's normals at four
     points SPREAD_RADIUS away on its tangent plane (projected onto the surface)."""
     t1, t2 = tangent_basis(n)
     around = np.concatenate([pts + SPREAD_RADIUS * s * t for t in (t1, t2) for s in (1, -1)])
-    around = around - surface.distance_estimate(around)[:, None] * surface.normal(around)
-    cos = np.sum(surface.normal(around) * np.tile(n, (4, 1)), axis=1)
+    around = around - _estimate(surface, around, engine)[:, None] * _normal(surface, around,
+                                                                           engine)
+    cos = np.sum(_normal(surface, around, engine) * np.tile(n, (4, 1)), axis=1)
     return float(np.degrees(np.arccos(np.clip(cos.min(), -1.0, 1.0))))
 
 
@@ -253,11 +260,11 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     pts = np.asarray(contact_points, float).reshape(len(hand.contacts), 3)
     d = _near_distance(surface, pts, engine)
     d_max = float(np.max(np.abs(d)))
-    n = surface.normal(pts)
+    n = _normal(surface, pts, engine)
     if d_max > CONTACT_TOL:
         failed.append("contact_distance")
     elif getattr(surface, "approximates_truth", False) and \
-            _normal_spread_deg(surface, pts, n) > NORMAL_SPREAD_DEG:
+            _normal_spread_deg(surface, pts, n, engine) > NORMAL_SPREAD_DEG:
         # a contact on a sharp feature (a can's rim): the surrogate's normal there is not
         # the mesh's, which the verifier checks (measured: 6 of 78 Allegro samples on the
         # YCB soup can and mustard bottle failed truth_normal or truth_force_closure)
@@ -272,7 +279,7 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
             break
     centres = np.array(hp.sphere_centers, float).reshape(-1, 3)
     radii = np.array([s.radius for s in hand.spheres])
-    near = surface.distance_estimate(centres) - radii < 0.01 if len(centres) else []
+    near = _estimate(surface, centres, engine) - radii < 0.01 if len(centres) else []
     clear = float("inf")
     if np.any(near):  # far spheres cannot touch; the exact distance only for the near ones
         clear = float(np.min(_near_distance(surface, centres[near], engine) - radii[near]))

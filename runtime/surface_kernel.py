@@ -255,6 +255,17 @@ def distance_estimate(surface, P) -> np.ndarray:
     return evaluate_many(ps.kind, ps.params, ps.a1, ps.a2, ps.a3, P)[0]
 
 
+def normal(surface, P) -> np.ndarray:
+    """surface.normal(P) (N, 3) outward unit normals, compiled for a grid or a GP (their
+    numpy methods cost 0.2–0.3 ms a call for three points, against 5 µs: on a YCB grid most
+    of the service's check of a sample was such calls); a superquadric's stays in numpy."""
+    ps = packed(surface)
+    if ps is None or ps.kind == SUPERQUADRIC:
+        return surface.normal(P)
+    P = np.array(P, float).reshape(-1, 3)
+    return evaluate_many(ps.kind, ps.params, ps.a1, ps.a2, ps.a3, P)[1]
+
+
 def distance_lower_bound(surface, P) -> np.ndarray:
     """surface.distance_lower_bound(P) (N,) m of a superquadric, compiled."""
     ps = packed(surface)
@@ -266,9 +277,13 @@ def distance_lower_bound(surface, P) -> np.ndarray:
 
 def signed_distance_near(surface, P) -> np.ndarray:
     """surface.signed_distance_near(P) (N,) m, the superquadric's descent compiled (16 steps,
-    as its own method takes; the other kinds' is already cheap or not compiled here)."""
+    as its own method takes) and a grid's g (its signed distance) compiled; a GP's Newton
+    projection stays in numpy."""
     P = np.array(P, float).reshape(-1, 3)  # a copy: a read-only array compiles again
-    if getattr(surface, "kind", None) != "superquadric":
+    kind = getattr(surface, "kind", None)
+    if kind == "sdf_grid" and packed(surface) is not None:
+        return distance_estimate(surface, P)  # a distance field: g itself
+    if kind != "superquadric":
         return surface.signed_distance_near(P)
     from graspdb.objects.superquadric import _SMOOTH, NEAR_ITERATIONS
 

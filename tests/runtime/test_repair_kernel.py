@@ -152,15 +152,18 @@ def test_a_spent_deadline_starts_no_candidate(sampler):
 @pytest.mark.parametrize("k", range(2))
 def test_the_compiled_superquadric_distance_is_its_own(k):
     """The check's exact distance to a superquadric (runtime/surface_kernel.py) against
-    Superquadric.signed_distance_near, inside, outside and far; other kinds pass through."""
+    Superquadric.signed_distance_near, inside, outside and far; a grid's g compiled, a GP
+    passing through."""
     from graspdb.runtime.surface_kernel import signed_distance_near
 
     s = _surfaces()[k]
     P = np.random.default_rng(k).normal(size=(300, 3)) * 0.05
     np.testing.assert_allclose(signed_distance_near(s, P), s.signed_distance_near(P),
                                atol=1e-12)
-    grid = _surfaces()[2]
-    np.testing.assert_array_equal(signed_distance_near(grid, P), grid.signed_distance_near(P))
+    grid, gp = _surfaces()[2:]
+    np.testing.assert_allclose(signed_distance_near(grid, P), grid.signed_distance_near(P),
+                               rtol=1e-11, atol=1e-13)
+    np.testing.assert_array_equal(signed_distance_near(gp, P), gp.signed_distance_near(P))
 
 
 @pytest.mark.parametrize("k", range(2))
@@ -195,3 +198,20 @@ def test_the_checks_distance_estimate_is_the_surfaces_own(k):
         np.testing.assert_array_equal(got, s.distance_estimate(P))
     else:
         np.testing.assert_allclose(got, s.distance_estimate(P), rtol=1e-11, atol=1e-13)
+
+
+@pytest.mark.parametrize("k", range(4))
+def test_the_checks_normals_are_the_surfaces_own(k):
+    """surface_kernel.normal (compiled for a grid and a GP, a superquadric's numpy method as
+    it is): the surfaces' own unit normals, beyond the grid's box too."""
+    from graspdb.runtime.surface_kernel import normal
+
+    s = _surfaces()[k]
+    P = np.random.default_rng(k + 19).normal(size=(300, 3)) * 0.06
+    P[:5] *= 10
+    got = normal(s, P)
+    if k < 2:
+        np.testing.assert_array_equal(got, s.normal(P))
+    else:
+        np.testing.assert_allclose(got, s.normal(P), rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(got, axis=1), 1.0, atol=1e-12)
