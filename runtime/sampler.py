@@ -146,12 +146,14 @@ class Costs:
         return self.overhead + self._est[0] * min(iterations + 1, max(self._est[1], 1.0))
 
     def steps_within(self, seconds: float) -> int:
-        """The most steps a repair can take in ``seconds`` at the estimated time per
-        evaluation (it evaluates one more than it steps); a large number before any
-        estimate."""
-        if self._est[0] <= 0.0:
+        """The most steps a repair can take in ``seconds`` at the slowest time per
+        evaluation of the last ``keep`` repairs (it evaluates one more than it steps; the
+        90th percentile let repairs on a YCB grid, whose steps vary more, run 0.6 ms past a
+        10 ms budget); a large number before any measurement."""
+        slowest = max(self._step, default=0.0)
+        if slowest <= 0.0:
             return 1 << 30
-        return int((seconds - self.overhead) / self._est[0]) - 1
+        return int((seconds - self.overhead) / slowest) - 1
 
     def check_s(self) -> float:
         """The least time a check that may pass needs (0 before any passed)."""

@@ -152,8 +152,9 @@ def test_the_budget_turning_a_repair_away_drops_the_longest_measurement():
 
 
 def test_the_steps_that_fit_follow_the_time_per_evaluation():
-    """Overhead 1 ms and 0.5 ms an evaluation: 4 ms hold 6 evaluations, so 5 steps; none
-    measured yet: no cap."""
+    """Overhead 1 ms and 0.5 ms an evaluation: 4 ms hold 6 evaluations, so 5 steps; a
+    quicker repair after it leaves that, a slower one (1 ms) makes it 2; none measured
+    yet: no cap."""
     from graspdb.runtime.sampler import Costs
 
     c = Costs()
@@ -162,6 +163,10 @@ def test_the_steps_that_fit_follow_the_time_per_evaluation():
     c.add_repair(3e-3, 4)  # (3 − 1) ms over 4 evaluations
     assert c.steps_within(4e-3) == 5
     assert c.steps_within(1e-3) == -1  # nothing fits: the sampler begins no repair
+    c.add_repair(1e-3 + 4 * 1e-4, 4)  # a quicker one: the slowest rate still counts
+    assert c.steps_within(4e-3) == 5
+    c.add_repair(1e-3 + 4 * 1e-3, 4)  # a slower one: 1 ms an evaluation now
+    assert c.steps_within(4e-3) == 2
 
 
 def test_no_repair_is_given_more_steps_than_what_is_left_of_the_budget_holds(sampler):
