@@ -13,7 +13,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from graspdb.hands.kinematics import ordered_joints
+from graspdb.hands.kinematics import ordered_joints, tangent_hint
 from graspdb.hands.model import HandModel
 
 
@@ -95,6 +95,12 @@ class HandChain:
         self.sphere_local = np.array([s.center for s in hand.spheres], float).reshape(-1, 3)
         self.radii = np.array([s.radius for s in hand.spheres], float)
         self.contact_link = np.array([index[c.link] for c in hand.contacts], int)
+        # each contact's point, normal and the program's tangent hint, link frame (fixed:
+        # computed here, not at every check, where the hints alone cost 0.15 ms)
+        self.contact_local = np.array([c.point for c in hand.contacts], float).reshape(-1, 3)
+        self.normal_local = np.array([c.normal for c in hand.contacts], float).reshape(-1, 3)
+        self.hint_local = np.array([tangent_hint(np.asarray(c.normal, float))
+                                    for c in hand.contacts], float).reshape(-1, 3)
         # each pad's points for normals spread over its touching part (link frame): the
         # touch point starts at the one nearest the object, as a long flat pad's touch
         # point slides far for a small turn and a fixed-point start there need not converge
@@ -168,7 +174,7 @@ def chain_points(hand: HandModel, position, quaternion_xyzw, theta):
     angles θ (nθ,) rad (θ projected onto the couplings, as there), from the chain's one pass
     over the joints: the sample check's kinematics at a tenth of the generic evaluator's
     time (which is written once for numpy and CasADi, one point at a time)."""
-    from graspdb.hands.kinematics import HandPoints, quat_to_matrix, tangent_hint
+    from graspdb.hands.kinematics import HandPoints, quat_to_matrix
 
     ch = chain(hand)
     q = np.asarray(quaternion_xyzw, float)
@@ -184,10 +190,9 @@ def chain_points(hand: HandModel, position, quaternion_xyzw, theta):
     axes = {hand.joint_names[k]: (Z[k], O[k]) for k in range(len(hand.joint_names))
             if k in ch.revolute}
     k = ch.contact_link
-    pts = list(np.einsum("fij,fj->fi", R[k], [c.point for c in hand.contacts]) + o[k])
-    normals = list(np.einsum("fij,fj->fi", R[k], [c.normal for c in hand.contacts]))
-    hints = list(np.einsum("fij,fj->fi", R[k], [tangent_hint(np.asarray(c.normal, float))
-                                                 for c in hand.contacts]))
+    pts = list(np.einsum("fij,fj->fi", R[k], ch.contact_local) + o[k])
+    normals = list(np.einsum("fij,fj->fi", R[k], ch.normal_local))
+    hints = list(np.einsum("fij,fj->fi", R[k], ch.hint_local))
     centres = list(np.einsum("sij,sj->si", R[ch.sphere_link], ch.sphere_local)
                    + o[ch.sphere_link]) if len(ch.sphere_link) else []
     hp = HandPoints(pts, normals, hints, [], centres, frames, axes)
