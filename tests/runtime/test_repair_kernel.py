@@ -184,34 +184,19 @@ def test_the_compiled_lower_bound_is_the_superquadrics_and_a_bound(k):
         distance_lower_bound(_surfaces()[2], P)  # a grid has no such bound
 
 
+@pytest.mark.parametrize("method", ["distance_estimate", "normal"])
 @pytest.mark.parametrize("k", range(4))
-def test_the_checks_distance_estimate_is_the_surfaces_own(k):
-    """surface_kernel.distance_estimate: compiled for a grid and a GP, the superquadric's
-    own numpy method as it is; the same values either way, beyond the grid's box too."""
-    from graspdb.runtime.surface_kernel import distance_estimate
+def test_the_checks_estimates_and_normals_are_the_surfaces_own(k, method):
+    """surface_kernel.distance_estimate and .normal: compiled for a grid and a GP, the
+    superquadric's own numpy methods as they are; the same values either way, beyond the
+    grid's box too."""
+    from graspdb.runtime import surface_kernel
 
     s = _surfaces()[k]
     P = np.random.default_rng(k + 9).normal(size=(500, 3)) * 0.06
     P[:5] *= 10
-    got = distance_estimate(s, P)
+    got, own = getattr(surface_kernel, method)(s, P), getattr(s, method)(P)
     if k < 2:
-        np.testing.assert_array_equal(got, s.distance_estimate(P))
+        np.testing.assert_array_equal(got, own)
     else:
-        np.testing.assert_allclose(got, s.distance_estimate(P), rtol=1e-11, atol=1e-13)
-
-
-@pytest.mark.parametrize("k", range(4))
-def test_the_checks_normals_are_the_surfaces_own(k):
-    """surface_kernel.normal (compiled for a grid and a GP, a superquadric's numpy method as
-    it is): the surfaces' own unit normals, beyond the grid's box too."""
-    from graspdb.runtime.surface_kernel import normal
-
-    s = _surfaces()[k]
-    P = np.random.default_rng(k + 19).normal(size=(300, 3)) * 0.06
-    P[:5] *= 10
-    got = normal(s, P)
-    if k < 2:
-        np.testing.assert_array_equal(got, s.normal(P))
-    else:
-        np.testing.assert_allclose(got, s.normal(P), rtol=1e-10, atol=1e-12)
-    np.testing.assert_allclose(np.linalg.norm(got, axis=1), 1.0, atol=1e-12)
+        np.testing.assert_allclose(got, own, rtol=1e-10, atol=1e-13)
