@@ -75,19 +75,26 @@ def touch(pads, which: np.ndarray, Rk: np.ndarray, ok: np.ndarray, surface, n0: 
     return points(nu[:, None, :])[:, 0], nu
 
 
-def touch_points(chain: HandChain, R, o, surface):
+def touch_points(chain: HandChain, R, o, surface, start=None):
     """(points (B, F, 3), pad normals (B, F, 3) link frame) where each pad of B
     configurations (link frames R (B, L, 3, 3), o (B, L, 3)) is nearest the object (deepest,
     when it dips in): the pad point S(ν) minimising the distance d(S(ν)) over its normals
-    ν, where the two surfaces' normals oppose — from the pad's sample nearest the object,
-    by ``touch``, all B × F pads in one. A fixed-point iteration (the surface's normal, then
-    the pad's point for it) diverges on a pad flatter than the object, as the Barrett's is."""
+    ν, where the two surfaces' normals oppose — by ``touch``, all B × F pads in one, from
+    the pad normals ``start`` (B, F, 3) or, without them, from the pad's sample nearest the
+    object. The repair starts each step from the last step's touch (a step moves a link by
+    millimetres): the samples' scan was 40 % of its surface evaluations, and measured on
+    the default and YCB libraries' 10 ms queries no fewer repairs converge (more samples
+    were accepted). A fixed-point iteration (the surface's normal, then the pad's point for
+    it) diverges on a pad flatter than the object, as the Barrett's is."""
     k = chain.contact_link
     B, F = len(R), len(k)
-    cand = np.einsum("bfij,fmj->bfmi", R[:, k], chain.pad_grid) + o[:, k][:, :, None, :]
-    d = surface.distance_estimate(cand.reshape(-1, 3)).reshape(cand.shape[:3])
-    d = np.where(chain.pad_valid[None], d, np.inf)
-    n0 = chain.pad_normal_grid[np.arange(F)[None, :], np.argmin(d, axis=2)]  # (B, F, 3)
+    if start is None:
+        cand = np.einsum("bfij,fmj->bfmi", R[:, k], chain.pad_grid) + o[:, k][:, :, None, :]
+        d = surface.distance_estimate(cand.reshape(-1, 3)).reshape(cand.shape[:3])
+        d = np.where(chain.pad_valid[None], d, np.inf)
+        n0 = chain.pad_normal_grid[np.arange(F)[None, :], np.argmin(d, axis=2)]  # (B, F, 3)
+    else:
+        n0 = np.asarray(start, float)
     pts, nu = touch(chain.pads, np.tile(np.arange(F), B), R[:, k].reshape(-1, 3, 3),
                     o[:, k].reshape(-1, 3), surface, n0.reshape(-1, 3))
     return pts.reshape(B, F, 3), nu.reshape(B, F, 3)

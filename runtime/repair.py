@@ -181,10 +181,14 @@ def repair_many(hand: HandModel, surface, positions, quaternions_xyzw, thetas,
     W = np.r_[np.ones(3), np.full(3, ROTATION_WEIGHT ** 2), np.full(C.shape[1], JOINT_WEIGHT ** 2)]
     out: list[Repaired | None] = [None] * B
     run = np.arange(B)  # the candidates still running
+    # each pad's touch normal at the last step, where the next step's touch starts
+    # (pad_contact.touch_points; the first scans the pad's samples)
+    last = np.zeros((B, len(hand.contacts), 3))
     for it in range(int(iters.max(initial=0)) + 1):
         tr, qr = t[run], quat[run]
         R, o, Z, O = ch.frames_many(_matrices(qr), tr, q[run] @ C.T + c0)
-        pts, nus = touch_points(ch, R, o, surface)  # (A, F, 3)
+        pts, nus = touch_points(ch, R, o, surface, None if it == 0 else last[run])  # (A, F, 3)
+        last[run] = nus
         A, F = pts.shape[:2]
         d = surface.distance_estimate(pts.reshape(-1, 3)).reshape(A, F)
         centres = np.einsum("asij,sj->asi", R[:, ch.sphere_link], ch.sphere_local) \

@@ -384,15 +384,20 @@ def repair_one(joints, moves, C, c0, lo, hi, spheres, contact_link, grids, pads,
         R, o, Z, O = _frames(joints, L, n_theta, _quat_matrix(quat), t, theta)
         for f in range(F):
             k = contact_link[f]
-            best, arg = np.inf, 0
-            kind, sp, a1, a2, a3 = surface
-            for m in range(pad_grid.shape[1]):
-                if pad_valid[f, m]:
-                    px, py, pz = _to_object(R[k], o[k], pad_grid[f, m])
-                    v = evaluate(kind, sp, a1, a2, a3, px, py, pz)[0]
-                    if v < best:
-                        best, arg = v, m
-            start = pad_normals[f, arg]
+            # the first step from the pad's sample nearest the object, the others from the
+            # last step's touch (runtime/pad_contact.py touch_points)
+            if it == 0:
+                best, arg = np.inf, 0
+                kind, sp, a1, a2, a3 = surface
+                for m in range(pad_grid.shape[1]):
+                    if pad_valid[f, m]:
+                        px, py, pz = _to_object(R[k], o[k], pad_grid[f, m])
+                        v = evaluate(kind, sp, a1, a2, a3, px, py, pz)[0]
+                        if v < best:
+                            best, arg = v, m
+                start = pad_normals[f, arg].copy()
+            else:
+                start = nus[f].copy()
             pts[f], nus[f] = _touch(pads, f, R[k], o[k], surface, start, 6, 5e-4, stencil,
                                     smooth)
             d[f] = _dist(surface, pts[f])[0]

@@ -200,3 +200,45 @@ def test_the_checks_estimates_and_normals_are_the_surfaces_own(k, method):
         np.testing.assert_array_equal(got, own)
     else:
         np.testing.assert_allclose(got, own, rtol=1e-10, atol=1e-13)
+
+
+def test_a_touch_started_from_the_last_one_finds_it_again(sampler):
+    """pad_contact.touch_points from the pad normals it found (a repair's next step from its
+    last) gives the same touch points as from the scan of the pad's samples, on stored
+    Barrett grasps; and after a 2 mm, 0.02 rad move of the palm, the same as a fresh scan."""
+    from graspdb.hands.kinematics import quat_to_matrix
+    from graspdb.runtime.hand_chain import chain
+    from graspdb.runtime.pad_contact import touch_points
+
+    _, sampler = sampler
+    ch = chain(sampler.hand)
+    for row in range(0, len(sampler.joints), 15):
+        th = sampler.joints[row]
+        R0 = quat_to_matrix(sampler.palm_quaternion[row])
+        R, o, _, _ = ch.frames_many(R0[None], sampler.palm_position[row][None], th[None])
+        scan_p, scan_n = touch_points(ch, R, o, sampler.surface)
+        warm_p, _ = touch_points(ch, R, o, sampler.surface, scan_n)
+        np.testing.assert_allclose(warm_p, scan_p, atol=1e-7)
+        turn = quat_to_matrix(np.array([0.01, 0.0, 0.0, 1.0]) / np.hypot(0.01, 1.0))
+        R2, o2, _, _ = ch.frames_many((turn @ R0)[None],
+                                      sampler.palm_position[row][None] + 0.002, th[None])
+        moved_p, _ = touch_points(ch, R2, o2, sampler.surface)
+        moved_warm, _ = touch_points(ch, R2, o2, sampler.surface, scan_n)
+        np.testing.assert_allclose(moved_warm, moved_p, atol=2e-5)
+
+    class Counting:  # the surface, counting the points it is asked about
+        def __init__(self, s):
+            self.s, self.points = s, 0
+
+        def distance_estimate(self, p):
+            self.points += len(p)
+            return self.s.distance_estimate(p)
+
+        def __getattr__(self, name):
+            return getattr(self.s, name)
+
+    scan, warm = Counting(sampler.surface), Counting(sampler.surface)
+    touch_points(ch, R, o, scan)
+    touch_points(ch, R, o, warm, scan_n)
+    # the pad samples are not scanned: (F, M) fewer points
+    assert scan.points - warm.points >= ch.pad_valid.sum()
