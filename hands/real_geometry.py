@@ -190,7 +190,7 @@ class HandGeometry:
         1.31 mm by a 0.5 mm sample of the same fingertip), and so does a can's rim
         pressed into a flat phalanx (Allegro on the YCB soup can: 1.97 mm into a distal
         link whose coarse samples were at most 0.02 mm inside)."""
-        out, owners, on, start, links = [], [], [], 0, set(links)
+        out, owners, counts, start, links = [], [], [], 0, set(links)
         for k, v in self.samples.items():
             if k not in link_frames:
                 continue
@@ -208,11 +208,14 @@ class HandGeometry:
                 continue
             R, o = (np.asarray(a, float) for a in link_frames[k])
             out.append(dense[near] @ R.T + o.ravel())
-            owners.append(np.full(len(near), k, dtype=object))
-            on.append(np.full(len(near), k in links))
+            owners.append(k)
+            counts.append(len(near))
         if not out:
             return np.zeros((0, 3)), np.zeros(0, dtype=object), np.zeros(0, bool)
-        return np.vstack(out), np.concatenate(owners), np.concatenate(on)
+        # the links of the points by one repeat, not an object array filled per link (a
+        # tenth of a service check's refinement)
+        return (np.vstack(out), np.repeat(np.array(owners, dtype=object), counts),
+                np.repeat(np.array([k in links for k in owners], bool), counts))
 
     @property
     def n_points(self) -> int:

@@ -226,6 +226,21 @@ _DIRECTIONS = np.hstack([np.eye(6), -np.eye(6),
                              np.random.default_rng(0).normal(size=(6, 512)))])
 
 
+def _beyond_reach(engine: str):
+    """balance.load_beyond_reach, or its compiled twin (runtime/reach_kernel.py: 0.3 ms of
+    numpy's fixed cost per check) where numba is installed and ``engine`` allows."""
+    if engine != "numpy":
+        try:
+            from graspdb.runtime.reach_kernel import load_beyond_reach
+        except ModuleNotFoundError:  # no numba
+            pass
+        else:
+            return load_beyond_reach
+    from graspdb.balance import load_beyond_reach
+
+    return load_beyond_reach
+
+
 def _epsilon_bound(w: np.ndarray) -> float:
     """An upper bound of the Ferrari–Canny ε of wrenches w (K, 6): a ball of radius ε
     about the origin inside their hull reaches along every unit direction u no further
@@ -249,7 +264,7 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     (a query's budget is kept to within one step, the longest about 1 ms). ``warm``: a
     graspdb.lp.WarmStart the force LP starts from and keeps its basis in (the sampler's,
     one per stored grasp)."""
-    from graspdb.balance import gravity_balance_loads_cut, load_beyond_reach
+    from graspdb.balance import gravity_balance_loads_cut
     from graspdb.quality import (ferrari_canny_epsilon, friction_cone_edges_many,
                                  load_wrenches, positively_spans,
                                  primitive_wrenches)
@@ -309,7 +324,7 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     # a load beyond what forces within the cones and f_max can reach along some direction
     # makes the LP infeasible: found first, in a tenth of its time and before ε (the LP
     # refused 152 of 243 Barrett samples, this finds 99 of them; ε refused 26)
-    if not failed and stop_early and load_beyond_reach(
+    if not failed and stop_early and _beyond_reach(engine)(
             pts, -n, s.mu * (1 - s.friction_margin), f_max * (1 + 1e-3), loads,
             s.torque_length, _DIRECTIONS) is not None:
         failed.append("all_loads" if len(loads) > 1 else "balance")

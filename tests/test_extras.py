@@ -60,7 +60,8 @@ PARTS = {  # part of the product → (its files, the extras a user installs for 
     # lazily, on a query that samples; the compiled repair's modules import numba, and are
     # imported only by a repair)
     "service": (_files("runtime/*.py", "graspdb/cli_serve.py",
-                       exclude=("sampled_reply.py", "repair_kernel.py", "surface_kernel.py")),
+                       exclude=("sampled_reply.py", "repair_kernel.py", "surface_kernel.py",
+                                "reach_kernel.py")),
                 ("serve",)),
     "tracker": (_files("runtime/tracking/*.py", "graspdb/cli_track.py"), ("track",)),
     # the sampler's own modules and what it loads: the checks, a mesh library's surface
