@@ -93,8 +93,8 @@ class WarmStart:
     cold and keeps its own. The service's check keeps one per stored grasp: a candidate
     slid from a stored grasp has nearly its LP, so starting from the basis of the last
     candidate's optimum takes 28 simplex iterations instead of 97 and 0.68 × the time
-    (the 7-load LPs of 243 Barrett checks started from their stored grasp's; the same
-    optima). Not thread-safe: one per caller."""
+    (the 7-load LPs of 243 Barrett checks, before their axis loads were certificates,
+    each started from its stored grasp's; the same optima). Not locked: one per caller."""
 
     __slots__ = ("shape", "basis")
 
