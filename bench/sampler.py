@@ -127,7 +127,8 @@ def _without(sampler, row):
     keep = np.arange(len(sampler.palm_position)) != row
     out = dataclasses.replace(sampler, palm_position=sampler.palm_position[keep],
                               palm_quaternion=sampler.palm_quaternion[keep],
-                              joints=sampler.joints[keep], cell=sampler.cell[keep])
+                              joints=sampler.joints[keep], cell=sampler.cell[keep],
+                              grip=None if sampler.grip is None else sampler.grip[keep])
     object.__setattr__(out, "costs", sampler.costs)  # the same library's running costs
     # and the same stored grasps' kept LP bases, under their rows in the copy
     object.__setattr__(out, "lp_starts", {i: sampler.lp_start(int(k))

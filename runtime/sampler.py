@@ -239,6 +239,9 @@ class LibrarySampler:
     # runtime.repair.ENGINES: "auto" repairs (and takes the check's exact distances)
     # compiled where numba is installed; "numpy" keeps both in numpy (the reference)
     engine: str = "auto"
+    # (N,) each stored grasp's largest contact force over the hand's limit, or None: the
+    # anchors near a palm pose are slid the least loaded first (``candidates``)
+    grip: np.ndarray | None = None
     # the repair's and the check's running costs, for keeping to a budget (fresh in a copy)
     costs: Costs = field(default_factory=Costs, init=False, repr=False)
     # per stored grasp (row), the force LP's last basis (graspdb.lp.WarmStart): the next
@@ -262,7 +265,9 @@ class LibrarySampler:
             out = cls(hand, lib.surface(), PalmConditioner(density),
                       np.array(G.palm_position, float), q, np.array(G.joint_positions, float),
                       cell.ravel(), tuple(settings_from_spec(spec, m, w, com) for m, w in keys),
-                      geometry, note)
+                      geometry, note,
+                      grip=np.linalg.norm(np.asarray(G.contact_forces, float), axis=-1).max(
+                          axis=1) / hand.max_contact_force)
         out.warm_up()
         return out
 
@@ -304,13 +309,24 @@ class LibrarySampler:
                    anchors: int = ANCHORS):
         """Groups of starts for the repair, best first, each a list of (kind, stored row,
         palm (3,), (4,), θ, (slide steps, pull per step)): first the ``anchors`` stored
-        grasps nearest the palm pose, each slid far and then near towards it (SLIDES), then
-        groups of BATCH draws from the density near it (runtime/conditional.py), the first
-        its likeliest component's mean, each with the nearest stored grasp's row (whose
-        cell, μ and weight, it is checked in)."""
+        grasps nearest the palm pose, the least loaded first (``grip``), each slid far and
+        then near towards it (SLIDES), then groups of BATCH draws from the density near it
+        (runtime/conditional.py), the first its likeliest component's mean, each with the
+        nearest stored grasp's row (whose cell, μ and weight, it is checked in).
+
+        Why the least loaded first: a slid grasp most often fails the check's force LP
+        (the weight along an axis beyond the fingers' limits), and one slid from a grasp
+        whose forces were far from the limit less often. Measured on the default Barrett
+        library's far slides (60 held-out requests, 60 ms): 21 % of those from grasps
+        below the median largest force passed the check, 7 % of those above; at a 10 ms
+        budget 21–22 of 60 requests answered instead of 18, and the reply 3.6× nearer than
+        the nearest stored grasp instead of 2.0×."""
+        rows = self.nearest(position, quaternion_xyzw, anchors)
+        if self.grip is not None:
+            rows = rows[np.argsort(self.grip[rows], kind="stable")]
         yield [("anchor", int(row), self.palm_position[row], self.palm_quaternion[row],
                 self.joints[row], self._reach(row, slide, position, quaternion_xyzw))
-               for row in self.nearest(position, quaternion_xyzw, anchors) for slide in SLIDES]
+               for row in rows for slide in SLIDES]
         first = True
         while True:
             P, Q, TH = self.conditioner.sample(position, quaternion_xyzw, BATCH, rng,

@@ -192,3 +192,31 @@ def test_no_repair_is_given_more_steps_than_what_is_left_of_the_budget_holds(sam
     assert begun
     for steps, slide, fit in begun:
         assert slide <= steps <= fit + 1  # + 1: the estimate may move between the two reads
+
+
+def test_the_nearest_stored_grasps_are_slid_the_least_loaded_first(sampler, library_dir):
+    """Each stored grasp's load is its largest contact force over the hand's limit, from the
+    library's own forces; the first group of candidates is the ANCHORS nearest grasps, the
+    least loaded first, each slid far then near; without loads, nearest first."""
+    import dataclasses
+
+    from graspdb.databases import GraspLibrary
+    from graspdb.runtime.sampler import ANCHORS
+
+    with GraspLibrary.open(library_dir / "barrett_cylinder.h5", "r") as f:
+        forces = np.asarray(f.grasps().contact_forces, float)
+    np.testing.assert_allclose(sampler.grip, np.linalg.norm(forces, axis=-1).max(axis=1)
+                               / sampler.hand.max_contact_force)
+    p, q = sampler.palm_position[5] + 0.01, sampler.palm_quaternion[5]
+    nearest = sampler.nearest(p, q, ANCHORS)
+    for grip in (np.linspace(1.0, 0.1, len(sampler.joints)),
+                 np.linspace(0.1, 1.0, len(sampler.joints))):
+        s = dataclasses.replace(sampler, grip=grip)
+        group = next(s.candidates(p, q, np.random.default_rng(0)))
+        rows = [row for _, row, *_ in group]
+        assert rows == [r for r in sorted(nearest, key=lambda r: grip[r]) for _ in SLIDES]
+        assert [c[5] for c in group] == [s._reach(r, sl, p, q) for r in rows[::2]
+                                         for sl in SLIDES]
+    plain = dataclasses.replace(sampler, grip=None)
+    rows = [row for _, row, *_ in next(plain.candidates(p, q, np.random.default_rng(0)))]
+    assert rows == [r for r in nearest for _ in SLIDES]
