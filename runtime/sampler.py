@@ -201,6 +201,16 @@ def settings_from_spec(spec: dict, mu: float, weight: float,
                          all_loads=bool(m.get("all_loads", False)))
 
 
+def anchor_loads(contact_forces, f_max: float, cells) -> np.ndarray | None:
+    """(N,) each stored grasp's largest contact force (``contact_forces`` (N, F, 3) N) over
+    the hand's limit ``f_max`` N, where some cell (CheckSettings) holds the weight along
+    every axis (all_loads), else None: only there does the LP's force limit refuse most
+    slid grasps, and the anchors are ordered by it (LibrarySampler.candidates)."""
+    if not any(c.all_loads for c in cells):
+        return None
+    return np.linalg.norm(np.asarray(contact_forces, float), axis=-1).max(axis=1) / f_max
+
+
 def _real_geometry(hand, spec: dict):
     """(the hand's real collision geometry or None, why not): from the library spec's hand
     file (an imported hand) or the built-in's description in ../shared/data; it needs the
@@ -239,8 +249,9 @@ class LibrarySampler:
     # runtime.repair.ENGINES: "auto" repairs (and takes the check's exact distances)
     # compiled where numba is installed; "numpy" keeps both in numpy (the reference)
     engine: str = "auto"
-    # (N,) each stored grasp's largest contact force over the hand's limit, or None: the
-    # anchors near a palm pose are slid the least loaded first (``candidates``)
+    # (N,) each stored grasp's largest contact force over the hand's limit, for a library
+    # whose grasps hold the weight along every axis (all_loads), else None: the anchors
+    # near a palm pose are then slid the least loaded first (``candidates``)
     grip: np.ndarray | None = None
     # the repair's and the check's running costs, for keeping to a budget (fresh in a copy)
     costs: Costs = field(default_factory=Costs, init=False, repr=False)
@@ -262,12 +273,11 @@ class LibrarySampler:
             hand = lib.hand_model()
             geometry, note = _real_geometry(hand, spec)
             com = lib.centre_of_mass()
+            cells = tuple(settings_from_spec(spec, m, w, com) for m, w in keys)
             out = cls(hand, lib.surface(), PalmConditioner(density),
                       np.array(G.palm_position, float), q, np.array(G.joint_positions, float),
-                      cell.ravel(), tuple(settings_from_spec(spec, m, w, com) for m, w in keys),
-                      geometry, note,
-                      grip=np.linalg.norm(np.asarray(G.contact_forces, float), axis=-1).max(
-                          axis=1) / hand.max_contact_force)
+                      cell.ravel(), cells, geometry, note,
+                      grip=anchor_loads(G.contact_forces, hand.max_contact_force, cells))
         out.warm_up()
         return out
 
@@ -309,18 +319,23 @@ class LibrarySampler:
                    anchors: int = ANCHORS):
         """Groups of starts for the repair, best first, each a list of (kind, stored row,
         palm (3,), (4,), θ, (slide steps, pull per step)): first the ``anchors`` stored
-        grasps nearest the palm pose, the least loaded first (``grip``), each slid far and
-        then near towards it (SLIDES), then groups of BATCH draws from the density near it
+        grasps nearest the palm pose (the least loaded first where ``grip`` is known, else
+        the nearest), each slid far and then near towards it (SLIDES), then groups of BATCH
+        draws from the density near it
         (runtime/conditional.py), the first its likeliest component's mean, each with the
         nearest stored grasp's row (whose cell, μ and weight, it is checked in).
 
-        Why the least loaded first: a slid grasp most often fails the check's force LP
-        (the weight along an axis beyond the fingers' limits), and one slid from a grasp
-        whose forces were far from the limit less often. Measured on the default Barrett
-        library's far slides (60 held-out requests, 60 ms): 21 % of those from grasps
-        below the median largest force passed the check, 7 % of those above; at a 10 ms
-        budget 21–22 of 60 requests answered instead of 18, and the reply 3.6× nearer than
-        the nearest stored grasp instead of 2.0×."""
+        Why the least loaded first, for grasps that hold the weight along every axis: a
+        slid one most often fails the check's force LP (the weight along an axis beyond the
+        fingers' limits), and one slid from a grasp whose forces were far from the limit
+        less often. Measured on the default Barrett library's far slides (60 held-out
+        requests, 60 ms): 21 % of those from grasps below the median largest force passed
+        the check, 7 % of those above; at a 10 ms budget 22 of 60 requests answered instead
+        of 18, the reply 3.6× nearer than the nearest stored grasp instead of 1.96×. On
+        libraries without all_loads the same order made the iCub's replies 12–14× nearer
+        instead of 32× (the nearest anchor, which passes there, tried later) and the
+        Barrett's on the YCB soup can 1.15× instead of 1.36× at 25 ms: they keep the
+        nearest first."""
         rows = self.nearest(position, quaternion_xyzw, anchors)
         if self.grip is not None:
             rows = rows[np.argsort(self.grip[rows], kind="stable")]

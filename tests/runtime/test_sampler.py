@@ -194,19 +194,14 @@ def test_no_repair_is_given_more_steps_than_what_is_left_of_the_budget_holds(sam
         assert slide <= steps <= fit + 1  # + 1: the estimate may move between the two reads
 
 
-def test_the_nearest_stored_grasps_are_slid_the_least_loaded_first(sampler, library_dir):
-    """Each stored grasp's load is its largest contact force over the hand's limit, from the
-    library's own forces; the first group of candidates is the ANCHORS nearest grasps, the
-    least loaded first, each slid far then near; without loads, nearest first."""
+def test_the_nearest_stored_grasps_are_slid_the_least_loaded_first(sampler):
+    """With the stored grasps' loads known, the first group of candidates is the ANCHORS
+    nearest grasps, the least loaded first, each slid far then near; without, nearest
+    first."""
     import dataclasses
 
-    from graspdb.databases import GraspLibrary
     from graspdb.runtime.sampler import ANCHORS
 
-    with GraspLibrary.open(library_dir / "barrett_cylinder.h5", "r") as f:
-        forces = np.asarray(f.grasps().contact_forces, float)
-    np.testing.assert_allclose(sampler.grip, np.linalg.norm(forces, axis=-1).max(axis=1)
-                               / sampler.hand.max_contact_force)
     p, q = sampler.palm_position[5] + 0.01, sampler.palm_quaternion[5]
     nearest = sampler.nearest(p, q, ANCHORS)
     for grip in (np.linspace(1.0, 0.1, len(sampler.joints)),
@@ -220,3 +215,21 @@ def test_the_nearest_stored_grasps_are_slid_the_least_loaded_first(sampler, libr
     plain = dataclasses.replace(sampler, grip=None)
     rows = [row for _, row, *_ in next(plain.candidates(p, q, np.random.default_rng(0)))]
     assert rows == [r for r in nearest for _ in SLIDES]
+
+
+def test_a_grasps_load_is_known_only_where_every_axis_load_is_held(sampler, library_dir):
+    """anchor_loads: the largest contact force over the hand's limit where a cell holds all
+    six axis loads; None otherwise, as for the test library (the default margins)."""
+    import dataclasses
+
+    from graspdb.databases import GraspLibrary
+    from graspdb.runtime.sampler import anchor_loads
+
+    with GraspLibrary.open(library_dir / "barrett_cylinder.h5", "r") as f:
+        forces = np.asarray(f.grasps().contact_forces, float)
+    f_max = sampler.hand.max_contact_force
+    assert not any(c.all_loads for c in sampler.cells) and sampler.grip is None
+    every = tuple(dataclasses.replace(c, all_loads=True) for c in sampler.cells)
+    np.testing.assert_allclose(anchor_loads(forces, f_max, every),
+                               np.linalg.norm(forces, axis=-1).max(axis=1) / f_max)
+    assert anchor_loads(forces, f_max, sampler.cells) is None
