@@ -251,6 +251,15 @@ def _cut_rounds(lp, out, loads, force_limit, rounds, slack, lp_options, deadline
     return out, solved
 
 
+def reach_directions(wrenches, torque_length: float, directions):
+    """(what the forces must make (L, 6), torque rows / ``torque_length``; the directions
+    (6, L + D) ``load_beyond_reach`` looks along: each load's own, then ``directions``)."""
+    need = -np.atleast_2d(np.asarray(wrenches, float)).copy()
+    need[:, 3:] /= torque_length
+    size = np.linalg.norm(need, axis=1, keepdims=True)
+    return need, np.hstack([(need / np.where(size > 0, size, 1.0)).T, directions])
+
+
 def load_beyond_reach(points, inward_normals, mu: float, f_max: float, wrenches,
                       torque_length: float, directions) -> int | None:
     """The first of L external wrenches (L, 6) that no finger forces within Coulomb cones
@@ -273,10 +282,7 @@ def load_beyond_reach(points, inward_normals, mu: float, f_max: float, wrenches,
     columns (each load's own direction is added)."""
     p = np.asarray(points, float)
     n_in = np.asarray(inward_normals, float)
-    need = -np.atleast_2d(np.asarray(wrenches, float)).copy()  # what the forces must make
-    need[:, 3:] /= torque_length
-    size = np.linalg.norm(need, axis=1, keepdims=True)
-    D = np.hstack([(need / np.where(size > 0, size, 1.0)).T, directions])  # (6, L + D)
+    need, D = reach_directions(wrenches, torque_length, directions)
     g = D[:3].T[None] + np.cross(D[3:].T[None], p[:, None, :]) / torque_length  # (F, D, 3)
     g_size = np.linalg.norm(g, axis=2)
     cos = np.einsum("fdk,fk->fd", g, n_in) / np.maximum(g_size, 1e-300)

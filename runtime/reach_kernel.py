@@ -13,6 +13,8 @@ import math
 import numpy as np
 from numba import njit
 
+from graspdb.balance import reach_directions
+
 
 @njit(cache=True)
 def _beyond(p, n_in, tan_mu, f_max, need, D, torque_length):
@@ -49,11 +51,8 @@ def load_beyond_reach(points, inward_normals, mu: float, f_max: float, wrenches,
     """balance.load_beyond_reach, compiled: the first load (index) found beyond reach or
     None. Where several are, the first direction that finds one decides which is named
     (the numpy version names the lowest index): the check only asks whether any is."""
-    need = -np.atleast_2d(np.asarray(wrenches, float)).copy()
-    need[:, 3:] /= torque_length
-    size = np.linalg.norm(need, axis=1, keepdims=True)
-    D = np.ascontiguousarray(np.hstack([(need / np.where(size > 0, size, 1.0)).T,
-                                        directions]))
+    need, D = reach_directions(wrenches, torque_length, directions)
+    D = np.ascontiguousarray(D)
     k = _beyond(np.ascontiguousarray(points, float), np.ascontiguousarray(inward_normals, float),
                 float(mu), float(f_max), need, D, float(torque_length))
     return None if k < 0 else int(k)

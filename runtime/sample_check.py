@@ -371,7 +371,7 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     cones = friction_cone_edges_many(-n, s.mu * (1 - s.friction_margin), 4 * s.cone_sides,
                                      np.asarray(hp.tangent_hints, float).reshape(-1, 3))
     jac = point_jacobians(hand, hp, [c.link for c in hand.contacts], pts)
-    f_min = s.min_normal_force_ratio * hand.max_contact_force
+    f_min = s.min_normal_force_ratio * f_max
     # The LP bounds Σ of a finger's edge coefficients, which is ‖f‖ only for a force along
     # one edge; bounding it by f_max / cos(cone half angle) lets every force with ‖f‖ ≤
     # f_max in, and ‖f‖ ≤ f_max is then checked exactly, as the verifier does

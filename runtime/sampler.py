@@ -321,9 +321,9 @@ class LibrarySampler:
         palm (3,), (4,), θ, (slide steps, pull per step)): first the ``anchors`` stored
         grasps nearest the palm pose (the least loaded first where ``grip`` is known, else
         the nearest), each slid far and then near towards it (SLIDES), then groups of BATCH
-        draws from the density near it
-        (runtime/conditional.py), the first its likeliest component's mean, each with the
-        nearest stored grasp's row (whose cell, μ and weight, it is checked in).
+        draws from the density near it (runtime/conditional.py), the first its likeliest
+        component's mean, each with the nearest stored grasp's row (whose cell, μ and
+        weight, it is checked in).
 
         Why the least loaded first, for grasps that hold the weight along every axis: a
         slid one most often fails the check's force LP (the weight along an axis beyond the

@@ -243,27 +243,29 @@ def packed(surface) -> PackedSurface | None:
     return pack(surface)
 
 
+def _estimate_or_normal(surface, P, which: int, own: str) -> np.ndarray:
+    """evaluate_many's distance estimates (``which`` 0) or unit normals (1) at P (N, 3) for
+    a grid or a GP; a superquadric's (or an unpacked kind's) own method ``own``."""
+    ps = packed(surface)
+    if ps is None or ps.kind == SUPERQUADRIC:
+        return getattr(surface, own)(P)
+    P = np.array(P, float).reshape(-1, 3)  # a copy: a read-only array compiles again
+    return evaluate_many(ps.kind, ps.params, ps.a1, ps.a2, ps.a3, P)[which]
+
+
 def distance_estimate(surface, P) -> np.ndarray:
     """surface.distance_estimate(P) (N,) m, compiled for a grid or a GP (the service's check
     asks it of thousands of hand samples per grasp: a grid's numpy spline costs 5.0 against
     1.5 ms for 3000 points); a superquadric's stays in numpy, whose fractional powers over
     whole arrays are quicker than one point at a time (172 against 276 µs, 1300 points)."""
-    ps = packed(surface)
-    if ps is None or ps.kind == SUPERQUADRIC:
-        return surface.distance_estimate(P)
-    P = np.array(P, float).reshape(-1, 3)  # a copy: a read-only array compiles again
-    return evaluate_many(ps.kind, ps.params, ps.a1, ps.a2, ps.a3, P)[0]
+    return _estimate_or_normal(surface, P, 0, "distance_estimate")
 
 
 def normal(surface, P) -> np.ndarray:
     """surface.normal(P) (N, 3) outward unit normals, compiled for a grid or a GP (their
     numpy methods cost 0.2–0.3 ms a call for three points, against 5 µs: on a YCB grid most
     of the service's check of a sample was such calls); a superquadric's stays in numpy."""
-    ps = packed(surface)
-    if ps is None or ps.kind == SUPERQUADRIC:
-        return surface.normal(P)
-    P = np.array(P, float).reshape(-1, 3)
-    return evaluate_many(ps.kind, ps.params, ps.a1, ps.a2, ps.a3, P)[1]
+    return _estimate_or_normal(surface, P, 1, "normal")
 
 
 def distance_lower_bound(surface, P) -> np.ndarray:
