@@ -5,14 +5,20 @@ every other query behind it (measured, bench/sampler_clients.py, one library, 4 
 stored-only replies at 103 ms p50 instead of 1.2 ms). The service hands such a query to a
 pool of spawned processes — each loads the library once and keeps its sampler — and
 replies when the samples come back; stored-only queries are answered at once meanwhile.
+A query that finds every worker full gets its stored grasps at once (``MAX_QUEUED``).
 Workers end with the service (graspdb/processes.py).
 """
 
 from __future__ import annotations
 
-import multiprocessing as mp
 import os
-from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures import Future
+
+from graspdb.runtime.pipe_workers import PipeWorkers, cpu_workers
+
+#: sampling queries a worker may hold (the one it runs and those behind it): a query behind
+#: four others of a few ms each has spent most of its budget waiting before it begins
+MAX_QUEUED = 4
 
 _STATE: dict = {}  # in a worker: library path -> (LoadedLibrary, Samplers)
 
@@ -60,52 +66,49 @@ def _sample(path: str, pose, query, default_budget_ms: float, arrived: float | N
 
 
 class SamplingPool:
-    """``workers`` spawned processes for sampling queries (created on first use)."""
+    """``workers`` spawned processes for sampling queries (created on first use), fed
+    through one pipe each (runtime/pipe_workers.py)."""
 
-    def __init__(self, workers: int | None = None):
-        self.workers = workers or max(1, (os.cpu_count() or 2) - 1)
-        self._pool: ProcessPoolExecutor | None = None
+    def __init__(self, workers: int | None = None, max_queued: int = MAX_QUEUED):
+        self.workers = workers or cpu_workers()
+        self.max_queued = max_queued
         self._warm: tuple[str, ...] = ()
-        self._ready: list[Future] = []
+        self._pool: PipeWorkers | None = None
 
     def start(self, warm=()) -> None:
         """Start the workers now, each building and warming the samplers of the libraries
         at the paths ``warm`` before its first query (instead of that query paying it:
         0.1–2.5 s, about 25 s more where numba has not compiled its kernels yet)."""
         self._warm = tuple(str(p) for p in warm)
-        self._ensure()
-        # ProcessPoolExecutor spawns its workers on demand: one no-op each starts them all
-        self._ready = [self._pool.submit(os.getpid) for _ in range(self.workers)]
+        self._ensure().start()
 
     def wait_ready(self, timeout: float | None = None) -> bool:
         """Whether the workers ``start`` began have all warmed up (within ``timeout`` s)."""
-        from concurrent.futures import wait
+        return self._pool is not None and self._pool.wait_ready(timeout)
 
-        done, pending = wait(self._ready, timeout)
-        return not pending
+    @property
+    def pids(self) -> list[int]:
+        """The live workers' process ids."""
+        return [] if self._pool is None else self._pool.pids
 
-    def _ensure(self) -> None:
+    def _ensure(self) -> PipeWorkers:
         if self._pool is None:
-            self._pool = ProcessPoolExecutor(self.workers, mp_context=mp.get_context("spawn"),
-                                             initializer=_init_worker,
-                                             initargs=(os.getpid(), self._warm))
+            self._pool = PipeWorkers(_sample, self.workers, init=_init_worker,
+                                     init_args=(os.getpid(), self._warm),
+                                     max_queued=self.max_queued, name="graspdb-sampler")
+        return self._pool
 
     def submit(self, lib, pose, query, default_budget_ms: float,
                arrived: float | None = None) -> Future:
         """A Future of ([(palm distance, grasp JSON)], statistics); ``arrived``:
         time.monotonic() when the query reached the service (the budget counts from
-        there)."""
-        self._ensure()
-        return self._pool.submit(_sample, lib.path, pose, query, default_budget_ms, arrived)
+        there). It fails at once with WorkersBusy where every worker holds ``max_queued``
+        queries: the last of those would wait out its budget before it began."""
+        return self._ensure().submit(lib.path, pose, query, default_budget_ms, arrived)
 
     def close(self) -> None:
-        """End the workers now: queued queries are cancelled, a running one is cut off (a
-        sampling worker holds nothing that needs saving)."""
+        """End the workers now: queued queries fail, a running one is cut off (a sampling
+        worker holds nothing that needs saving)."""
         if self._pool is not None:
-            procs = list((self._pool._processes or {}).values())
-            self._pool.shutdown(wait=False, cancel_futures=True)
-            # an idle worker was seen to miss shutdown's sentinel (bench/sampler_clients.py,
-            # 2026-12-23), and the service's process then waited for it at exit for ever
-            for p in procs:
-                p.terminate()
-            self._pool, self._ready = None, []
+            self._pool.close()
+            self._pool = None

@@ -21,6 +21,7 @@ from pathlib import Path
 
 from graspdb.errors import GraspdbError, InvalidValueError
 from graspdb.runtime.library_index import LibraryIndex, load_folder
+from graspdb.runtime.pipe_workers import WorkersBusy
 from graspdb.runtime.pose_message import PoseMessage, parse_pose
 from graspdb.runtime.query import MAX_SAMPLE_BUDGET_MS, Query, QueryError, parse_query
 from graspdb.runtime.reply_body import reply_body
@@ -58,6 +59,9 @@ class GraspService:
         # ms per query to sample new grasps near a query's palm pose (0: stored only)
         self.sample_budget_ms = float(sample_budget_ms)
         self._samplers = Samplers()  # handle()'s, in this process
+        # a sampler's running costs and kept LP bases are one query's at a time: handle()
+        # called from several threads samples one query after another
+        self._sampling = threading.Lock()
         self._pool = SamplingPool()  # the zenoh handler's, in worker processes
         # every query as if it said "require_sim": true (only grasps held in physics)
         self.require_sim = bool(require_sim)
@@ -136,6 +140,8 @@ class GraspService:
             f"; server time p50 {s['p50_us']:.0f} µs, p99 {s['p99_us']:.0f} µs"
         late = f", {s['late_sampling_replies']} sampled replies late" \
             if s["late_sampling_replies"] else ""
+        if s["busy_sampling_replies"]:
+            late += f", {s['busy_sampling_replies']} found every sampling worker full"
         log.info("%d queries (%d errors%s%s) in %.0f s%s; %d pose messages (%d ignored); "
                  "%d queries since start", s["queries"], sum(s["errors"].values()),
                  "".join(f", {k} {v}" for k, v in sorted(s["errors"].items())), late,
@@ -278,8 +284,9 @@ class GraspService:
         if err is None and self._budget_ms(ctx) > 0:
             try:
                 lib, query, pose = ctx[:3]
-                sampled, sampling = sample_for_query(self._samplers, lib, pose, query,
-                                                     self.sample_budget_ms)
+                with self._sampling:
+                    sampled, sampling = sample_for_query(self._samplers, lib, pose, query,
+                                                         self.sample_budget_ms)
             except Exception as exc:  # noqa: BLE001
                 log.exception("sampling for %s failed", key)
                 sampling = {"error": f"{type(exc).__name__}: {exc}"}
@@ -313,9 +320,14 @@ class GraspService:
             return  # answered already, late (_late); these samples come too late
         try:
             sampled, sampling = future.result()
+        except WorkersBusy as exc:  # every worker full: the stored grasps now, not late
+            self.stats.count_busy()
+            sampled, sampling = [], {"budget_ms": self._budget_ms(ctx), "busy": True,
+                                     "note": f"{exc}; the stored grasps instead"}
         except Exception as exc:  # noqa: BLE001 (a worker that died: stored grasps only)
-            log.warning("sampling for %s failed: %r", key, exc)
-            sampled, sampling = [], {"error": f"{type(exc).__name__}: {exc}"}
+            log.warning("sampling for %s failed: %s", key, exc)
+            sampled, sampling = [], {"error": str(exc) if isinstance(exc, GraspdbError)
+                                     else f"{type(exc).__name__}: {exc}"}
         self._send(query, *self._reply(key, ctx, sampled, sampling, None, t0))
 
     def _late(self, query, key, ctx, t0: float, budget: float, arrived: float) -> None:

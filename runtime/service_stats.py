@@ -23,17 +23,23 @@ class ServiceStats:
         self.errors: Counter = Counter()
         self.poses = self.bad_poses = 0
         self.late = 0  # sampling queries answered with stored grasps past their budget
+        self.busy = 0  # sampling queries answered with stored grasps: every worker full
         self.since = time.monotonic()
 
     def count_late(self) -> None:
         with self.lock:
             self.late += 1
 
+    def count_busy(self) -> None:
+        with self.lock:
+            self.busy += 1
+
     def summary(self, reset: bool = False) -> dict:
         with self.lock:
             t = np.asarray(self.times_us) if self.times_us else None
             out = {"queries": len(self.times_us), "errors": dict(self.errors),
-                   "late_sampling_replies": self.late, "pose_messages": self.poses,
+                   "late_sampling_replies": self.late,
+                   "busy_sampling_replies": self.busy, "pose_messages": self.poses,
                    "bad_pose_messages": self.bad_poses,
                    "interval_s": time.monotonic() - self.since,
                    "p50_us": None if t is None else float(np.percentile(t, 50)),

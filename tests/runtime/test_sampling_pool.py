@@ -69,7 +69,7 @@ def test_a_sampling_query_does_not_hold_up_the_next(index):
         assert fast.sampling is None and fast_done < slow_done and fast_s < 0.3
         assert sampled.sampling["budget_ms"] == 600 and sampled.sampling["drawn"] >= 1
         assert all(g.origin in ("stored-verified", "sampled-verified") for g in sampled.grasps)
-        workers = set(svc._pool._pool._processes)  # the pool's own worker processes
+        workers = set(svc._pool.pids)  # the pool's own worker processes
         assert workers and workers <= set(_workers(os.getpid()))
     finally:
         svc.stop()
@@ -89,3 +89,34 @@ def test_handle_still_samples_in_process(index):
                                                       "quaternion_xyzw": OBJECT[1]},
          "palm_pose": {"position_m": p, "quaternion_xyzw": q}, "sample_budget_ms": 100}))
     assert ok and json.loads(text)["sampling"]["drawn"] >= 1
+
+
+def test_a_query_that_finds_every_worker_full_gets_its_stored_grasps_at_once(index):
+    from graspdb.runtime.sampling_pool import SamplingPool
+
+    lib = index.libraries[("barrett", "cylinder")]
+    ep = endpoint()
+    svc = GraspService(index, listen=[ep], summary_interval_s=0, sample_budget_ms=50)
+    svc._pool = SamplingPool(workers=1, max_queued=1)  # one query at a time, none queued
+    svc.start()
+    try:
+        assert svc._pool.wait_ready(300)
+        with GraspClient(connect=[ep]) as a, GraspClient(connect=[ep]) as b:
+            out: dict = {}
+            _request(b, _palm(lib, 0), 0, out, "route")  # both routes up before timing
+            _request(a, _palm(lib, 0), 0, out, "route")
+            slow = threading.Thread(target=_request, args=(a, _palm(lib, 1), 600, out, "slow"))
+            slow.start()
+            time.sleep(0.15)
+            _request(b, _palm(lib, 2), 400, out, "full")
+            slow.join(30)
+        _, full_s, full = out["full"]
+        assert full.sampling["busy"] is True and full.sampling["budget_ms"] == 400
+        assert full.sampling["note"] == ("all 1 worker(s) of graspdb-sampler are full (1 job(s) "
+                                         "each); the stored grasps instead")
+        assert full.grasps and all(g.origin == "stored-verified" for g in full.grasps)
+        assert full_s < 0.3  # not its 400 ms budget
+        assert out["slow"][2].sampling["drawn"] >= 1  # the running query was not disturbed
+        assert svc.stats.summary()["busy_sampling_replies"] == 1
+    finally:
+        svc.stop()
