@@ -126,9 +126,9 @@ class _Worker:
 
     def close(self) -> None:
         self.process.terminate()
-        self.conn.close()  # the reader wakes with EOF and fails what is outstanding
-        self._reader.join(5.0)
-        self.process.join(5.0)
+        self.process.join(5.0)  # its end of the pipe closes: the reader wakes with EOF
+        self._reader.join(5.0)  # and fails what is outstanding
+        self.conn.close()
 
 
 class PipeWorkers:
@@ -146,6 +146,7 @@ class PipeWorkers:
         self._lock = threading.Lock()
         self._procs: list[_Worker] = []
         self._ids = itertools.count()
+        self._closed = False
 
     @property
     def pids(self) -> list[int]:
@@ -154,8 +155,9 @@ class PipeWorkers:
             return [w.process.pid for w in self._procs if w.alive]
 
     def start(self) -> None:
-        """Start every worker now (each runs ``init`` at once)."""
+        """Start every worker now (each runs ``init`` at once); after ``close``, again."""
         with self._lock:
+            self._closed = False
             self._fill()
 
     def _fill(self) -> None:  # under self._lock: the dead replaced, up to ``workers``
@@ -182,6 +184,9 @@ class PipeWorkers:
         jid = next(self._ids)
         for _ in range(2):  # a worker found dead while sending is replaced once
             with self._lock:
+                if self._closed:  # a job that arrives while the pool ends starts nothing
+                    future.set_exception(WorkerDied(f"the workers of {self.name} are closed"))
+                    return future
                 self._fill()
                 worker = min(self._procs, key=lambda w: len(w.pending))
                 queued = len(worker.pending)
@@ -196,8 +201,10 @@ class PipeWorkers:
         return future
 
     def close(self) -> None:
-        """End every worker now; their outstanding jobs fail with WorkerDied."""
+        """End every worker now; their outstanding jobs fail with WorkerDied, and so does
+        every job submitted until ``start``."""
         with self._lock:
+            self._closed = True
             procs, self._procs = self._procs, []
         for w in procs:
             w.close()

@@ -80,6 +80,9 @@ class SamplingPool:
         at the paths ``warm`` before its first query (instead of that query paying it:
         0.1–2.5 s, about 25 s more where numba has not compiled its kernels yet)."""
         self._warm = tuple(str(p) for p in warm)
+        if self._pool is not None:  # workers started for other libraries, or closed
+            self._pool.close()
+            self._pool = None
         self._ensure().start()
 
     def wait_ready(self, timeout: float | None = None) -> bool:
@@ -108,7 +111,8 @@ class SamplingPool:
 
     def close(self) -> None:
         """End the workers now: queued queries fail, a running one is cut off (a sampling
-        worker holds nothing that needs saving)."""
+        worker holds nothing that needs saving), and a query submitted after this fails
+        at once (WorkerDied) until ``start``: a zenoh callback still running as the service
+        stops must not start new workers."""
         if self._pool is not None:
             self._pool.close()
-            self._pool = None

@@ -132,3 +132,17 @@ def test_close_fails_what_is_outstanding_and_ends_the_workers():
 def test_bad_sizes_are_refused():
     with pytest.raises(ValueError, match="workers .0. and max_queued .4. must be >= 1"):
         PipeWorkers(_job, 0)
+
+
+def test_a_job_submitted_after_close_starts_no_worker_until_start():
+    p = PipeWorkers(_job, 1)
+    assert p.submit(3).result(60)[0] == 9
+    p.close()
+    with pytest.raises(WorkerDied, match="the workers of graspdb-worker are closed"):
+        p.submit(4).result(0)
+    assert p.pids == []
+    p.start()
+    try:
+        assert p.submit(5).result(60)[0] == 25
+    finally:
+        p.close()
