@@ -5,9 +5,10 @@ independent check, on the shared YCB meshes.
                                     [--starts 12] [--frogger-grasps 10] [--minutes 4]
 
 FRoGGeR (Li et al., "Fast Robust Grasp Generation via the Min-Weight Metric"; its own
-floating Allegro model and heuristic starts, μ 0.5, through bench/frogger_side.py in an
+floating Allegro model and heuristic starts, through bench/frogger_side.py in an
 environment that has it) and graspdb (`graspdb build` of the Allegro from its MJCF +
-sidecar: facing starts, μ 0.5, weight ratio 0.22, one worker, the nightly's Allegro policy)
+sidecar: facing starts, weight ratio 0.22, one worker, the nightly's Allegro policy), both
+at ``--mu`` (0.5)
 run at the same time, one per core (FRoGGeR on core 1, graspdb on core 0, each pinned, one
 thread each), one mesh after the other. FRoGGeR is stopped after ``--minutes`` or
 ``--frogger-grasps`` grasps; the CPU of an unfinished search counts.
@@ -101,13 +102,13 @@ def check_frogger(npz: Path, mesh_file: str, mu: float) -> dict:
     return out
 
 
-def graspdb_run(data: Path, obj: str, starts: int, folder: Path):
+def graspdb_run(data: Path, obj: str, starts: int, mu: float, folder: Path):
     from graspdb.builder.build import build
     from graspdb.builder.spec import parse_spec
 
     hand = {**hand_entries(data, ["allegro"])[0], "retry_cold": False, "skip_dominated": True}
     doc = {"name": "frogger-compare", "hands": [hand], "objects": object_entries(data, [obj]),
-           "mu": [0.5], "weight_ratios": [0.22], "starts": {"scheme": "facing", "count": starts},
+           "mu": [mu], "weight_ratios": [0.22], "starts": {"scheme": "facing", "count": starts},
            "solver": {"continuation": True, "retry_cold": True, "compile": "auto"},
            "output": str(folder)}
     spec = parse_spec(doc, folder, "(bench/frogger_compare.py)")
@@ -136,7 +137,7 @@ def main() -> None:
             fr = frogger_run(a.frogger_python, entry["file"], entry["name"], npz,
                              a.frogger_grasps, a.mu, a.minutes * 60, core=1)
             t0 = time.monotonic()
-            ours = graspdb_run(data, obj, a.starts, Path(tmp) / entry["name"])
+            ours = graspdb_run(data, obj, a.starts, a.mu, Path(tmp) / entry["name"])
             ours_wall = time.monotonic() - t0
             try:  # FRoGGeR's limit counts from its start, beside graspdb's run
                 fr.wait(max(a.minutes * 60 - (time.monotonic() - t0), 1.0))

@@ -66,12 +66,16 @@ def _discard(path: Path) -> None:
 
 
 def _stats(lib, o: LibraryOutcome) -> None:
+    from graspdb.builder.copies import distinct_count
+
     t = lib.trials()
     o.trials, o.verified = len(t), int(t.verified.sum())
     solved = t.status != NOT_ATTEMPTED  # a trial not attempted took no time
     o.not_attempted = int(np.sum(~solved))
     o.median_solve_s = (float(np.median((t.solve_time_s + t.attempts_time_s)[solved]))
                         if solved.any() else None)
+    g = lib.grasps()
+    o.distinct = distinct_count(g.palm_position, g.palm_quaternion_xyzw, g.joint_positions)
     summary = lib.summary()
     o.clusters = summary["n_clusters"]
     if "density" in summary["groups"]:

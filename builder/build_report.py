@@ -17,6 +17,9 @@ class LibraryOutcome:
     status: str  # one of STATUSES
     trials: int = 0
     verified: int = 0
+    # distinct grasps among the verified (builder/copies.py: a start that holds in several
+    # cells is stored once per cell, often as the same grasp)
+    distinct: int | None = None
     median_solve_s: float | None = None  # per trial, retries included
     wall_s: float = 0.0
     worker_cpu_s: float = 0.0  # CPU time the workers spent on its units
@@ -62,15 +65,17 @@ class BuildReport:
     def table(self) -> str:
         held = any(o.validation for o in self.libraries)
         head = (f"{'library':24s} {'status':10s} {'trials':>7s} {'verified':>8s} "
-                f"{'yield':>7s} {'median solve':>12s} {'wall':>8s} {'clusters':>8s}"
+                f"{'distinct':>8s} {'yield':>7s} {'median solve':>12s} {'wall':>8s} "
+                f"{'clusters':>8s}"
                 + (f" {'held -z':>7s} {'all 6':>6s}" if held else ""))
         lines = [head, "-" * len(head)]
         for o in self.libraries:
             y = "-" if o.yield_pct is None else f"{o.yield_pct:.1f} %"
             m = "-" if o.median_solve_s is None else f"{o.median_solve_s * 1e3:.0f} ms"
             c = "-" if o.clusters is None else str(o.clusters)
-            row = (f"{o.name:24s} {o.status:10s} {o.trials:7d} {o.verified:8d} {y:>7s} "
-                   f"{m:>12s} {o.wall_s:7.1f}s {c:>8s}")
+            d = "-" if o.distinct is None else str(o.distinct)
+            row = (f"{o.name:24s} {o.status:10s} {o.trials:7d} {o.verified:8d} {d:>8s} "
+                   f"{y:>7s} {m:>12s} {o.wall_s:7.1f}s {c:>8s}")
             if held:
                 h = [("-" if v is None else f"{100 * v:.0f} %")
                      for v in (o.hold_designed, o.hold_all_axes)]

@@ -94,6 +94,13 @@ def test_library_round_trip_equals_run_trial(pool_build):
         assert len(g) == sum(v[0] for v in got.values()) == report.libraries[0].verified
         # these cells verify 125 of 126 starts (README), so 0 of 10 is a regression
         assert len(g) > 0, "no verified grasp in 10 easy Barrett cylinder trials"
+        # the report's distinct grasps: the verified rows less those that repeat another
+        # (the same start verified in both cells, continued to the same point)
+        repeats = sum(any(np.array_equal(g.palm_position[i], g.palm_position[k])
+                          and np.array_equal(g.joint_positions[i], g.joint_positions[k])
+                          for k in range(i)) for i in range(len(g)))
+        assert report.libraries[0].distinct == len(g) - repeats
+        assert "distinct" in report.table()
         assert len(c) >= 1 and c.columns["size"].sum() == len(g) and (g.cluster >= 0).all()
         assert set(c.columns) >= {"size", "mean_torque_objective", "min_torque_objective",
                                   "mean_epsilon", "normalised_quality"}
