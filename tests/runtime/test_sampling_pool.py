@@ -31,6 +31,16 @@ def _request(client, palm, budget, out, name):
     out[name] = (time.perf_counter(), time.perf_counter() - t0, reply)
 
 
+def _beside_a_slow_query(a, b, lib, budget, out, name) -> None:
+    """A sampling query with a 600 ms budget from client ``a`` ("slow" in ``out``), and
+    while it samples, one with ``budget`` from ``b`` (``name``)."""
+    slow = threading.Thread(target=_request, args=(a, _palm(lib, 1), 600, out, "slow"))
+    slow.start()
+    time.sleep(0.15)  # the slow one in its worker first
+    _request(b, _palm(lib, 2), budget, out, name)
+    slow.join(30)
+
+
 def _workers(pid: int) -> list[int]:
     from pathlib import Path
 
@@ -59,11 +69,7 @@ def test_a_sampling_query_does_not_hold_up_the_next(index):
             _request(a, _palm(lib, 0), 200, out, "warm")
             warm = out["warm"][2].sampling
             assert "late" not in warm and warm["drawn"] >= 1
-            slow = threading.Thread(target=_request, args=(a, _palm(lib, 1), 600, out, "slow"))
-            slow.start()
-            time.sleep(0.1)
-            _request(b, _palm(lib, 2), 0, out, "fast")
-            slow.join(30)
+            _beside_a_slow_query(a, b, lib, 0, out, "fast")
         fast_done, fast_s, fast = out["fast"]
         slow_done, slow_s, sampled = out["slow"]
         assert fast.sampling is None and fast_done < slow_done and fast_s < 0.3
@@ -105,11 +111,7 @@ def test_a_query_that_finds_every_worker_full_gets_its_stored_grasps_at_once(ind
             out: dict = {}
             _request(b, _palm(lib, 0), 0, out, "route")  # both routes up before timing
             _request(a, _palm(lib, 0), 0, out, "route")
-            slow = threading.Thread(target=_request, args=(a, _palm(lib, 1), 600, out, "slow"))
-            slow.start()
-            time.sleep(0.15)
-            _request(b, _palm(lib, 2), 400, out, "full")
-            slow.join(30)
+            _beside_a_slow_query(a, b, lib, 400, out, "full")
         _, full_s, full = out["full"]
         assert full.sampling["busy"] is True and full.sampling["budget_ms"] == 400
         assert full.sampling["note"] == ("all 1 worker(s) of graspdb-sampler are full (1 job(s) "
