@@ -28,14 +28,14 @@ import numpy as np
 OBJECT = ([0.4, -0.1, 0.82], [0.0, 0.0, 0.0, 1.0])
 
 
-def _serve(folder: str, ep: str, budget: float, ready, stop) -> None:
+def _serve(folder: str, ep: str, budget: float, workers, ready, stop) -> None:
     from graspdb.runtime.library_index import load_folder
     from graspdb.runtime.service import GraspService
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     # a sampling service: its workers build and warm the sampler at start
     svc = GraspService(load_folder(folder), listen=[ep], summary_interval_s=0,
-                       sample_budget_ms=budget).start()
+                       sample_budget_ms=budget, sample_workers=workers).start()
     svc._pool.wait_ready(600)
     ready.set()
     stop.wait()
@@ -91,6 +91,8 @@ def main() -> None:
     ap.add_argument("--queries", type=int, default=60, help="per kind and client")
     ap.add_argument("--budget-ms", type=float, default=50.0)
     ap.add_argument("--clients", type=int, nargs="+", default=[1, 4])
+    ap.add_argument("--sample-workers", type=int, default=None,
+                    help="the service's sampling workers (default: the CPUs less one)")
     ap.add_argument("--spread", type=float, default=0.02,
                     help="m (per axis) the requests' palm positions are moved off stored "
                          "grasps: at 0.02 most admit no grasp, at 0.003 most do")
@@ -113,7 +115,8 @@ def main() -> None:
     for n in a.clients:
         ep = f"tcp/127.0.0.1:{_free_port()}"
         ready, stop, out = ctx.Event(), ctx.Event(), ctx.Queue()
-        server = ctx.Process(target=_serve, args=(str(folder), ep, a.budget_ms, ready, stop))
+        server = ctx.Process(target=_serve, args=(str(folder), ep, a.budget_ms,
+                                                  a.sample_workers, ready, stop))
         server.start()
         ready.wait(600)
         start_at = time.time() + 15.0  # after every client's warm-up

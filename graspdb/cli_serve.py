@@ -31,6 +31,22 @@ def _budget(text: str) -> float:
     return v
 
 
+def _workers(text: str) -> int:
+    """argparse type: a number of sampling worker processes (1..MAX_SAMPLE_WORKERS)."""
+    import argparse
+
+    from graspdb.runtime.sampling_pool import MAX_SAMPLE_WORKERS
+
+    try:
+        v = int(text)
+    except ValueError:
+        v = 0
+    if not 1 <= v <= MAX_SAMPLE_WORKERS:
+        raise argparse.ArgumentTypeError(f"{text!r}: valid: a whole number of worker "
+                                         f"processes 1..{MAX_SAMPLE_WORKERS}")
+    return v
+
+
 def add_serve_parser(sub) -> None:
     p = sub.add_parser("serve", help="serve verified grasps from grasp libraries over zenoh")
     p.add_argument("--libraries", required=True, help="folder of *.h5 grasp libraries")
@@ -50,6 +66,10 @@ def add_serve_parser(sub) -> None:
                    help="time per query with a palm pose to sample new grasps near it "
                         "(runtime/sampler.py; a query's sample_budget_ms overrides it; "
                         "default 0: stored grasps only)")
+    p.add_argument("--sample-workers", type=_workers, default=None, metavar="N",
+                   help="worker processes that sample (default: the CPUs less one, at least "
+                        "1); each takes at most 4 queries at a time, a query that finds all "
+                        "full gets its stored grasps at once")
     add_tls_args(p, serving=True)
     p.add_argument("--summary-interval", type=float, default=60.0, metavar="S",
                    help="seconds between INFO summaries (count, errors, p50/p99); 0: none")
@@ -130,7 +150,8 @@ def _cmd_serve(args) -> int:
                            max_pose_age_s=args.max_pose_age,
                            summary_interval_s=args.summary_interval,
                            require_sim=args.require_sim,
-                           sample_budget_ms=args.sample_budget_ms, tls=tls, access=access)
+                           sample_budget_ms=args.sample_budget_ms,
+                           sample_workers=args.sample_workers, tls=tls, access=access)
     done = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: done.set())

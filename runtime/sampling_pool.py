@@ -19,6 +19,7 @@ from graspdb.runtime.pipe_workers import PipeWorkers, cpu_workers
 #: sampling queries a worker may hold (the one it runs and those behind it): a query behind
 #: four others of a few ms each has spent most of its budget waiting before it begins
 MAX_QUEUED = 4
+MAX_SAMPLE_WORKERS = 64  # a bound on what a command line or a caller may ask for
 
 _STATE: dict = {}  # in a worker: library path -> (LoadedLibrary, Samplers)
 
@@ -70,6 +71,13 @@ class SamplingPool:
     through one pipe each (runtime/pipe_workers.py)."""
 
     def __init__(self, workers: int | None = None, max_queued: int = MAX_QUEUED):
+        from graspdb.errors import InvalidValueError
+
+        if workers is not None and not (isinstance(workers, int)
+                                        and 1 <= workers <= MAX_SAMPLE_WORKERS):
+            raise InvalidValueError("sampling workers", workers,
+                                    f"a whole number 1..{MAX_SAMPLE_WORKERS}, or None for "
+                                    "the CPUs less one")
         self.workers = workers or cpu_workers()
         self.max_queued = max_queued
         self._warm: tuple[str, ...] = ()

@@ -44,13 +44,14 @@ class GraspService:
     config_file (runtime.session), with ``tls`` (runtime.session.Tls) and ``access``
     (runtime.session.Access: who may query, who may publish poses). max_pose_age_s: oldest
     tracked pose accepted (a query may set its own limit). summary_interval_s: INFO summary
-    period (0: none).
+    period (0: none). sample_workers: processes that sample (None: the CPUs less one).
     """
 
     def __init__(self, libraries, *, listen=(), connect=(), config_file=None, mode="peer",
                  multicast=False, session=None, max_pose_age_s: float = DEFAULT_MAX_POSE_AGE_S,
                  summary_interval_s: float = 60.0, require_sim: bool = False,
-                 sample_budget_ms: float = 0.0, tls=None, access=None):
+                 sample_budget_ms: float = 0.0, sample_workers: int | None = None,
+                 tls=None, access=None):
         if not max_pose_age_s > 0:
             raise InvalidValueError("max pose age", max_pose_age_s, "> 0 s")
         if not 0 <= sample_budget_ms <= MAX_SAMPLE_BUDGET_MS:
@@ -62,7 +63,8 @@ class GraspService:
         # a sampler's running costs and kept LP bases are one query's at a time: handle()
         # called from several threads samples one query after another
         self._sampling = threading.Lock()
-        self._pool = SamplingPool()  # the zenoh handler's, in worker processes
+        # the zenoh handler's, in worker processes (None: the CPUs less one)
+        self._pool = SamplingPool(sample_workers)
         # every query as if it said "require_sim": true (only grasps held in physics)
         self.require_sim = bool(require_sim)
         self.index = libraries if isinstance(libraries, LibraryIndex) else load_folder(

@@ -135,6 +135,30 @@ def test_serve_without_a_servable_library_fails_clearly(tmp_path, capsys):
     assert "no servable library" in err and "not an HDF5 file" in err
 
 
+@pytest.mark.parametrize("value", ["0", "65", "two", "1.5"])
+def test_serve_refuses_a_bad_number_of_sampling_workers(tmp_path, capsys, value):
+    with pytest.raises(SystemExit) as exc:
+        main(["serve", "--libraries", str(tmp_path), "--sample-workers", value])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert f"--sample-workers: {value!r}: valid: a whole number of worker processes 1..64" \
+        in err
+
+
+def test_a_service_starts_the_sampling_workers_it_is_given(index):
+    from graspdb.errors import InvalidValueError
+
+    svc = GraspService(index, summary_interval_s=0, sample_workers=2)
+    svc._pool.start()  # no libraries to warm: the workers only start
+    try:
+        assert svc._pool.wait_ready(120) and len(svc._pool.pids) == 2
+    finally:
+        svc._pool.close()
+    with pytest.raises(InvalidValueError, match=r"sampling workers: 0; valid: a whole "
+                                                r"number 1\.\.64, or None"):
+        GraspService(index, sample_workers=0)
+
+
 def _fresh(code: str) -> list[str]:
     out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True,
                          text=True, timeout=120)
