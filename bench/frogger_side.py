@@ -20,16 +20,24 @@ it touch the object (its "FROGGERCOL" fingertip geometries). Nothing is checked 
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 import time
 
 import numpy as np
 
 
+@functools.lru_cache(maxsize=None)
+def _vertices(path: str) -> np.ndarray:
+    """A visual mesh file's vertices (V, 3), read once (every grasp poses the same files)."""
+    import trimesh
+
+    return np.asarray(trimesh.load(path, force="mesh", process=False).vertices)
+
+
 def posed_visuals(model):
     """(vertices (V, 3) world, link index (V,), link names, touching flags) of every visual
     mesh of the hand at the model's current configuration."""
-    import trimesh
     from pydrake.geometry import Mesh
 
     plant, inspector = model.plant, model.scene_graph.model_inspector()
@@ -45,9 +53,8 @@ def posed_visuals(model):
             if not isinstance(shape, Mesh):
                 continue
             path = shape.filename() if hasattr(shape, "filename") else shape.source().path()
-            mesh = trimesh.load(str(path), force="mesh", process=False)
             scale = np.asarray(shape.scale3() if hasattr(shape, "scale3") else shape.scale())
-            v = np.asarray(mesh.vertices) * scale
+            v = _vertices(str(path)) * scale
             X_BG = inspector.GetPoseInFrame(gid).GetAsMatrix4()
             X = X_WB @ X_BG
             verts.append(v @ X[:3, :3].T + X[:3, 3])

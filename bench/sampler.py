@@ -3,11 +3,12 @@
 For palm poses near the object it asks for one grasp within a budget. Two kinds of request
 (``--requests``): ``near`` — a stored grasp's palm pose moved by a Gaussian of ``--spread``
 m and turned by up to ``--turn`` rad (most such poses admit no grasp at all); ``held-out``
-— a stored grasp's own palm pose with that grasp, and its copies stored for other cells,
-removed from the library the sampler starts from (a pose where a grasp exists, in a gap of
-the rest; the density was still fitted with it). It reports, side by side in one run: the palm distance (‖Δp‖ + 0.1 m/rad · Δθ, the service's
-ranking) from the requested pose to the nearest stored grasp and to the sampled grasp (when
-one was accepted), the acceptance rate, the sampler's latency, and what the offline verifier
+— a stored grasp's own palm pose with that grasp, and its copies stored for other cells
+(builder/copies.py, as the build report counts them), removed from the library the sampler
+starts from (a pose where a grasp exists, in a gap of the rest; the density was still
+fitted with it). It reports, side by side in one run: the palm distance (‖Δp‖ + 0.1 m/rad ·
+Δθ, the service's ranking) from the requested pose to the nearest stored grasp and to the
+sampled grasp (when one was accepted), the acceptance rate, the sampler's latency, and what the offline verifier
 (builder/verify.py: the library's own surface, the object's mesh when it was built from one,
 the hand's real collision geometry from its URDF/MJCF, the library's margins) says of every
 accepted sample.
@@ -31,8 +32,6 @@ import numpy as np
 
 from graspdb.runtime.library_index import load_library
 from graspdb.runtime.sampler import LibrarySampler
-
-TWIN_M = 1e-6  # palm distance (m + 0.1 m/rad) within which stored rows are one grasp
 
 
 def _random_turn(q, angle, rng):
@@ -174,6 +173,10 @@ def _run(a, path, lib, sampler, load_ms, truth, geometry) -> None:
     stored, sampled, paired, lat, offline, why = [], [], [], [], Counter(), Counter()
     replied = []
     drawn, kinds, held_out = 0, Counter(), 0
+    if a.requests == "held-out":  # the build report's copies (builder/copies.py)
+        from graspdb.builder.copies import copy_groups
+
+        groups = copy_groups(lib.palm_position, lib.palm_quaternion, sampler.joints)
     for _ in range(a.queries):
         k = rng.integers(lib.n_grasps)
         if a.requests == "near":
@@ -183,10 +186,9 @@ def _run(a, path, lib, sampler, load_ms, truth, geometry) -> None:
         else:
             p, q = lib.palm_position[k], lib.palm_quaternion[k]
             # the grasp out, and its copies: a start that holds in several cells is stored
-            # once per cell, often at the same palm pose to the µm (the Barrett's banana of
-            # the nightly bench of 2026-12-24: 241 of its 383 rows have such a twin)
-            others = LibrarySampler.distance(lib.palm_position, lib.palm_quaternion, p, q) \
-                > TWIN_M
+            # once per cell, often as the same grasp to the µm (the Barrett's banana of the
+            # nightly bench of 2026-12-24: 241 of its 383 rows have such a copy)
+            others = groups != groups[k]
             held_out += int(lib.n_grasps - others.sum())
             s = _without(sampler, others)
         d_stored = float(LibrarySampler.distance(lib.palm_position[others],
@@ -216,8 +218,8 @@ def _run(a, path, lib, sampler, load_ms, truth, geometry) -> None:
           f"sampler built in {load_ms:.0f} ms; {a.queries} {a.requests} queries, budget "
           f"{a.budget_ms:g} ms; repair engine {sampler.engine}")
     if a.requests == "held-out":
-        print(f"  held out per request: the grasp and its copies within {TWIN_M * 1e6:g} µm "
-              f"of its palm pose, {held_out / a.queries:.2f} rows on average")
+        print(f"  held out per request: the grasp and its copies (builder/copies.py), "
+              f"{held_out / a.queries:.2f} rows on average")
     print(f"  queries answered by a sample: {n_acc}/{a.queries}; samples drawn {drawn}, "
           f"acceptance {n_acc / max(drawn, 1):.1%}; rejected by {dict(why.most_common())}")
     print(f"  latency per query: p50 {np.median(lat_ms):.1f} ms, p90 "
