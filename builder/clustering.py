@@ -17,6 +17,10 @@ mean and minimal torque objective Σ|τ| (N·m), the representative's, mean Ferr
 and the paper's normalised quality (Tables 2–3): the cluster's quality — its minimal joint
 torque Σ|τ| to lift the object, lower is better — divided by the maximal joint torque the hand
 can apply, F × τ_max (Barrett: 3 × 1.92 = 5.76 N·m, so the paper's 4.80 N·m is 0.83).
+
+A library's rows are clustered as distinct grasps (``cluster_rows``): a start that holds in
+several (μ, weight) cells is stored once per cell, often as the same grasp (builder/copies.py),
+and K-means, the silhouette and the statistics count it once; its copies share its label.
 """
 
 from __future__ import annotations
@@ -29,16 +33,19 @@ from threadpoolctl import threadpool_limits
 K_MAX = 20
 RANDOM_STATE = 0
 N_INIT = 10
-UNITS = {"size": "1", "mean_torque_objective": "N·m", "min_torque_objective": "N·m",
-         "representative_torque_objective": "N·m", "mean_epsilon": "1",
-         "normalised_quality": "1"}
+#: cluster_features' columns (size: its grasps)
+FEATURE_UNITS = {"size": "1", "mean_torque_objective": "N·m", "min_torque_objective": "N·m",
+                 "representative_torque_objective": "N·m", "mean_epsilon": "1",
+                 "normalised_quality": "1"}
+#: a library's /clusters columns (cluster_rows: size counts rows, distinct the grasps)
+UNITS = {"size": "1", "distinct": "1", **{k: v for k, v in FEATURE_UNITS.items() if k != "size"}}
 
 
 @dataclass(frozen=True, eq=False)
 class Clustering:
     labels: np.ndarray  # (N,) cluster of each grasp
     representatives: np.ndarray  # (K,) grasp row of each cluster's representative
-    table: dict  # column → (K,) array (UNITS)
+    table: dict  # column → (K,) array (FEATURE_UNITS, or UNITS from cluster_rows)
     method: dict  # how (method_json)
     silhouette: dict  # k → mean silhouette
 
@@ -95,7 +102,7 @@ def cluster_features(features, torque_objective, epsilon, max_torque: float,
               "normalised_quality": "min torque objective / (F × τ_max)",
               "hand_max_torque_Nm": max_torque, "n_grasps": N}
     if N == 0:
-        empty = {k: np.zeros(0, np.int64 if k == "size" else float) for k in UNITS}
+        empty = {k: np.zeros(0, np.int64 if k == "size" else float) for k in FEATURE_UNITS}
         return Clustering(np.zeros(0, np.int64), np.zeros(0, np.int64), empty,
                           {**method, "k": 0, "silhouette": {}}, {})
     Z = FeatureScaling.fit(X).transform(X)
@@ -107,7 +114,7 @@ def cluster_features(features, torque_objective, epsilon, max_torque: float,
     labels = np.empty(N, np.int64)
     for new, old in enumerate(order):
         labels[raw == old] = new
-    reps, rows = [], {c: [] for c in UNITS}
+    reps, rows = [], {c: [] for c in FEATURE_UNITS}
     for c in range(len(order)):
         members = np.flatnonzero(labels == c)
         centre = Z[members].mean(axis=0)
@@ -125,14 +132,38 @@ def cluster_features(features, torque_objective, epsilon, max_torque: float,
     return Clustering(labels, np.asarray(reps, np.int64), table, method, scores)
 
 
+def cluster_rows(features, torque_objective, epsilon, max_torque: float, groups,
+                 random_state: int = RANDOM_STATE) -> Clustering:
+    """Clusters of a library's N rows, of which rows in one copy group (``groups``, (N,)
+    int, builder/copies.py) are one grasp: K-means and its statistics see each distinct
+    grasp once (a start that held in three cells must not weigh three times); every row
+    gets its grasp's label; the representative is a row; ``size`` counts rows (so that the
+    sizes add up to the labels) and ``distinct`` the distinct grasps."""
+    from graspdb.builder.copies import first_of_groups
+
+    groups = np.asarray(groups, int)
+    X, tau = np.asarray(features, float), np.asarray(torque_objective, float)
+    first = first_of_groups(groups) if len(groups) else np.zeros(0, int)
+    c = cluster_features(X[first], tau[first], np.asarray(epsilon, float)[first], max_torque,
+                         random_state)
+    labels = c.labels[groups] if len(groups) else c.labels
+    table = {"size": np.bincount(labels, minlength=c.k).astype(np.int64),
+             "distinct": c.table["size"], **{k: v for k, v in c.table.items() if k != "size"}}
+    method = {**c.method, "n_grasps": len(first), "n_rows": len(groups),
+              "rows": "one per distinct grasp (builder/copies.py); copies take its label"}
+    return Clustering(labels, first[c.representatives], table, method, c.silhouette)
+
+
 def cluster_library(lib, hand) -> Clustering:
     """Cluster the verified grasps of an "a"-mode library and write /clusters."""
+    from graspdb.builder.copies import table_groups
     from graspdb.runtime.features import encode
 
     g = lib.grasps()
     J = len(g.joint_names)
     feats = encode(g.palm_position.reshape(-1, 3), g.palm_quaternion_xyzw.reshape(-1, 4),
                    g.joint_positions.reshape(-1, J))
-    c = cluster_features(feats, g.torque_objective, g.epsilon, hand_max_torque(hand))
+    c = cluster_rows(feats, g.torque_objective, g.epsilon, hand_max_torque(hand),
+                     table_groups(g))
     lib.write_clusters(c.labels, c.representatives, c.table, c.method, UNITS)
     return c

@@ -42,3 +42,19 @@ def distinct_count(palm_position, palm_quaternion_xyzw, joint_positions,
     """How many distinct grasps the rows hold (``copy_groups``)."""
     groups = copy_groups(palm_position, palm_quaternion_xyzw, joint_positions, tol)
     return int(groups.max() + 1) if len(groups) else 0
+
+
+def first_of_groups(groups) -> np.ndarray:
+    """(G,) int: the first row of each copy group (``copy_groups``' numbering, in order) —
+    the rows a fit over distinct grasps uses."""
+    groups = np.asarray(groups, int)
+    _, first = np.unique(groups, return_index=True)
+    return first
+
+
+def table_groups(table, tol: float = COPY_TOL) -> np.ndarray:
+    """``copy_groups`` of a GraspTable's rows."""
+    J = len(table.joint_names)
+    return copy_groups(table.palm_position.reshape(-1, 3),
+                       table.palm_quaternion_xyzw.reshape(-1, 4),
+                       table.joint_positions.reshape(-1, J), tol)

@@ -20,6 +20,7 @@ import yaml
 from threadpoolctl import threadpool_limits
 
 from graspdb.builder.build import build
+from graspdb.builder.copies import distinct_count
 from graspdb.builder.density_store import fit_and_store, grasp_features
 from graspdb.builder.executor import Executor, solve_unit
 from graspdb.builder.program import ProgramOptions, TrialParams
@@ -102,6 +103,7 @@ def test_library_round_trip_equals_run_trial(pool_build):
         assert report.libraries[0].distinct == len(g) - repeats
         assert "distinct" in report.table()
         assert len(c) >= 1 and c.columns["size"].sum() == len(g) and (g.cluster >= 0).all()
+        assert c.columns["distinct"].sum() == report.libraries[0].distinct
         assert set(c.columns) >= {"size", "mean_torque_objective", "min_torque_objective",
                                   "mean_epsilon", "normalised_quality"}
         assert lib.spec()["mu"] == [0.5, 0.9] and set(lib.input_hashes()) >= {"spec",
@@ -283,7 +285,11 @@ def test_density_store_round_trip(pool_build, tmp_path):
         density = read_density(lib)
         arrays, attrs = lib.read_group("density")
         feats = grasp_features(lib.grasps())
-    assert attrs["schema"] == "graspdb.density/1" and attrs["n_grasps"] == len(feats)
+        distinct = distinct_count(*(getattr(lib.grasps(), c) for c in (
+            "palm_position", "palm_quaternion_xyzw", "joint_positions")))
+    # fitted to each distinct grasp once (the copies a start leaves in several cells)
+    assert attrs["schema"] == "graspdb.density/1" and attrs["n_rows"] == len(feats)
+    assert attrs["n_grasps"] == distinct <= len(feats)
     assert attrs["criterion"] == "bic" and density.weights.sum() == pytest.approx(1)
     assert density.means.shape[1] == feats.shape[1]
     assert np.all(np.isfinite(density.score_samples(feats)))
@@ -297,6 +303,9 @@ def test_density_store_round_trip(pool_build, tmp_path):
         lib.append_trial(g.to_record(), "only")
         outcome = fit_and_store(lib, hand)
         assert not outcome.stored and "at least 2" in outcome.note
+        lib.append_trial(g.to_record(), "its copy")  # two rows, one grasp: still none
+        outcome = fit_and_store(lib, hand)
+        assert not outcome.stored and "1 distinct verified grasp(s) (2 rows)" in outcome.note
         with pytest.raises(LibraryError, match="no group /density"):
             lib.read_group("density")
 

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from sklearn.metrics import adjusted_rand_score
 
-from graspdb.builder.clustering import UNITS, cluster_features, hand_max_torque
+from graspdb.builder.clustering import (FEATURE_UNITS, UNITS, cluster_features, cluster_rows,
+                                        hand_max_torque)
 from graspdb.hands import load_hand
 
 
@@ -28,7 +29,7 @@ def test_known_clusters_are_recovered(sizes):
     assert max(c.silhouette, key=c.silhouette.get) == len(sizes)
     sizes_out = c.table["size"]
     assert sizes_out.sum() == len(X) and list(sizes_out) == sorted(sizes_out, reverse=True)
-    assert set(c.table) == set(UNITS)
+    assert set(c.table) == set(FEATURE_UNITS)
     for k, rep in enumerate(c.representatives):
         members = c.labels == k
         assert c.labels[rep] == k
@@ -56,6 +57,37 @@ def test_few_grasps_form_one_cluster():
     assert c.k == 0 and len(c.labels) == 0 and c.table["size"].shape == (0,)
     same = cluster_features(np.ones((9, 17)), np.ones(9), np.ones(9), 1.0)  # identical grasps
     assert same.k == 1
+
+
+def test_copies_count_once_and_share_their_grasps_label():
+    # three blobs of 12 distinct grasps; the first blob's grasps are each stored 6 times
+    # more, as a start that held in many cells is: counted per row, the first blob would
+    # weigh 84 against 12 and 12
+    X, truth = blobs((12, 12, 12), seed=5)
+    tau = np.linspace(1.0, 2.0, 36)
+    groups = np.arange(36)
+    extra = np.repeat(np.arange(12), 6)  # rows of the copies
+    rows = np.concatenate([np.arange(36), extra])
+    rng = np.random.default_rng(1)
+    order = rng.permutation(len(rows))  # copies anywhere among the rows
+    rows, X_rows = rows[order], X[rows[order]]
+    _, groups = np.unique(rows, return_inverse=True)
+    c = cluster_rows(X_rows, tau[rows], np.full(len(rows), 0.1), 5.76, groups)
+    distinct = cluster_features(X, tau, np.full(36, 0.1), 5.76)
+    assert c.k == distinct.k == 3 and set(c.table) == set(UNITS)
+    assert adjusted_rand_score(truth[rows], c.labels) == 1.0
+    for g in np.unique(groups):  # every copy carries its grasp's label
+        assert len(set(c.labels[groups == g])) == 1
+    assert sorted(c.table["distinct"]) == [12, 12, 12]
+    assert c.table["size"].sum() == len(rows) and sorted(c.table["size"]) == [12, 12, 84]
+    for k, rep in enumerate(c.representatives):
+        assert c.labels[rep] == k
+        members = np.unique(rows[c.labels == k])  # statistics over distinct grasps
+        assert c.table["mean_torque_objective"][k] == pytest.approx(tau[members].mean())
+        assert c.table["min_torque_objective"][k] == tau[members].min()
+    assert c.method["n_grasps"] == 36 and c.method["n_rows"] == len(rows)
+    empty = cluster_rows(np.zeros((0, 17)), [], [], 1.0, np.zeros(0, int))
+    assert empty.k == 0 and len(empty.labels) == 0 and empty.table["size"].shape == (0,)
 
 
 def test_the_papers_normaliser():
