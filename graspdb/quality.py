@@ -126,21 +126,29 @@ def _check_wrenches(wrenches: np.ndarray) -> np.ndarray:
     return w
 
 
-def ferrari_canny_epsilon(wrenches: np.ndarray) -> float:
+def ferrari_canny_epsilon(wrenches: np.ndarray, joggle: bool = False) -> float:
     """Ferrari-Canny Q1 (L1) epsilon of primitive wrenches (K, 6).
 
-    Radius of the largest origin-centred ball inside conv(wrenches), via qhull
-    (default options). Returns min over facets of -offset (qhull facet normals
-    are unit and outward), i.e. the signed origin-to-facet distance: > 0 iff
-    the origin is strictly inside, <= 0 if it is on the boundary or outside.
-    Returns 0.0 if the wrenches do not span R^6 (rank < 6 or qhull reports a
-    degenerate, flat input), since then no ball fits.
+    Radius of the largest origin-centred ball inside conv(wrenches), via qhull.
+    Returns min over facets of -offset (qhull facet normals are unit and
+    outward), i.e. the signed origin-to-facet distance: > 0 iff the origin is
+    strictly inside, <= 0 if it is on the boundary or outside. Returns 0.0 if
+    the wrenches do not span R^6 (rank < 6 or qhull reports a degenerate, flat
+    input), since then no ball fits.
+
+    joggle: qhull's "QJ" (the input moved by a few ulps, every facet a simplex)
+    instead of its default exact merging ("Qx" in 6-D). Measured on all 4105
+    stored grasps of the full nightly bench (8 YCB meshes, Barrett, iCub,
+    Allegro), μ's pyramids: 0.49× the time with 8 sides (1.67 against 3.39 ms),
+    0.54× with 16, and the epsilon at most 5.5e-10 and 5.4e-9 from the exact
+    one. The verifier keeps the exact hull; the service's check, which compares
+    with an ε_min of 2e-3, joggles.
     """
     w = _check_wrenches(wrenches)
     if w.shape[0] <= WRENCH_DIM or np.linalg.matrix_rank(w) < WRENCH_DIM:
         return 0.0
     try:
-        hull = ConvexHull(w)
+        hull = ConvexHull(w, qhull_options="QJ") if joggle else ConvexHull(w)
     except QhullError:
         # Linear rank 6 but affinely flat: the origin cannot be interior.
         return 0.0

@@ -271,7 +271,6 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
 
     failed: list[str] = []
     theta = np.asarray(theta, float)
-    hp = chain_points(hand, position, quaternion_xyzw, theta)
     pts = np.asarray(contact_points, float).reshape(len(hand.contacts), 3)
     d = _near_distance(surface, pts, engine)
     d_max = float(np.max(np.abs(d)))
@@ -284,6 +283,12 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
         # the mesh's, which the verifier checks (measured: 6 of 78 Allegro samples on the
         # YCB soup can and mustard bottle failed truth_normal or truth_force_closure)
         failed.append("sharp_contact")
+    if failed and stop_early:
+        # refused on its contacts alone, before the hand's points and spheres: 30 % of the
+        # candidates on the YCB soup can end here (its rim), at 0.09 ms instead of 0.57
+        # (the iCub and the Barrett, 60 held-out requests, 2026-12-24)
+        return SampleCheck(False, tuple(failed), pts, n, d_max, float("inf"), float("nan"))
+    hp = chain_points(hand, position, quaternion_xyzw, theta)
     for j, c in enumerate(hand.contacts):
         R, o = (np.asarray(v, float) for v in hp.link_frames[c.link])
         nu = -(n[j] @ R)
@@ -331,7 +336,9 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
         return SampleCheck(False, tuple(failed), pts, n, d_max, clear, float("nan"))
     # ε on the program's 8-sided pyramids, inside the verifier's 16-sided ones: its hull is
     # inside theirs, so ε ≥ ε_min here means ε ≥ ε_min there, at a tenth of qhull's time
-    # (Barrett: 2.6 against 31 ms)
+    # (Barrett: 2.6 against 31 ms). Both hulls below are joggled (qhull's QJ): half the
+    # time of the exact merging, ε within 6e-9 of it (graspdb/quality.py), against an
+    # ε_min of 2e-3
     edges = friction_cone_edges_many(-n, s.mu, s.cone_sides)
     w = primitive_wrenches(pts, edges, s.torque_length)
     eps, sides = float("nan"), s.cone_sides
@@ -347,14 +354,14 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
         if s.cone_sides % 2 == 0 and s.cone_sides >= 6:
             sides, t = s.cone_sides // 2, time.perf_counter()
             eps = ferrari_canny_epsilon(w.reshape(len(pts), s.cone_sides, 6)[:, ::2]
-                                        .reshape(-1, 6))
+                                        .reshape(-1, 6), joggle=True)
             half_s = time.perf_counter() - t
         if not eps >= s.epsilon_min:
             # the full pyramids' hull cannot be stopped once begun, and takes about five
             # times the half's (iCub: 3.4 against 0.7 ms): begun only if that fits
             if _late(None if deadline is None else deadline - FULL_HULL_FACTOR * half_s):
                 return stopped(eps)
-            eps, sides = ferrari_canny_epsilon(w), s.cone_sides
+            eps, sides = ferrari_canny_epsilon(w, joggle=True), s.cone_sides
     # ε > 0 is the origin's distance inside the hull of the wrenches, so they span it
     # positively: the verifier's second test (an LP) adds nothing once ε ≥ ε_min > 0
     if not failed and not (eps >= s.epsilon_min > 0 or (eps > 0 and positively_spans(w)

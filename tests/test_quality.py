@@ -134,3 +134,26 @@ def test_many_cone_edges_are_each_normals_own(hinted):
         friction_cone_edges_many(n[:, :2], 0.6, 8)
     with pytest.raises(ValueError, match="nonzero"):
         friction_cone_edges_many(np.vstack([n, np.zeros(3)]), 0.6, 8)
+
+
+@pytest.mark.parametrize("sides", [8, 16])
+def test_the_joggled_hull_gives_the_exact_epsilon(sides):
+    """qhull's QJ (the service's check) against its exact merging (the verifier): random
+    three- and four-finger grasps on a sphere, closed and not."""
+    rng = np.random.default_rng(7)
+    closed = 0
+    for _ in range(40):
+        dirs = rng.normal(size=(rng.integers(3, 5), 3))
+        dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+        points = RADIUS * dirs
+        edges = np.stack([friction_cone_edges(-d, rng.uniform(0.3, 1.0), sides) for d in dirs])
+        w = primitive_wrenches(points, edges, RADIUS)
+        exact, joggled = ferrari_canny_epsilon(w), ferrari_canny_epsilon(w, joggle=True)
+        if exact > 0:
+            closed += 1
+            assert joggled == pytest.approx(exact, abs=1e-8)
+        else:
+            assert joggled <= 1e-8
+    assert closed >= 5  # the cases include closed grasps
+    two = primitive_wrenches(*sphere_grasp(np.array([[1.0, 0, 0], [-1.0, 0, 0]]), 0.5), RADIUS)
+    assert ferrari_canny_epsilon(two, joggle=True) == 0.0  # rank 5: no ball, as exact
