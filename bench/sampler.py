@@ -209,6 +209,10 @@ def _run(a, path, lib, sampler, load_ms, truth, geometry) -> None:
             paired.append((d_stored, d))
             v = _offline(s, lib, g, truth, geometry)
             offline.update(["accepted"] if v.ok else v.failed)
+            if not v.ok:  # every refusal, in words: the service's check let it through
+                print(f"  REFUSED by the offline verifier: {g.kind} from stored row "
+                      f"{g.anchor_row}, ε {g.check.epsilon:.4g} (check), {v.epsilon:.4g} "
+                      f"(verifier): {'; '.join(v.reasons)}")
             if physics is not None:
                 physics.hold(s, g, v)
             kinds[g.kind] += 1

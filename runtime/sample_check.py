@@ -35,6 +35,7 @@ stays as light as before.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -56,6 +57,18 @@ REAL_TOL = 9e-4  # m of the real hand geometry inside: the verifier allows 1 mm;
 # left for the distance estimate (measured within 0.016 mm of the verifier's on 20 Barrett grasps)
 FACE_TOL = 1e-5  # m beyond the pad's face (the verifier allows 0.5 mm)
 FREE_LINK_CLEARANCE = 1e-4  # m the real links without a contact keep outside (the verifier: 0)
+#: degrees a surrogate's normal may be off the true surface's, where the surface
+#: approximates one (a mesh's grid, a GP): force closure must hold with every cone narrowed
+#: by this much (and to the verifier's 16-sided pyramids: 1.9° at μ 0.5). Measured
+#: 2026-12-24 on 200 requests near the iCub's YCB soup can grasps: the accepted samples'
+#: normals were 1.5° (median), 3.1° (p90), 5.0° (max) off the mesh's (its 3 mm mean, the
+#: verifier's); two, with ε just above ε_min and 1.3–1.8° off, were not force closure with
+#: the mesh's normals. This margin refuses both (as 1.0° did); the replies with a sample
+#: fell from 79 to 68 of 200 and, on held-out requests, from 127 to 107 of 200. Not a
+#: bound: a fit's normal can be further off (5°), where closure then rests on the grasp
+#: having more than this margin
+NORMAL_UNCERTAINTY_DEG = 1.5
+TRUTH_SIDES = 16  # the verifier's pyramids with the true normals (builder/verify.py)
 FULL_HULL_FACTOR = 6.0  # the full pyramids' qhull against the half's, at most (measured 5)
 CUT_ROUNDS = 6  # LPs at most per check: forces beyond f_max cut off by tangent planes
 
@@ -124,6 +137,33 @@ def _lower_bound(surface, p, engine: str = "auto") -> np.ndarray:
     """surface.distance_lower_bound(p) of a superquadric (compiled: numpy's fixed cost per
     call is most of it for the few dozen groups the box leaves, 190 against 20 µs)."""
     return _compiled("distance_lower_bound", surface, p, engine)
+
+
+def truth_cone_mu(mu: float, delta_deg: float = NORMAL_UNCERTAINTY_DEG,
+                  sides: int = TRUTH_SIDES) -> float:
+    """μ' of cones that, about any normal within ``delta_deg`` of the surface's, lie inside
+    the verifier's ``sides``-sided pyramids at μ about the true normal (those pyramids hold
+    the cone of μ cos(π/sides)): closure with pyramids inside them implies the verifier's
+    closure with the true normals wherever the surrogate's normals are that close. 0 when
+    the verifier's cones are narrower than the margin: no cone is certain then."""
+    return math.tan(max(math.atan(mu * math.cos(math.pi / sides)) - math.radians(delta_deg),
+                        0.0))
+
+
+def closure_with_normal_margin(points, normals, mu: float, sides: int, torque_length: float,
+                               delta_deg: float | None = None) -> bool:
+    """Force closure (positive spanning, an LP of 0.3 ms) of contacts at ``points`` (F, 3) m
+    with outward ``normals`` (F, 3), on ``sides``-sided pyramids at ``truth_cone_mu(mu,
+    delta_deg)``: closure that still holds where every true normal is within delta_deg
+    (default NORMAL_UNCERTAINTY_DEG) of these."""
+    from graspdb.quality import friction_cone_edges_many, positively_spans, primitive_wrenches
+
+    mu_t = truth_cone_mu(mu, NORMAL_UNCERTAINTY_DEG if delta_deg is None else delta_deg)
+    if mu_t <= 0:
+        return False
+    edges = friction_cone_edges_many(-np.asarray(normals, float), mu_t, sides)
+    return positively_spans(primitive_wrenches(np.asarray(points, float), edges,
+                                               torque_length))
 
 
 def _late(deadline: float | None) -> bool:
@@ -367,6 +407,11 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     if not failed and not (eps >= s.epsilon_min > 0 or (eps > 0 and positively_spans(w)
                                                         and eps >= s.epsilon_min)):
         failed.append("force_closure")
+    if not failed and getattr(surface, "approximates_truth", False) and \
+            not closure_with_normal_margin(pts, n, s.mu, s.cone_sides, s.torque_length):
+        # closure that a normal a few degrees off would lose: the verifier checks it with
+        # the mesh's normals, which the service does not hold
+        failed.append("normal_margin")
     base = SampleCheck(not failed, tuple(failed), pts, n, d_max, clear, eps)
     if failed and stop_early:
         return base

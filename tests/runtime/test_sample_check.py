@@ -351,3 +351,77 @@ def test_on_a_grid_the_samples_left_out_are_far_and_the_verdict_the_same(sampler
         finally:
             sc._near_samples = orig
     assert left_out > 0 and kept > 0
+
+
+def test_the_narrowed_cones_fit_the_verifiers_pyramids_about_any_normal_that_near():
+    """Every edge of a pyramid at truth_cone_mu(μ, δ) about n lies in the cone that the
+    verifier's 16-sided pyramids at μ hold (μ cos(π/16)) about any n' within δ of n, and
+    no wider cone would: an edge tilted by δ more lies on that cone's boundary."""
+    from graspdb.quality import friction_cone_edges
+    from graspdb.runtime.sample_check import TRUTH_SIDES, truth_cone_mu
+
+    rng = np.random.default_rng(3)
+    for mu, delta in ((0.5, 2.0), (0.9, 2.0), (0.3, 5.0)):
+        mu_t = truth_cone_mu(mu, delta)
+        held = np.arctan(mu * np.cos(np.pi / TRUTH_SIDES))
+        assert np.arctan(mu_t) == pytest.approx(held - np.radians(delta))
+        for _ in range(20):
+            n = rng.normal(size=3)
+            n /= np.linalg.norm(n)
+            edges = friction_cone_edges(n, mu_t, 8)
+            # the true normal δ away, towards the first edge: the worst case
+            axis = np.cross(n, edges[0])
+            axis /= np.linalg.norm(axis)
+            c, s_ = np.cos(np.radians(delta)), np.sin(np.radians(delta))
+            n_true = n * c - np.cross(axis, n) * s_  # turned away from edge 0
+            angles = np.arccos(np.clip(edges @ n_true, -1, 1))
+            assert angles.max() <= held + 1e-9
+            assert angles.max() == pytest.approx(held, abs=1e-6)
+
+
+def test_closure_with_a_normal_margin_on_a_sphere():
+    """Three contacts 120° apart on a sphere's equator: force closure for any μ > 0, and
+    still with cones narrowed by the margin at μ 0.5; at μ 0.03 (1.7° of cone) a margin of
+    2° leaves no cone, and closure is not certain, while 1° leaves one."""
+    from graspdb.quality import friction_cone_edges_many, positively_spans, primitive_wrenches
+    from graspdb.runtime.sample_check import closure_with_normal_margin
+
+    a = np.radians([0.0, 120.0, 240.0])
+    n = np.stack([np.cos(a), np.sin(a), np.zeros(3)], axis=1)
+    pts = 0.04 * n
+    for mu in (0.5, 0.03):
+        assert positively_spans(primitive_wrenches(pts, friction_cone_edges_many(-n, mu, 8),
+                                                   0.05))
+    assert closure_with_normal_margin(pts, n, 0.5, 8, 0.05)
+    assert not closure_with_normal_margin(pts, n, 0.03, 8, 0.05, delta_deg=2.0)
+    assert closure_with_normal_margin(pts, n, 0.03, 8, 0.05, delta_deg=1.0)
+
+
+def test_a_surface_that_approximates_a_truth_gets_the_normal_margin(sampler, monkeypatch):
+    """The same stored grasp on the same surface: checked as an exact surface (a
+    superquadric) it passes; seen as one that approximates a mesh, with a margin wider than
+    its cones, it fails on ``normal_margin`` alone."""
+    import graspdb.runtime.sample_check as sc
+
+    lib, s = sampler
+
+    class Approximate:  # the cylinder, flagged as a fit to some truth
+        approximates_truth = True
+
+        def __getattr__(self, name):
+            return getattr(s.surface, name)
+
+    def args(i):
+        return (lib.palm_position[i], lib.palm_quaternion[i], lib.joint_positions[i],
+                lib.contact_points[i], s.cells[s.cell[i]])
+
+    # a grasp away from the cylinder's rims (the "approximate" view's sharp_contact test
+    # refuses those)
+    i = next((i for i in range(lib.n_grasps) if sc.check_sample(
+        s.hand, Approximate(), *args(i), engine="numpy").ok), None)
+    assert i is not None, "no stored grasp passes on the cylinder seen as approximate"
+    args = args(i)
+    monkeypatch.setattr(sc, "NORMAL_UNCERTAINTY_DEG", 60.0)
+    assert sc.check_sample(s.hand, s.surface, *args).ok
+    chk = sc.check_sample(s.hand, Approximate(), *args[:4], args[4], engine="numpy")
+    assert chk.failed == ("normal_margin",)
