@@ -31,7 +31,12 @@ from graspdb.runtime.sample_check import CheckSettings, SampleCheck, check_sampl
 
 ORIGIN = "sampled-verified"
 BATCH = 4  # draws made together from the density (one conditional draw of 4)
-ANCHORS = 3  # stored grasps slid towards the palm pose before any draw
+# stored grasps slid towards the palm pose before any draw. 6, not 3 (2026-12-24, bench/
+# sampler.py, 200 held-out requests at 10 ms, three seeds): the default Barrett library
+# (planned for all loads, its anchors tried least loaded first) answered 137–154 of 200
+# instead of 113–129; the iCub's, the YCB soup cans' the same (157/158, 87/88, 43/41); 10
+# answered more on the Barrett but with farther grasps first (the least loaded of 10)
+ANCHORS = 6
 # each stored grasp is tried twice: slid far (5 steps of ≤ 8 mm, 0.08 rad), then near (3 of
 # ≤ 5 mm, 0.05 rad). Measured (bench/sampler.py --seed 3, 60 requests, the same in both):
 # at held-out poses the reply is 6.7× (Barrett) and 8.3× (iCub) closer than the nearest
