@@ -16,6 +16,7 @@ import time
 import numpy as np
 
 from graspdb.runtime.query import Query
+from graspdb.runtime.return_time import DEFAULT_MS
 from graspdb.runtime.sampler import (ORIGIN, LibrarySampler, SampledGrasp, SampleStats,
                                      palm_gaps)
 from graspdb.runtime.selection import RigidPose
@@ -127,14 +128,9 @@ def sampling_budget_ms(lib, query: Query, default_budget_ms: float) -> float:
     return max(float(budget), 0.0)
 
 
-#: ms a sampling worker's answer takes to reach the client (pickled back to the service, the
-#: reply built and sent over zenoh): measured 1.3–2.8 ms beyond a 10 ms budget at the median
-#: (bench/sampler_clients.py, one client, 2026-12-24), so the worker stops that much earlier
-RETURN_MS = 2.0
-
-
 def sample_for_query(samplers: Samplers, lib, pose: RigidPose, query: Query,
-                     default_budget_ms: float, arrived: float | None = None):
+                     default_budget_ms: float, arrived: float | None = None,
+                     return_ms: float | None = None):
     """([(palm distance, grasp JSON)], statistics) of new grasps near the query's palm
     pose, or ([], None) where the query does not sample (``sampling_budget_ms``).
 
@@ -142,7 +138,9 @@ def sample_for_query(samplers: Samplers, lib, pose: RigidPose, query: Query,
     the clock is the machine's). The budget then counts from there, so the time a query
     waited for a sampling worker, or for its library's sampler to be built, is spent
     from it (``waited_ms``): queued queries get their stored grasps on time instead of
-    late. Without it the budget counts from here."""
+    late, and the answer's way back to the client (``return_ms``, the service's measure:
+    runtime/return_time.py; its default before any) too. Without it the budget counts
+    from here."""
     budget = sampling_budget_ms(lib, query, default_budget_ms)
     if budget <= 0:
         return [], None
@@ -153,9 +151,12 @@ def sample_for_query(samplers: Samplers, lib, pose: RigidPose, query: Query,
                     "this installation lacks: pip install 'graspdb[sample]'"}
     waited = 0.0 if arrived is None else max(0.0, (time.monotonic() - arrived) * 1e3)
     # in a worker, the answer's way back to the client comes out of the budget too
-    left = budget - waited - (RETURN_MS if arrived is not None else 0.0)
+    back = (DEFAULT_MS if return_ms is None else float(return_ms)) if arrived is not None \
+        else 0.0
+    left = budget - waited - back
+    kept = {"return_ms": round(back, 3)} if arrived is not None else {}
     if left <= 0:
-        return [], {"budget_ms": budget, "waited_ms": round(waited, 3),
+        return [], {"budget_ms": budget, "waited_ms": round(waited, 3), **kept,
                     **SampleStats().to_dict(),
                     "real_geometry": sampler.geometry_note or "checked"}
     palm = query.palm_pose
@@ -166,5 +167,5 @@ def sample_for_query(samplers: Samplers, lib, pose: RigidPose, query: Query,
                                   admissible(query, pose, sampler.hand.palm_normal),
                                   palm.rotation_weight)
     return [sampled_json(lib, g, pose, query) for g in found], \
-        {"budget_ms": budget, "waited_ms": round(waited, 3), **stats.to_dict(),
+        {"budget_ms": budget, "waited_ms": round(waited, 3), **kept, **stats.to_dict(),
          "real_geometry": sampler.geometry_note or "checked"}

@@ -12,6 +12,7 @@ Workers end with the service (graspdb/processes.py).
 from __future__ import annotations
 
 import os
+import time
 from concurrent.futures import Future
 
 from graspdb.runtime.pipe_workers import PipeWorkers, cpu_workers
@@ -57,13 +58,18 @@ def _loaded(path: str):
     return got
 
 
-def _sample(path: str, pose, query, default_budget_ms: float, arrived: float | None = None):
+def _sample(path: str, pose, query, default_budget_ms: float, arrived: float | None = None,
+            return_ms: float | None = None):
     """In a worker: runtime.sampled_reply.sample_for_query on the library at ``path``, its
-    budget counted from ``arrived`` (time.monotonic() when the query reached the service)."""
+    budget counted from ``arrived`` (time.monotonic() when the query reached the service),
+    less ``return_ms`` for the answer's way back. Returns (samples, statistics,
+    time.monotonic() as it returns): the service times the way back from there."""
     from graspdb.runtime.sampled_reply import sample_for_query
 
     lib, samplers = _loaded(path)
-    return sample_for_query(samplers, lib, pose, query, default_budget_ms, arrived)
+    found, stats = sample_for_query(samplers, lib, pose, query, default_budget_ms, arrived,
+                                    return_ms)
+    return found, stats, time.monotonic()
 
 
 class SamplingPool:
@@ -110,12 +116,15 @@ class SamplingPool:
         return self._pool
 
     def submit(self, lib, pose, query, default_budget_ms: float,
-               arrived: float | None = None) -> Future:
-        """A Future of ([(palm distance, grasp JSON)], statistics); ``arrived``:
-        time.monotonic() when the query reached the service (the budget counts from
-        there). It fails at once with WorkersBusy where every worker holds ``max_queued``
-        queries: the last of those would wait out its budget before it began."""
-        return self._ensure().submit(lib.path, pose, query, default_budget_ms, arrived)
+               arrived: float | None = None, return_ms: float | None = None) -> Future:
+        """A Future of ([(palm distance, grasp JSON)], statistics, the worker's
+        time.monotonic() as it answered); ``arrived``: time.monotonic() when the query
+        reached the service (the budget counts from there); ``return_ms``: what the worker
+        keeps back for its answer's way to the client (runtime/return_time.py). It fails
+        at once with WorkersBusy where every worker holds ``max_queued`` queries: the last
+        of those would wait out its budget before it began."""
+        return self._ensure().submit(lib.path, pose, query, default_budget_ms, arrived,
+                                     return_ms)
 
     def close(self) -> None:
         """End the workers now: queued queries fail, a running one is cut off (a sampling

@@ -26,6 +26,7 @@ from graspdb.runtime.pose_message import PoseMessage, parse_pose
 from graspdb.runtime.query import MAX_SAMPLE_BUDGET_MS, Query, QueryError, parse_query
 from graspdb.runtime.reply_body import reply_body
 from graspdb.runtime.reply_deadline import Deadlines, grace_ms
+from graspdb.runtime.return_time import WayBack
 from graspdb.runtime.sampled_reply import Samplers, sample_for_query, sampling_budget_ms
 from graspdb.runtime.sampling_pool import SamplingPool
 from graspdb.runtime.selection import RigidPose, rigid_pose, select
@@ -65,6 +66,7 @@ class GraspService:
         self._sampling = threading.Lock()
         # the zenoh handler's, in worker processes (None: the CPUs less one)
         self._pool = SamplingPool(sample_workers)
+        self._way_back = WayBack()  # what a worker keeps back for its answer's way back
         # every query as if it said "require_sim": true (only grasps held in physics)
         self.require_sim = bool(require_sim)
         self.index = libraries if isinstance(libraries, LibraryIndex) else load_folder(
@@ -311,7 +313,8 @@ class GraspService:
             entry = self._deadlines.add(
                 arrived + (budget + grace_ms(budget)) / 1e3,
                 lambda: self._late(query, key, ctx, t0, budget, arrived))
-            future = self._pool.submit(lib, pose, q, self.sample_budget_ms, arrived)
+            future = self._pool.submit(lib, pose, q, self.sample_budget_ms, arrived,
+                                       self._way_back.allowance_ms())
             future.add_done_callback(lambda f: self._sampled(query, key, ctx, f, t0, entry))
             return
         self._send(query, *self._reply(key, ctx, [], None, err, t0))
@@ -320,8 +323,9 @@ class GraspService:
         deadlines = self._deadlines  # None once stopped: then no late reply will come
         if deadlines is not None and not deadlines.claim(entry):
             return  # answered already, late (_late); these samples come too late
+        done = None  # the worker's time.monotonic() as it answered
         try:
-            sampled, sampling = future.result()
+            sampled, sampling, done = future.result()
         except WorkersBusy as exc:  # every worker full: the stored grasps now, not late
             self.stats.count_busy()
             sampled, sampling = [], {"budget_ms": self._budget_ms(ctx), "busy": True,
@@ -331,6 +335,8 @@ class GraspService:
             sampled, sampling = [], {"error": str(exc) if isinstance(exc, GraspdbError)
                                      else f"{type(exc).__name__}: {exc}"}
         self._send(query, *self._reply(key, ctx, sampled, sampling, None, t0))
+        if done is not None:
+            self._way_back.record((time.monotonic() - done) * 1e3)
 
     def _late(self, query, key, ctx, t0: float, budget: float, arrived: float) -> None:
         """The stored grasps of a sampling query whose worker has not answered within its

@@ -69,11 +69,19 @@ def test_a_sampling_query_does_not_hold_up_the_next(index):
             _request(a, _palm(lib, 0), 200, out, "warm")
             warm = out["warm"][2].sampling
             assert "late" not in warm and warm["drawn"] >= 1
+            # no answer timed before the first: the worker kept back the default; then the
+            # service timed that answer's way back, and the next query's worker keeps back
+            # what the timing says (runtime/return_time.py)
+            from graspdb.runtime import return_time
+
+            assert warm["return_ms"] == return_time.DEFAULT_MS
+            assert len(svc._way_back._ms) == 1 and svc._way_back._ms[0] >= 0
             _beside_a_slow_query(a, b, lib, 0, out, "fast")
         fast_done, fast_s, fast = out["fast"]
         slow_done, slow_s, sampled = out["slow"]
         assert fast.sampling is None and fast_done < slow_done and fast_s < 0.3
         assert sampled.sampling["budget_ms"] == 600 and sampled.sampling["drawn"] >= 1
+        assert return_time.MIN_MS <= sampled.sampling["return_ms"] <= return_time.MAX_MS
         assert all(g.origin in ("stored-verified", "sampled-verified") for g in sampled.grasps)
         workers = set(svc._pool.pids)  # the pool's own worker processes
         assert workers and workers <= set(_workers(os.getpid()))
