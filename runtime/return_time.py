@@ -1,15 +1,18 @@
-"""How long a sampled reply takes from its worker's answer to the client: measured, so that
-the worker stops that much before its query's budget.
+"""How much of a sampling query's budget its worker keeps back: measured, from how late the
+service's recent sampled replies left.
 
-A sampling worker spends its query's budget less the time its answer then needs: pickled
-into its pipe, read by the service, the reply built and handed to zenoh, and the zenoh hop
-to the client. A fixed allowance (``DEFAULT_MS``) was right on a quiet machine and 1–2 ms
-short on a busy one: with it, 10 ms budgets gave sampled replies a p99 of 10.6–12.3 ms at
-one client while this machine ran slow (bench/sampler_clients.py, 2026-12-24, the service's
-way back then 1.8–2.3 ms at the median, 2.3–4.1 at p99, as the client saw it). So the
-service times each answer's way from the worker's last instant to the reply handed to zenoh
-(``WayBack.record``) and gives the next query's worker a high percentile of the recent ones
-plus the hops it cannot see (``allowance_ms``).
+A sampling worker samples until its query's budget less an allowance, and its reply then
+still takes time: the sampler's last step may overrun its deadline (a check stops between
+its steps, about 1 ms at most), the answer is pickled into the worker's pipe, read by the
+service, the reply built and handed to zenoh, and zenoh carries it to the client. A fixed
+allowance of 2 ms (``DEFAULT_MS``) was right on a quiet machine and short on a busy one:
+10 ms budgets gave sampled replies a p99 of 10.6–12.3 ms at one client while this machine
+ran slow (bench/sampler_clients.py, 2026-12-24).
+
+So the service times every sampled reply from the query's arrival to the reply handed to
+zenoh, less the moment its worker was to stop (``WayBack.record``: the reply's overshoot,
+all of it that the service can see), and gives the next query's worker a high quantile of
+the recent overshoots plus the hops it cannot see (``allowance_ms``).
 """
 
 from __future__ import annotations
@@ -19,31 +22,31 @@ from collections import deque
 
 import numpy as np
 
-DEFAULT_MS = 2.0  # before any answer was timed (measured 1.3–2.8 ms on a quiet machine)
-HOP_MS = 0.5  # the zenoh hop to the client, which the service does not see (a bare zenoh
+DEFAULT_MS = 2.0  # before any reply was timed (measured 1.3–2.8 ms on a quiet machine)
+HOP_MS = 0.5  # the zenoh hops to and from the service, which it does not see (a bare zenoh
 # round trip on 127.0.0.1: 0.17–0.3 ms at the median, 0.3–0.5 ms at p99, 1 client)
-WINDOW = 64  # answers timed
-QUANTILE = 0.9
-MIN_MS, MAX_MS = 1.0, 10.0  # the allowance's range: a stalled answer must not eat budgets
+WINDOW = 64  # replies timed
+QUANTILE = 0.95
+MIN_MS, MAX_MS = 1.0, 10.0  # the allowance's range: a stalled reply must not eat budgets
 
 
 class WayBack:
-    """Thread-safe window of the service's side of sampled replies' way back (ms)."""
+    """Thread-safe window of sampled replies' overshoots (ms past their worker's stop)."""
 
     def __init__(self, window: int = WINDOW):
         self._ms: deque[float] = deque(maxlen=window)
         self._lock = threading.Lock()
 
     def record(self, ms: float) -> None:
-        """One answer's way back, from its worker's last instant to the reply handed to
-        zenoh (ms; non-finite or negative values are ignored)."""
-        if np.isfinite(ms) and ms >= 0:
+        """One reply's overshoot: ms from the moment its worker was to stop to the reply
+        handed to zenoh (a reply that left before counts as 0; non-finite: ignored)."""
+        if np.isfinite(ms):
             with self._lock:
-                self._ms.append(float(ms))
+                self._ms.append(max(float(ms), 0.0))
 
     def allowance_ms(self) -> float:
-        """ms a worker keeps back from its query's budget: the QUANTILE of the recent ways
-        back plus HOP_MS, within [MIN_MS, MAX_MS]; DEFAULT_MS before any was timed."""
+        """ms a worker keeps back from its query's budget: the QUANTILE of the recent
+        overshoots plus HOP_MS, within [MIN_MS, MAX_MS]; DEFAULT_MS before any was timed."""
         with self._lock:
             if not self._ms:
                 return DEFAULT_MS

@@ -12,7 +12,6 @@ Workers end with the service (graspdb/processes.py).
 from __future__ import annotations
 
 import os
-import time
 from concurrent.futures import Future
 
 from graspdb.runtime.pipe_workers import PipeWorkers, cpu_workers
@@ -62,14 +61,11 @@ def _sample(path: str, pose, query, default_budget_ms: float, arrived: float | N
             return_ms: float | None = None):
     """In a worker: runtime.sampled_reply.sample_for_query on the library at ``path``, its
     budget counted from ``arrived`` (time.monotonic() when the query reached the service),
-    less ``return_ms`` for the answer's way back. Returns (samples, statistics,
-    time.monotonic() as it returns): the service times the way back from there."""
+    less ``return_ms`` for the answer's way back."""
     from graspdb.runtime.sampled_reply import sample_for_query
 
     lib, samplers = _loaded(path)
-    found, stats = sample_for_query(samplers, lib, pose, query, default_budget_ms, arrived,
-                                    return_ms)
-    return found, stats, time.monotonic()
+    return sample_for_query(samplers, lib, pose, query, default_budget_ms, arrived, return_ms)
 
 
 class SamplingPool:
@@ -117,8 +113,8 @@ class SamplingPool:
 
     def submit(self, lib, pose, query, default_budget_ms: float,
                arrived: float | None = None, return_ms: float | None = None) -> Future:
-        """A Future of ([(palm distance, grasp JSON)], statistics, the worker's
-        time.monotonic() as it answered); ``arrived``: time.monotonic() when the query
+        """A Future of ([(palm distance, grasp JSON)], statistics); ``arrived``:
+        time.monotonic() when the query
         reached the service (the budget counts from there); ``return_ms``: what the worker
         keeps back for its answer's way to the client (runtime/return_time.py). It fails
         at once with WorkersBusy where every worker holds ``max_queued`` queries: the last

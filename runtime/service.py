@@ -313,30 +313,37 @@ class GraspService:
             entry = self._deadlines.add(
                 arrived + (budget + grace_ms(budget)) / 1e3,
                 lambda: self._late(query, key, ctx, t0, budget, arrived))
-            future = self._pool.submit(lib, pose, q, self.sample_budget_ms, arrived,
-                                       self._way_back.allowance_ms())
-            future.add_done_callback(lambda f: self._sampled(query, key, ctx, f, t0, entry))
+            kept = self._way_back.allowance_ms()
+            future = self._pool.submit(lib, pose, q, self.sample_budget_ms, arrived, kept)
+            future.add_done_callback(lambda f: self._sampled(query, key, ctx, f, t0, entry,
+                                                             arrived, budget - kept))
             return
         self._send(query, *self._reply(key, ctx, [], None, err, t0))
 
-    def _sampled(self, query, key, ctx, future, t0: float, entry: int) -> None:
+    def _sampled(self, query, key, ctx, future, t0: float, entry: int,
+                 arrived: float | None = None, deadline_ms: float | None = None) -> None:
+        """The reply of a sampling query whose worker answered; ``deadline_ms``: when (ms
+        after ``arrived``) the worker was to stop, from which the reply's overshoot is
+        timed (runtime/return_time.py)."""
         deadlines = self._deadlines  # None once stopped: then no late reply will come
         if deadlines is not None and not deadlines.claim(entry):
             return  # answered already, late (_late); these samples come too late
-        done = None  # the worker's time.monotonic() as it answered
+        timed = True  # a worker that sampled: its reply's overshoot is timed
         try:
-            sampled, sampling, done = future.result()
+            sampled, sampling = future.result()
         except WorkersBusy as exc:  # every worker full: the stored grasps now, not late
+            timed = False
             self.stats.count_busy()
             sampled, sampling = [], {"budget_ms": self._budget_ms(ctx), "busy": True,
                                      "note": f"{exc}; the stored grasps instead"}
         except Exception as exc:  # noqa: BLE001 (a worker that died: stored grasps only)
+            timed = False
             log.warning("sampling for %s failed: %s", key, exc)
             sampled, sampling = [], {"error": str(exc) if isinstance(exc, GraspdbError)
                                      else f"{type(exc).__name__}: {exc}"}
         self._send(query, *self._reply(key, ctx, sampled, sampling, None, t0))
-        if done is not None:
-            self._way_back.record((time.monotonic() - done) * 1e3)
+        if timed and arrived is not None and deadline_ms is not None:
+            self._way_back.record((time.monotonic() - arrived) * 1e3 - deadline_ms)
 
     def _late(self, query, key, ctx, t0: float, budget: float, arrived: float) -> None:
         """The stored grasps of a sampling query whose worker has not answered within its

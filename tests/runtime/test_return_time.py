@@ -1,4 +1,5 @@
-"""runtime/return_time.py: the allowance a sampling worker keeps back for its answer's way."""
+"""runtime/return_time.py: what a sampling worker keeps back of its budget, from how late the
+recent sampled replies left."""
 
 from __future__ import annotations
 
@@ -15,7 +16,7 @@ def test_the_default_before_any_answer_was_timed():
     assert WayBack().allowance_ms() == DEFAULT_MS
 
 
-def test_the_quantile_of_the_recent_ways_back_plus_the_hop():
+def test_the_quantile_of_the_recent_overshoots_plus_the_hop():
     w = WayBack()
     ms = np.linspace(1.0, 3.0, 21)
     for v in ms:
@@ -33,13 +34,15 @@ def test_only_the_last_window_counts_and_the_allowance_stays_in_range():
     assert w.allowance_ms() == MIN_MS
 
 
-def test_bad_timings_are_ignored():
+def test_bad_timings_are_ignored_and_early_replies_count_as_on_time():
     w = WayBack()
-    for v in (float("nan"), float("inf"), -1.0):
+    for v in (float("nan"), float("inf")):
         w.record(v)
     assert w.allowance_ms() == DEFAULT_MS
+    w.record(-3.0)  # left before its worker's stop: no overshoot
+    assert list(w._ms) == [0.0] and w.allowance_ms() == MIN_MS
     w.record(2.0)
-    assert w.allowance_ms() == pytest.approx(2.0 + HOP_MS)
+    assert w.allowance_ms() == pytest.approx(np.quantile([0.0, 2.0], QUANTILE) + HOP_MS)
 
 
 def test_threads_may_record_and_read_at_once():

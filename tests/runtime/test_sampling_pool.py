@@ -69,9 +69,9 @@ def test_a_sampling_query_does_not_hold_up_the_next(index):
             _request(a, _palm(lib, 0), 200, out, "warm")
             warm = out["warm"][2].sampling
             assert "late" not in warm and warm["drawn"] >= 1
-            # no answer timed before the first: the worker kept back the default; then the
-            # service timed that answer's way back, and the next query's worker keeps back
-            # what the timing says (runtime/return_time.py)
+            # no reply timed before the first: its worker kept back the default; then the
+            # service timed how late that reply left, and the next query's worker keeps
+            # back what the timing says (runtime/return_time.py)
             from graspdb.runtime import return_time
 
             assert warm["return_ms"] == return_time.DEFAULT_MS
