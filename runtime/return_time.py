@@ -23,11 +23,15 @@ from collections import deque
 import numpy as np
 
 DEFAULT_MS = 2.0  # before any reply was timed (measured 1.3–2.8 ms on a quiet machine)
-HOP_MS = 0.5  # the zenoh hops to and from the service, which it does not see (a bare zenoh
-# round trip on 127.0.0.1: 0.17–0.3 ms at the median, 0.3–0.5 ms at p99, 1 client)
+HOP_MS = 1.0  # what the service does not see: the zenoh hops to and from it and the
+# client's side (the client's "rest" of a sampled reply less the service's overshoot,
+# 0.5–1 ms at one client, bench/sampler_clients.py)
 WINDOW = 64  # replies timed
 QUANTILE = 0.95
-MIN_MS, MAX_MS = 1.0, 10.0  # the allowance's range: a stalled reply must not eat budgets
+# the allowance's range: never less than the fixed 2 ms it replaces (measured: the service's
+# overshoot alone gave 1–1.5 ms, and the replies' p99 rose), and a stalled reply must not
+# eat the budgets
+MIN_MS, MAX_MS = DEFAULT_MS, 10.0
 
 
 class WayBack:

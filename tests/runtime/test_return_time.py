@@ -18,7 +18,7 @@ def test_the_default_before_any_answer_was_timed():
 
 def test_the_quantile_of_the_recent_overshoots_plus_the_hop():
     w = WayBack()
-    ms = np.linspace(1.0, 3.0, 21)
+    ms = np.linspace(2.0, 4.0, 21)
     for v in ms:
         w.record(v)
     assert w.allowance_ms() == pytest.approx(np.quantile(ms, QUANTILE) + HOP_MS)
@@ -41,8 +41,8 @@ def test_bad_timings_are_ignored_and_early_replies_count_as_on_time():
     assert w.allowance_ms() == DEFAULT_MS
     w.record(-3.0)  # left before its worker's stop: no overshoot
     assert list(w._ms) == [0.0] and w.allowance_ms() == MIN_MS
-    w.record(2.0)
-    assert w.allowance_ms() == pytest.approx(np.quantile([0.0, 2.0], QUANTILE) + HOP_MS)
+    w.record(4.0)
+    assert w.allowance_ms() == pytest.approx(np.quantile([0.0, 4.0], QUANTILE) + HOP_MS)
 
 
 def test_threads_may_record_and_read_at_once():
@@ -59,4 +59,4 @@ def test_threads_may_record_and_read_at_once():
     for t in threads:
         t.join()
     assert len(w._ms) == WINDOW
-    assert MIN_MS <= w.allowance_ms() <= 1.6 + HOP_MS
+    assert MIN_MS <= w.allowance_ms() <= max(MIN_MS, 1.6 + HOP_MS)
