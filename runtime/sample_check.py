@@ -20,7 +20,8 @@ so that what passes here passes there (tests/runtime/test_sample_check.py compar
 - force closure with ε ≥ the library's ε_min, on the program's 8-sided pyramids (inside
   the verifier's 16-sided ones, whose every second edge they are, so a smaller ε), or on
   every second edge of those where that is enough (a smaller ε still: the figure says
-  which, ``epsilon_cone_sides``);
+  which, ``epsilon_cone_sides``), and on a fitted surface also with every cone narrowed
+  for its normal's error (runtime/closure_tests.py ``closure_with_normal_margin``);
 - forces that balance the weight in the designed direction, inside cones of μ(1 − m_μ),
   within the torque and force limits, each finger pushing at least the least normal force
   (the minimal-Σ|τ| LP); with the library's ``all_loads`` margin, forces that hold the
@@ -30,21 +31,25 @@ In that order, stopping at the first that fails, except that the real links come
 reject seldom and cost as much as ε. Given a deadline, the check stops between its steps once
 it has passed (the LP at it) and fails with "budget". Object frame, SI units. scipy (qhull)
 and highspy (HiGHS) are imported on the first check only: a service that never samples
-stays as light as before.
+stays as light as before. Its parts: runtime/surface_calls.py (the surface's methods,
+compiled where they can be), runtime/real_links.py (the hand's real links against the
+surface), runtime/closure_tests.py (ε's upper bound, a load's reach, the normal margin).
 """
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from graspdb.hands.model import HandModel
-from graspdb.hands.real_geometry import REFINE_MARGIN
 from graspdb.lp import FAST_OPTIONS
+from graspdb.runtime.closure_tests import (DIRECTIONS, beyond_reach,
+                                           closure_with_normal_margin, epsilon_bound)
 from graspdb.runtime.hand_chain import chain_points, point_jacobians, tangent_basis
+from graspdb.runtime.real_links import late, real_penetration
+from graspdb.runtime.surface_calls import estimate, near_distance, normal
 
 CONTACT_TOL = 5e-4  # m
 PAD_TOL = 2.5e-4  # m
@@ -53,22 +58,7 @@ JOINT_TOL = 1e-6  # rad, as the verifier (IPOPT keeps bounds to about that)
 TILT_TOL = 0.01  # deg beyond the pad's touching part (the verifier allows 1°)
 NORMAL_SPREAD_DEG = 10.0  # the surface's normal may turn this much within SPREAD_RADIUS
 SPREAD_RADIUS = 3e-3  # m around a contact
-REAL_TOL = 9e-4  # m of the real hand geometry inside: the verifier allows 1 mm; 0.1 mm is
-# left for the distance estimate (measured within 0.016 mm of the verifier's on 20 Barrett grasps)
 FACE_TOL = 1e-5  # m beyond the pad's face (the verifier allows 0.5 mm)
-FREE_LINK_CLEARANCE = 1e-4  # m the real links without a contact keep outside (the verifier: 0)
-#: degrees a surrogate's normal may be off the true surface's, where the surface
-#: approximates one (a mesh's grid, a GP): force closure must hold with every cone narrowed
-#: by this much (and to the verifier's 16-sided pyramids: 1.9° at μ 0.5). Measured
-#: 2026-12-24 on 200 requests near the iCub's YCB soup can grasps: the accepted samples'
-#: normals were 1.5° (median), 3.1° (p90), 5.0° (max) off the mesh's (its 3 mm mean, the
-#: verifier's); two, with ε just above ε_min and 1.3–1.8° off, were not force closure with
-#: the mesh's normals. This margin refuses both (as 1.0° did); the replies with a sample
-#: fell from 79 to 68 of 200 and, on held-out requests, from 127 to 107 of 200. Not a
-#: bound: a fit's normal can be further off (5°), where closure then rests on the grasp
-#: having more than this margin
-NORMAL_UNCERTAINTY_DEG = 1.5
-TRUTH_SIDES = 16  # the verifier's pyramids with the true normals (builder/verify.py)
 FULL_HULL_FACTOR = 6.0  # the full pyramids' qhull against the half's, at most (measured 5)
 CUT_ROUNDS = 6  # LPs at most per check: forces beyond f_max cut off by tangent planes
 
@@ -108,186 +98,15 @@ class SampleCheck:
     axis_forces: np.ndarray | None = None  # (6, F, 3) N for the weight along ±x, ±y, ±z
 
 
-def _compiled(method: str, surface, p, engine: str) -> np.ndarray:
-    """surface.<method>(p), or the compiled function of that name in
-    runtime/surface_kernel.py where numba is installed and ``engine`` allows ("numpy"
-    keeps the surface's own method, the reference)."""
-    if engine != "numpy":
-        try:
-            from graspdb.runtime import surface_kernel
-        except ModuleNotFoundError:  # no numba: the surface's own method
-            pass
-        else:
-            return getattr(surface_kernel, method)(surface, p)
-    return getattr(surface, method)(p)
-
-
-def _near_distance(surface, p, engine: str = "auto") -> np.ndarray:
-    """surface.signed_distance_near(p) (the superquadric's descent compiled: in numpy a
-    quarter of a check's time)."""
-    return _compiled("signed_distance_near", surface, p, engine)
-
-
-def _estimate(surface, p, engine: str = "auto") -> np.ndarray:
-    """surface.distance_estimate(p) (a grid's and a GP's compiled: a grid's 3.4× quicker)."""
-    return _compiled("distance_estimate", surface, p, engine)
-
-
-def _lower_bound(surface, p, engine: str = "auto") -> np.ndarray:
-    """surface.distance_lower_bound(p) of a superquadric (compiled: numpy's fixed cost per
-    call is most of it for the few dozen groups the box leaves, 190 against 20 µs)."""
-    return _compiled("distance_lower_bound", surface, p, engine)
-
-
-def truth_cone_mu(mu: float, delta_deg: float = NORMAL_UNCERTAINTY_DEG,
-                  sides: int = TRUTH_SIDES) -> float:
-    """μ' of cones that, about any normal within ``delta_deg`` of the surface's, lie inside
-    the verifier's ``sides``-sided pyramids at μ about the true normal (those pyramids hold
-    the cone of μ cos(π/sides)): closure with pyramids inside them implies the verifier's
-    closure with the true normals wherever the surrogate's normals are that close. 0 when
-    the verifier's cones are narrower than the margin: no cone is certain then."""
-    return math.tan(max(math.atan(mu * math.cos(math.pi / sides)) - math.radians(delta_deg),
-                        0.0))
-
-
-def closure_with_normal_margin(points, normals, mu: float, sides: int, torque_length: float,
-                               delta_deg: float | None = None) -> bool:
-    """Force closure (positive spanning, an LP of 0.3 ms) of contacts at ``points`` (F, 3) m
-    with outward ``normals`` (F, 3), on ``sides``-sided pyramids at ``truth_cone_mu(mu,
-    delta_deg)``: closure that still holds where every true normal is within delta_deg
-    (default NORMAL_UNCERTAINTY_DEG) of these."""
-    from graspdb.quality import friction_cone_edges_many, positively_spans, primitive_wrenches
-
-    mu_t = truth_cone_mu(mu, NORMAL_UNCERTAINTY_DEG if delta_deg is None else delta_deg)
-    if mu_t <= 0:
-        return False
-    edges = friction_cone_edges_many(-np.asarray(normals, float), mu_t, sides)
-    return positively_spans(primitive_wrenches(np.asarray(points, float), edges,
-                                               torque_length))
-
-
-def _late(deadline: float | None) -> bool:
-    return deadline is not None and time.perf_counter() > deadline
-
-
-def _normal(surface, p, engine: str = "auto") -> np.ndarray:
-    """surface.normal(p) (a grid's and a GP's compiled: their numpy calls cost 0.2–0.3 ms
-    each whatever the points, most of a check on a YCB grid)."""
-    return _compiled("normal", surface, p, engine)
-
-
 def _normal_spread_deg(surface, pts: np.ndarray, n: np.ndarray, engine: str = "auto") -> float:
     """The largest angle (deg) between a contact's normal and the surface's normals at four
     points SPREAD_RADIUS away on its tangent plane (projected onto the surface)."""
     t1, t2 = tangent_basis(n)
     around = np.concatenate([pts + SPREAD_RADIUS * s * t for t in (t1, t2) for s in (1, -1)])
-    around = around - _estimate(surface, around, engine)[:, None] * _normal(surface, around,
+    around = around - estimate(surface, around, engine)[:, None] * normal(surface, around,
                                                                            engine)
-    cos = np.sum(_normal(surface, around, engine) * np.tile(n, (4, 1)), axis=1)
+    cos = np.sum(normal(surface, around, engine) * np.tile(n, (4, 1)), axis=1)
     return float(np.degrees(np.arccos(np.clip(cos.min(), -1.0, 1.0))))
-
-
-CULL_MARGIN = 1e-3  # m beyond REFINE_MARGIN a group's ball must keep to be left out
-GRID_SLOPE = 1.5  # a grid's g changes at most this much per m (a distance field: about 1)
-
-
-def _ball_gaps(surface, centres: np.ndarray, radii: np.ndarray,
-               engine: str = "auto") -> np.ndarray | None:
-    """(C,) m that balls (centres (C, 3), radii (C,)) keep from the object at least, or
-    None where the surface gives no such bound: a superquadric's tangent plane at its
-    radial projection (a convex body lies behind it), a grid's g less GRID_SLOPE × the
-    radius (a distance field's slope is about 1); a GP's g is no distance."""
-    kind = getattr(surface, "kind", None)
-    if kind == "superquadric":
-        # the body lies inside its box (±a, ±b, ±c): the distance to the box is a bound too,
-        # and a tenth of the tangent plane's cost (fractional powers); measured on the
-        # Barrett's passing samples, it leaves 4 % of the groups for the tangent bound
-        half = np.array([surface.a, surface.b, surface.c])
-        gap = np.linalg.norm(np.maximum(np.abs(centres) - half, 0.0), axis=1) - radii
-        close = gap <= REFINE_MARGIN + CULL_MARGIN
-        gap[close] = np.maximum(gap[close], _lower_bound(surface, centres[close], engine)
-                                - radii[close])
-        return gap
-    if kind == "sdf_grid":  # its g is its distance estimate
-        return _estimate(surface, centres, engine) - GRID_SLOPE * radii
-    return None
-
-
-def _near_samples(surface, geometry, link_frames: dict, engine: str = "auto") -> np.ndarray:
-    """(N,) bool over geometry.points(link_frames): the samples whose group's ball
-    (HandGeometry.chunks, 1 cm cells) may come within REFINE_MARGIN + CULL_MARGIN of the
-    object (``_ball_gaps``); the others lie farther than REFINE_MARGIN from it, and the
-    check below would not look at them (measured on the Barrett: 95 % of its 24k samples
-    at a grasp, half a passing check's time)."""
-    links, centres, radii, owner, label = geometry.chunk_table
-    keys = [k for k in geometry.samples if k in link_frames]
-    if tuple(keys) != links:  # a subset of the links: every sample stays
-        return np.ones(sum(len(geometry.samples[k]) for k in keys), bool)
-    R = np.array([link_frames[k][0] for k in links], float).reshape(-1, 3, 3)
-    o = np.array([link_frames[k][1] for k in links], float).reshape(-1, 3)
-    world = np.einsum("cij,cj->ci", R[owner], centres) + o[owner]
-    gap = _ball_gaps(surface, world, radii, engine)
-    if gap is None:
-        return np.ones(len(label), bool)
-    return (gap <= REFINE_MARGIN + CULL_MARGIN)[label]
-
-
-def _real_penetration(hand: HandModel, surface, geometry, hp, engine: str = "auto",
-                      deadline: float | None = None) -> tuple[float, bool | None]:
-    """(m the contact links' real geometry lies inside, whether that is within REAL_TOL and
-    every other link keeps FREE_LINK_CLEARANCE outside) for the hand at ``hp``'s frames;
-    (nan, None) when ``deadline`` passed before the dense samples."""
-    # the real links, not the program's spheres: measured, 1 of 26 Allegro samples on the
-    # soup can passed everything else and failed the verifier's real penetration
-    frames = hp.link_frames
-    if _late(deadline):
-        return float("nan"), None
-    near = _near_samples(surface, geometry, frames, engine=engine)
-    sd = np.full(len(near), np.inf)  # the others are farther than REFINE_MARGIN
-    sd[near] = _estimate(surface, geometry.points(frames, where=near), engine)
-    # links without a contact: the verifier allows none of them inside
-    off_tips = ~geometry.on_links(frames, hand.contact_links)
-    if _late(deadline):
-        return float("nan"), None
-    # the dense samples around those near the surface, as the verifier looks (a rim lies
-    # deeper than the coarse samples say)
-    Q, _, q_tip = geometry.refine(frames, sd < REFINE_MARGIN, hand.contact_links)
-    if len(Q):
-        sd = np.concatenate([sd, _estimate(surface, Q, engine)])
-        off_tips = np.concatenate([off_tips, ~q_tip])
-    real = float(max(0.0, -np.min(sd[~off_tips], initial=np.inf)))
-    return real, real <= REAL_TOL and np.min(sd[off_tips], initial=np.inf) >= FREE_LINK_CLEARANCE
-
-
-# directions in wrench space for an upper bound of ε (``_epsilon_bound``): fixed, so a check
-# is repeatable; the axes and 512 spread at random
-_DIRECTIONS = np.hstack([np.eye(6), -np.eye(6),
-                         (lambda u: u / np.linalg.norm(u, axis=0))(
-                             np.random.default_rng(0).normal(size=(6, 512)))])
-
-
-def _beyond_reach(engine: str):
-    """balance.load_beyond_reach, or its compiled twin (runtime/reach_kernel.py: 0.3 ms of
-    numpy's fixed cost per check) where numba is installed and ``engine`` allows."""
-    if engine != "numpy":
-        try:
-            from graspdb.runtime.reach_kernel import load_beyond_reach
-        except ModuleNotFoundError:  # no numba
-            pass
-        else:
-            return load_beyond_reach
-    from graspdb.balance import load_beyond_reach
-
-    return load_beyond_reach
-
-
-def _epsilon_bound(w: np.ndarray) -> float:
-    """An upper bound of the Ferrari–Canny ε of wrenches w (K, 6): a ball of radius ε
-    about the origin inside their hull reaches along every unit direction u no further
-    than the hull, ε ≤ max_k w_k·u. Cheap (30 µs); measured on the default libraries'
-    samples, it shows ε < ε_min for 38–57 % (iCub) and 8–17 % (Barrett) of those that
-    fail, before qhull (2.5 ms) is asked."""
-    return float((w @ _DIRECTIONS).max(axis=0).min())
 
 
 def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, contact_points,
@@ -312,9 +131,9 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     failed: list[str] = []
     theta = np.asarray(theta, float)
     pts = np.asarray(contact_points, float).reshape(len(hand.contacts), 3)
-    d = _near_distance(surface, pts, engine)
+    d = near_distance(surface, pts, engine)
     d_max = float(np.max(np.abs(d)))
-    n = _normal(surface, pts, engine)
+    n = normal(surface, pts, engine)
     if d_max > CONTACT_TOL:
         failed.append("contact_distance")
     elif getattr(surface, "approximates_truth", False) and \
@@ -339,10 +158,10 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
             break
     centres = np.array(hp.sphere_centers, float).reshape(-1, 3)
     radii = np.array([s.radius for s in hand.spheres])
-    near = _estimate(surface, centres, engine) - radii < 0.01 if len(centres) else []
+    near = estimate(surface, centres, engine) - radii < 0.01 if len(centres) else []
     clear = float("inf")
     if np.any(near):  # far spheres cannot touch; the exact distance only for the near ones
-        clear = float(np.min(_near_distance(surface, centres[near], engine) - radii[near]))
+        clear = float(np.min(near_distance(surface, centres[near], engine) - radii[near]))
     if clear < -CLEARANCE_TOL:
         failed.append("penetration")
     lo = np.array([j.lower for j in hand.revolute_joints])
@@ -355,7 +174,7 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
         """Past the deadline: neither accepted nor refused ("budget", after any failure)."""
         return SampleCheck(False, (*failed, "budget"), pts, n, d_max, clear, eps_now)
 
-    if _late(deadline) and not (failed and stop_early):
+    if late(deadline) and not (failed and stop_early):
         return stopped(float("nan"))
     s = settings
     # the designed load and, with the all_loads margin, the weight along each of ±x, ±y,
@@ -369,9 +188,9 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     # a load beyond what forces within the cones and f_max can reach along some direction
     # makes the LP infeasible: found first, in a tenth of its time and before ε (the LP
     # refused 152 of 243 Barrett samples, this finds 99 of them; ε refused 26)
-    if not failed and stop_early and _beyond_reach(engine)(
+    if not failed and stop_early and beyond_reach(engine)(
             pts, -n, s.mu * (1 - s.friction_margin), f_max * (1 + 1e-3), loads,
-            s.torque_length, _DIRECTIONS) is not None:
+            s.torque_length, DIRECTIONS) is not None:
         failed.append("all_loads" if len(loads) > 1 else "balance")
         return SampleCheck(False, tuple(failed), pts, n, d_max, clear, float("nan"))
     # ε on the program's 8-sided pyramids, inside the verifier's 16-sided ones: its hull is
@@ -382,7 +201,7 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     edges = friction_cone_edges_many(-n, s.mu, s.cone_sides)
     w = primitive_wrenches(pts, edges, s.torque_length)
     eps, sides = float("nan"), s.cone_sides
-    if not failed and stop_early and _epsilon_bound(w) < s.epsilon_min:
+    if not failed and stop_early and epsilon_bound(w) < s.epsilon_min:
         # the hull reaches less than ε_min along some direction, so ε < ε_min: no qhull
         failed.append("force_closure")
     elif not (failed and stop_early):
@@ -399,7 +218,7 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
         if not eps >= s.epsilon_min:
             # the full pyramids' hull cannot be stopped once begun, and takes about five
             # times the half's (iCub: 3.4 against 0.7 ms): begun only if that fits
-            if _late(None if deadline is None else deadline - FULL_HULL_FACTOR * half_s):
+            if late(None if deadline is None else deadline - FULL_HULL_FACTOR * half_s):
                 return stopped(eps)
             eps, sides = ferrari_canny_epsilon(w, joggle=True), s.cone_sides
     # ε > 0 is the origin's distance inside the hull of the wrenches, so they span it
@@ -415,7 +234,7 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     base = SampleCheck(not failed, tuple(failed), pts, n, d_max, clear, eps)
     if failed and stop_early:
         return base
-    if _late(deadline):
+    if late(deadline):
         return stopped(eps)
     # a 32-sided pyramid inside the cone of μ(1 − m_μ), turned as the program turns its 8
     # sides, every fourth of its edges being one of them: within 0.5 % of the cone, and the
@@ -459,7 +278,7 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     # the rejected ones
     real = float("nan")
     if geometry is not None and not (failed and stop_early):
-        real, clear_links = _real_penetration(hand, surface, geometry, hp, engine, deadline)
+        real, clear_links = real_penetration(hand, surface, geometry, hp, engine, deadline)
         if clear_links is None:  # stopped at the deadline
             return stopped(eps)
         if not clear_links:

@@ -243,7 +243,7 @@ def test_a_load_beyond_the_fingers_reach_is_found_without_an_lp():
     4 N of it sideways (inside its cone), not 4 N sideways with 6 N down (outside it), nor
     12 N down (beyond 10 N)."""
     from graspdb.balance import load_beyond_reach
-    from graspdb.runtime.sample_check import _DIRECTIONS
+    from graspdb.runtime.closure_tests import DIRECTIONS as _DIRECTIONS
 
     p, n = np.zeros((1, 3)), np.array([[0.0, 0.0, 1.0]])
 
@@ -264,7 +264,7 @@ def test_every_load_found_beyond_reach_is_one_the_cut_lp_cannot_hold():
     some (the test would be vacuous otherwise)."""
     from graspdb.balance import gravity_balance_loads_cut, load_beyond_reach
     from graspdb.quality import load_wrenches
-    from graspdb.runtime.sample_check import _DIRECTIONS
+    from graspdb.runtime.closure_tests import DIRECTIONS as _DIRECTIONS
 
     rng = np.random.default_rng(7)
     found = held = 0

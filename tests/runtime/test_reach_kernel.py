@@ -14,7 +14,7 @@ def test_the_compiled_reach_test_finds_what_the_numpy_one_finds():
     from graspdb.balance import load_beyond_reach as reference
     from graspdb.quality import load_wrenches
     from graspdb.runtime.reach_kernel import load_beyond_reach
-    from graspdb.runtime.sample_check import _DIRECTIONS
+    from graspdb.runtime.closure_tests import DIRECTIONS as _DIRECTIONS
 
     rng = np.random.default_rng(11)
     found = passed = 0

@@ -169,7 +169,8 @@ def test_the_real_hand_geometry_is_checked_when_it_can_be_loaded(sampler, barret
     of every stored grasp agrees with the offline verifier's, the least deep stored grasp
     passes, and with the palm pushed 4 mm into the object the real links are found inside too
     (the check continuing past the first failure)."""
-    from graspdb.runtime.sample_check import REAL_TOL, check_sample
+    from graspdb.runtime.real_links import REAL_TOL
+    from graspdb.runtime.sample_check import check_sample
 
     lib, s = sampler
     assert s.geometry is not None and s.geometry_note == ""
@@ -292,10 +293,10 @@ def test_the_service_check_balances_the_weight_at_its_cells_centre_of_mass(sampl
 
 def test_samples_left_out_of_the_real_geometry_check_are_far_from_the_object(sampler):
     """At stored grasps and at their palms moved 2 cm out: every sample the check leaves
-    out (_near_samples) is farther than REFINE_MARGIN from the cylinder by the exact
+    out (real_links.near_samples) is farther than REFINE_MARGIN from the cylinder by the exact
     distance, and the check's depth and verdict are those it gives with every sample."""
     from graspdb.hands.real_geometry import REFINE_MARGIN
-    from graspdb.runtime import sample_check as sc
+    from graspdb.runtime import real_links as rl
     from graspdb.runtime.hand_chain import chain_points
 
     lib, s = sampler
@@ -305,19 +306,19 @@ def test_samples_left_out_of_the_real_geometry_check_are_far_from_the_object(sam
             out = -lib.contact_normals[i].mean(axis=0)
             p = lib.palm_position[i] + lift * out / np.linalg.norm(out)
             hp = chain_points(s.hand, p, lib.palm_quaternion[i], lib.joint_positions[i])
-            near = sc._near_samples(s.surface, g, hp.link_frames)
+            near = rl.near_samples(s.surface, g, hp.link_frames)
             far = g.points(hp.link_frames)[~near]
             left_out += len(far)
             if len(far):
                 assert s.surface.signed_distance(far).min() > REFINE_MARGIN
-            got = sc._real_penetration(s.hand, s.surface, g, hp)
-            orig = sc._near_samples
+            got = rl.real_penetration(s.hand, s.surface, g, hp)
+            orig = rl.near_samples
             try:
-                sc._near_samples = lambda surface, geometry, frames, **kw: np.ones(
+                rl.near_samples = lambda surface, geometry, frames, **kw: np.ones(
                     len(geometry.points(frames)), bool)  # every sample
-                assert sc._real_penetration(s.hand, s.surface, g, hp) == got
+                assert rl.real_penetration(s.hand, s.surface, g, hp) == got
             finally:
-                sc._near_samples = orig
+                rl.near_samples = orig
     assert left_out > 0
 
 
@@ -328,7 +329,7 @@ def test_on_a_grid_the_samples_left_out_are_far_and_the_verdict_the_same(sampler
 
     from graspdb.hands.real_geometry import REFINE_MARGIN
     from graspdb.objects.sdf_fit import grid_from_mesh
-    from graspdb.runtime import sample_check as sc
+    from graspdb.runtime import real_links as rl
     from graspdb.runtime.hand_chain import chain_points
 
     lib, s = sampler
@@ -337,19 +338,19 @@ def test_on_a_grid_the_samples_left_out_are_far_and_the_verdict_the_same(sampler
     for i in range(min(lib.n_grasps, 6)):
         hp = chain_points(s.hand, lib.palm_position[i], lib.palm_quaternion[i],
                           lib.joint_positions[i])
-        near = sc._near_samples(grid, g, hp.link_frames)
+        near = rl.near_samples(grid, g, hp.link_frames)
         far = g.points(hp.link_frames)[~near]
         left_out, kept = left_out + len(far), kept + int(near.sum())
         if len(far):
             assert grid.g(far).min() > REFINE_MARGIN
-        got = sc._real_penetration(s.hand, grid, g, hp)
-        orig = sc._near_samples
+        got = rl.real_penetration(s.hand, grid, g, hp)
+        orig = rl.near_samples
         try:
-            sc._near_samples = lambda surface, geometry, frames, **kw: np.ones(
+            rl.near_samples = lambda surface, geometry, frames, **kw: np.ones(
                 len(geometry.points(frames)), bool)
-            assert sc._real_penetration(s.hand, grid, g, hp) == got
+            assert rl.real_penetration(s.hand, grid, g, hp) == got
         finally:
-            sc._near_samples = orig
+            rl.near_samples = orig
     assert left_out > 0 and kept > 0
 
 
@@ -358,7 +359,7 @@ def test_the_narrowed_cones_fit_the_verifiers_pyramids_about_any_normal_that_nea
     verifier's 16-sided pyramids at μ hold (μ cos(π/16)) about any n' within δ of n, and
     no wider cone would: an edge tilted by δ more lies on that cone's boundary."""
     from graspdb.quality import friction_cone_edges
-    from graspdb.runtime.sample_check import TRUTH_SIDES, truth_cone_mu
+    from graspdb.runtime.closure_tests import TRUTH_SIDES, truth_cone_mu
 
     rng = np.random.default_rng(3)
     for mu, delta in ((0.5, 2.0), (0.9, 2.0), (0.3, 5.0)):
@@ -384,7 +385,7 @@ def test_closure_with_a_normal_margin_on_a_sphere():
     still with cones narrowed by the margin at μ 0.5; at μ 0.03 (1.7° of cone) a margin of
     2° leaves no cone, and closure is not certain, while 1° leaves one."""
     from graspdb.quality import friction_cone_edges_many, positively_spans, primitive_wrenches
-    from graspdb.runtime.sample_check import closure_with_normal_margin
+    from graspdb.runtime.closure_tests import closure_with_normal_margin
 
     a = np.radians([0.0, 120.0, 240.0])
     n = np.stack([np.cos(a), np.sin(a), np.zeros(3)], axis=1)
@@ -401,6 +402,7 @@ def test_a_surface_that_approximates_a_truth_gets_the_normal_margin(sampler, mon
     """The same stored grasp on the same surface: checked as an exact surface (a
     superquadric) it passes; seen as one that approximates a mesh, with a margin wider than
     its cones, it fails on ``normal_margin`` alone."""
+    import graspdb.runtime.closure_tests as ct
     import graspdb.runtime.sample_check as sc
 
     lib, s = sampler
@@ -421,7 +423,7 @@ def test_a_surface_that_approximates_a_truth_gets_the_normal_margin(sampler, mon
         s.hand, Approximate(), *args(i), engine="numpy").ok), None)
     assert i is not None, "no stored grasp passes on the cylinder seen as approximate"
     args = args(i)
-    monkeypatch.setattr(sc, "NORMAL_UNCERTAINTY_DEG", 60.0)
+    monkeypatch.setattr(ct, "NORMAL_UNCERTAINTY_DEG", 60.0)
     assert sc.check_sample(s.hand, s.surface, *args).ok
     chk = sc.check_sample(s.hand, Approximate(), *args[:4], args[4], engine="numpy")
     assert chk.failed == ("normal_margin",)
