@@ -143,10 +143,10 @@ def cluster_rows(features, torque_objective, epsilon, max_torque: float, groups,
 
     groups = np.asarray(groups, int)
     X, tau = np.asarray(features, float), np.asarray(torque_objective, float)
-    first = first_of_groups(groups) if len(groups) else np.zeros(0, int)
+    first = first_of_groups(groups)
     c = cluster_features(X[first], tau[first], np.asarray(epsilon, float)[first], max_torque,
                          random_state)
-    labels = c.labels[groups] if len(groups) else c.labels
+    labels = c.labels[groups]
     table = {"size": np.bincount(labels, minlength=c.k).astype(np.int64),
              "distinct": c.table["size"], **{k: v for k, v in c.table.items() if k != "size"}}
     method = {**c.method, "n_grasps": len(first), "n_rows": len(groups),

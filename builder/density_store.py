@@ -61,7 +61,7 @@ def fit_and_store(lib, hand) -> DensityOutcome:
     rows = len(table)
     # one row per distinct grasp: a start that holds in several cells is stored once per
     # cell, often as the very same grasp, and would weigh as many times (builder/copies.py)
-    keep = first_of_groups(table_groups(table)) if rows else np.zeros(0, int)
+    keep = first_of_groups(table_groups(table))
     N = len(keep)
     if N < 2:
         return DensityOutcome(False, N, 0, f"no density: {N} distinct verified grasp(s) "

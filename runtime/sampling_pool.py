@@ -114,11 +114,11 @@ class SamplingPool:
     def submit(self, lib, pose, query, default_budget_ms: float,
                arrived: float | None = None, return_ms: float | None = None) -> Future:
         """A Future of ([(palm distance, grasp JSON)], statistics); ``arrived``:
-        time.monotonic() when the query
-        reached the service (the budget counts from there); ``return_ms``: what the worker
-        keeps back for its answer's way to the client (runtime/return_time.py). It fails
-        at once with WorkersBusy where every worker holds ``max_queued`` queries: the last
-        of those would wait out its budget before it began."""
+        time.monotonic() when the query reached the service (the budget counts from
+        there); ``return_ms``: what the worker keeps back for its answer's way to the
+        client (runtime/return_time.py). It fails at once with WorkersBusy where every
+        worker holds ``max_queued`` queries: the last of those would wait out its budget
+        before it began."""
         return self._ensure().submit(lib.path, pose, query, default_budget_ms, arrived,
                                      return_ms)
 

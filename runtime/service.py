@@ -320,8 +320,8 @@ class GraspService:
             return
         self._send(query, *self._reply(key, ctx, [], None, err, t0))
 
-    def _sampled(self, query, key, ctx, future, t0: float, entry: int,
-                 arrived: float | None = None, deadline_ms: float | None = None) -> None:
+    def _sampled(self, query, key, ctx, future, t0: float, entry: int, arrived: float,
+                 deadline_ms: float) -> None:
         """The reply of a sampling query whose worker answered; ``deadline_ms``: when (ms
         after ``arrived``) the worker was to stop, from which the reply's overshoot is
         timed (runtime/return_time.py)."""
@@ -342,7 +342,7 @@ class GraspService:
             sampled, sampling = [], {"error": str(exc) if isinstance(exc, GraspdbError)
                                      else f"{type(exc).__name__}: {exc}"}
         self._send(query, *self._reply(key, ctx, sampled, sampling, None, t0))
-        if timed and arrived is not None and deadline_ms is not None:
+        if timed:
             self._way_back.record((time.monotonic() - arrived) * 1e3 - deadline_ms)
 
     def _late(self, query, key, ctx, t0: float, budget: float, arrived: float) -> None:

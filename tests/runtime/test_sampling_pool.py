@@ -75,6 +75,11 @@ def test_a_sampling_query_does_not_hold_up_the_next(index):
             from graspdb.runtime import return_time
 
             assert warm["return_ms"] == return_time.DEFAULT_MS
+            # timed just after the reply was handed to zenoh, in the service's thread: the
+            # client may have it first
+            deadline = time.monotonic() + 5.0
+            while not svc._way_back._ms and time.monotonic() < deadline:
+                time.sleep(0.01)
             assert len(svc._way_back._ms) == 1 and svc._way_back._ms[0] >= 0
             _beside_a_slow_query(a, b, lib, 0, out, "fast")
         fast_done, fast_s, fast = out["fast"]
