@@ -159,7 +159,9 @@ class _Build:
                                       hashes, overwrite=True,
                                       file_to_object=obj.file_to_object,
                                       centre_of_mass=obj.centre_of_mass,
-                                      centre_of_mass_source=obj.centre_of_mass_source)
+                                      centre_of_mass_source=obj.centre_of_mass_source,
+                                      truth_mesh=_mesh_arrays(obj.truth_mesh),
+                                      truth_mesh_source=str(job.obj.file or ""))
         try:
             if o.status == "resumed":
                 from graspdb.objects.loading import load_object_file
@@ -170,6 +172,10 @@ class _Build:
                                              viewpoint=job.obj.viewpoint).mesh
                 obj = ResolvedObject(lib.surface(), truth,
                                      centre_of_mass=tuple(lib.centre_of_mass()))
+                if truth is not None and lib.truth_mesh() is None:
+                    # a library begun before the truth mesh was stored: the service checks
+                    # its samples on it (runtime/sample_check.py)
+                    lib.write_truth_mesh(*_mesh_arrays(truth), str(job.obj.file))
             done = lib.completed_keys()
             task = make_task(job, hand, obj, hashes)
             for c in o.refused_cells:
@@ -376,3 +382,10 @@ def _write_summary(path: Path, report) -> None:
                          "libraries themselves are as the table says") from None
     finally:
         tmp.unlink(missing_ok=True)
+
+
+def _mesh_arrays(mesh) -> tuple[np.ndarray, np.ndarray] | None:
+    """(vertices (V, 3) m, faces (T, 3)) of a trimesh mesh, or None for no mesh."""
+    if mesh is None:
+        return None
+    return np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int64)

@@ -74,7 +74,8 @@ class GraspLibrary(LibraryReader):
                input_hashes: Mapping[str, str], overwrite: bool = False, *,
                mass_kg: float | None = None, fsync: bool = True, checkpoint_rows: int = 256,
                checkpoint_interval_s: float = 60.0, file_to_object=None,
-               centre_of_mass=None, centre_of_mass_source: str = "") -> GraspLibrary:
+               centre_of_mass=None, centre_of_mass_source: str = "",
+               truth_mesh=None, truth_mesh_source: str = "") -> GraspLibrary:
         """A new, empty library for ``hand`` on ``surface``, open for appending (mode "a").
 
         ``spec`` is the whole build spec (any JSON-able dict), ``input_hashes`` name → sha256
@@ -85,6 +86,8 @@ class GraspLibrary(LibraryReader):
         read from a file: p_object = T @ p_file, stored in /object so grasps can be put back
         into the file's frame. ``centre_of_mass`` (3,) m, object frame: where the object's
         weight acts (objects/mass.py), stored in /object with ``centre_of_mass_source``.
+        ``truth_mesh``: (vertices (V, 3) m, faces (T, 3)) in the object frame, the mesh the
+        verifier checks the grasps against, stored as /object/truth_mesh.
         """
         path = Path(path)
         journal_path = Path(f"{path}.journal")
@@ -115,6 +118,8 @@ class GraspLibrary(LibraryReader):
                 models.write_hand(f.create_group("hand"), hand)
                 models.write_surface(f.create_group("object"), surface, mass_kg,
                                      file_to_object, centre_of_mass, centre_of_mass_source)
+                if truth_mesh is not None:
+                    models.write_truth_mesh(f["object"], *truth_mesh, truth_mesh_source)
                 J, F = len(hand.joint_names), len(hand.contacts)
                 create_table(f.create_group("trials"), TRIAL_COLUMNS, J, F)
                 create_table(f.create_group("grasps"), GRASP_COLUMNS, J, F)
@@ -294,6 +299,14 @@ class GraspLibrary(LibraryReader):
         self._writable()
         self._commit(groups.cluster_writer(labels, representatives, table, method, units,
                                            self.n_grasps))
+
+    def write_truth_mesh(self, vertices, faces, source: str = "") -> None:
+        """Store (or replace) the object's truth mesh (/object/truth_mesh; ``create``'s
+        ``truth_mesh``), e.g. in a library built before it was stored."""
+        self._writable()
+        # checked before the copy is made
+        V, F = models.check_truth_mesh(vertices, faces, f"{self.path}: invalid truth mesh")
+        self._commit(lambda f: models.write_truth_mesh(f["object"], V, F, source))
 
     def write_group(self, name: str, arrays: Mapping, attrs: Mapping | None = None) -> None:
         """Store a model's arrays and attributes as group ``/name`` (e.g. "density"),

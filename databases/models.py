@@ -17,6 +17,8 @@ from graspdb.errors import GraspdbError
 from graspdb.hands.model import HandModel
 from graspdb.objects.base import ImplicitSurface
 from graspdb.objects.documents import surface_from_dict
+from graspdb.objects.mesh_lookup import MAX_FACES, check_mesh
+
 #: entries of a surface's to_dict that are per-point arrays: datasets, not attributes
 ARRAY_KEYS = {"gp": {"points": "m", "alpha": "1", "labels": "1", "noise": "1"},
               "sdf_grid": {"coefficients": "m"}}
@@ -103,6 +105,52 @@ def write_surface(group: h5py.Group, surface: ImplicitSurface, mass_kg: float | 
                 sub.attrs[k] = v
             except TypeError:  # not an HDF5 type (mixed lists, ...): model_json has it anyway
                 sub.attrs[f"{k}_json"] = json.dumps(v)
+
+
+TRUTH_MESH = "truth_mesh"  # /object/truth_mesh: the mesh the verifier judged the grasps on
+
+
+def write_truth_mesh(group: h5py.Group, vertices, faces, source: str = "") -> None:
+    """The object's mesh (vertices (V, 3) m, faces (T, 3), object frame) as
+    ``/object/truth_mesh``, replacing one there: the service checks its samples on it as
+    the verifier checked the stored grasps (runtime/sample_check.py)."""
+    V, F = check_truth_mesh(vertices, faces, "invalid truth mesh")
+    if TRUTH_MESH in group:
+        del group[TRUTH_MESH]
+    sub = group.create_group(TRUTH_MESH)
+    sub.attrs.update(frame=FRAME, source=str(source), description=(
+        "the triangle mesh the offline verifier checked every grasp against (its truth), "
+        "in the object frame: vertices (V, 3) m, faces (T, 3) vertex indices, wound outward"))
+    sub.create_dataset("vertices", data=V, compression="gzip").attrs["units"] = "m"
+    sub.create_dataset("faces", data=F.astype(np.int32 if len(V) < 2 ** 31 else np.int64),
+                       compression="gzip").attrs["units"] = "1"
+
+
+def check_truth_mesh(vertices, faces, where: str) -> tuple[np.ndarray, np.ndarray]:
+    """objects.mesh_lookup.check_mesh's arrays, or a LibraryError that says ``where``."""
+    try:
+        return check_mesh(vertices, faces, "truth mesh")
+    except GraspdbError as exc:
+        raise LibraryError(f"{where}: {exc}") from exc
+
+
+def read_truth_mesh(group: h5py.Group, path) -> tuple[np.ndarray, np.ndarray] | None:
+    """(vertices (V, 3) m, faces (T, 3)) of ``/object/truth_mesh``, or None where the
+    library has none (a superquadric's, a point cloud's, or one written before it was
+    stored)."""
+    sub = group.get(TRUTH_MESH)
+    if sub is None:
+        return None
+    where = f"{path}: /object/{TRUTH_MESH}"
+    if not isinstance(sub, h5py.Group) or not all(
+            isinstance(sub.get(k), h5py.Dataset) for k in ("vertices", "faces")):
+        raise LibraryError(f"{where}: needs datasets vertices (V, 3) and faces (T, 3)")
+    V, F = sub["vertices"], sub["faces"]
+    # read nothing a file merely claims to hold
+    if V.ndim != 2 or F.ndim != 2 or V.shape[0] > 3 * MAX_FACES or F.shape[0] > MAX_FACES:
+        raise LibraryError(f"{where}: shapes {V.shape} and {F.shape}; valid: (V, 3) vertices "
+                           f"and (T, 3) faces, T ≤ {MAX_FACES}")
+    return check_truth_mesh(V[...], F[...], where)
 
 
 def check_centre_of_mass(c: np.ndarray, where: str) -> np.ndarray:

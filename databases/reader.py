@@ -112,6 +112,12 @@ class LibraryReader:
         with self._file() as f:
             return models.read_surface(f["object"], self.path)
 
+    def truth_mesh(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(vertices (V, 3) m, faces (T, 3)), object frame: the mesh the verifier checked
+        the grasps against (/object/truth_mesh), or None where the library holds none."""
+        with self._file() as f:
+            return models.read_truth_mesh(f["object"], self.path)
+
     def centre_of_mass(self) -> np.ndarray:
         """(3,) m, object frame: where the object's weight acts (/object centre_of_mass_m;
         the origin for a library written before it was recorded)."""

@@ -49,12 +49,14 @@ def ball_gaps(surface, centres: np.ndarray, radii: np.ndarray,
     return None
 
 
-def near_samples(surface, geometry, link_frames: dict, engine: str = "auto") -> np.ndarray:
+def near_samples(surface, geometry, link_frames: dict, engine: str = "auto",
+                 truth=None) -> np.ndarray:
     """(N,) bool over geometry.points(link_frames): the samples whose group's ball
     (HandGeometry.chunks, 1 cm cells) may come within REFINE_MARGIN + CULL_MARGIN of the
     object (``ball_gaps``); the others lie farther than REFINE_MARGIN from it, and the
     check below would not look at them (measured on the Barrett: 95 % of its 24k samples
-    at a grasp, half a passing check's time)."""
+    at a grasp, half a passing check's time). ``truth`` (runtime.truth_checks.TruthMesh):
+    those the mesh may put that near too (farther by the grid's local error bound)."""
     links, centres, radii, owner, label = geometry.chunk_table
     keys = [k for k in geometry.samples if k in link_frames]
     if tuple(keys) != links:  # a subset of the links: every sample stays
@@ -65,31 +67,51 @@ def near_samples(surface, geometry, link_frames: dict, engine: str = "auto") -> 
     gap = ball_gaps(surface, world, radii, engine)
     if gap is None:
         return np.ones(len(label), bool)
+    if truth is not None:
+        gap = gap - truth.local_bound(world, wide=True)
     return (gap <= REFINE_MARGIN + CULL_MARGIN)[label]
 
 
 def real_penetration(hand: HandModel, surface, geometry, hp, engine: str = "auto",
-                     deadline: float | None = None) -> tuple[float, bool | None]:
+                     deadline: float | None = None, truth=None) -> tuple[float, bool | None]:
     """(m the contact links' real geometry lies inside, whether that is within REAL_TOL and
     every other link keeps FREE_LINK_CLEARANCE outside) for the hand at ``hp``'s frames;
-    (nan, None) when ``deadline`` passed before the dense samples."""
+    (nan, None) when ``deadline`` passed before the dense samples. ``truth``
+    (runtime.truth_checks.TruthMesh): the depths the grid cannot vouch for are the mesh's,
+    and every sample the mesh may put within REFINE_MARGIN seeds the dense ones (the
+    verifier's seeds are the mesh's)."""
     # the real links, not the program's spheres: measured, 1 of 26 Allegro samples on the
     # soup can passed everything else and failed the verifier's real penetration
     frames = hp.link_frames
     if late(deadline):
         return float("nan"), None
-    near = near_samples(surface, geometry, frames, engine=engine)
+    near = near_samples(surface, geometry, frames, engine=engine, truth=truth)
+    P = geometry.points(frames, where=near)
     sd = np.full(len(near), np.inf)  # the others are farther than REFINE_MARGIN
-    sd[near] = estimate(surface, geometry.points(frames, where=near), engine)
+    sd[near] = estimate(surface, P, engine)
     # links without a contact: the verifier allows none of them inside
     off_tips = ~geometry.on_links(frames, hand.contact_links)
     if late(deadline):
         return float("nan"), None
     # the dense samples around those near the surface, as the verifier looks (a rim lies
     # deeper than the coarse samples say)
-    Q, _, q_tip = geometry.refine(frames, sd < REFINE_MARGIN, hand.contact_links)
+    seeds = sd < REFINE_MARGIN
+    if truth is not None:  # those the mesh may put within REFINE_MARGIN too
+        seeds[near] = sd[near] < REFINE_MARGIN + truth.local_bound(P)
+    Q, _, q_tip = geometry.refine(frames, seeds, hand.contact_links)
     if len(Q):
         sd = np.concatenate([sd, estimate(surface, Q, engine)])
         off_tips = np.concatenate([off_tips, ~q_tip])
+    if truth is not None:
+        if late(deadline):
+            return float("nan"), None
+        # the mesh's depth wherever the grid's leaves it in doubt
+        every = np.full((len(sd), 3), np.inf)
+        every[:len(near)][near] = P
+        if len(Q):
+            every[len(near):] = Q
+        limit = np.where(off_tips, FREE_LINK_CLEARANCE, -REAL_TOL)
+        finite = np.isfinite(sd)
+        sd[finite] = truth.corrected(every[finite], sd[finite], limit[finite], engine)
     real = float(max(0.0, -np.min(sd[~off_tips], initial=np.inf)))
     return real, real <= REAL_TOL and np.min(sd[off_tips], initial=np.inf) >= FREE_LINK_CLEARANCE

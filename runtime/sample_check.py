@@ -50,6 +50,8 @@ from graspdb.runtime.closure_tests import (DIRECTIONS, beyond_reach,
 from graspdb.runtime.hand_chain import chain_points, point_jacobians, tangent_basis
 from graspdb.runtime.real_links import late, real_penetration
 from graspdb.runtime.surface_calls import estimate, near_distance, normal
+from graspdb.runtime.truth_checks import (TRUTH_PENETRATION_TOL, truth_closure,
+                                          truth_contacts)
 
 CONTACT_TOL = 5e-4  # m
 PAD_TOL = 2.5e-4  # m
@@ -112,7 +114,7 @@ def _normal_spread_deg(surface, pts: np.ndarray, n: np.ndarray, engine: str = "a
 def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, contact_points,
                  settings: CheckSettings, stop_early: bool = True,
                  geometry=None, engine: str = "auto",
-                 deadline: float | None = None, warm=None) -> SampleCheck:
+                 deadline: float | None = None, warm=None, truth=None) -> SampleCheck:
     """Check a grasp: palm pose (3,) m, (4,) xyzw and angles θ (nθ,) rad, object frame,
     touching at ``contact_points`` (F, 3) m (runtime.repair.Repaired's). ``geometry``: the
     hand's real collision geometry (hands.real_geometry.HandGeometry), whose samples must
@@ -122,7 +124,10 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     its steps, and the LP at it — and fails with "budget": neither accepted nor refused
     (a query's budget is kept to within one step, the longest about 1 ms). ``warm``: a
     graspdb.lp.WarmStart the force LP starts from and keeps its basis in (the sampler's,
-    one per stored grasp)."""
+    one per stored grasp). ``truth``: the library's truth mesh (runtime.truth_checks.TruthMesh),
+    on which the contacts, spheres and real links are checked as the verifier checks them,
+    in place of the rules that distrust a fitted surface (``sharp_contact``,
+    ``normal_margin``)."""
     from graspdb.balance import gravity_balance_loads_cut
     from graspdb.quality import (ferrari_canny_epsilon, friction_cone_edges_many,
                                  load_wrenches, positively_spans,
@@ -134,8 +139,14 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     d = near_distance(surface, pts, engine)
     d_max = float(np.max(np.abs(d)))
     n = normal(surface, pts, engine)
+    truth_figures, n_true = {}, None
     if d_max > CONTACT_TOL:
         failed.append("contact_distance")
+    elif truth is not None:
+        # the mesh's own distance and normals at the contacts, as the verifier asks them
+        code, truth_figures, n_true = truth_contacts(truth, pts, n, engine)
+        if code:
+            failed.append(code)
     elif getattr(surface, "approximates_truth", False) and \
             _normal_spread_deg(surface, pts, n, engine) > NORMAL_SPREAD_DEG:
         # a contact on a sharp feature (a can's rim): the surrogate's normal there is not
@@ -164,6 +175,14 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
         clear = float(np.min(near_distance(surface, centres[near], engine) - radii[near]))
     if clear < -CLEARANCE_TOL:
         failed.append("penetration")
+    if truth is not None and len(centres):
+        # the spheres the grid cannot vouch for, on the mesh (the verifier's
+        # truth_penetration); the grid's clearance above stays the program's own test
+        gap = truth.corrected(centres, estimate(surface, centres, engine),
+                              radii - TRUTH_PENETRATION_TOL, engine) - radii
+        truth_figures["truth_min_clearance_m"] = float(np.min(gap))
+        if np.min(gap) < -TRUTH_PENETRATION_TOL:
+            failed.append("truth_penetration")
     lo = np.array([j.lower for j in hand.revolute_joints])
     hi = np.array([j.upper for j in hand.revolute_joints])
     free = np.array([j.held_at is None for j in hand.revolute_joints])
@@ -226,7 +245,10 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     if not failed and not (eps >= s.epsilon_min > 0 or (eps > 0 and positively_spans(w)
                                                         and eps >= s.epsilon_min)):
         failed.append("force_closure")
-    if not failed and getattr(surface, "approximates_truth", False) and \
+    if not failed and truth is not None:
+        if not truth_closure(pts, n_true, s.mu, s.cone_sides, s.torque_length):
+            failed.append("truth_force_closure")
+    elif not failed and getattr(surface, "approximates_truth", False) and \
             not closure_with_normal_margin(pts, n, s.mu, s.cone_sides, s.torque_length):
         # closure that a normal a few degrees off would lose: the verifier checks it with
         # the mesh's normals, which the service does not hold
@@ -278,7 +300,8 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     # the rejected ones
     real = float("nan")
     if geometry is not None and not (failed and stop_early):
-        real, clear_links = real_penetration(hand, surface, geometry, hp, engine, deadline)
+        real, clear_links = real_penetration(hand, surface, geometry, hp, engine, deadline,
+                                             truth)
         if clear_links is None:  # stopped at the deadline
             return stopped(eps)
         if not clear_links:
@@ -286,5 +309,6 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     return SampleCheck(not failed, tuple(failed), pts, n, base.contact_distance_m, clear, eps,
                        lp.forces, lp.joint_torques, lp.torque_sum,
                        {"mu": s.mu, "weight_N": s.weight, "epsilon_cone_sides": sides,
-                        "real_penetration_m": None if np.isnan(real) else real},
+                        "real_penetration_m": None if np.isnan(real) else real,
+                        **truth_figures},
                        None if axis_forces is None else np.array(axis_forces))

@@ -28,6 +28,7 @@ from graspdb.runtime.density import GraspDensity
 from graspdb.runtime.query import DEFAULT_ROTATION_WEIGHT
 from graspdb.runtime.repair import repair_many
 from graspdb.runtime.sample_check import CheckSettings, SampleCheck, check_sample
+from graspdb.runtime.truth_checks import TruthMesh
 
 ORIGIN = "sampled-verified"
 BATCH = 4  # draws made together from the density (one conditional draw of 4)
@@ -251,6 +252,9 @@ class LibrarySampler:
     # and the build extra's loaders are at hand; else None and ``geometry_note`` says why
     geometry: object | None = None
     geometry_note: str = ""
+    # the mesh the verifier judged the stored grasps on (runtime.truth_checks.TruthMesh),
+    # where the library stores one: samples are checked on it as the verifier checks
+    truth: object | None = None
     # runtime.repair.ENGINES: "auto" repairs (and takes the check's exact distances)
     # compiled where numba is installed; "numpy" keeps both in numpy (the reference)
     engine: str = "auto"
@@ -279,9 +283,11 @@ class LibrarySampler:
             geometry, note = _real_geometry(hand, spec)
             com = lib.centre_of_mass()
             cells = tuple(settings_from_spec(spec, m, w, com) for m, w in keys)
-            out = cls(hand, lib.surface(), PalmConditioner(density),
+            surface, mesh = lib.surface(), lib.truth_mesh()
+            truth = None if mesh is None else TruthMesh.of(*mesh, surface)
+            out = cls(hand, surface, PalmConditioner(density),
                       np.array(G.palm_position, float), q, np.array(G.joint_positions, float),
-                      cell.ravel(), cells, geometry, note,
+                      cell.ravel(), cells, geometry, note, truth,
                       grip=anchor_loads(G.contact_forces, hand.max_contact_force, cells))
         out.warm_up()
         return out
@@ -413,7 +419,7 @@ class LibrarySampler:
         chk = check_sample(self.hand, self.surface, r.position, r.quaternion_xyzw, r.theta,
                            r.contact_points, self.cells[self.cell[row]], stop_early=stop_early,
                            geometry=self.geometry, engine=self.engine, deadline=deadline,
-                           warm=self.lp_start(row))
+                           warm=self.lp_start(row), truth=self.truth)
         if chk.ok:
             self.costs.add_passed_check(time.perf_counter() - t)
         return chk

@@ -73,8 +73,9 @@ def test_a_layer_rule_violation_is_caught(tmp_path):
 
 
 # the sample extra's compiled kernels: numba (which loads scipy) is imported by them, and
-# they only by a query that samples (runtime/repair.py, runtime/sample_check.py lazily)
-SAMPLE_ONLY = ("repair_kernel", "surface_kernel", "reach_kernel")
+# they only by a query that samples (runtime/repair.py, runtime/sample_check.py,
+# runtime/truth_checks.py lazily)
+SAMPLE_ONLY = ("repair_kernel", "surface_kernel", "reach_kernel", "mesh_kernel")
 
 
 def test_the_runtime_loads_nothing_heavy():
