@@ -450,3 +450,24 @@ def test_skip_dominated_stores_the_unsolved_cells_as_trials(tmp_path):
             assert failed == "not_attempted" and seconds == 0.0 and not ok
             assert any(s2 == s and m2 >= m and w2 <= w and st2 != "Not_Attempted" and not ok2
                        for s2, m2, w2, st2, ok2, _, _ in rows)
+
+
+def test_a_library_of_a_mesh_stores_the_mesh_its_grasps_were_verified_on(tmp_path):
+    """A file object's library holds its mesh (/object/truth_mesh) in the object frame:
+    the file's vertices through the library's file_to_object, its faces as they were."""
+    import trimesh
+
+    m = trimesh.creation.icosphere(subdivisions=3, radius=0.035)
+    m.apply_translation([0.01, 0.0, 0.02])  # the object frame's origin is the centre of mass
+    m.export(tmp_path / "ball.ply")
+    spec = load_spec(write_spec(tmp_path, objects=[{"file": "ball.ply"}], mu=[0.9],
+                                starts={"count": 1}))
+    build(spec, workers=1, quiet=True)
+    with GraspLibrary.open(spec.output / "barrett_ball.h5") as lib:
+        V, F = lib.truth_mesh()
+        with h5py.File(lib.path) as f:
+            T = np.asarray(f["object"].attrs["file_to_object"])
+    # (the file holds float32 coordinates: within 1e-8 m of the mesh written)
+    np.testing.assert_allclose(V, m.vertices @ T[:3, :3].T + T[:3, 3], atol=1e-8)
+    np.testing.assert_array_equal(F, m.faces)
+    assert np.linalg.norm(V.mean(axis=0)) < 1e-3

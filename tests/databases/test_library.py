@@ -576,3 +576,46 @@ def test_the_centre_of_mass_is_stored_read_back_and_checked(tmp_path, library):
         with GraspLibrary.open(path) as lib, pytest.raises(
                 LibraryError, match=r"centre_of_mass_m.*valid: a finite 3-vector"):
             lib.centre_of_mass()
+
+
+def test_the_truth_mesh_is_stored_read_back_replaced_and_checked(tmp_path, library):
+    """/object/truth_mesh round trips exactly (vertices m, faces, its source), can be added
+    to a library made without one (its trials kept), and a mesh whose indices, values or
+    shapes are wrong is refused on writing and on reading, saying what is valid."""
+    import trimesh
+
+    hand, obj = load_hand("barrett"), load_object("cylinder")
+    m = trimesh.creation.cylinder(radius=0.03, height=0.12, sections=32)
+    path = tmp_path / "truth.h5"
+    with GraspLibrary.create(path, hand, obj, SPEC, HASHES,
+                             truth_mesh=(m.vertices, m.faces), truth_mesh_source="can.ply"):
+        pass
+    with GraspLibrary.open(path) as lib:
+        V, F = lib.truth_mesh()
+    np.testing.assert_array_equal(V, m.vertices)
+    np.testing.assert_array_equal(F, m.faces)
+    with h5py.File(path) as f:
+        assert f["object/truth_mesh"].attrs["source"] == "can.ply"
+        assert f["object/truth_mesh"].attrs["frame"] == "object"
+    with GraspLibrary.open(library) as lib:  # made without one
+        assert lib.truth_mesh() is None
+        n = len(lib)
+    box = trimesh.creation.box(extents=(0.05, 0.05, 0.05))
+    with GraspLibrary.open(library, "a") as lib:
+        lib.write_truth_mesh(box.vertices, box.faces, "box")
+        lib.write_truth_mesh(m.vertices, m.faces, "cylinder")  # replaces the box
+        with pytest.raises(LibraryError, match=r"vertex indices in \[0, "):
+            lib.write_truth_mesh(m.vertices, m.faces + len(m.vertices))
+    with GraspLibrary.open(library) as lib:
+        assert len(lib) == n and lib.truth_mesh()[1].shape == m.faces.shape
+    with pytest.raises(LibraryError, match="finite coordinates"):
+        GraspLibrary.create(tmp_path / "nan.h5", hand, obj, SPEC, HASHES,
+                            truth_mesh=(np.full((3, 3), np.nan), [[0, 1, 2]]))
+    for name, bad, match in (("faces", np.array([[0, 1, 99]]), r"vertex indices in \[0, "),
+                             ("vertices", np.zeros((5, 2)), r"\(V, 3\)")):
+        with h5py.File(path, "a") as f:
+            del f[f"object/truth_mesh/{name}"]
+            f[f"object/truth_mesh/{name}"] = bad
+        with GraspLibrary.open(path) as lib, pytest.raises(
+                LibraryError, match=rf"truth_mesh.*{match}"):
+            lib.truth_mesh()
