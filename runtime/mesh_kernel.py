@@ -29,6 +29,7 @@ class MeshCells:
     """A MeshLookup as the kernel's arrays."""
 
     abc: np.ndarray  # (T, 3, 3) triangle vertices
+    spheres: np.ndarray  # (T, 4) each triangle's bounding sphere: centroid, radius
     pseudo: np.ndarray  # (T, 7, 3): face normal, vertices A B C, edges AB AC BC
     centroids: np.ndarray  # (T, 3)
     weighted: np.ndarray  # (T, 3) area × face normal
@@ -76,7 +77,9 @@ def pack_mesh(mesh: MeshLookup) -> MeshCells:
                               np.arange(len(abc)), n_cells)
     vert, edge = mesh._pseudo_normals
     pseudo = np.concatenate([mesh.face_normals[:, None], vert, edge], axis=1)
-    return MeshCells(np.ascontiguousarray(abc), np.ascontiguousarray(pseudo),
+    return MeshCells(np.ascontiguousarray(abc),
+                     np.ascontiguousarray(np.c_[mesh.centroids, mesh.radii]),
+                     np.ascontiguousarray(pseudo),
                      np.ascontiguousarray(mesh.centroids),
                      np.ascontiguousarray(mesh.face_normals * mesh.areas[:, None]),
                      np.r_[origin, h, dims].astype(float), tri_start, tri_ids,
@@ -130,8 +133,13 @@ def _closest_on_triangle(px, py, pz, T):
 
 
 @njit(cache=True, fastmath=False)
-def _try(px, py, pz, abc, t, best):
-    """Triangle t against the best so far (dist, face, x, y, z, row), in place."""
+def _try(px, py, pz, abc, t, best, spheres):
+    """Triangle t against the best so far (dist, face, x, y, z, row), in place; skipped
+    when its bounding sphere (``spheres`` (T, 4): centroid, radius) lies farther."""
+    gap = math.sqrt((spheres[t, 0] - px) ** 2 + (spheres[t, 1] - py) ** 2
+                    + (spheres[t, 2] - pz) ** 2) - spheres[t, 3]
+    if gap >= best[0]:
+        return
     qx, qy, qz, row = _closest_on_triangle(px, py, pz, abc[t])
     d = math.sqrt((qx - px) ** 2 + (qy - py) ** 2 + (qz - pz) ** 2)
     if d < best[0]:
@@ -139,8 +147,10 @@ def _try(px, py, pz, abc, t, best):
 
 
 @njit(cache=True, fastmath=False)
-def _closest_one(px, py, pz, abc, grid, tri_start, tri_ids, best):
-    """The nearest point on the mesh to (px, py, pz) into ``best`` (closest_many's row)."""
+def _closest_one(px, py, pz, abc, spheres, grid, tri_start, tri_ids, best):
+    """The nearest point on the mesh to (px, py, pz) into ``best`` (closest_many's row):
+    the cells ring by ring about its own, each skipped when its box lies farther than the
+    nearest found (so are the triangles whose bounding spheres do)."""
     ox, oy, oz, h = grid[0], grid[1], grid[2], grid[3]
     nx, ny, nz = int(grid[4]), int(grid[5]), int(grid[6])
     best[0] = np.inf
@@ -148,7 +158,7 @@ def _closest_one(px, py, pz, abc, grid, tri_start, tri_ids, best):
         int(math.floor((pz - oz) / h))
     if i < 0 or j < 0 or k < 0 or i >= nx or j >= ny or k >= nz:
         for t in range(abc.shape[0]):  # beyond the cells: every triangle
-            _try(px, py, pz, abc, t, best)
+            _try(px, py, pz, abc, t, best, spheres)
         return
     # how far the point lies inside its own cell from the nearest of its walls: the cells
     # r rings out are at least r cells' width more than that away
@@ -163,21 +173,27 @@ def _closest_one(px, py, pz, abc, grid, tri_start, tri_ids, best):
                 for c in range(max(k - r, 0), min(k + r, nz - 1) + 1):
                     if not (on_x or on_y or c == k - r or c == k + r):
                         continue
+                    # the cell's box from the point
+                    dx = max(ox + a * h - px, 0.0, px - (ox + (a + 1) * h))
+                    dy = max(oy + b * h - py, 0.0, py - (oy + (b + 1) * h))
+                    dz = max(oz + c * h - pz, 0.0, pz - (oz + (c + 1) * h))
+                    if dx * dx + dy * dy + dz * dz >= best[0] * best[0]:
+                        continue
                     cell = (a * ny + b) * nz + c
                     for m in range(tri_start[cell], tri_start[cell + 1]):
-                        _try(px, py, pz, abc, tri_ids[m], best)
+                        _try(px, py, pz, abc, tri_ids[m], best, spheres)
         if best[0] <= r * h + wall or (r > nx and r > ny and r > nz):
             return
         r += 1
 
 
 @njit(cache=True, fastmath=False)
-def closest_many(P, abc, grid, tri_start, tri_ids):
+def closest_many(P, abc, spheres, grid, tri_start, tri_ids):
     """(N, 6): distance, face, nearest point x y z, pseudo-normal row, per point of P."""
     out = np.empty((P.shape[0], 6))
     best = np.empty(6)
     for n in range(P.shape[0]):
-        _closest_one(P[n, 0], P[n, 1], P[n, 2], abc, grid, tri_start, tri_ids, best)
+        _closest_one(P[n, 0], P[n, 1], P[n, 2], abc, spheres, grid, tri_start, tri_ids, best)
         out[n, :] = best
     return out
 
@@ -206,7 +222,7 @@ def _side(px, py, pz, best, pseudo):
 
 
 @njit(cache=True, fastmath=False)
-def signed_above(P, limits, abc, pseudo, grid, tri_start, tri_ids, recent):
+def signed_above(P, limits, abc, spheres, pseudo, grid, tri_start, tri_ids, recent):
     """(N,) per point of P either its signed distance or, where the mesh's distance is
     sure to be at least ``limits`` (N,) without asking, a lower bound of it that is: a
     signed distance is 1-Lipschitz, so a point within s − limit of a point whose distance
@@ -228,7 +244,7 @@ def signed_above(P, limits, abc, pseudo, grid, tri_start, tri_ids, recent):
         if lower >= limits[n]:
             out[n] = lower
             continue
-        _closest_one(px, py, pz, abc, grid, tri_start, tri_ids, best)
+        _closest_one(px, py, pz, abc, spheres, grid, tri_start, tri_ids, best)
         out[n] = _side(px, py, pz, best, pseudo)
         known[head, 0], known[head, 1], known[head, 2], known[head, 3] = px, py, pz, out[n]
         head = (head + 1) % recent
@@ -275,7 +291,7 @@ def signed(mesh: MeshLookup, p) -> np.ndarray:
     """mesh.signed(p), compiled."""
     m = packed(mesh)
     P = np.ascontiguousarray(np.asarray(p, float).reshape(-1, 3))
-    return signs(P, closest_many(P, m.abc, m.grid, m.tri_start, m.tri_ids), m.pseudo)
+    return signs(P, closest_many(P, m.abc, m.spheres, m.grid, m.tri_start, m.tri_ids), m.pseudo)
 
 
 def signed_above_limits(mesh: MeshLookup, p, limits, recent: int = 32) -> np.ndarray:
@@ -284,7 +300,8 @@ def signed_above_limits(mesh: MeshLookup, p, limits, recent: int = 32) -> np.nda
     m = packed(mesh)
     P = np.ascontiguousarray(np.asarray(p, float).reshape(-1, 3))
     lim = np.ascontiguousarray(np.broadcast_to(np.asarray(limits, float), (len(P),)))
-    return signed_above(P, lim, m.abc, m.pseudo, m.grid, m.tri_start, m.tri_ids, int(recent))
+    return signed_above(P, lim, m.abc, m.spheres, m.pseudo, m.grid, m.tri_start, m.tri_ids,
+                        int(recent))
 
 
 def signed_and_normal(mesh: MeshLookup, p, radius: float = NORMAL_RADIUS
@@ -292,7 +309,7 @@ def signed_and_normal(mesh: MeshLookup, p, radius: float = NORMAL_RADIUS
     """mesh.signed_and_normal(p, radius), compiled."""
     m = packed(mesh)
     P = np.ascontiguousarray(np.asarray(p, float).reshape(-1, 3))
-    found = closest_many(P, m.abc, m.grid, m.tri_start, m.tri_ids)
+    found = closest_many(P, m.abc, m.spheres, m.grid, m.tri_start, m.tri_ids)
     return signs(P, found, m.pseudo), mean_normals(found, m.centroids, m.weighted, m.pseudo,
                                                    m.grid, m.cen_start, m.cen_ids,
                                                    float(radius))

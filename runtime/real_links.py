@@ -76,16 +76,18 @@ def real_penetration(hand: HandModel, surface, geometry, hp, engine: str = "auto
                      deadline: float | None = None, truth=None) -> tuple[float, bool | None]:
     """(m the contact links' real geometry lies inside, whether that is within REAL_TOL and
     every other link keeps FREE_LINK_CLEARANCE outside) for the hand at ``hp``'s frames;
-    (nan, None) when ``deadline`` passed before the dense samples. ``truth``
-    (runtime.truth_checks.TruthMesh): the depths the grid cannot vouch for are the mesh's,
-    and every sample the mesh may put within REFINE_MARGIN seeds the dense ones (the
-    verifier's seeds are the mesh's)."""
+    (nan, None) when ``deadline`` passed first. ``truth`` (runtime.truth_checks.TruthMesh):
+    the coarse samples the mesh may put within REFINE_MARGIN are asked of it, those it does
+    put there seed the dense samples (the verifier's seeds), and the dense samples' depths
+    the grid cannot vouch for are the mesh's too."""
     # the real links, not the program's spheres: measured, 1 of 26 Allegro samples on the
     # soup can passed everything else and failed the verifier's real penetration
     frames = hp.link_frames
     if late(deadline):
         return float("nan"), None
     near = near_samples(surface, geometry, frames, engine=engine, truth=truth)
+    if late(deadline):  # each step below up to a millisecond (a YCB mug's rim)
+        return float("nan"), None
     P = geometry.points(frames, where=near)
     sd = np.full(len(near), np.inf)  # the others are farther than REFINE_MARGIN
     sd[near] = estimate(surface, P, engine)
@@ -93,25 +95,28 @@ def real_penetration(hand: HandModel, surface, geometry, hp, engine: str = "auto
     off_tips = ~geometry.on_links(frames, hand.contact_links)
     if late(deadline):
         return float("nan"), None
+    if truth is not None:
+        # the mesh's distance below REFINE_MARGIN, where the grid's may be wrong about it:
+        # exact below it, a bound above it elsewhere, so the seeds below are the mesh's
+        # (and these depths, checked against limits below REFINE_MARGIN, the mesh's)
+        got = truth.corrected(P, sd[near], REFINE_MARGIN, engine, deadline)
+        if got is None:
+            return float("nan"), None
+        sd[near] = got
     # the dense samples around those near the surface, as the verifier looks (a rim lies
     # deeper than the coarse samples say)
-    seeds = sd < REFINE_MARGIN
-    if truth is not None:  # those the mesh may put within REFINE_MARGIN too
-        seeds[near] = sd[near] < REFINE_MARGIN + truth.local_bound(P)
-    Q, _, q_tip = geometry.refine(frames, seeds, hand.contact_links)
+    Q, _, q_tip = geometry.refine(frames, sd < REFINE_MARGIN, hand.contact_links)
     if len(Q):
-        sd = np.concatenate([sd, estimate(surface, Q, engine)])
-        off_tips = np.concatenate([off_tips, ~q_tip])
-    if truth is not None:
         if late(deadline):
             return float("nan"), None
-        # the mesh's depth wherever the grid's leaves it in doubt
-        every = np.full((len(sd), 3), np.inf)
-        every[:len(near)][near] = P
-        if len(Q):
-            every[len(near):] = Q
-        limit = np.where(off_tips, FREE_LINK_CLEARANCE, -REAL_TOL)
-        finite = np.isfinite(sd)
-        sd[finite] = truth.corrected(every[finite], sd[finite], limit[finite], engine)
+        sd_q = estimate(surface, Q, engine)
+        if truth is not None:
+            # the mesh's depth wherever the grid's leaves it in doubt
+            sd_q = truth.corrected(Q, sd_q, np.where(q_tip, -REAL_TOL, FREE_LINK_CLEARANCE),
+                                   engine, deadline)
+            if sd_q is None:
+                return float("nan"), None
+        sd = np.concatenate([sd, sd_q])
+        off_tips = np.concatenate([off_tips, ~q_tip])
     real = float(max(0.0, -np.min(sd[~off_tips], initial=np.inf)))
     return real, real <= REAL_TOL and np.min(sd[off_tips], initial=np.inf) >= FREE_LINK_CLEARANCE

@@ -81,52 +81,91 @@ def _superquadric(sp, x, y, z):
 
 
 @njit(cache=True, fastmath=False)
-def _bspline(t, out, dout):
+def _weights(t):
+    """The uniform cubic B-spline's 4 weights of coefficients i−1 … i+2 at offset t ∈ [0, 1]
+    (objects/sdf_grid.py ``_weights``)."""
     s = 1.0 - t
     t2, t3 = t * t, t * t * t
-    out[0] = s ** 3 / 6.0
-    out[1] = (3 * t3 - 6 * t2 + 4) / 6.0
-    out[2] = (-3 * t3 + 3 * t2 + 3 * t + 1) / 6.0
-    out[3] = t3 / 6.0
-    dout[0] = -0.5 * s ** 2
-    dout[1] = 1.5 * t2 - 2 * t
-    dout[2] = -1.5 * t2 + t + 0.5
-    dout[3] = 0.5 * t2
+    return (s ** 3 / 6.0, (3 * t3 - 6 * t2 + 4) / 6.0, (-3 * t3 + 3 * t2 + 3 * t + 1) / 6.0,
+            t3 / 6.0)
+
+
+@njit(cache=True, fastmath=False)
+def _dweights(t):
+    """The derivatives of ``_weights`` at t."""
+    s = 1.0 - t
+    t2 = t * t
+    return (-0.5 * s ** 2, 1.5 * t2 - 2 * t, -1.5 * t2 + t + 0.5, 0.5 * t2)
 
 
 @njit(cache=True, fastmath=False)
 def _grid(sp, C, x, y, z):
     n = int(sp[6])
     eps = sp[7]
-    p = (x, y, z)
-    w = np.empty((3, 4))
-    dw = np.empty((3, 4))
-    idx = np.empty(3, np.int64)
-    outside = np.empty(3)
-    for a in range(3):
-        o, h = sp[a], sp[3 + a]
-        q = min(max(p[a], o + h), o + h * (n - 2))  # clamped onto the spline's box
-        outside[a] = p[a] - q
-        u = (q - o) / h
-        i = min(max(int(math.floor(u)), 1), n - 3)
-        idx[a] = i
-        _bspline(u - i, w[a], dw[a])
+    # per axis, clamped onto the spline's box: the distance beyond it, the cell, weights
+    ox, oy, oz = (min(max(x, sp[0] + sp[3]), sp[0] + sp[3] * (n - 2)),
+                  min(max(y, sp[1] + sp[4]), sp[1] + sp[4] * (n - 2)),
+                  min(max(z, sp[2] + sp[5]), sp[2] + sp[5] * (n - 2)))
+    ux, uy, uz = (ox - sp[0]) / sp[3], (oy - sp[1]) / sp[4], (oz - sp[2]) / sp[5]
+    ix = min(max(int(math.floor(ux)), 1), n - 3)
+    iy = min(max(int(math.floor(uy)), 1), n - 3)
+    iz = min(max(int(math.floor(uz)), 1), n - 3)
+    wx, wy, wz = _weights(ux - ix), _weights(uy - iy), _weights(uz - iz)
+    dx, dy, dz = _dweights(ux - ix), _dweights(uy - iy), _dweights(uz - iz)
     v = gx = gy = gz = 0.0
     for i in range(4):
         for j in range(4):
-            for k in range(4):
-                cf = C[idx[0] - 1 + i, idx[1] - 1 + j, idx[2] - 1 + k]
-                v += cf * w[0, i] * w[1, j] * w[2, k]
-                gx += cf * dw[0, i] * w[1, j] * w[2, k]
-                gy += cf * w[0, i] * dw[1, j] * w[2, k]
-                gz += cf * w[0, i] * w[1, j] * dw[2, k]
-    smooth = math.sqrt(outside[0] ** 2 + outside[1] ** 2 + outside[2] ** 2 + eps * eps)
-    g = (gx / sp[3], gy / sp[4], gz / sp[5])
+            c = C[ix - 1 + i, iy - 1 + j]
+            cz = (c[iz - 1] * wz[0] + c[iz] * wz[1] + c[iz + 1] * wz[2] + c[iz + 2] * wz[3])
+            cdz = (c[iz - 1] * dz[0] + c[iz] * dz[1] + c[iz + 1] * dz[2] + c[iz + 2] * dz[3])
+            v += wx[i] * wy[j] * cz
+            gx += dx[i] * wy[j] * cz
+            gy += wx[i] * dy[j] * cz
+            gz += wx[i] * wy[j] * cdz
+    ex, ey, ez = x - ox, y - oy, z - oz
+    smooth = math.sqrt(ex * ex + ey * ey + ez * ez + eps * eps)
     # a clamped axis: the spline is constant along it, the box distance's slope counts
-    gr = np.empty(3)
-    for a in range(3):
-        gr[a] = outside[a] / smooth if outside[a] != 0 else g[a]
-    return v + smooth - eps, gr[0], gr[1], gr[2]  # a distance field: g is the estimate
+    return (v + smooth - eps,  # a distance field: g is the estimate
+            ex / smooth if ex != 0 else gx / sp[3],
+            ey / smooth if ey != 0 else gy / sp[4],
+            ez / smooth if ez != 0 else gz / sp[5])
+
+
+@njit(cache=True, fastmath=False)
+def grid_values(sp, C, P):
+    """(N,) a grid's g at points P (N, 3): ``_grid``'s value alone, with nothing allocated
+    per point (the check asks it of some 4000 hand samples per grasp; _grid, which also
+    makes the gradient, takes three times as long: 0.05 against 0.17 µs a point)."""
+    n = int(sp[6])
+    eps = sp[7]
+    out = np.empty(P.shape[0])
+    for m in range(P.shape[0]):
+        d2 = 0.0
+        ix = iy = iz = 0
+        wx = wy = wz = (0.0, 0.0, 0.0, 0.0)
+        for a in range(3):
+            o, h = sp[a], sp[3 + a]
+            q = min(max(P[m, a], o + h), o + h * (n - 2))  # clamped onto the spline's box
+            d2 += (P[m, a] - q) ** 2
+            u = (q - o) / h
+            i = min(max(int(math.floor(u)), 1), n - 3)
+            w = _weights(u - i)
+            if a == 0:
+                ix, wx = i, w
+            elif a == 1:
+                iy, wy = i, w
+            else:
+                iz, wz = i, w
+        v = 0.0
+        for i in range(4):
+            vy = 0.0
+            for j in range(4):
+                c = C[ix - 1 + i, iy - 1 + j]
+                vy += wy[j] * (c[iz - 1] * wz[0] + c[iz] * wz[1] + c[iz + 1] * wz[2]
+                               + c[iz + 2] * wz[3])
+            v += wx[i] * vy
+        out[m] = v + math.sqrt(d2 + eps * eps) - eps
+    return out
 
 
 @njit(cache=True, fastmath=False)
@@ -258,6 +297,9 @@ def distance_estimate(surface, P) -> np.ndarray:
     asks it of thousands of hand samples per grasp: a grid's numpy spline costs 5.0 against
     1.5 ms for 3000 points); a superquadric's stays in numpy, whose fractional powers over
     whole arrays are quicker than one point at a time (172 against 276 µs, 1300 points)."""
+    ps = packed(surface)
+    if ps is not None and ps.kind == SDF_GRID:
+        return grid_values(ps.params, ps.a3, np.array(P, float).reshape(-1, 3))
     return _estimate_or_normal(surface, P, 0, "distance_estimate")
 
 

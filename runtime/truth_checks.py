@@ -21,6 +21,7 @@ installed and the engine allows, else objects/mesh_lookup.py's numpy. Object fra
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,6 +39,7 @@ ERROR_POINTS = (30_000, 100_000)  # points the local bound is measured at: at le
 ERROR_SPACING = 1.5e-3  # m between them on the surface, where that is more than the least
 ERROR_OFFSET = 4e-3  # m: the points lie within this of the surface, on both sides
 BOUND_FLOOR = 1e-4  # m: the local bound at least
+CHUNK = 128  # points asked of the mesh between looks at the deadline (about 0.5 ms)
 
 
 @dataclass(frozen=True, eq=False)
@@ -116,23 +118,30 @@ class TruthMesh:
         return kernel.signed_and_normal(self.mesh, p) if kernel else \
             self.mesh.signed_and_normal(p)
 
-    def corrected(self, p, sd_grid: np.ndarray, limit, engine: str = "auto") -> np.ndarray:
+    def corrected(self, p, sd_grid: np.ndarray, limit, engine: str = "auto",
+                  deadline: float | None = None) -> np.ndarray | None:
         """``sd_grid`` (N,) m, the grid's distances at p (N, 3), with the mesh's where the
         grid cannot vouch that a point stays above ``limit`` (m, scalar or (N,)): below
         limit + its local bound. Compiled, a point whose limit the mesh's distances
         measured nearby already vouch for keeps a lower bound above its limit instead of
         its distance: which points fall below their limits, and by how much, is the
-        same."""
+        same. ``deadline`` (time.perf_counter() s): None once it has passed, looked at
+        between chunks of CHUNK points (a rim's real links can leave a thousand points in
+        doubt: milliseconds)."""
         sd = np.array(sd_grid, float)
         p = np.asarray(p, float).reshape(-1, 3)
         limit = np.broadcast_to(np.asarray(limit, float), sd.shape)
         ask = sd < limit + self.local_bound(p)
-        if np.any(ask):
-            kernel = _kernel(engine)
+        kernel = _kernel(engine)
+        idx = np.flatnonzero(ask)
+        for start in range(0, len(idx), CHUNK):
+            if deadline is not None and time.perf_counter() > deadline:
+                return None
+            at = idx[start:start + CHUNK]
             # compiled: a point the mesh's distances already measured vouch for is given
             # a lower bound above its limit instead (the verdict is the same)
-            sd[ask] = kernel.signed_above_limits(self.mesh, p[ask], limit[ask]) if kernel \
-                else self.mesh.signed(p[ask])
+            sd[at] = kernel.signed_above_limits(self.mesh, p[at], limit[at]) if kernel \
+                else self.mesh.signed(p[at])
         return sd
 
 
