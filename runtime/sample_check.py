@@ -2,25 +2,30 @@
 
 The offline verifier (builder/verify.py) is the reference; this check applies its rules
 with the same functions (graspdb/quality.py) to what the service has in memory — the
-library's hand model and object surface (its stored surrogate for a mesh), not the mesh
-or the hand's real geometry, which only the builder has — and is stricter where it can be,
-so that what passes here passes there (tests/runtime/test_sample_check.py compares the two):
+library's hand model, its object surface (for a mesh, its distance grid) and, where the
+library stores it, the mesh itself (runtime/truth_checks.py: what the verifier asks of the
+mesh, asked of it here) — and is stricter where it can be, so that what passes here passes
+there (tests/runtime/test_sample_check.py compares the two):
 
-- each contact on the surface (|d| ≤ 0.5 mm, the verifier allows 1), on a surface fitted
-  to a mesh or cloud away from sharp features (the normal turns ≤ 10° within 3 mm: there
-  the fit's normal is not the mesh's, which the verifier checks), and on its pad's
+- each contact on the surface (|d| ≤ 0.5 mm, the verifier allows 1); on a library's truth
+  mesh within 2.5 mm of it, the grid's normal within 19° of the mesh's (the verifier: 3 mm,
+  20°); on a surface fitted to a mesh or cloud without its mesh, away from sharp features
+  (the normal turns ≤ 10° within 3 mm: there the fit's normal is not the mesh's, which the
+  verifier checks); and on its pad's
   touching side (the pad's support for the surface's normal there within 0.25 mm, its
   normal within 0.01° of the pad's angles and on its face; the verifier allows 0.5 mm,
   1° and 0.5 mm);
-- every collision sphere outside the surface (the verifier allows 0.5 mm of overlap), and
-  where the hand's real collision geometry can be loaded (its URDF/MJCF and the build
-  extra's loaders) its samples, and its dense samples around those near the surface,
-  within 0.9 mm of it (the verifier allows 1 mm);
+- every collision sphere outside the surface (the verifier allows 0.5 mm of overlap) and
+  within 0.9 mm of the truth mesh (1 mm), and where the hand's real collision geometry
+  can be loaded (its URDF/MJCF and the build extra's loaders) its samples, and its dense
+  samples around those near the surface, within 0.9 mm of it (the verifier allows 1 mm;
+  the mesh's depths where the grid's could be wrong by enough to matter);
 - joints within limits;
 - force closure with ε ≥ the library's ε_min, on the program's 8-sided pyramids (inside
   the verifier's 16-sided ones, whose every second edge they are, so a smaller ε), or on
   every second edge of those where that is enough (a smaller ε still: the figure says
-  which, ``epsilon_cone_sides``), and on a fitted surface also with every cone narrowed
+  which, ``epsilon_cone_sides``), and on the truth mesh with its normals too
+  (``truth_force_closure``), or on a fitted surface without one with every cone narrowed
   for its normal's error (runtime/closure_tests.py ``closure_with_normal_margin``);
 - forces that balance the weight in the designed direction, inside cones of μ(1 − m_μ),
   within the torque and force limits, each finger pushing at least the least normal force

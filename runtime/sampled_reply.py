@@ -112,6 +112,11 @@ def sampled_json(lib, g: SampledGrasp, pose: RigidPose, query: Query) -> tuple[f
                      "real_penetration_m": chk.figures.get("real_penetration_m"),
                      "epsilon": _finite(chk.epsilon),
                      "epsilon_cone_sides": chk.figures.get("epsilon_cone_sides"),
+                     # on the library's truth mesh (null without one): the contacts'
+                     # largest distance to it, the grid's normal from its, the spheres'
+                     "truth_contact_distance_m": chk.figures.get("truth_contact_distance_m"),
+                     "truth_normal_angle_deg": chk.figures.get("truth_normal_angle_deg"),
+                     "truth_min_clearance_m": chk.figures.get("truth_min_clearance_m"),
                      "start": g.kind,
                      "start_row": int(g.anchor_row),
                      "repair_iterations": int(g.repair_iterations)}}
