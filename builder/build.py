@@ -125,6 +125,21 @@ class _Build:
             raise got
         return got
 
+    def _add_truth_mesh(self, job: LibraryJob, target: Path) -> None:
+        """Store the object's mesh in a current library built before libraries held it, so
+        that the service checks its samples on it (runtime/truth_checks.py): its file is
+        the one the library was built from (the input hashes say so)."""
+        from graspdb.databases import GraspLibrary
+        from graspdb.objects.loading import load_object_file
+
+        mesh = load_object_file(job.obj.file, scale=job.obj.scale,
+                                viewpoint=job.obj.viewpoint).mesh
+        if mesh is None:  # a point cloud: no mesh to store
+            return
+        with GraspLibrary.open(target, "a") as lib:
+            lib.write_truth_mesh(*_mesh_arrays(mesh), str(job.obj.file))
+        self.say(f"{job.name}: stored its object's mesh as /object/truth_mesh")
+
     def prepare(self, job: LibraryJob) -> LibraryOutcome | _Active:
         from graspdb.databases import GraspLibrary
 
@@ -139,6 +154,9 @@ class _Build:
         if not self.force and cur == ("final", hashes):
             with GraspLibrary.open(target) as lib:
                 _stats(lib, o)
+                missing = job.obj.kind == "file" and lib.truth_mesh() is None
+            if missing:
+                self._add_truth_mesh(job, target)
             _discard(new)  # a forced rebuild that died: the library is current anyway
             o.status, o.wall_s = "up-to-date", time.perf_counter() - t0
             self.say(f"{job.name}: up to date ({target})")

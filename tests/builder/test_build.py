@@ -454,7 +454,8 @@ def test_skip_dominated_stores_the_unsolved_cells_as_trials(tmp_path):
 
 def test_a_library_of_a_mesh_stores_the_mesh_its_grasps_were_verified_on(tmp_path):
     """A file object's library holds its mesh (/object/truth_mesh) in the object frame:
-    the file's vertices through the library's file_to_object, its faces as they were."""
+    the file's vertices through the library's file_to_object, its faces as they were; a
+    library without it gets it on the next build."""
     import trimesh
 
     m = trimesh.creation.icosphere(subdivisions=3, radius=0.035)
@@ -471,3 +472,14 @@ def test_a_library_of_a_mesh_stores_the_mesh_its_grasps_were_verified_on(tmp_pat
     np.testing.assert_allclose(V, m.vertices @ T[:3, :3].T + T[:3, 3], atol=1e-8)
     np.testing.assert_array_equal(F, m.faces)
     assert np.linalg.norm(V.mean(axis=0)) < 1e-3
+    # a current library made before libraries held their mesh gets it on the next build,
+    # its trials and state as they were
+    path = spec.output / "barrett_ball.h5"
+    with h5py.File(path, "a") as f:
+        del f["object/truth_mesh"]
+    before = trials_by_key(path)
+    report = build(spec, workers=1, quiet=True)
+    assert [o.status for o in report.libraries] == ["up-to-date"]
+    with GraspLibrary.open(path) as lib:
+        np.testing.assert_array_equal(lib.truth_mesh()[1], m.faces)
+    assert trials_by_key(path).keys() == before.keys()
