@@ -229,6 +229,8 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
         # the hull reaches less than ε_min along some direction, so ε < ε_min: no qhull
         failed.append("force_closure")
     elif not (failed and stop_early):
+        if late(deadline):  # the reach test above takes up to a millisecond (4 fingers)
+            return stopped(float("nan"))
         # first on every second edge (a pyramid inside these: its hull inside theirs, so a
         # smaller ε) at a fifth of qhull's time in 6-D (0.5 against 2.5 ms, 3 fingers); the
         # full pyramids only where that falls short of ε_min (measured on the default
@@ -251,6 +253,8 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
                                                         and eps >= s.epsilon_min)):
         failed.append("force_closure")
     if not failed and truth is not None:
+        if late(deadline):  # its LP: 0.5–1.4 ms
+            return stopped(eps)
         if not truth_closure(pts, n_true, s.mu, s.cone_sides, s.torque_length):
             failed.append("truth_force_closure")
     elif not failed and getattr(surface, "approximates_truth", False) and \
