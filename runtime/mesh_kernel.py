@@ -22,6 +22,7 @@ from graspdb.objects.mesh_lookup import NORMAL_RADIUS, MeshLookup
 
 PAD_CELLS = 8  # cells beyond the mesh's bounds; a point outside them is searched exhaustively
 MAX_CELLS = 2_000_000
+MAX_LISTINGS = 20_000_000  # triangles listed in cells, over all cells
 
 
 @dataclass(frozen=True, eq=False)
@@ -53,18 +54,20 @@ def pack_mesh(mesh: MeshLookup) -> MeshCells:
     abc = np.stack([mesh._a, mesh._b, mesh._c], axis=1)
     lo, hi = abc.reshape(-1, 3).min(axis=0), abc.reshape(-1, 3).max(axis=0)
     h = max(2.0 * float(np.median(mesh.radii)), float(np.max(hi - lo)) / 100.0, 1e-6)
-    origin = lo - PAD_CELLS * h
-    dims = np.ceil((hi - lo) / h).astype(np.int64) + 2 * PAD_CELLS + 1
-    while int(np.prod(dims)) > MAX_CELLS:  # a mesh of many tiny triangles far apart
-        h *= 1.5
+    while True:
         origin = lo - PAD_CELLS * h
         dims = np.ceil((hi - lo) / h).astype(np.int64) + 2 * PAD_CELLS + 1
+        # each triangle in every cell of its bounding box
+        first = np.floor((abc.min(axis=1) - origin) / h).astype(np.int64)
+        last = np.floor((abc.max(axis=1) - origin) / h).astype(np.int64)
+        span = last - first + 1
+        counts = np.prod(span, axis=1)
+        # a file's mesh is untrusted: many tiny triangles far apart (too many cells), or
+        # many large ones (too many listings), get larger cells instead of the memory
+        if int(np.prod(dims)) <= MAX_CELLS and int(counts.sum()) <= MAX_LISTINGS:
+            break
+        h *= 1.5
     n_cells = int(np.prod(dims))
-    # each triangle in every cell of its bounding box
-    first = np.floor((abc.min(axis=1) - origin) / h).astype(np.int64)
-    last = np.floor((abc.max(axis=1) - origin) / h).astype(np.int64)
-    span = last - first + 1
-    counts = np.prod(span, axis=1)
     tri = np.repeat(np.arange(len(abc)), counts)
     local = np.arange(len(tri)) - np.repeat(np.cumsum(counts) - counts, counts)
     sy, sz = span[tri, 1], span[tri, 2]

@@ -62,3 +62,17 @@ def test_signed_above_limits_keeps_every_point_below_its_limit_exact(can):
     assert np.all(got <= exact + 1e-15) and np.all(got[~below] >= limits[~below])
     # the clusters of the hand's dense samples are what it is for: most are vouched for
     assert np.sum(got != exact) > 0
+
+
+def test_a_mesh_of_large_crossing_triangles_gets_larger_cells_not_the_memory():
+    """3000 random triangles half a metre across (an untrusted file's mesh): listed in
+    every cell of their boxes at the usual cell size they would take billions of entries;
+    the cells grow until at most MAX_LISTINGS, and the distances stay the numpy lookup's."""
+    rng = np.random.default_rng(4)
+    V = rng.uniform(-0.25, 0.25, size=(9000, 3))
+    L = MeshLookup(V, np.arange(9000).reshape(-1, 3))
+    cells = mesh_kernel.pack_mesh(L)
+    assert len(cells.tri_ids) <= mesh_kernel.MAX_LISTINGS
+    p = rng.uniform(-0.3, 0.3, size=(200, 3))
+    np.testing.assert_allclose(mesh_kernel.signed_and_normal(L, p)[0],
+                               L.signed_and_normal(p)[0], atol=1e-15)
