@@ -58,16 +58,18 @@ PARTS = {  # part of the product → (its files, the extras a user installs for 
     "libraries": (_files("databases/*.py"), ()),
     # sampling new grasps is the sample extra's (runtime/sampled_reply.py imports scipy
     # lazily, on a query that samples; the compiled repair's modules import numba, and are
-    # imported only by a repair)
+    # imported only by a repair; the truth mesh's check, scipy and numba, only by a check)
     "service": (_files("runtime/*.py", "graspdb/cli_serve.py",
                        exclude=("sampled_reply.py", "repair_kernel.py", "surface_kernel.py",
-                                "reach_kernel.py")),
+                                "reach_kernel.py", "mesh_kernel.py", "truth_checks.py")),
                 ("serve",)),
     "tracker": (_files("runtime/tracking/*.py", "graspdb/cli_track.py"), ("track",)),
     # the sampler's own modules and what it loads: the checks, a mesh library's surface
+    # and its truth mesh
     # (a superquadric's module imports scipy too, and casadi only for the builder's program)
     "sampler": (_files("runtime/*.py", "graspdb/quality.py", "objects/base.py",
-                       "objects/sdf_grid.py", "objects/documents.py"), ("sample",)),
+                       "objects/sdf_grid.py", "objects/documents.py",
+                       "objects/mesh_lookup.py"), ("sample",)),
     "builder": (_files("hands/*.py", "objects/*.py", "builder/*.py", "graspdb/*.py",
                        exclude=("cli_serve.py", "cli_track.py", "cli_validate.py")),
                 ("build", "report")),
