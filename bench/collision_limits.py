@@ -11,7 +11,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 
-import numpy as np
 
 from graspdb.builder.program import ProgramOptions, TrialParams
 from graspdb.builder.starts import paper_starts

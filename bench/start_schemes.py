@@ -17,7 +17,6 @@ scheme, the ratio to the first, and the median solve.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor

@@ -49,14 +49,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from graspdb.hands.model import HandModel
-from graspdb.lp import FAST_OPTIONS
+from graspdb.runtime.check_forces import holding_forces
 from graspdb.runtime.closure_tests import (DIRECTIONS, beyond_reach,
                                            closure_with_normal_margin, epsilon_bound)
-from graspdb.runtime.hand_chain import chain_points, point_jacobians, tangent_basis
+from graspdb.runtime.hand_chain import chain_points, tangent_basis
 from graspdb.runtime.real_links import late, real_penetration
 from graspdb.runtime.surface_calls import estimate, near_distance, normal
-from graspdb.runtime.truth_checks import (TRUTH_PENETRATION_TOL, truth_closure,
-                                          truth_contacts)
+from graspdb.runtime.truth_checks import (TRUTH_PENETRATION_TOL, truth_clearance,
+                                          truth_closure, truth_contacts)
 
 CONTACT_TOL = 5e-4  # m
 PAD_TOL = 2.5e-4  # m
@@ -67,7 +67,6 @@ NORMAL_SPREAD_DEG = 10.0  # the surface's normal may turn this much within SPREA
 SPREAD_RADIUS = 3e-3  # m around a contact
 FACE_TOL = 1e-5  # m beyond the pad's face (the verifier allows 0.5 mm)
 FULL_HULL_FACTOR = 6.0  # the full pyramids' qhull against the half's, at most (measured 5)
-CUT_ROUNDS = 6  # LPs at most per check: forces beyond f_max cut off by tangent planes
 
 
 @dataclass(frozen=True)
@@ -133,7 +132,6 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     on which the contacts, spheres and real links are checked as the verifier checks them,
     in place of the rules that distrust a fitted surface (``sharp_contact``,
     ``normal_margin``)."""
-    from graspdb.balance import gravity_balance_loads_cut
     from graspdb.quality import (ferrari_canny_epsilon, friction_cone_edges_many,
                                  load_wrenches, positively_spans,
                                  primitive_wrenches)
@@ -181,12 +179,10 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     if clear < -CLEARANCE_TOL:
         failed.append("penetration")
     if truth is not None and len(centres):
-        # the spheres the grid cannot vouch for, on the mesh (the verifier's
-        # truth_penetration); the grid's clearance above stays the program's own test
-        gap = truth.corrected(centres, estimate(surface, centres, engine),
-                              radii - TRUTH_PENETRATION_TOL, engine) - radii
-        truth_figures["truth_min_clearance_m"] = float(np.min(gap))
-        if np.min(gap) < -TRUTH_PENETRATION_TOL:
+        # the verifier's truth_penetration; the grid's clearance above stays the program's
+        truth_figures["truth_min_clearance_m"] = gap = truth_clearance(
+            truth, centres, estimate(surface, centres, engine), radii, engine)
+        if gap < -TRUTH_PENETRATION_TOL:
             failed.append("truth_penetration")
     lo = np.array([j.lower for j in hand.revolute_joints])
     hi = np.array([j.upper for j in hand.revolute_joints])
@@ -267,43 +263,11 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
         return base
     if late(deadline):
         return stopped(eps)
-    # a 32-sided pyramid inside the cone of μ(1 − m_μ), turned as the program turns its 8
-    # sides, every fourth of its edges being one of them: within 0.5 % of the cone, and the
-    # forces of a grasp the program found stay inside it, wherever they lie on its cones
-    cones = friction_cone_edges_many(-n, s.mu * (1 - s.friction_margin), 4 * s.cone_sides,
-                                     np.asarray(hp.tangent_hints, float).reshape(-1, 3))
-    jac = point_jacobians(hand, hp, [c.link for c in hand.contacts], pts)
-    f_min = s.min_normal_force_ratio * f_max
-    # The LP bounds Σ of a finger's edge coefficients, which is ‖f‖ only for a force along
-    # one edge; bounding it by f_max / cos(cone half angle) lets every force with ‖f‖ ≤
-    # f_max in, and ‖f‖ ≤ f_max is then checked exactly, as the verifier does
-    f_lp = f_max * np.sqrt(1 + (s.mu * (1 - s.friction_margin)) ** 2)
-
-    def within(forces) -> bool:
-        return bool(np.max(np.linalg.norm(forces, axis=-1)) <= f_max * (1 + 1e-3))
-
-    # the minimal-torque forces may go beyond f_max, where other forces may not: each such
-    # force is cut off by the tangent plane of ‖f‖ ≤ f_max in its direction and its load
-    # solved again (that load's block alone). Without the cuts, 57 of 107 stored grasps of
-    # the default Barrett library (planned for all six loads, near f_max) failed here; with
-    # them 0 do. Every answer is still checked exactly (``within``). The axis loads are
-    # certificates: any forces that hold them, the least total grip, not the least torques
-    res, _ = gravity_balance_loads_cut(pts, cones, jac, hand.tau_max, f_lp, np.array(loads),
-                                       s.torque_length, f_max, CUT_ROUNDS,
-                                       min_normal_force=f_min, lp_options=FAST_OPTIONS,
-                                       deadline=deadline, warm=warm, certificates=True)
-    lp, axis = res[0], res[1:]
+    lp, axis_forces, failure = holding_forces(hand, hp, pts, n, s, loads, deadline, warm)
     if lp.timed_out:
         return stopped(eps)
-    axis_forces = None
-    if not lp.feasible or not within(lp.forces):
-        # with the axis loads in the same LP, infeasible means "not all of them"
-        failed.append("all_loads" if axis and not lp.feasible else "balance")
-    elif axis:
-        if not all(within(a.forces) for a in axis):
-            failed.append("all_loads")
-        else:
-            axis_forces = np.array([a.forces for a in axis])
+    if failure:
+        failed.append(failure)
     # the real links last: they reject a sample seldom (1 of 137 Barrett samples, against 104
     # for the LP above) and cost as much as ε (2.6 ms), so checking them after the LP spares
     # the rejected ones

@@ -171,6 +171,15 @@ def truth_contacts(truth: TruthMesh, pts: np.ndarray, n_model: np.ndarray,
     return None, figures, n_true
 
 
+def truth_clearance(truth: TruthMesh, centres: np.ndarray, sd_grid: np.ndarray,
+                    radii: np.ndarray, engine: str = "auto") -> float:
+    """m: the least clearance of spheres (centres (S, 3) m, radii (S,)) to the mesh, from
+    the grid's distances ``sd_grid`` (S,) of their centres where those vouch that a sphere
+    overlaps the mesh by less than TRUTH_PENETRATION_TOL, the mesh's elsewhere."""
+    return float(np.min(truth.corrected(centres, sd_grid, radii - TRUTH_PENETRATION_TOL,
+                                        engine) - radii))
+
+
 def truth_closure(pts: np.ndarray, n_true: np.ndarray, mu: float, sides: int,
                   torque_length: float) -> bool:
     """Force closure with the mesh's normals ``n_true`` (F, 3), on pyramids inside the

@@ -2,6 +2,7 @@
 equalities and fixed tendons, and a URDF and its MuJoCo-made MJCF twin agreeing."""
 
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -177,7 +178,7 @@ def test_an_actuated_fixed_tendon_couples_its_two_joints(tmp_path):
     assert any("actuators or couplings of their own" in n for n in d.notes)
 
 
-def _allegro_variant(shared_data, tmp_path, distal: str) -> "Path":
+def _allegro_variant(shared_data, tmp_path, distal: str) -> Path:
     """The shared Allegro with its (non-thumb) distal joint class replaced by ``distal``."""
     src = shared_data / ALLEGRO
     text = src.read_text().replace('meshdir="assets"', f'meshdir="{src.parent / "assets"}"')

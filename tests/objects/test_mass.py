@@ -1,7 +1,6 @@
 """Where an object's weight acts: mass properties of meshes, analytic and real."""
 
 import numpy as np
-import pytest
 import trimesh
 
 from graspdb.objects.loading import load_object_file
