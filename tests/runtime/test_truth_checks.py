@@ -129,3 +129,44 @@ def sampler(library_dir):
     path = library_dir / "barrett_cylinder.h5"
     lib = load_library(path)
     return lib, LibrarySampler.load(path, lib.density)
+
+
+def test_samples_checked_on_a_truth_mesh_pass_the_verifier_with_that_mesh(sampler):
+    """The Barrett's cylinder library as a mesh library: a mesh of its superquadric, the
+    grid a build fits to that mesh as the stored surface, the mesh as the truth mesh.
+    Every sample the service accepts near the stored grasps, the offline verifier accepts
+    with that very mesh as its truth (objects/mesh_truth.py: libigl, trimesh's inside
+    test) and the URDF's real geometry, in the cell the sample was checked in."""
+    import dataclasses
+
+    from graspdb.builder.margins import Margins
+    from graspdb.builder.physics.object_mesh import superquadric_mesh
+    from graspdb.builder.verify import Tolerances, check_grasp
+    from graspdb.objects.mesh_truth import MeshTruth
+    from graspdb.objects.sdf_fit import grid_from_mesh
+
+    lib, s = sampler
+    sq = s.surface
+    m = superquadric_mesh(sq.a, sq.b, sq.c, sq.eps1, sq.eps2, grid=(80, 100))
+    grid = grid_from_mesh(m, "cylinder_mesh")
+    s = dataclasses.replace(s, surface=grid, truth=TruthMesh.of(m.vertices, m.faces, grid))
+    assert s.truth.cells is not None
+    truth, rng, accepted = MeshTruth(m), np.random.default_rng(7), 0
+    for i in range(min(lib.n_grasps, 12)):
+        p = lib.palm_position[i] + rng.normal(scale=0.003, size=3)
+        # a budget no check here runs out of (this is no timing): 200 ms
+        for g in s.sample(p, lib.palm_quaternion[i], 1, 0.2, rng)[0]:
+            c = s.cells[s.cell[g.anchor_row]]
+            margins = Margins(friction=c.friction_margin, epsilon_min=c.epsilon_min,
+                              min_normal_force_ratio=c.min_normal_force_ratio,
+                              all_loads=c.all_loads)
+            verdict, _ = check_grasp(s.hand, grid, g.position, g.quaternion_xyzw,
+                                     s.hand.q_of(g.theta), g.check.forces, c.mu, c.weight,
+                                     c.gravity, tol=Tolerances(margins=margins),
+                                     contact_points=g.check.contact_points, truth=truth,
+                                     geometry=s.geometry, axis_forces=g.check.axis_forces,
+                                     centre_of_mass=c.centre_of_mass)
+            assert verdict.ok, verdict.reasons
+            assert g.check.figures["truth_contact_distance_m"] is not None
+            accepted += 1
+    assert accepted >= 3, accepted
