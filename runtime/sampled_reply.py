@@ -163,7 +163,8 @@ def sample_for_query(samplers: Samplers, lib, pose: RigidPose, query: Query,
     if left <= 0:
         return [], {"budget_ms": budget, "waited_ms": round(waited, 3), **kept,
                     **SampleStats().to_dict(),
-                    "real_geometry": sampler.geometry_note or "checked"}
+                    "real_geometry": sampler.geometry_note or "checked",
+                    "truth_mesh": sampler.truth is not None}
     palm = query.palm_pose
     p_o = pose.R.T @ (np.asarray(palm.position) - pose.t)
     q_o = pose.L.T @ np.asarray(palm.quaternion_xyzw)  # q_object⁻¹ ⊗ q_palm
@@ -173,4 +174,6 @@ def sample_for_query(samplers: Samplers, lib, pose: RigidPose, query: Query,
                                   palm.rotation_weight)
     return [sampled_json(lib, g, pose, query) for g in found], \
         {"budget_ms": budget, "waited_ms": round(waited, 3), **kept, **stats.to_dict(),
-         "real_geometry": sampler.geometry_note or "checked"}
+         "real_geometry": sampler.geometry_note or "checked",
+         # whether samples were checked on the library's mesh (runtime/truth_checks.py)
+         "truth_mesh": sampler.truth is not None}

@@ -69,6 +69,7 @@ def test_sampled_grasps_pass_the_offline_verifier(service, index):
             doc = json.loads(text)
             s = doc["sampling"]
             assert s["budget_ms"] == 300 and s["drawn"] >= 1
+            assert s["truth_mesh"] is False  # a superquadric: no mesh to check on
             assert s["accepted"] <= s["repaired"] <= s["drawn"]
             distances = [g["palm_distance_m"] for g in doc["grasps"]]
             assert distances == sorted(distances)  # one ranking over both kinds
@@ -78,6 +79,7 @@ def test_sampled_grasps_pass_the_offline_verifier(service, index):
                     continue
                 sampled += 1
                 assert g["row"] is None and g["check"]["start"] in ("anchor", "draw")
+                assert g["check"]["truth_contact_distance_m"] is None
                 v = _offline_verdict(lib, g)
                 assert v.ok, v.reasons
     assert sampled >= 1
