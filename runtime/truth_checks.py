@@ -124,8 +124,8 @@ class TruthMesh:
         grid cannot vouch that a point stays above ``limit`` (m, scalar or (N,)): below
         limit + its local bound. Compiled, a point whose limit the mesh's distances
         measured nearby already vouch for keeps a lower bound above its limit instead of
-        its distance: which points fall below their limits, and by how much, is the
-        same. ``deadline`` (time.perf_counter() s): None once it has passed, looked at
+        its distance: which points fall below their limits, and by how much, is the same;
+        a depth above the limits may be overstated (never beyond the limit). ``deadline`` (time.perf_counter() s): None once it has passed, looked at
         between chunks of CHUNK points (a rim's real links can leave a thousand points in
         doubt: milliseconds)."""
         sd = np.array(sd_grid, float)
