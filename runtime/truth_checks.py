@@ -9,8 +9,8 @@ mug 161 of 174, docs/service.md). With it:
 
 - contacts: within TRUTH_CONTACT_TOL of the mesh, the grid's normal within
   TRUTH_NORMAL_DEG of the mesh's 3 mm mean normal, and force closure with the mesh's
-  normals on pyramids inside the verifier's (``closure_with_normal_margin`` at
-  TRUTH_SLACK_DEG);
+  normals on pyramids inside the verifier's even with those normals TRUTH_SLACK_DEG off
+  (``truth_closure``);
 - the hand's spheres and real links: where the grid says a point may be deeper than the
   check allows (within ``bound`` of it: twice the grid's largest error measured against
   the mesh, the verifier's own margin), the mesh's distance replaces the grid's.
@@ -39,6 +39,7 @@ ERROR_POINTS = (30_000, 100_000)  # points the local bound is measured at: at le
 ERROR_SPACING = 1.5e-3  # m between them on the surface, where that is more than the least
 ERROR_OFFSET = 4e-3  # m: the points lie within this of the surface, on both sides
 BOUND_FLOOR = 1e-4  # m: the local bound at least
+HALF_HULL_EPS = 1e-6  # ε a joggled hull must show to prove closure (it is within 6e-9)
 CHUNK = 128  # points asked of the mesh between looks at the deadline (about 0.5 ms)
 
 
@@ -183,7 +184,22 @@ def truth_clearance(truth: TruthMesh, centres: np.ndarray, sd_grid: np.ndarray,
 def truth_closure(pts: np.ndarray, n_true: np.ndarray, mu: float, sides: int,
                   torque_length: float) -> bool:
     """Force closure with the mesh's normals ``n_true`` (F, 3), on pyramids inside the
-    verifier's 16-sided ones even with those normals TRUTH_SLACK_DEG off (an LP)."""
-    from graspdb.runtime.closure_tests import closure_with_normal_margin
+    verifier's 16-sided ones even with those normals TRUTH_SLACK_DEG off: first the hull of
+    every second edge (qhull, joggled: ε > HALF_HULL_EPS there proves it, as that hull lies
+    inside the full one; measured on the Barrett's YCB soup-can grasps, 0.28 against 0.47
+    ms and proof for 110 of 150), else the LP on every edge."""
+    from graspdb.quality import (ferrari_canny_epsilon, friction_cone_edges_many,
+                                 positively_spans, primitive_wrenches)
+    from graspdb.runtime.closure_tests import truth_cone_mu
 
-    return closure_with_normal_margin(pts, n_true, mu, sides, torque_length, TRUTH_SLACK_DEG)
+    mu_t = truth_cone_mu(mu, TRUTH_SLACK_DEG)
+    if mu_t <= 0:
+        return False
+    pts = np.asarray(pts, float)
+    w = primitive_wrenches(pts, friction_cone_edges_many(-np.asarray(n_true, float), mu_t,
+                                                         sides), torque_length)
+    if sides % 2 == 0 and sides >= 6 and len(pts) * sides // 2 > 6:
+        half = w.reshape(len(pts), sides, 6)[:, ::2].reshape(-1, 6)
+        if ferrari_canny_epsilon(half, joggle=True) > HALF_HULL_EPS:
+            return True
+    return positively_spans(w)

@@ -94,6 +94,28 @@ def test_truth_closure_with_the_meshs_normals():
     assert not truth_closure(pts, n_true, 0.004, 8, 0.05)
 
 
+def test_truth_closure_is_the_lps_verdict_on_random_grasps():
+    """The half pyramids' hull proves closure only where the LP on every edge finds it
+    too, and where it does not the LP decides: on 300 random 3- and 4-finger contact sets
+    on a sphere, with the normals tilted up to 20°, the verdict is the LP's, both ways."""
+    from graspdb.runtime.closure_tests import closure_with_normal_margin
+    from graspdb.runtime.truth_checks import TRUTH_SLACK_DEG
+
+    rng = np.random.default_rng(5)
+    verdicts = []
+    for k in range(300):
+        f = 3 + k % 2
+        u = rng.normal(size=(f, 3))
+        u /= np.linalg.norm(u, axis=1, keepdims=True)
+        n = u + rng.normal(scale=0.2, size=u.shape)
+        n /= np.linalg.norm(n, axis=1, keepdims=True)
+        pts, mu = 0.04 * u, rng.uniform(0.2, 0.9)
+        got = truth_closure(pts, n, mu, 8, 0.05)
+        assert got == closure_with_normal_margin(pts, n, mu, 8, 0.05, TRUTH_SLACK_DEG)
+        verdicts.append(got)
+    assert 0 < sum(verdicts) < len(verdicts)
+
+
 def test_the_check_on_a_truth_mesh_of_the_librarys_own_surface(sampler):
     """The Barrett's stored cylinder grasps, with a fine mesh of that very superquadric as
     the truth: each passes as it does without it, and the truth's figures are reported;
