@@ -5,15 +5,16 @@ A library built from a mesh stores that mesh (/object/truth_mesh) beside its gri
 it the check can only distrust the grid where it differs from the mesh — refusing contacts
 on sharp features (``sharp_contact``) and keeping a margin on the grid's normals — which
 refused most of a YCB library's own stored grasps (the Barrett's soup can 245 of 331, its
-mug 161 of 174, docs/service.md). With it:
+mug 161 of 174; with the mesh 28 and 36, docs/service.md). With it:
 
 - contacts: within TRUTH_CONTACT_TOL of the mesh, the grid's normal within
   TRUTH_NORMAL_DEG of the mesh's 3 mm mean normal, and force closure with the mesh's
   normals on pyramids inside the verifier's even with those normals TRUTH_SLACK_DEG off
   (``truth_closure``);
 - the hand's spheres and real links: where the grid says a point may be deeper than the
-  check allows (within ``bound`` of it: twice the grid's largest error measured against
-  the mesh, the verifier's own margin), the mesh's distance replaces the grid's.
+  check allows (within the grid's local error bound of it: twice the largest error
+  measured against the mesh in its 5 mm cell and their neighbours, the verifier's own
+  margin made local), the mesh's distance replaces the grid's.
 
 The mesh's distances and normals are compiled (runtime/mesh_kernel.py) where numba is
 installed and the engine allows, else objects/mesh_lookup.py's numpy. Object frame, m.
@@ -32,8 +33,6 @@ TRUTH_CONTACT_TOL = 2.5e-3  # m of a contact from the mesh (the verifier allows 
 TRUTH_NORMAL_DEG = 19.0  # the grid's normal from the mesh's (the verifier allows 20°)
 TRUTH_SLACK_DEG = 0.25  # closure that holds with the mesh's normals turned this much
 TRUTH_PENETRATION_TOL = 9e-4  # m a sphere may overlap the mesh (the verifier allows 1 mm)
-
-
 ERROR_CELL = 5e-3  # m: the cells of the grid's local error bound
 ERROR_POINTS = (30_000, 100_000)  # points the local bound is measured at: at least, at most
 ERROR_SPACING = 1.5e-3  # m between them on the surface, where that is more than the least
