@@ -99,8 +99,6 @@ class MeshLookup:
     (vertices (V, 3) m, faces (T, 3), object frame, wound outward)."""
 
     def __init__(self, vertices, faces):
-        from scipy.spatial import cKDTree
-
         self.vertices, faces = check_mesh(vertices, faces)
         # triangles of no area hold no point their edges' neighbours do not (on a closed
         # mesh), and would divide by zero below: left out (``faces`` is the rest)
@@ -117,7 +115,14 @@ class MeshLookup:
         cross = np.cross(self._b - self._a, self._c - self._a)
         self.areas = 0.5 * np.linalg.norm(cross, axis=1)
         self.face_normals = cross / (2 * self.areas[:, None])
-        self._tree = cKDTree(self.centroids)
+
+    @cached_property
+    def _tree(self):
+        """The centroids' k-d tree, built on the first search here (the compiled twin,
+        runtime/mesh_kernel.py, has cells of its own and never asks for it)."""
+        from scipy.spatial import cKDTree
+
+        return cKDTree(self.centroids)
 
     @property
     def n_faces(self) -> int:

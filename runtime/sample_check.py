@@ -249,7 +249,7 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
                                                         and eps >= s.epsilon_min)):
         failed.append("force_closure")
     if not failed and truth is not None:
-        if late(deadline):  # its LP: 0.5–1.4 ms
+        if late(deadline):  # its hull or LP: 0.3–1.4 ms
             return stopped(eps)
         if not truth_closure(pts, n_true, s.mu, s.cone_sides, s.torque_length):
             failed.append("truth_force_closure")
