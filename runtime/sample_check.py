@@ -172,7 +172,8 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
             break
     centres = np.array(hp.sphere_centers, float).reshape(-1, 3)
     radii = np.array([s.radius for s in hand.spheres])
-    near = estimate(surface, centres, engine) - radii < 0.01 if len(centres) else []
+    est = estimate(surface, centres, engine) if len(centres) else np.zeros(0)
+    near = est - radii < 0.01
     clear = float("inf")
     if np.any(near):  # far spheres cannot touch; the exact distance only for the near ones
         clear = float(np.min(near_distance(surface, centres[near], engine) - radii[near]))
@@ -181,7 +182,7 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     if truth is not None and len(centres):
         # the verifier's truth_penetration; the grid's clearance above stays the program's
         truth_figures["truth_min_clearance_m"] = gap = truth_clearance(
-            truth, centres, estimate(surface, centres, engine), radii, engine)
+            truth, centres, est, radii, engine)
         if gap < -TRUTH_PENETRATION_TOL:
             failed.append("truth_penetration")
     lo = np.array([j.lower for j in hand.revolute_joints])

@@ -99,19 +99,24 @@ def _dweights(t):
 
 
 @njit(cache=True, fastmath=False)
+def _axis(x, o, h, n):
+    """Along one axis of an n-node grid (node 0 at o, spacing h): (x clamped onto the
+    spline's box, the cell i, x's offset in it)."""
+    q = min(max(x, o + h), o + h * (n - 2))
+    u = (q - o) / h
+    i = min(max(int(math.floor(u)), 1), n - 3)  # t reaches 1 at the last node
+    return q, i, u - i
+
+
+@njit(cache=True, fastmath=False)
 def _grid(sp, C, x, y, z):
     n = int(sp[6])
     eps = sp[7]
-    # per axis, clamped onto the spline's box: the distance beyond it, the cell, weights
-    ox, oy, oz = (min(max(x, sp[0] + sp[3]), sp[0] + sp[3] * (n - 2)),
-                  min(max(y, sp[1] + sp[4]), sp[1] + sp[4] * (n - 2)),
-                  min(max(z, sp[2] + sp[5]), sp[2] + sp[5] * (n - 2)))
-    ux, uy, uz = (ox - sp[0]) / sp[3], (oy - sp[1]) / sp[4], (oz - sp[2]) / sp[5]
-    ix = min(max(int(math.floor(ux)), 1), n - 3)
-    iy = min(max(int(math.floor(uy)), 1), n - 3)
-    iz = min(max(int(math.floor(uz)), 1), n - 3)
-    wx, wy, wz = _weights(ux - ix), _weights(uy - iy), _weights(uz - iz)
-    dx, dy, dz = _dweights(ux - ix), _dweights(uy - iy), _dweights(uz - iz)
+    ox, ix, tx = _axis(x, sp[0], sp[3], n)
+    oy, iy, ty = _axis(y, sp[1], sp[4], n)
+    oz, iz, tz = _axis(z, sp[2], sp[5], n)
+    wx, wy, wz = _weights(tx), _weights(ty), _weights(tz)
+    dx, dy, dz = _dweights(tx), _dweights(ty), _dweights(tz)
     v = gx = gy = gz = 0.0
     for i in range(4):
         for j in range(4):
@@ -140,22 +145,11 @@ def grid_values(sp, C, P):
     eps = sp[7]
     out = np.empty(P.shape[0])
     for m in range(P.shape[0]):
-        d2 = 0.0
-        ix = iy = iz = 0
-        wx = wy = wz = (0.0, 0.0, 0.0, 0.0)
-        for a in range(3):
-            o, h = sp[a], sp[3 + a]
-            q = min(max(P[m, a], o + h), o + h * (n - 2))  # clamped onto the spline's box
-            d2 += (P[m, a] - q) ** 2
-            u = (q - o) / h
-            i = min(max(int(math.floor(u)), 1), n - 3)
-            w = _weights(u - i)
-            if a == 0:
-                ix, wx = i, w
-            elif a == 1:
-                iy, wy = i, w
-            else:
-                iz, wz = i, w
+        x, y, z = P[m, 0], P[m, 1], P[m, 2]
+        ox, ix, tx = _axis(x, sp[0], sp[3], n)
+        oy, iy, ty = _axis(y, sp[1], sp[4], n)
+        oz, iz, tz = _axis(z, sp[2], sp[5], n)
+        wx, wy, wz = _weights(tx), _weights(ty), _weights(tz)
         v = 0.0
         for i in range(4):
             vy = 0.0
@@ -164,6 +158,7 @@ def grid_values(sp, C, P):
                 vy += wy[j] * (c[iz - 1] * wz[0] + c[iz] * wz[1] + c[iz + 1] * wz[2]
                                + c[iz + 2] * wz[3])
             v += wx[i] * vy
+        d2 = (x - ox) ** 2 + (y - oy) ** 2 + (z - oz) ** 2
         out[m] = v + math.sqrt(d2 + eps * eps) - eps
     return out
 

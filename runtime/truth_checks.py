@@ -38,7 +38,6 @@ ERROR_POINTS = (30_000, 100_000)  # points the local bound is measured at: at le
 ERROR_SPACING = 1.5e-3  # m between them on the surface, where that is more than the least
 ERROR_OFFSET = 4e-3  # m: the points lie within this of the surface, on both sides
 BOUND_FLOOR = 1e-4  # m: the local bound at least
-HALF_HULL_EPS = 1e-6  # ε a joggled hull must show to prove closure (it is within 6e-9)
 CHUNK = 128  # points asked of the mesh between looks at the deadline (about 0.5 ms)
 
 
@@ -70,7 +69,6 @@ class TruthMesh:
         if built != "mesh" or err is None or not np.isfinite(err):
             return cls(MeshLookup(vertices, faces), None)
         mesh = MeshLookup(vertices, faces)
-        out = cls(mesh, 2.0 * float(err))
         rng = np.random.default_rng(seed)
         area = mesh.areas.sum()
         n = int(np.clip(area / ERROR_SPACING ** 2, *ERROR_POINTS))
@@ -83,7 +81,7 @@ class TruthMesh:
         p = on + rng.uniform(-ERROR_OFFSET, ERROR_OFFSET, n)[:, None] * mesh.face_normals[t]
         from graspdb.runtime.surface_calls import estimate
 
-        e = np.abs(estimate(surface, p, engine) - out.signed(p, engine))
+        e = np.abs(estimate(surface, p, engine) - _signed(mesh, p, engine))
         lo = p.min(axis=0) - ERROR_CELL
         idx = np.floor((p - lo) / ERROR_CELL).astype(int)
         table = np.zeros(idx.max(axis=0) + 2)
@@ -91,7 +89,8 @@ class TruthMesh:
         from scipy.ndimage import maximum_filter
 
         table = np.maximum(2.0 * maximum_filter(table, size=3, mode="constant"), BOUND_FLOOR)
-        return cls(mesh, out.bound, lo, table, maximum_filter(table, size=3, mode="nearest"))
+        return cls(mesh, 2.0 * float(err), lo, table,
+                   maximum_filter(table, size=3, mode="nearest"))
 
     def local_bound(self, p, wide: bool = False) -> np.ndarray:
         """(N,) m: how far the grid's distance may be from the mesh's at points p (N, 3):
@@ -109,8 +108,7 @@ class TruthMesh:
 
     def signed(self, p, engine: str = "auto") -> np.ndarray:
         """Signed distance (N,) m to the mesh (< 0 inside)."""
-        kernel = _kernel(engine)
-        return kernel.signed(self.mesh, p) if kernel else self.mesh.signed(p)
+        return _signed(self.mesh, p, engine)
 
     def signed_and_normal(self, p, engine: str = "auto") -> tuple[np.ndarray, np.ndarray]:
         """Signed distance (N,) m and the verifier's mean normal (N, 3) at p (N, 3)."""
@@ -125,9 +123,10 @@ class TruthMesh:
         limit + its local bound. Compiled, a point whose limit the mesh's distances
         measured nearby already vouch for keeps a lower bound above its limit instead of
         its distance: which points fall below their limits, and by how much, is the same;
-        a depth above the limits may be overstated (never beyond the limit). ``deadline`` (time.perf_counter() s): None once it has passed, looked at
-        between chunks of CHUNK points (a rim's real links can leave a thousand points in
-        doubt: milliseconds)."""
+        a depth above the limits may be overstated (never beyond the limit). ``deadline``
+        (time.perf_counter() s): None once it has passed, looked at between chunks of
+        CHUNK points (a rim's real links can leave a thousand points in doubt:
+        milliseconds)."""
         sd = np.array(sd_grid, float)
         p = np.asarray(p, float).reshape(-1, 3)
         limit = np.broadcast_to(np.asarray(limit, float), sd.shape)
@@ -143,6 +142,12 @@ class TruthMesh:
             sd[at] = kernel.signed_above_limits(self.mesh, p[at], limit[at]) if kernel \
                 else self.mesh.signed(p[at])
         return sd
+
+
+def _signed(mesh: MeshLookup, p, engine: str) -> np.ndarray:
+    """mesh.signed(p), compiled where the engine allows."""
+    kernel = _kernel(engine)
+    return kernel.signed(mesh, p) if kernel else mesh.signed(p)
 
 
 def _kernel(engine: str):
@@ -183,22 +188,8 @@ def truth_clearance(truth: TruthMesh, centres: np.ndarray, sd_grid: np.ndarray,
 def truth_closure(pts: np.ndarray, n_true: np.ndarray, mu: float, sides: int,
                   torque_length: float) -> bool:
     """Force closure with the mesh's normals ``n_true`` (F, 3), on pyramids inside the
-    verifier's 16-sided ones even with those normals TRUTH_SLACK_DEG off: first the hull of
-    every second edge (qhull, joggled: ε > HALF_HULL_EPS there proves it, as that hull lies
-    inside the full one; measured on the Barrett's YCB soup-can grasps, 0.28 against 0.47
-    ms and proof for 110 of 150), else the LP on every edge."""
-    from graspdb.quality import (ferrari_canny_epsilon, friction_cone_edges_many,
-                                 positively_spans, primitive_wrenches)
-    from graspdb.runtime.closure_tests import truth_cone_mu
+    verifier's 16-sided ones even with those normals TRUTH_SLACK_DEG off
+    (runtime/closure_tests.py ``closure_with_normal_margin``)."""
+    from graspdb.runtime.closure_tests import closure_with_normal_margin
 
-    mu_t = truth_cone_mu(mu, TRUTH_SLACK_DEG)
-    if mu_t <= 0:
-        return False
-    pts = np.asarray(pts, float)
-    w = primitive_wrenches(pts, friction_cone_edges_many(-np.asarray(n_true, float), mu_t,
-                                                         sides), torque_length)
-    if sides % 2 == 0 and sides >= 6 and len(pts) * sides // 2 > 6:
-        half = w.reshape(len(pts), sides, 6)[:, ::2].reshape(-1, 6)
-        if ferrari_canny_epsilon(half, joggle=True) > HALF_HULL_EPS:
-            return True
-    return positively_spans(w)
+    return closure_with_normal_margin(pts, n_true, mu, sides, torque_length, TRUTH_SLACK_DEG)

@@ -98,7 +98,8 @@ def test_truth_closure_is_the_lps_verdict_on_random_grasps():
     """The half pyramids' hull proves closure only where the LP on every edge finds it
     too, and where it does not the LP decides: on 300 random 3- and 4-finger contact sets
     on a sphere, with the normals tilted up to 20°, the verdict is the LP's, both ways."""
-    from graspdb.runtime.closure_tests import closure_with_normal_margin
+    from graspdb.quality import friction_cone_edges_many, positively_spans, primitive_wrenches
+    from graspdb.runtime.closure_tests import truth_cone_mu
     from graspdb.runtime.truth_checks import TRUTH_SLACK_DEG
 
     rng = np.random.default_rng(5)
@@ -111,7 +112,8 @@ def test_truth_closure_is_the_lps_verdict_on_random_grasps():
         n /= np.linalg.norm(n, axis=1, keepdims=True)
         pts, mu = 0.04 * u, rng.uniform(0.2, 0.9)
         got = truth_closure(pts, n, mu, 8, 0.05)
-        assert got == closure_with_normal_margin(pts, n, mu, 8, 0.05, TRUTH_SLACK_DEG)
+        edges = friction_cone_edges_many(-n, truth_cone_mu(mu, TRUTH_SLACK_DEG), 8)
+        assert got == positively_spans(primitive_wrenches(pts, edges, 0.05))
         verdicts.append(got)
     assert 0 < sum(verdicts) < len(verdicts)
 
