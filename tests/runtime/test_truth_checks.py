@@ -158,9 +158,10 @@ def sampler(library_dir):
 def test_samples_checked_on_a_truth_mesh_pass_the_verifier_with_that_mesh(sampler):
     """The Barrett's cylinder library as a mesh library: a mesh of its superquadric, the
     grid a build fits to that mesh as the stored surface, the mesh as the truth mesh.
-    Every sample the service accepts near the stored grasps, the offline verifier accepts
-    with that very mesh as its truth (objects/mesh_truth.py: libigl, trimesh's inside
-    test) and the URDF's real geometry, in the cell the sample was checked in."""
+    Every sample the service accepts near the stored grasps (at least 3 of them), the
+    offline verifier accepts with that very mesh as its truth (objects/mesh_truth.py:
+    libigl, trimesh's inside test) and the URDF's real geometry, in the cell the sample
+    was checked in."""
     import dataclasses
 
     from graspdb.builder.margins import Margins
@@ -176,7 +177,11 @@ def test_samples_checked_on_a_truth_mesh_pass_the_verifier_with_that_mesh(sample
     s = dataclasses.replace(s, surface=grid, truth=TruthMesh.of(m.vertices, m.faces, grid))
     assert s.truth.cells is not None
     truth, rng, accepted = MeshTruth(m), np.random.default_rng(7), 0
-    for i in range(min(lib.n_grasps, 12)):
+    # through the stored grasps until 6 samples are in: which starts converged, and so
+    # which grasps the library holds, differs between CPUs (the fixture holds ≥ 12)
+    for i in range(lib.n_grasps):
+        if accepted >= 6:
+            break
         p = lib.palm_position[i] + rng.normal(scale=0.003, size=3)
         # a budget no check here runs out of (this is no timing): 200 ms
         for g in s.sample(p, lib.palm_quaternion[i], 1, 0.2, rng)[0]:
