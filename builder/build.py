@@ -154,7 +154,7 @@ class _Build:
         if not self.force and cur == ("final", hashes):
             with GraspLibrary.open(target) as lib:
                 _stats(lib, o)
-                missing = job.obj.kind == "file" and lib.truth_mesh() is None
+                missing = job.obj.kind == "file" and not lib.has_truth_mesh()
             if missing:
                 self._add_truth_mesh(job, target)
             _discard(new)  # a forced rebuild that died: the library is current anyway
@@ -190,7 +190,7 @@ class _Build:
                                              viewpoint=job.obj.viewpoint).mesh
                 obj = ResolvedObject(lib.surface(), truth,
                                      centre_of_mass=tuple(lib.centre_of_mass()))
-                if truth is not None and lib.truth_mesh() is None:
+                if truth is not None and not lib.has_truth_mesh():
                     # a library begun before the truth mesh was stored: the service checks
                     # its samples on it (runtime/sample_check.py)
                     lib.write_truth_mesh(*_mesh_arrays(truth), str(job.obj.file))

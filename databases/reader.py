@@ -118,6 +118,12 @@ class LibraryReader:
         with self._file() as f:
             return models.read_truth_mesh(f["object"], self.path)
 
+    def has_truth_mesh(self) -> bool:
+        """Whether the library holds /object/truth_mesh, without reading (or checking) it:
+        an up-to-date build asks only this."""
+        with self._file() as f:
+            return models.TRUTH_MESH in f["object"]
+
     def centre_of_mass(self) -> np.ndarray:
         """(3,) m, object frame: where the object's weight acts (/object centre_of_mass_m;
         the origin for a library written before it was recorded)."""

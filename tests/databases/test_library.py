@@ -592,13 +592,14 @@ def test_the_truth_mesh_is_stored_read_back_replaced_and_checked(tmp_path, libra
         pass
     with GraspLibrary.open(path) as lib:
         V, F = lib.truth_mesh()
+        assert lib.has_truth_mesh()
     np.testing.assert_array_equal(V, m.vertices)
     np.testing.assert_array_equal(F, m.faces)
     with h5py.File(path) as f:
         assert f["object/truth_mesh"].attrs["source"] == "can.ply"
         assert f["object/truth_mesh"].attrs["frame"] == "object"
     with GraspLibrary.open(library) as lib:  # made without one
-        assert lib.truth_mesh() is None
+        assert lib.truth_mesh() is None and not lib.has_truth_mesh()
         n = len(lib)
     box = trimesh.creation.box(extents=(0.05, 0.05, 0.05))
     with GraspLibrary.open(library, "a") as lib:
