@@ -13,7 +13,8 @@ load).
   vertex; Bærentzen & Aanæs 2005), exact for a closed, consistently wound mesh; the
   verifier uses the mesh's ray test, which agrees there.
 - The normal: the area-weighted mean of the face normals whose centroids lie within 3 mm of
-  the nearest point, as the verifier's ``MeshTruth.normal``.
+  the nearest point, over the sheet it lies on (objects/mesh_sheet.py), as the verifier's
+  ``MeshTruth.normal``.
 
 Object frame, m.
 """
@@ -196,8 +197,9 @@ class MeshLookup:
 
     def normal(self, p, radius: float = NORMAL_RADIUS) -> np.ndarray:
         """Outward unit normals (N, 3) at points near the mesh: the area-weighted mean of
-        the face normals whose centroids lie within ``radius`` m of each nearest point (the
-        nearest face's alone where none does)."""
+        the face normals whose centroids lie within ``radius`` m of each nearest point, over
+        the nearest face and those connected to it within that ball (one sheet:
+        objects/mesh_sheet.py)."""
         _, face, q, _ = self.closest(p)
         return self._normal(face, q, radius)
 
@@ -209,9 +211,15 @@ class MeshLookup:
         return self._signed(P, *found), self._normal(found[1], found[2], radius)
 
     def _normal(self, face, q, radius) -> np.ndarray:
-        out = np.empty_like(q)
-        for i, near in enumerate(self._tree.query_ball_point(q, radius)):
-            near = np.asarray(near, np.int64) if len(near) else face[i:i + 1]
-            v = (self.face_normals[near] * self.areas[near, None]).sum(axis=0)
-            out[i] = v / np.linalg.norm(v)
-        return out
+        from graspdb.objects.mesh_sheet import sheet_normals
+
+        start, ids, merged = self._sheet
+        return sheet_normals(face, self._tree.query_ball_point(q, radius), merged, start, ids,
+                             self.face_normals * self.areas[:, None])
+
+    @cached_property
+    def _sheet(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """objects.mesh_sheet.vertex_faces of the faces kept: which faces share a vertex."""
+        from graspdb.objects.mesh_sheet import vertex_faces
+
+        return vertex_faces(self.vertices, self.faces)

@@ -30,19 +30,28 @@ class MeshTruth:
 
     def normal(self, p, radius: float = 0.003) -> np.ndarray:
         """Outward unit normals (N, 3) of the mesh at points p near it: the area-weighted
-        mean of the face normals within ``radius`` m of the nearest surface point (a scan's
-        facets are noisy; one facet's normal is not the surface's)."""
+        mean of the face normals within ``radius`` m of the nearest surface point, over the
+        sheet the point lies on (objects/mesh_sheet.py: a scan's facets are noisy, one
+        facet's normal is not the surface's, and the far side of a thin wall is not this
+        side's)."""
+        from graspdb.objects.mesh_sheet import sheet_normals
+
         p = as_points(p)
         _, tri, closest = self.distance.closest(p)
-        centres = self.mesh.triangles_center
-        normals, area = self.mesh.face_normals, self.mesh.area_faces
-        out = np.empty_like(p)
-        for i, c in enumerate(closest):
-            near = np.flatnonzero(np.linalg.norm(centres - c, axis=1) <= radius)
-            near = near if len(near) else np.array([tri[i]])
-            v = (normals[near] * area[near, None]).sum(axis=0)
-            out[i] = v / np.linalg.norm(v)
-        return out
+        tree, (start, ids, merged), weighted = self._sheets
+        return sheet_normals(tri, tree.query_ball_point(closest, radius), merged, start, ids,
+                             weighted)
+
+    @cached_property
+    def _sheets(self):
+        """The face centroids' k-d tree, the faces at each vertex, area × face normal."""
+        from scipy.spatial import cKDTree
+
+        from graspdb.objects.mesh_sheet import vertex_faces
+
+        m = self.mesh
+        return (cKDTree(m.triangles_center), vertex_faces(m.vertices, m.faces),
+                m.face_normals * m.area_faces[:, None])
 
 
 def approximate_signed_distance(mesh: trimesh.Trimesh, p, samples: int = 50_000,

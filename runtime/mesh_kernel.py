@@ -5,8 +5,10 @@ than the arithmetic; the check asks it at every contact and at the hand's points
 cannot vouch for. Here the candidate triangles come from a uniform grid of cells (each
 triangle listed in every cell its bounding box meets), searched ring by ring about a
 point's cell until the nearest found is nearer than any unsearched cell can be; the
-point–triangle distance, the pseudo-normal side and the 3 mm mean normal are MeshLookup's
-formulas (tests/runtime/test_mesh_kernel.py compares the two). Object frame, m.
+point–triangle distance, the pseudo-normal side and the 3 mm mean normal over the point's
+sheet (objects/mesh_sheet.py) are MeshLookup's formulas (tests/runtime/test_mesh_kernel.py
+compares the two; the sheet's search costs about 7 µs per point, 55 against 27 µs for a
+check's 4 contacts on the YCB soup can). Object frame, m.
 """
 
 from __future__ import annotations
@@ -39,6 +41,11 @@ class MeshCells:
     tri_ids: np.ndarray
     cen_start: np.ndarray  # (cells + 1,) CSR over cells of centroid (face) ids
     cen_ids: np.ndarray
+    # objects.mesh_sheet.vertex_faces: the faces at each (merged) vertex, and each face's
+    # merged vertices (T, 3), for the mean normal's sheet
+    vf_start: np.ndarray
+    vf_ids: np.ndarray
+    face_vertices: np.ndarray
 
 
 def _csr(cells: np.ndarray, ids: np.ndarray, n_cells: int) -> tuple[np.ndarray, np.ndarray]:
@@ -80,13 +87,15 @@ def pack_mesh(mesh: MeshLookup) -> MeshCells:
                               np.arange(len(abc)), n_cells)
     vert, edge = mesh._pseudo_normals
     pseudo = np.concatenate([mesh.face_normals[:, None], vert, edge], axis=1)
+    vf_start, vf_ids, face_vertices = mesh._sheet
     return MeshCells(np.ascontiguousarray(abc),
                      np.ascontiguousarray(np.c_[mesh.centroids, mesh.radii]),
                      np.ascontiguousarray(pseudo),
                      np.ascontiguousarray(mesh.centroids),
                      np.ascontiguousarray(mesh.face_normals * mesh.areas[:, None]),
                      np.r_[origin, h, dims].astype(float), tri_start, tri_ids,
-                     cen_start, cen_ids)
+                     cen_start, cen_ids, vf_start, vf_ids,
+                     np.ascontiguousarray(face_vertices, np.int64))
 
 
 @lru_cache(maxsize=16)
@@ -256,19 +265,27 @@ def signed_above(P, limits, abc, spheres, pseudo, grid, tri_start, tri_ids, rece
 
 
 @njit(cache=True, fastmath=False)
-def mean_normals(found, centroids, weighted, pseudo, grid, cen_start, cen_ids, radius):
-    """(N, 3): the area-weighted mean face normal of the centroids within ``radius`` of
-    each nearest point (the nearest face's where none is)."""
+def mean_normals(found, centroids, weighted, pseudo, grid, cen_start, cen_ids, radius,
+                 vf_start, vf_ids, face_vertices):
+    """(N, 3): the area-weighted mean face normal over each nearest point's sheet: the faces
+    whose centroids lie within ``radius`` of it, reached from its nearest face through such
+    faces sharing a vertex; the nearest face's own where none is (objects/mesh_sheet.py)."""
     ox, oy, oz, h = grid[0], grid[1], grid[2], grid[3]
     nx, ny, nz = int(grid[4]), int(grid[5]), int(grid[6])
     reach = int(math.ceil(radius / h))
+    T = centroids.shape[0]
+    # per face, the point (n + 1) whose ball holds it, and whose sheet has reached it:
+    # stamps, so that nothing is cleared between points (allocated per call: measured, as
+    # fast as arrays kept between calls)
+    ball = np.zeros(T, np.int64)
+    seen = np.zeros(T, np.int64)
+    stack = np.empty(T, np.int64)
     out = np.empty((found.shape[0], 3))
     for n in range(found.shape[0]):
+        stamp = n + 1
         qx, qy, qz = found[n, 2], found[n, 3], found[n, 4]
         i, j, k = int(math.floor((qx - ox) / h)), int(math.floor((qy - oy) / h)), \
             int(math.floor((qz - oz) / h))
-        sx = sy = sz = 0.0
-        hits = 0
         for a in range(max(i - reach, 0), min(i + reach, nx - 1) + 1):
             for b in range(max(j - reach, 0), min(j + reach, ny - 1) + 1):
                 for c in range(max(k - reach, 0), min(k + reach, nz - 1) + 1):
@@ -278,14 +295,30 @@ def mean_normals(found, centroids, weighted, pseudo, grid, cen_start, cen_ids, r
                         d = math.sqrt((centroids[f, 0] - qx) ** 2 + (centroids[f, 1] - qy) ** 2
                                       + (centroids[f, 2] - qz) ** 2)
                         if d <= radius:
-                            sx += weighted[f, 0]
-                            sy += weighted[f, 1]
-                            sz += weighted[f, 2]
-                            hits += 1
-        if hits == 0:
-            t = int(found[n, 1])
-            sx, sy, sz = pseudo[t, 0, 0], pseudo[t, 0, 1], pseudo[t, 0, 2]
+                            ball[f] = stamp
+        t = int(found[n, 1])
+        seen[t] = stamp
+        stack[0] = t
+        top = 1
+        sx = sy = sz = 0.0
+        while top > 0:
+            top -= 1
+            f = stack[top]
+            if ball[f] == stamp:  # the nearest face counts only when in the ball
+                sx += weighted[f, 0]
+                sy += weighted[f, 1]
+                sz += weighted[f, 2]
+            for e in range(3):
+                v = face_vertices[f, e]
+                for m in range(vf_start[v], vf_start[v + 1]):
+                    g = vf_ids[m]
+                    if ball[g] == stamp and seen[g] != stamp:
+                        seen[g] = stamp
+                        stack[top] = g
+                        top += 1
         norm = math.sqrt(sx * sx + sy * sy + sz * sz)
+        if norm == 0.0:  # no face in the ball: the nearest face's own normal
+            sx, sy, sz, norm = pseudo[t, 0, 0], pseudo[t, 0, 1], pseudo[t, 0, 2], 1.0
         out[n, 0], out[n, 1], out[n, 2] = sx / norm, sy / norm, sz / norm
     return out
 
@@ -313,6 +346,6 @@ def signed_and_normal(mesh: MeshLookup, p, radius: float = NORMAL_RADIUS
     m = packed(mesh)
     P = np.ascontiguousarray(np.asarray(p, float).reshape(-1, 3))
     found = closest_many(P, m.abc, m.spheres, m.grid, m.tri_start, m.tri_ids)
-    return signs(P, found, m.pseudo), mean_normals(found, m.centroids, m.weighted, m.pseudo,
-                                                   m.grid, m.cen_start, m.cen_ids,
-                                                   float(radius))
+    n = mean_normals(found, m.centroids, m.weighted, m.pseudo, m.grid, m.cen_start, m.cen_ids,
+                     float(radius), m.vf_start, m.vf_ids, m.face_vertices)
+    return signs(P, found, m.pseudo), n

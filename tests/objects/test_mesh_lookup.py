@@ -85,6 +85,33 @@ def test_a_mean_normal_is_the_area_weighted_mean_within_its_radius():
     assert abs(n[1][2]) < 1e-12 and n[1][0] > 0.5 and n[1][1] > 0.5
 
 
+def _thin_slab():
+    """A 40 × 40 mm slab 2 mm thick, in facets of about 1 mm: thinner than the normal's 3 mm
+    ball, whose far side faces the other way."""
+    return trimesh.creation.box(extents=(0.04, 0.04, 0.002)).subdivide_to_size(0.001)
+
+
+def test_on_a_wall_thinner_than_its_ball_the_normal_is_its_own_sides():
+    """On a face of the thin slab the ball holds the other face too (2 mm away, its normal
+    opposite): the mean over the ball would nearly cancel, the sheet's is the face's own.
+    At the slab's edge the sheet holds the top, the rim and the bottom (connected around
+    the rim): the normal points out of the rim. MeshTruth (the verifier's) agrees."""
+    from graspdb.objects.mesh_truth import MeshTruth
+
+    m = _thin_slab()
+    L = MeshLookup(m.vertices, m.faces)
+    p = np.array([[0.003, -0.002, 0.001], [0.0, 0.0, -0.001], [0.02, 0.005, 0.0]])
+    n = L.normal(p)
+    np.testing.assert_allclose(n[0], [0, 0, 1], atol=1e-12)
+    np.testing.assert_allclose(n[1], [0, 0, -1], atol=1e-12)
+    assert n[2][0] > 0.99
+    # the whole ball's mean, the rule before the sheet: on the face it is no normal of it
+    ball = np.linalg.norm(L.centroids - p[0], axis=1) <= 3e-3
+    v = (L.face_normals[ball] * L.areas[ball, None]).sum(axis=0)
+    assert np.linalg.norm(v) < 0.6 * (L.areas[ball] * (L.face_normals[ball] @ [0, 0, 1] > 0)).sum()
+    np.testing.assert_allclose(MeshTruth(m).normal(p), n, atol=1e-9)
+
+
 @pytest.mark.parametrize("vertices, faces, match", [
     (np.full((4, 3), np.nan), [[0, 1, 2]], "finite"),
     (np.zeros((4, 2)), [[0, 1, 2]], r"\(V, 3\)"),

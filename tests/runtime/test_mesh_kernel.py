@@ -39,6 +39,18 @@ def test_signed_distances_and_normals_are_the_numpy_lookups(can):
     np.testing.assert_allclose(mesh_kernel.signed(L, p), sd0, atol=1e-15)
 
 
+def test_on_a_thin_wall_the_kernels_normal_is_the_sheets():
+    """The slab 2 mm thick (tests/objects/test_mesh_lookup.py): the compiled mean normal
+    keeps to the point's own side, as the numpy lookup's."""
+    m = trimesh.creation.box(extents=(0.04, 0.04, 0.002)).subdivide_to_size(0.001)
+    L = MeshLookup(m.vertices, m.faces)
+    p = np.array([[0.003, -0.002, 0.0012], [0.0, 0.0, -0.0013], [0.0202, 0.005, 0.0],
+                  [0.0195, 0.0195, 0.001]])
+    _, n = mesh_kernel.signed_and_normal(L, p)
+    np.testing.assert_allclose(n[:2], [[0, 0, 1], [0, 0, -1]], atol=1e-12)
+    np.testing.assert_allclose(n, L.normal(p), atol=1e-12)
+
+
 def test_on_a_cube_the_kernel_gives_the_analytic_distance():
     m = trimesh.creation.box(extents=(0.06, 0.04, 0.02))
     L = MeshLookup(m.vertices, m.faces)
