@@ -8,7 +8,8 @@ refused most of a YCB library's own stored grasps (the Barrett's soup can 245 of
 mug 161 of 174; with the mesh 28 and 36, docs/service.md). With it:
 
 - contacts: within TRUTH_CONTACT_TOL of the mesh, the grid's normal within
-  TRUTH_NORMAL_DEG of the mesh's 3 mm mean normal, and force closure with the mesh's
+  TRUTH_NORMAL_DEG of the mesh's 3 mm mean normal (over the contact's sheet,
+  objects/mesh_sheet.py), and force closure with the mesh's
   normals on pyramids inside the verifier's even with those normals TRUTH_SLACK_DEG off
   (``truth_closure``);
 - the hand's spheres and real links: where the grid says a point may be deeper than the
