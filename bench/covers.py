@@ -56,6 +56,39 @@ def _builtin_inscribed():
     return dataclasses.replace(hand, spheres=tuple(kept))
 
 
+def _builtin_tips(points: int = 8, clear_deg: float = 0.0, from_mm: float = 15.0):
+    """The built-in Barrett with ``points`` zero-radius outer points on each fingertip's tip
+    end (hands.collision_points.outer_points on finger_tip.stl): where its surface faces
+    ``clear_deg`` or more beyond the pad's touching part and lies ``from_mm`` or more past
+    the pad's centre towards the tip. Why there: of the converged trials of the full
+    nightly's Barrett libraries that the real geometry refused, 355 of 400 had a fingertip
+    deepest, most 25-35 mm past the pad's centre, where its 4 inscribed spheres leave the
+    finger 4-10 mm bare."""
+    from types import SimpleNamespace
+
+    import trimesh
+
+    from graspdb.hands.collision_points import outer_points
+
+    hand = load_hand("barrett")
+    geometry = hand_geometry(hand, None)
+    extra = []
+    for c in hand.contacts:
+        mesh = trimesh.Trimesh(*geometry.meshes[c.link], process=False)
+        pad = c.pad
+        along = pad.rotation[:, 1]  # the pad's long axis, from the knuckle towards the tip
+
+        def keep(P, N, pad=pad, along=along):
+            return (pad.tilt_excess_deg(N) >= clear_deg) & \
+                (((P - pad.centre) @ along) >= from_mm * 1e-3)
+
+        own = [(np.asarray(s.center, float), s.radius) for s in hand.spheres if s.link == c.link]
+        extra += [CollisionSphere(c.link, tuple(map(float, p)), 0.0)
+                  for p, _ in outer_points([SimpleNamespace(mesh=mesh)], own, points,
+                                           keep=keep)]
+    return dataclasses.replace(hand, spheres=tuple(hand.spheres) + tuple(extra))
+
+
 def _imported(data: Path, name: str, collision: dict):
     description, sidecar = IMPORTED[name]
     doc = yaml.safe_load((REPO / "hands/sidecars" / sidecar).read_text())
@@ -74,10 +107,13 @@ def variants(data: Path, hand: str, specs: list[str]) -> dict:
     for spec in specs:
         name, _, changes = spec.partition("=")
         if hand == "barrett":
-            if name not in ("builtin", "builtin-inscribed"):
+            if name not in ("builtin", "builtin-inscribed", "builtin-tips"):
                 raise SystemExit(f"--hand barrett: variant {name!r}; valid: builtin, "
-                                 f"builtin-inscribed")
-            out[name] = load_hand("barrett") if name == "builtin" else _builtin_inscribed()
+                                 f"builtin-inscribed, builtin-tips[=JSON of _builtin_tips' "
+                                 f"arguments]")
+            out[spec if name == "builtin-tips" else name] = \
+                load_hand("barrett") if name == "builtin" else _builtin_inscribed() \
+                if name == "builtin-inscribed" else _builtin_tips(**json.loads(changes or "{}"))
         else:
             out[name] = _imported(data, hand, json.loads(changes or "{}"))
     return out
