@@ -10,11 +10,11 @@ the ball (sharing a vertex): the sheet the point is on. A convex edge's or a con
 corner's two faces are one sheet and stay in the mean; the far side of a wall thinner than
 the ball is not, unless the wall's edge lies within the ball too.
 
-Measured on the full nightly's 14 libraries of mesh objects (2864 stored grasps, all
-verified with the ball's mean): 96 fail the sheet's `truth_normal` or
-`truth_force_closure`, 81 of them the Barrett's on the YCB soup can, at its lid's recessed
-rim. Those 81 held the designed load in MuJoCo in 78 % (initial penetration 3.5 mm at the
-median), the other 250 in 92 % (0.7 mm) (``graspdb validate``, 2026-12-24).
+Measured on the full nightly's 24 libraries (4105 stored grasps, all verified with the
+ball's mean): 161 fail the sheet's `truth_normal` or `truth_force_closure`, all on the
+Barrett's YCB soup can (80 of 331, at its lid's recessed rim) and mug (52 of 174) and the
+iCub's mug (29 of 117). In MuJoCo (``graspdb validate``, 2026-12-24) the Barrett's refused
+ones held the designed load in 78 % and 63 %, the rest in 92 % and 91 %.
 
 numpy only: the verifier's MeshTruth (objects/mesh_truth.py) and the service's
 MeshLookup (objects/mesh_lookup.py) both call ``sheet_normals``; runtime/mesh_kernel.py is
