@@ -59,7 +59,7 @@ def surface_from_file(path, scale: float = 1.0, viewpoint=None, surface: str = "
     mesh and the GP for a cloud. ``name`` names a grid (default objects.loading.object_name,
     which also names a GP, as gp_from_file does)."""
     from graspdb.objects.loading import load_object_file, object_name
-    from graspdb.objects.sdf_fit import FILE_SURFACES, grid_from_mesh, grid_from_surface
+    from graspdb.objects.sdf_fit import FILE_SURFACES, grid_for_mesh, grid_from_surface
 
     if surface not in FILE_SURFACES:
         raise ObjectModelError(f"surface {surface!r}; valid: {', '.join(FILE_SURFACES)}")
@@ -68,7 +68,7 @@ def surface_from_file(path, scale: float = 1.0, viewpoint=None, surface: str = "
         return _fit_gp(loaded, object_name(path)), loaded
     name, source = name or object_name(path), {"file": str(path), "scale": scale}
     if loaded.mesh is not None:  # the mesh's own distance: no GP needed
-        return grid_from_mesh(loaded.mesh, name, source=source), loaded
+        return grid_for_mesh(loaded.mesh, name, source=source), loaded
     return grid_from_surface(_fit_gp(loaded, object_name(path)), name, source=source), loaded
 
 

@@ -7,6 +7,8 @@ sign comes from the mesh's own inside test when it is watertight, else from the 
 sample's face normal. Then the interpolating B-spline's coefficients. Finally its error
 against the exact signed distance of the source, at points scattered within ``error_band``
 of the surface on both sides (max and p99), which the build stores and the verifier reads.
+A mesh's grid (``grid_for_mesh``) is made finer where the coarse one gets too many of the
+surface's normals wrong (a thin wall).
 """
 
 from __future__ import annotations
@@ -27,6 +29,18 @@ ERROR_BAND = 0.01  # m each side of the surface where the error is measured
 ERROR_SAMPLES = 4000
 FAR_STEP = 4  # far nodes: the nearest of every 4th sample (50,000; ≈ 1 mm apart on a can)
 MAX_N = 128  # nodes per axis at most (2.1 M coefficients, 16 MiB)
+# A grid of N nodes (3-4 mm on the YCB scans) cannot hold a wall thinner than its spacing:
+# on the YCB mug 46 % of the surface gets a grid normal more than 20° (the verifier's
+# truth_normal) from the mesh's own (objects/mesh_sheet.py), 12.8 % at 96 nodes; on the other
+# shared meshes 0-11 % at 48 and as much or more at 96 (a finer grid follows the facets the
+# mesh's 3 mm mean smooths over). So a mesh whose grid gets more than NORMAL_FAULT_SHARE of
+# its surface wrong is gridded again at FINE_N, kept where that halves the share.
+# Measured on the mug (Barrett and iCub, 24 paper starts, mu 0.5, ratio 0.22, 2026-12-24):
+# Barrett 1 -> 9 verified of 24, iCub 1 -> 1, for the same CPU
+FINE_N = 96  # 884,736 coefficients, 6.75 MiB
+NORMAL_FAULT_DEG = 20.0
+NORMAL_FAULT_SHARE = 0.15
+NORMAL_SAMPLES = 2000
 
 
 def _axes(lo: np.ndarray, hi: np.ndarray, n: int, cap: float):
@@ -90,6 +104,43 @@ def grid_from_mesh(mesh, name: str, n: int = N, cap: float = CAP,
                         faces=int(len(mesh.faces))))
     pts = _band_points(samples, mesh.face_normals[face], seed)
     return _with_error(grid, MeshTruth(mesh).signed_distance, pts, time.perf_counter() - t0)
+
+
+def grid_for_mesh(mesh, name: str, cap: float = CAP, source: dict | None = None,
+                  seed: int = 0) -> GridSDF:
+    """``grid_from_mesh`` at N nodes per axis, or at FINE_N where the coarse grid gets more
+    than NORMAL_FAULT_SHARE of the surface's normals wrong and the fine one halves that
+    share; ``error["normal_fault"]`` records both figures and the choice."""
+    from graspdb.objects.mesh_truth import MeshTruth
+
+    truth = MeshTruth(mesh)
+    grid = grid_from_mesh(mesh, name, N, cap, source, seed)
+    share = normal_fault_share(grid, mesh, truth, seed)
+    figures = {"deg": NORMAL_FAULT_DEG, "samples": NORMAL_SAMPLES, f"share_n{N}": share}
+    if share > NORMAL_FAULT_SHARE:
+        fine = grid_from_mesh(mesh, name, FINE_N, cap, source, seed)
+        figures[f"share_n{FINE_N}"] = fine_share = normal_fault_share(fine, mesh, truth, seed)
+        if fine_share < share / 2:
+            grid = fine
+    figures["n"] = grid.n
+    return GridSDF(grid.origin, grid.spacing, grid.coefficients, grid.radius, grid.cap,
+                   grid.name, grid.source, dict(grid.error, normal_fault=figures))
+
+
+def normal_fault_share(grid: GridSDF, mesh, truth=None, seed: int = 0) -> float:
+    """The share of NORMAL_SAMPLES random samples of the mesh's surface, moved onto the grid's
+    zero level set, where the grid's normal is more than NORMAL_FAULT_DEG from the mesh's
+    (objects.mesh_truth.MeshTruth.normal, the verifier's truth_normal test)."""
+    import trimesh
+
+    from graspdb.objects.mesh_truth import MeshTruth
+
+    truth = truth or MeshTruth(mesh)
+    q, _ = trimesh.sample.sample_surface(mesh, NORMAL_SAMPLES, seed=seed + 2)
+    for _ in range(4):  # Newton steps onto g = 0 (|∇g| ≈ 1: a distance)
+        q = q - grid.g(q)[:, None] * grid.normal(q)
+    cos = np.sum(grid.normal(q) * truth.normal(q), axis=1)
+    return float(np.mean(cos < np.cos(np.radians(NORMAL_FAULT_DEG))))
 
 
 def grid_from_surface(surface, name: str, n: int = N, cap: float = CAP,
