@@ -35,8 +35,8 @@ MAX_N = 128  # nodes per axis at most (2.1 M coefficients, 16 MiB)
 # shared meshes 0-11 % at 48 and as much or more at 96 (a finer grid follows the facets the
 # mesh's 3 mm mean smooths over). So a mesh whose grid gets more than NORMAL_FAULT_SHARE of
 # its surface wrong is gridded again at FINE_N, kept where that halves the share.
-# Measured on the mug (Barrett and iCub, 24 paper starts, mu 0.5, ratio 0.22, 2026-12-24):
-# Barrett 1 -> 9 verified of 24, iCub 1 -> 1, for the same CPU
+# Measured on the mug (paper starts, mu 0.5, ratio 0.22, both grids alternated, 2026-12-24):
+# Barrett 7 -> 20 verified of 64, iCub 1 -> 1 of 24, for the same CPU (README)
 FINE_N = 96  # 884,736 coefficients, 6.75 MiB
 NORMAL_FAULT_DEG = 20.0
 NORMAL_FAULT_SHARE = 0.15
