@@ -111,9 +111,12 @@ def variants(data: Path, hand: str, specs: list[str]) -> dict:
                 raise SystemExit(f"--hand barrett: variant {name!r}; valid: builtin, "
                                  f"builtin-inscribed, builtin-tips[=JSON of _builtin_tips' "
                                  f"arguments]")
-            out[spec if name == "builtin-tips" else name] = \
-                load_hand("barrett") if name == "builtin" else _builtin_inscribed() \
-                if name == "builtin-inscribed" else _builtin_tips(**json.loads(changes or "{}"))
+            if name == "builtin":
+                out[name] = load_hand("barrett")
+            elif name == "builtin-inscribed":
+                out[name] = _builtin_inscribed()
+            else:  # named with its arguments, so that two tip variants stay apart
+                out[spec] = _builtin_tips(**json.loads(changes or "{}"))
         else:
             out[name] = _imported(data, hand, json.loads(changes or "{}"))
     return out

@@ -215,7 +215,12 @@ class MeshLookup:
 
         start, ids, merged = self._sheet
         return sheet_normals(face, self._tree.query_ball_point(q, radius), merged, start, ids,
-                             self.face_normals * self.areas[:, None])
+                             self.weighted_normals)
+
+    @cached_property
+    def weighted_normals(self) -> np.ndarray:
+        """(T, 3) area × face normal: the terms of every mean normal."""
+        return self.face_normals * self.areas[:, None]
 
     @cached_property
     def _sheet(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -26,7 +26,8 @@ from __future__ import annotations
 import numpy as np
 
 
-def vertex_faces(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def vertex_faces(vertices: np.ndarray, faces: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """CSR (start (V' + 1,), face ids) of the faces at each vertex, vertices at the same
     position merged first (a scan's seams repeat vertices), and the faces' merged vertex
     ids (T, 3)."""

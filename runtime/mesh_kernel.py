@@ -92,7 +92,7 @@ def pack_mesh(mesh: MeshLookup) -> MeshCells:
                      np.ascontiguousarray(np.c_[mesh.centroids, mesh.radii]),
                      np.ascontiguousarray(pseudo),
                      np.ascontiguousarray(mesh.centroids),
-                     np.ascontiguousarray(mesh.face_normals * mesh.areas[:, None]),
+                     np.ascontiguousarray(mesh.weighted_normals),
                      np.r_[origin, h, dims].astype(float), tri_start, tri_ids,
                      cen_start, cen_ids, vf_start, vf_ids,
                      np.ascontiguousarray(face_vertices, np.int64))
