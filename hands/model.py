@@ -253,7 +253,14 @@ class HandModel:
         """Independent coordinates q (nq,) of joint angles θ (nθ,), rad: theta's inverse
         (least squares: exact for angles that satisfy the couplings, as stored ones do)."""
         C, c = self.coupling
-        return np.linalg.lstsq(C, np.asarray(theta, dtype=float) - c, rcond=None)[0]
+        return self._coupling_pinv @ (np.asarray(theta, dtype=float) - c)
+
+    @cached_property
+    def _coupling_pinv(self) -> np.ndarray:
+        """C⁺ (nq, nθ), the least-squares inverse q_of applies: formed once, not solved per
+        call (lstsq costs some 40 µs, and the service's sampler asks q_of several times a
+        candidate)."""
+        return np.linalg.pinv(self.coupling[0])
 
     @cached_property
     def q_bounds(self) -> tuple[np.ndarray, np.ndarray]:

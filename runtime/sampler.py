@@ -80,6 +80,20 @@ class SampledGrasp:
 CHECK_RESERVE = 1e-3
 
 
+def percentile(values, q: float) -> float:
+    """numpy's default (linear) percentile ``q`` (0–100) of a few floats (0.0 of none), in
+    plain Python: np.percentile costs some 60 µs a call in its argument handling, and the
+    running costs take two after every repair (measured: 0.5 ms of a 10 ms query)."""
+    x = sorted(values)
+    if not x:
+        return 0.0
+    at = (len(x) - 1) * q / 100.0
+    i = int(at)
+    if i + 1 >= len(x):
+        return float(x[-1])
+    return float(x[i] + (x[i + 1] - x[i]) * (at - i))
+
+
 class Costs:
     """Running estimates (s) of a repair on a library, for keeping to a budget: a repair of
     at most k steps costs ``overhead`` + (the 90th percentile of the last ``keep`` repairs'
@@ -115,12 +129,10 @@ class Costs:
 
     def _refresh(self, *kinds: int) -> None:
         """The estimates of the windows ``kinds`` that changed: 0 step, 1 evaluations (their
-        90th percentiles), 2 passing checks (its 10th). Kept, not computed per query: a
-        percentile of 64 values costs about as much as a repair step."""
+        90th percentiles), 2 passing checks (its 10th). Kept, not computed per query."""
         windows = (self._step, self._evals, self._passed)
         for k in kinds:
-            q = 10 if k == 2 else 90
-            self._est[k] = float(np.percentile(windows[k], q)) if windows[k] else 0.0
+            self._est[k] = percentile(windows[k], 10 if k == 2 else 90)
 
     def add_repair(self, seconds: float, evaluations: int) -> None:
         self._step.append(max(seconds - self.overhead, 0.0) / evaluations)

@@ -50,6 +50,17 @@ def test_the_warm_up_measures_a_repair_and_its_passing_checks(sampler):
     assert (c.check_s() > 0) == bool(c._passed)
 
 
+def test_the_running_percentile_is_numpys_linear_one():
+    from graspdb.runtime.sampler import percentile
+
+    rng = np.random.default_rng(4)
+    assert percentile([], 90) == 0.0
+    for n in (1, 2, 3, 7, 64):
+        x = list(rng.exponential(size=n))
+        for q in (0, 10, 50, 90, 100):
+            assert percentile(x, q) == pytest.approx(np.percentile(x, q), rel=1e-12)
+
+
 def test_the_quickest_pass_is_the_10th_percentile_and_comes_down_by_a_tenth():
     from graspdb.runtime.sampler import Costs
 
