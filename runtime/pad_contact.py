@@ -19,6 +19,8 @@ PAD_LEVER = 0.02  # m/rad: a pad angle's weight against the distances (a fingert
 PAD_SLACK = 2e-4  # m (≈ 0.6° at PAD_LEVER): contacts are brought this far inside their pads
 
 
+MAX_TURN = 0.2  # rad: the touch's step at most
+
 _STENCIL = np.array([[0, 0], [1, 0], [-1, 0], [0, 1], [0, -1], [1, 1], [-1, -1]], float)
 
 
@@ -26,16 +28,11 @@ def unit_rows(a: np.ndarray) -> np.ndarray:
     return a / np.sqrt(np.einsum("...i,...i->...", a, a))[..., None]
 
 
-def touch(pads, which: np.ndarray, Rk: np.ndarray, ok: np.ndarray, surface, n0: np.ndarray,
-           newton: int = 6, h: float = 5e-4):
-    """(points (B, 3) object frame, pad normals ν (B, 3) link frame) where each of B pads
-    (``pads[which[b]]`` on a link at (Rk[b], ok[b])) is nearest the object: Newton steps on
-    ν from ``n0`` (B, 3) in its tangent plane with a finite-difference gradient and Hessian
-    of d(S(ν)) (step h rad), all B problems in one surface evaluation per step."""
-    B = len(which)
-    nu = unit_rows(np.array(n0, float))
-    # every pad's support S(ν) (hands.pads.FingertipPad.support) for all B rows at once:
-    # the pads' frames, semi-axes, centres and radii stacked, and the link frames folded in
+def _pad_points(pads, which: np.ndarray, Rk: np.ndarray, ok: np.ndarray):
+    """points(dirs (B, m, 3) link frame) -> (B, m, 3) object frame: the support S(ν)
+    (hands.pads.FingertipPad.support) of pad ``pads[which[b]]`` on a link at (Rk[b], ok[b])
+    for each of its m normals, all B rows at once (the pads' frames, semi-axes, centres
+    and radii stacked, and the link frames folded in)."""
     Rp = np.array([pads[i].rotation for i in which])  # (B, 3, 3) pad → link
     A = np.array([pads[i].semi_axes for i in which])[:, None, :]  # (B, 1, 3)
     c = np.array([pads[i].centre for i in which])
@@ -43,30 +40,75 @@ def touch(pads, which: np.ndarray, Rk: np.ndarray, ok: np.ndarray, surface, n0: 
     to_obj = np.einsum("bij,bjk->bik", Rk, Rp)  # pad frame → object frame
     origin = np.einsum("bij,bj->bi", Rk, c) + ok
 
-    def points(dirs):  # dirs (B, m, 3) link frame → (B, m, 3) object frame
+    def points(dirs):
         local = np.einsum("bmj,bjk->bmk", dirs, Rp)  # pad frame
         an = local * A
         ell = an * A / np.sqrt(np.einsum("bmk,bmk->bm", an, an) + _SMOOTH)[..., None]
         return np.einsum("bik,bmk->bmi", to_obj, ell + rho * local) + origin[:, None, :]
 
+    return points
+
+
+def _stencil_values(points, surface, nu: np.ndarray, h: float, idx) -> np.ndarray:
+    """(B, len(idx)) the distance d(S(ν')) at the _STENCIL points ``idx`` around each of B
+    pad normals ν (B, 3), h rad apart in ν's tangent plane (hand_chain.tangent_basis)."""
+    e1, e2 = tangent_basis(nu)
+    st = _STENCIL[list(idx)]
+    dirs = unit_rows(nu[:, None, :] + h * (st[None, :, :1] * e1[:, None, :]
+                                            + st[None, :, 1:] * e2[:, None, :]))
+    return surface.distance_estimate(points(dirs).reshape(-1, 3)).reshape(len(nu), len(st))
+
+
+def _newton(v: np.ndarray, h: float) -> np.ndarray:
+    """(B, 2) the Newton step in ν's tangent plane from the 7 stencil values v (B, 7), or
+    the gradient's descent where the finite-difference Hessian is not positive definite."""
+    g = np.stack([v[:, 1] - v[:, 2], v[:, 3] - v[:, 4]], axis=1) / (2 * h)
+    huu, hvv, huv = _hessian(v, h)
+    return _solve2(g, huu, hvv, huv)
+
+
+def _hessian(v: np.ndarray, h: float):
+    huu = (v[:, 1] - 2 * v[:, 0] + v[:, 2]) / h ** 2
+    hvv = (v[:, 3] - 2 * v[:, 0] + v[:, 4]) / h ** 2
+    huv = (v[:, 5] - v[:, 1] - v[:, 3] + 2 * v[:, 0] - v[:, 2] - v[:, 4] + v[:, 6]) / (2 * h * h)
+    return huu, hvv, huv
+
+
+def _solve2(g: np.ndarray, huu, hvv, huv) -> np.ndarray:
+    """(B, 2) −H⁻¹ g for the 2 × 2 Hessians (huu, huv; huv, hvv), or −g where one is not
+    positive definite (a saddle or a ridge of d(S(ν)): no minimum to step to)."""
+    det = huu * hvv - huv * huv
+    convex = (det > 1e-12) & (huu + hvv > 0)
+    safe = np.where(convex, det, 1.0)
+    return np.where(convex[:, None],
+                    -np.stack([hvv * g[:, 0] - huv * g[:, 1],
+                               huu * g[:, 1] - huv * g[:, 0]], axis=1) / safe[:, None], -g)
+
+
+def touch(pads, which: np.ndarray, Rk: np.ndarray, ok: np.ndarray, surface, n0: np.ndarray,
+           newton: int = 6, h: float = 5e-4):
+    """(points (B, 3) object frame, pad normals ν (B, 3) link frame) where each of B pads
+    (``pads[which[b]]`` on a link at (Rk[b], ok[b])) is nearest the object: Newton steps on
+    ν from ``n0`` (B, 3) in its tangent plane with a finite-difference gradient and Hessian
+    of d(S(ν)) (step h rad), all B problems in one surface evaluation per step.
+
+    No line search: on the Barrett's flat pads d(S(ν)) is seldom convex, and from the pad's
+    nearest sample these steps leave one finger of 137 of the 331 stored grasps of its YCB
+    soup can library short of its minimum (40 steps). Halving each step until d fell
+    (Armijo) found it for 39 more, and 291 instead of 225 of those grasps repaired in 6
+    steps; but the minima it reaches lie more often where the check refuses the contact
+    (pad_contact and truth_normal: 133 and 148 against 47 and 55 of 100 queries' candidates),
+    and 10 ms queries were answered less often (25 and 33 against 34 and 37 of 100,
+    alternated, 2026-12-25). Not kept."""
+    B = len(which)
+    nu = unit_rows(np.array(n0, float))
+    points = _pad_points(pads, which, Rk, ok)
     active = np.ones(B, bool)
     for _ in range(newton):
         e1, e2 = tangent_basis(nu)
-        dirs = unit_rows(nu[:, None, :] + h * (_STENCIL[None, :, :1] * e1[:, None, :]
-                                                + _STENCIL[None, :, 1:] * e2[:, None, :]))
-        v = surface.distance_estimate(points(dirs).reshape(-1, 3)).reshape(B, 7)
-        g = np.stack([v[:, 1] - v[:, 2], v[:, 3] - v[:, 4]], axis=1) / (2 * h)
-        huu = (v[:, 1] - 2 * v[:, 0] + v[:, 2]) / h ** 2
-        hvv = (v[:, 3] - 2 * v[:, 0] + v[:, 4]) / h ** 2
-        huv = (v[:, 5] - v[:, 1] - v[:, 3] + 2 * v[:, 0] - v[:, 2] - v[:, 4] + v[:, 6]) / (2 * h * h)
-        det = huu * hvv - huv * huv
-        convex = (det > 1e-12) & (huu + hvv > 0)
-        safe = np.where(convex, det, 1.0)
-        step = np.where(convex[:, None],
-                        -np.stack([hvv * g[:, 0] - huv * g[:, 1],
-                                   huu * g[:, 1] - huv * g[:, 0]], axis=1) / safe[:, None], -g)
+        step = _newton(_stencil_values(points, surface, nu, h, range(7)), h)
         size = np.sqrt(np.sum(step * step, axis=1))
-        step *= np.minimum(1.0, 0.2 / np.maximum(size, 1e-12))[:, None]  # ≤ 0.2 rad a step
+        step *= np.minimum(1.0, MAX_TURN / np.maximum(size, 1e-12))[:, None]
         step[~active] = 0.0
         nu = unit_rows(nu + step[:, :1] * e1 + step[:, 1:] * e2)
         active &= size >= 1e-7
@@ -121,8 +163,8 @@ def pad_rows(ch: HandChain, R, o, surface, nus, t, Z, O, C):
     (``pad_excess``) back inside by PAD_SLACK; ``owner`` says each row's configuration. The
     excess depends on the configuration only through its link's rigid motion (turn ω,
     velocity v of its origin, object frame), and through it on where the pad rolls to on
-    the object: ∂e/∂(v, ω) by differences of the touch point over the link's 6 motions,
-    warm-started at its pad normal, then chained to ∂(v, ω)/∂(δt, δω, δq)."""
+    the object: ∂e/∂(v, ω) by differences over the link's 6 motions of the touch moved by
+    one Newton step from its pad normal, then chained to ∂(v, ω)/∂(δt, δω, δq)."""
     n_x = 6 + C.shape[1]
     e0 = np.stack([pad_excess(c.pad, nus[:, j]) for j, c in enumerate(ch.hand.contacts)],
                   axis=1)  # (B, F)
@@ -130,17 +172,31 @@ def pad_rows(ch: HandChain, R, o, surface, nus, t, Z, O, C):
     P = len(owner)
     if not P:
         return owner, np.zeros((0, n_x)), np.zeros(0)
-    h = 1e-5
+    h, hs = 1e-5, 5e-4  # m or rad of link motion; rad between the stencil's normals
     links = ch.contact_link[finger]
     Rl, ol = R[owner, links], o[owner, links]  # (P, 3, 3), (P, 3)
+    nu0 = nus[owner, finger]
+    # the touch's Hessian at its normal, on the link as it is: one Newton step from ν₀ on
+    # each moved link then gives the touch's motion, −H⁻¹ (g_moved − g₀), to first order
+    # (the touch solved again, as before, cost 2 Newton steps of 7 evaluations for each of
+    # the 6 motions: 45 % of a compiled repair step on the Barrett); g₀ is subtracted so
+    # that a ν₀ not quite at its minimum does not count as motion
+    v0 = _stencil_values(_pad_points(ch.pads, finger, Rl, ol), surface, nu0, hs, range(7))
+    g0 = np.stack([v0[:, 1] - v0[:, 2], v0[:, 3] - v0[:, 4]], axis=1) / (2 * hs)
+    huu, hvv, huv = _hessian(v0, hs)
     turns = np.stack([rotvec_matrix(h * e) for e in np.eye(3)])  # (3, 3, 3)
     Rk = np.concatenate([np.repeat(Rl, 3, axis=0),
                          np.einsum("mij,pjk->pmik", turns, Rl).reshape(-1, 3, 3)])
     ok = np.concatenate([(ol[:, None, :] + h * np.eye(3)[None]).reshape(-1, 3),
                          np.repeat(ol, 3, axis=0)])
     which = np.tile(np.repeat(finger, 3), 2)
-    _, nu = touch(ch.pads, which, Rk, ok, surface,
-                  np.tile(np.repeat(nus[owner, finger], 3, axis=0), (2, 1)), newton=2)
+    start = np.tile(np.repeat(nu0, 3, axis=0), (2, 1))
+    vm = _stencil_values(_pad_points(ch.pads, which, Rk, ok), surface, start, hs, range(1, 5))
+    gm = np.stack([vm[:, 0] - vm[:, 1], vm[:, 2] - vm[:, 3]], axis=1) / (2 * hs)
+    each = np.tile(np.repeat(np.arange(P), 3), 2)  # the pad row of each moved link
+    step = _solve2(gm - g0[each], huu[each], hvv[each], huv[each])
+    e1, e2 = tangent_basis(start)
+    nu = unit_rows(start + step[:, :1] * e1 + step[:, 1:] * e2)
     e = np.empty(len(which))
     for i in np.unique(which):
         rows = which == i

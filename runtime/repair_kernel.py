@@ -28,6 +28,7 @@ from numba import njit
 from graspdb.hands.pads import SUPPORT_SMOOTHING
 from graspdb.runtime.hand_chain import chain
 from graspdb.runtime.pad_contact import _STENCIL, PAD_LEVER, PAD_SLACK
+from graspdb.runtime.pad_contact import MAX_TURN as TOUCH_TURN
 from graspdb.runtime.surface_kernel import evaluate, pack
 
 
@@ -56,7 +57,7 @@ def _consts():
     from graspdb.runtime import repair as r
 
     return np.array([r.ROTATION_WEIGHT, r.JOINT_WEIGHT, r.BAND, r.MAX_STEP, r.MAX_TURN,
-                     r.DAMPING, PAD_SLACK, PAD_LEVER, SUPPORT_SMOOTHING])
+                     r.DAMPING, PAD_SLACK, PAD_LEVER, SUPPORT_SMOOTHING, TOUCH_TURN])
 
 
 @lru_cache(maxsize=32)
@@ -271,20 +272,14 @@ def _tangents3(nx, ny, nz):
 
 
 @njit(cache=True)
-def _touch(pads, f, Rk, ok, surface, n0, newton, h, stencil, smooth):
+def _touch(pads, f, Rk, ok, surface, n0, newton, h, stencil, smooth, turn):
     """pad_contact.touch of one pad: (object-frame point (3,), link-frame normal ν (3,))."""
-    kind, sp, a1, a2, a3 = surface
     nx, ny, nz = _unit3(n0[0], n0[1], n0[2])
     v = np.empty(7)
     for _ in range(newton):
-        (e1x, e1y, e1z), (e2x, e2y, e2z) = _tangents3(nx, ny, nz)
-        for s in range(7):
-            u, w = h * stencil[s, 0], h * stencil[s, 1]
-            dx, dy, dz = _unit3(nx + u * e1x + w * e2x, ny + u * e1y + w * e2y,
-                                nz + u * e1z + w * e2z)
-            sx, sy, sz = _support(pads, f, dx, dy, dz, smooth)
-            px, py, pz = _mv(Rk, sx, sy, sz)
-            v[s] = evaluate(kind, sp, a1, a2, a3, px + ok[0], py + ok[1], pz + ok[2])[0]
+        e1, e2 = _tangents3(nx, ny, nz)
+        (e1x, e1y, e1z), (e2x, e2y, e2z) = e1, e2
+        _stencil(pads, f, Rk, ok, surface, nx, ny, nz, e1, e2, h, stencil, smooth, 0, 7, v)
         g0, g1 = (v[1] - v[2]) / (2 * h), (v[3] - v[4]) / (2 * h)
         huu = (v[1] - 2 * v[0] + v[2]) / h ** 2
         hvv = (v[3] - 2 * v[0] + v[4]) / h ** 2
@@ -295,7 +290,7 @@ def _touch(pads, f, Rk, ok, surface, n0, newton, h, stencil, smooth):
         else:
             s0, s1 = -g0, -g1
         size = math.sqrt(s0 * s0 + s1 * s1)
-        cap = min(1.0, 0.2 / max(size, 1e-12))  # ≤ 0.2 rad a step
+        cap = min(1.0, turn / max(size, 1e-12))
         s0, s1 = s0 * cap, s1 * cap
         nx, ny, nz = _unit3(nx + s0 * e1x + s1 * e2x, ny + s0 * e1y + s1 * e2y,
                             nz + s0 * e1z + s1 * e2z)
@@ -304,6 +299,21 @@ def _touch(pads, f, Rk, ok, surface, n0, newton, h, stencil, smooth):
     sx, sy, sz = _support(pads, f, nx, ny, nz, smooth)
     px, py, pz = _mv(Rk, sx, sy, sz)
     return np.array([px + ok[0], py + ok[1], pz + ok[2]]), np.array([nx, ny, nz])
+
+
+@njit(cache=True)
+def _stencil(pads, f, Rk, ok, surface, nx, ny, nz, e1, e2, h, stencil, smooth, first, last,
+             v):
+    """v[first:last]: d(S(ν')) of pad f on a link at (Rk, ok) at the stencil's normals
+    ``first`` … ``last`` − 1 around ν (link frame), h rad apart in its tangent plane (e1, e2)."""
+    kind, sp, a1, a2, a3 = surface
+    for s in range(first, last):
+        u, w = h * stencil[s, 0], h * stencil[s, 1]
+        dx, dy, dz = _unit3(nx + u * e1[0] + w * e2[0], ny + u * e1[1] + w * e2[1],
+                            nz + u * e1[2] + w * e2[2])
+        sx, sy, sz = _support(pads, f, dx, dy, dz, smooth)
+        px, py, pz = _mv(Rk, sx, sy, sz)
+        v[s] = evaluate(kind, sp, a1, a2, a3, px + ok[0], py + ok[1], pz + ok[2])[0]
 
 
 @njit(cache=True)
@@ -358,6 +368,7 @@ def repair_one(joints, moves, C, c0, lo, hi, spheres, contact_link, grids, pads,
     rot_w, joint_w, band, max_step, max_turn, damping, slack, lever, smooth = (
         consts[0], consts[1], consts[2], consts[3], consts[4], consts[5], consts[6], consts[7],
         consts[8])
+    touch_turn = consts[9]
     sph_link, sph_local, radii = spheres
     pad_grid, pad_normals, pad_valid = grids
     L, n_theta = moves.shape
@@ -378,6 +389,8 @@ def repair_one(joints, moves, C, c0, lo, hi, spheres, contact_link, grids, pads,
         e = np.zeros(3)
         e[a] = 1e-5
         turns[a] = _rotvec_matrix(e)
+    hs = 5e-4  # rad between the pad rows' stencil normals (the touch's)
+    v7, vm = np.empty(7), np.empty(5)
     min_ds = np.inf
     for it in range(iters + 1):
         theta = C @ q + c0
@@ -399,7 +412,7 @@ def repair_one(joints, moves, C, c0, lo, hi, spheres, contact_link, grids, pads,
             else:
                 start = nus[f].copy()
             pts[f], nus[f] = _touch(pads, f, R[k], o[k], surface, start, 6, 5e-4, stencil,
-                                    smooth)
+                                    smooth, touch_turn)
             d[f] = _dist(surface, pts[f])[0]
             n_t[f] = _normal(surface, pts[f])
             # the verifier's contact: where the pad's normal opposes the surface's there
@@ -446,21 +459,40 @@ def repair_one(joints, moves, C, c0, lo, hi, spheres, contact_link, grids, pads,
         for f in range(F):
             if e0[f] < -slack:
                 continue
-            # ∂e/∂(v, ω) by differences of the touch over the link's 6 motions
+            # ∂e/∂(v, ω) by differences over the link's 6 motions of the touch moved by one
+            # Newton step from ν₀ with the Hessian at ν₀ (runtime/pad_contact.py pad_rows)
             k = contact_link[f]
             Rl, ol = R[k], o[k]
+            nx, ny, nz = nus[f, 0], nus[f, 1], nus[f, 2]
+            e1, e2 = _tangents3(nx, ny, nz)
+            _stencil(pads, f, Rl, ol, surface, nx, ny, nz, e1, e2, hs, stencil, smooth, 0, 7, v7)
+            g0u, g0v = (v7[1] - v7[2]) / (2 * hs), (v7[3] - v7[4]) / (2 * hs)
+            huu = (v7[1] - 2 * v7[0] + v7[2]) / hs ** 2
+            hvv = (v7[3] - 2 * v7[0] + v7[4]) / hs ** 2
+            huv = (v7[5] - v7[1] - v7[3] + 2 * v7[0] - v7[2] - v7[4] + v7[6]) / (2 * hs * hs)
+            det = huu * hvv - huv * huv
+            convex = det > 1e-12 and huu + hvv > 0
             de = np.empty(6)
             for a in range(6):
                 if a < 3:
                     oa = ol.copy()
                     oa[a] += 1e-5
-                    _, nu = _touch(pads, f, Rl, oa, surface, nus[f], 2, 5e-4, stencil, smooth)
+                    _stencil(pads, f, Rl, oa, surface, nx, ny, nz, e1, e2, hs, stencil, smooth,
+                             1, 5, vm)
                 else:
                     Rt = np.empty((3, 3))
                     _mm3(turns[a - 3], Rl, Rt)
-                    _, nu = _touch(pads, f, Rt, ol, surface, nus[f], 2, 5e-4,
-                                   stencil, smooth)
-                de[a] = (_excess(pads, f, nu[0], nu[1], nu[2], lever, smooth) - e0[f]) / 1e-5
+                    _stencil(pads, f, Rt, ol, surface, nx, ny, nz, e1, e2, hs, stencil, smooth,
+                             1, 5, vm)
+                du = (vm[1] - vm[2]) / (2 * hs) - g0u
+                dw_ = (vm[3] - vm[4]) / (2 * hs) - g0v
+                if convex:
+                    s0, s1 = -(hvv * du - huv * dw_) / det, -(huu * dw_ - huv * du) / det
+                else:
+                    s0, s1 = -du, -dw_
+                mx, my, mz = _unit3(nx + s0 * e1[0] + s1 * e2[0], ny + s0 * e1[1] + s1 * e2[1],
+                                    nz + s0 * e1[2] + s1 * e2[2])
+                de[a] = (_excess(pads, f, mx, my, mz, lever, smooth) - e0[f]) / 1e-5
             dv, dw = de[:3], de[3:]
             joint = np.zeros(n_theta)
             lev = np.empty(3)
