@@ -29,7 +29,7 @@ from graspdb.hands.pads import SUPPORT_SMOOTHING
 from graspdb.runtime.hand_chain import chain
 from graspdb.runtime.pad_contact import _STENCIL, PAD_LEVER, PAD_SLACK
 from graspdb.runtime.pad_contact import MAX_TURN as TOUCH_TURN
-from graspdb.runtime.surface_kernel import evaluate, pack
+from graspdb.runtime.surface_kernel import evaluate, pack, value
 
 
 @dataclass(frozen=True, eq=False)
@@ -155,6 +155,13 @@ def _rotvec_matrix(w):
 def _dist(surface, p):
     kind, sp, a1, a2, a3 = surface
     return evaluate(kind, sp, a1, a2, a3, p[0], p[1], p[2])
+
+
+@njit(cache=True)
+def _value(surface, p):
+    """The distance estimate alone (m): surface_kernel.value."""
+    kind, sp, a1, a2, a3 = surface
+    return value(kind, sp, a1, a2, a3, p[0], p[1], p[2])
 
 
 @njit(cache=True)
@@ -313,7 +320,7 @@ def _stencil(pads, f, Rk, ok, surface, nx, ny, nz, e1, e2, h, stencil, smooth, f
                             nz + u * e1[2] + w * e2[2])
         sx, sy, sz = _support(pads, f, dx, dy, dz, smooth)
         px, py, pz = _mv(Rk, sx, sy, sz)
-        v[s] = evaluate(kind, sp, a1, a2, a3, px + ok[0], py + ok[1], pz + ok[2])[0]
+        v[s] = value(kind, sp, a1, a2, a3, px + ok[0], py + ok[1], pz + ok[2])
 
 
 @njit(cache=True)
@@ -405,7 +412,7 @@ def repair_one(joints, moves, C, c0, lo, hi, spheres, contact_link, grids, pads,
                 for m in range(pad_grid.shape[1]):
                     if pad_valid[f, m]:
                         px, py, pz = _to_object(R[k], o[k], pad_grid[f, m])
-                        v = evaluate(kind, sp, a1, a2, a3, px, py, pz)[0]
+                        v = value(kind, sp, a1, a2, a3, px, py, pz)
                         if v < best:
                             best, arg = v, m
                 start = pad_normals[f, arg].copy()
@@ -413,19 +420,19 @@ def repair_one(joints, moves, C, c0, lo, hi, spheres, contact_link, grids, pads,
                 start = nus[f].copy()
             pts[f], nus[f] = _touch(pads, f, R[k], o[k], surface, start, 6, 5e-4, stencil,
                                     smooth, touch_turn)
-            d[f] = _dist(surface, pts[f])[0]
+            d[f] = _value(surface, pts[f])
             n_t[f] = _normal(surface, pts[f])
             # the verifier's contact: where the pad's normal opposes the surface's there
             mx, my, mz = _mtv(R[k], -n_t[f, 0], -n_t[f, 1], -n_t[f, 2])
             canon[f, 0], canon[f, 1], canon[f, 2] = _to_object(
                 R[k], o[k], _support(pads, f, mx, my, mz, smooth))
-            d_canon[f] = _dist(surface, canon[f])[0]
+            d_canon[f] = _value(surface, canon[f])
         min_ds = np.inf
         any_in = False
         for s in range(S):
             centres[s, 0], centres[s, 1], centres[s, 2] = _to_object(
                 R[sph_link[s]], o[sph_link[s]], sph_local[s])
-            ds[s] = _dist(surface, centres[s])[0] - radii[s]
+            ds[s] = _value(surface, centres[s]) - radii[s]
             min_ds = min(min_ds, ds[s])
             any_in = any_in or ds[s] < -1e-6
         # the pad rows: fingers whose contact is within PAD_SLACK of the pad's edge

@@ -137,29 +137,34 @@ def _grid(sp, C, x, y, z):
 
 
 @njit(cache=True, fastmath=False)
+def _grid_value(sp, C, x, y, z):
+    """``_grid``'s value alone at one point (a third of its time: no gradient)."""
+    n = int(sp[6])
+    eps = sp[7]
+    ox, ix, tx = _axis(x, sp[0], sp[3], n)
+    oy, iy, ty = _axis(y, sp[1], sp[4], n)
+    oz, iz, tz = _axis(z, sp[2], sp[5], n)
+    wx, wy, wz = _weights(tx), _weights(ty), _weights(tz)
+    v = 0.0
+    for i in range(4):
+        vy = 0.0
+        for j in range(4):
+            c = C[ix - 1 + i, iy - 1 + j]
+            vy += wy[j] * (c[iz - 1] * wz[0] + c[iz] * wz[1] + c[iz + 1] * wz[2]
+                           + c[iz + 2] * wz[3])
+        v += wx[i] * vy
+    d2 = (x - ox) ** 2 + (y - oy) ** 2 + (z - oz) ** 2
+    return v + math.sqrt(d2 + eps * eps) - eps
+
+
+@njit(cache=True, fastmath=False)
 def grid_values(sp, C, P):
     """(N,) a grid's g at points P (N, 3): ``_grid``'s value alone, with nothing allocated
     per point (the check asks it of some 4000 hand samples per grasp; _grid, which also
     makes the gradient, takes three times as long: 0.05 against 0.17 µs a point)."""
-    n = int(sp[6])
-    eps = sp[7]
     out = np.empty(P.shape[0])
     for m in range(P.shape[0]):
-        x, y, z = P[m, 0], P[m, 1], P[m, 2]
-        ox, ix, tx = _axis(x, sp[0], sp[3], n)
-        oy, iy, ty = _axis(y, sp[1], sp[4], n)
-        oz, iz, tz = _axis(z, sp[2], sp[5], n)
-        wx, wy, wz = _weights(tx), _weights(ty), _weights(tz)
-        v = 0.0
-        for i in range(4):
-            vy = 0.0
-            for j in range(4):
-                c = C[ix - 1 + i, iy - 1 + j]
-                vy += wy[j] * (c[iz - 1] * wz[0] + c[iz] * wz[1] + c[iz + 1] * wz[2]
-                               + c[iz + 2] * wz[3])
-            v += wx[i] * vy
-        d2 = (x - ox) ** 2 + (y - oy) ** 2 + (z - oz) ** 2
-        out[m] = v + math.sqrt(d2 + eps * eps) - eps
+        out[m] = _grid_value(sp, C, P[m, 0], P[m, 1], P[m, 2])
     return out
 
 
@@ -192,6 +197,15 @@ def evaluate(kind, sp, a1, a2, a3, x, y, z):
     if kind == 1:
         return _grid(sp, a3, x, y, z)
     return _gp(sp, a1, a2, x, y, z)
+
+
+@njit(cache=True, fastmath=False)
+def value(kind, sp, a1, a2, a3, x, y, z):
+    """``evaluate``'s distance estimate alone (m): a grid's without its gradient; the other
+    kinds' estimate needs the gradient's norm anyway."""
+    if kind == 1:
+        return _grid_value(sp, a3, x, y, z)
+    return evaluate(kind, sp, a1, a2, a3, x, y, z)[0]
 
 
 @njit(cache=True, fastmath=False)
