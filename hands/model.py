@@ -258,8 +258,8 @@ class HandModel:
     @cached_property
     def _coupling_pinv(self) -> np.ndarray:
         """C⁺ (nq, nθ), the least-squares inverse q_of applies: formed once, not solved per
-        call (lstsq costs some 40 µs, and the service's sampler asks q_of several times a
-        candidate)."""
+        call (the Barrett: 3 against 27 µs a call, and the service's sampler asks q_of several
+        times a candidate)."""
         return np.linalg.pinv(self.coupling[0])
 
     @cached_property

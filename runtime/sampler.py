@@ -83,7 +83,7 @@ CHECK_RESERVE = 1e-3
 def percentile(values, q: float) -> float:
     """numpy's default (linear) percentile ``q`` (0–100) of a few floats (0.0 of none), in
     plain Python: np.percentile costs some 60 µs a call in its argument handling, and the
-    running costs take two after every repair (measured: 0.5 ms of a 10 ms query)."""
+    running costs take two after every repair (profiled: about 0.5 ms of a 10 ms query)."""
     x = sorted(values)
     if not x:
         return 0.0
