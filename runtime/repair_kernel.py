@@ -287,10 +287,7 @@ def _touch(pads, f, Rk, ok, surface, n0, newton, h, stencil, smooth, turn):
         e1, e2 = _tangents3(nx, ny, nz)
         (e1x, e1y, e1z), (e2x, e2y, e2z) = e1, e2
         _stencil(pads, f, Rk, ok, surface, nx, ny, nz, e1, e2, h, stencil, smooth, 0, 7, v)
-        g0, g1 = (v[1] - v[2]) / (2 * h), (v[3] - v[4]) / (2 * h)
-        huu = (v[1] - 2 * v[0] + v[2]) / h ** 2
-        hvv = (v[3] - 2 * v[0] + v[4]) / h ** 2
-        huv = (v[5] - v[1] - v[3] + 2 * v[0] - v[2] - v[4] + v[6]) / (2 * h * h)
+        g0, g1, huu, hvv, huv = _derivatives(v, h)
         det = huu * hvv - huv * huv
         if det > 1e-12 and huu + hvv > 0:
             s0, s1 = -(hvv * g0 - huv * g1) / det, -(huu * g1 - huv * g0) / det
@@ -306,6 +303,15 @@ def _touch(pads, f, Rk, ok, surface, n0, newton, h, stencil, smooth, turn):
     sx, sy, sz = _support(pads, f, nx, ny, nz, smooth)
     px, py, pz = _mv(Rk, sx, sy, sz)
     return np.array([px + ok[0], py + ok[1], pz + ok[2]]), np.array([nx, ny, nz])
+
+
+@njit(cache=True)
+def _derivatives(v, h):
+    """(g_u, g_v, h_uu, h_vv, h_uv): d's gradient and Hessian in ν's tangent plane from its
+    7 stencil values v (pad_contact._STENCIL, h rad apart)."""
+    return ((v[1] - v[2]) / (2 * h), (v[3] - v[4]) / (2 * h),
+            (v[1] - 2 * v[0] + v[2]) / h ** 2, (v[3] - 2 * v[0] + v[4]) / h ** 2,
+            (v[5] - v[1] - v[3] + 2 * v[0] - v[2] - v[4] + v[6]) / (2 * h * h))
 
 
 @njit(cache=True)
@@ -473,10 +479,7 @@ def repair_one(joints, moves, C, c0, lo, hi, spheres, contact_link, grids, pads,
             nx, ny, nz = nus[f, 0], nus[f, 1], nus[f, 2]
             e1, e2 = _tangents3(nx, ny, nz)
             _stencil(pads, f, Rl, ol, surface, nx, ny, nz, e1, e2, hs, stencil, smooth, 0, 7, v7)
-            g0u, g0v = (v7[1] - v7[2]) / (2 * hs), (v7[3] - v7[4]) / (2 * hs)
-            huu = (v7[1] - 2 * v7[0] + v7[2]) / hs ** 2
-            hvv = (v7[3] - 2 * v7[0] + v7[4]) / hs ** 2
-            huv = (v7[5] - v7[1] - v7[3] + 2 * v7[0] - v7[2] - v7[4] + v7[6]) / (2 * hs * hs)
+            g0u, g0v, huu, hvv, huv = _derivatives(v7, hs)
             det = huu * hvv - huv * huv
             convex = det > 1e-12 and huu + hvv > 0
             de = np.empty(6)
