@@ -20,6 +20,15 @@ PAD_SLACK = 2e-4  # m (≈ 0.6° at PAD_LEVER): contacts are brought this far in
 
 
 MAX_TURN = 0.2  # rad: the touch's step at most
+# rad between the touch's stencil normals. Its central differences are biased by h² times
+# d(S(ν))'s third derivative, large on a flat pad: at 5e-4 the touch stopped 0.06 mrad off
+# its minimum on the Barrett's, and the check, for which a normal 0.5 mrad off moves the
+# pad's point 0.25 mm, refused 44 of the candidates of 30 held-out requests (pad_contact);
+# at 1e-4, 16, and 186 instead of 161 were accepted (YCB soup can, 2026-12-25)
+STENCIL_STEP = 1e-4
+CURVATURE_FLOOR = 1e-3  # m/rad²: the touch's curvatures at least (an 8 mm sphere's is 8e-3)
+# fractions of the touch's step tried, in turn, until d falls (a backtracking line search)
+LINE_FRACTIONS = (1.0, 0.5, 0.25, 0.125)
 
 _STENCIL = np.array([[0, 0], [1, 0], [-1, 0], [0, 1], [0, -1], [1, 1], [-1, -1]], float)
 
@@ -59,12 +68,33 @@ def _stencil_values(points, surface, nu: np.ndarray, h: float, idx) -> np.ndarra
     return surface.distance_estimate(points(dirs).reshape(-1, 3)).reshape(len(nu), len(st))
 
 
-def _newton(v: np.ndarray, h: float) -> np.ndarray:
-    """(B, 2) the Newton step in ν's tangent plane from the 7 stencil values v (B, 7), or
-    the gradient's descent where the finite-difference Hessian is not positive definite."""
-    g = np.stack([v[:, 1] - v[:, 2], v[:, 3] - v[:, 4]], axis=1) / (2 * h)
+def _descent(v: np.ndarray, h: float) -> np.ndarray:
+    """(B, 2) the saddle-free Newton step −|H|⁻¹ g in ν's tangent plane from the 7 stencil
+    values v (B, 7): the finite-difference Hessian's eigenvalues taken by their magnitude,
+    at least CURVATURE_FLOOR. Where H is indefinite (a flat pad rolling on a curved object:
+    most steps on the Barrett's) this still goes downhill, scaled by the curvature, where
+    the plain gradient −g (m/rad taken as rad) overshot by tenths of a radian."""
+    g = _gradient(v, h)
     huu, hvv, huv = _hessian(v, h)
-    return _solve2(g, huu, hvv, huv)
+    mid, rad = 0.5 * (huu + hvv), np.sqrt(0.25 * (huu - hvv) ** 2 + huv ** 2)
+    # the first eigenvector (c, s): along (huv, λ₁ − huu), or an axis where H is diagonal
+    diag = np.abs(huv) <= 1e-12 * np.maximum(np.abs(huu) + np.abs(hvv), 1e-300)
+    c = np.where(diag, np.where(huu >= hvv, 1.0, 0.0), huv)
+    s = np.where(diag, np.where(huu >= hvv, 0.0, 1.0), mid + rad - huu)
+    norm = np.sqrt(c * c + s * s)
+    c, s = c / norm, s / norm
+    a1 = np.maximum(np.abs(mid + rad), CURVATURE_FLOOR)
+    a2 = np.maximum(np.abs(mid - rad), CURVATURE_FLOOR)
+    k1 = -(c * g[:, 0] + s * g[:, 1]) / a1
+    k2 = -(c * g[:, 1] - s * g[:, 0]) / a2
+    return np.stack([c * k1 - s * k2, s * k1 + c * k2], axis=1)
+
+
+def _gradient(v: np.ndarray, h: float, first: int = 1) -> np.ndarray:
+    """(B, 2) d's gradient in ν's tangent plane by central differences from stencil values
+    v, h rad apart, _STENCIL's points 1–4 in columns ``first`` … ``first`` + 3."""
+    a = first
+    return np.stack([v[:, a] - v[:, a + 1], v[:, a + 2] - v[:, a + 3]], axis=1) / (2 * h)
 
 
 def _hessian(v: np.ndarray, h: float):
@@ -86,32 +116,38 @@ def _solve2(g: np.ndarray, huu, hvv, huv) -> np.ndarray:
 
 
 def touch(pads, which: np.ndarray, Rk: np.ndarray, ok: np.ndarray, surface, n0: np.ndarray,
-           newton: int = 6, h: float = 5e-4):
+          newton: int = 6, h: float = STENCIL_STEP):
     """(points (B, 3) object frame, pad normals ν (B, 3) link frame) where each of B pads
-    (``pads[which[b]]`` on a link at (Rk[b], ok[b])) is nearest the object: Newton steps on
-    ν from ``n0`` (B, 3) in its tangent plane with a finite-difference gradient and Hessian
-    of d(S(ν)) (step h rad), all B problems in one surface evaluation per step.
+    (``pads[which[b]]`` on a link at (Rk[b], ok[b])) is nearest the object: from ``n0``
+    (B, 3), saddle-free Newton steps on ν in its tangent plane (``_descent``: a
+    finite-difference gradient and Hessian of d(S(ν)), step h rad), each the first of
+    LINE_FRACTIONS of it that lowers d; a pad stops where none does. All B problems take
+    one surface evaluation per step, and one for the line search's trials.
 
-    No line search: on the Barrett's flat pads d(S(ν)) is seldom convex, and from the pad's
-    nearest sample these steps leave one finger of 137 of the 331 stored grasps of its YCB
-    soup can library short of its minimum (40 steps). Halving each step until d fell
-    (Armijo) found it for 39 more, and 291 instead of 225 of those grasps repaired in 6
-    steps; but the minima it reaches lie more often where the check refuses the contact
-    (pad_contact and truth_normal: 133 and 148 against 47 and 55 of 100 queries' candidates),
-    and 10 ms queries were answered less often (25 and 33 against 34 and 37 of 100,
-    alternated, 2026-12-25). Not kept."""
+    Why: on the Barrett's flat pads d(S(ν)) is seldom convex, and plain Newton steps (the
+    gradient where H was indefinite, no line search) oscillated. Repairing each stored
+    grasp in place (6 steps), the repair converged on 371 instead of 194 of the 383 of its
+    YCB banana library and 259 instead of 189 of the soup can's 262 (2026-12-25, the
+    nightly of f1d090d; with STENCIL_STEP). A line search alone (Armijo, stop 43) had
+    reached 291 of the stop-41 soup can's 331, where this reaches 319."""
     B = len(which)
     nu = unit_rows(np.array(n0, float))
     points = _pad_points(pads, which, Rk, ok)
+    frac = np.array(LINE_FRACTIONS)
     active = np.ones(B, bool)
     for _ in range(newton):
         e1, e2 = tangent_basis(nu)
-        step = _newton(_stencil_values(points, surface, nu, h, range(7)), h)
+        v = _stencil_values(points, surface, nu, h, range(7))
+        step = _descent(v, h)
         size = np.sqrt(np.sum(step * step, axis=1))
         step *= np.minimum(1.0, MAX_TURN / np.maximum(size, 1e-12))[:, None]
-        step[~active] = 0.0
-        nu = unit_rows(nu + step[:, :1] * e1 + step[:, 1:] * e2)
-        active &= size >= 1e-7
+        move = step[:, :1] * e1 + step[:, 1:] * e2  # (B, 3)
+        trial = unit_rows(nu[:, None, :] + frac[None, :, None] * move[:, None, :])
+        d = surface.distance_estimate(points(trial).reshape(-1, 3)).reshape(B, len(frac))
+        lower = d < v[:, :1]
+        took = active & lower.any(axis=1) & (size >= 1e-7)
+        nu[took] = trial[took, np.argmax(lower[took], axis=1)]
+        active = took
         if not active.any():
             break
     return points(nu[:, None, :])[:, 0], nu
@@ -172,7 +208,7 @@ def pad_rows(ch: HandChain, R, o, surface, nus, t, Z, O, C):
     P = len(owner)
     if not P:
         return owner, np.zeros((0, n_x)), np.zeros(0)
-    h, hs = 1e-5, 5e-4  # m or rad of link motion; rad between the stencil's normals
+    h, hs = 1e-5, STENCIL_STEP  # m or rad of link motion; rad between the stencil's normals
     links = ch.contact_link[finger]
     Rl, ol = R[owner, links], o[owner, links]  # (P, 3, 3), (P, 3)
     nu0 = nus[owner, finger]
@@ -182,7 +218,7 @@ def pad_rows(ch: HandChain, R, o, surface, nus, t, Z, O, C):
     # the 6 motions: 45 % of a compiled repair step on the Barrett); g₀ is subtracted so
     # that a ν₀ not quite at its minimum does not count as motion
     v0 = _stencil_values(_pad_points(ch.pads, finger, Rl, ol), surface, nu0, hs, range(7))
-    g0 = np.stack([v0[:, 1] - v0[:, 2], v0[:, 3] - v0[:, 4]], axis=1) / (2 * hs)
+    g0 = _gradient(v0, hs)
     huu, hvv, huv = _hessian(v0, hs)
     turns = np.stack([rotvec_matrix(h * e) for e in np.eye(3)])  # (3, 3, 3)
     Rk = np.concatenate([np.repeat(Rl, 3, axis=0),
@@ -192,7 +228,7 @@ def pad_rows(ch: HandChain, R, o, surface, nus, t, Z, O, C):
     which = np.tile(np.repeat(finger, 3), 2)
     start = np.tile(np.repeat(nu0, 3, axis=0), (2, 1))
     vm = _stencil_values(_pad_points(ch.pads, which, Rk, ok), surface, start, hs, range(1, 5))
-    gm = np.stack([vm[:, 0] - vm[:, 1], vm[:, 2] - vm[:, 3]], axis=1) / (2 * hs)
+    gm = _gradient(vm, hs, first=0)  # vm holds the stencil's points 1–4 only
     each = np.tile(np.repeat(np.arange(P), 3), 2)  # the pad row of each moved link
     step = _solve2(gm - g0[each], huu[each], hvv[each], huv[each])
     e1, e2 = tangent_basis(start)

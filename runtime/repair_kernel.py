@@ -27,7 +27,8 @@ from numba import njit
 
 from graspdb.hands.pads import SUPPORT_SMOOTHING
 from graspdb.runtime.hand_chain import chain
-from graspdb.runtime.pad_contact import _STENCIL, PAD_LEVER, PAD_SLACK
+from graspdb.runtime.pad_contact import (_STENCIL, CURVATURE_FLOOR, LINE_FRACTIONS,
+                                         PAD_LEVER, PAD_SLACK, STENCIL_STEP)
 from graspdb.runtime.pad_contact import MAX_TURN as TOUCH_TURN
 from graspdb.runtime.surface_kernel import evaluate, pack, value
 
@@ -57,7 +58,8 @@ def _consts():
     from graspdb.runtime import repair as r
 
     return np.array([r.ROTATION_WEIGHT, r.JOINT_WEIGHT, r.BAND, r.MAX_STEP, r.MAX_TURN,
-                     r.DAMPING, PAD_SLACK, PAD_LEVER, SUPPORT_SMOOTHING, TOUCH_TURN])
+                     r.DAMPING, PAD_SLACK, PAD_LEVER, SUPPORT_SMOOTHING, TOUCH_TURN,
+                     CURVATURE_FLOOR, STENCIL_STEP, *LINE_FRACTIONS])
 
 
 @lru_cache(maxsize=32)
@@ -279,30 +281,57 @@ def _tangents3(nx, ny, nz):
 
 
 @njit(cache=True)
-def _touch(pads, f, Rk, ok, surface, n0, newton, h, stencil, smooth, turn):
-    """pad_contact.touch of one pad: (object-frame point (3,), link-frame normal ν (3,))."""
+def _touch(pads, f, Rk, ok, surface, n0, newton, h, stencil, smooth, turn, floor, fractions):
+    """pad_contact.touch of one pad: (object-frame point (3,), link-frame normal ν (3,));
+    the line search tries ``fractions`` of each step in turn, stopping at the first that
+    lowers d (numpy's evaluates them all at once, and takes the same)."""
     nx, ny, nz = _unit3(n0[0], n0[1], n0[2])
     v = np.empty(7)
+    kind, sp, a1, a2, a3 = surface
     for _ in range(newton):
         e1, e2 = _tangents3(nx, ny, nz)
-        (e1x, e1y, e1z), (e2x, e2y, e2z) = e1, e2
         _stencil(pads, f, Rk, ok, surface, nx, ny, nz, e1, e2, h, stencil, smooth, 0, 7, v)
-        g0, g1, huu, hvv, huv = _derivatives(v, h)
-        det = huu * hvv - huv * huv
-        if det > 1e-12 and huu + hvv > 0:
-            s0, s1 = -(hvv * g0 - huv * g1) / det, -(huu * g1 - huv * g0) / det
-        else:
-            s0, s1 = -g0, -g1
+        s0, s1 = _descent(v, h, floor)
         size = math.sqrt(s0 * s0 + s1 * s1)
-        cap = min(1.0, turn / max(size, 1e-12))
-        s0, s1 = s0 * cap, s1 * cap
-        nx, ny, nz = _unit3(nx + s0 * e1x + s1 * e2x, ny + s0 * e1y + s1 * e2y,
-                            nz + s0 * e1z + s1 * e2z)
         if size < 1e-7:
+            break
+        cap = min(1.0, turn / size)
+        mx = (s0 * e1[0] + s1 * e2[0]) * cap
+        my = (s0 * e1[1] + s1 * e2[1]) * cap
+        mz = (s0 * e1[2] + s1 * e2[2]) * cap
+        moved = False
+        for fr in fractions:
+            tx, ty, tz = _unit3(nx + fr * mx, ny + fr * my, nz + fr * mz)
+            sx, sy, sz = _support(pads, f, tx, ty, tz, smooth)
+            px, py, pz = _mv(Rk, sx, sy, sz)
+            if value(kind, sp, a1, a2, a3, px + ok[0], py + ok[1], pz + ok[2]) < v[0]:
+                nx, ny, nz = tx, ty, tz
+                moved = True
+                break
+        if not moved:
             break
     sx, sy, sz = _support(pads, f, nx, ny, nz, smooth)
     px, py, pz = _mv(Rk, sx, sy, sz)
     return np.array([px + ok[0], py + ok[1], pz + ok[2]]), np.array([nx, ny, nz])
+
+
+@njit(cache=True)
+def _descent(v, h, floor):
+    """pad_contact._descent of one stencil v (7,): the saddle-free Newton step (s_u, s_v)."""
+    g0, g1, huu, hvv, huv = _derivatives(v, h)
+    mid = 0.5 * (huu + hvv)
+    rad = math.sqrt(0.25 * (huu - hvv) ** 2 + huv * huv)
+    if abs(huv) <= 1e-12 * max(abs(huu) + abs(hvv), 1e-300):
+        c, s = (1.0, 0.0) if huu >= hvv else (0.0, 1.0)
+    else:
+        c, s = huv, mid + rad - huu
+        norm = math.sqrt(c * c + s * s)
+        c, s = c / norm, s / norm
+    l1 = max(abs(mid + rad), floor)
+    l2 = max(abs(mid - rad), floor)
+    k1 = -(c * g0 + s * g1) / l1
+    k2 = -(c * g1 - s * g0) / l2
+    return c * k1 - s * k2, s * k1 + c * k2
 
 
 @njit(cache=True)
@@ -381,7 +410,7 @@ def repair_one(joints, moves, C, c0, lo, hi, spheres, contact_link, grids, pads,
     rot_w, joint_w, band, max_step, max_turn, damping, slack, lever, smooth = (
         consts[0], consts[1], consts[2], consts[3], consts[4], consts[5], consts[6], consts[7],
         consts[8])
-    touch_turn = consts[9]
+    touch_turn, floor, hs, fractions = consts[9], consts[10], consts[11], consts[12:]
     sph_link, sph_local, radii = spheres
     pad_grid, pad_normals, pad_valid = grids
     L, n_theta = moves.shape
@@ -402,7 +431,6 @@ def repair_one(joints, moves, C, c0, lo, hi, spheres, contact_link, grids, pads,
         e = np.zeros(3)
         e[a] = 1e-5
         turns[a] = _rotvec_matrix(e)
-    hs = 5e-4  # rad between the pad rows' stencil normals (the touch's)
     v7, vm = np.empty(7), np.empty(5)
     min_ds = np.inf
     for it in range(iters + 1):
@@ -424,8 +452,8 @@ def repair_one(joints, moves, C, c0, lo, hi, spheres, contact_link, grids, pads,
                 start = pad_normals[f, arg].copy()
             else:
                 start = nus[f].copy()
-            pts[f], nus[f] = _touch(pads, f, R[k], o[k], surface, start, 6, 5e-4, stencil,
-                                    smooth, touch_turn)
+            pts[f], nus[f] = _touch(pads, f, R[k], o[k], surface, start, 6, hs, stencil,
+                                    smooth, touch_turn, floor, fractions)
             d[f] = _value(surface, pts[f])
             n_t[f] = _normal(surface, pts[f])
             # the verifier's contact: where the pad's normal opposes the surface's there

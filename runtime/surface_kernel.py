@@ -109,12 +109,17 @@ def _axis(x, o, h, n):
 
 
 @njit(cache=True, fastmath=False)
-def _grid(sp, C, x, y, z):
+def _cells(sp, x, y, z):
+    """The spline's cell about (x, y, z) on each axis: (clamped coordinate, cell, offset)
+    three times, as ``_axis`` gives them (sp: origin (3), spacing (3), nodes, ε_out)."""
     n = int(sp[6])
+    return (_axis(x, sp[0], sp[3], n), _axis(y, sp[1], sp[4], n), _axis(z, sp[2], sp[5], n))
+
+
+@njit(cache=True, fastmath=False)
+def _grid(sp, C, x, y, z):
     eps = sp[7]
-    ox, ix, tx = _axis(x, sp[0], sp[3], n)
-    oy, iy, ty = _axis(y, sp[1], sp[4], n)
-    oz, iz, tz = _axis(z, sp[2], sp[5], n)
+    (ox, ix, tx), (oy, iy, ty), (oz, iz, tz) = _cells(sp, x, y, z)
     wx, wy, wz = _weights(tx), _weights(ty), _weights(tz)
     dx, dy, dz = _dweights(tx), _dweights(ty), _dweights(tz)
     v = gx = gy = gz = 0.0
@@ -139,11 +144,8 @@ def _grid(sp, C, x, y, z):
 @njit(cache=True, fastmath=False)
 def _grid_value(sp, C, x, y, z):
     """``_grid``'s value alone at one point (a third of its time: no gradient)."""
-    n = int(sp[6])
     eps = sp[7]
-    ox, ix, tx = _axis(x, sp[0], sp[3], n)
-    oy, iy, ty = _axis(y, sp[1], sp[4], n)
-    oz, iz, tz = _axis(z, sp[2], sp[5], n)
+    (ox, ix, tx), (oy, iy, ty), (oz, iz, tz) = _cells(sp, x, y, z)
     wx, wy, wz = _weights(tx), _weights(ty), _weights(tz)
     v = 0.0
     for i in range(4):

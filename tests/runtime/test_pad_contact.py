@@ -43,7 +43,8 @@ def test_where_the_touch_stops_with_a_nil_gradient_it_is_the_pads_nearest_point_
     wherever the touch ends with d's gradient in ν nil. It does not always get there: on
     the Barrett's flat pads d(S(ν)) is seldom convex (pad_contact.touch)."""
     from graspdb.runtime.hand_chain import chain, tangent_basis
-    from graspdb.runtime.pad_contact import _pad_points, _stencil_values, touch, touch_points
+    from graspdb.runtime.pad_contact import (STENCIL_STEP, _gradient, _pad_points,
+                                             _stencil_values, touch, touch_points)
 
     hand, surface, G = grasps
     ch = chain(hand)
@@ -56,8 +57,9 @@ def test_where_the_touch_stops_with_a_nil_gradient_it_is_the_pads_nearest_point_
         pts, nu = touch(ch.pads, np.arange(len(k)), R[0, k], o[0, k], surface, n0[0],
                         newton=40)
         points = _pad_points(ch.pads, np.arange(len(k)), R[0, k], o[0, k])
-        v = _stencil_values(points, surface, nu, 5e-4, range(5))
-        at_min = np.hypot(v[:, 1] - v[:, 2], v[:, 3] - v[:, 4]) / 1e-3 < 1e-6
+        # d's gradient on the touch's own stencil
+        v = _stencil_values(points, surface, nu, STENCIL_STEP, range(5))
+        at_min = np.hypot(*_gradient(v, STENCIL_STEP).T) < 1e-6
         d0 = surface.distance_estimate(pts)
         e1, e2 = tangent_basis(nu)
         for a, b in ((1, 0), (0, 1), (-1, 0), (0, -1), (1, 1), (-1, 1)):
@@ -114,12 +116,64 @@ def test_the_pad_rows_are_the_derivative_of_the_excess(grasps, monkeypatch):
         scale = np.maximum(np.abs(fd).max(axis=0), 1e-3)  # per finger
         # only where the touch found its minimum (d's gradient in ν nil): elsewhere the
         # touch solved again goes on descending, which is no motion of the hand's
+        h_s = pad_contact.STENCIL_STEP  # d's gradient on the touch's own stencil
         v = pad_contact._stencil_values(
             pad_contact._pad_points(ch.pads, np.arange(len(nu)), R[0, ch.contact_link],
-                                    o[0, ch.contact_link]), surface, nu, 5e-4, range(5))
-        g = np.hypot(v[:, 1] - v[:, 2], v[:, 3] - v[:, 4]) / 1e-3
-        at_min = g < 1e-6
+                                    o[0, ch.contact_link]), surface, nu, h_s, range(5))
+        at_min = np.hypot(*pad_contact._gradient(v, h_s).T) < 1e-6
         np.testing.assert_allclose(rows[at_min] / scale[at_min, None],
                                    fd.T[at_min] / scale[at_min, None], atol=0.05)
         checked += at_min.sum()
     assert checked > 0  # some touch reached its minimum; how many depends on the CPU
+
+
+@pytest.mark.parametrize("shape", ["sphere", "cylinder"])
+def test_a_flat_pad_tilted_from_its_touch_rolls_back_to_its_middle(shape):
+    """Known answer: a Barrett-like flat pad (semi-axes 1.4 × 26 × 13 mm grown by 8 mm)
+    held 2 mm above a sphere or a cylinder (radius 30 mm, axis along the pad's length)
+    with its axis through their centre touches with its middle, 2 mm away. From normals
+    tilted up to 0.15 rad (the pad's point then far out on its face or on its rim) the
+    touch finds it. 40 steps are given, far more than it took here (11 at most, from 0.15
+    rad towards (−1, 2, 0) on the sphere, where the first creep along the rim), so that
+    how many it takes on another CPU does not matter. The plain Newton steps before it
+    were left up to 152 mrad off on 11 of these 16 starts after 40 steps."""
+    from graspdb.hands.pads import FingertipPad, pad_frame
+    from graspdb.objects.superquadric import Superquadric
+    from graspdb.runtime.pad_contact import touch
+
+    r, gap = 0.03, 0.002
+    surface = Superquadric(r, r, r, 1.0, 1.0) if shape == "sphere" else \
+        Superquadric(r, 0.1, r, 1.0, 0.2)
+    pad = FingertipPad(np.zeros(3), pad_frame((0, 0, -1.0), (0, 1.0, 0)),
+                       np.array([0.0014, 0.026, 0.013]), 0.008, 75.0)
+    origin = np.array([0.0, 0.0, r + gap + 0.0014 + 0.008])
+    starts = []
+    for tilt in (0.05, 0.15):
+        for axis in ((1, 0, 0), (0, 1, 0), (1, 1, 0), (-1, 2, 0)):
+            a = np.array(axis, float) / np.linalg.norm(axis)
+            starts.append(np.cos(tilt) * np.array([0, 0, -1.0]) + np.sin(tilt) * a)
+    B = len(starts)
+    pts, nu = touch([pad], np.zeros(B, int), np.tile(np.eye(3), (B, 1, 1)),
+                    np.tile(origin, (B, 1)), surface, np.array(starts), newton=40)
+    np.testing.assert_allclose(nu, np.tile([0, 0, -1.0], (B, 1)), atol=2e-4)
+    np.testing.assert_allclose(surface.distance_estimate(pts), gap, atol=1e-7)
+
+
+def test_the_touch_step_is_newtons_where_d_is_convex_and_downhill_where_it_is_not():
+    """_descent: −H⁻¹g for a positive definite H; for an indefinite one a step along each
+    eigenvector against the gradient, of |g's part| / |λ| (a saddle-free Newton step)."""
+    from graspdb.runtime.pad_contact import _STENCIL, _descent
+
+    h = 1e-3
+    rng = np.random.default_rng(0)
+    for H in (np.array([[2.0, 0.5], [0.5, 1.0]]), np.array([[0.3, 0.8], [0.8, -0.4]])):
+        g = rng.normal(size=2) * 0.01
+        # the 7 stencil values of the quadratic g·x + xᵀHx/2 (exact for its differences)
+        v = np.array([g @ (h * s) + 0.5 * (h * s) @ H @ (h * s) for s in _STENCIL])[None]
+        step = _descent(v, h)[0]
+        lam, V = np.linalg.eigh(H)
+        # −|H|⁻¹ g, which for a positive definite H is −H⁻¹ g
+        np.testing.assert_allclose(step, -V @ ((V.T @ g) / np.abs(lam)), rtol=1e-6)
+        if np.all(lam > 0):
+            np.testing.assert_allclose(step, -np.linalg.solve(H, g), rtol=1e-6)
+        assert step @ g < 0
