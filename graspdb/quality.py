@@ -144,17 +144,27 @@ def ferrari_canny_epsilon(wrenches: np.ndarray, joggle: bool = False) -> float:
     one. The verifier keeps the exact hull; the service's check, which compares
     with an ε_min of 2e-3, joggles.
     """
+    return epsilon_and_facets(wrenches, joggle)[0]
+
+
+def epsilon_and_facets(wrenches: np.ndarray, joggle: bool = False
+                       ) -> tuple[float, np.ndarray | None]:
+    """(ferrari_canny_epsilon, the hull's unit outward facet normals (M, 6)), the normals
+    None where there is no hull (ε 0). Along a facet's normal u the hull reaches ε_u (its
+    distance); a larger set of wrenches reaches max_k w_k·u there, and its ε is at most
+    that: the service's check bounds the full pyramids' ε by the half pyramids' facets."""
     w = _check_wrenches(wrenches)
     if w.shape[0] <= WRENCH_DIM or np.linalg.matrix_rank(w) < WRENCH_DIM:
-        return 0.0
+        return 0.0, None
     try:
         hull = ConvexHull(w, qhull_options="QJ") if joggle else ConvexHull(w)
     except QhullError:
         # Linear rank 6 but affinely flat: the origin cannot be interior.
-        return 0.0
+        return 0.0, None
     normals, offsets = hull.equations[:, :-1], hull.equations[:, -1]
     # Normals are unit already; renormalising guards against merged facets.
-    return float(np.min(-offsets / np.linalg.norm(normals, axis=1)))
+    length = np.linalg.norm(normals, axis=1)
+    return float(np.min(-offsets / length)), normals / length[:, None]
 
 
 def positively_spans(wrenches: np.ndarray, tol: float = 1e-9) -> bool:

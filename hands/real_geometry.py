@@ -199,15 +199,23 @@ class HandGeometry:
             if k not in self.meshes or not np.any(s):
                 continue
             dense, tree = _dense_samples(self._dense_keys[k], *self.meshes[k])
-            if radius == REFINE_RADIUS:  # the neighbours of every coarse sample, found once
-                near = _rows(self._neighbours(k), np.flatnonzero(s), len(dense))
+            R, o = (np.asarray(a, float) for a in link_frames[k])
+            kernel = _refine_kernel() if radius == REFINE_RADIUS else None
+            if kernel is not None:  # compiled: the union and the transform in one pass
+                indptr, indices = self._neighbours(k)
+                near, moved = kernel.near_points(indptr, indices, np.flatnonzero(s), dense,
+                                                 np.ascontiguousarray(R),
+                                                 np.ascontiguousarray(o.ravel()))
             else:
-                near = np.unique(np.concatenate(tree.query_ball_point(v[s], radius))
-                                 .astype(int))
+                if radius == REFINE_RADIUS:  # the neighbours of every coarse sample, once
+                    near = _rows(self._neighbours(k), np.flatnonzero(s), len(dense))
+                else:
+                    near = np.unique(np.concatenate(tree.query_ball_point(v[s], radius))
+                                     .astype(int))
+                moved = dense[near] @ R.T + o.ravel()
             if not len(near):
                 continue
-            R, o = (np.asarray(a, float) for a in link_frames[k])
-            out.append(dense[near] @ R.T + o.ravel())
+            out.append(moved)
             owners.append(k)
             counts.append(len(near))
         if not out:
@@ -251,6 +259,16 @@ class HandGeometry:
 
 
 _DENSE: dict = {}  # mesh digest → (samples, their KD-tree): per process, not pickled
+
+
+@lru_cache(maxsize=1)
+def _refine_kernel():
+    """hands/refine_kernel.py where numba is installed, else None: the numpy below."""
+    try:
+        from graspdb.hands import refine_kernel
+    except ModuleNotFoundError:
+        return None
+    return refine_kernel
 
 
 def _rows(csr: tuple[np.ndarray, np.ndarray], rows: np.ndarray, size: int) -> np.ndarray:

@@ -81,10 +81,12 @@ def beyond_reach(engine: str):
     return load_beyond_reach
 
 
-def epsilon_bound(w: np.ndarray) -> float:
-    """An upper bound of the Ferrari–Canny ε of wrenches w (K, 6): a ball of radius ε
-    about the origin inside their hull reaches along every unit direction u no further
-    than the hull, ε ≤ max_k w_k·u. Cheap (30 µs); measured on the default libraries'
-    samples, it shows ε < ε_min for 38–57 % (iCub) and 8–17 % (Barrett) of those that
-    fail, before qhull (2.5 ms) is asked."""
-    return float((w @ DIRECTIONS).max(axis=0).min())
+def epsilon_bound(w: np.ndarray, directions: np.ndarray = DIRECTIONS) -> float:
+    """An upper bound of the Ferrari–Canny ε of wrenches w (K, 6) where the origin is
+    inside their hull: a ball of radius ε about it reaches along every unit direction u
+    (``directions``' columns, (6, M)) no further than the hull, ε ≤ max_k w_k·u. Cheap (30
+    µs with DIRECTIONS); measured on the default libraries' samples, it shows ε < ε_min
+    for 38–57 % (iCub) and 8–17 % (Barrett) of those that fail, before qhull (2.5 ms) is
+    asked. Along a smaller hull's facet normals it bounds a larger one's (the check's
+    half and full pyramids)."""
+    return float((w @ directions).max(axis=0).min())

@@ -169,11 +169,14 @@ def pad_samples(pad, n: int = 96) -> tuple[np.ndarray, np.ndarray]:
     return (nu[keep], pts[keep]) if np.any(keep) else (pad.axis[None], pad.middle[None])
 
 
-def chain_points(hand: HandModel, position, quaternion_xyzw, theta):
+def chain_points(hand: HandModel, position, quaternion_xyzw, theta, jacobians: bool = True):
     """hands.kinematics.hand_points_in_object of the palm pose (3,) m, (4,) xyzw and the
     angles θ (nθ,) rad (θ projected onto the couplings, as there), from the chain's one pass
     over the joints: the sample check's kinematics at a tenth of the generic evaluator's
-    time (which is written once for numpy and CasADi, one point at a time)."""
+    time (which is written once for numpy and CasADi, one point at a time). Without
+    ``jacobians`` the pads' middles' Jacobians are left out (``contact_jacobians`` empty):
+    the check takes them at its own contacts (``point_jacobians``), and they were 40 % of
+    this call."""
     from graspdb.hands.kinematics import HandPoints, quat_to_matrix
 
     ch = chain(hand)
@@ -196,8 +199,9 @@ def chain_points(hand: HandModel, position, quaternion_xyzw, theta):
     centres = list(np.einsum("sij,sj->si", R[ch.sphere_link], ch.sphere_local)
                    + o[ch.sphere_link]) if len(ch.sphere_link) else []
     hp = HandPoints(pts, normals, hints, [], centres, frames, axes)
-    hp.contact_jacobians.extend(point_jacobians(hand, hp, [c.link for c in hand.contacts],
-                                                np.array(pts)))
+    if jacobians:
+        hp.contact_jacobians.extend(point_jacobians(hand, hp, [c.link for c in hand.contacts],
+                                                    np.array(pts)))
     return hp
 
 

@@ -349,3 +349,22 @@ def signed_and_normal(mesh: MeshLookup, p, radius: float = NORMAL_RADIUS
     n = mean_normals(found, m.centroids, m.weighted, m.pseudo, m.grid, m.cen_start, m.cen_ids,
                      float(radius), m.vf_start, m.vf_ids, m.face_vertices)
     return signs(P, found, m.pseudo), n
+
+
+@njit(cache=True)
+def cell_values(table, origin, cell, P, outside):
+    """(N,) the value of ``table`` (nx, ny, nz) in the cell of ``cell`` m (its corner at
+    ``origin`` (3,)) holding each point P (N, 3), or ``outside`` beyond the table: the
+    TruthMesh's local error bound (runtime/truth_checks.py), which numpy's floor, bounds
+    test and fancy index cost 80–100 µs a call of a few hundred points."""
+    nx, ny, nz = table.shape
+    out = np.empty(len(P))
+    for i in range(len(P)):
+        ix = math.floor((P[i, 0] - origin[0]) / cell)
+        iy = math.floor((P[i, 1] - origin[1]) / cell)
+        iz = math.floor((P[i, 2] - origin[2]) / cell)
+        if 0 <= ix < nx and 0 <= iy < ny and 0 <= iz < nz:
+            out[i] = table[ix, iy, iz]
+        else:
+            out[i] = outside
+    return out

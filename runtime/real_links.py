@@ -68,7 +68,7 @@ def near_samples(surface, geometry, link_frames: dict, engine: str = "auto",
     if gap is None:
         return np.ones(len(label), bool)
     if truth is not None:
-        gap = gap - truth.local_bound(world, wide=True)
+        gap = gap - truth.local_bound(world, wide=True, engine=engine)
     return (gap <= REFINE_MARGIN + CULL_MARGIN)[label]
 
 

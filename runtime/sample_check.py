@@ -132,8 +132,8 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
     on which the contacts, spheres and real links are checked as the verifier checks them,
     in place of the rules that distrust a fitted surface (``sharp_contact``,
     ``normal_margin``)."""
-    from graspdb.quality import (ferrari_canny_epsilon, friction_cone_edges_many,
-                                 load_wrenches, positively_spans,
+    from graspdb.quality import (epsilon_and_facets, ferrari_canny_epsilon,
+                                 friction_cone_edges_many, load_wrenches, positively_spans,
                                  primitive_wrenches)
 
     failed: list[str] = []
@@ -161,7 +161,7 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
         # candidates on the YCB soup can end here (its rim), at 0.09 ms instead of 0.57
         # (the iCub and the Barrett, 60 held-out requests, 2026-12-24)
         return SampleCheck(False, tuple(failed), pts, n, d_max, float("inf"), float("nan"))
-    hp = chain_points(hand, position, quaternion_xyzw, theta)
+    hp = chain_points(hand, position, quaternion_xyzw, theta, jacobians=False)
     for j, c in enumerate(hand.contacts):
         R, o = (np.asarray(v, float) for v in hp.link_frames[c.link])
         nu = -(n[j] @ R)
@@ -232,13 +232,20 @@ def check_sample(hand: HandModel, surface, position, quaternion_xyzw, theta, con
         # smaller ε) at a fifth of qhull's time in 6-D (0.5 against 2.5 ms, 3 fingers); the
         # full pyramids only where that falls short of ε_min (measured on the default
         # libraries' samples: enough for 94 % (Barrett) and 50 % (iCub) of those that pass)
-        half_s = 0.0
+        half_s, facets = 0.0, None
         if s.cone_sides % 2 == 0 and s.cone_sides >= 6:
             sides, t = s.cone_sides // 2, time.perf_counter()
-            eps = ferrari_canny_epsilon(w.reshape(len(pts), s.cone_sides, 6)[:, ::2]
-                                        .reshape(-1, 6), joggle=True)
+            eps, facets = epsilon_and_facets(w.reshape(len(pts), s.cone_sides, 6)[:, ::2]
+                                             .reshape(-1, 6), joggle=True)
             half_s = time.perf_counter() - t
-        if not eps >= s.epsilon_min:
+        if not eps >= s.epsilon_min and facets is not None and \
+                (reach := epsilon_bound(w, facets.T)) < s.epsilon_min:
+            # the full pyramids reach less than ε_min along one of the half's facet normals,
+            # so their ε is less (a ball of radius ε fits under every support): refused
+            # without their hull, five times the half's (``eps`` is that upper bound)
+            eps, sides = reach, s.cone_sides
+            failed.append("force_closure")
+        elif not eps >= s.epsilon_min:
             # the full pyramids' hull cannot be stopped once begun, and takes about five
             # times the half's (iCub: 3.4 against 0.7 ms): begun only if that fits
             if late(None if deadline is None else deadline - FULL_HULL_FACTOR * half_s):

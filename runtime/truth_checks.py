@@ -93,19 +93,25 @@ class TruthMesh:
         return cls(mesh, 2.0 * float(err), lo, table,
                    maximum_filter(table, size=3, mode="nearest"))
 
-    def local_bound(self, p, wide: bool = False) -> np.ndarray:
+    def local_bound(self, p, wide: bool = False, engine: str = "auto") -> np.ndarray:
         """(N,) m: how far the grid's distance may be from the mesh's at points p (N, 3):
         the cell's bound, or ``bound`` beyond the measured cells (inf where unknown).
-        ``wide``: anywhere within 1 cm of each point."""
+        ``wide``: anywhere within 1 cm of each point. Compiled where the engine allows
+        (runtime/mesh_kernel.py ``cell_values``: the check asks it four times)."""
         p = np.asarray(p, float).reshape(-1, 3)
-        every = np.full(len(p), np.inf if self.bound is None else self.bound)
+        every = np.inf if self.bound is None else self.bound
         table = self.wide if wide else self.cells
         if table is None:
-            return every
+            return np.full(len(p), every)
+        kernel = _kernel(engine)
+        if kernel is not None:
+            return kernel.cell_values(table, self.cells_origin, ERROR_CELL,
+                                      np.ascontiguousarray(p), every)
+        out = np.full(len(p), every)
         idx = np.floor((p - self.cells_origin) / ERROR_CELL).astype(int)
         inside = np.all((idx >= 0) & (idx < table.shape), axis=1)
-        every[inside] = table[tuple(idx[inside].T)]
-        return every
+        out[inside] = table[tuple(idx[inside].T)]
+        return out
 
     def signed(self, p, engine: str = "auto") -> np.ndarray:
         """Signed distance (N,) m to the mesh (< 0 inside)."""
@@ -131,7 +137,7 @@ class TruthMesh:
         sd = np.array(sd_grid, float)
         p = np.asarray(p, float).reshape(-1, 3)
         limit = np.broadcast_to(np.asarray(limit, float), sd.shape)
-        ask = sd < limit + self.local_bound(p)
+        ask = sd < limit + self.local_bound(p, engine=engine)
         kernel = _kernel(engine)
         idx = np.flatnonzero(ask)
         for start in range(0, len(idx), CHUNK):

@@ -67,11 +67,15 @@ PARTS = {  # part of the product → (its files, the extras a user installs for 
     # the sampler's own modules and what it loads: the checks, a mesh library's surface
     # and its truth mesh
     # (a superquadric's module imports scipy too, and casadi only for the builder's program)
+    # (and the real links' compiled refinement, hands/refine_kernel.py: numba)
     "sampler": (_files("runtime/*.py", "graspdb/quality.py", "objects/base.py",
                        "objects/sdf_grid.py", "objects/documents.py",
-                       "objects/mesh_lookup.py"), ("sample",)),
+                       "objects/mesh_lookup.py", "hands/refine_kernel.py"), ("sample",)),
+    # hands/refine_kernel.py is imported only where numba is installed (real_geometry
+    # falls back to its numpy)
     "builder": (_files("hands/*.py", "objects/*.py", "builder/*.py", "graspdb/*.py",
-                       exclude=("cli_serve.py", "cli_track.py", "cli_validate.py")),
+                       exclude=("cli_serve.py", "cli_track.py", "cli_validate.py",
+                                "refine_kernel.py")),
                 ("build", "report")),
     "physics": (_files("builder/physics/*.py", "graspdb/cli_validate.py"), ("physics",)),
 }

@@ -157,3 +157,37 @@ def test_the_joggled_hull_gives_the_exact_epsilon(sides):
     assert closed >= 5  # the cases include closed grasps
     two = primitive_wrenches(*sphere_grasp(np.array([[1.0, 0, 0], [-1.0, 0, 0]]), 0.5), RADIUS)
     assert ferrari_canny_epsilon(two, joggle=True) == 0.0  # rank 5: no ball, as exact
+
+
+def test_the_half_pyramids_facets_bound_the_full_pyramids_epsilon():
+    """Along any unit u a ball of radius ε inside a hull stays under its support max_k w_k·u,
+    so the support of the full pyramids' wrenches along the half pyramids' facet normals
+    (epsilon_and_facets) bounds their ε from above where the origin is inside (ε > 0), and
+    the half's ε from below (their hull holds the half's); so a support below ε_min means
+    an ε below it. On 150 random three- and four-finger grasps on a sphere."""
+    from graspdb.quality import (epsilon_and_facets, ferrari_canny_epsilon,
+                                 friction_cone_edges_many, primitive_wrenches)
+
+    rng = np.random.default_rng(7)
+    below = 0
+    for _ in range(150):
+        f = int(rng.integers(3, 5))
+        n = rng.normal(size=(f, 3))
+        n /= np.linalg.norm(n, axis=1, keepdims=True)
+        p = 0.04 * n
+        w = primitive_wrenches(p, friction_cone_edges_many(-n, 0.5, 8), 0.05)
+        eps_half, facets = epsilon_and_facets(w.reshape(f, 8, 6)[:, ::2].reshape(-1, 6))
+        eps_full = ferrari_canny_epsilon(w)
+        if facets is None:
+            assert eps_half == 0.0
+            continue
+        np.testing.assert_allclose(np.linalg.norm(facets, axis=1), 1.0)
+        reach = float((w @ facets.T).max(axis=0).min())
+        if eps_full > 0:
+            assert eps_full <= reach + 1e-12
+        if eps_half > 0:
+            assert eps_half <= eps_full + 1e-12
+        if reach < 0.002:
+            assert eps_full < 0.002
+            below += 1
+    assert below > 0  # the bound refuses some of these without the full hull

@@ -42,6 +42,29 @@ def test_the_neighbours_found_once_are_the_searchs(geometry):
         assert len(_rows(geometry._neighbours(k), np.zeros(0, int), len(dense))) == 0
 
 
+def test_the_compiled_refinement_is_numpys(geometry):
+    """hands/refine_kernel.py's near_points, where numba is installed: the same union of
+    CSR rows as _rows and the same points as numpy's transform of them, for random seeds
+    and link frames on every link with a mesh (none seeded too)."""
+    pytest.importorskip("numba")
+    from graspdb.hands.real_geometry import _dense_samples, _rows
+    from graspdb.hands.refine_kernel import near_points
+
+    rng = np.random.default_rng(1)
+    for k in geometry.meshes:
+        v = geometry.samples[k]
+        dense, _ = _dense_samples(geometry._dense_keys[k], *geometry.meshes[k])
+        indptr, indices = geometry._neighbours(k)
+        R = np.linalg.qr(rng.normal(size=(3, 3)))[0]  # a random orthonormal frame
+        o = rng.normal(size=3) * 0.1
+        for share in (0.0, 0.02, 0.3):
+            seeds = np.flatnonzero(rng.uniform(size=len(v)) < share)
+            near, moved = near_points(indptr, indices, seeds, dense, R, o)
+            want = _rows((indptr, indices), seeds, len(dense))
+            np.testing.assert_array_equal(near, want)
+            np.testing.assert_allclose(moved, dense[want] @ R.T + o, rtol=0, atol=1e-15)
+
+
 def test_refine_at_another_radius_still_searches(geometry):
     from graspdb.hands.real_geometry import REFINE_RADIUS
 

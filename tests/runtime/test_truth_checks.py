@@ -41,6 +41,12 @@ def test_the_grids_local_error_bound_holds_at_points_it_was_not_measured_at(can_
     assert np.all(truth.local_bound(p, wide=True) >= bound)
     # far from the measured cells: the global bound
     assert truth.local_bound([[1.0, 1.0, 1.0]])[0] == truth.bound
+    # the compiled lookup (where numba is installed) is numpy's, cell for cell
+    far = np.array([[1.0, 1.0, 1.0], [-1.0, 0.0, 0.0]])
+    for wide in (False, True):
+        q = np.vstack([p, far])
+        np.testing.assert_array_equal(truth.local_bound(q, wide, engine="auto"),
+                                      truth.local_bound(q, wide, engine="numpy"))
 
 
 def test_corrected_asks_the_mesh_only_where_the_grid_leaves_a_doubt(can_grid):
