@@ -83,7 +83,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--starts", type=int, default=126)
     ap.add_argument("--hands", nargs="+", default=["barrett", "icub", "allegro"])
-    ap.add_argument("--objects", nargs="+", default=list(MESHES))
+    ap.add_argument("--objects", nargs="+", default=list(MESHES), choices=MESHES)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--scheme", default="facing", choices=("facing", "paper"),
                     help="the start scheme (default facing: builder/facing_starts.py)")

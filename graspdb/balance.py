@@ -59,7 +59,6 @@ def _balance_block(p, e, jac, tau_max, f_max, torque_length):
     n_joints = tau_max.shape[0]
     g = primitive_wrenches(p, e, torque_length).T  # (6, F*m), torque rows / L
     t_map = np.einsum("fkn,fik->nfi", jac, e).reshape(n_joints, f * m)  # tau = T a
-    n_a = f * m
     # u_k >= |tau_k| (and u_k <= tau_max_k by the bounds)
     eye_n = np.eye(n_joints)
     finger_sum = np.kron(np.eye(f), np.ones((1, m)))

@@ -64,7 +64,6 @@ def _reroot(desc: HandDescription, palm: str):
     while chain[-1] in by_child and not by_child[chain[-1]].revolute:
         T_up = by_child[chain[-1]].origin @ T_up
         chain.append(by_child[chain[-1]].parent)
-    anchor = chain[-1]
     to_palm = {palm: np.eye(4)}  # merged link → transform into the palm frame
     T_anchor_in_palm = np.linalg.inv(T_up)
     T = T_anchor_in_palm
