@@ -27,9 +27,18 @@ def test_synth_json_reports_every_field_another_program_needs(capsys):
     assert doc["margins"]["all_loads"] is False  # no --all-loads and no sidecar to say it
 
 
-def test_synth_plans_within_the_friction_margin_it_is_given(capsys):
-    assert main(["synth", "--hand", "barrett", "--starts", "6", "--mu", "0.5",
-                 "--friction-margin", "0.3", "--json"]) == 0
+def test_synth_plans_within_the_friction_margin_it_is_given(capsys, monkeypatch):
+    from graspdb.builder.synth import program_for
+
+    # the margin shapes the program's cones, so it is a program of its own: solved in
+    # CasADi's VM here rather than compiled (45 s of gcc on a cold cache); the process's
+    # programs are dropped after, so that no later test is handed this VM one
+    monkeypatch.setenv("GRASPDB_COMPILE", "0")
+    try:
+        assert main(["synth", "--hand", "barrett", "--starts", "6", "--mu", "0.5",
+                     "--friction-margin", "0.3", "--json"]) == 0
+    finally:
+        program_for.cache_clear()
     doc = json.loads(capsys.readouterr().out)
     assert doc["margins"]["friction"] == 0.3
     # the forces of the solves that converged keep inside μ(1 − m_μ) (how many converge

@@ -191,10 +191,11 @@ def test_a_unit_that_raises_fails_only_its_library(tmp_path):
 
 
 def test_kill_9_and_resume_loses_and_duplicates_nothing(tmp_path):
-    # 504 trials (~10 s of solving): the kill after the 6th journaled trial must land long
-    # before the library is finished and its journal removed, even when this test process
-    # is starved on a loaded machine (60 trials, ~1.5 s, once finished before the kill)
-    spec_path = write_spec(tmp_path, starts={"count": 126}, weight_ratios=[0.22, 0.44])
+    # 126 trials (40–80 s of one worker's solving and checking, 2026-12-25): the kill after
+    # the 6th journaled trial must land long before the library is finished and its journal
+    # removed, even when this test process is starved on a loaded machine (60 trials, then
+    # ~1.5 s, once finished before the kill); the resume solves the other ~120 on two
+    spec_path = write_spec(tmp_path, mu=[0.9], starts={"count": 126})
     lib = tmp_path / "libs" / "barrett_cylinder.h5"
     journal = Path(f"{lib}.journal")
     cmd = [sys.executable, "-m", "graspdb.cli", "build", str(spec_path), "--workers", "1",
@@ -222,7 +223,7 @@ def test_kill_9_and_resume_loses_and_duplicates_nothing(tmp_path):
     report = build(load_spec(spec_path), workers=2, quiet=True)
     assert [o.status for o in report.libraries] == ["resumed"]
     after = trials_by_key(lib)
-    assert len(after) == 504 and set(before) | checkpointed <= set(after)
+    assert len(after) == 126 and set(before) | checkpointed <= set(after)
     for k, t in before.items():
         np.testing.assert_array_equal(after[k][1], t["palm_position"])
     assert not journal.exists()

@@ -264,7 +264,9 @@ def test_all_loads_adds_forces_for_the_weight_along_each_axis_and_they_verify():
     from graspdb.builder.margins import Margins
 
     hand, obj = load_hand("barrett"), cylinder()
-    opts = ProgramOptions(margins=Margins(all_loads=True))
+    # in CasADi's VM: compiling this program costs 90–150 s of gcc on a cold cache, and
+    # the compiled path is tests/builder/test_compiled.py's (the same function either way)
+    opts = ProgramOptions(margins=Margins(all_loads=True), compile=False)
     prog = program_for(hand, Superquadric, 5, opts)
     d = prog.describe()
     assert d["variables"]["beta"] == 6 * 3 * 8
@@ -317,7 +319,8 @@ def test_a_guess_moves_between_programs_with_and_without_the_axis_loads(barrett_
     from graspdb.builder.margins import Margins
 
     hand = load_hand("barrett")
-    loads = program_for(hand, Superquadric, 5, ProgramOptions(margins=Margins(all_loads=True)))
+    loads = program_for(hand, Superquadric, 5,  # the VM's: no solve here
+                        ProgramOptions(margins=Margins(all_loads=True), compile=False))
     start = paper_starts(0.05, palm_normal=hand.palm_normal)[3]
     small = barrett_program.initial_guess(start.position, start.quaternion)
     small += np.linspace(0.0, 0.1, small.size)  # every entry its own value

@@ -189,18 +189,27 @@ def _allegro_variant(shared_data, tmp_path, distal: str) -> Path:
     return out
 
 
+@pytest.fixture(scope="module")
+def shipped_allegro(shared_data):
+    """The shared Allegro with its shipped sidecar, imported once (8 s: its mesh covers)."""
+    from graspdb.hands.assemble import import_hand
+
+    return import_hand(shared_data / ALLEGRO, "hands/sidecars/allegro_right.yaml").model
+
+
 @pytest.mark.parametrize("distal", [
     '<joint axis="0 -1 0" range="-1.618 0.227"/>',  # the same hand, the axis written the other way
     '<joint range="-1.0 0.1"/>',  # a tip joint that mostly bends back: the finger still closes
 ])
-def test_the_default_pad_faces_where_the_whole_finger_closes(shared_data, tmp_path, distal):
+def test_the_default_pad_faces_where_the_whole_finger_closes(shared_data, tmp_path, distal,
+                                                             shipped_allegro):
     """The pad side comes from the finger's flexion range over all its parallel joints, not
     from the last joint's range alone (which put it on the back of a fingertip whose distal
     range was mostly negative)."""
     from graspdb.hands.assemble import import_hand
 
     sidecar = "hands/sidecars/allegro_right.yaml"
-    ref = import_hand(shared_data / ALLEGRO, sidecar).model
+    ref = shipped_allegro
     var = import_hand(_allegro_variant(shared_data, tmp_path, distal), sidecar).model
     for a, b in zip(ref.contacts, var.contacts):
         np.testing.assert_allclose(b.normal, a.normal, atol=1e-9)

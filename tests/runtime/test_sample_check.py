@@ -239,7 +239,8 @@ def test_grasps_planned_for_all_six_loads_pass_the_service_check_with_forces_wit
 
     hand, obj = load_hand("barrett"), cylinder()
     margins = Margins(all_loads=True)
-    opts = ProgramOptions(margins=margins)
+    # in CasADi's VM, as in tests/builder/test_program.py: no 90–150 s compile for it
+    opts = ProgramOptions(margins=margins, compile=False)
     trial = TrialParams(0.9, hand.weight_for_ratio(0.44))
     settings = CheckSettings(mu=0.9, weight=trial.weight, friction_margin=margins.friction,
                              epsilon_min=margins.epsilon_min,
