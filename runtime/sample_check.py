@@ -59,7 +59,14 @@ from graspdb.runtime.truth_checks import (TRUTH_PENETRATION_TOL, truth_clearance
                                           truth_closure, truth_contacts)
 
 CONTACT_TOL = 5e-4  # m
-PAD_TOL = 2.5e-4  # m
+# m: a contact to where its pad touches for the surface's normal there. The verifier's own
+# test (builder/verify.py pad_distance, 0.5 mm) on the same surface, normal and support, so
+# the margin is only for rounding, which the Barrett's flat pad (~0.49 m/rad) turns into
+# well under a micrometre. At 0.25 mm it refused 69 of 673 converged candidates on the
+# default Barrett library, the touch 0.27–0.43 mm off on half of them (d = g/‖∇g‖ has its
+# minimum over the pad a little off where the normals oppose); at 0.45 mm, 35, and the
+# verifier took all 248 accepted (60 held-out requests, bench/sampler_untimed's, 2026-12-25)
+PAD_TOL = 4.5e-4
 CLEARANCE_TOL = 1e-6  # m: no overlap beyond the solver's rounding (stored grasps touch at −1e-8)
 JOINT_TOL = 1e-6  # rad, as the verifier (IPOPT keeps bounds to about that)
 TILT_TOL = 0.01  # deg beyond the pad's touching part (the verifier allows 1°)
