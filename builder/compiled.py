@@ -4,7 +4,9 @@ The SX virtual machine spends most of an IPOPT iteration in the Lagrangian Hessi
 same derivatives as generated C (gcc -O1) run about 1.8× faster per iteration (measured in
 bench/solver_speed.py). The library is keyed by a hash of the generated code, so a changed
 hand, object kind or option gets its own file, and concurrent workers never see a half-
-written one (write to a temporary name, then rename).
+written one (write to a temporary name, then rename). Workers that need the same library at
+once take turns on a lock file beside it, so one compiles and the others load its result
+(a fresh nightly's pool would otherwise run one 50–150 s compile per worker, all the same).
 
 A shared library is code this process runs, so the cache is not trusted by name: each
 library's sha256 is recorded next to it when it is compiled (``<name>.so.sha256``) and
@@ -14,6 +16,7 @@ folder that another user owns or that group or others may write is refused.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import shutil
@@ -104,13 +107,35 @@ def _compile(target: Path, sources: list[Path], cc: str, flags: tuple[str, ...],
     see half; its sha256 recorded beside it."""
     if _trusted(target):
         return target
-    partial = target.with_suffix(f".{os.getpid()}.tmp")
-    proc = subprocess.run([cc, "-fPIC", "-shared", *map(str, sources), "-o", str(partial),
-                           *flags], capture_output=True, text=True)
-    if proc.returncode != 0:
-        raise SolverError(f"compiling {what} failed: {proc.stderr[-2000:]}")
-    stamp_tmp = _stamp(partial)
-    stamp_tmp.write_text(_digest(partial) + "\n")
-    os.replace(partial, target)
-    os.replace(stamp_tmp, _stamp(target))
+    with _turn(target):
+        if _trusted(target):  # compiled by another process while this one waited
+            return target
+        partial = target.with_suffix(f".{os.getpid()}.tmp")
+        proc = subprocess.run([cc, "-fPIC", "-shared", *map(str, sources), "-o",
+                               str(partial), *flags], capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise SolverError(f"compiling {what} failed: {proc.stderr[-2000:]}")
+        stamp_tmp = _stamp(partial)
+        stamp_tmp.write_text(_digest(partial) + "\n")
+        os.replace(partial, target)
+        os.replace(stamp_tmp, _stamp(target))
     return target
+
+
+@contextlib.contextmanager
+def _turn(target: Path):
+    """Held while this process compiles ``target``: an exclusive lock on ``<name>.lock`` in
+    the (checked, owner-only) cache folder, released when the process ends too. Where
+    there is no fcntl (not POSIX), no lock: concurrent compiles then repeat the work,
+    which the rename keeps harmless."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover (Windows)
+        yield
+        return
+    fd = os.open(target.with_name(target.name + ".lock"), os.O_RDWR | os.O_CREAT, 0o600)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)  # closing releases the lock

@@ -1,6 +1,9 @@
 """The compiled-program cache: generated C built once, keyed by the code, then reused."""
 
 import hashlib
+import os
+import subprocess
+import sys
 
 import casadi as ca
 import numpy as np
@@ -56,3 +59,28 @@ def test_a_cache_others_may_write_is_refused(tmp_path, monkeypatch):
     monkeypatch.setenv("GRASPDB_CACHE", str(folder))
     with pytest.raises(SolverError, match="writable by group or others .mode 777.*chmod 700"):
         compiled_c_library(b"int one(void) { return 1; }\n", "one", compiler() or "cc")
+
+
+_COMPILE_ONCE = """
+import sys
+from graspdb.builder.compiled import compiled_c_library
+print(compiled_c_library(b"double thrice(double x) { return 3 * x; }\\n", "thrice", sys.argv[1]))
+"""
+
+
+@pytest.mark.skipif(compiler() is None or sys.platform == "win32",
+                    reason="needs a C compiler and POSIX locks")
+def test_processes_that_need_one_library_at_once_compile_it_once(tmp_path):
+    """Four processes asking for the same library together: the compiler runs once (a
+    wrapper logs each call and dawdles, so the four overlap), all four get the file."""
+    log = tmp_path / "calls.log"
+    wrapper = tmp_path / "slow-cc"
+    wrapper.write_text(f"#!/bin/sh\necho called >> {log}\nsleep 1\nexec {compiler()} \"$@\"\n")
+    wrapper.chmod(0o700)
+    env = {**os.environ, "GRASPDB_CACHE": str(tmp_path / "cache")}
+    procs = [subprocess.Popen([sys.executable, "-c", _COMPILE_ONCE, str(wrapper)], env=env,
+                              stdout=subprocess.PIPE, text=True) for _ in range(4)]
+    paths = {p.communicate(timeout=120)[0].strip() for p in procs}
+    assert all(p.returncode == 0 for p in procs)
+    assert len(paths) == 1 and os.path.exists(paths.pop())
+    assert log.read_text().splitlines() == ["called"]
