@@ -106,9 +106,12 @@ def test_the_build_records_the_refused_cell_and_says_why(tmp_path, capsys):
     from graspdb.builder.build import build
     from graspdb.databases import GraspLibrary
 
+    # solved in CasADi's VM (the spec's solver.compile): the all-loads program's gcc run is
+    # 90–150 s on a cold cache, and tests/builder/test_compiled.py covers compiling
     doc = {"name": "strong", "hands": [{"builtin": "barrett", "all_loads": True}],
            "objects": ["cylinder"], "mu": [0.5], "weight_ratios": [0.22, 0.6],
-           "starts": {"count": 2}, "output": str(tmp_path / "libs")}
+           "starts": {"count": 2}, "output": str(tmp_path / "libs"),
+           "solver": {"compile": False}}
     spec = parse_spec(doc, tmp_path, "(test)")
     report = build(spec, workers=1, quiet=False)
     said = capsys.readouterr().err
