@@ -200,18 +200,19 @@ class HandGeometry:
                 continue
             dense, tree = _dense_samples(self._dense_keys[k], *self.meshes[k])
             R, o = (np.asarray(a, float) for a in link_frames[k])
-            kernel = _refine_kernel() if radius == REFINE_RADIUS else None
-            if kernel is not None:  # compiled: the union and the transform in one pass
+            if radius != REFINE_RADIUS:
+                near = np.unique(np.concatenate(tree.query_ball_point(v[s], radius))
+                                 .astype(int))
+                moved = dense[near] @ R.T + o.ravel()
+            elif (kernel := _refine_kernel()) is not None:
+                # compiled: the union of the neighbours found once and the transform, in
+                # one pass
                 indptr, indices = self._neighbours(k)
                 near, moved = kernel.near_points(indptr, indices, np.flatnonzero(s), dense,
                                                  np.ascontiguousarray(R),
                                                  np.ascontiguousarray(o.ravel()))
-            else:
-                if radius == REFINE_RADIUS:  # the neighbours of every coarse sample, once
-                    near = _rows(self._neighbours(k), np.flatnonzero(s), len(dense))
-                else:
-                    near = np.unique(np.concatenate(tree.query_ball_point(v[s], radius))
-                                     .astype(int))
+            else:  # the neighbours of every coarse sample, found once
+                near = _rows(self._neighbours(k), np.flatnonzero(s), len(dense))
                 moved = dense[near] @ R.T + o.ravel()
             if not len(near):
                 continue
