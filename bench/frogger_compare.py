@@ -7,7 +7,9 @@ independent check, on the shared YCB meshes.
 FRoGGeR (Li et al., "Fast Robust Grasp Generation via the Min-Weight Metric"; its own
 floating Allegro model and heuristic starts, through bench/frogger_side.py in an
 environment that has it) and graspdb (`graspdb build` of the Allegro from its MJCF +
-sidecar: facing starts, weight ratio 0.22, one worker, the nightly's Allegro policy), both
+sidecar: facing starts, one worker, the nightly's Allegro policy; ``--task payload``, the
+default, at weight ratio 0.22 held along all six axes, or ``--task closure``, FRoGGeR's own
+task: force closure with no payload), both
 at ``--mu`` (0.5)
 run at the same time, one per core (FRoGGeR on core 1, graspdb on core 0, each pinned, one
 thread each), one mesh after the other. FRoGGeR is stopped after ``--minutes`` or
@@ -102,13 +104,25 @@ def check_frogger(npz: Path, mesh_file: str, mu: float) -> dict:
     return out
 
 
-def graspdb_run(data: Path, obj: str, starts: int, mu: float, folder: Path):
+#: graspdb's task beside FRoGGeR's. "payload": the nightly's Allegro (weight ratio 0.22, i.e.
+#: 8.8 N, held along all six axes inside μ(1 − 0.3), its sidecar's margins), a harder task
+#: than FRoGGeR's; "closure": FRoGGeR's own task, force closure with no payload (weight 0,
+#: no all-loads margin; the sidecar's friction margin and the least normal force stay)
+TASKS = ("payload", "closure")
+
+
+def graspdb_run(data: Path, obj: str, starts: int, mu: float, folder: Path,
+                task: str = "payload"):
     from graspdb.builder.build import build
     from graspdb.builder.spec import parse_spec
 
     hand = {**hand_entries(data, ["allegro"])[0], "retry_cold": False, "skip_dominated": True}
+    load: dict = {"weight_ratios": [0.22]}
+    if task == "closure":
+        hand["all_loads"] = False
+        load = {"weights": [0.0]}
     doc = {"name": "frogger-compare", "hands": [hand], "objects": object_entries(data, [obj]),
-           "mu": [mu], "weight_ratios": [0.22], "starts": {"scheme": "facing", "count": starts},
+           "mu": [mu], **load, "starts": {"scheme": "facing", "count": starts},
            "solver": {"continuation": True, "retry_cold": True, "compile": "auto"},
            "output": str(folder)}
     spec = parse_spec(doc, folder, "(bench/frogger_compare.py)")
@@ -125,6 +139,8 @@ def main() -> None:
     ap.add_argument("--frogger-grasps", type=int, default=10)
     ap.add_argument("--minutes", type=float, default=4.0, help="FRoGGeR's wall limit per mesh")
     ap.add_argument("--mu", type=float, default=0.5)
+    ap.add_argument("--task", choices=TASKS, default="payload",
+                    help="graspdb's task (TASKS): the nightly's payload, or FRoGGeR's closure")
     a = ap.parse_args()
     data = shared_data_root()
     os.sched_setaffinity(0, {0})  # graspdb and its worker on core 0
@@ -137,7 +153,8 @@ def main() -> None:
             fr = frogger_run(a.frogger_python, entry["file"], entry["name"], npz,
                              a.frogger_grasps, a.mu, a.minutes * 60, core=1)
             t0 = time.monotonic()
-            ours = graspdb_run(data, obj, a.starts, a.mu, Path(tmp) / entry["name"])
+            ours = graspdb_run(data, obj, a.starts, a.mu, Path(tmp) / entry["name"],
+                               a.task)
             ours_wall = time.monotonic() - t0
             try:  # FRoGGeR's limit counts from its start, beside graspdb's run
                 fr.wait(max(a.minutes * 60 - (time.monotonic() - t0), 1.0))
@@ -153,7 +170,8 @@ def main() -> None:
                          ours_wall))
     print(f"\nFRoGGeR (core 1) beside graspdb (core 0), Allegro, μ {a.mu:g}; FRoGGeR at most "
           f"{a.frogger_grasps} grasps or {a.minutes:g} min per mesh, graspdb {a.starts} "
-          "facing starts at weight ratio 0.22")
+          f"facing starts, task {a.task}: " + ("weight ratio 0.22 along all six axes"
+                                                if a.task == "payload" else "closure, no payload"))
     print(f"{'mesh':18s} {'FRoGGeR: grasps':>15s} {'contact':>8s} {'closure':>8s} "
           f"{'no pen.':>8s} {'passed':>7s} {'CPU/passed':>11s} | {'graspdb: trials':>15s} "
           f"{'verified':>8s} {'CPU/verified':>12s}")

@@ -44,7 +44,11 @@ def test_synth_plans_within_the_friction_margin_it_is_given(capsys, monkeypatch)
     # the forces of the solves that converged keep inside μ(1 − m_μ) (how many converge
     # differs between CPUs; that the program's cones are these is
     # tests/builder/test_program.py's, solve-free)
-    for g in (g for g in doc["grasps"] if g["solver"]["success"]):
+    converged = [g for g in doc["grasps"] if g["solver"]["success"]]
+    if not converged:  # said, rather than passing on nothing
+        pytest.skip(f"none of the {len(doc['grasps'])} solves converged on this CPU: no "
+                    "forces to hold to the cone")
+    for g in converged:
         for c in g["contacts"]:
             f, n = np.array(c["force_N"]), np.array(c["normal"])
             fn = -f @ n  # normals point out of the object, forces into it
