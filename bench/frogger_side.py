@@ -15,6 +15,14 @@ and what an independent check needs, in the mesh file's frame: the fingertip con
 vertices of every link's visual mesh (the Allegro's real link shapes, not FRoGGeR's collision
 boxes and spheres) posed by Drake's kinematics, with the link's name and whether FRoGGeR lets
 it touch the object (its "FROGGERCOL" fingertip geometries). Nothing is checked here.
+
+Its environment, as made on this machine (2026-12-25; Python 3.11): FRoGGeR at f91157f
+without its data folder; ``python -m venv ENV``; ``ENV/bin/pip install torch==2.13.0`` (the
+CPU build on disk), ``drake==1.51.1``, then numba, dill, jax[cpu], matplotlib, nlopt,
+scipy, trimesh, scikit-image, quantecon, qpth, tbb, vhacdx, pyvhacd, open3d one by one
+(FRoGGeR's own requirements, resolved together, reach back to a numba that refuses Python
+3.11), ``numpy>=2`` again after qpth pulls 1.26 (jax and nlopt need 2), and
+``pip install --no-deps -e FROGGER``; open3d needs Debian's libusb-1.0-0.
 """
 
 from __future__ import annotations
