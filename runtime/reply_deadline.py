@@ -42,13 +42,27 @@ class Deadlines:
                                         daemon=True)
         self._thread.start()
 
-    def add(self, due: float, fn: Callable[[], None]) -> int:
-        """An entry id; ``fn`` runs in the deadline thread at ``due`` if unclaimed."""
+    def add(self, due: float, fn: Callable[[], None], wake: bool = True) -> int:
+        """An entry id; ``fn`` runs in the deadline thread at ``due`` if unclaimed.
+
+        wake False: the thread is not told yet, and ``wake()`` must follow. The service adds
+        a sampling query's deadline before it hands the query to a worker, and wakes the
+        thread after: woken at once, the thread takes the GIL back from the handler at its
+        pipe write, and that hand-over took 2.2 ms at p90 and 4.1 ms at p99 of the write
+        (against 0.34 and 0.42 ms without it; the default Barrett library, 1 client, 10 ms
+        budgets, 150 queries, this 2-core machine). The due time is the budget and a grace
+        away, so the thread hears of it in time either way."""
         with self._cv:
             n = next(self._count)
             heapq.heappush(self._heap, (due, n, fn))
-            self._cv.notify()
+            if wake:
+                self._cv.notify()
             return n
+
+    def wake(self) -> None:
+        """Tell the thread of entries added with ``wake=False``."""
+        with self._cv:
+            self._cv.notify()
 
     def claim(self, entry: int) -> bool:
         """True once per entry: whoever claims first answers the query."""

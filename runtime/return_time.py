@@ -40,19 +40,22 @@ class WayBack:
     def __init__(self, window: int = WINDOW):
         self._ms: deque[float] = deque(maxlen=window)
         self._lock = threading.Lock()
+        self._allowance = DEFAULT_MS
 
     def record(self, ms: float) -> None:
         """One reply's overshoot: ms from the moment its worker was to stop to the reply
-        handed to zenoh (a reply that left before counts as 0; non-finite: ignored)."""
+        handed to zenoh (a reply that left before counts as 0; non-finite: ignored).
+
+        The allowance is worked out here, after a reply has gone, not when a query arrives:
+        numpy's quantile took 0.29 ms at p50 on the way to the worker (a service idle
+        between queries runs cold; 68 µs in a tight loop)."""
         if np.isfinite(ms):
             with self._lock:
                 self._ms.append(max(float(ms), 0.0))
+                q = float(np.quantile(np.fromiter(self._ms, float), QUANTILE))
+                self._allowance = float(np.clip(q + HOP_MS, MIN_MS, MAX_MS))
 
     def allowance_ms(self) -> float:
         """ms a worker keeps back from its query's budget: the QUANTILE of the recent
         overshoots plus HOP_MS, within [MIN_MS, MAX_MS]; DEFAULT_MS before any was timed."""
-        with self._lock:
-            if not self._ms:
-                return DEFAULT_MS
-            q = float(np.quantile(np.fromiter(self._ms, float), QUANTILE))
-        return float(np.clip(q + HOP_MS, MIN_MS, MAX_MS))
+        return self._allowance

@@ -310,11 +310,13 @@ class GraspService:
             # worker spends its budget waiting, and gets its stored grasps on time; and a
             # worker that cannot answer in time (busy loading, compiling, stalled) does
             # not hold the reply: past the budget and a grace the stored grasps go
-            entry = self._deadlines.add(
-                arrived + (budget + grace_ms(budget)) / 1e3,
-                lambda: self._late(query, key, ctx, t0, budget, arrived))
+            deadlines = self._deadlines
+            entry = deadlines.add(arrived + (budget + grace_ms(budget)) / 1e3,
+                                  lambda: self._late(query, key, ctx, t0, budget, arrived),
+                                  wake=False)  # woken below, once the worker has the query
             kept = self._way_back.allowance_ms()
             future = self._pool.submit(lib, pose, q, self.sample_budget_ms, arrived, kept)
+            deadlines.wake()
             future.add_done_callback(lambda f: self._sampled(query, key, ctx, f, t0, entry,
                                                              arrived, budget - kept))
             return

@@ -35,6 +35,30 @@ def test_an_entry_runs_once_at_its_time_unless_claimed_first():
     assert grace_ms(0) == 3.0 and grace_ms(10) == 5.0
 
 
+def test_an_entry_added_without_waking_runs_once_the_thread_is_woken():
+    d = Deadlines()
+    try:
+        time.sleep(0.05)  # the thread waits on an empty heap, for as long as it takes
+        ran = []
+        t0 = time.monotonic()
+        d.add(t0 + 0.01, lambda: ran.append(time.monotonic() - t0), wake=False)
+        time.sleep(0.1)
+        assert ran == []  # due 90 ms ago, but the thread has not been told
+        d.wake()
+        deadline = time.monotonic() + 2.0
+        while not ran and time.monotonic() < deadline:
+            time.sleep(0.005)
+        assert len(ran) == 1 and ran[0] >= 0.1
+        # a later entry added the same way waits for its own time once woken
+        t1 = time.monotonic()
+        d.add(t1 + 0.05, lambda: ran.append(time.monotonic() - t1), wake=False)
+        d.wake()
+        time.sleep(0.2)
+        assert len(ran) == 2 and ran[1] >= 0.05
+    finally:
+        d.close()
+
+
 class _StuckPool:
     """A sampling pool whose worker never answers until told to (a worker busy elsewhere)."""
 
