@@ -9,7 +9,8 @@ floating Allegro model and heuristic starts, through bench/frogger_side.py in an
 environment that has it) and graspdb (`graspdb build` of the Allegro from its MJCF +
 sidecar: facing starts, one worker, the nightly's Allegro policy; ``--task payload``, the
 default, at weight ratio 0.22 held along all six axes, or ``--task closure``, FRoGGeR's own
-task: force closure with no payload), both
+task: force closure with no payload; ``--first-stage on off`` runs graspdb once with its grid
+first stage and once without, the spec's ``presolve_smoothing: 0``), both
 at ``--mu`` (0.5)
 run at the same time, one per core (FRoGGeR on core 1, graspdb on core 0, each pinned, one
 thread each), one mesh after the other. FRoGGeR is stopped after ``--minutes`` or
@@ -111,19 +112,31 @@ def check_frogger(npz: Path, mesh_file: str, mu: float) -> dict:
 TASKS = ("payload", "closure")
 
 
+def task_entries(hand: dict, task: str) -> tuple[dict, dict]:
+    """(the spec's hand entry, a built-in's name or a mapping; its load fields) for
+    ``task`` (TASKS)."""
+    if task == "closure":
+        hand = {"builtin": hand} if isinstance(hand, str) else hand
+        return {**hand, "all_loads": False}, {"weights": [0.0]}
+    return hand, {"weight_ratios": [0.22]}
+
+
+#: graspdb's grid first stage (builder/presolve.py): "on", the default, or "off" (the spec's
+#: ``solver.presolve_smoothing: 0``, the real program straight from each start)
+FIRST_STAGE = ("on", "off")
+
+
 def graspdb_run(data: Path, obj: str, starts: int, mu: float, folder: Path,
-                task: str = "payload"):
+                task: str = "payload", first_stage: str = "on"):
     from graspdb.builder.build import build
     from graspdb.builder.spec import parse_spec
 
-    hand = {**hand_entries(data, ["allegro"])[0], "retry_cold": False, "skip_dominated": True}
-    load: dict = {"weight_ratios": [0.22]}
-    if task == "closure":
-        hand["all_loads"] = False
-        load = {"weights": [0.0]}
+    hand, load = task_entries({**hand_entries(data, ["allegro"])[0], "retry_cold": False,
+                               "skip_dominated": True}, task)
     doc = {"name": "frogger-compare", "hands": [hand], "objects": object_entries(data, [obj]),
            "mu": [mu], **load, "starts": {"scheme": "facing", "count": starts},
-           "solver": {"continuation": True, "retry_cold": True, "compile": "auto"},
+           "solver": {"continuation": True, "retry_cold": True, "compile": "auto",
+                      **({"presolve_smoothing": 0} if first_stage == "off" else {})},
            "output": str(folder)}
     spec = parse_spec(doc, folder, "(bench/frogger_compare.py)")
     return build(spec, workers=1, force=True, quiet=True).libraries[0]
@@ -141,6 +154,8 @@ def main() -> None:
     ap.add_argument("--mu", type=float, default=0.5)
     ap.add_argument("--task", choices=TASKS, default="payload",
                     help="graspdb's task (TASKS): the nightly's payload, or FRoGGeR's closure")
+    ap.add_argument("--first-stage", nargs="+", choices=FIRST_STAGE, default=["on"],
+                    help="graspdb's grid first stage, one run per setting (FIRST_STAGE)")
     a = ap.parse_args()
     data = shared_data_root()
     os.sched_setaffinity(0, {0})  # graspdb and its worker on core 0
@@ -153,10 +168,10 @@ def main() -> None:
             fr = frogger_run(a.frogger_python, entry["file"], entry["name"], npz,
                              a.frogger_grasps, a.mu, a.minutes * 60, core=1)
             t0 = time.monotonic()
-            ours = graspdb_run(data, obj, a.starts, a.mu, Path(tmp) / entry["name"],
-                               a.task)
-            ours_wall = time.monotonic() - t0
-            try:  # FRoGGeR's limit counts from its start, beside graspdb's run
+            ours = {fs: graspdb_run(data, obj, a.starts, a.mu,
+                                    Path(tmp) / f"{entry['name']}-{fs}", a.task, fs)
+                    for fs in a.first_stage}
+            try:  # FRoGGeR's limit counts from its start, beside graspdb's runs
                 fr.wait(max(a.minutes * 60 - (time.monotonic() - t0), 1.0))
             except subprocess.TimeoutExpired:
                 fr.kill()
@@ -164,35 +179,39 @@ def main() -> None:
             log = fr.stdout.read()
             if not npz.exists():
                 print(f"{entry['name']}: FRoGGeR returned no grasp\n{log[-2000:]}")
-                rows.append((entry["name"], None, ours, ours_wall))
-                continue
-            rows.append((entry["name"], check_frogger(npz, entry["file"], a.mu), ours,
-                         ours_wall))
+            rows.append((entry["name"], check_frogger(npz, entry["file"], a.mu)
+                         if npz.exists() else None, ours))
     print(f"\nFRoGGeR (core 1) beside graspdb (core 0), Allegro, μ {a.mu:g}; FRoGGeR at most "
           f"{a.frogger_grasps} grasps or {a.minutes:g} min per mesh, graspdb {a.starts} "
           f"facing starts, task {a.task}: " + ("weight ratio 0.22 along all six axes"
-                                                if a.task == "payload" else "closure, no payload"))
+                                                if a.task == "payload" else "closure, no payload")
+          + "; graspdb's first stage " + " and ".join(a.first_stage))
     print(f"{'mesh':18s} {'FRoGGeR: grasps':>15s} {'contact':>8s} {'closure':>8s} "
-          f"{'no pen.':>8s} {'passed':>7s} {'CPU/passed':>11s} | {'graspdb: trials':>15s} "
-          f"{'verified':>8s} {'CPU/verified':>12s}")
-    tot = np.zeros(4)
-    for name, f, o, _ in rows:
+          f"{'no pen.':>8s} {'passed':>7s} {'CPU/passed':>11s} | graspdb, per first stage: "
+          "trials, verified, CPU per verified")
+    fr_tot = np.zeros(2)
+    our_tot = {fs: np.zeros(2) for fs in a.first_stage}
+    for name, f, ours in rows:
         per_f = f["cpu_s"] / f["passed"] if f and f["passed"] else float("inf")
-        per_o = o.worker_cpu_s / o.verified if o.verified else float("inf")
         fr_cells = ("-",) * 6 if f is None else (
             f["returned"], f["contact"], f["closure"], f["penetration"], f["passed"],
             f"{per_f:.1f} s")
+        cells = []
+        for fs, o in ours.items():
+            per_o = o.worker_cpu_s / o.verified if o.verified else float("inf")
+            cells.append(f"{fs}: {o.trials}, {o.verified}, {per_o:.1f} s")
+            our_tot[fs] += [o.worker_cpu_s, o.verified]
         print(f"{name:18s} {fr_cells[0]:>15} {fr_cells[1]:>8} {fr_cells[2]:>8} "
-              f"{fr_cells[3]:>8} {fr_cells[4]:>7} {fr_cells[5]:>11} | {o.trials:>15d} "
-              f"{o.verified:>8d} {per_o:>10.1f} s")
+              f"{fr_cells[3]:>8} {fr_cells[4]:>7} {fr_cells[5]:>11} | " + "; ".join(cells))
         if f:
-            tot += [f["cpu_s"], f["passed"], 0, 0]
-        tot += [0, 0, o.worker_cpu_s, o.verified]
-    per_f = tot[0] / tot[1] if tot[1] else float("inf")
-    per_o = tot[2] / tot[3] if tot[3] else float("inf")
-    print(f"all: FRoGGeR {tot[0]:.0f} s CPU for {int(tot[1])} passing grasps ({per_f:.1f} s "
-          f"each); graspdb {tot[2]:.0f} s for {int(tot[3])} verified ({per_o:.1f} s each); "
-          f"CPU per grasp graspdb / FRoGGeR = {per_o / per_f:.2f}")
+            fr_tot += [f["cpu_s"], f["passed"]]
+    per_f = fr_tot[0] / fr_tot[1] if fr_tot[1] else float("inf")
+    print(f"all: FRoGGeR {fr_tot[0]:.0f} s CPU for {int(fr_tot[1])} passing grasps "
+          f"({per_f:.1f} s each)")
+    for fs, (cpu, n) in our_tot.items():
+        per_o = cpu / n if n else float("inf")
+        print(f"all: graspdb, first stage {fs}: {cpu:.0f} s for {int(n)} verified "
+              f"({per_o:.1f} s each); CPU per grasp graspdb / FRoGGeR = {per_o / per_f:.3f}")
 
 
 if __name__ == "__main__":

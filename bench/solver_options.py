@@ -32,6 +32,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
+from bench.frogger_compare import TASKS, task_entries  # noqa: E402
 from bench.nightly import hand_entries, object_entries  # noqa: E402
 from graspdb.builder.iterate_watch import Stall  # noqa: E402
 from graspdb.hands.real_geometry import shared_data_root  # noqa: E402
@@ -86,15 +87,24 @@ def main() -> None:
     ap.add_argument("--nightly-cells", action="store_true",
                     help="each unit through the nightly's 4 cells (μ 0.5, 0.9 × ratio 0.22, "
                          "0.44, continuation and cold retries) instead of μ 0.5, ratio 0.22")
+    ap.add_argument("--task", choices=TASKS, default="payload",
+                    help="payload (weight ratio 0.22, the hands' own all-loads setting) or "
+                         "closure (FRoGGeR's task: no payload, no all-loads margin)")
+    ap.add_argument("--mu", type=float, nargs="+", default=[0.5],
+                    help="the cells' friction coefficients (without --nightly-cells)")
     ap.add_argument("--variant", action="append", default=[],
                     help='NAME=JSON, e.g. cap=\'{"presolve_max_iter": 300}\'')
     a = ap.parse_args()
     variants = [(v.split("=", 1)[0], json.loads(v.split("=", 1)[1])) for v in a.variant] or \
         [("none", {"stall": None}), ("stall", {})]
     data = shared_data_root()
-    doc = {"name": "solver-options-bench", "hands": hand_entries(data, a.hands),
-           "objects": object_entries(data, a.objects), "mu": [0.5], "weight_ratios": [0.22],
+    hands = [task_entries(h, a.task)[0] for h in hand_entries(data, a.hands)]
+    doc = {"name": "solver-options-bench", "hands": hands,
+           "objects": object_entries(data, a.objects), "mu": a.mu,
+           **task_entries({}, a.task)[1],
            "starts": {"scheme": a.scheme, "count": a.starts}, "output": "unused"}
+    if a.nightly_cells and a.task == "closure":
+        ap.error("--nightly-cells are payload cells; --task closure has one weight (0)")
     if a.nightly_cells:
         doc.update({"mu": [0.5, 0.9], "weight_ratios": [0.22, 0.44],
                     "solver": {"continuation": True, "retry_cold": True}})
