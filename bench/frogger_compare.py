@@ -9,8 +9,8 @@ floating Allegro model and heuristic starts, through bench/frogger_side.py in an
 environment that has it) and graspdb (`graspdb build` of the Allegro from its MJCF +
 sidecar: facing starts, one worker, the nightly's Allegro policy; ``--task payload``, the
 default, at weight ratio 0.22 held along all six axes, or ``--task closure``, FRoGGeR's own
-task: force closure with no payload; ``--first-stage on off`` runs graspdb once with its grid
-first stage and once without, the spec's ``presolve_smoothing: 0``), both
+task: force closure with no payload; ``--first-stage default on off`` runs graspdb with its
+spec defaults, with its grid first stage in every cell, and with none: FIRST_STAGE), both
 at ``--mu`` (0.5)
 run at the same time, one per core (FRoGGeR on core 1, graspdb on core 0, each pinned, one
 thread each), one mesh after the other. FRoGGeR is stopped after ``--minutes`` or
@@ -121,13 +121,15 @@ def task_entries(hand: dict, task: str) -> tuple[dict, dict]:
     return hand, {"weight_ratios": [0.22]}
 
 
-#: graspdb's grid first stage (builder/presolve.py): "on", the default, or "off" (the spec's
-#: ``solver.presolve_smoothing: 0``, the real program straight from each start)
-FIRST_STAGE = ("on", "off")
+#: graspdb's grid first stage (builder/presolve.py): "default" (the spec's defaults: on for
+#: the payload, none for the closure task's weight-0 cell), "on" for every cell
+#: (``solver.presolve_unloaded: true``), or "off" (``solver.presolve_smoothing: 0``)
+FIRST_STAGE = {"default": {}, "on": {"presolve_unloaded": True},
+               "off": {"presolve_smoothing": 0}}
 
 
 def graspdb_run(data: Path, obj: str, starts: int, mu: float, folder: Path,
-                task: str = "payload", first_stage: str = "on"):
+                task: str = "payload", first_stage: str = "default"):
     from graspdb.builder.build import build
     from graspdb.builder.spec import parse_spec
 
@@ -136,7 +138,7 @@ def graspdb_run(data: Path, obj: str, starts: int, mu: float, folder: Path,
     doc = {"name": "frogger-compare", "hands": [hand], "objects": object_entries(data, [obj]),
            "mu": [mu], **load, "starts": {"scheme": "facing", "count": starts},
            "solver": {"continuation": True, "retry_cold": True, "compile": "auto",
-                      **({"presolve_smoothing": 0} if first_stage == "off" else {})},
+                      **FIRST_STAGE[first_stage]},
            "output": str(folder)}
     spec = parse_spec(doc, folder, "(bench/frogger_compare.py)")
     return build(spec, workers=1, force=True, quiet=True).libraries[0]
@@ -154,7 +156,8 @@ def main() -> None:
     ap.add_argument("--mu", type=float, default=0.5)
     ap.add_argument("--task", choices=TASKS, default="payload",
                     help="graspdb's task (TASKS): the nightly's payload, or FRoGGeR's closure")
-    ap.add_argument("--first-stage", nargs="+", choices=FIRST_STAGE, default=["on"],
+    ap.add_argument("--first-stage", nargs="+", choices=tuple(FIRST_STAGE),
+                    default=["default"],
                     help="graspdb's grid first stage, one run per setting (FIRST_STAGE)")
     a = ap.parse_args()
     data = shared_data_root()

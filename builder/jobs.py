@@ -148,6 +148,10 @@ def library_spec(job: LibraryJob, hand: HandModel) -> dict:
                        "compile": "auto" if s.solver.compile is None else s.solver.compile,
                        "hessian": s.solver.program.hessian or "auto",
                        "presolve_smoothing": s.solver.program.presolve_sigma,
+                       # only for a library with a weight-0 cell, the one it changes: the
+                       # others keep their hashes
+                       **({"presolve_unloaded": s.solver.program.presolve_unloaded}
+                          if 0.0 in weights_N(s, hand, o) else {}),
                        "presolve_max_iter": s.solver.program.presolve_max_iter,
                        "stall": s.solver.program.stall if not isinstance(
                            s.solver.program.stall, Stall) else

@@ -20,6 +20,14 @@ against the mesh and the real geometry; README "Two stages on a grid"): verified
 stages against the raw grid alone, Allegro (8 outer points per link) 15 against 9, Barrett
 15 against 9, iCub 8 against 2; the iCub's trials take about twice as long, the others'
 about as long.
+
+That was on payload cells. On force closure alone (weight 0, FRoGGeR's task; 2026-12-25,
+``bench/solver_options.py --task closure``, the Allegro on the same four meshes, facing
+starts) the real program straight from the start verified a quarter fewer trials for half
+the CPU, 0.57–0.74 × the CPU per verified grasp (README, on FRoGGeR's task). So a cell
+with no payload takes no first stage (``ProgramOptions.presolve_unloaded``, the spec's
+``solver.presolve_unloaded``, false by default); on the payload cells (half as many
+verified without it) every cold start takes both.
 """
 
 from __future__ import annotations

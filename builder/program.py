@@ -78,6 +78,11 @@ class ProgramOptions:
     # on a grid: a first solve on the grid smoothed by this many nodes (0 = none), see
     # builder/presolve.py; other surfaces ignore it
     presolve_sigma: float = 1.0
+    # whether a cell with no payload (weight 0: force closure alone, FRoGGeR's task) takes
+    # that first stage too. Off: there the real program straight from the start verified a
+    # quarter fewer trials for half the CPU, 0.57-0.74x the CPU per verified grasp on the
+    # Allegro (builder/presolve.py); a loaded cell always takes it
+    presolve_unloaded: bool = False
     # a cap on the first stage's iterations (builder/presolve.py; None = max_iter) and a
     # stop for solves still far from feasible (builder/iterate_watch.py; None = none)
     presolve_max_iter: int | None = None

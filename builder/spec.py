@@ -25,6 +25,8 @@
              skip_dominated: false,       # true: a start skips the cells harder than one it
                                           # failed (recorded as not_attempted)
              presolve_smoothing: 1.0,     # grids: a first solve on the grid smoothed (nodes)
+             presolve_unloaded: false,    # true: weight-0 cells take it too (more grasps per
+                                          # start, fewer per CPU s: README, FRoGGeR's task)
              presolve_max_iter: null,     # that first solve's own cap (null: max_iter)
              lbfgs_system: extended,      # or sherman-morrison: how IPOPT solves its steps
                                           # with the limited-memory Hessian (grids, GPs)
@@ -295,7 +297,8 @@ def parse_spec(doc, base: Path, source: str = "<spec>", output_base: Path | None
                                 "0.5 m", lambda x: 0 < x <= 0.5))
     v = FieldReader(source, "solver", doc.get("solver", {}),
                 ("max_iter", "continuation", "retry_cold", "skip_dominated", "compile",
-                 "hessian", "presolve_smoothing", "presolve_max_iter", "stall", "lbfgs_system"))
+                 "hessian", "presolve_smoothing", "presolve_unloaded", "presolve_max_iter",
+                 "stall", "lbfgs_system"))
     comp = v.doc.get("compile", "auto")
     if comp != "auto":
         comp = v.boolean("compile", comp)
@@ -311,6 +314,8 @@ def parse_spec(doc, base: Path, source: str = "<spec>", output_base: Path | None
         presolve_sigma=v.number("presolve_smoothing", v.doc.get(
             "presolve_smoothing", ProgramOptions.presolve_sigma), "0 ≤ nodes ≤ 4 (0: none)",
             lambda s: 0 <= s <= 4),
+        presolve_unloaded=v.boolean("presolve_unloaded", v.doc.get(
+            "presolve_unloaded", ProgramOptions.presolve_unloaded)),
         presolve_max_iter=_optional_count(v, "presolve_max_iter",
                                           ProgramOptions.presolve_max_iter),
         stall=_stall(source, v.doc.get("stall", ProgramOptions.stall)), lbfgs_system=lbfgs)

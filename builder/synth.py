@@ -119,13 +119,15 @@ def run_trial(hand: HandModel, surface: ImplicitSurface, trial: TrialParams, sta
     true surface ``truth`` too, when the model is an approximation of it, and with the
     hand's real geometry ``geometry`` when given). ``tol`` defaults to the program's
     margins. ``presolve`` False: no first stage on a grid (for an ``x0`` that is already a
-    grasp on the real surface)."""
+    grasp on the real surface); a cell with no payload takes none either unless
+    ``options.presolve_unloaded`` (builder/presolve.py)."""
     prog = program_of(hand, surface, options)
     if tol is None:
         tol = Tolerances(margins=options.margins)
     if x0 is None:
         x0 = prog.initial_guess(start.position, start.quaternion)
-    first = first_stage(hand, surface, options.presolve_sigma) if presolve else None
+    first = first_stage(hand, surface, options.presolve_sigma) \
+        if presolve and (trial.weight > 0 or options.presolve_unloaded) else None
     if first is not None:  # on a grid: the smoothed object first (builder/presolve.py)
         hand1, surface1 = first
         # the first stage runs its course (or its own cap): stopped by the stall rule it

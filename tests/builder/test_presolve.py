@@ -89,6 +89,28 @@ def test_the_real_program_reports_the_trial_from_the_first_stage_s_answer(cube_g
     assert len(calls) == 1 and calls[0][0] is cube_grid and direct.attempts_iterations == 0
 
 
+def test_a_cell_with_no_payload_goes_straight_to_the_real_program(cube_grid, monkeypatch):
+    """Weight 0 (force closure alone): no first stage unless ``presolve_unloaded``."""
+    hand = load_hand("barrett")
+    start = paper_starts(0.052, palm_normal=hand.palm_normal, n=12)[0]
+    surfaces = []
+    real_solve = synth.GraspProgram.solve
+
+    def solve(prog, x0, trial_, surface, **kw):
+        surfaces.append(surface)
+        return real_solve(prog, x0, trial_, surface, **kw)
+
+    monkeypatch.setattr(synth.GraspProgram, "solve", solve)
+    opts = dataclasses.replace(OPTS, max_iter=30)
+    bare = synth.run_trial(hand, cube_grid, TrialParams(0.5, 0.0), start, opts)
+    assert surfaces == [cube_grid] and bare.attempts_iterations == 0
+    surfaces.clear()
+    both = synth.run_trial(hand, cube_grid, TrialParams(0.5, 0.0), start,
+                           dataclasses.replace(opts, presolve_unloaded=True))
+    assert surfaces == [first_stage(hand, cube_grid, 1.0)[1], cube_grid]
+    assert both.attempts_iterations > 0
+
+
 def test_a_warm_start_skips_the_first_stage_and_a_cold_retry_runs_it(cube_grid, monkeypatch):
     """sweep_cells: a cell warm-started from the last verified grasp is solved on the real
     program alone; the start pose (the first cell, a cold retry) goes through the first

@@ -409,6 +409,21 @@ def test_solver_presolve_smoothing_reaches_the_program_options_and_the_library_s
     assert "solver.presolve_smoothing" in msg and "0 ≤ nodes ≤ 4" in msg
 
 
+def test_presolve_unloaded_reaches_the_options_and_the_spec_of_a_library_with_weight_0():
+    from graspdb.builder.jobs import expand, library_spec, make_task, resolve_hand, resolve_object
+
+    assert parse(BASE).solver.program.presolve_unloaded is False
+    for weights, recorded in [([0.0, 5.0], True), ([5.0], False)]:
+        job = expand(parse({**BASE, "weights": weights,
+                            "solver": {"presolve_unloaded": True}}))[0]
+        hand = resolve_hand(job.hand)
+        assert make_task(job, hand, resolve_object(job.obj), {}).options.presolve_unloaded
+        # recorded only where a weight-0 cell makes it matter: other libraries keep hashes
+        assert ("presolve_unloaded" in library_spec(job, hand)["solver"]) is recorded
+    msg = error({**BASE, "solver": {"presolve_unloaded": "sometimes"}})
+    assert "solver.presolve_unloaded" in msg
+
+
 def test_the_first_stages_cap_and_the_stall_rule_reach_the_program_and_the_library_spec():
     from graspdb.builder.iterate_watch import Stall
     from graspdb.builder.jobs import expand, library_spec, make_task, resolve_hand, resolve_object
