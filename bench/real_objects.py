@@ -14,6 +14,7 @@ of starts, and the last table gives each real object's median solve as a multipl
 hand's cylinder median in this run (issue 14's target: ≤ 3×).
 
     python bench/real_objects.py [--starts 42] [--objects NAME ...] [--hands barrett ...]
+                                 [--scheme paper|facing]
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from graspdb.builder.program import ProgramOptions, TrialParams  # noqa: E402
+from graspdb.builder.facing_starts import facing_starts  # noqa: E402
 from graspdb.builder.starts import paper_starts  # noqa: E402
 from graspdb.builder.synth import program_of, run_trial  # noqa: E402
 from graspdb.hands import load_hand  # noqa: E402
@@ -92,11 +94,22 @@ def run(label, hand, surface, truth, geometry, starts, trial, prep_s, extra, pre
     return t, v
 
 
+def make_starts(scheme: str, surface, hand, n: int) -> list:
+    """``n`` starts of ``scheme`` for ``hand`` on ``surface``: the paper's on its bounding
+    sphere, or those aimed at it (object frame)."""
+    if scheme == "facing":
+        return facing_starts(surface, palm_normal=hand.palm_normal, n=n)
+    return paper_starts(surface.bounding_radius, palm_normal=hand.palm_normal, n=n)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--starts", type=int, default=42)
     ap.add_argument("--objects", nargs="+", default=list(OBJECTS))
     ap.add_argument("--hands", nargs="+", default=["barrett", "icub", "allegro"])
+    ap.add_argument("--scheme", choices=("paper", "facing"), default="paper",
+                    help="the starts: the paper's, or aimed at the object as the nightly's "
+                         "(builder/facing_starts.py)")
     ap.add_argument("--mu", type=float, default=0.5)
     ap.add_argument("--ratio", type=float, default=0.22)
     ap.add_argument("--models", nargs="+", default=["gp", "grid"],
@@ -110,7 +123,7 @@ def main() -> None:
     hand_list = list(hands(data, a.hands))
     cyl, medians = load_object("cylinder"), {}
     for hname, hand, geo in hand_list:
-        starts = paper_starts(cyl.bounding_radius, palm_normal=hand.palm_normal, n=a.starts)
+        starts = make_starts(a.scheme, cyl, hand, a.starts)
         t, _ = run(f"cylinder, {hname}, superquadric", hand, cyl, None, geo, starts,
                    TrialParams(a.mu, hand.weight_for_ratio(a.ratio)), 0.0, "the baseline")
         medians[hname, "cylinder"] = float(np.median(t))
@@ -134,8 +147,8 @@ def main() -> None:
             for m in {"grid", "grid-direct"} & set(a.models):
                 models[m] = (grid, time.perf_counter() - t0, about)
         for hname, hand, geo in hand_list:
-            radius = max(s.bounding_radius for s, _, _ in models.values())
-            starts = paper_starts(radius, palm_normal=hand.palm_normal, n=a.starts)
+            starts = make_starts(a.scheme, max((s for s, _, _ in models.values()),
+                                               key=lambda s: s.bounding_radius), hand, a.starts)
             trial = TrialParams(a.mu, hand.weight_for_ratio(a.ratio))
             for m, (surface, prep, extra) in models.items():
                 t, _ = run(f"{name}, {hname}, {m}", hand, surface, truth, geo, starts, trial,
