@@ -22,9 +22,10 @@ stages against the raw grid alone, Allegro (8 outer points per link) 15 against 
 about as long.
 
 That was on payload cells. On force closure alone (weight 0, FRoGGeR's task; 2026-12-25,
-``bench/solver_options.py --task closure``, the Allegro on the same four meshes, facing
-starts) the real program straight from the start verified a quarter fewer trials for half
-the CPU, 0.57–0.74 × the CPU per verified grasp (README, on FRoGGeR's task). So a cell
+``bench/solver_options.py --task closure``, the same four meshes, facing starts) the real
+program straight from the start verified a quarter fewer trials for half the CPU: per
+verified grasp 0.57–0.73 × the CPU on the Allegro, 0.68 × on the Barrett and 0.81 × on the
+iCub, which lost almost half its grasps (README, on FRoGGeR's task). So a cell
 with no payload takes no first stage (``ProgramOptions.presolve_unloaded``, the spec's
 ``solver.presolve_unloaded``, false by default); on the payload cells (half as many
 verified without it) every cold start takes both.

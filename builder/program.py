@@ -80,8 +80,8 @@ class ProgramOptions:
     presolve_sigma: float = 1.0
     # whether a cell with no payload (weight 0: force closure alone, FRoGGeR's task) takes
     # that first stage too. Off: there the real program straight from the start verified a
-    # quarter fewer trials for half the CPU, 0.57-0.74x the CPU per verified grasp on the
-    # Allegro (builder/presolve.py); a loaded cell always takes it
+    # quarter fewer trials for half the CPU, 0.57-0.81x the CPU per verified grasp (the
+    # Allegro, Barrett and iCub; builder/presolve.py); a loaded cell always takes it
     presolve_unloaded: bool = False
     # a cap on the first stage's iterations (builder/presolve.py; None = max_iter) and a
     # stop for solves still far from feasible (builder/iterate_watch.py; None = none)
