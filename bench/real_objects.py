@@ -3,7 +3,8 @@
 For each shared YCB mesh (and the duck) and each hand: *gp* fits the GP to the mesh
 (objects.models.gp_from_file) and solves with the GP in the program (limited-memory
 Hessian, CasADi's VM); *grid* builds the tricubic signed-distance grid from the mesh
-(objects/sdf_fit.py) and solves with it (compiled, with the tricubic C linked in; the first
+as a build does (objects/sdf_fit.py grid_for_mesh: the fine grid where the coarse one gets
+the surface's normals wrong, the mug's) and solves with it (compiled, with the tricubic C linked in; the first
 grid program of a hand compiles once, then is cached; the Hessian its kind asks for). Both
 are verified against the mesh itself (MeshTruth) and with the hand's real geometry, with
 the same starts, μ and weight ratio. Printed per (object, hand, model): preparation time
@@ -41,7 +42,7 @@ from graspdb.objects.loading import load_object_file  # noqa: E402
 from graspdb.objects.mesh_truth import MeshTruth  # noqa: E402
 from graspdb.objects.models import gp_from_file  # noqa: E402
 from graspdb.objects.registry import load_object  # noqa: E402
-from graspdb.objects.sdf_fit import grid_from_mesh  # noqa: E402
+from graspdb.objects.sdf_fit import grid_for_mesh  # noqa: E402
 
 OBJECTS = ("003_cracker_box", "005_tomato_soup_can", "006_mustard_bottle", "011_banana",
            "022_windex_bottle", "025_mug", "035_power_drill", "duck")
@@ -140,7 +141,7 @@ def main() -> None:
                             f"GP m = {len(gp.points)}, {len(loaded.mesh.vertices)} vertices")
         if {"grid", "grid-direct"} & set(a.models):
             t0 = time.perf_counter()
-            grid = grid_from_mesh(loaded.mesh, name)
+            grid = grid_for_mesh(loaded.mesh, name)  # as a build makes it: fine where needed
             e = grid.error
             about = (f"grid {grid.n}³, spacing {np.round(grid.spacing * 1e3, 1).tolist()}"
                      f" mm; error max {e['max_m'] * 1e3:.2f} mm, p99 {e['p99_m'] * 1e3:.2f} mm")
