@@ -315,8 +315,10 @@ class GraspService:
                                   lambda: self._late(query, key, ctx, t0, budget, arrived),
                                   wake=False)  # woken below, once the worker has the query
             kept = self._way_back.allowance_ms()
-            future = self._pool.submit(lib, pose, q, self.sample_budget_ms, arrived, kept)
-            deadlines.wake()
+            try:
+                future = self._pool.submit(lib, pose, q, self.sample_budget_ms, arrived, kept)
+            finally:  # woken whatever submit does: a raise still gets its late reply
+                deadlines.wake()
             future.add_done_callback(lambda f: self._sampled(query, key, ctx, f, t0, entry,
                                                              arrived, budget - kept))
             return
