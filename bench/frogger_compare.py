@@ -109,16 +109,16 @@ def check_frogger(npz: Path, mesh_file: str, mu: float) -> dict:
 #: 8.8 N, held along all six axes inside μ(1 − 0.3), its sidecar's margins), a harder task
 #: than FRoGGeR's; "closure": FRoGGeR's own task, force closure with no payload (weight 0,
 #: no all-loads margin; the sidecar's friction margin and the least normal force stay)
-TASKS = ("payload", "closure")
+TASK_LOADS = {"payload": {"weight_ratios": [0.22]}, "closure": {"weights": [0.0]}}
+TASKS = tuple(TASK_LOADS)
 
 
-def task_entries(hand: dict, task: str) -> tuple[dict, dict]:
-    """(the spec's hand entry, a built-in's name or a mapping; its load fields) for
-    ``task`` (TASKS)."""
+def task_hand(hand, task: str):
+    """The spec's hand entry (a built-in's name or a mapping) for ``task`` (TASKS)."""
     if task == "closure":
         hand = {"builtin": hand} if isinstance(hand, str) else hand
-        return {**hand, "all_loads": False}, {"weights": [0.0]}
-    return hand, {"weight_ratios": [0.22]}
+        return {**hand, "all_loads": False}
+    return hand
 
 
 #: graspdb's grid first stage (builder/presolve.py): "default" (the spec's defaults: on for
@@ -133,10 +133,10 @@ def graspdb_run(data: Path, obj: str, starts: int, mu: float, folder: Path,
     from graspdb.builder.build import build
     from graspdb.builder.spec import parse_spec
 
-    hand, load = task_entries({**hand_entries(data, ["allegro"])[0], "retry_cold": False,
-                               "skip_dominated": True}, task)
+    hand = task_hand({**hand_entries(data, ["allegro"])[0], "retry_cold": False,
+                      "skip_dominated": True}, task)
     doc = {"name": "frogger-compare", "hands": [hand], "objects": object_entries(data, [obj]),
-           "mu": [mu], **load, "starts": {"scheme": "facing", "count": starts},
+           "mu": [mu], **TASK_LOADS[task], "starts": {"scheme": "facing", "count": starts},
            "solver": {"continuation": True, "retry_cold": True, "compile": "auto",
                       **FIRST_STAGE[first_stage]},
            "output": str(folder)}

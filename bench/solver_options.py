@@ -32,7 +32,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from bench.frogger_compare import TASKS, task_entries  # noqa: E402
+from bench.frogger_compare import TASK_LOADS, TASKS, task_hand  # noqa: E402
 from bench.nightly import hand_entries, object_entries  # noqa: E402
 from graspdb.builder.iterate_watch import Stall  # noqa: E402
 from graspdb.hands.real_geometry import shared_data_root  # noqa: E402
@@ -97,14 +97,13 @@ def main() -> None:
     a = ap.parse_args()
     variants = [(v.split("=", 1)[0], json.loads(v.split("=", 1)[1])) for v in a.variant] or \
         [("none", {"stall": None}), ("stall", {})]
-    data = shared_data_root()
-    hands = [task_entries(h, a.task)[0] for h in hand_entries(data, a.hands)]
-    doc = {"name": "solver-options-bench", "hands": hands,
-           "objects": object_entries(data, a.objects), "mu": a.mu,
-           **task_entries({}, a.task)[1],
-           "starts": {"scheme": a.scheme, "count": a.starts}, "output": "unused"}
     if a.nightly_cells and a.task == "closure":
         ap.error("--nightly-cells are payload cells; --task closure has one weight (0)")
+    data = shared_data_root()
+    doc = {"name": "solver-options-bench",
+           "hands": [task_hand(h, a.task) for h in hand_entries(data, a.hands)],
+           "objects": object_entries(data, a.objects), "mu": a.mu, **TASK_LOADS[a.task],
+           "starts": {"scheme": a.scheme, "count": a.starts}, "output": "unused"}
     if a.nightly_cells:
         doc.update({"mu": [0.5, 0.9], "weight_ratios": [0.22, 0.44],
                     "solver": {"continuation": True, "retry_cold": True}})
